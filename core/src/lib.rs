@@ -1,0 +1,18 @@
+//! Incise core: deformable tissue models cut by virtual surgical tools.
+//!
+//! Meshes are structure-of-arrays sets ([`mesh`]); objects are surfaces, layered
+//! surfaces or tetrahedral volumes joined by springs. Start at
+//! [`mesh::DeformableObject`], build one with [`mesh::SurfaceBuilder`] /
+//! [`mesh::VolumeBuilder`] or a generator in [`scene::procedural`]; step it with
+//! [`pipeline`]; read and write files with [`io`]; query tools against it with
+//! [`collision`].
+
+pub mod collision;
+pub mod dynamics;
+pub mod ids;
+pub mod io;
+pub mod mesh;
+pub mod pipeline;
+pub mod scene;
+
+pub use glam;

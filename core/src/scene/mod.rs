@@ -1,0 +1,3 @@
+//! Scenes: the objects and parameters one simulation runs on, and procedural meshes.
+
+pub mod procedural;

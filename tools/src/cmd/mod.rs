@@ -1,0 +1,7 @@
+//! One module per subcommand.
+
+pub mod check;
+pub mod convert;
+pub mod demo;
+pub mod render;
+pub mod tradeoff;
