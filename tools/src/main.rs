@@ -29,6 +29,14 @@ enum Command {
     Convert(cmd::convert::Args),
     /// Render a mesh to a PNG, headless.
     Render(cmd::render::Args),
+    /// Cut a mesh offline with a scripted tool stroke.
+    Cut(cmd::cut::Args),
+    /// Run the core as its own process, serving tool states from a haptic process.
+    Serve(cmd::serve::Args),
+    /// Run a scene offline with scripted tools.
+    Run(cmd::run::Args),
+    /// Stress benchmark: a scripted cut through a large mesh, per-stage timings.
+    Stress(cmd::stress::Args),
 }
 
 /// An error with the exit status it maps to.
@@ -71,6 +79,10 @@ fn main() -> ExitCode {
         Command::Check(a) => cmd::check::run(a),
         Command::Convert(a) => cmd::convert::run(a),
         Command::Render(a) => cmd::render::run(a),
+        Command::Cut(a) => cmd::cut::run(a),
+        Command::Serve(a) => cmd::serve::run(a),
+        Command::Run(a) => cmd::run::run(a),
+        Command::Stress(a) => cmd::stress::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -2,6 +2,10 @@
 
 pub mod check;
 pub mod convert;
+pub mod cut;
 pub mod demo;
 pub mod render;
+pub mod run;
+pub mod serve;
+pub mod stress;
 pub mod tradeoff;
