@@ -1,0 +1,277 @@
+//! Narrow phase: exact tests of one primitive feature against an active edge.
+//!
+//! Two tests, both computed in f64 from signed volumes (Plücker-style line tests), so a
+//! line passing exactly through an edge shared by two triangles is never lost between them:
+//! - [`edge_vs_swept`]: a primitive edge `p→q` against the surface swept by an active edge
+//!   between two samples (the bilinear patch `a0, b0, b1, a1`).
+//! - [`segment_vs_triangle`]: the active edge `a→b` at time t against a primitive face.
+//!
+//! # The swept surface
+//! The patch `P(u, s) = (1−s)·((1−u)·a0 + u·b0) + s·((1−u)·a1 + u·b1)` is split into the two
+//! triangles `T0 = (a0, b0, b1)` (the half `s ≤ u` of the parameter square) and
+//! `T1 = (a0, b1, a1)` (the half `s > u`). Each triangle is the image of its half of the
+//! parameter square under the affine map through its three corners, so the reported `u, s`
+//! are exact patch parameters for a planar patch and the triangles' affine parameters
+//! otherwise (both agree on the patch boundary and on the diagonal `u = s`).
+//!
+//! # Hard cases (documented outcomes)
+//! - **Through a vertex / along an edge of the patch**: the outer boundary of the patch is
+//!   closed (a hit exactly on it is reported). The diagonal is half-open: a hit exactly on
+//!   it belongs to `T0` only, so it is reported once.
+//! - **Direction independence**: `edge_vs_swept(p, q, ..)` and `edge_vs_swept(q, p, ..)`
+//!   compute on the same canonical (lexicographically ordered) endpoints, so every primitive
+//!   sharing an edge sees the same crossing, bit for bit (`t` mirrored to `1 − t`).
+//! - **Primitive vertex on the surface**: the primitive edge's parameter interval is closed,
+//!   so a crossing at `t = 0` or `t = 1` is reported by every edge incident to that vertex
+//!   (the cutting code snaps it to the vertex).
+//! - **Coplanar motion**: a primitive edge lying in the plane of a swept triangle is reported
+//!   as no crossing (its endpoints have zero signed volume); the active edge at t still
+//!   pierces the faces it passes through.
+//! - **Zero sweep** (tool at rest): the patch degenerates to a segment with zero area, so no
+//!   edge crossings; [`segment_vs_triangle`] still reports pierced faces.
+//! - **Huge jumps**: no iteration and no tolerance, so the cost and the answer do not depend
+//!   on the length of the sweep.
+//! - Faces are closed: an active edge passing exactly through a primitive edge or vertex
+//!   pierces every face containing it (each reports it; barycentrics exactly 0 there).
+
+use glam::{DVec3, Vec3};
+
+/// An active edge's motion between two samples: segment a0–b0 at t−1, a1–b1 at t.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SweptEdge {
+    /// Start of the edge at t−1.
+    pub a0: Vec3,
+    /// End of the edge at t−1.
+    pub b0: Vec3,
+    /// Start of the edge at t.
+    pub a1: Vec3,
+    /// End of the edge at t.
+    pub b1: Vec3,
+}
+
+impl SweptEdge {
+    /// The sweep of an edge `a→b` that did not move (a zero sweep).
+    pub fn at_rest(a: Vec3, b: Vec3) -> Self {
+        Self {
+            a0: a,
+            b0: b,
+            a1: a,
+            b1: b,
+        }
+    }
+
+    /// The sweep from segment `a0–b0` to `a1–b1`.
+    pub fn new(a0: Vec3, b0: Vec3, a1: Vec3, b1: Vec3) -> Self {
+        Self { a0, b0, a1, b1 }
+    }
+
+    /// Axis-aligned bounds `(min, max)` of the swept surface.
+    pub fn aabb(&self) -> (Vec3, Vec3) {
+        let min = self.a0.min(self.b0).min(self.a1.min(self.b1));
+        let max = self.a0.max(self.b0).max(self.a1.max(self.b1));
+        (min, max)
+    }
+
+    /// The patch point at parameters `(u, s)` (bilinear interpolation).
+    pub fn point_at(&self, u: f32, s: f32) -> Vec3 {
+        let p0 = self.a0.lerp(self.b0, u);
+        let p1 = self.a1.lerp(self.b1, u);
+        p0.lerp(p1, s)
+    }
+
+    /// The two triangles the patch is split into: `(a0, b0, b1)` and `(a0, b1, a1)`.
+    pub fn triangles(&self) -> [[Vec3; 3]; 2] {
+        [[self.a0, self.b0, self.b1], [self.a0, self.b1, self.a1]]
+    }
+
+    /// Whether every coordinate is finite.
+    pub fn is_finite(&self) -> bool {
+        self.a0.is_finite() && self.b0.is_finite() && self.a1.is_finite() && self.b1.is_finite()
+    }
+}
+
+/// Where a primitive edge p→q crossed the swept surface.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EdgeCrossing {
+    /// Parameter along p→q, in `[0, 1]`.
+    pub t: f32,
+    /// Parameter along the active edge a→b, in `[0, 1]`.
+    pub u: f32,
+    /// Time within the sample, 0 at t−1, 1 at t.
+    pub s: f32,
+    /// The crossing point on the primitive edge, `p + t·(q − p)`.
+    pub point: Vec3,
+}
+
+/// Where the active edge a→b (at time t) pierced triangle (x, y, z).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FacePierce {
+    /// Parameter along a→b, in `[0, 1]`.
+    pub u: f32,
+    /// Barycentric coordinates of the point in the triangle (sum 1, each in `[0, 1]`).
+    pub bary: [f32; 3],
+    /// The pierce point, `Σ bary[i]·tri[i]`.
+    pub point: Vec3,
+}
+
+#[inline]
+fn d(v: Vec3) -> DVec3 {
+    v.as_dvec3()
+}
+
+/// Total order on points (lexicographic on x, y, z with `f32::total_cmp`).
+#[inline]
+fn less(a: Vec3, b: Vec3) -> bool {
+    a.x.total_cmp(&b.x)
+        .then(a.y.total_cmp(&b.y))
+        .then(a.z.total_cmp(&b.z))
+        .is_lt()
+}
+
+/// Signed volume `((x − p) × (y − p)) · (q − p)`: the side of line p→q that edge x→y passes.
+#[inline]
+fn orient(p: DVec3, q: DVec3, x: DVec3, y: DVec3) -> f64 {
+    (x - p).cross(y - p).dot(q - p)
+}
+
+/// [`orient`] computed on the canonically ordered pair, so that swapping `x` and `y` negates
+/// the value exactly (neighbouring triangles see their shared edge with opposite signs).
+#[inline]
+fn edge_orient(p: DVec3, q: DVec3, x: Vec3, y: Vec3) -> f64 {
+    if less(y, x) {
+        -orient(p, q, d(y), d(x))
+    } else {
+        orient(p, q, d(x), d(y))
+    }
+}
+
+/// Signed volume of tet `(a, b, c, x)`: which side of plane abc `x` is on.
+#[inline]
+fn side(a: DVec3, b: DVec3, c: DVec3, x: DVec3) -> f64 {
+    (b - a).cross(c - a).dot(x - a)
+}
+
+/// Whether the three values share a sign; zeros match either sign, not all may be zero.
+#[inline]
+fn same_sign(w: [f64; 3]) -> bool {
+    let pos = w.iter().any(|&x| x > 0.0);
+    let neg = w.iter().any(|&x| x < 0.0);
+    pos != neg
+}
+
+/// Line p→q against triangle (x, y, z) given its three edge orientations
+/// `[w_x, w_y, w_z]` (`w_x` from the edge opposite x): the barycentrics, if inside.
+#[inline]
+fn line_bary(w: [f64; 3]) -> Option<[f64; 3]> {
+    if !same_sign(w) {
+        return None;
+    }
+    let sum = w[0] + w[1] + w[2];
+    if sum == 0.0 || !sum.is_finite() {
+        return None;
+    }
+    Some([w[0] / sum, w[1] / sum, w[2] / sum])
+}
+
+/// Parameter where segment p→q crosses the plane of (x, y, z), if it does (closed at both
+/// ends; `None` when the segment lies in the plane or the triangle is degenerate).
+#[inline]
+fn segment_plane(p: DVec3, q: DVec3, tri: [DVec3; 3]) -> Option<f64> {
+    let vp = side(tri[0], tri[1], tri[2], p);
+    let vq = side(tri[0], tri[1], tri[2], q);
+    if (vp > 0.0 && vq > 0.0) || (vp < 0.0 && vq < 0.0) || (vp == 0.0 && vq == 0.0) {
+        return None;
+    }
+    let t = vp / (vp - vq);
+    t.is_finite().then_some(t.clamp(0.0, 1.0))
+}
+
+/// Where the primitive edge `p→q` crosses the surface swept by `sweep` (see the module docs
+/// for the patch split and the documented hard cases).
+///
+/// # Examples
+/// ```
+/// use incise_core::collision::{SweptEdge, edge_vs_swept};
+/// use incise_core::glam::Vec3;
+/// // A vertical blade edge moving along +x through a horizontal edge along y.
+/// let sweep = SweptEdge::new(
+///     Vec3::new(-1.0, 0.0, 1.0), Vec3::new(-1.0, 0.0, -1.0),
+///     Vec3::new(1.0, 0.0, 1.0), Vec3::new(1.0, 0.0, -1.0),
+/// );
+/// let hit = edge_vs_swept(Vec3::new(0.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0), &sweep).unwrap();
+/// assert!((hit.t - 0.5).abs() < 1e-6 && (hit.u - 0.5).abs() < 1e-6 && (hit.s - 0.5).abs() < 1e-6);
+/// ```
+pub fn edge_vs_swept(p: Vec3, q: Vec3, sweep: &SweptEdge) -> Option<EdgeCrossing> {
+    let swapped = less(q, p);
+    let (cp, cq) = if swapped { (q, p) } else { (p, q) };
+    let (t, u, s) = edge_vs_swept_canonical(cp, cq, sweep)?;
+    let point = d(cp).lerp(d(cq), t).as_vec3();
+    let t = if swapped { 1.0 - t } else { t };
+    Some(EdgeCrossing {
+        t: t as f32,
+        u: u as f32,
+        s: s as f32,
+        point,
+    })
+}
+
+/// [`edge_vs_swept`] on canonically ordered endpoints: `(t, u, s)` in f64.
+fn edge_vs_swept_canonical(p: Vec3, q: Vec3, sw: &SweptEdge) -> Option<(f64, f64, f64)> {
+    let (dp, dq) = (d(p), d(q));
+    // The five edges of the split quad; the diagonal's orientation is shared exactly.
+    let e_a0b0 = edge_orient(dp, dq, sw.a0, sw.b0);
+    let e_b0b1 = edge_orient(dp, dq, sw.b0, sw.b1);
+    let e_b1a0 = edge_orient(dp, dq, sw.b1, sw.a0);
+    let e_b1a1 = edge_orient(dp, dq, sw.b1, sw.a1);
+    let e_a1a0 = edge_orient(dp, dq, sw.a1, sw.a0);
+    // T0 = (a0, b0, b1): weights of a0, b0, b1 come from the opposite edges.
+    // The diagonal is half-open: a zero diagonal weight belongs to T0 only.
+    if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0]) {
+        let tri = [d(sw.a0), d(sw.b0), d(sw.b1)];
+        if let Some(t) = segment_plane(dp, dq, tri) {
+            // (u, s) of a0, b0, b1 = (0, 0), (1, 0), (1, 1).
+            return Some((t, (w[1] + w[2]).clamp(0.0, 1.0), w[2].clamp(0.0, 1.0)));
+        }
+    }
+    // T1 = (a0, b1, a1): the diagonal b1→a0 seen from T1 is a0→b1, value −e_b1a0.
+    let w = [e_b1a1, e_a1a0, -e_b1a0];
+    if w[2] == 0.0 {
+        return None; // on the diagonal: owned by T0
+    }
+    let w = line_bary(w)?;
+    let tri = [d(sw.a0), d(sw.b1), d(sw.a1)];
+    let t = segment_plane(dp, dq, tri)?;
+    // (u, s) of a0, b1, a1 = (0, 0), (1, 1), (0, 1).
+    Some((t, w[1].clamp(0.0, 1.0), (w[1] + w[2]).clamp(0.0, 1.0)))
+}
+
+/// Where the active edge `a→b` (at time t) pierces triangle `tri` (closed: its edges and
+/// vertices count as inside). `None` when it misses, lies in the triangle's plane, or the
+/// triangle is degenerate.
+///
+/// # Examples
+/// ```
+/// use incise_core::collision::segment_vs_triangle;
+/// use incise_core::glam::Vec3;
+/// let tri = [Vec3::ZERO, Vec3::X, Vec3::Y];
+/// let hit = segment_vs_triangle(Vec3::new(0.25, 0.25, 1.0), Vec3::new(0.25, 0.25, -1.0), tri).unwrap();
+/// assert!((hit.u - 0.5).abs() < 1e-6);
+/// assert!((hit.bary[0] - 0.5).abs() < 1e-6 && (hit.bary[1] - 0.25).abs() < 1e-6);
+/// ```
+pub fn segment_vs_triangle(a: Vec3, b: Vec3, tri: [Vec3; 3]) -> Option<FacePierce> {
+    let (da, db) = (d(a), d(b));
+    let w = [
+        edge_orient(da, db, tri[1], tri[2]),
+        edge_orient(da, db, tri[2], tri[0]),
+        edge_orient(da, db, tri[0], tri[1]),
+    ];
+    let w = line_bary(w)?;
+    let dt = [d(tri[0]), d(tri[1]), d(tri[2])];
+    let u = segment_plane(da, db, dt)?;
+    let point = (dt[0] * w[0] + dt[1] * w[1] + dt[2] * w[2]).as_vec3();
+    Some(FacePierce {
+        u: u as f32,
+        bary: [w[0] as f32, w[1] as f32, w[2] as f32],
+        point,
+    })
+}

@@ -1,0 +1,3 @@
+//! Tests of the collision module.
+
+mod narrow_tests;
