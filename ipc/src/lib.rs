@@ -1,1 +1,3 @@
-pub fn placeholder() {}
+pub mod stroke;
+pub mod wire;
+pub use wire::*;
