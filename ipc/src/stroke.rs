@@ -214,7 +214,7 @@ pub fn format_stroke(samples: &[StrokeSample]) -> String {
 pub fn sample_at(samples: &[StrokeSample], t: f64) -> Option<StrokeSample> {
     let first = samples.first()?;
     let last = samples.last()?;
-    if !(t > first.t) {
+    if t.is_nan() || t <= first.t {
         return Some(StrokeSample { t, ..*first });
     }
     if t >= last.t {
@@ -227,10 +227,7 @@ pub fn sample_at(samples: &[StrokeSample], t: f64) -> Option<StrokeSample> {
     let lerp = |x: f32, y: f32| x + (y - x) * u;
     let dot: f32 = (0..4).map(|k| a.orientation[k] * b.orientation[k]).sum();
     let sign = if dot < 0.0 { -1.0 } else { 1.0 };
-    let mut q = [0f32; 4];
-    for k in 0..4 {
-        q[k] = lerp(a.orientation[k], sign * b.orientation[k]);
-    }
+    let q: [f32; 4] = std::array::from_fn(|k| lerp(a.orientation[k], sign * b.orientation[k]));
     let n = q.iter().map(|c| c * c).sum::<f32>().sqrt();
     let orientation = if n > 1e-6 { q.map(|c| c / n) } else { a.orientation };
     Some(StrokeSample {

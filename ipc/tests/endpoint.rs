@@ -1,0 +1,212 @@
+//! Real iceoryx2 shared memory, one process, unique session names per test.
+
+use std::time::{Duration, Instant};
+
+use incise_ipc::{
+    CoreEndpoint, ForceModel, HandshakeError, HapticEndpoint, Hello, PROTOCOL_VERSION, PeerState, Role,
+    ToolState, ToolStateError,
+};
+
+fn session(tag: &str) -> String {
+    format!(
+        "test-{tag}-{}-{}",
+        std::process::id(),
+        incise_ipc::wire::new_instance_id() % 1_000_000
+    )
+}
+
+fn haptic_hello(tool: u32) -> Hello {
+    let mut h = Hello::new(Role::Haptic, &[tool]);
+    h.max_force = 5.0;
+    h.max_force_rate = 500.0;
+    h
+}
+
+fn state(tool: u32, seq: u64, x: f32) -> ToolState {
+    ToolState::new(tool, seq, [x, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], 0.0)
+}
+
+#[test]
+fn tool_state_and_force_model_round_trip_between_two_threads() {
+    let s = session("rt");
+    let mut core = CoreEndpoint::open(&s).unwrap();
+    let s2 = s.clone();
+    let haptic = std::thread::spawn(move || {
+        let mut h = HapticEndpoint::connect(&s2, haptic_hello(4)).unwrap();
+        let peer = h.wait_for_peer(Duration::from_secs(5)).unwrap();
+        assert_eq!(peer.role, Role::Core as u32);
+        let mut answered = Vec::new();
+        for seq in 1..=20u64 {
+            h.publish_tool_state(&state(4, seq, seq as f32 * 0.01)).unwrap();
+            let deadline = Instant::now() + Duration::from_secs(5);
+            loop {
+                if let Some(m) = h.receive_force_model().unwrap()
+                    && m.sequence == seq
+                {
+                    answered.push(m);
+                    break;
+                }
+                assert!(Instant::now() < deadline, "no answer to seq {seq}");
+                std::hint::spin_loop();
+            }
+        }
+        answered
+    });
+    let hello = core.wait_for_peer(Duration::from_secs(5)).unwrap();
+    assert_eq!(hello.tools(), &[4]);
+    assert_eq!(hello.max_force, 5.0);
+    let mut states = Vec::new();
+    let mut last = 0;
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while last < 20 && Instant::now() < deadline {
+        core.latest_tool_states(&mut states).unwrap();
+        for st in &states {
+            let mut m = ForceModel::zero(st.tool_id, st.sequence);
+            m.f0 = [st.position[0], 1.0, 2.0];
+            core.publish_force(&m).unwrap();
+            last = st.sequence;
+        }
+    }
+    let answered = haptic.join().unwrap();
+    assert_eq!(answered.len(), 20);
+    for (i, m) in answered.iter().enumerate() {
+        assert_eq!(m.tool_id, 4);
+        assert_eq!(m.f0, [(i + 1) as f32 * 0.01, 1.0, 2.0]);
+        assert!(m.validate().is_ok());
+    }
+    assert_eq!(core.counters().tool_states_rejected, 0);
+    assert!(core.peer_alive());
+}
+
+#[test]
+fn version_mismatch_names_both_versions_on_both_sides() {
+    let s = session("ver");
+    let theirs = PROTOCOL_VERSION + 41;
+    let mut core = CoreEndpoint::open_with_version(&s, theirs).unwrap();
+    let mut haptic = HapticEndpoint::connect(&s, haptic_hello(0)).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let e = loop {
+        let _ = core.poll_handshake();
+        if let Err(e) = haptic.poll_handshake() {
+            break e;
+        }
+        assert!(Instant::now() < deadline, "no mismatch reported");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    assert_eq!(
+        e,
+        HandshakeError::VersionMismatch {
+            ours: PROTOCOL_VERSION,
+            theirs
+        }
+    );
+    let text = e.to_string();
+    assert!(
+        text.contains(&format!("v{PROTOCOL_VERSION}")) && text.contains(&format!("v{theirs}")),
+        "{text}"
+    );
+    let e = core.wait_for_peer(Duration::from_secs(5)).unwrap_err();
+    assert_eq!(
+        e,
+        HandshakeError::VersionMismatch {
+            ours: theirs,
+            theirs: PROTOCOL_VERSION
+        }
+    );
+    // No data crosses between the versions.
+    haptic.publish_tool_state(&state(0, 1, 0.0)).unwrap();
+    std::thread::sleep(Duration::from_millis(20));
+    let mut out = Vec::new();
+    assert_eq!(core.latest_tool_states(&mut out).unwrap(), 0);
+}
+
+#[test]
+fn haptic_started_first_connects_and_a_restarted_haptic_reconnects() {
+    let s = session("restart");
+    let mut first = HapticEndpoint::connect(&s, haptic_hello(1)).unwrap();
+    let _ = first.poll_handshake().unwrap();
+    let mut core = CoreEndpoint::open(&s).unwrap();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let h1 = loop {
+        let a = first.poll_handshake().unwrap();
+        let b = core.poll_handshake().unwrap();
+        if let (PeerState::Connected(_), PeerState::Connected(h)) = (a, b) {
+            break h;
+        }
+        assert!(Instant::now() < deadline, "no handshake");
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    assert_eq!(h1.instance_id, first.hello().instance_id);
+    drop(first);
+    let mut second = HapticEndpoint::connect(&s, haptic_hello(1)).unwrap();
+    let id2 = second.hello().instance_id;
+    assert_ne!(id2, h1.instance_id);
+    let deadline = Instant::now() + Duration::from_secs(5);
+    loop {
+        let _ = second.poll_handshake();
+        if let Ok(PeerState::Connected(h)) = core.poll_handshake()
+            && h.instance_id == id2
+        {
+            break;
+        }
+        assert!(Instant::now() < deadline, "restarted haptic side not seen");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    assert_eq!(core.counters().peer_restarts, 1);
+    second.publish_tool_state(&state(1, 1, 0.5)).unwrap();
+    let mut out = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(5);
+    while core.latest_tool_states(&mut out).unwrap() == 0 {
+        assert!(Instant::now() < deadline);
+    }
+    assert_eq!(out[0].position[0], 0.5);
+}
+
+#[test]
+fn core_rejects_and_counts_malformed_tool_states_and_keeps_newest_per_tool() {
+    let s = session("reject");
+    let mut core = CoreEndpoint::open(&s).unwrap();
+    let mut haptic = HapticEndpoint::connect(&s, haptic_hello(0)).unwrap();
+    let mut nan = state(0, 1, 0.0);
+    nan.position[2] = f32::NAN;
+    let mut skew = state(1, 1, 0.0);
+    skew.orientation = [0.0, 0.0, 0.5, 1.0];
+    let mut badv = state(0, 2, 0.0);
+    badv.header.protocol_version = 99;
+    for m in [
+        nan,
+        skew,
+        badv,
+        state(0, 3, 0.1),
+        state(1, 2, 0.2),
+        state(0, 4, 0.3),
+    ] {
+        haptic.publish_tool_state(&m).unwrap();
+    }
+    let mut out = Vec::new();
+    let mut total = 0;
+    let deadline = Instant::now() + Duration::from_secs(5);
+    let mut newest = std::collections::HashMap::new();
+    while total < 6 && Instant::now() < deadline {
+        core.latest_tool_states(&mut out).unwrap();
+        for st in &out {
+            newest.insert(st.tool_id, st.sequence);
+        }
+        total = core.counters().tool_states_received;
+    }
+    assert_eq!(core.counters().tool_states_received, 6);
+    assert_eq!(core.counters().tool_states_rejected, 3);
+    assert!(matches!(
+        core.last_rejection(),
+        Some(ToolStateError::Header { .. })
+    ));
+    assert_eq!(newest.get(&0), Some(&4));
+    assert_eq!(newest.get(&1), Some(&2));
+}
+
+#[test]
+fn bad_session_names_are_refused() {
+    assert!(CoreEndpoint::open("a/b").is_err());
+    let e = HapticEndpoint::connect("", haptic_hello(0)).unwrap_err();
+    assert!(e.to_string().contains("session name"));
+}
