@@ -249,6 +249,19 @@ impl NodeSet {
         (&self.position, &self.velocity, &mut self.force)
     }
 
+    /// The columns the dynamics kernels use, split borrows: (positions, velocities,
+    /// forces, masses, inverse masses).
+    #[inline]
+    pub fn dynamics_columns_mut(&mut self) -> (&mut [Vec3], &mut [Vec3], &mut [Vec3], &[f32], &[f32]) {
+        (
+            &mut self.position,
+            &mut self.velocity,
+            &mut self.force,
+            &self.mass,
+            &self.inv_mass,
+        )
+    }
+
     /// Sets the mass of node `id`, keeping the inverse mass consistent.
     pub fn set_mass(&mut self, id: NodeId, mass: f32) {
         let i = id.index();

@@ -1,0 +1,52 @@
+//! Why a dynamics step was rejected.
+
+use thiserror::Error;
+
+/// Why [`crate::dynamics::step_object`] (or a pipeline step) rejected a step. In every
+/// case the object's state is what it was before the step.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum DynamicsError {
+    /// The step produced a non-finite position or velocity.
+    #[error("step {step}: object {object} node {node} got a non-finite {field}; the step was rejected")]
+    NonFinite {
+        /// Index of the object in its scene.
+        object: usize,
+        /// The first (lowest-index) offending node.
+        node: u32,
+        /// The step counter of the scene when it happened.
+        step: u64,
+        /// `"position"` or `"velocity"` (or `"force"` when detected before integration).
+        field: &'static str,
+    },
+    /// A linear solver failed (e.g. the Cholesky factorization found a non-positive pivot).
+    #[error("step {step}: object {object}: {solver} failed: {reason}; the step was rejected")]
+    SolverFailed {
+        /// Index of the object.
+        object: usize,
+        /// The step counter.
+        step: u64,
+        /// Which solver.
+        solver: &'static str,
+        /// What it reported.
+        reason: String,
+    },
+    /// The object's topology was derived for another node count (call
+    /// `rebuild_topology` after changing nodes).
+    #[error("object {object}: topology has {topology_nodes} nodes but the object has {nodes}")]
+    StaleTopology {
+        /// Index of the object.
+        object: usize,
+        /// Nodes the topology was built for.
+        topology_nodes: usize,
+        /// Nodes the object has.
+        nodes: usize,
+    },
+    /// A parameter is out of its domain.
+    #[error("parameter {name} = {value} is out of its domain")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
+}

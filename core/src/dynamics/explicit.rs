@@ -1,0 +1,218 @@
+//! Explicit integrators: explicit Euler, semi-implicit (symplectic) Euler, RK2, RK4.
+//!
+//! Each computes the new state and checks it is finite before writing it, so a
+//! rejected step leaves the state untouched. Nodes with inverse mass 0 never move.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::dynamics::forces::{ForceModel, NODE_CHUNK, accumulate_forces};
+use crate::dynamics::integrator::ForceAccumulation;
+use crate::dynamics::workspace::DynamicsWorkspace;
+
+/// 1 for a node that moves, 0 for a fixed or massless one.
+#[inline(always)]
+pub(crate) fn mobile(w: f32) -> f32 {
+    if w > 0.0 { 1.0 } else { 0.0 }
+}
+
+/// The state columns of one object a kernel integrates.
+#[derive(Debug)]
+pub struct State<'a> {
+    /// Positions, updated in place.
+    pub x: &'a mut [Vec3],
+    /// Velocities, updated in place.
+    pub v: &'a mut [Vec3],
+    /// Force column (holds the forces of the last evaluation at the old state).
+    pub f: &'a mut [Vec3],
+    /// Inverse masses.
+    pub w: &'a [f32],
+}
+
+/// Why an explicit kernel rejected its step: the first non-finite node and which field.
+pub(crate) type Rejection = (usize, &'static str);
+
+/// One explicit Euler step: `x += dt v; v += dt w f(x, v)`.
+pub fn explicit_euler(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    s: State<'_>,
+    dt: f32,
+    ws: &mut DynamicsWorkspace,
+    pool: &rayon::ThreadPool,
+) -> Result<(), (usize, &'static str)> {
+    let w = s.w;
+    let bad = accumulate_forces(model, method, s.x, s.v, s.f, &mut ws.spring_forces, pool, |i, f, x, v| {
+        (v + f * (dt * w[i])).is_finite() && (x + v * (dt * mobile(w[i]))).is_finite()
+    });
+    if let Some(i) = bad {
+        return Err((i, "velocity"));
+    }
+    let f = &*s.f;
+    pool.install(|| {
+        s.x.par_chunks_mut(NODE_CHUNK)
+            .zip(s.v.par_chunks_mut(NODE_CHUNK))
+            .enumerate()
+            .for_each(|(c, (xc, vc))| {
+                let base = c * NODE_CHUNK;
+                for k in 0..xc.len() {
+                    let i = base + k;
+                    let wi = w[i];
+                    xc[k] += vc[k] * (dt * mobile(wi));
+                    vc[k] += f[i] * (dt * wi);
+                }
+            })
+    });
+    Ok(())
+}
+
+/// One semi-implicit (symplectic) Euler step: `v += dt w f(x, v); x += dt v`.
+///
+/// This is the hot path the benches measure: one force pass (which also checks the
+/// candidate state) and one streaming update pass.
+pub fn semi_implicit_euler(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    s: State<'_>,
+    dt: f32,
+    spring_scratch: &mut Vec<Vec3>,
+    pool: &rayon::ThreadPool,
+) -> Result<(), (usize, &'static str)> {
+    let w = s.w;
+    let bad = accumulate_forces(model, method, s.x, s.v, s.f, spring_scratch, pool, |i, f, x, v| {
+        let vn = v + f * (dt * w[i]);
+        vn.is_finite() && (x + vn * (dt * mobile(w[i]))).is_finite()
+    });
+    if let Some(i) = bad {
+        return Err((i, "velocity"));
+    }
+    let f = &*s.f;
+    pool.install(|| {
+        s.x.par_chunks_mut(NODE_CHUNK)
+            .zip(s.v.par_chunks_mut(NODE_CHUNK))
+            .enumerate()
+            .for_each(|(c, (xc, vc))| {
+                let base = c * NODE_CHUNK;
+                let (fc, wc) = (&f[base..base + xc.len()], &w[base..base + xc.len()]);
+                for k in 0..xc.len() {
+                    let vn = vc[k] + fc[k] * (dt * wc[k]);
+                    vc[k] = vn;
+                    xc[k] += vn * (dt * mobile(wc[k]));
+                }
+            })
+    });
+    Ok(())
+}
+
+/// Forces at `(x, v)` into `f`; rejects a non-finite force.
+fn stage(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    x: &[Vec3],
+    v: &[Vec3],
+    f: &mut [Vec3],
+    scratch: &mut Vec<Vec3>,
+    pool: &rayon::ThreadPool,
+) -> Result<(), Rejection> {
+    match accumulate_forces(model, method, x, v, f, scratch, pool, |_, f, _, _| f.is_finite()) {
+        Some(i) => Err((i, "force")),
+        None => Ok(()),
+    }
+}
+
+/// Writes `(xt, vt)` into the state after checking every entry is finite.
+fn commit(s: State<'_>, xt: &[Vec3], vt: &[Vec3], pool: &rayon::ThreadPool) -> Result<(), Rejection> {
+    let bad = pool.install(|| {
+        xt.par_chunks(NODE_CHUNK)
+            .zip(vt.par_chunks(NODE_CHUNK))
+            .enumerate()
+            .filter_map(|(c, (xc, vc))| {
+                (0..xc.len())
+                    .find(|&k| !xc[k].is_finite() || !vc[k].is_finite())
+                    .map(|k| (c * NODE_CHUNK + k, if xc[k].is_finite() { "velocity" } else { "position" }))
+            })
+            .min()
+    });
+    if let Some(b) = bad {
+        return Err(b);
+    }
+    s.x.copy_from_slice(xt);
+    s.v.copy_from_slice(vt);
+    Ok(())
+}
+
+/// One explicit midpoint (RK2) step.
+pub fn rk2(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    s: State<'_>,
+    dt: f32,
+    ws: &mut DynamicsWorkspace,
+    pool: &rayon::ThreadPool,
+) -> Result<(), Rejection> {
+    let n = s.x.len();
+    ws.ensure_nodes(n);
+    let w = s.w;
+    stage(model, method, s.x, s.v, s.f, &mut ws.spring_forces, pool)?;
+    let h = 0.5 * dt;
+    for i in 0..n {
+        let m = mobile(w[i]);
+        ws.xt[i] = s.x[i] + s.v[i] * (h * m);
+        ws.vt[i] = s.v[i] + s.f[i] * (h * w[i]);
+    }
+    stage(model, method, &ws.xt, &ws.vt, &mut ws.f, &mut ws.spring_forces, pool)?;
+    for i in 0..n {
+        let m = mobile(w[i]);
+        ws.dx[i] = s.x[i] + ws.vt[i] * (dt * m);
+        ws.dv[i] = s.v[i] + ws.f[i] * (dt * w[i]);
+    }
+    commit(s, &ws.dx, &ws.dv, pool)
+}
+
+/// One classical fourth-order Runge–Kutta step.
+pub fn rk4(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    s: State<'_>,
+    dt: f32,
+    ws: &mut DynamicsWorkspace,
+    pool: &rayon::ThreadPool,
+) -> Result<(), Rejection> {
+    let n = s.x.len();
+    ws.ensure_nodes(n);
+    let w = s.w;
+    let h = 0.5 * dt;
+    stage(model, method, s.x, s.v, s.f, &mut ws.spring_forces, pool)?;
+    for i in 0..n {
+        let (m, a) = (mobile(w[i]), s.f[i] * w[i]);
+        ws.dx[i] = s.v[i] * m;
+        ws.dv[i] = a;
+        ws.xt[i] = s.x[i] + s.v[i] * (h * m);
+        ws.vt[i] = s.v[i] + a * h;
+    }
+    for (weight, next) in [(2.0f32, h), (2.0, dt)] {
+        stage(model, method, &ws.xt, &ws.vt, &mut ws.f, &mut ws.spring_forces, pool)?;
+        for i in 0..n {
+            let (m, a) = (mobile(w[i]), ws.f[i] * w[i]);
+            let vt = ws.vt[i] * m;
+            ws.dx[i] += vt * weight;
+            ws.dv[i] += a * weight;
+            ws.xt[i] = s.x[i] + vt * next;
+            ws.vt[i] = s.v[i] + a * next;
+        }
+    }
+    stage(model, method, &ws.xt, &ws.vt, &mut ws.f, &mut ws.spring_forces, pool)?;
+    let sixth = dt / 6.0;
+    for i in 0..n {
+        let (m, a) = (mobile(w[i]), ws.f[i] * w[i]);
+        let dx = ws.dx[i] + ws.vt[i] * m;
+        let dv = ws.dv[i] + a;
+        ws.xt[i] = s.x[i] + dx * sixth;
+        ws.vt[i] = s.v[i] + dv * sixth;
+    }
+    let (xt, vt) = (std::mem::take(&mut ws.xt), std::mem::take(&mut ws.vt));
+    let r = commit(s, &xt, &vt, pool);
+    ws.xt = xt;
+    ws.vt = vt;
+    r
+}

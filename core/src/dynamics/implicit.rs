@@ -1,0 +1,455 @@
+//! Linearised backward Euler: `(M − dt D − dt² K) Δv = dt (f + dt K v)`, then
+//! `v += Δv; x += dt v`.
+//!
+//! `K` is the spring stiffness with its geometric part clamped to stay negative
+//! semi-definite (`K_s = k' n nᵀ + max(T, 0)/l (I − n nᵀ)` per spring), and `D` the
+//! damping along springs plus the viscous drag, so the system matrix is symmetric
+//! positive definite. Fixed (inverse mass 0) nodes are pinned: `Δv = 0` there. Per
+//! spring the system block is `H_s = α n nᵀ + β I` with `α = dt²(k' − g) + dt c`,
+//! `β = dt² g`.
+//!
+//! Two solvers: matrix-free Jacobi-preconditioned conjugate gradients ([`solve_cg`],
+//! parallel on the caller's pool, deterministic reductions), and a faer sparse
+//! Cholesky on the free degrees of freedom ([`solve_cholesky`]) whose symbolic
+//! factorization is cached until the topology epoch or the fixed-node set changes.
+
+use faer::Side;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use glam::{DVec3, Vec3};
+use rayon::prelude::*;
+
+use crate::dynamics::explicit::{State, mobile};
+use crate::dynamics::forces::{ForceModel, NODE_CHUNK, accumulate_forces};
+use crate::dynamics::integrator::{ForceAccumulation, IntegratorParameters};
+
+/// Per-spring linearisation and the Cholesky cache of one object.
+#[derive(Debug, Default)]
+pub struct ImplicitWorkspace {
+    n: Vec<Vec3>,
+    alpha: Vec<f32>,
+    beta: Vec<f32>,
+    k_alpha: Vec<f32>,
+    k_beta: Vec<f32>,
+    rhs: Vec<Vec3>,
+    dv: Vec<Vec3>,
+    r: Vec<Vec3>,
+    z: Vec<Vec3>,
+    p: Vec<Vec3>,
+    q: Vec<Vec3>,
+    precond: Vec<Vec3>,
+    partials: Vec<f64>,
+    cholesky: Option<CholeskyCache>,
+    pub(crate) symbolic_builds: u64,
+}
+
+/// What an implicit solve did.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SolveReport {
+    /// CG iterations (0 for Cholesky).
+    pub iterations: u32,
+    /// Final relative residual (CG), or 0.
+    pub residual: f32,
+    /// Whether CG reached its tolerance (always true for Cholesky).
+    pub converged: bool,
+    /// Whether the cached Cholesky symbolic factorization was reused.
+    pub symbolic_reused: bool,
+}
+
+#[derive(Debug)]
+struct CholeskyCache {
+    key: (u64, usize, usize, u64),
+    free_index: Vec<u32>,
+    pattern: SymbolicSparseColMat<u32>,
+    symbolic: SymbolicLlt<u32>,
+    /// Per spring: rank of the higher free endpoint among the lower one's upper
+    /// neighbours, or `u32::MAX` when an end is pinned.
+    spring_block: Vec<u32>,
+    values: Vec<f64>,
+    rhs: Vec<f64>,
+}
+
+/// Fills the per-spring blocks for the state `(x)` and time step `dt`.
+fn linearise(model: &ForceModel<'_>, x: &[Vec3], dt: f32, iw: &mut ImplicitWorkspace) {
+    let m = model.endpoints().len();
+    for b in [&mut iw.alpha, &mut iw.beta, &mut iw.k_alpha, &mut iw.k_beta] {
+        b.resize(m, 0.0);
+    }
+    iw.n.resize(m, Vec3::ZERO);
+    for (s, &[a, b]) in model.endpoints().iter().enumerate() {
+        let d = x[b as usize] - x[a as usize];
+        let l = d.length();
+        let (l0, _, c) = model.material(s);
+        let (t, kt) = model.tension_tangent(s, l - l0);
+        let (n, g) = if l > 0.0 { (d / l, t.max(0.0) / l) } else { (Vec3::ZERO, kt) };
+        let dt2 = dt * dt;
+        iw.n[s] = n;
+        iw.k_alpha[s] = dt2 * (kt - g);
+        iw.k_beta[s] = dt2 * g;
+        iw.alpha[s] = dt2 * (kt - g) + dt * c;
+        iw.beta[s] = dt2 * g;
+    }
+}
+
+/// `Σ_s (a_s (n_s·u) n_s + b_s u)` over node `i`'s springs, `u = y_i − mob_j y_j`.
+#[inline(always)]
+fn spring_sum(model: &ForceModel<'_>, iw: &ImplicitWorkspace, y: &[Vec3], w: &[f32], i: usize, use_k: bool) -> Vec3 {
+    let (aa, bb) = if use_k { (&iw.k_alpha, &iw.k_beta) } else { (&iw.alpha, &iw.beta) };
+    let mut acc = Vec3::ZERO;
+    let iu = i as u32;
+    for &s in model.row(i) {
+        let s = s as usize;
+        let [a, b] = model.endpoints()[s];
+        let j = (a ^ b ^ iu) as usize;
+        let u = y[i] - y[j] * mobile(w[j]);
+        let n = iw.n[s];
+        acc += n * (aa[s] * n.dot(u)) + u * bb[s];
+    }
+    acc
+}
+
+/// Right-hand side `dt f − dt² K v` (zero at pinned nodes) into `iw.rhs`.
+fn build_rhs(model: &ForceModel<'_>, f: &[Vec3], v: &[Vec3], w: &[f32], dt: f32, iw: &mut ImplicitWorkspace, pool: &rayon::ThreadPool) {
+    let mut rhs = std::mem::take(&mut iw.rhs);
+    rhs.resize(f.len(), Vec3::ZERO);
+    let iwr = &*iw;
+    pool.install(|| {
+        rhs.par_chunks_mut(NODE_CHUNK).enumerate().for_each(|(c, rc)| {
+            for (k, r) in rc.iter_mut().enumerate() {
+                let i = c * NODE_CHUNK + k;
+                *r = (f[i] * dt - spring_sum(model, iwr, v, w, i, true)) * mobile(w[i]);
+            }
+        })
+    });
+    iw.rhs = rhs;
+}
+
+/// Diagonal coefficient of node `i`: `m_i (1 + dt drag)`.
+#[inline(always)]
+fn mass_term(model: &ForceModel<'_>, i: usize, dt: f32) -> f32 {
+    model.masses()[i] * (1.0 + dt * model.drag())
+}
+
+/// Deterministic parallel dot product (fixed chunks, partial sums added in order).
+fn dot(a: &[Vec3], b: &[Vec3], partials: &mut Vec<f64>, pool: &rayon::ThreadPool) -> f64 {
+    pool.install(|| {
+        a.par_chunks(NODE_CHUNK)
+            .zip(b.par_chunks(NODE_CHUNK))
+            .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.as_dvec3().dot(q.as_dvec3())).sum::<f64>())
+            .collect_into_vec(partials)
+    });
+    partials.iter().sum()
+}
+
+/// Computes forces at the state, then `Δv` by preconditioned CG, and commits.
+pub fn solve_cg(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    s: State<'_>,
+    p: &IntegratorParameters,
+    iw: &mut ImplicitWorkspace,
+    scratch: &mut Vec<Vec3>,
+    pool: &rayon::ThreadPool,
+) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
+    let dt = p.dt;
+    let n = s.x.len();
+    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| f.is_finite()) {
+        return Err((i, "force", None));
+    }
+    linearise(model, s.x, dt, iw);
+    build_rhs(model, s.f, s.v, s.w, dt, iw, pool);
+    for b in [&mut iw.dv, &mut iw.r, &mut iw.z, &mut iw.p, &mut iw.q, &mut iw.precond] {
+        b.resize(n, Vec3::ZERO);
+    }
+    let w = s.w;
+    // Jacobi preconditioner (inverse of the diagonal, 1 at pinned nodes).
+    for i in 0..n {
+        let mut d = Vec3::splat(mass_term(model, i, dt));
+        for &sp in model.row(i) {
+            let sp = sp as usize;
+            let nn = iw.n[sp];
+            d += nn * nn * iw.alpha[sp] + Vec3::splat(iw.beta[sp]);
+        }
+        iw.precond[i] = if w[i] > 0.0 && d.min_element() > 0.0 { d.recip() } else { Vec3::ONE };
+    }
+    iw.dv.iter_mut().for_each(|d| *d = Vec3::ZERO);
+    iw.r.copy_from_slice(&iw.rhs);
+    let b_norm = dot(&iw.rhs, &iw.rhs, &mut iw.partials, pool).sqrt();
+    let mut report = SolveReport { converged: true, ..Default::default() };
+    if b_norm > 0.0 && b_norm.is_finite() {
+        for i in 0..n {
+            iw.z[i] = iw.r[i] * iw.precond[i];
+        }
+        iw.p.copy_from_slice(&iw.z);
+        let mut rz = dot(&iw.r, &iw.z, &mut iw.partials, pool);
+        let tol = p.cg_tolerance as f64 * b_norm;
+        let mut res = b_norm;
+        report.converged = false;
+        for it in 0..p.cg_max_iterations {
+            apply(model, iw, w, dt, pool);
+            let pq = dot(&iw.p, &iw.q, &mut iw.partials, pool);
+            if !(pq > 0.0) {
+                break;
+            }
+            let alpha = (rz / pq) as f32;
+            for i in 0..n {
+                iw.dv[i] += iw.p[i] * alpha;
+                iw.r[i] -= iw.q[i] * alpha;
+                iw.z[i] = iw.r[i] * iw.precond[i];
+            }
+            res = dot(&iw.r, &iw.r, &mut iw.partials, pool).sqrt();
+            report.iterations = it + 1;
+            if res <= tol {
+                report.converged = true;
+                break;
+            }
+            let rz_new = dot(&iw.r, &iw.z, &mut iw.partials, pool);
+            let beta = (rz_new / rz) as f32;
+            rz = rz_new;
+            for i in 0..n {
+                iw.p[i] = iw.z[i] + iw.p[i] * beta;
+            }
+        }
+        report.residual = (res / b_norm) as f32;
+    }
+    let dv = std::mem::take(&mut iw.dv);
+    let r = commit_velocity_change(s, &dv, dt);
+    iw.dv = dv;
+    r.map(|()| report).map_err(|(i, f)| (i, f, None))
+}
+
+/// `q = A p` (matrix-free, gathered per node on the pool).
+fn apply(model: &ForceModel<'_>, iw: &mut ImplicitWorkspace, w: &[f32], dt: f32, pool: &rayon::ThreadPool) {
+    let mut q = std::mem::take(&mut iw.q);
+    let iwr = &*iw;
+    pool.install(|| {
+        q.par_chunks_mut(NODE_CHUNK).enumerate().for_each(|(c, qc)| {
+            for (k, out) in qc.iter_mut().enumerate() {
+                let i = c * NODE_CHUNK + k;
+                *out = if w[i] > 0.0 {
+                    iwr.p[i] * mass_term(model, i, dt) + spring_sum(model, iwr, &iwr.p, w, i, false)
+                } else {
+                    iwr.p[i]
+                };
+            }
+        })
+    });
+    iw.q = q;
+}
+
+/// `v += Δv; x += dt v` at mobile nodes, after checking the result is finite.
+fn commit_velocity_change(s: State<'_>, dv: &[Vec3], dt: f32) -> Result<(), (usize, &'static str)> {
+    for i in 0..s.x.len() {
+        let m = mobile(s.w[i]);
+        let vn = s.v[i] + dv[i] * m;
+        if !vn.is_finite() {
+            return Err((i, "velocity"));
+        }
+        if !(s.x[i] + vn * (dt * m)).is_finite() {
+            return Err((i, "position"));
+        }
+    }
+    for i in 0..s.x.len() {
+        let m = mobile(s.w[i]);
+        s.v[i] += dv[i] * m;
+        s.x[i] += s.v[i] * (dt * m);
+    }
+    Ok(())
+}
+
+fn mobility_hash(w: &[f32]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for (i, &wi) in w.iter().enumerate() {
+        if wi <= 0.0 {
+            h = (h ^ i as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    }
+    h
+}
+
+/// Builds the lower-triangular CSC pattern over the free DOFs and its symbolic
+/// Cholesky factorization.
+fn build_cache(model: &ForceModel<'_>, w: &[f32], key: (u64, usize, usize, u64)) -> Result<CholeskyCache, String> {
+    let n = w.len();
+    let mut free_index = vec![u32::MAX; n];
+    let mut nf = 0u32;
+    for i in 0..n {
+        if w[i] > 0.0 {
+            free_index[i] = nf;
+            nf += 1;
+        }
+    }
+    // Upper neighbours (higher free index) of every free node, sorted, unique.
+    let mut upper: Vec<Vec<u32>> = vec![Vec::new(); nf as usize];
+    for &[a, b] in model.endpoints() {
+        let (fa, fb) = (free_index[a as usize], free_index[b as usize]);
+        if fa != u32::MAX && fb != u32::MAX {
+            let (lo, hi) = if fa < fb { (fa, fb) } else { (fb, fa) };
+            upper[lo as usize].push(hi);
+        }
+    }
+    for u in &mut upper {
+        u.sort_unstable();
+        u.dedup();
+    }
+    let dofs = 3 * nf as usize;
+    let mut col_ptr: Vec<u32> = Vec::with_capacity(dofs + 1);
+    let mut row_idx: Vec<u32> = Vec::new();
+    col_ptr.push(0);
+    for (fi, up) in upper.iter().enumerate() {
+        for a in 0..3u32 {
+            for b in a..3 {
+                row_idx.push(3 * fi as u32 + b);
+            }
+            for &j in up {
+                row_idx.extend([3 * j, 3 * j + 1, 3 * j + 2]);
+            }
+            col_ptr.push(row_idx.len() as u32);
+        }
+    }
+    let spring_block = model
+        .endpoints()
+        .iter()
+        .map(|&[a, b]| {
+            let (fa, fb) = (free_index[a as usize], free_index[b as usize]);
+            if fa == u32::MAX || fb == u32::MAX || fa == fb {
+                return u32::MAX;
+            }
+            let (lo, hi) = if fa < fb { (fa, fb) } else { (fb, fa) };
+            upper[lo as usize].binary_search(&hi).map_or(u32::MAX, |r| r as u32)
+        })
+        .collect();
+    let nnz = row_idx.len();
+    let pattern = SymbolicSparseColMat::new_checked(dofs, dofs, col_ptr, None, row_idx);
+    let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Lower).map_err(|e| format!("{e:?}"))?;
+    Ok(CholeskyCache {
+        key,
+        free_index,
+        pattern,
+        symbolic,
+        spring_block,
+        values: vec![0.0; nnz],
+        rhs: vec![0.0; dofs],
+    })
+}
+
+/// Computes forces at the state, assembles the free-DOF system, factors it with the
+/// cached symbolic Cholesky (rebuilt when `epoch` or the fixed set changes), solves
+/// and commits.
+pub fn solve_cholesky(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    s: State<'_>,
+    p: &IntegratorParameters,
+    epoch: u64,
+    iw: &mut ImplicitWorkspace,
+    scratch: &mut Vec<Vec3>,
+    pool: &rayon::ThreadPool,
+) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
+    let dt = p.dt;
+    let n = s.x.len();
+    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| f.is_finite()) {
+        return Err((i, "force", None));
+    }
+    linearise(model, s.x, dt, iw);
+    build_rhs(model, s.f, s.v, s.w, dt, iw, pool);
+    let key = (epoch, n, model.endpoints().len(), mobility_hash(s.w));
+    let reused = iw.cholesky.as_ref().is_some_and(|c| c.key == key);
+    if !reused {
+        iw.cholesky = None;
+        let cache = pool.install(|| build_cache(model, s.w, key)).map_err(|e| (0, "symbolic", Some(e)))?;
+        iw.cholesky = Some(cache);
+        iw.symbolic_builds += 1;
+    }
+    let ImplicitWorkspace { n: dirs, alpha, beta, rhs, dv, cholesky, .. } = iw;
+    let cache = cholesky.as_mut().expect("cache was just built");
+    assemble(model, s.w, dt, dirs, alpha, beta, cache);
+    for i in 0..n {
+        let fi = cache.free_index[i];
+        if fi != u32::MAX {
+            let r = rhs[i].as_dvec3();
+            cache.rhs[3 * fi as usize..3 * fi as usize + 3].copy_from_slice(&r.to_array());
+        }
+    }
+    let mat = SparseColMatRef::new(cache.pattern.as_ref(), &cache.values);
+    let llt = pool
+        .install(|| Llt::try_new_with_symbolic(cache.symbolic.clone(), mat, Side::Lower))
+        .map_err(|e| (0, "numeric", Some(format!("{e:?}"))))?;
+    let len = cache.rhs.len();
+    {
+        use faer::linalg::solvers::Solve;
+        let rhs_mat = faer::MatMut::from_column_major_slice_mut(&mut cache.rhs, len, 1);
+        pool.install(|| llt.solve_in_place(rhs_mat));
+    }
+    dv.resize(n, Vec3::ZERO);
+    for i in 0..n {
+        let fi = cache.free_index[i];
+        dv[i] = if fi == u32::MAX {
+            Vec3::ZERO
+        } else {
+            let o = 3 * fi as usize;
+            DVec3::new(cache.rhs[o], cache.rhs[o + 1], cache.rhs[o + 2]).as_vec3()
+        };
+    }
+    let dvt = std::mem::take(dv);
+    let r = commit_velocity_change(s, &dvt, dt);
+    *dv = dvt;
+    r.map(|()| SolveReport {
+        iterations: 0,
+        residual: 0.0,
+        converged: true,
+        symbolic_reused: reused,
+    })
+    .map_err(|(i, f)| (i, f, None))
+}
+
+/// Fills the numeric values of the cached pattern.
+fn assemble(
+    model: &ForceModel<'_>,
+    w: &[f32],
+    dt: f32,
+    dirs: &[Vec3],
+    alpha: &[f32],
+    beta: &[f32],
+    cache: &mut CholeskyCache,
+) {
+    let col_ptr = cache.pattern.col_ptr();
+    let vals = &mut cache.values;
+    vals.iter_mut().for_each(|v| *v = 0.0);
+    // Diagonal block of free node fi: entry (row 3fi+b, col 3fi+a), b >= a.
+    let diag_at = |fi: usize, a: usize, b: usize| col_ptr[3 * fi + a] as usize + (b - a);
+    for i in 0..w.len() {
+        let fi = cache.free_index[i];
+        if fi != u32::MAX {
+            let m = mass_term(model, i, dt) as f64;
+            for a in 0..3 {
+                vals[diag_at(fi as usize, a, a)] += m;
+            }
+        }
+    }
+    for (s, &[a, b]) in model.endpoints().iter().enumerate() {
+        let n = dirs[s].as_dvec3();
+        let (al, be) = (alpha[s] as f64, beta[s] as f64);
+        let h = |r: usize, c: usize| al * n[r] * n[c] + if r == c { be } else { 0.0 };
+        let (fa, fb) = (cache.free_index[a as usize], cache.free_index[b as usize]);
+        for f in [fa, fb] {
+            if f != u32::MAX {
+                for c in 0..3 {
+                    for r in c..3 {
+                        vals[diag_at(f as usize, c, r)] += h(r, c);
+                    }
+                }
+            }
+        }
+        let rank = cache.spring_block[s];
+        if rank != u32::MAX {
+            let lo = fa.min(fb) as usize;
+            for c in 0..3 {
+                let base = col_ptr[3 * lo + c] as usize + (3 - c) + 3 * rank as usize;
+                for r in 0..3 {
+                    vals[base + r] -= h(r, c);
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,61 @@
+//! Scratch memory of the dynamics kernels: sized once, reused every step.
+
+use glam::Vec3;
+
+use crate::dynamics::implicit::ImplicitWorkspace;
+
+/// Scratch buffers of one object's dynamics (stage states, accumulators, per-spring
+/// forces, quasi-static queues, implicit-solver caches). Kernels take a
+/// `&mut DynamicsWorkspace` so a step allocates nothing once the buffers have grown to
+/// the object's size; keep one per object across steps.
+#[derive(Debug, Default)]
+pub struct DynamicsWorkspace {
+    pub(crate) xt: Vec<Vec3>,
+    pub(crate) vt: Vec<Vec3>,
+    pub(crate) dx: Vec<Vec3>,
+    pub(crate) dv: Vec<Vec3>,
+    pub(crate) f: Vec<Vec3>,
+    pub(crate) spring_forces: Vec<Vec3>,
+    pub(crate) diag: Vec<f32>,
+    pub(crate) queue: Vec<u32>,
+    pub(crate) mark: Vec<u32>,
+    pub(crate) mark_epoch: u32,
+    pub(crate) snapshot_x: Vec<Vec3>,
+    pub(crate) snapshot_v: Vec<Vec3>,
+    pub(crate) implicit: ImplicitWorkspace,
+}
+
+impl DynamicsWorkspace {
+    /// An empty workspace (buffers grow on first use).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// How many times the Cholesky symbolic factorization was computed (it is reused
+    /// while the object's topology epoch and fixed-node set stay the same).
+    pub fn symbolic_factorizations(&self) -> u64 {
+        self.implicit.symbolic_builds
+    }
+
+    /// Grows the node buffers to `n` entries (no-op once they are big enough).
+    pub(crate) fn ensure_nodes(&mut self, n: usize) {
+        for b in [&mut self.xt, &mut self.vt, &mut self.dx, &mut self.dv, &mut self.f] {
+            if b.len() != n {
+                b.resize(n, Vec3::ZERO);
+            }
+        }
+    }
+
+    /// Saves `(x, v)` so a multi-object step can be undone.
+    pub(crate) fn save(&mut self, x: &[Vec3], v: &[Vec3]) {
+        self.snapshot_x.clear();
+        self.snapshot_x.extend_from_slice(x);
+        self.snapshot_v.clear();
+        self.snapshot_v.extend_from_slice(v);
+    }
+
+    /// The state saved by the last `save`.
+    pub(crate) fn saved(&self) -> (&[Vec3], &[Vec3]) {
+        (&self.snapshot_x, &self.snapshot_v)
+    }
+}
