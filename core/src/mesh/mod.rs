@@ -10,6 +10,7 @@ pub mod geometry;
 pub mod nodes;
 pub mod object;
 pub mod plain;
+pub mod quality;
 pub mod springs;
 pub mod topology;
 
