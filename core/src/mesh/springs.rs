@@ -76,6 +76,7 @@ impl SpringLaw {
 /// Material of a spring: stiffness, damping, law, and the breaking threshold a tool
 /// must exceed to cut it.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SpringMaterial {
     /// Stiffness (N/m, or force per mesh unit); default 100.
     pub stiffness: f32,

@@ -1,0 +1,193 @@
+//! The core process's loop: tool states in, simulation steps, force models out, over
+//! iceoryx2 (the `ipc` crate), never ahead of the wall clock.
+
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use glam::{Quat, Vec3};
+use incise_ipc::{CoreEndpoint, ForceModel, PeerState, Role, Status, ToolState, buttons, contact};
+use serde::Serialize;
+
+use super::{Pose, Simulation};
+
+/// When the loop stops.
+#[derive(Clone, Debug)]
+pub struct ServeOptions {
+    /// Stop after this long (default: never).
+    pub duration: Option<Duration>,
+    /// Stop once every tool's scripted stroke has ended (STROKE_END) and the haptic peer is
+    /// gone or `settle` has passed (default false: serve until stopped).
+    pub exit_when_stroke_ends: bool,
+    /// Keep simulating this long after the stroke ended (default 0.2 s).
+    pub settle: Duration,
+    /// Give up when no haptic peer connects within this time (default: wait forever).
+    pub connect_timeout: Option<Duration>,
+    /// Print a progress line this often (default: never).
+    pub progress_every: Option<Duration>,
+}
+
+impl Default for ServeOptions {
+    fn default() -> Self {
+        Self {
+            duration: None,
+            exit_when_stroke_ends: false,
+            settle: Duration::from_millis(200),
+            connect_timeout: None,
+            progress_every: None,
+        }
+    }
+}
+
+/// What the loop measured.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ServeReport {
+    /// Wall seconds of the loop.
+    pub wall_seconds: f64,
+    /// Simulation steps per wall second.
+    pub sim_rate_hz: f64,
+    /// Tool states received (valid or not).
+    pub tool_states_received: u64,
+    /// Tool states rejected by validation (never simulated).
+    pub tool_states_rejected: u64,
+    /// Poses refused by the simulation (unknown tool, …).
+    pub poses_refused: u64,
+    /// Force models published.
+    pub force_models_sent: u64,
+    /// Times a restarted haptic process reconnected.
+    pub peer_restarts: u64,
+    /// Whether a haptic peer ever connected.
+    pub peer_connected: bool,
+    /// Why the loop ended.
+    pub stop_reason: String,
+}
+
+fn now_ns(start: Instant) -> u64 {
+    start.elapsed().as_nanos() as u64
+}
+
+/// Runs the core loop on `endpoint` until `options` say stop or `stop()` returns true.
+pub fn serve(
+    sim: &mut Simulation,
+    endpoint: &mut CoreEndpoint,
+    options: &ServeOptions,
+    stop: &dyn Fn() -> bool,
+) -> anyhow::Result<ServeReport> {
+    let start = Instant::now();
+    let mut report = ServeReport::default();
+    let mut states: Vec<ToolState> = Vec::with_capacity(8);
+    let mut last_seq: Vec<(u32, u64)> = sim.tool_ids().into_iter().map(|id| (id, 0)).collect();
+    let mut ended: Vec<u32> = Vec::new();
+    let mut ended_at: Option<Instant> = None;
+    let mut restarts = 0;
+    let dt = sim.scene().parameters().dt as f64;
+    let mut sim_time = 0.0f64;
+    let mut last_status = Instant::now();
+    let mut last_progress = Instant::now();
+    let mut status = Status::new(Role::Core, endpoint.hello().instance_id);
+    loop {
+        if stop() {
+            report.stop_reason = "stopped by signal".into();
+            break;
+        }
+        let elapsed = start.elapsed();
+        if options.duration.is_some_and(|d| elapsed >= d) {
+            report.stop_reason = "duration reached".into();
+            break;
+        }
+        match endpoint.poll_handshake() {
+            Ok(PeerState::Connected(_)) => report.peer_connected = true,
+            Ok(_) => {}
+            Err(e) => return Err(anyhow::Error::new(e).context("haptic peer refused")),
+        }
+        if !report.peer_connected
+            && let Some(t) = options.connect_timeout
+            && elapsed >= t
+        {
+            anyhow::bail!("no haptic process connected within {:.1} s", t.as_secs_f64());
+        }
+        endpoint.latest_tool_states(&mut states).context("receiving tool states")?;
+        let c = endpoint.counters();
+        if c.peer_restarts != restarts {
+            restarts = c.peer_restarts;
+            sim.reacquire_tools();
+        }
+        for s in &states {
+            let pose = Pose {
+                position: Vec3::from_array(s.position),
+                orientation: Quat::from_array(s.orientation),
+            };
+            if sim.set_tool_pose(s.tool_id, pose).is_err() {
+                report.poses_refused += 1;
+                continue;
+            }
+            if let Some(e) = last_seq.iter_mut().find(|e| e.0 == s.tool_id) {
+                e.1 = s.sequence;
+            }
+            if s.buttons & buttons::STROKE_END != 0 && !ended.contains(&s.tool_id) {
+                ended.push(s.tool_id);
+            }
+        }
+        // Never run ahead of the wall clock: simulated time follows real time.
+        if sim_time <= start.elapsed().as_secs_f64() {
+            sim.step()?;
+            sim_time += dt;
+        } else {
+            std::thread::yield_now();
+        }
+        for &(id, seq) in &last_seq {
+            if seq == 0 {
+                continue;
+            }
+            let f = sim.force(id).unwrap_or_default();
+            let mut m = ForceModel::zero(id, seq);
+            m.timestamp_ns = now_ns(start);
+            m.f0 = f.f0;
+            m.k = f.k;
+            m.x0 = f.x0;
+            m.contact_flags = (f.touching as u32) * contact::TOUCHING | (f.cutting as u32) * contact::CUTTING;
+            endpoint.publish_force(&m).context("publishing a force model")?;
+        }
+        if last_status.elapsed() >= Duration::from_millis(50) {
+            last_status = Instant::now();
+            let c = endpoint.counters();
+            status.state = incise_ipc::state::RUNNING;
+            status.ticks = sim.totals().steps;
+            status.messages_sent = c.force_models_sent;
+            status.messages_received = c.tool_states_received;
+            status.messages_rejected = c.tool_states_rejected;
+            let _ = endpoint.publish_status(&status);
+        }
+        if let Some(every) = options.progress_every
+            && last_progress.elapsed() >= every
+        {
+            last_progress = Instant::now();
+            let t = sim.totals();
+            eprintln!(
+                "  t={:5.2}s steps={} cut={} created={} peer={}",
+                start.elapsed().as_secs_f64(),
+                t.steps,
+                t.primitives_cut,
+                t.primitives_created,
+                if endpoint.peer_alive() { "up" } else { "down" }
+            );
+        }
+        if options.exit_when_stroke_ends && !last_seq.is_empty() && last_seq.iter().all(|e| ended.contains(&e.0)) {
+            let at = *ended_at.get_or_insert_with(Instant::now);
+            if at.elapsed() >= options.settle {
+                report.stop_reason = "stroke ended".into();
+                break;
+            }
+        }
+    }
+    sim.finish();
+    let c = endpoint.counters();
+    report.wall_seconds = start.elapsed().as_secs_f64();
+    report.sim_rate_hz = sim.totals().steps as f64 / report.wall_seconds.max(1e-9);
+    report.tool_states_received = c.tool_states_received;
+    report.tool_states_rejected = c.tool_states_rejected;
+    report.force_models_sent = c.force_models_sent;
+    report.peer_restarts = c.peer_restarts;
+    status.state = incise_ipc::state::STOPPING;
+    let _ = endpoint.publish_status(&status);
+    Ok(report)
+}
