@@ -23,6 +23,7 @@
 //! assert_eq!(s.triangles.len(), 18);
 //! ```
 
+pub mod check;
 pub mod error;
 pub mod msh;
 pub mod obj;
