@@ -8,6 +8,7 @@
 //! [`collision`].
 
 pub mod collision;
+pub mod cut;
 pub mod dynamics;
 pub mod ids;
 pub mod io;

@@ -1,0 +1,136 @@
+//! Executable invariants of a cut surface: conformity (no T-junction, no hanging node,
+//! manifold and consistently oriented edges) and connected components.
+
+use std::collections::HashMap;
+
+use thiserror::Error;
+
+use crate::mesh::object::DeformableObject;
+
+/// Why a surface is not conforming.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum ConformityError {
+    /// An edge is used by more than two triangles.
+    #[error("edge {edge:?} is used by {count} triangles")]
+    NonManifoldEdge {
+        /// The edge (sorted nodes).
+        edge: [u32; 2],
+        /// How many triangles use it.
+        count: usize,
+    },
+    /// Two triangles traverse a shared edge in the same direction.
+    #[error("edge {edge:?} is traversed the same way by both its triangles")]
+    InconsistentOrientation {
+        /// The edge, as traversed.
+        edge: [u32; 2],
+    },
+    /// A node lies inside a boundary edge of another triangle (a T-junction).
+    #[error("node {node} lies inside boundary edge {edge:?} (T-junction)")]
+    TJunction {
+        /// The hanging node.
+        node: u32,
+        /// The edge.
+        edge: [u32; 2],
+    },
+}
+
+/// Checks that every edge has one or two triangles, consistently oriented, and that no
+/// node lies strictly inside a boundary edge (in the rest configuration) unless it is
+/// one of the edge's coincident duplicates.
+pub fn check_conforming(obj: &DeformableObject) -> Result<(), ConformityError> {
+    let mut uses: HashMap<[u32; 2], Vec<[u32; 2]>> = HashMap::new();
+    for (_, t) in obj.triangles().iter() {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            let key = if a < b { [a, b] } else { [b, a] };
+            uses.entry(key).or_default().push([a, b]);
+        }
+    }
+    let rest = obj.nodes().rest_positions();
+    // Grid of the used nodes for the T-junction search.
+    let mut used: Vec<u32> = obj.triangles().iter().flat_map(|(_, t)| t).collect();
+    used.sort_unstable();
+    used.dedup();
+    let mut mean = 0.0f32;
+    for e in uses.keys() {
+        mean += (rest[e[0] as usize] - rest[e[1] as usize]).length();
+    }
+    let cell = (mean / uses.len().max(1) as f32).max(1e-12);
+    let mut grid: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
+    let key_of = |p: glam::Vec3| (p / cell).floor().as_ivec3().to_array();
+    for &n in &used {
+        grid.entry(key_of(rest[n as usize])).or_default().push(n);
+    }
+    let mut keys: Vec<_> = uses.keys().copied().collect();
+    keys.sort_unstable();
+    for e in keys {
+        let u = &uses[&e];
+        if u.len() > 2 {
+            return Err(ConformityError::NonManifoldEdge { edge: e, count: u.len() });
+        }
+        if u.len() == 2 && u[0] == u[1] {
+            return Err(ConformityError::InconsistentOrientation { edge: u[0] });
+        }
+        if u.len() == 1 {
+            let (a, b) = (rest[e[0] as usize], rest[e[1] as usize]);
+            let d = b - a;
+            let l2 = d.length_squared();
+            let lo = key_of(a.min(b));
+            let hi = key_of(a.max(b));
+            for i in lo[0]..=hi[0] {
+                for j in lo[1]..=hi[1] {
+                    for k in lo[2]..=hi[2] {
+                        for &n in grid.get(&[i, j, k]).map_or(&[][..], |v| v) {
+                            let p = rest[n as usize];
+                            let s = (p - a).dot(d) / l2;
+                            if s <= 1e-3 || s >= 1.0 - 1e-3 {
+                                continue;
+                            }
+                            let off = (p - (a + d * s)).length_squared();
+                            if off < 1e-10 * l2 {
+                                return Err(ConformityError::TJunction { node: n, edge: e });
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Number of connected components of the nodes used by triangles, joined by triangle
+/// edges and by springs (so a layered surface's layers count as one while joined).
+pub fn components(obj: &DeformableObject) -> usize {
+    let n = obj.nodes().len();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    fn find(p: &mut [u32], mut i: u32) -> u32 {
+        while p[i as usize] != i {
+            p[i as usize] = p[p[i as usize] as usize];
+            i = p[i as usize];
+        }
+        i
+    }
+    let mut used = vec![false; n];
+    let join = |p: &mut Vec<u32>, a: u32, b: u32| {
+        let (ra, rb) = (find(p, a), find(p, b));
+        if ra != rb {
+            p[ra as usize] = rb;
+        }
+    };
+    for (_, t) in obj.triangles().iter() {
+        for &k in &t {
+            used[k as usize] = true;
+        }
+        join(&mut parent, t[0], t[1]);
+        join(&mut parent, t[1], t[2]);
+    }
+    for e in obj.springs().endpoints() {
+        if used[e[0] as usize] || used[e[1] as usize] {
+            used[e[0] as usize] = true;
+            used[e[1] as usize] = true;
+            join(&mut parent, e[0], e[1]);
+        }
+    }
+    (0..n as u32).filter(|&i| used[i as usize] && find(&mut parent, i) == i).count()
+}

@@ -1,0 +1,28 @@
+//! Cutting surfaces and layered surfaces: cut records per primitive in contact, the
+//! triangle case table, crack tips, and the object update as one transaction.
+//!
+//! Start at [`SurfaceCutter`]: feed it each step's [`CutHit`]s (from
+//! [`Scalpel::sweep_hits`] or a BVH query) and it re-meshes every primitive the tool has
+//! left. [`check_conforming`] and [`components`] are the invariants tests call after
+//! every step. See `docs/cutting.md` for the cases, the crack tip and the object update.
+
+pub mod check;
+pub mod crack_tip;
+pub mod cutter;
+pub mod mass;
+pub mod record;
+pub mod scalpel;
+pub mod transaction;
+pub mod triangle_cases;
+pub mod triangulate;
+
+pub use check::{ConformityError, check_conforming, components};
+pub use crack_tip::{Piece, TempGroup, Tip};
+pub use cutter::{CutCounters, CutOutcome, CutParameters, SurfaceCutter};
+pub use record::{CutHit, CutRecord, RecordKey};
+pub use scalpel::{Scalpel, segment_triangle, sweep_hits};
+pub use transaction::{CutError, CutState, RemeshOutcome};
+pub use triangle_cases::{CaseParameters, PathPoint, SkipReason, TriangleCase, classify};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,415 @@
+//! Cutting tests: strokes on procedural sheets (straight, curved, through vertices, along
+//! edges, stopping inside, crossing earlier cuts, layered) and on a crop of the real liver
+//! surface, with every invariant checked after every step.
+
+use glam::{Quat, Vec2, Vec3};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::cut::{CutError, CutParameters, Scalpel, SurfaceCutter, check_conforming, components};
+use crate::mesh::nodes::NodeFlags;
+use crate::mesh::{DeformableObject, SpringMaterial, SurfaceBuilder};
+use crate::scene::procedural::sheet;
+
+const W: f32 = 1.0;
+
+fn sheet_object(n: usize) -> DeformableObject {
+    let m = sheet(n, n, W, W);
+    SurfaceBuilder::new(m.positions, m.triangles)
+        .uv(m.uv.unwrap())
+        .density(2.0)
+        .build()
+        .unwrap()
+}
+
+fn layered_sheet(n: usize, h: f32) -> DeformableObject {
+    let m = sheet(n, n, W, W);
+    SurfaceBuilder::new(m.positions, m.triangles)
+        .uv(m.uv.unwrap())
+        .layered(h, SpringMaterial::default())
+        .build()
+        .unwrap()
+}
+
+/// What a stroke is checked against after every step.
+struct Checks {
+    mass: f64,
+    area: f64,
+    /// Largest allowed distance of a created node from the tool path (rest, xy plane).
+    path_tol: f32,
+}
+
+fn check_step(obj: &DeformableObject, c: &Checks, path: &dyn Fn(Vec3) -> f32) {
+    obj.assert_well_formed();
+    check_conforming(obj).unwrap();
+    let m = obj.total_mass();
+    assert!(((m - c.mass) / c.mass).abs() < 1e-5, "mass {m} vs {}", c.mass);
+    let a = obj.rest_measure();
+    assert!(((a - c.area) / c.area).abs() < 1e-5, "area {a} vs {}", c.area);
+    let r = obj.nodes().rest_positions();
+    for (_, t) in obj.triangles().iter() {
+        let area = crate::mesh::geometry::triangle_area_f64(r[t[0] as usize], r[t[1] as usize], r[t[2] as usize]);
+        assert!(area > 0.0, "triangle {t:?} has area {area}");
+    }
+    // uv is affine in the rest position on the sheet: new nodes must match.
+    if let Some(uv) = obj.nodes().uvs() {
+        for i in 0..obj.nodes().len() {
+            let want = Vec2::new(r[i].x / W, r[i].y / W);
+            assert!((uv[i] - want).length() < 1e-5, "uv of node {i}: {} vs {want}", uv[i]);
+        }
+    }
+    for (i, f) in obj.nodes().flags().iter().enumerate() {
+        if f.contains(NodeFlags::CUT_CREATED) {
+            let d = path(r[i]);
+            assert!(d <= c.path_tol, "node {i} at {} is {d} from the path", r[i]);
+        }
+    }
+}
+
+/// Runs a stroke of blade origins (blade vertical, cutting along +x) with checks.
+fn run_stroke(
+    obj: &mut DeformableObject,
+    cutter: &mut SurfaceCutter,
+    origins: &[Vec3],
+    blade: Scalpel,
+    path: &dyn Fn(Vec3) -> f32,
+    path_tol: f32,
+    finish: bool,
+) {
+    let c = Checks {
+        mass: obj.total_mass(),
+        area: obj.rest_measure(),
+        path_tol,
+    };
+    let q = Quat::IDENTITY;
+    for w in origins.windows(2) {
+        let hits = blade.sweep_hits(obj, blade.active_edge(w[0], q), blade.active_edge(w[1], q));
+        let out = cutter.step(obj, &hits, blade.sweep_normal((w[0], q), (w[1], q)));
+        assert!(out.failures.is_empty(), "{:?}", out.failures);
+        check_step(obj, &c, path);
+    }
+    if finish {
+        let out = cutter.finish(obj);
+        assert!(out.failures.is_empty(), "{:?}", out.failures);
+        check_step(obj, &c, path);
+    }
+}
+
+fn line(from: Vec3, to: Vec3, steps: usize) -> Vec<Vec3> {
+    (0..=steps).map(|i| from.lerp(to, i as f32 / steps as f32)).collect()
+}
+
+const BLADE: Scalpel = Scalpel { length: 0.4 };
+
+fn straight_across(obj: &mut DeformableObject, cutter: &mut SurfaceCutter, y: f32, tol: f32) {
+    let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(1.1, y, 0.2), 90);
+    run_stroke(obj, cutter, &pts, BLADE, &|p| (p.y - y).abs(), tol, true);
+}
+
+#[test]
+fn straight_stroke_across_sheet_splits_it_into_two_components() {
+    let mut obj = sheet_object(10);
+    assert_eq!(components(&obj), 1);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    straight_across(&mut obj, &mut cutter, 0.537, 1e-4);
+    assert_eq!(components(&obj), 2);
+    let c = cutter.counters();
+    assert!(c.primitives_cut >= 10, "{c:?}");
+    assert_eq!(c.skipped_cases(), 0, "{c:?}");
+}
+
+#[test]
+fn snapping_keeps_the_cut_within_epsilon_of_the_path() {
+    for eps in [0.01f32, 0.05, 0.1, 0.3] {
+        let mut obj = sheet_object(10);
+        let mut cutter = SurfaceCutter::new(CutParameters {
+            snap_epsilon: eps,
+            ..Default::default()
+        });
+        // Edge length 0.1 (diagonals 0.14): snapping moves a point at most eps × 0.142.
+        straight_across(&mut obj, &mut cutter, 0.5085, eps * 0.1415 + 1e-4);
+        assert_eq!(components(&obj), 2, "eps {eps}");
+    }
+}
+
+#[test]
+fn mid_node_cut_stays_on_the_path_and_splits_the_sheet() {
+    let mut obj = sheet_object(8);
+    let mut cutter = SurfaceCutter::new(CutParameters {
+        mid_node: true,
+        ..Default::default()
+    });
+    straight_across(&mut obj, &mut cutter, 0.47, 1e-4);
+    assert_eq!(components(&obj), 2);
+}
+
+#[test]
+fn stroke_stopping_inside_a_triangle_leaves_one_component_and_a_crack_tip() {
+    let mut obj = sheet_object(10);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    let y = 0.537;
+    let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(0.555, y, 0.2), 50);
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &|p| (p.y - y).abs(), 1e-4, true);
+    assert_eq!(components(&obj), 1);
+    let tips = obj.nodes().flags().iter().filter(|f| f.contains(NodeFlags::CRACK_TIP)).count();
+    assert!(tips >= 1);
+    // The opening never runs ahead of the tool: no node duplicated beyond x = 0.555.
+    let r = obj.nodes().rest_positions();
+    for i in obj.nodes().len()..0 {
+        let _ = r[i];
+    }
+    let n = obj.nodes().len();
+    let mut at: std::collections::HashMap<[u32; 3], usize> = std::collections::HashMap::new();
+    for i in 0..n {
+        *at.entry(r[i].to_array().map(f32::to_bits)).or_default() += 1;
+    }
+    for i in 0..n {
+        if at[&r[i].to_array().map(f32::to_bits)] > 1 {
+            assert!(r[i].x <= 0.555 + 1e-4, "duplicate at {} ahead of the tool", r[i]);
+        }
+    }
+}
+
+#[test]
+fn stab_then_leave_through_an_edge_cuts_from_the_stab_point() {
+    let mut obj = sheet_object(10);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    let y = 0.537;
+    // Descend into the face at x = 0.43, then move along +x across the sheet's right edge.
+    let mut pts = line(Vec3::new(0.43, y, 0.7), Vec3::new(0.43, y, 0.2), 10);
+    pts.extend(line(Vec3::new(0.44, y, 0.2), Vec3::new(1.1, y, 0.2), 60));
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &|p| (p.y - y).abs(), 1e-4, true);
+    assert_eq!(components(&obj), 1);
+    assert_eq!(cutter.counters().skipped_cases(), 0, "{:?}", cutter.counters());
+}
+
+#[test]
+fn curved_strokes_keep_every_invariant() {
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    for _ in 0..3 {
+        let amp: f32 = rng.random_range(0.05..0.2);
+        let phase: f32 = rng.random_range(0.0..6.0);
+        let y0: f32 = rng.random_range(0.35..0.65);
+        let f = move |x: f32| y0 + amp * (std::f32::consts::TAU * x + phase).sin();
+        let mut obj = sheet_object(12);
+        let mut cutter = SurfaceCutter::new(CutParameters::default());
+        let pts: Vec<Vec3> = (0..=150)
+            .map(|i| {
+                let x = -0.1 + 1.2 * i as f32 / 150.0;
+                Vec3::new(x, f(x), 0.2)
+            })
+            .collect();
+        // Distance to the polyline of blade samples (the swept surface is piecewise flat).
+        let poly: Vec<Vec2> = pts.iter().map(|p| p.truncate()).collect();
+        let dist = move |p: Vec3| -> f32 {
+            let q = p.truncate();
+            poly.windows(2)
+                .map(|w| {
+                    let d = w[1] - w[0];
+                    let s = ((q - w[0]).dot(d) / d.length_squared()).clamp(0.0, 1.0);
+                    (q - (w[0] + d * s)).length()
+                })
+                .fold(f32::MAX, f32::min)
+        };
+        // Direction-change re-meshes cut straight to the current sample: within the
+        // tolerance (0.25 of an edge of 1/12) of the path.
+        run_stroke(&mut obj, &mut cutter, &pts, BLADE, &dist, 0.25 * 0.118 + 1e-3, true);
+        assert_eq!(components(&obj), 2, "amp {amp} phase {phase} y0 {y0}: {:?}", cutter.counters());
+    }
+}
+
+#[test]
+fn strokes_through_vertices_and_along_edges_never_corrupt_the_mesh() {
+    // Along the grid line y = 0.5 (edges), then diagonally through grid vertices.
+    for (from, to) in [
+        (Vec3::new(-0.1, 0.5, 0.2), Vec3::new(1.1, 0.5, 0.2)),
+        (Vec3::new(-0.1, 0.1, 0.2), Vec3::new(0.9, 1.1, 0.2)),
+        (Vec3::new(0.3, -0.1, 0.2), Vec3::new(0.3, 1.1, 0.2)),
+    ] {
+        for eps in [0.0, 0.1] {
+            let mut obj = sheet_object(10);
+            let mut cutter = SurfaceCutter::new(CutParameters {
+                snap_epsilon: eps,
+                ..Default::default()
+            });
+            let pts = line(from, to, 97);
+            let d = (to - from).truncate().normalize();
+            let dist = move |p: Vec3| (p.truncate() - from.truncate()).perp_dot(d).abs();
+            run_stroke(&mut obj, &mut cutter, &pts, BLADE, &dist, eps * 0.1415 + 1e-3, true);
+            assert!(components(&obj) <= 2);
+        }
+    }
+}
+
+#[test]
+fn stroke_crossing_an_earlier_cut_splits_the_sheet_into_four() {
+    let mut obj = sheet_object(10);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    straight_across(&mut obj, &mut cutter, 0.537, 1e-4);
+    assert_eq!(components(&obj), 2);
+    let x = 0.463;
+    let pts = line(Vec3::new(x, -0.1, 0.2), Vec3::new(x, 1.1, 0.2), 90);
+    let path = |p: Vec3| (p.y - 0.537).abs().min((p.x - x).abs());
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
+    assert_eq!(components(&obj), 4, "{:?}", cutter.counters());
+}
+
+#[test]
+fn stroke_crossing_an_unfinished_cut_keeps_every_invariant() {
+    let mut obj = sheet_object(10);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    let y = 0.537;
+    let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(0.62, y, 0.2), 60);
+    let path = |p: Vec3| (p.y - y).abs().min((p.x - 0.463).abs());
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
+    let pts = line(Vec3::new(0.463, -0.1, 0.2), Vec3::new(0.463, 1.1, 0.2), 90);
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
+    assert_eq!(components(&obj), 2, "{:?}", cutter.counters());
+}
+
+#[test]
+fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
+    let mut obj = layered_sheet(8, 0.05);
+    let springs_between = |o: &DeformableObject| {
+        let f = o.nodes().flags();
+        o.springs()
+            .endpoints()
+            .iter()
+            .filter(|e| f[e[0] as usize].contains(NodeFlags::SECOND_LAYER) != f[e[1] as usize].contains(NodeFlags::SECOND_LAYER))
+            .count()
+    };
+    let before = springs_between(&obj);
+    assert_eq!(components(&obj), 1);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    let y = 0.53;
+    let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(1.1, y, 0.2), 90);
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &|p| (p.y - y).abs(), 1e-4, true);
+    // Two pieces, each still made of both layers joined by their own springs.
+    assert_eq!(components(&obj), 2);
+    let after = springs_between(&obj);
+    assert!(after > before, "duplicated nodes keep their own vertical springs");
+    // Every vertical spring joins nodes on the same side of the cut.
+    let r = obj.nodes().rest_positions();
+    for e in obj.springs().endpoints() {
+        let (a, b) = (r[e[0] as usize], r[e[1] as usize]);
+        assert!((a.y - y) * (b.y - y) >= -1e-6, "spring {e:?} crosses the cut");
+    }
+    // Every first-layer node on the cut has a vertical spring.
+    let f = obj.nodes().flags();
+    let topo = obj.topology();
+    for i in 0..obj.nodes().len() {
+        if f[i].contains(NodeFlags::CUT_CREATED) {
+            let has = topo.node_springs().row(i).iter().any(|&s| {
+                let e = obj.springs().endpoints()[s as usize];
+                let o = if e[0] as usize == i { e[1] } else { e[0] };
+                f[o as usize].contains(NodeFlags::SECOND_LAYER) != f[i].contains(NodeFlags::SECOND_LAYER)
+            });
+            assert!(has, "cut node {i} at {} lost its vertical spring", r[i]);
+        }
+    }
+}
+
+#[test]
+fn injected_failure_leaves_the_object_exactly_as_before() {
+    let mut obj = sheet_object(6);
+    let before = obj.clone();
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    cutter.inject_failure = true;
+    let y = 0.51;
+    let q = Quat::IDENTITY;
+    let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(1.1, y, 0.2), 40);
+    let mut failures = Vec::new();
+    for w in pts.windows(2) {
+        let hits = BLADE.sweep_hits(&obj, BLADE.active_edge(w[0], q), BLADE.active_edge(w[1], q));
+        failures.extend(cutter.step(&mut obj, &hits, Vec3::ZERO).failures);
+    }
+    failures.extend(cutter.finish(&mut obj).failures);
+    assert!(!failures.is_empty());
+    assert!(failures.iter().all(|e| matches!(e, CutError::Injected { .. })));
+    assert!(format!("{}", failures[0]).contains("Triangle"), "{}", failures[0]);
+    assert_eq!(obj.nodes(), before.nodes());
+    assert_eq!(obj.springs(), before.springs());
+    assert_eq!(obj.triangles(), before.triangles());
+    assert_eq!(obj.epoch(), before.epoch());
+}
+
+/// A crop of the real liver surface around a stroke, or `None` when the data is absent.
+fn liver_crop() -> Option<DeformableObject> {
+    let path = ["../data/liver_cgal_surface.obj", "/work/shared/data/liver_cgal_surface.obj"]
+        .into_iter()
+        .map(std::path::PathBuf::from)
+        .find(|p| p.exists());
+    let Some(path) = path else {
+        eprintln!("note: liver surface not found; skipping");
+        return None;
+    };
+    let text = std::fs::read_to_string(path).ok()?;
+    let mut v = Vec::new();
+    let mut f = Vec::new();
+    for l in text.lines() {
+        let mut it = l.split_whitespace();
+        match it.next() {
+            Some("v") => {
+                let c: Vec<f32> = it.take(3).filter_map(|s| s.parse().ok()).collect();
+                v.push(Vec3::new(c[0], c[1], c[2]));
+            }
+            Some("f") => {
+                let c: Vec<u32> = it
+                    .take(3)
+                    .filter_map(|s| s.split('/').next()?.parse::<u32>().ok())
+                    .collect();
+                f.push([c[0] - 1, c[1] - 1, c[2] - 1]);
+            }
+            _ => {}
+        }
+    }
+    // Keep the triangles inside a box around the stroke (top and bottom of the organ).
+    let lo = Vec3::new(110.0, 95.0, 0.0);
+    let hi = Vec3::new(150.0, 125.0, 400.0);
+    let inside = |p: Vec3| p.cmpge(lo).all() && p.cmple(hi).all();
+    let kept: Vec<[u32; 3]> = f
+        .into_iter()
+        .filter(|t| t.iter().all(|&i| inside(v[i as usize])))
+        .collect();
+    let mut map = std::collections::HashMap::new();
+    let mut pos = Vec::new();
+    let tris: Vec<[u32; 3]> = kept
+        .iter()
+        .map(|t| {
+            t.map(|i| {
+                *map.entry(i).or_insert_with(|| {
+                    pos.push(v[i as usize]);
+                    pos.len() as u32 - 1
+                })
+            })
+        })
+        .collect();
+    Some(SurfaceBuilder::new(pos, tris).build().unwrap())
+}
+
+#[test]
+fn stroke_on_the_real_liver_surface_keeps_every_invariant() {
+    let Some(mut obj) = liver_crop() else { return };
+    let mut cutter = SurfaceCutter::new(CutParameters {
+        snap_epsilon: 0.05,
+        ..Default::default()
+    });
+    let blade = Scalpel { length: 200.0 };
+    let y = 110.3;
+    let pts = line(Vec3::new(112.0, y, 250.0), Vec3::new(148.0, y, 250.0), 60);
+    let c = Checks {
+        mass: obj.total_mass(),
+        area: obj.rest_measure(),
+        path_tol: 0.05 * 3.0 + 1e-2,
+    };
+    let q = Quat::IDENTITY;
+    for w in pts.windows(2) {
+        let hits = blade.sweep_hits(&obj, blade.active_edge(w[0], q), blade.active_edge(w[1], q));
+        let out = cutter.step(&mut obj, &hits, blade.sweep_normal((w[0], q), (w[1], q)));
+        assert!(out.failures.is_empty(), "{:?}", out.failures);
+        check_step(&obj, &c, &|p| (p.y - y).abs());
+    }
+    cutter.finish(&mut obj);
+    check_step(&obj, &c, &|p| (p.y - y).abs());
+    assert!(cutter.counters().primitives_cut >= 20, "{:?}", cutter.counters());
+}

@@ -1,0 +1,224 @@
+//! The triangle case table: what a cut record means for one triangle.
+//!
+//! Local numbering: vertices 0, 1, 2 of the (original) triangle; edge `k` joins vertex `k`
+//! and `(k + 1) % 3` ([`crate::mesh::geometry::TRI_EDGES`]); an edge point is `t` along
+//! its edge from vertex `k`; face points are barycentric in vertex order.
+//!
+//! | record                              | case                                        |
+//! |-------------------------------------|---------------------------------------------|
+//! | two boundary points on distinct edges | [`TriangleCase::Complete`] (optional mid node) |
+//! | one boundary point and a face point | [`TriangleCase::Partial`] (crack to/from F)  |
+//! | a face point only, a vertex only    | [`TriangleCase::NoChange`]                   |
+//! | anything else                       | [`TriangleCase::Skipped`], counted            |
+//!
+//! A boundary point is an edge crossing, or a vertex when the crossing lies within ε of
+//! it (snapping, Nienhuys); ε = 0 disables snapping.
+
+use glam::Vec3;
+
+use crate::cut::record::CutRecord;
+
+/// A point of the cut path inside one triangle, in local numbering.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum PathPoint {
+    /// Local vertex 0..=2 (a crossing snapped to it, or a crack tip the cut continues from).
+    Vertex(u8),
+    /// A point on local edge `edge`, `t ∈ (0, 1)` from vertex `edge`.
+    Edge {
+        /// Local edge.
+        edge: u8,
+        /// Parameter along it.
+        t: f32,
+    },
+}
+
+impl PathPoint {
+    /// Whether the point lies on local edge `k` (a vertex lies on its two edges).
+    pub fn on_edge(self, k: u8) -> bool {
+        match self {
+            PathPoint::Vertex(v) => v == k || v == (k + 1) % 3,
+            PathPoint::Edge { edge, .. } => edge == k,
+        }
+    }
+
+    /// Barycentric coordinates of the point.
+    pub fn bary(self) -> Vec3 {
+        match self {
+            PathPoint::Vertex(v) => unit(v as usize),
+            PathPoint::Edge { edge, t } => {
+                let k = edge as usize;
+                let mut b = [0.0; 3];
+                b[k] = 1.0 - t;
+                b[(k + 1) % 3] = t;
+                Vec3::from_array(b)
+            }
+        }
+    }
+}
+
+fn unit(k: usize) -> Vec3 {
+    let mut b = [0.0; 3];
+    b[k] = 1.0;
+    Vec3::from_array(b)
+}
+
+/// Why a record was left alone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum SkipReason {
+    /// Three or more distinct boundary points (the tool went back and forth).
+    TooManyCrossings,
+    /// Both boundary points lie on one edge (a cut along an edge, or in and out one side).
+    SameEdge,
+    /// One edge crossing and no face point.
+    LoneCrossing,
+    /// The planned re-mesh failed validation (a degenerate piece, a conflict with a
+    /// neighbour); the transaction was not applied.
+    Rejected,
+}
+
+/// What to do with one triangle, from its record.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum TriangleCase {
+    /// The cut crosses the triangle: the single-vertex side and the two-vertex side
+    /// separate along `entry → (mid) → exit`.
+    Complete {
+        /// Where the cut entered (earlier in time).
+        entry: PathPoint,
+        /// Where it left.
+        exit: PathPoint,
+        /// Optional mid node (barycentric), placed where the tool last pierced the face.
+        mid: Option<Vec3>,
+    },
+    /// A crack between a boundary point and the face point `face`, which stays a single
+    /// node (a crack tip).
+    Partial {
+        /// The boundary end of the crack.
+        boundary: PathPoint,
+        /// The interior end (barycentric).
+        face: Vec3,
+        /// Whether the cut started at the face point (a stab that left through the
+        /// boundary point) rather than ending there.
+        stab: bool,
+    },
+    /// No topological change (a face point only, or a vertex only).
+    NoChange,
+    /// Any other pattern: the triangle is left unchanged and the case counted.
+    Skipped(SkipReason),
+}
+
+/// Parameters of the case table.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CaseParameters {
+    /// Snapping distance as a fraction of the edge (default 0: no snapping).
+    pub snap_epsilon: f32,
+    /// Whether a complete cut gets a mid node at the last face point (default false).
+    pub mid_node: bool,
+}
+
+impl Default for CaseParameters {
+    fn default() -> Self {
+        Self {
+            snap_epsilon: 0.0,
+            mid_node: false,
+        }
+    }
+}
+
+/// Edge parameter within which a crossing next to a continued crack tip is that tip.
+const TIP_CAPTURE: f32 = 0.05;
+
+/// Smallest barycentric coordinate a face point keeps away from the boundary.
+const FACE_MARGIN: f32 = 1e-4;
+
+/// Classifies a record into a case of the table.
+pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
+    let eps = params.snap_epsilon.max(0.0);
+    // Boundary points with their times, earliest first, vertices deduplicated.
+    let mut pts: Vec<(PathPoint, f64)> = Vec::with_capacity(4);
+    if let Some(v) = record.entry_vertex {
+        pts.push((PathPoint::Vertex(v), record.opened - 1.0));
+    }
+    for (k, e) in record.edges.iter().enumerate() {
+        let Some(e) = e else { continue };
+        // A crossing right next to the crack tip the cut continues from is that tip.
+        if let Some(v) = record.entry_vertex {
+            let v = v as usize;
+            if (k == v && e.t < TIP_CAPTURE) || ((k + 1) % 3 == v && e.t > 1.0 - TIP_CAPTURE) {
+                continue;
+            }
+        }
+        let p = if e.t <= eps {
+            PathPoint::Vertex(k as u8)
+        } else if e.t >= 1.0 - eps {
+            PathPoint::Vertex(((k + 1) % 3) as u8)
+        } else {
+            PathPoint::Edge {
+                edge: k as u8,
+                t: e.t.clamp(FACE_MARGIN, 1.0 - FACE_MARGIN),
+            }
+        };
+        pts.push((p, e.time));
+    }
+    // Face points that snap to a vertex become vertex points.
+    let snap_face = |b: Vec3| -> Option<u8> {
+        let a = b.to_array();
+        (0..3).find(|&k| eps > 0.0 && a[k] >= 1.0 - eps).map(|k| k as u8)
+    };
+    let mut face_first = record.first_face;
+    let mut face_latest = record.latest_face;
+    for f in [&mut face_first, &mut face_latest] {
+        if let Some(fp) = *f
+            && let Some(v) = snap_face(fp.bary)
+        {
+            pts.push((PathPoint::Vertex(v), fp.time));
+            *f = None;
+        }
+    }
+    pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let mut uniq: Vec<(PathPoint, f64)> = Vec::with_capacity(pts.len());
+    for p in pts {
+        if !uniq.iter().any(|q| q.0 == p.0) {
+            uniq.push(p);
+        }
+    }
+    let interior = |f: Option<crate::cut::record::FacePoint>| {
+        f.filter(|fp| fp.bary.min_element() > FACE_MARGIN)
+    };
+    match uniq.len() {
+        0 => TriangleCase::NoChange,
+        1 => {
+            let (b, tb) = uniq[0];
+            let first = interior(face_first);
+            let latest = interior(face_latest);
+            match (first, latest) {
+                (Some(f), _) if f.time < tb => TriangleCase::Partial {
+                    boundary: b,
+                    face: f.bary,
+                    stab: true,
+                },
+                (_, Some(l)) if l.time > tb => TriangleCase::Partial {
+                    boundary: b,
+                    face: l.bary,
+                    stab: false,
+                },
+                _ => match b {
+                    PathPoint::Vertex(_) => TriangleCase::NoChange,
+                    PathPoint::Edge { .. } => TriangleCase::Skipped(SkipReason::LoneCrossing),
+                },
+            }
+        }
+        2 => {
+            let (a, b) = (uniq[0].0, uniq[1].0);
+            if (0..3).any(|k| a.on_edge(k) && b.on_edge(k)) {
+                return TriangleCase::Skipped(SkipReason::SameEdge);
+            }
+            let mid = if params.mid_node {
+                interior(face_latest).map(|f| f.bary)
+            } else {
+                None
+            };
+            TriangleCase::Complete { entry: a, exit: b, mid }
+        }
+        _ => TriangleCase::Skipped(SkipReason::TooManyCrossings),
+    }
+}
