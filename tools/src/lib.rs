@@ -2,5 +2,9 @@
 //! and the tool's integration tests call directly.
 //!
 //! - [`render`]: the headless software renderer behind `incise render`.
+//! - [`scene_file`]: TOML scene files.
+//! - [`sim`]: the simulation every command drives, and the core process loop.
 
 pub mod render;
+pub mod scene_file;
+pub mod sim;

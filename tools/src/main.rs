@@ -8,7 +8,6 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 mod cmd;
-mod scene_file;
 
 /// Incise: real-time cutting of deformable tissue models.
 #[derive(Debug, Parser)]

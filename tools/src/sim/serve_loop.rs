@@ -5,7 +5,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use glam::{Quat, Vec3};
-use incise_ipc::{CoreEndpoint, ForceModel, PeerState, Role, Status, ToolState, buttons, contact};
+use incise_ipc::wire::{buttons, contact};
+use incise_ipc::{CoreEndpoint, ForceModel, PeerState, Role, Status, ToolState};
 use serde::Serialize;
 
 use super::{Pose, Simulation};
@@ -150,7 +151,7 @@ pub fn serve(
         if last_status.elapsed() >= Duration::from_millis(50) {
             last_status = Instant::now();
             let c = endpoint.counters();
-            status.state = incise_ipc::state::RUNNING;
+            status.state = incise_ipc::wire::state::RUNNING;
             status.ticks = sim.totals().steps;
             status.messages_sent = c.force_models_sent;
             status.messages_received = c.tool_states_received;
@@ -187,7 +188,7 @@ pub fn serve(
     report.tool_states_rejected = c.tool_states_rejected;
     report.force_models_sent = c.force_models_sent;
     report.peer_restarts = c.peer_restarts;
-    status.state = incise_ipc::state::STOPPING;
+    status.state = incise_ipc::wire::state::STOPPING;
     let _ = endpoint.publish_status(&status);
     Ok(report)
 }
