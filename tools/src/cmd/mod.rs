@@ -1,6 +1,7 @@
 //! One module per subcommand.
 
 pub mod check;
+pub mod common;
 pub mod convert;
 pub mod cut;
 pub mod demo;

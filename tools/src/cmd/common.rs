@@ -1,0 +1,69 @@
+//! What several subcommands share: parameter checks and output writing.
+
+use std::path::Path;
+
+use anyhow::{Context, anyhow};
+use incise_core::cut::CutParameters;
+use incise_core::io::write_object;
+use incise_core::mesh::ObjectKind;
+use incise_tools::render::{RenderOptions, render_object, write_png};
+use incise_tools::sim::Simulation;
+
+use crate::Failure;
+
+/// Cut parameters with snapping distance `epsilon` (a fraction of the edge, 0..0.5).
+pub fn cut_parameters(epsilon: f32) -> Result<CutParameters, Failure> {
+    if !(epsilon.is_finite() && (0.0..0.5).contains(&epsilon)) {
+        return Err(Failure::input(anyhow!("--epsilon {epsilon} must be in [0, 0.5)")));
+    }
+    Ok(CutParameters {
+        snap_epsilon: epsilon,
+        ..CutParameters::default()
+    })
+}
+
+/// Writes `value` as pretty JSON to `path`.
+pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Failure::input(anyhow!(e)))?;
+    std::fs::write(path, text + "\n")
+        .with_context(|| format!("cannot write {}", path.display()))
+        .map_err(Failure::input)
+}
+
+/// Writes every object (OBJ, and VTU for volumes), a render of the first object with the
+/// cut highlighted (`render.png`) and `report.json` into `dir`.
+pub fn write_outputs(dir: &Path, sim: &Simulation, report: &serde_json::Value) -> Result<Vec<String>, Failure> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create {}", dir.display()))
+        .map_err(Failure::input)?;
+    let mut written = Vec::new();
+    for (obj, name) in sim.scene().objects().iter().zip(sim.names()) {
+        let mut exts = vec!["obj"];
+        if obj.kind() == ObjectKind::Volume {
+            exts.push("vtu");
+        }
+        for ext in exts {
+            let p = dir.join(format!("{name}.{ext}"));
+            write_object(&p, obj)
+                .with_context(|| format!("writing {}", p.display()))
+                .map_err(Failure::input)?;
+            written.push(p.display().to_string());
+        }
+    }
+    if let Some(obj) = sim.scene().objects().first() {
+        let img = render_object(
+            obj,
+            &RenderOptions {
+                highlight_cut: true,
+                ..RenderOptions::default()
+            },
+        );
+        let p = dir.join("render.png");
+        write_png(&p, &img).map_err(Failure::input)?;
+        written.push(p.display().to_string());
+    }
+    let p = dir.join("report.json");
+    write_json(&p, report)?;
+    written.push(p.display().to_string());
+    Ok(written)
+}
