@@ -15,7 +15,12 @@ fn bundled_liver_meshes_read_with_their_documented_counts() {
         panic!("surface expected")
     };
     assert_eq!((s.positions.len(), s.triangles.len()), (56000, 111996));
-    for name in ["liver_tet_25k.msh", "liver_tet_25k.node", "liver_tet_25k.ele", "liver_tet_25k"] {
+    for name in [
+        "liver_tet_25k.msh",
+        "liver_tet_25k.node",
+        "liver_tet_25k.ele",
+        "liver_tet_25k",
+    ] {
         let MeshData::Volume(v) = read_mesh(&data(name)).unwrap_or_else(|e| panic!("{e}")) else {
             panic!("volume expected")
         };
@@ -62,13 +67,17 @@ fn volume_round_trips_are_bit_exact_for_every_volume_format() {
     for name in ["rt.msh", "rt.node", "rt.vtk", "rt.vtu"] {
         let p = tmp(name);
         incise_core::io::write_volume(&p, &v).unwrap();
-        let MeshData::Volume(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else { panic!() };
+        let MeshData::Volume(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else {
+            panic!()
+        };
         assert_eq!(w.tets, v.tets, "{name}");
         assert_eq!(w.positions, v.positions, "{name}");
     }
     let p = tmp("rt_bin.msh");
     incise_core::io::msh::write_msh_volume(&p, &v, incise_core::io::MshEncoding::Binary).unwrap();
-    let MeshData::Volume(w) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Volume(w) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!((w.tets == v.tets, w.positions == v.positions), (true, true));
 }
 
@@ -79,12 +88,16 @@ fn surface_round_trips_are_bit_exact_for_every_surface_format() {
     for name in ["rt.obj", "rt.ply", "rt_s.msh", "rt_s.vtk", "rt_s.vtu"] {
         let p = tmp(name);
         incise_core::io::write_surface(&p, &s).unwrap();
-        let MeshData::Surface(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else { panic!() };
+        let MeshData::Surface(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else {
+            panic!()
+        };
         assert_eq!(w.triangles, s.triangles, "{name}");
         assert_eq!(w.positions, s.positions, "{name}");
     }
     let p = tmp("rt.stl");
     incise_core::io::write_surface(&p, &s).unwrap();
-    let MeshData::Surface(w) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Surface(w) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     same_surface_up_to_renumbering(&s, &w);
 }

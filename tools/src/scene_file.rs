@@ -29,7 +29,9 @@ use anyhow::{Context, anyhow, bail};
 use glam::Vec3;
 use incise_core::dynamics::{Integrator, IntegratorParameters};
 use incise_core::io::{MeshData, read_mesh};
-use incise_core::mesh::{DeformableObject, SpringMaterial, SurfaceBuilder, SurfaceMesh, VolumeBuilder, VolumeMesh};
+use incise_core::mesh::{
+    DeformableObject, SpringMaterial, SurfaceBuilder, SurfaceMesh, VolumeBuilder, VolumeMesh,
+};
 use incise_core::scene::{Scene, procedural};
 use serde::Deserialize;
 
@@ -205,7 +207,8 @@ pub struct LoadedScene {
 
 /// Parses and builds the scene in `path`; errors name the file and the key.
 pub fn load_scene(path: &Path) -> anyhow::Result<LoadedScene> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read scene {}", path.display()))?;
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read scene {}", path.display()))?;
     let file: SceneFile = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
     build_scene(&file, path.parent().unwrap_or(Path::new(".")))
         .with_context(|| format!("in scene {}", path.display()))
@@ -238,19 +241,32 @@ pub fn build_object(
         (hi - lo).length()
     };
     match (data, kind) {
-        (MeshData::Volume(VolumeMesh { positions, tets }), "volume") => Ok(VolumeBuilder::new(positions, tets)
-            .density(density)
-            .material(material)
-            .build()?),
+        (MeshData::Volume(VolumeMesh { positions, tets }), "volume") => {
+            Ok(VolumeBuilder::new(positions, tets)
+                .density(density)
+                .material(material)
+                .build()?)
+        }
         (MeshData::Volume(_), k) => bail!("a tetrahedral mesh cannot be a {k} object"),
-        (MeshData::Surface(SurfaceMesh { positions, triangles, uv }), k) => {
-            let mut b = SurfaceBuilder::new(positions, triangles).density(density).material(material);
+        (
+            MeshData::Surface(SurfaceMesh {
+                positions,
+                triangles,
+                uv,
+            }),
+            k,
+        ) => {
+            let mut b = SurfaceBuilder::new(positions, triangles)
+                .density(density)
+                .material(material);
             if let (true, Some(uv)) = (texture, uv) {
                 b = b.uv(uv);
             }
             match k {
                 "surface" => Ok(b.build()?),
-                "layered" => Ok(b.layered(layer_thickness.unwrap_or(0.02 * diag), material).build()?),
+                "layered" => Ok(b
+                    .layered(layer_thickness.unwrap_or(0.02 * diag), material)
+                    .build()?),
                 _ => bail!("a triangle mesh cannot be a volume object"),
             }
         }
@@ -291,8 +307,15 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
         };
         let kind = object_kind(sec, data.is_volume()).with_context(ctx)?;
         let material = sec.material.unwrap_or_default();
-        let mut obj = build_object(data, kind, sec.density, material, sec.layer_thickness, sec.texture)
-            .with_context(ctx)?;
+        let mut obj = build_object(
+            data,
+            kind,
+            sec.density,
+            material,
+            sec.layer_thickness,
+            sec.texture,
+        )
+        .with_context(ctx)?;
         for r in &sec.fixed {
             let (lo, hi) = (Vec3::from_array(r.min), Vec3::from_array(r.max));
             obj.fix_nodes_where(|x| x.cmpge(lo).all() && x.cmple(hi).all());
@@ -309,7 +332,10 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
     let mut tools = Vec::new();
     for (i, t) in file.tools.iter().enumerate() {
         if !matches!(t.kind.as_str(), "scalpel" | "scissors" | "loop") {
-            bail!("[[tools]] #{i}: unknown kind {:?} (expected scalpel, scissors or loop)", t.kind);
+            bail!(
+                "[[tools]] #{i}: unknown kind {:?} (expected scalpel, scissors or loop)",
+                t.kind
+            );
         }
         let blade_length = t.blade_length.unwrap_or(0.25 * first_diag.unwrap_or(1.0));
         if !(blade_length.is_finite() && blade_length > 0.0) {
@@ -319,14 +345,28 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
         if tools.iter().any(|x: &ToolSpec| x.id == id) {
             bail!("[[tools]] #{i}: tool id {id} is used twice");
         }
-        tools.push(ToolSpec { id, kind: t.kind.clone(), blade_length });
+        tools.push(ToolSpec {
+            id,
+            kind: t.kind.clone(),
+            blade_length,
+        });
     }
-    Ok(LoadedScene { scene, names, tools, threads: sim.threads })
+    Ok(LoadedScene {
+        scene,
+        names,
+        tools,
+        threads: sim.threads,
+    })
 }
 
 fn generate(g: &Generator) -> MeshData {
     match *g {
-        Generator::Sheet { nx, ny, width, height } => MeshData::Surface(procedural::sheet(nx, ny, width, height)),
+        Generator::Sheet {
+            nx,
+            ny,
+            width,
+            height,
+        } => MeshData::Surface(procedural::sheet(nx, ny, width, height)),
         Generator::Block { n, size } => MeshData::Volume(procedural::tet_block(n, size)),
         Generator::Ellipsoid { radii, subdivisions } => {
             MeshData::Surface(procedural::ellipsoid(Vec3::from_array(radii), subdivisions))

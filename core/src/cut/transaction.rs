@@ -304,7 +304,9 @@ impl<'a> Planner<'a> {
         match self.plan.new_nodes[(id - n) as usize].source {
             NewSource::Interp { corners, bary } => {
                 let r = self.obj.nodes().rest_positions();
-                r[corners[0] as usize] * bary.x + r[corners[1] as usize] * bary.y + r[corners[2] as usize] * bary.z
+                r[corners[0] as usize] * bary.x
+                    + r[corners[1] as usize] * bary.y
+                    + r[corners[2] as usize] * bary.z
             }
             NewSource::Copy(src) => self.rest(src),
         }
@@ -354,11 +356,7 @@ impl<'a> Planner<'a> {
 
     fn nodes_of(&self, t: TriRef) -> [u32; 3] {
         match t {
-            TriRef::Slot(s) => *self
-                .plan
-                .modified
-                .get(&s)
-                .unwrap_or(&self.obj.triangles().get(s)),
+            TriRef::Slot(s) => *self.plan.modified.get(&s).unwrap_or(&self.obj.triangles().get(s)),
             TriRef::Inserted(i) => self.plan.inserted[i].0,
         }
     }
@@ -400,7 +398,13 @@ impl<'a> Planner<'a> {
         self.cut_edges.insert(e);
     }
 
-    fn triangulate(&self, key: RecordKey, frame: &TriangleFrame, poly: &[PolyVert], what: &'static str) -> Result<Vec<[u32; 3]>, CutError> {
+    fn triangulate(
+        &self,
+        key: RecordKey,
+        frame: &TriangleFrame,
+        poly: &[PolyVert],
+        what: &'static str,
+    ) -> Result<Vec<[u32; 3]>, CutError> {
         let pts: Vec<Vec2> = poly.iter().map(|v| frame.local(v.bary)).collect();
         let tris = ear_clip(&pts).ok_or(CutError::Triangulation { key, what })?;
         Ok(tris
@@ -593,7 +597,8 @@ pub(crate) fn plan_remesh(
             pl.add_cut_edge(*boundary, *face);
         }
     }
-    let tri_flags = ElementFlags(orig.flags.0 & !(ElementFlags::TEMPORARY.0) & 0b1000_0011 | ElementFlags::CUT_CREATED.0);
+    let tri_flags =
+        ElementFlags(orig.flags.0 & !(ElementFlags::TEMPORARY.0) & 0b1000_0011 | ElementFlags::CUT_CREATED.0);
     for t in out_tris {
         pl.plan.inserted.push((t, tri_flags));
         pl.plan.permanent_created += 1;
@@ -902,7 +907,11 @@ fn plan_springs(pl: &mut Planner<'_>, splits: &[(u32, Vec<Vec<TriRef>>, Vec<u32>
             match side {
                 Some(0) => {}
                 Some(c) => {
-                    let ne = if e[0] == *p { [copies[c], x] } else { [x, copies[c]] };
+                    let ne = if e[0] == *p {
+                        [copies[c], x]
+                    } else {
+                        [x, copies[c]]
+                    };
                     pl.plan.springs_reattach.push((s, ne));
                 }
                 None => {
@@ -1024,7 +1033,11 @@ fn validate(pl: &Planner<'_>, key: RecordKey) -> Result<(), CutError> {
 }
 
 /// Applies a validated plan to the object and the cutter state.
-pub(crate) fn apply(plan: Plan, obj: &mut DeformableObject, state: &mut CutState) -> (RemeshOutcome, Vec<(usize, u32)>) {
+pub(crate) fn apply(
+    plan: Plan,
+    obj: &mut DeformableObject,
+    state: &mut CutState,
+) -> (RemeshOutcome, Vec<(usize, u32)>) {
     let outcome;
     let mut transfer = Vec::new();
     {
@@ -1034,7 +1047,8 @@ pub(crate) fn apply(plan: Plan, obj: &mut DeformableObject, state: &mut CutState
             let init = match nn.source {
                 NewSource::Interp { corners, bary } => {
                     let w = bary.to_array();
-                    let mix = |col: &[Vec3]| -> Vec3 { (0..3).map(|k| col[corners[k] as usize] * w[k]).sum() };
+                    let mix =
+                        |col: &[Vec3]| -> Vec3 { (0..3).map(|k| col[corners[k] as usize] * w[k]).sum() };
                     NodeInit {
                         position: mix(nodes.positions()),
                         velocity: mix(nodes.velocities()),

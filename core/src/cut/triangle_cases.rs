@@ -181,9 +181,8 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
             uniq.push(p);
         }
     }
-    let interior = |f: Option<crate::cut::record::FacePoint>| {
-        f.filter(|fp| fp.bary.min_element() > FACE_MARGIN)
-    };
+    let interior =
+        |f: Option<crate::cut::record::FacePoint>| f.filter(|fp| fp.bary.min_element() > FACE_MARGIN);
     match uniq.len() {
         0 => TriangleCase::NoChange,
         1 => {
@@ -217,7 +216,11 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
             } else {
                 None
             };
-            TriangleCase::Complete { entry: a, exit: b, mid }
+            TriangleCase::Complete {
+                entry: a,
+                exit: b,
+                mid,
+            }
         }
         _ => TriangleCase::Skipped(SkipReason::TooManyCrossings),
     }

@@ -127,7 +127,10 @@ mod tests {
         ];
         let t = ear_clip(&pts).unwrap();
         assert_eq!(t.len(), 3);
-        let area: f32 = t.iter().map(|t| 0.5 * cross2(pts[t[0]], pts[t[1]], pts[t[2]])).sum();
+        let area: f32 = t
+            .iter()
+            .map(|t| 0.5 * cross2(pts[t[0]], pts[t[1]], pts[t[2]]))
+            .sum();
         assert!((area - 1.0).abs() < 1e-6);
         assert!(t.iter().all(|t| cross2(pts[t[0]], pts[t[1]], pts[t[2]]) > 0.0));
     }

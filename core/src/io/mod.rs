@@ -134,7 +134,10 @@ fn format_of(path: &Path) -> Result<MeshFormat, MeshReadError> {
             path,
             None,
             MeshReadErrorKind::UnknownFormat {
-                extension: path.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default(),
+                extension: path
+                    .extension()
+                    .map(|e| e.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
                 supported: SUPPORTED_EXTENSIONS,
             },
         )
@@ -221,7 +224,10 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
     let repeated = |e: usize, t: &[u32]| -> Result<(), MeshReadError> {
         for k in 0..t.len() {
             if t[..k].contains(&t[k]) {
-                return Err(err(MeshReadErrorKind::RepeatedNode { element: e, node: t[k] }));
+                return Err(err(MeshReadErrorKind::RepeatedNode {
+                    element: e,
+                    node: t[k],
+                }));
             }
         }
         Ok(())
@@ -232,9 +238,15 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
                 repeated(e, t)?;
                 let (a, b, c) = (p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
                 let area = triangle_area_f64(a, b, c);
-                let l2 = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared()) as f64;
+                let l2 = (b - a)
+                    .length_squared()
+                    .max((c - b).length_squared())
+                    .max((a - c).length_squared()) as f64;
                 if !(area > DEGENERATE_REL * l2) {
-                    return Err(err(MeshReadErrorKind::Degenerate { element: e, measure: area }));
+                    return Err(err(MeshReadErrorKind::Degenerate {
+                        element: e,
+                        measure: area,
+                    }));
                 }
             }
         }
@@ -248,10 +260,16 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
                     .map(|k| (q[k[0]] - q[k[1]]).length() as f64)
                     .fold(0.0, f64::max);
                 if !(vol.abs() > DEGENERATE_REL * l * l * l) {
-                    return Err(err(MeshReadErrorKind::Degenerate { element: e, measure: vol }));
+                    return Err(err(MeshReadErrorKind::Degenerate {
+                        element: e,
+                        measure: vol,
+                    }));
                 }
                 if vol < 0.0 {
-                    return Err(err(MeshReadErrorKind::Inverted { element: e, volume: vol }));
+                    return Err(err(MeshReadErrorKind::Inverted {
+                        element: e,
+                        volume: vol,
+                    }));
                 }
             }
         }
@@ -262,7 +280,10 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
 fn write_format(path: &Path, writable: &'static str) -> Result<MeshFormat, MeshWriteError> {
     MeshFormat::from_path(path).ok_or_else(|| MeshWriteError::UnknownFormat {
         path: path.to_path_buf(),
-        extension: path.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default(),
+        extension: path
+            .extension()
+            .map(|e| e.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         supported: writable,
     })
 }

@@ -91,7 +91,10 @@ fn parse_obj(path: &Path, text: &str) -> Result<(SurfaceMesh, ObjReadInfo), Mesh
                     })?;
                     c[k] = parse_f64(t).ok_or_else(|| {
                         err(K::Syntax {
-                            what: format!("vertex {}: coordinate {axis} is not a number: {t:?}", positions.len()),
+                            what: format!(
+                                "vertex {}: coordinate {axis} is not a number: {t:?}",
+                                positions.len()
+                            ),
                         })
                     })?;
                     check_finite(path, Some(line), positions.len(), axis, c[k])?;
@@ -105,7 +108,10 @@ fn parse_obj(path: &Path, text: &str) -> Result<(SurfaceMesh, ObjReadInfo), Mesh
                         Some(t) => {
                             c[k] = parse_f64(t).ok_or_else(|| {
                                 err(K::Syntax {
-                                    what: format!("texture coordinate {}: {axis} is not a number: {t:?}", texcoords.len()),
+                                    what: format!(
+                                        "texture coordinate {}: {axis} is not a number: {t:?}",
+                                        texcoords.len()
+                                    ),
                                 })
                             })?;
                             check_finite(path, Some(line), texcoords.len(), axis, c[k])?;
@@ -226,7 +232,13 @@ pub(crate) fn write_obj_parts(
     let f = std::fs::File::create(path).map_err(|e| MeshWriteError::io(path, e))?;
     let mut w = std::io::BufWriter::new(f);
     let io = |e| MeshWriteError::io(path, e);
-    writeln!(w, "# written by incise: {} vertices, {} triangles", positions.len(), triangles.len()).map_err(io)?;
+    writeln!(
+        w,
+        "# written by incise: {} vertices, {} triangles",
+        positions.len(),
+        triangles.len()
+    )
+    .map_err(io)?;
     for p in positions {
         writeln!(w, "v {} {} {}", p.x, p.y, p.z).map_err(io)?;
     }

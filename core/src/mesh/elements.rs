@@ -141,7 +141,7 @@ impl<const N: usize> ElementSet<N> {
     }
 
     /// Iterates over `(slot, nodes)` of the live elements, in slot order.
-    pub fn iter(&self) -> impl Iterator<Item = (usize, [u32; N])> + '_ {
+    pub fn iter(&self) -> impl Iterator<Item = (usize, [u32; N])> + Clone + '_ {
         self.nodes
             .iter()
             .enumerate()

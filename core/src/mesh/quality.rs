@@ -77,9 +77,13 @@ pub fn tet_quality(p: [Vec3; 4]) -> TetQuality {
         .map(|f| 0.5 * (q[f[1]] - q[f[0]]).cross(q[f[2]] - q[f[0]]).length())
         .sum();
     let r_in = 3.0 * volume.abs() / area_sum;
-    let num = a.length_squared() * b.cross(c) + b.length_squared() * c.cross(a) + c.length_squared() * a.cross(b);
+    let num =
+        a.length_squared() * b.cross(c) + b.length_squared() * c.cross(a) + c.length_squared() * a.cross(b);
     let r_circ = num.length() / (2.0 * six_v.abs());
-    let l_max = TET_EDGES.iter().map(|e| (q[e[0]] - q[e[1]]).length()).fold(0.0, f64::max);
+    let l_max = TET_EDGES
+        .iter()
+        .map(|e| (q[e[0]] - q[e[1]]).length())
+        .fold(0.0, f64::max);
     let rho = if r_circ.is_finite() && r_circ > 0.0 && r_in.is_finite() {
         (3.0 * r_in / r_circ).copysign(volume)
     } else {
@@ -90,7 +94,11 @@ pub fn tet_quality(p: [Vec3; 4]) -> TetQuality {
         min_dihedral_deg: d.iter().copied().fold(f64::INFINITY, f64::min),
         max_dihedral_deg: d.iter().copied().fold(0.0, f64::max),
         radius_ratio: rho,
-        aspect: if r_in > 0.0 { l_max / (2.0 * 6f64.sqrt() * r_in) } else { f64::INFINITY },
+        aspect: if r_in > 0.0 {
+            l_max / (2.0 * 6f64.sqrt() * r_in)
+        } else {
+            f64::INFINITY
+        },
         volume,
     }
 }
@@ -105,14 +113,22 @@ pub fn triangle_quality(p: [Vec3; 3]) -> TriangleQuality {
         let c = (u.dot(v) / (u.length() * v.length())).clamp(-1.0, 1.0);
         angles[i] = if c.is_finite() { c.acos().to_degrees() } else { 0.0 };
     }
-    let l = [(q[1] - q[0]).length(), (q[2] - q[1]).length(), (q[0] - q[2]).length()];
+    let l = [
+        (q[1] - q[0]).length(),
+        (q[2] - q[1]).length(),
+        (q[0] - q[2]).length(),
+    ];
     let area = 0.5 * (q[1] - q[0]).cross(q[2] - q[0]).length();
     let r_in = 2.0 * area / (l[0] + l[1] + l[2]);
     let l_max = l[0].max(l[1]).max(l[2]);
     TriangleQuality {
         min_angle_deg: angles.iter().copied().fold(f64::INFINITY, f64::min),
         max_angle_deg: angles.iter().copied().fold(0.0, f64::max),
-        aspect: if r_in > 0.0 { l_max / (2.0 * 3f64.sqrt() * r_in) } else { f64::INFINITY },
+        aspect: if r_in > 0.0 {
+            l_max / (2.0 * 3f64.sqrt() * r_in)
+        } else {
+            f64::INFINITY
+        },
         area,
     }
 }

@@ -261,3 +261,52 @@ fn spring_laws_agree_with_their_tangents() {
         }
     }
 }
+
+#[test]
+fn topology_matches_a_global_sort_reference() {
+    use crate::mesh::geometry::{TET_EDGES, TET_FACES};
+    let b = tet_block(3, 1.0);
+    let mut obj = VolumeBuilder::new(b.positions, b.tets).build().unwrap();
+    // Free a few slots so dead elements are skipped.
+    {
+        let parts = obj.parts_mut();
+        let tets = parts.tets.unwrap();
+        for s in [0usize, 7, 40] {
+            tets.remove(s);
+        }
+    }
+    obj.rebuild_topology();
+    let tets = obj.tets().unwrap();
+    let mut pairs: Vec<([u32; 2], u32)> = Vec::new();
+    let mut faces: Vec<([u32; 3], u32)> = Vec::new();
+    for (slot, t) in tets.iter() {
+        for e in TET_EDGES {
+            let (a, b) = (t[e[0]], t[e[1]]);
+            pairs.push(([a.min(b), a.max(b)], slot as u32));
+        }
+        for f in TET_FACES {
+            let mut s = [t[f[0]], t[f[1]], t[f[2]]];
+            s.sort_unstable();
+            faces.push((s, slot as u32));
+        }
+    }
+    pairs.sort_unstable();
+    faces.sort_unstable();
+    let mut edges: Vec<[u32; 2]> = pairs.iter().map(|p| p.0).collect();
+    edges.dedup();
+    let topo = obj.topology();
+    assert_eq!(topo.edges(), edges.as_slice());
+    for (i, e) in edges.iter().enumerate() {
+        let want: Vec<u32> = pairs.iter().filter(|p| p.0 == *e).map(|p| p.1).collect();
+        assert_eq!(topo.edge_elements().row(i), want.as_slice(), "edge {e:?}");
+    }
+    let mut uf: Vec<[u32; 3]> = faces.iter().map(|f| f.0).collect();
+    uf.dedup();
+    assert_eq!(topo.faces().unwrap(), uf.as_slice());
+    for (i, f) in uf.iter().enumerate() {
+        let want: Vec<u32> = faces.iter().filter(|p| p.0 == *f).map(|p| p.1).collect();
+        let got = topo.face_tets().unwrap()[i];
+        assert_eq!(got[0], want[0]);
+        assert_eq!(got[1], *want.get(1).unwrap_or(&crate::ids::INVALID));
+    }
+}

@@ -127,6 +127,97 @@ fn sorted3(mut f: [u32; 3]) -> [u32; 3] {
     f
 }
 
+/// Unique edges and edge → element rows from `(sorted edge, slot)` pairs given in
+/// ascending slot order.
+fn bucket_edges(
+    node_count: usize,
+    pairs: impl Iterator<Item = ([u32; 2], u32)> + Clone,
+) -> (Vec<[u32; 2]>, Csr) {
+    let mut start = vec![0u32; node_count + 1];
+    let mut total = 0usize;
+    for (e, _) in pairs.clone() {
+        start[e[0] as usize + 1] += 1;
+        total += 1;
+    }
+    for i in 0..node_count {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut entries = vec![(0u32, 0u32); total];
+    for (e, slot) in pairs {
+        let f = &mut fill[e[0] as usize];
+        entries[*f as usize] = (e[1], slot);
+        *f += 1;
+    }
+    let mut edges = Vec::with_capacity(total / 2 + 1);
+    let mut offsets = Vec::with_capacity(total / 2 + 2);
+    let mut items = Vec::with_capacity(total);
+    offsets.push(0u32);
+    for a in 0..node_count {
+        let bucket = &mut entries[start[a] as usize..start[a + 1] as usize];
+        // Stable by the other node: slots stay ascending within an edge.
+        bucket.sort_by_key(|&(b, _)| b);
+        let mut i = 0;
+        while i < bucket.len() {
+            let b = bucket[i].0;
+            while i < bucket.len() && bucket[i].0 == b {
+                items.push(bucket[i].1);
+                i += 1;
+            }
+            edges.push([a as u32, b]);
+            offsets.push(items.len() as u32);
+        }
+    }
+    (edges, Csr { offsets, items })
+}
+
+/// Unique faces (sorted nodes, lexicographic order) of the tets, with their one or two
+/// tets (`INVALID` second for a boundary face; a third tet overwrites the second, which
+/// the well-formedness check reports).
+fn bucket_faces(node_count: usize, tets: &TetSet) -> (Vec<[u32; 3]>, Vec<[u32; 2]>) {
+    let mut start = vec![0u32; node_count + 1];
+    let mut total = 0usize;
+    for (_, t) in tets.iter() {
+        for f in TET_FACES {
+            let s = sorted3([t[f[0]], t[f[1]], t[f[2]]]);
+            start[s[0] as usize + 1] += 1;
+            total += 1;
+        }
+    }
+    for i in 0..node_count {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut entries = vec![([0u32; 2], 0u32); total];
+    for (slot, t) in tets.iter() {
+        for f in TET_FACES {
+            let s = sorted3([t[f[0]], t[f[1]], t[f[2]]]);
+            let k = &mut fill[s[0] as usize];
+            entries[*k as usize] = ([s[1], s[2]], slot as u32);
+            *k += 1;
+        }
+    }
+    let mut faces = Vec::with_capacity(total / 2 + 1);
+    let mut ft: Vec<[u32; 2]> = Vec::with_capacity(total / 2 + 1);
+    for a in 0..node_count {
+        let bucket = &mut entries[start[a] as usize..start[a + 1] as usize];
+        bucket.sort_by_key(|&(bc, _)| bc);
+        let mut i = 0;
+        while i < bucket.len() {
+            let bc = bucket[i].0;
+            let mut pair = [bucket[i].1, INVALID];
+            i += 1;
+            while i < bucket.len() && bucket[i].0 == bc {
+                pair[1] = bucket[i].1;
+                i += 1;
+            }
+            faces.push([a as u32, bc[0], bc[1]]);
+            ft.push(pair);
+        }
+    }
+    (faces, ft)
+}
+
 impl Topology {
     /// Derives the topology of `node_count` nodes with the given elements and springs.
     ///
@@ -140,56 +231,27 @@ impl Topology {
         springs: &SpringSet,
         epoch: u64,
     ) -> Self {
-        let mut edge_list: Vec<([u32; 2], u32)> = Vec::new();
-        if let Some(tets) = tets {
-            for (slot, t) in tets.iter() {
-                for e in TET_EDGES {
-                    edge_list.push((sorted2(t[e[0]], t[e[1]]), slot as u32));
-                }
-            }
-        } else {
-            for (slot, t) in triangles.iter() {
-                for e in TRI_EDGES {
-                    edge_list.push((sorted2(t[e[0]], t[e[1]]), slot as u32));
-                }
-            }
-        }
-        edge_list.sort_unstable();
-        let mut edges: Vec<[u32; 2]> = Vec::new();
-        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(edge_list.len());
-        for (e, el) in edge_list {
-            if edges.last() != Some(&e) {
-                edges.push(e);
-            }
-            pairs.push(((edges.len() - 1) as u32, el));
-        }
-        let edge_elements = Csr::from_pairs(edges.len(), pairs.iter().copied());
+        // Linear-time build (a cut re-derives this after every re-mesh): bucket each
+        // element edge by its smaller node (counting sort), then sort each small bucket by
+        // (other node, slot). Buckets in node order give the edges in lexicographic order
+        // and each edge's elements in ascending slot order, exactly as a global sort would.
+        let (edges, edge_elements) = match tets {
+            Some(tets) => bucket_edges(
+                node_count,
+                tets.iter()
+                    .flat_map(|(slot, t)| TET_EDGES.map(|e| (sorted2(t[e[0]], t[e[1]]), slot as u32))),
+            ),
+            None => bucket_edges(
+                node_count,
+                triangles
+                    .iter()
+                    .flat_map(|(slot, t)| TRI_EDGES.map(|e| (sorted2(t[e[0]], t[e[1]]), slot as u32))),
+            ),
+        };
 
         let (faces, face_tets) = match tets {
             Some(tets) => {
-                let mut fl: Vec<([u32; 3], u32)> = Vec::new();
-                for (slot, t) in tets.iter() {
-                    for f in TET_FACES {
-                        fl.push((sorted3([t[f[0]], t[f[1]], t[f[2]]]), slot as u32));
-                    }
-                }
-                fl.sort_unstable();
-                let mut faces: Vec<[u32; 3]> = Vec::new();
-                let mut ft: Vec<[u32; 2]> = Vec::new();
-                for (f, tet) in fl {
-                    if faces.last() == Some(&f) {
-                        let last = ft.last_mut().unwrap();
-                        if last[1] == INVALID {
-                            last[1] = tet;
-                        } else {
-                            // A third tet on one face: keep the table (the check reports it).
-                            last[1] = tet;
-                        }
-                    } else {
-                        faces.push(f);
-                        ft.push([tet, INVALID]);
-                    }
-                }
+                let (faces, ft) = bucket_faces(node_count, tets);
                 (Some(faces), Some(ft))
             }
             None => (None, None),

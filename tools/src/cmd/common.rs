@@ -32,7 +32,11 @@ pub fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), Failure>
 
 /// Writes every object (OBJ, and VTU for volumes), a render of the first object with the
 /// cut highlighted (`render.png`) and `report.json` into `dir`.
-pub fn write_outputs(dir: &Path, sim: &Simulation, report: &serde_json::Value) -> Result<Vec<String>, Failure> {
+pub fn write_outputs(
+    dir: &Path,
+    sim: &Simulation,
+    report: &serde_json::Value,
+) -> Result<Vec<String>, Failure> {
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create {}", dir.display()))
         .map_err(Failure::input)?;

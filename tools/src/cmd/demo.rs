@@ -80,13 +80,22 @@ impl Drop for KillOnDrop {
 /// Runs `incise demo`.
 pub fn run(args: Args) -> Result<(), Failure> {
     let data = data_dir();
-    let scene_path = args.scene.clone().unwrap_or_else(|| data.join("scenes/demo.toml"));
-    let stroke = args.path.clone().unwrap_or_else(|| data.join("strokes/demo_scalpel.csv"));
-    incise_ipc::stroke::read_stroke(&stroke).map_err(Failure::input)?;
-    let session = args
-        .session
+    let scene_path = args
+        .scene
         .clone()
-        .unwrap_or_else(|| format!("demo-{}-{}", std::process::id(), Instant::now().elapsed().subsec_nanos()));
+        .unwrap_or_else(|| data.join("scenes/demo.toml"));
+    let stroke = args
+        .path
+        .clone()
+        .unwrap_or_else(|| data.join("strokes/demo_scalpel.csv"));
+    incise_ipc::stroke::read_stroke(&stroke).map_err(Failure::input)?;
+    let session = args.session.clone().unwrap_or_else(|| {
+        format!(
+            "demo-{}-{}",
+            std::process::id(),
+            Instant::now().elapsed().subsec_nanos()
+        )
+    });
     let haptic = match &args.haptic_loop {
         Some(p) => p.clone(),
         None => haptic_loop_binary().map_err(Failure::input)?,
@@ -205,13 +214,20 @@ pub fn run(args: Args) -> Result<(), Failure> {
     );
     println!(
         "  haptic: {} ticks, {} missed deadlines, period p99 {} us, round trip p50 {} us p99 {} us, max |F| {} N",
-        h["ticks"], h["missed_deadlines"], h["period"]["p99"], h["round_trip"]["p50"], h["round_trip"]["p99"], h["max_force"]
+        h["ticks"],
+        h["missed_deadlines"],
+        h["period"]["p99"],
+        h["round_trip"]["p50"],
+        h["round_trip"]["p99"],
+        h["max_force"]
     );
     for w in written {
         println!("  wrote {w}");
     }
     if let Err(e) = well_formed.and(conforming) {
-        return Err(Failure::property(anyhow!("the cut mesh violates an invariant: {e}")));
+        return Err(Failure::property(anyhow!(
+            "the cut mesh violates an invariant: {e}"
+        )));
     }
     Ok(())
 }

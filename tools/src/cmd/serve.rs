@@ -54,14 +54,18 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let mut loaded = load_scene(&args.scene).map_err(Failure::input)?;
     if let Some(t) = args.threads {
         if !(1..=256).contains(&t) {
-            return Err(Failure::input(anyhow::anyhow!("--threads {t} must be in 1..=256")));
+            return Err(Failure::input(anyhow::anyhow!(
+                "--threads {t} must be in 1..=256"
+            )));
         }
         loaded.threads = t;
     }
     if let Some(d) = args.duration
         && !(d.is_finite() && d > 0.0)
     {
-        return Err(Failure::input(anyhow::anyhow!("--duration {d} must be finite and > 0")));
+        return Err(Failure::input(anyhow::anyhow!(
+            "--duration {d} must be finite and > 0"
+        )));
     }
     let mut sim = Simulation::new(loaded, cut_parameters(args.epsilon)?).map_err(Failure::input)?;
     let mut endpoint = CoreEndpoint::open(&args.session)
@@ -70,7 +74,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst)).context("installing the signal handler")?;
+        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
+            .context("installing the signal handler")?;
     }
     eprintln!(
         "incise serve: session {:?}, {} object(s), tools {:?}, waiting for incise-haptic-loop",

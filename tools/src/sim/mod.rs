@@ -137,7 +137,11 @@ impl Simulation {
         let mut tools = Vec::new();
         for spec in loaded.tools {
             if spec.kind != "scalpel" {
-                bail!("tool {}: {} is not supported yet (scalpel only)", spec.id, spec.kind);
+                bail!(
+                    "tool {}: {} is not supported yet (scalpel only)",
+                    spec.id,
+                    spec.kind
+                );
             }
             let cutters = loaded
                 .scene
@@ -147,7 +151,9 @@ impl Simulation {
                 .collect::<Vec<_>>();
             debug_assert_eq!(cutters.len(), n);
             tools.push(ToolRuntime {
-                scalpel: Scalpel { length: spec.blade_length },
+                scalpel: Scalpel {
+                    length: spec.blade_length,
+                },
                 spec,
                 previous: None,
                 current: None,
@@ -196,7 +202,11 @@ impl Simulation {
             self.totals.rejected_poses += 1;
             return r;
         }
-        let tool = self.tools.iter_mut().find(|t| t.spec.id == id).expect("validated");
+        let tool = self
+            .tools
+            .iter_mut()
+            .find(|t| t.spec.id == id)
+            .expect("validated");
         tool.current = Some(Pose {
             position: pose.position,
             orientation: pose.orientation.normalize(),
@@ -238,7 +248,9 @@ impl Simulation {
         }
         if self.dynamics_enabled {
             let t = Instant::now();
-            self.pipeline.step(&mut self.scene).context("dynamics step rejected")?;
+            self.pipeline
+                .step(&mut self.scene)
+                .context("dynamics step rejected")?;
             self.totals.stage_seconds.dynamics += t.elapsed().as_secs_f64();
         }
         self.totals.steps += 1;
@@ -252,7 +264,9 @@ impl Simulation {
         tool.previous = Some(cur);
         let e0 = tool.scalpel.active_edge(prev.position, prev.orientation);
         let e1 = tool.scalpel.active_edge(cur.position, cur.orientation);
-        let normal = tool.scalpel.sweep_normal((prev.position, prev.orientation), (cur.position, cur.orientation));
+        let normal = tool
+            .scalpel
+            .sweep_normal((prev.position, prev.orientation), (cur.position, cur.orientation));
         let mut touching = false;
         let mut cutting = false;
         let mut collision = Duration::ZERO;
@@ -282,7 +296,11 @@ impl Simulation {
         // Cutting resistance: the material's breaking force against the cut motion,
         // smoothed so that re-meshing never makes it jump.
         let motion = cur.position - prev.position;
-        let breaking = self.scene.objects().first().map_or(0.0, |o| o.material().breaking_force);
+        let breaking = self
+            .scene
+            .objects()
+            .first()
+            .map_or(0.0, |o| o.material().breaking_force);
         let target = if cutting || touching {
             -motion.normalize_or_zero() * breaking
         } else {

@@ -106,7 +106,9 @@ pub fn serve(
         {
             anyhow::bail!("no haptic process connected within {:.1} s", t.as_secs_f64());
         }
-        endpoint.latest_tool_states(&mut states).context("receiving tool states")?;
+        endpoint
+            .latest_tool_states(&mut states)
+            .context("receiving tool states")?;
         let c = endpoint.counters();
         if c.peer_restarts != restarts {
             restarts = c.peer_restarts;
@@ -172,7 +174,10 @@ pub fn serve(
                 if endpoint.peer_alive() { "up" } else { "down" }
             );
         }
-        if options.exit_when_stroke_ends && !last_seq.is_empty() && last_seq.iter().all(|e| ended.contains(&e.0)) {
+        if options.exit_when_stroke_ends
+            && !last_seq.is_empty()
+            && last_seq.iter().all(|e| ended.contains(&e.0))
+        {
             let at = *ended_at.get_or_insert_with(Instant::now);
             if at.elapsed() >= options.settle {
                 report.stop_reason = "stroke ended".into();
