@@ -191,7 +191,7 @@ impl DeformableObject {
     /// Bumps the epoch and derives the topology anew from the current sets.
     pub fn rebuild_topology(&mut self) {
         self.epoch += 1;
-        self.topology = Topology::build(
+        self.topology.rebuild(
             self.nodes.len(),
             &self.triangles,
             self.tets.as_ref(),

@@ -22,22 +22,36 @@ pub struct Csr {
 impl Csr {
     /// Builds rows from `(row, item)` pairs; items keep their input order within a row.
     pub fn from_pairs(rows: usize, pairs: impl Iterator<Item = (u32, u32)> + Clone) -> Self {
-        let mut counts = vec![0u32; rows + 1];
+        let mut csr = Self::default();
+        csr.refill(rows, pairs, &mut Vec::new());
+        csr
+    }
+
+    /// Rebuilds the rows in place from `(row, item)` pairs, reusing the buffers
+    /// (`fill` is scratch).
+    pub fn refill(
+        &mut self,
+        rows: usize,
+        pairs: impl Iterator<Item = (u32, u32)> + Clone,
+        fill: &mut Vec<u32>,
+    ) {
+        self.offsets.clear();
+        self.offsets.resize(rows + 1, 0);
         for (r, _) in pairs.clone() {
-            counts[r as usize + 1] += 1;
+            self.offsets[r as usize + 1] += 1;
         }
         for i in 0..rows {
-            counts[i + 1] += counts[i];
+            self.offsets[i + 1] += self.offsets[i];
         }
-        let offsets = counts.clone();
-        let mut fill = counts;
-        let mut items = vec![0u32; *offsets.last().unwrap_or(&0) as usize];
+        fill.clear();
+        fill.extend_from_slice(&self.offsets);
+        self.items.clear();
+        self.items.resize(*self.offsets.last().unwrap_or(&0) as usize, 0);
         for (r, it) in pairs {
             let slot = &mut fill[r as usize];
-            items[*slot as usize] = it;
+            self.items[*slot as usize] = it;
             *slot += 1;
         }
-        Self { offsets, items }
     }
     /// Number of rows.
     #[inline]
@@ -106,9 +120,26 @@ pub enum TopologyError {
     },
 }
 
+/// Reusable buffers of a rebuild (so a cut's rebuild does not fault fresh pages in).
+/// Never part of a topology's value: any two compare equal.
+#[derive(Clone, Debug, Default)]
+struct Scratch {
+    start: Vec<u32>,
+    fill: Vec<u32>,
+    edge_entries: Vec<(u32, u32)>,
+    face_entries: Vec<([u32; 2], u32)>,
+}
+
+impl PartialEq for Scratch {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 /// Connectivity derived from an object's elements and springs.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Topology {
+    scratch: Scratch,
     epoch: u64,
     node_count: usize,
     edges: Vec<[u32; 2]>,
@@ -128,12 +159,17 @@ fn sorted3(mut f: [u32; 3]) -> [u32; 3] {
 }
 
 /// Unique edges and edge → element rows from `(sorted edge, slot)` pairs given in
-/// ascending slot order.
+/// ascending slot order, written into `edges` and `csr`.
 fn bucket_edges(
     node_count: usize,
     pairs: impl Iterator<Item = ([u32; 2], u32)> + Clone,
-) -> (Vec<[u32; 2]>, Csr) {
-    let mut start = vec![0u32; node_count + 1];
+    edges: &mut Vec<[u32; 2]>,
+    csr: &mut Csr,
+    sc: &mut Scratch,
+) {
+    let start = &mut sc.start;
+    start.clear();
+    start.resize(node_count + 1, 0);
     let mut total = 0usize;
     for (e, _) in pairs.clone() {
         start[e[0] as usize + 1] += 1;
@@ -142,17 +178,20 @@ fn bucket_edges(
     for i in 0..node_count {
         start[i + 1] += start[i];
     }
-    let mut fill = start.clone();
-    let mut entries = vec![(0u32, 0u32); total];
+    sc.fill.clear();
+    sc.fill.extend_from_slice(start);
+    let entries = &mut sc.edge_entries;
+    entries.clear();
+    entries.resize(total, (0, 0));
     for (e, slot) in pairs {
-        let f = &mut fill[e[0] as usize];
+        let f = &mut sc.fill[e[0] as usize];
         entries[*f as usize] = (e[1], slot);
         *f += 1;
     }
-    let mut edges = Vec::with_capacity(total / 2 + 1);
-    let mut offsets = Vec::with_capacity(total / 2 + 2);
-    let mut items = Vec::with_capacity(total);
-    offsets.push(0u32);
+    edges.clear();
+    csr.offsets.clear();
+    csr.items.clear();
+    csr.offsets.push(0u32);
     for a in 0..node_count {
         let bucket = &mut entries[start[a] as usize..start[a + 1] as usize];
         // Stable by the other node: slots stay ascending within an edge.
@@ -161,21 +200,28 @@ fn bucket_edges(
         while i < bucket.len() {
             let b = bucket[i].0;
             while i < bucket.len() && bucket[i].0 == b {
-                items.push(bucket[i].1);
+                csr.items.push(bucket[i].1);
                 i += 1;
             }
             edges.push([a as u32, b]);
-            offsets.push(items.len() as u32);
+            csr.offsets.push(csr.items.len() as u32);
         }
     }
-    (edges, Csr { offsets, items })
 }
 
 /// Unique faces (sorted nodes, lexicographic order) of the tets, with their one or two
 /// tets (`INVALID` second for a boundary face; a third tet overwrites the second, which
 /// the well-formedness check reports).
-fn bucket_faces(node_count: usize, tets: &TetSet) -> (Vec<[u32; 3]>, Vec<[u32; 2]>) {
-    let mut start = vec![0u32; node_count + 1];
+fn bucket_faces(
+    node_count: usize,
+    tets: &TetSet,
+    faces: &mut Vec<[u32; 3]>,
+    ft: &mut Vec<[u32; 2]>,
+    sc: &mut Scratch,
+) {
+    let start = &mut sc.start;
+    start.clear();
+    start.resize(node_count + 1, 0);
     let mut total = 0usize;
     for (_, t) in tets.iter() {
         for f in TET_FACES {
@@ -187,18 +233,21 @@ fn bucket_faces(node_count: usize, tets: &TetSet) -> (Vec<[u32; 3]>, Vec<[u32; 2
     for i in 0..node_count {
         start[i + 1] += start[i];
     }
-    let mut fill = start.clone();
-    let mut entries = vec![([0u32; 2], 0u32); total];
+    sc.fill.clear();
+    sc.fill.extend_from_slice(start);
+    let entries = &mut sc.face_entries;
+    entries.clear();
+    entries.resize(total, ([0; 2], 0));
     for (slot, t) in tets.iter() {
         for f in TET_FACES {
             let s = sorted3([t[f[0]], t[f[1]], t[f[2]]]);
-            let k = &mut fill[s[0] as usize];
+            let k = &mut sc.fill[s[0] as usize];
             entries[*k as usize] = ([s[1], s[2]], slot as u32);
             *k += 1;
         }
     }
-    let mut faces = Vec::with_capacity(total / 2 + 1);
-    let mut ft: Vec<[u32; 2]> = Vec::with_capacity(total / 2 + 1);
+    faces.clear();
+    ft.clear();
     for a in 0..node_count {
         let bucket = &mut entries[start[a] as usize..start[a + 1] as usize];
         bucket.sort_by_key(|&(bc, _)| bc);
@@ -215,7 +264,6 @@ fn bucket_faces(node_count: usize, tets: &TetSet) -> (Vec<[u32; 3]>, Vec<[u32; 2
             ft.push(pair);
         }
     }
-    (faces, ft)
 }
 
 impl Topology {
@@ -231,48 +279,66 @@ impl Topology {
         springs: &SpringSet,
         epoch: u64,
     ) -> Self {
+        let mut t = Self::default();
+        t.rebuild(node_count, triangles, tets, springs, epoch);
+        t
+    }
+
+    /// Derives the topology anew in place, reusing this one's buffers (same result as
+    /// [`Self::build`]).
+    pub fn rebuild(
+        &mut self,
+        node_count: usize,
+        triangles: &TriangleSet,
+        tets: Option<&TetSet>,
+        springs: &SpringSet,
+        epoch: u64,
+    ) {
         // Linear-time build (a cut re-derives this after every re-mesh): bucket each
         // element edge by its smaller node (counting sort), then sort each small bucket by
         // (other node, slot). Buckets in node order give the edges in lexicographic order
         // and each edge's elements in ascending slot order, exactly as a global sort would.
-        let (edges, edge_elements) = match tets {
+        let sc = &mut self.scratch;
+        match tets {
             Some(tets) => bucket_edges(
                 node_count,
                 tets.iter()
                     .flat_map(|(slot, t)| TET_EDGES.map(|e| (sorted2(t[e[0]], t[e[1]]), slot as u32))),
+                &mut self.edges,
+                &mut self.edge_elements,
+                sc,
             ),
             None => bucket_edges(
                 node_count,
                 triangles
                     .iter()
                     .flat_map(|(slot, t)| TRI_EDGES.map(|e| (sorted2(t[e[0]], t[e[1]]), slot as u32))),
+                &mut self.edges,
+                &mut self.edge_elements,
+                sc,
             ),
-        };
-
-        let (faces, face_tets) = match tets {
+        }
+        match tets {
             Some(tets) => {
-                let (faces, ft) = bucket_faces(node_count, tets);
-                (Some(faces), Some(ft))
+                let faces = self.faces.get_or_insert_with(Vec::new);
+                let ft = self.face_tets.get_or_insert_with(Vec::new);
+                bucket_faces(node_count, tets, faces, ft, sc);
             }
-            None => (None, None),
-        };
-
+            None => {
+                self.faces = None;
+                self.face_tets = None;
+            }
+        }
         let ep = springs.endpoints();
-        let node_springs = Csr::from_pairs(
+        self.node_springs.refill(
             node_count,
             ep.iter()
                 .enumerate()
                 .flat_map(|(s, e)| [(e[0], s as u32), (e[1], s as u32)]),
+            &mut sc.fill,
         );
-        Self {
-            epoch,
-            node_count,
-            edges,
-            edge_elements,
-            faces,
-            face_tets,
-            node_springs,
-        }
+        self.epoch = epoch;
+        self.node_count = node_count;
     }
 
     /// Epoch of the object when this topology was derived.
