@@ -12,6 +12,8 @@ pub mod run;
 pub mod safety;
 pub mod stats;
 
-pub use device::{DeviceLimits, DeviceSample, DeviceSpec, HapticDevice, NullDevice, ReplayDevice, ScriptedDevice};
+pub use device::{
+    DeviceLimits, DeviceSample, DeviceSpec, HapticDevice, NullDevice, ReplayDevice, ScriptedDevice,
+};
 pub use run::{ExitReason, ForceLogEntry, LoopConfig, LoopReport, run_loop};
 pub use safety::{ForceFilter, SafetyParameters};

@@ -128,15 +128,31 @@ fn main() {
 
 fn real_main() -> anyhow::Result<i32> {
     let args = Args::parse();
-    anyhow::ensure!(args.rate_hz > 0.0 && args.rate_hz <= 100_000.0, "--rate-hz must be in (0, 100000]");
-    anyhow::ensure!(args.max_force >= 0.0 && args.max_force.is_finite(), "--max-force must be >= 0");
-    anyhow::ensure!(args.max_force_rate >= 0.0 && args.max_force_rate.is_finite(), "--max-force-rate must be >= 0");
-    anyhow::ensure!(args.watchdog_ms > 0.0 && args.watchdog_ms.is_finite(), "--watchdog-ms must be > 0");
+    incise_ipc::quiet_iceoryx2_logging();
+    anyhow::ensure!(
+        args.rate_hz > 0.0 && args.rate_hz <= 100_000.0,
+        "--rate-hz must be in (0, 100000]"
+    );
+    anyhow::ensure!(
+        args.max_force >= 0.0 && args.max_force.is_finite(),
+        "--max-force must be >= 0"
+    );
+    anyhow::ensure!(
+        args.max_force_rate >= 0.0 && args.max_force_rate.is_finite(),
+        "--max-force-rate must be >= 0"
+    );
+    anyhow::ensure!(
+        args.watchdog_ms > 0.0 && args.watchdog_ms.is_finite(),
+        "--watchdog-ms must be > 0"
+    );
     // Install the SIGINT/SIGTERM capture before anything else (termination_requested() reads it).
     let _ = SignalHandler::termination_requested();
     let loaded = LoadedDevice::load(&args.device).context("loading the device")?;
     let config = make_config(&args, &loaded);
-    let limits = DeviceLimits { max_force: args.max_force, max_force_rate: args.max_force_rate };
+    let limits = DeviceLimits {
+        max_force: args.max_force,
+        max_force_rate: args.max_force_rate,
+    };
     let mut ctx = RunContext {
         session: args.session.clone(),
         tool_id: args.tool_id,
@@ -179,7 +195,10 @@ fn make_config(args: &Args, loaded: &LoadedDevice) -> LoopConfig {
     c.safety.max_force = args.max_force;
     c.safety.max_force_rate = args.max_force_rate;
     c.safety.watchdog = Duration::from_secs_f64(args.watchdog_ms * 1e-3);
-    let hold = args.watchdog_hold_ms.unwrap_or(args.watchdog_ms * 0.5).clamp(0.0, args.watchdog_ms);
+    let hold = args
+        .watchdog_hold_ms
+        .unwrap_or(args.watchdog_ms * 0.5)
+        .clamp(0.0, args.watchdog_ms);
     c.safety.hold = Duration::from_secs_f64(hold * 1e-3);
     c.duration = args.duration.map(|d| Duration::from_secs_f64(d.max(0.0)));
     c.tail = Duration::from_secs_f64(args.tail_ms.max(0.0) * 1e-3);
@@ -187,7 +206,9 @@ fn make_config(args: &Args, loaded: &LoadedDevice) -> LoopConfig {
         Some(d) => Some((d.as_secs_f64() * args.rate_hz) as usize + 16),
         None => loaded.ticks(c.period, c.tail),
     };
-    let cap = expected.unwrap_or(DEFAULT_LOG_CAPACITY).min(DEFAULT_LOG_CAPACITY * 6);
+    let cap = expected
+        .unwrap_or(DEFAULT_LOG_CAPACITY)
+        .min(DEFAULT_LOG_CAPACITY * 6);
     c.force_log_capacity = if args.force_log.is_some() { cap } else { 0 };
     c.record_capacity = if args.record.is_some() { cap } else { 0 };
     if let Some(v) = args.protocol_version {
@@ -211,8 +232,10 @@ fn run_on_thread(
     let stop = || SignalHandler::termination_requested();
     if args.realtime {
         let (cfg, dev, tx) = (config.clone(), loaded.clone(), tx.clone());
-        let mut builder =
-            ThreadBuilder::new().inherit_scheduling_attributes(false).scheduler(Scheduler::Fifo).priority(128);
+        let mut builder = ThreadBuilder::new()
+            .inherit_scheduling_attributes(false)
+            .scheduler(Scheduler::Fifo)
+            .priority(128);
         if let Some(core) = args.pin_core {
             builder = builder.affinity(&[core]);
         }
@@ -227,7 +250,8 @@ fn run_on_thread(
                 return rx.recv().context("loop thread ended without a result");
             }
             Err(e) => {
-                ctx.realtime_message = format!("SCHED_FIFO not permitted ({e:?}); running at normal priority");
+                ctx.realtime_message =
+                    format!("SCHED_FIFO not permitted ({e:?}); running at normal priority");
                 eprintln!("incise-haptic-loop: {}", ctx.realtime_message);
             }
         }
@@ -260,7 +284,8 @@ fn write_outputs(args: &Args, report: &LoopReport, ctx: &RunContext) -> anyhow::
         std::fs::write(p, text).with_context(|| format!("writing stats {}", p.display()))?;
     }
     if let Some(p) = &args.force_log {
-        write_force_log(p, &report.force_log).with_context(|| format!("writing force log {}", p.display()))?;
+        write_force_log(p, &report.force_log)
+            .with_context(|| format!("writing force log {}", p.display()))?;
     }
     if let Some(p) = &args.record {
         incise_haptic_loop::device::write_record(p, &report.record)?;

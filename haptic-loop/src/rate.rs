@@ -16,7 +16,11 @@ pub struct RateControl {
 impl RateControl {
     /// A rate control whose first deadline is one period after `start`.
     pub fn new(period: Duration, spin: Duration, start: Instant) -> Self {
-        Self { period, spin: spin.min(period), next: start + period }
+        Self {
+            period,
+            spin: spin.min(period),
+            next: start + period,
+        }
     }
 
     /// The nominal period.
@@ -30,7 +34,9 @@ impl RateControl {
     pub fn wait(&mut self) -> Instant {
         let target = self.next;
         let now = Instant::now();
-        if let Some(sleep) = target.checked_duration_since(now).and_then(|d| d.checked_sub(self.spin))
+        if let Some(sleep) = target
+            .checked_duration_since(now)
+            .and_then(|d| d.checked_sub(self.spin))
             && !sleep.is_zero()
         {
             std::thread::sleep(sleep);
@@ -50,7 +56,9 @@ impl RateControl {
 
 /// Pins the calling thread to CPU core `core`.
 pub fn pin_current_thread(core: usize) -> Result<(), String> {
-    ThreadHandle::from_self().set_affinity(&[core]).map_err(|e| format!("cannot pin to core {core}: {e:?}"))
+    ThreadHandle::from_self()
+        .set_affinity(&[core])
+        .map_err(|e| format!("cannot pin to core {core}: {e:?}"))
 }
 
 #[cfg(test)]

@@ -9,7 +9,9 @@
 use std::time::{Duration, Instant};
 
 use incise_ipc::wire::{Role, now_ns, state};
-use incise_ipc::{HandshakeError, HapticEndpoint, Hello, IpcError, PROTOCOL_VERSION, PeerState, Status, ToolState};
+use incise_ipc::{
+    HandshakeError, HapticEndpoint, Hello, IpcError, PROTOCOL_VERSION, PeerState, Status, ToolState,
+};
 
 use crate::device::HapticDevice;
 use crate::safety::{ForceFilter, SafetyParameters};
@@ -198,7 +200,13 @@ pub fn run_loop(
             }
         }
         ts.seq += 1;
-        let mut msg = ToolState::new(config.tool_id, ts.seq, sample.position, sample.orientation, sample.jaw);
+        let mut msg = ToolState::new(
+            config.tool_id,
+            ts.seq,
+            sample.position,
+            sample.orientation,
+            sample.jaw,
+        );
         msg.header.protocol_version = config.protocol_version;
         msg.buttons = sample.buttons;
         msg.timestamp_ns = now_ns();
@@ -211,7 +219,15 @@ pub fn run_loop(
         } else if config.record_capacity > 0 {
             stats.record_dropped += 1;
         }
-        take_models(&mut endpoint, &mut filter, &mut stats, &mut ts, config, start, now);
+        take_models(
+            &mut endpoint,
+            &mut filter,
+            &mut stats,
+            &mut ts,
+            config,
+            start,
+            now,
+        );
         if let Err(e) = poll_core(&mut endpoint, &mut filter, &mut ts) {
             device.apply_force([0.0; 3]);
             break (ExitReason::VersionMismatch, Some(e));
@@ -220,8 +236,16 @@ pub fn run_loop(
         device.apply_force(f);
         account_force(&mut stats, &mut ts, &filter, f, now, dt);
         if force_log.len() < force_log.capacity() {
-            let age = if ts.had_model { (now.saturating_sub(filter.model_received_at())).as_secs_f32() * 1e3 } else { -1.0 };
-            force_log.push(ForceLogEntry { t: now.as_secs_f64(), force: f, model_age_ms: age });
+            let age = if ts.had_model {
+                (now.saturating_sub(filter.model_received_at())).as_secs_f32() * 1e3
+            } else {
+                -1.0
+            };
+            force_log.push(ForceLogEntry {
+                t: now.as_secs_f64(),
+                force: f,
+                model_age_ms: age,
+            });
         } else if config.force_log_capacity > 0 {
             stats.force_log_dropped += 1;
         }
@@ -283,7 +307,9 @@ fn take_models(
             continue;
         }
         if m.sequence > ts.last_rtt_seq {
-            stats.round_trip.add(start.elapsed().saturating_sub(sent_at).as_secs_f64() * 1e6);
+            stats
+                .round_trip
+                .add(start.elapsed().saturating_sub(sent_at).as_secs_f64() * 1e6);
             ts.last_rtt_seq = m.sequence;
         }
         filter.set_model(m, now);
@@ -293,7 +319,11 @@ fn take_models(
 }
 
 /// Polls the handshake; a core restart drops the old model. Only a version mismatch is fatal.
-fn poll_core(endpoint: &mut HapticEndpoint, filter: &mut ForceFilter, ts: &mut TickState) -> Result<(), HandshakeError> {
+fn poll_core(
+    endpoint: &mut HapticEndpoint,
+    filter: &mut ForceFilter,
+    ts: &mut TickState,
+) -> Result<(), HandshakeError> {
     match endpoint.poll_handshake() {
         Err(e @ HandshakeError::VersionMismatch { .. }) => return Err(e),
         Ok(PeerState::Connected(h)) => {
@@ -311,10 +341,21 @@ fn poll_core(endpoint: &mut HapticEndpoint, filter: &mut ForceFilter, ts: &mut T
     Ok(())
 }
 
-fn account_force(stats: &mut LoopStats, ts: &mut TickState, filter: &ForceFilter, f: [f32; 3], now: Duration, dt: Duration) {
+fn account_force(
+    stats: &mut LoopStats,
+    ts: &mut TickState,
+    filter: &ForceFilter,
+    f: [f32; 3],
+    now: Duration,
+    dt: Duration,
+) {
     let n = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
     stats.max_force = stats.max_force.max(n);
-    let d = [f[0] - ts.prev_force[0], f[1] - ts.prev_force[1], f[2] - ts.prev_force[2]];
+    let d = [
+        f[0] - ts.prev_force[0],
+        f[1] - ts.prev_force[1],
+        f[2] - ts.prev_force[2],
+    ];
     let dn = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
     if dt > Duration::ZERO {
         stats.max_force_rate = stats.max_force_rate.max(dn / dt.as_secs_f32());

@@ -63,7 +63,12 @@ impl ForceFilter {
     /// A filter with no model (renders zero).
     pub fn new(params: SafetyParameters) -> Self {
         let hold = params.hold.min(params.watchdog);
-        Self { params: SafetyParameters { hold, ..params }, model: None, model_at: Duration::ZERO, output: [0.0; 3] }
+        Self {
+            params: SafetyParameters { hold, ..params },
+            model: None,
+            model_at: Duration::ZERO,
+            output: [0.0; 3],
+        }
     }
 
     /// The parameters in use.
@@ -124,11 +129,23 @@ impl ForceFilter {
             }
             None => [0.0; 3],
         };
-        let target = if target.iter().all(|c| c.is_finite()) { target } else { [0.0; 3] };
+        let target = if target.iter().all(|c| c.is_finite()) {
+            target
+        } else {
+            [0.0; 3]
+        };
         let step = self.params.max_force_rate * dt.max(0.0);
-        let d = [target[0] - self.output[0], target[1] - self.output[1], target[2] - self.output[2]];
+        let d = [
+            target[0] - self.output[0],
+            target[1] - self.output[1],
+            target[2] - self.output[2],
+        ];
         let d = clamp_magnitude(d, step);
-        let mut out = [self.output[0] + d[0], self.output[1] + d[1], self.output[2] + d[2]];
+        let mut out = [
+            self.output[0] + d[0],
+            self.output[1] + d[1],
+            self.output[2] + d[2],
+        ];
         if self.model.is_some() && self.expired(now) {
             out = [0.0; 3];
         }
@@ -152,7 +169,10 @@ mod tests {
     }
 
     fn fast() -> SafetyParameters {
-        SafetyParameters { max_force_rate: 1e9, ..SafetyParameters::default() }
+        SafetyParameters {
+            max_force_rate: 1e9,
+            ..SafetyParameters::default()
+        }
     }
 
     #[test]
@@ -160,7 +180,10 @@ mod tests {
         let mut f = ForceFilter::new(fast());
         f.set_model(model([0.5, 0.0, 0.0], -100.0, [0.0, 0.01, 0.0]), Duration::ZERO);
         let out = f.update([0.0, 0.0, 0.0], MS, 0.001);
-        assert!((out[0] - 0.5).abs() < 1e-6 && (out[1] - 1.0).abs() < 1e-6 && out[2] == 0.0, "{out:?}");
+        assert!(
+            (out[0] - 0.5).abs() < 1e-6 && (out[1] - 1.0).abs() < 1e-6 && out[2] == 0.0,
+            "{out:?}"
+        );
     }
 
     #[test]
@@ -174,7 +197,10 @@ mod tests {
 
     #[test]
     fn limits_the_rate_of_change() {
-        let p = SafetyParameters { max_force_rate: 500.0, ..SafetyParameters::default() };
+        let p = SafetyParameters {
+            max_force_rate: 500.0,
+            ..SafetyParameters::default()
+        };
         let mut f = ForceFilter::new(p);
         f.set_model(model([0.0, 0.0, 4.0], 0.0, [0.0; 3]), Duration::ZERO);
         let mut prev = [0.0f32; 3];
@@ -184,7 +210,10 @@ mod tests {
             assert!(d <= 0.5 + 1e-5, "tick {i}: |dF| = {d}");
             prev = out;
         }
-        assert!((prev[2] - 4.0).abs() < 1e-5, "reaches the target after 8 ticks: {prev:?}");
+        assert!(
+            (prev[2] - 4.0).abs() < 1e-5,
+            "reaches the target after 8 ticks: {prev:?}"
+        );
     }
 
     #[test]
@@ -195,9 +224,17 @@ mod tests {
         for i in 1..=60u32 {
             last = f.update([0.0; 3], MS * i, 0.001);
             let age = i as f32;
-            let expect = if age <= 25.0 { 2.0 } else { (2.0 * (50.0 - age) / 25.0).max(0.0) };
+            let expect = if age <= 25.0 {
+                2.0
+            } else {
+                (2.0 * (50.0 - age) / 25.0).max(0.0)
+            };
             if i >= 5 {
-                assert!((last[0] - expect).abs() < 1e-4, "t={i} ms: {} vs {expect}", last[0]);
+                assert!(
+                    (last[0] - expect).abs() < 1e-4,
+                    "t={i} ms: {} vs {expect}",
+                    last[0]
+                );
             }
             assert!(norm(last) <= 5.0);
             if i >= 50 {
@@ -210,11 +247,20 @@ mod tests {
 
     #[test]
     fn expiry_forces_zero_even_with_a_slow_rate_limit() {
-        let p = SafetyParameters { max_force_rate: 10.0, ..SafetyParameters::default() };
-        let mut f = ForceFilter::new(SafetyParameters { max_force_rate: 1e9, ..p });
+        let p = SafetyParameters {
+            max_force_rate: 10.0,
+            ..SafetyParameters::default()
+        };
+        let mut f = ForceFilter::new(SafetyParameters {
+            max_force_rate: 1e9,
+            ..p
+        });
         f.set_model(model([5.0, 0.0, 0.0], 0.0, [0.0; 3]), Duration::ZERO);
         f.update([0.0; 3], MS, 0.001);
-        let mut slow = ForceFilter { params: ForceFilter::new(p).params, ..f.clone() };
+        let mut slow = ForceFilter {
+            params: ForceFilter::new(p).params,
+            ..f.clone()
+        };
         for i in 2..=50u32 {
             slow.update([0.0; 3], MS * i, 0.001);
         }

@@ -37,7 +37,13 @@ pub struct Summary {
 impl Histogram {
     /// A histogram of `bins` 1-µs bins (allocated here, never again).
     pub fn new(bins: usize) -> Self {
-        Self { counts: vec![0; bins.max(1)], overflow: 0, count: 0, sum_us: 0.0, max_us: 0.0 }
+        Self {
+            counts: vec![0; bins.max(1)],
+            overflow: 0,
+            count: 0,
+            sum_us: 0.0,
+            max_us: 0.0,
+        }
     }
 
     /// Adds one value in microseconds.
@@ -75,7 +81,11 @@ impl Histogram {
     pub fn summary(&self) -> Summary {
         Summary {
             count: self.count,
-            mean: if self.count > 0 { self.sum_us / self.count as f64 } else { 0.0 },
+            mean: if self.count > 0 {
+                self.sum_us / self.count as f64
+            } else {
+                0.0
+            },
             p50: self.quantile(0.5),
             p99: self.quantile(0.99),
             max: self.max_us,

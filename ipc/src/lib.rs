@@ -16,3 +16,8 @@ pub mod wire;
 pub use endpoint::{CoreEndpoint, HandshakeError, HapticEndpoint, IpcError, PeerState};
 pub use validate::{ForceModelError, ToolStateError};
 pub use wire::{ForceModel, Hello, MessageHeader, PROTOCOL_VERSION, Role, Status, ToolState};
+
+/// Lowers iceoryx2's own logging to errors only (it warns, e.g., when no config file exists).
+pub fn quiet_iceoryx2_logging() {
+    iceoryx2::prelude::set_log_level(iceoryx2::prelude::LogLevel::Error);
+}

@@ -41,8 +41,13 @@ pub struct DeviceSample {
 
 impl DeviceSample {
     /// The identity pose at the origin.
-    pub const IDLE: Self =
-        Self { position: [0.0; 3], orientation: [0.0, 0.0, 0.0, 1.0], jaw: 0.0, buttons: 0, finished: false };
+    pub const IDLE: Self = Self {
+        position: [0.0; 3],
+        orientation: [0.0, 0.0, 0.0, 1.0],
+        jaw: 0.0,
+        buttons: 0,
+        finished: false,
+    };
 }
 
 /// A haptic device as the loop sees it. Implementations must not block or allocate in `read` and
@@ -96,8 +101,14 @@ mod tests {
     #[test]
     fn device_specs_parse() {
         assert_eq!("null".parse::<DeviceSpec>(), Ok(DeviceSpec::Null));
-        assert_eq!("scripted:a/b.csv".parse::<DeviceSpec>(), Ok(DeviceSpec::Scripted("a/b.csv".into())));
-        assert_eq!("replay:r.bin".parse::<DeviceSpec>(), Ok(DeviceSpec::Replay("r.bin".into())));
+        assert_eq!(
+            "scripted:a/b.csv".parse::<DeviceSpec>(),
+            Ok(DeviceSpec::Scripted("a/b.csv".into()))
+        );
+        assert_eq!(
+            "replay:r.bin".parse::<DeviceSpec>(),
+            Ok(DeviceSpec::Replay("r.bin".into()))
+        );
         assert!("scripted:".parse::<DeviceSpec>().is_err());
         assert!("phantom".parse::<DeviceSpec>().is_err());
     }

@@ -12,7 +12,10 @@ pub struct NullDevice {
 impl NullDevice {
     /// A null device reporting `limits`.
     pub fn new(limits: DeviceLimits) -> Self {
-        Self { limits, last_force: [0.0; 3] }
+        Self {
+            limits,
+            last_force: [0.0; 3],
+        }
     }
 
     /// The last force applied.

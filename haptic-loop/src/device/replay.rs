@@ -16,9 +16,17 @@ pub enum ReplayError {
         source: std::io::Error,
     },
     #[error("recording {path}: size {size} bytes is not a multiple of {record} (ToolState)")]
-    BadSize { path: PathBuf, size: usize, record: usize },
+    BadSize {
+        path: PathBuf,
+        size: usize,
+        record: usize,
+    },
     #[error("recording {path}: record {index}: {error}")]
-    BadRecord { path: PathBuf, index: usize, error: incise_ipc::validate::HeaderError },
+    BadRecord {
+        path: PathBuf,
+        index: usize,
+        error: incise_ipc::validate::HeaderError,
+    },
     #[error("recording {path} is empty")]
     Empty { path: PathBuf },
 }
@@ -26,25 +34,41 @@ pub enum ReplayError {
 /// Writes tool states as a recording: the raw 72-byte `ToolState` records, back to back
 /// (little-endian, as on the wire).
 pub fn write_record(path: &Path, states: &[ToolState]) -> Result<(), ReplayError> {
-    std::fs::write(path, bytemuck::cast_slice::<ToolState, u8>(states))
-        .map_err(|source| ReplayError::Io { path: path.to_path_buf(), source })
+    std::fs::write(path, bytemuck::cast_slice::<ToolState, u8>(states)).map_err(|source| ReplayError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Reads a recording written by [`write_record`], checking every record's header.
 pub fn read_record(path: &Path) -> Result<Vec<ToolState>, ReplayError> {
-    let bytes = std::fs::read(path).map_err(|source| ReplayError::Io { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| ReplayError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let record = size_of::<ToolState>();
     if bytes.len() % record != 0 {
-        return Err(ReplayError::BadSize { path: path.to_path_buf(), size: bytes.len(), record });
+        return Err(ReplayError::BadSize {
+            path: path.to_path_buf(),
+            size: bytes.len(),
+            record,
+        });
     }
     if bytes.is_empty() {
-        return Err(ReplayError::Empty { path: path.to_path_buf() });
+        return Err(ReplayError::Empty {
+            path: path.to_path_buf(),
+        });
     }
-    let states: Vec<ToolState> =
-        bytes.chunks_exact(record).map(bytemuck::pod_read_unaligned::<ToolState>).collect();
+    let states: Vec<ToolState> = bytes
+        .chunks_exact(record)
+        .map(bytemuck::pod_read_unaligned::<ToolState>)
+        .collect();
     for (index, s) in states.iter().enumerate() {
-        check_header(&s.header, MessageKind::ToolState, record)
-            .map_err(|error| ReplayError::BadRecord { path: path.to_path_buf(), index, error })?;
+        check_header(&s.header, MessageKind::ToolState, record).map_err(|error| ReplayError::BadRecord {
+            path: path.to_path_buf(),
+            index,
+            error,
+        })?;
     }
     Ok(states)
 }
@@ -62,7 +86,11 @@ pub struct ReplayDevice {
 impl ReplayDevice {
     /// A device replaying `states` (non-empty, e.g. from [`read_record`]).
     pub fn new(states: Vec<ToolState>, limits: DeviceLimits) -> Self {
-        Self { states, next: 0, limits }
+        Self {
+            states,
+            next: 0,
+            limits,
+        }
     }
 
     /// Number of recorded ticks.
@@ -85,7 +113,10 @@ impl HapticDevice for ReplayDevice {
     }
     fn read(&mut self, _now: Duration) -> DeviceSample {
         let Some(last) = self.states.len().checked_sub(1) else {
-            return DeviceSample { finished: true, ..DeviceSample::IDLE };
+            return DeviceSample {
+                finished: true,
+                ..DeviceSample::IDLE
+            };
         };
         let i = self.next.min(last);
         self.next += 1;
@@ -95,7 +126,11 @@ impl HapticDevice for ReplayDevice {
             position: s.position,
             orientation: s.orientation,
             jaw: s.jaw,
-            buttons: s.buttons & !buttons::STROKE_END | if finished { buttons::STROKE_END } else { 0 },
+            buttons: if finished {
+                s.buttons | buttons::STROKE_END
+            } else {
+                s.buttons
+            },
             finished,
         }
     }
@@ -117,7 +152,10 @@ mod tests {
         write_record(&path, &states).unwrap();
         let back = read_record(&path).unwrap();
         assert_eq!(back, states);
-        let limits = DeviceLimits { max_force: 1.0, max_force_rate: 1.0 };
+        let limits = DeviceLimits {
+            max_force: 1.0,
+            max_force_rate: 1.0,
+        };
         let mut d = ReplayDevice::new(back, limits);
         for s in &states {
             let r = d.read(Duration::ZERO);
@@ -126,9 +164,15 @@ mod tests {
         }
         assert!(d.read(Duration::ZERO).finished);
         std::fs::write(&path, [0u8; 10]).unwrap();
-        assert!(matches!(read_record(&path), Err(ReplayError::BadSize { size: 10, .. })));
+        assert!(matches!(
+            read_record(&path),
+            Err(ReplayError::BadSize { size: 10, .. })
+        ));
         std::fs::write(&path, [0u8; 72]).unwrap();
-        assert!(matches!(read_record(&path), Err(ReplayError::BadRecord { index: 0, .. })));
+        assert!(matches!(
+            read_record(&path),
+            Err(ReplayError::BadRecord { index: 0, .. })
+        ));
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -17,7 +17,11 @@ pub struct ScriptedDevice {
 impl ScriptedDevice {
     /// A device playing `stroke` (must be non-empty and sorted, as `read_stroke` guarantees).
     pub fn new(stroke: Vec<StrokeSample>, limits: DeviceLimits) -> Self {
-        Self { stroke, limits, last_force: [0.0; 3] }
+        Self {
+            stroke,
+            limits,
+            last_force: [0.0; 3],
+        }
     }
 
     /// Duration of the stroke in seconds (time of its last sample).
@@ -41,7 +45,10 @@ impl HapticDevice for ScriptedDevice {
     fn read(&mut self, now: Duration) -> DeviceSample {
         let t = now.as_secs_f64();
         let Some(s) = sample_at(&self.stroke, t) else {
-            return DeviceSample { finished: true, ..DeviceSample::IDLE };
+            return DeviceSample {
+                finished: true,
+                ..DeviceSample::IDLE
+            };
         };
         let finished = t >= self.duration_s();
         DeviceSample {
@@ -65,7 +72,13 @@ mod tests {
     fn scripted_device_follows_the_stroke_and_finishes_at_its_end() {
         let text = "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n0.1,1,0,0,0,0,0,1,0\n";
         let stroke = incise_ipc::stroke::parse_stroke(text).unwrap();
-        let mut d = ScriptedDevice::new(stroke, DeviceLimits { max_force: 1.0, max_force_rate: 1.0 });
+        let mut d = ScriptedDevice::new(
+            stroke,
+            DeviceLimits {
+                max_force: 1.0,
+                max_force_rate: 1.0,
+            },
+        );
         let a = d.read(Duration::from_millis(50));
         assert!((a.position[0] - 0.5).abs() < 1e-6 && !a.finished);
         let b = d.read(Duration::from_millis(150));

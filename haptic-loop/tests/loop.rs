@@ -1,0 +1,288 @@
+//! Spawns the real `incise-haptic-loop` binary against a fake core built on `CoreEndpoint`, over
+//! real iceoryx2 shared memory; each test has its own session.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use incise_ipc::stroke::{parse_stroke, sample_at};
+use incise_ipc::{CoreEndpoint, ForceModel, PROTOCOL_VERSION, ToolState};
+
+const BIN: &str = env!("CARGO_BIN_EXE_incise-haptic-loop");
+const STROKE: &str = "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n0.5,0.1,0,0,0,0,0,1,0\n";
+
+fn tmp_dir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("incise-loop-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn session(tag: &str) -> String {
+    format!(
+        "looptest-{tag}-{}-{}",
+        std::process::id(),
+        incise_ipc::wire::new_instance_id() % 1_000_000
+    )
+}
+
+/// A core that answers every tool state with `model(state)`, for `publish_for` (then it goes
+/// silent and drops its endpoint, like a dead process), until `stop` is set.
+struct FakeCore {
+    stop: Arc<AtomicBool>,
+    handle: JoinHandle<u64>,
+}
+
+impl FakeCore {
+    fn spawn(
+        session: &str,
+        version: u32,
+        publish_for: Duration,
+        model: fn(&ToolState) -> ForceModel,
+    ) -> Self {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (s, flag) = (session.to_string(), stop.clone());
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            let mut core = CoreEndpoint::open_with_version(&s, version).unwrap();
+            ready_tx.send(()).unwrap();
+            let mut states = Vec::new();
+            let mut sent = 0;
+            let mut started: Option<Instant> = None;
+            while !flag.load(Ordering::Relaxed) {
+                let _ = core.poll_handshake();
+                core.latest_tool_states(&mut states).unwrap();
+                if !states.is_empty() && started.is_none() {
+                    started = Some(Instant::now());
+                }
+                if started.is_some_and(|t| t.elapsed() > publish_for) {
+                    break;
+                }
+                for st in &states {
+                    core.publish_force(&model(st)).unwrap();
+                    sent += 1;
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+            sent
+        });
+        ready_rx.recv().unwrap();
+        Self { stop, handle }
+    }
+
+    fn finish(self) -> u64 {
+        self.stop.store(true, Ordering::Relaxed);
+        self.handle.join().unwrap()
+    }
+}
+
+fn run_loop_bin(session: &str, dir: &Path, extra: &[&str]) -> (Output, serde_json::Value, Vec<[f64; 5]>) {
+    let stroke = dir.join("stroke.csv");
+    std::fs::write(&stroke, STROKE).unwrap();
+    let (stats, log) = (dir.join("stats.json"), dir.join("force.csv"));
+    let out = Command::new(BIN)
+        .args(["--session", session, "--device"])
+        .arg(format!("scripted:{}", stroke.display()))
+        .arg("--stats")
+        .arg(&stats)
+        .arg("--force-log")
+        .arg(&log)
+        .args(extra)
+        .output()
+        .unwrap();
+    let json: serde_json::Value = std::fs::read_to_string(&stats)
+        .map(|t| serde_json::from_str(&t).unwrap())
+        .unwrap_or(serde_json::Value::Null);
+    let rows = std::fs::read_to_string(&log)
+        .map(|t| {
+            t.lines()
+                .skip(1)
+                .map(|l| {
+                    let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+                    [v[0], v[1], v[2], v[3], v[4]]
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    (out, json, rows)
+}
+
+fn norm(f: [f64; 3]) -> f64 {
+    (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt()
+}
+
+/// F0 = (0, 1, 0), K = -20 I, x0 = 0: F = (-20 x, 1 - 20 y, -20 z).
+fn spring_model(st: &ToolState) -> ForceModel {
+    let mut m = ForceModel::zero(st.tool_id, st.sequence);
+    m.f0 = [0.0, 1.0, 0.0];
+    m.k = [-20.0, 0.0, 0.0, 0.0, -20.0, 0.0, 0.0, 0.0, -20.0];
+    m
+}
+
+#[test]
+fn loop_renders_the_linear_force_model_clamped_to_the_limit() {
+    let s = session("render");
+    let dir = tmp_dir("render");
+    let core = FakeCore::spawn(&s, PROTOCOL_VERSION, Duration::from_secs(30), spring_model);
+    let (out, stats, rows) = run_loop_bin(&s, &dir, &["--max-force", "1.5", "--tail-ms", "100"]);
+    let sent = core.finish();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(sent > 100, "fake core answered {sent} states");
+    let stroke = parse_stroke(STROKE).unwrap();
+    let (mut checked, mut clamped) = (0, 0);
+    let first_model = rows
+        .iter()
+        .position(|r| r[4] >= 0.0)
+        .expect("no model ever rendered");
+    for r in &rows[first_model + 5..] {
+        let f = [r[1], r[2], r[3]];
+        assert!(
+            norm(f) <= 1.5 + 1e-5,
+            "|F| = {} over the limit at t={}",
+            norm(f),
+            r[0]
+        );
+        if r[4] > 20.0 {
+            continue; // a late model is being faded: not the steady state checked here
+        }
+        let x = sample_at(&stroke, r[0]).unwrap().position[0] as f64;
+        let raw = [-20.0 * x, 1.0, 0.0];
+        let n = norm(raw);
+        let expect = if n > 1.5 { raw.map(|c| c * 1.5 / n) } else { raw };
+        for k in 0..3 {
+            assert!(
+                (f[k] - expect[k]).abs() < 2e-3,
+                "t={}: F={f:?}, expected {expect:?}",
+                r[0]
+            );
+        }
+        checked += 1;
+        clamped += usize::from(n > 1.5);
+    }
+    assert!(
+        checked > 300 && clamped > 100,
+        "checked {checked}, clamped {clamped}"
+    );
+    assert_eq!(stats["exit_reason"], "device_finished");
+    assert_eq!(stats["core"]["connected"], true);
+    assert!(stats["round_trip_us"]["count"].as_u64().unwrap() > 100);
+    assert!(stats["force"]["max_n"].as_f64().unwrap() <= 1.5 + 1e-5);
+    assert_eq!(stats["models"]["rejected"], 0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn constant_model(st: &ToolState) -> ForceModel {
+    let mut m = ForceModel::zero(st.tool_id, st.sequence);
+    m.f0 = [0.0, 0.0, 3.0];
+    m
+}
+
+#[test]
+fn force_fades_to_zero_within_the_watchdog_when_the_core_goes_silent() {
+    let s = session("fade");
+    let dir = tmp_dir("fade");
+    let core = FakeCore::spawn(&s, PROTOCOL_VERSION, Duration::from_millis(250), constant_model);
+    let (out, stats, rows) = run_loop_bin(&s, &dir, &["--duration", "0.6", "--watchdog-ms", "50"]);
+    core.finish();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut full = 0;
+    let mut silent = 0;
+    for r in &rows {
+        let (f, age) = (norm([r[1], r[2], r[3]]), r[4]);
+        assert!(f <= 5.0 + 1e-5, "over the limit at t={}", r[0]);
+        if age >= 50.0 {
+            assert_eq!(f, 0.0, "force {f} N at model age {age} ms (t={})", r[0]);
+            silent += 1;
+        } else if age > 25.0 {
+            let bound = 3.0 * (50.0 - age) / 25.0 + 0.05;
+            assert!(f <= bound, "fade: {f} N at age {age} ms above {bound}");
+        } else if age >= 0.0 && (f - 3.0).abs() < 1e-4 {
+            full += 1;
+        }
+    }
+    assert!(full > 100, "only {full} ticks at full force");
+    assert!(silent > 100, "only {silent} ticks after the watchdog expired");
+    assert_eq!(rows.last().map(|r| norm([r[1], r[2], r[3]])), Some(0.0));
+    assert!(stats["watchdog"]["fades"].as_u64().unwrap() >= 1);
+    assert!(stats["force"]["max_rate_n_per_s"].as_f64().unwrap() <= 500.0 * 1.001);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_core_of_another_protocol_version_is_refused_with_a_clear_error() {
+    let s = session("version");
+    let dir = tmp_dir("version");
+    let theirs = PROTOCOL_VERSION + 41;
+    let core = FakeCore::spawn(&s, theirs, Duration::from_secs(30), constant_model);
+    let (out, stats, rows) = run_loop_bin(&s, &dir, &["--duration", "10"]);
+    core.finish();
+    assert_eq!(out.status.code(), Some(3));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains(&format!("v{PROTOCOL_VERSION}")) && err.contains(&format!("v{theirs}")),
+        "{err}"
+    );
+    assert_eq!(stats["exit_reason"], "version_mismatch");
+    assert!(stats["error"].as_str().unwrap().contains("version mismatch"));
+    assert!(
+        rows.iter().all(|r| norm([r[1], r[2], r[3]]) == 0.0),
+        "a mismatched core produced force"
+    );
+    assert!(stats["duration_s"].as_f64().unwrap() < 5.0);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn replay_sends_the_same_bits_as_the_recorded_session() {
+    let dir = tmp_dir("replay");
+    let (a, b) = (dir.join("a.bin"), dir.join("b.bin"));
+    let (out, _, _) = run_loop_bin(
+        &session("rec"),
+        &dir,
+        &["--record", a.to_str().unwrap(), "--tail-ms", "20"],
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(BIN)
+        .args(["--session", &session("replay"), "--tail-ms", "0", "--device"])
+        .arg(format!("replay:{}", a.display()))
+        .arg("--record")
+        .arg(&b)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let ra = incise_haptic_loop::device::read_record(&a).unwrap();
+    let rb = incise_haptic_loop::device::read_record(&b).unwrap();
+    assert!(
+        ra.len() > 400 && rb.len() >= ra.len(),
+        "{} vs {}",
+        ra.len(),
+        rb.len()
+    );
+    for (x, y) in ra.iter().zip(&rb) {
+        assert_eq!(x.sequence, y.sequence);
+        assert_eq!(x.position.map(f32::to_bits), y.position.map(f32::to_bits));
+        assert_eq!(x.orientation.map(f32::to_bits), y.orientation.map(f32::to_bits));
+        assert_eq!(
+            (x.jaw.to_bits(), x.buttons, x.tool_id),
+            (y.jaw.to_bits(), y.buttons, y.tool_id)
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_device_input_exits_with_status_2_and_names_the_problem() {
+    let dir = tmp_dir("bad");
+    let p = dir.join("bad.csv");
+    std::fs::write(&p, "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,2,0\n").unwrap();
+    let out = Command::new(BIN)
+        .args(["--session", &session("bad"), "--device"])
+        .arg(format!("scripted:{}", p.display()))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("line 2"));
+    std::fs::remove_dir_all(&dir).ok();
+}
