@@ -61,6 +61,33 @@ pub fn pin_current_thread(core: usize) -> Result<(), String> {
         .map_err(|e| format!("cannot pin to core {core}: {e:?}"))
 }
 
+/// Runs `f` on a new SCHED_FIFO thread (pinned to `pin` if given) and returns its result, or
+/// why such a thread could not be started (usually: not permitted), in which case `f` never ran.
+pub fn run_fifo<T, F>(pin: Option<usize>, f: F) -> Result<T, String>
+where
+    T: core::fmt::Debug + Send,
+    F: FnOnce() -> T + Send,
+{
+    use iceoryx2_bb_posix::scheduler::Scheduler;
+    use iceoryx2_bb_posix::thread::ThreadBuilder;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut builder = ThreadBuilder::new()
+        .inherit_scheduling_attributes(false)
+        .scheduler(Scheduler::Fifo)
+        .priority(128);
+    if let Some(core) = pin {
+        builder = builder.affinity(&[core]);
+    }
+    let thread = builder
+        .spawn(move || {
+            let _ = tx.send(f());
+        })
+        .map_err(|e| format!("SCHED_FIFO not permitted ({e:?})"))?;
+    drop(thread); // joins
+    rx.recv()
+        .map_err(|_| "real-time thread ended without a result".to_string())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
