@@ -352,3 +352,38 @@ fn a_restarted_core_is_picked_up_by_the_running_loop() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_killed_haptic_process_can_restart_and_reconnect_to_a_running_core() {
+    let s = session("kill");
+    let mut core = CoreEndpoint::open(&s).unwrap();
+    let spawn = |secs: &str| {
+        Command::new(BIN)
+            .args(["--session", &s, "--device", "null", "--duration", secs])
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let wait_for_states = |core: &mut CoreEndpoint, restarts: u64| {
+        let mut states = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        loop {
+            let _ = core.poll_handshake();
+            core.latest_tool_states(&mut states).unwrap();
+            if !states.is_empty() && core.counters().peer_restarts >= restarts && core.peer_alive() {
+                return states[0];
+            }
+            assert!(Instant::now() < deadline, "no tool states (restarts {restarts})");
+            std::thread::sleep(Duration::from_millis(1));
+        }
+    };
+    let mut first = spawn("20");
+    wait_for_states(&mut core, 0);
+    first.kill().unwrap(); // SIGKILL: no cleanup in the haptic process
+    first.wait().unwrap();
+    let mut second = spawn("0.5");
+    let st = wait_for_states(&mut core, 1);
+    assert!(st.validate().is_ok());
+    assert!(second.wait().unwrap().success());
+    assert_eq!(core.counters().tool_states_rejected, 0);
+}

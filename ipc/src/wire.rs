@@ -214,6 +214,25 @@ impl ForceModel {
         }
     }
 
+    /// A model of our protocol version answering `sequence` (stamped with [`now_ns`]).
+    pub fn new(
+        tool_id: u32,
+        sequence: u64,
+        f0: [f32; 3],
+        k: [f32; 9],
+        x0: [f32; 3],
+        contact_flags: u32,
+    ) -> Self {
+        Self {
+            timestamp_ns: now_ns(),
+            contact_flags,
+            f0,
+            k,
+            x0,
+            ..Self::zero(tool_id, sequence)
+        }
+    }
+
     /// `F0 + K (x - x0)`.
     ///
     /// # Examples
