@@ -135,6 +135,19 @@ struct TickState {
 
 /// Runs the loop until `duration`, the device's end (+ tail), a version mismatch, or `stop()`
 /// returns true (checked once per tick). Connects to the session first; never waits for the core.
+///
+/// # Examples
+///
+/// ```no_run
+/// use std::time::Duration;
+/// use incise_haptic_loop::{DeviceLimits, LoopConfig, NullDevice, run_loop};
+/// let mut config = LoopConfig::new("demo");
+/// config.duration = Some(Duration::from_secs(2));
+/// let mut device = NullDevice::new(DeviceLimits { max_force: 5.0, max_force_rate: 500.0 });
+/// let report = run_loop(&config, &mut device, &|| false)?;
+/// println!("missed {} of {} deadlines", report.stats.missed_deadlines, report.stats.ticks);
+/// # Ok::<(), incise_ipc::IpcError>(())
+/// ```
 pub fn run_loop(
     config: &LoopConfig,
     device: &mut dyn HapticDevice,
