@@ -8,6 +8,9 @@
 //! `poll_handshake` return [`HandshakeError::VersionMismatch`]; the data services are named with
 //! the version, so no data crosses between mismatched peers either way.
 //!
+//! Endpoints are not `Send` (iceoryx2's single-threaded `ipc::Service` ports, no locks on the
+//! hot path): open each on the thread that uses it.
+//!
 //! Nothing here blocks, and after `open`/`connect` nothing allocates except
 //! [`CoreEndpoint::latest_tool_states`] growing its output vector up to the number of tools.
 
