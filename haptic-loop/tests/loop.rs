@@ -324,8 +324,8 @@ fn a_restarted_core_is_picked_up_by_the_running_loop() {
     let s2 = s.clone();
     let cores = std::thread::spawn(move || {
         let first = FakeCore::spawn(&s2, PROTOCOL_VERSION, Duration::from_millis(200), constant_model);
-        std::thread::sleep(Duration::from_millis(350));
-        first.finish();
+        // Ends by itself 200 ms after the loop's first state, however late the loop starts.
+        first.handle.join().unwrap();
         let second = FakeCore::spawn(
             &s2,
             PROTOCOL_VERSION,
