@@ -128,6 +128,7 @@ fn main() {
 
 fn real_main() -> anyhow::Result<i32> {
     let args = Args::parse();
+    incise_ipc::quiet_iceoryx2_logging();
     anyhow::ensure!(
         args.rate_hz > 0.0 && args.rate_hz <= 100_000.0,
         "--rate-hz must be in (0, 100000]"

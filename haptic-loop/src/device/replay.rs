@@ -126,7 +126,11 @@ impl HapticDevice for ReplayDevice {
             position: s.position,
             orientation: s.orientation,
             jaw: s.jaw,
-            buttons: s.buttons & !buttons::STROKE_END | if finished { buttons::STROKE_END } else { 0 },
+            buttons: if finished {
+                s.buttons | buttons::STROKE_END
+            } else {
+                s.buttons
+            },
             finished,
         }
     }
