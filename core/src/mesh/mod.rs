@@ -20,7 +20,7 @@ pub use nodes::{NodeFlags, NodeInit, NodeSet};
 pub use object::{DeformableObject, LayerInfo, ObjectKind, ObjectPartsMut, WellFormedError, nodal_measures};
 pub use plain::{SurfaceMesh, VolumeMesh};
 pub use springs::{SpringLaw, SpringMaterial, SpringSet};
-pub use topology::{Csr, Topology, TopologyError};
+pub use topology::{Csr, RowSet, Topology, TopologyError};
 
 #[cfg(test)]
 mod tests;

@@ -200,6 +200,31 @@ impl DeformableObject {
         );
     }
 
+    /// Bumps the epoch and patches the topology after a re-mesh of a surface removed
+    /// triangles `removed` (slot and the nodes it had) and inserted `inserted`; springs may
+    /// have changed arbitrarily. Volumes re-derive everything ([`Self::rebuild_topology`]).
+    pub fn patch_topology(&mut self, removed: &[(usize, [u32; 3])], inserted: &[(usize, [u32; 3])]) {
+        self.epoch += 1;
+        if self.tets.is_some() {
+            self.topology.rebuild(
+                self.nodes.len(),
+                &self.triangles,
+                self.tets.as_ref(),
+                &self.springs,
+                self.epoch,
+            );
+        } else {
+            self.topology.patch_surface(
+                self.nodes.len(),
+                &self.triangles,
+                &self.springs,
+                removed,
+                inserted,
+                self.epoch,
+            );
+        }
+    }
+
     /// Replaces the triangles with the boundary faces of the tets (volumes only).
     pub fn rebuild_boundary(&mut self) {
         if let Some(tets) = &self.tets {

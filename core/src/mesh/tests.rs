@@ -310,3 +310,34 @@ fn topology_matches_a_global_sort_reference() {
         assert_eq!(got[1], *want.get(1).unwrap_or(&crate::ids::INVALID));
     }
 }
+
+#[test]
+fn patched_surface_topology_equals_a_rebuild() {
+    use rand::{RngExt, SeedableRng};
+    let m = sheet(12, 9, 1.0, 1.0);
+    let mut obj = SurfaceBuilder::new(m.positions, m.triangles).build().unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    for round in 0..60 {
+        // Remove a random live triangle and insert it back split at its centroid.
+        let live: Vec<usize> = obj.triangles().iter().map(|(s, _)| s).collect();
+        let slot = live[rng.random_range(0..live.len())];
+        let t = obj.triangles().get(slot);
+        let c = obj.nodes().positions()[t[0] as usize];
+        let id = obj.nodes_mut().push(NodeInit::at(c)).0;
+        let parts = obj.parts_mut();
+        parts.triangles.remove(slot);
+        let ins: Vec<(usize, [u32; 3])> = [[t[0], t[1], id], [t[1], t[2], id], [t[2], t[0], id]]
+            .into_iter()
+            .map(|n| (parts.triangles.insert(n, ElementFlags::NONE), n))
+            .collect();
+        obj.patch_topology(&[(slot, t)], &ins);
+        let fresh = Topology::build(
+            obj.nodes().len(),
+            obj.triangles(),
+            None,
+            obj.springs(),
+            obj.epoch(),
+        );
+        assert_eq!(obj.topology(), &fresh, "round {round}");
+    }
+}

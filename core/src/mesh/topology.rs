@@ -75,6 +75,102 @@ impl Csr {
     }
 }
 
+/// Rows of ids that can be patched in place: row `i` is
+/// `items[start[i]..start[i] + len[i]]`, with room up to `cap[i]`; a row that outgrows its
+/// room moves to the end of `items`. Used for edge → elements, which a cut patches after
+/// every re-mesh instead of re-deriving it.
+#[derive(Clone, Debug, Default)]
+pub struct RowSet {
+    start: Vec<u32>,
+    len: Vec<u32>,
+    cap: Vec<u32>,
+    items: Vec<u32>,
+    garbage: usize,
+}
+
+impl PartialEq for RowSet {
+    fn eq(&self, other: &Self) -> bool {
+        self.rows() == other.rows() && (0..self.rows()).all(|i| self.row(i) == other.row(i))
+    }
+}
+
+impl RowSet {
+    /// Number of rows.
+    #[inline]
+    pub fn rows(&self) -> usize {
+        self.start.len()
+    }
+    /// The items of row `i`.
+    #[inline]
+    pub fn row(&self, i: usize) -> &[u32] {
+        let s = self.start[i] as usize;
+        &self.items[s..s + self.len[i] as usize]
+    }
+    fn clear(&mut self) {
+        self.start.clear();
+        self.len.clear();
+        self.cap.clear();
+        self.items.clear();
+        self.garbage = 0;
+    }
+    /// Appends a row holding `items` (room for a few more).
+    fn push_row(&mut self, items: &[u32]) {
+        self.start.push(self.items.len() as u32);
+        self.len.push(items.len() as u32);
+        self.cap.push(items.len() as u32);
+        self.items.extend_from_slice(items);
+    }
+    /// Inserts an empty row at position `i`.
+    fn insert_row(&mut self, i: usize) {
+        let at = self.items.len() as u32;
+        self.items.extend_from_slice(&[0; 4]);
+        self.start.insert(i, at);
+        self.len.insert(i, 0);
+        self.cap.insert(i, 4);
+    }
+    /// Removes row `i`.
+    fn remove_row(&mut self, i: usize) {
+        self.garbage += self.cap[i] as usize;
+        self.start.remove(i);
+        self.len.remove(i);
+        self.cap.remove(i);
+    }
+    /// Adds `x` to row `i`, keeping the row ascending.
+    fn add(&mut self, i: usize, x: u32) {
+        if self.len[i] == self.cap[i] {
+            let (s, l) = (self.start[i] as usize, self.len[i] as usize);
+            let new_cap = (2 * l).max(4);
+            let at = self.items.len();
+            self.items.extend_from_within(s..s + l);
+            self.items.resize(at + new_cap, 0);
+            self.garbage += self.cap[i] as usize;
+            self.start[i] = at as u32;
+            self.cap[i] = new_cap as u32;
+        }
+        let s = self.start[i] as usize;
+        let l = self.len[i] as usize;
+        let row = &mut self.items[s..s + l + 1];
+        let mut k = l;
+        while k > 0 && row[k - 1] > x {
+            row[k] = row[k - 1];
+            k -= 1;
+        }
+        row[k] = x;
+        self.len[i] += 1;
+    }
+    /// Removes `x` from row `i`; returns the row's new length.
+    fn remove(&mut self, i: usize, x: u32) -> usize {
+        let s = self.start[i] as usize;
+        let l = self.len[i] as usize;
+        let row = &mut self.items[s..s + l];
+        if let Some(k) = row.iter().position(|&y| y == x) {
+            row.copy_within(k + 1.., k);
+            self.len[i] -= 1;
+        }
+        self.len[i] as usize
+    }
+}
+
 /// What [`Topology::check_well_formed`] found wrong.
 #[derive(Clone, Debug, Error, PartialEq)]
 pub enum TopologyError {
@@ -143,7 +239,7 @@ pub struct Topology {
     epoch: u64,
     node_count: usize,
     edges: Vec<[u32; 2]>,
-    edge_elements: Csr,
+    edge_elements: RowSet,
     faces: Option<Vec<[u32; 3]>>,
     face_tets: Option<Vec<[u32; 2]>>,
     node_springs: Csr,
@@ -164,7 +260,7 @@ fn bucket_edges(
     node_count: usize,
     pairs: impl Iterator<Item = ([u32; 2], u32)> + Clone,
     edges: &mut Vec<[u32; 2]>,
-    csr: &mut Csr,
+    rows: &mut RowSet,
     sc: &mut Scratch,
 ) {
     let start = &mut sc.start;
@@ -189,9 +285,8 @@ fn bucket_edges(
         *f += 1;
     }
     edges.clear();
-    csr.offsets.clear();
-    csr.items.clear();
-    csr.offsets.push(0u32);
+    rows.clear();
+    let mut row: Vec<u32> = Vec::with_capacity(8);
     for a in 0..node_count {
         let bucket = &mut entries[start[a] as usize..start[a + 1] as usize];
         // Stable by the other node: slots stay ascending within an edge.
@@ -199,12 +294,13 @@ fn bucket_edges(
         let mut i = 0;
         while i < bucket.len() {
             let b = bucket[i].0;
+            row.clear();
             while i < bucket.len() && bucket[i].0 == b {
-                csr.items.push(bucket[i].1);
+                row.push(bucket[i].1);
                 i += 1;
             }
             edges.push([a as u32, b]);
-            csr.offsets.push(csr.items.len() as u32);
+            rows.push_row(&row);
         }
     }
 }
@@ -341,6 +437,71 @@ impl Topology {
         self.node_count = node_count;
     }
 
+    /// Patches a surface's topology after a re-mesh removed triangles `removed` (slot and
+    /// the nodes it had) and inserted `inserted` (slot and nodes), instead of re-deriving
+    /// it: edges and edge → elements are updated locally, the node → spring incidence is
+    /// re-derived (linear). Volumes, and a patch that finds the tables inconsistent, fall
+    /// back to [`Self::rebuild`]. The result equals a rebuild (tests compare them).
+    pub fn patch_surface(
+        &mut self,
+        node_count: usize,
+        triangles: &TriangleSet,
+        springs: &SpringSet,
+        removed: &[(usize, [u32; 3])],
+        inserted: &[(usize, [u32; 3])],
+        epoch: u64,
+    ) {
+        if self.faces.is_some() || !self.try_patch_edges(removed, inserted) {
+            self.rebuild(node_count, triangles, None, springs, epoch);
+            return;
+        }
+        if self.edge_elements.garbage > self.edge_elements.items.len() / 2 + 1024 {
+            // Too much slack from moved rows: compact by re-deriving.
+            self.rebuild(node_count, triangles, None, springs, epoch);
+            return;
+        }
+        let ep = springs.endpoints();
+        self.node_springs.refill(
+            node_count,
+            ep.iter()
+                .enumerate()
+                .flat_map(|(s, e)| [(e[0], s as u32), (e[1], s as u32)]),
+            &mut self.scratch.fill,
+        );
+        self.epoch = epoch;
+        self.node_count = node_count;
+    }
+
+    fn try_patch_edges(&mut self, removed: &[(usize, [u32; 3])], inserted: &[(usize, [u32; 3])]) -> bool {
+        for &(slot, t) in removed {
+            for e in TRI_EDGES {
+                let key = sorted2(t[e[0]], t[e[1]]);
+                let Ok(id) = self.edges.binary_search(&key) else {
+                    return false;
+                };
+                if self.edge_elements.remove(id, slot as u32) == 0 {
+                    self.edges.remove(id);
+                    self.edge_elements.remove_row(id);
+                }
+            }
+        }
+        for &(slot, t) in inserted {
+            for e in TRI_EDGES {
+                let key = sorted2(t[e[0]], t[e[1]]);
+                let id = match self.edges.binary_search(&key) {
+                    Ok(id) => id,
+                    Err(at) => {
+                        self.edges.insert(at, key);
+                        self.edge_elements.insert_row(at);
+                        at
+                    }
+                };
+                self.edge_elements.add(id, slot as u32);
+            }
+        }
+        true
+    }
+
     /// Epoch of the object when this topology was derived.
     #[inline]
     pub fn epoch(&self) -> u64 {
@@ -357,7 +518,7 @@ impl Topology {
     }
     /// Edge → element slots (triangles of a surface, tets of a volume).
     #[inline]
-    pub fn edge_elements(&self) -> &Csr {
+    pub fn edge_elements(&self) -> &RowSet {
         &self.edge_elements
     }
     /// Unique faces of a volume (sorted node ids), `None` for a surface.
@@ -519,7 +680,7 @@ impl Topology {
     /// Approximate heap bytes held.
     pub fn heap_bytes(&self) -> usize {
         self.edges.capacity() * 8
-            + (self.edge_elements.offsets.capacity() + self.edge_elements.items.capacity()) * 4
+            + (self.edge_elements.start.capacity() * 3 + self.edge_elements.items.capacity()) * 4
             + self.faces.as_ref().map_or(0, |f| f.capacity() * 12)
             + self.face_tets.as_ref().map_or(0, |f| f.capacity() * 8)
             + (self.node_springs.offsets.capacity() + self.node_springs.items.capacity()) * 4
