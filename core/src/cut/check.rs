@@ -66,7 +66,10 @@ pub fn check_conforming(obj: &DeformableObject) -> Result<(), ConformityError> {
     for e in keys {
         let u = &uses[&e];
         if u.len() > 2 {
-            return Err(ConformityError::NonManifoldEdge { edge: e, count: u.len() });
+            return Err(ConformityError::NonManifoldEdge {
+                edge: e,
+                count: u.len(),
+            });
         }
         if u.len() == 2 && u[0] == u[1] {
             return Err(ConformityError::InconsistentOrientation { edge: u[0] });
@@ -132,5 +135,7 @@ pub fn components(obj: &DeformableObject) -> usize {
             join(&mut parent, e[0], e[1]);
         }
     }
-    (0..n as u32).filter(|&i| used[i as usize] && find(&mut parent, i) == i).count()
+    (0..n as u32)
+        .filter(|&i| used[i as usize] && find(&mut parent, i) == i)
+        .count()
 }

@@ -223,7 +223,9 @@ impl SurfaceCutter {
                 let Some(piece) = self.state.groups.get(&g).and_then(|grp| grp.piece(slot)) else {
                     return;
                 };
-                let Some(m) = map_piece_hit(piece, hit) else { return };
+                let Some(m) = map_piece_hit(piece, hit) else {
+                    return;
+                };
                 m
             }
         };
@@ -249,11 +251,17 @@ impl SurfaceCutter {
             MappedHit::Face(b) => {
                 rec.add_face(b, t0 + 1.0);
                 let x = obj.nodes().positions();
-                let p = x[corners[0] as usize] * b.x + x[corners[1] as usize] * b.y + x[corners[2] as usize] * b.z;
+                let p = x[corners[0] as usize] * b.x
+                    + x[corners[1] as usize] * b.y
+                    + x[corners[2] as usize] * b.z;
                 if rec.plane_point.is_none() {
                     rec.plane_point = Some(p);
                 }
-                let n = if rec.normal_sum.dot(normal) < 0.0 { -normal } else { normal };
+                let n = if rec.normal_sum.dot(normal) < 0.0 {
+                    -normal
+                } else {
+                    normal
+                };
                 rec.normal_sum += n.normalize_or_zero();
             }
         }
@@ -285,13 +293,20 @@ impl SurfaceCutter {
         (p - p0).dot(n).abs() > tol * mean
     }
 
-    fn remesh_keys(&mut self, obj: &mut DeformableObject, mut keys: Vec<RecordKey>, forced: &[RecordKey]) -> CutOutcome {
+    fn remesh_keys(
+        &mut self,
+        obj: &mut DeformableObject,
+        mut keys: Vec<RecordKey>,
+        forced: &[RecordKey],
+    ) -> CutOutcome {
         let mut out = CutOutcome::default();
         let mut i = 0;
         while i < keys.len() {
             let key = keys[i];
             i += 1;
-            let Some(rec) = self.records.remove(&key) else { continue };
+            let Some(rec) = self.records.remove(&key) else {
+                continue;
+            };
             let case = classify(&rec, &self.case_parameters());
             match case {
                 TriangleCase::NoChange => {
@@ -342,7 +357,8 @@ impl SurfaceCutter {
                 }
                 Err(e) => {
                     *self.counters.skipped.entry(SkipReason::Rejected).or_default() += 1;
-                    out.skipped.push((key, TriangleCase::Skipped(SkipReason::Rejected)));
+                    out.skipped
+                        .push((key, TriangleCase::Skipped(SkipReason::Rejected)));
                     out.failures.push(e);
                 }
             }
@@ -366,7 +382,11 @@ impl SurfaceCutter {
 
     /// Re-meshes the record of `key` now, whatever its contact state; the object is
     /// unchanged when it fails.
-    pub fn try_remesh(&mut self, obj: &mut DeformableObject, key: RecordKey) -> Result<RemeshOutcome, CutError> {
+    pub fn try_remesh(
+        &mut self,
+        obj: &mut DeformableObject,
+        key: RecordKey,
+    ) -> Result<RemeshOutcome, CutError> {
         let rec = self.records.get(&key).ok_or(CutError::MissingPrimitive { key })?;
         let case = classify(rec, &self.case_parameters());
         let (o, transfers) = self.plan_and_apply(obj, key, case)?;

@@ -48,14 +48,19 @@ fn check_step(obj: &DeformableObject, c: &Checks, path: &dyn Fn(Vec3) -> f32) {
     assert!(((a - c.area) / c.area).abs() < 1e-5, "area {a} vs {}", c.area);
     let r = obj.nodes().rest_positions();
     for (_, t) in obj.triangles().iter() {
-        let area = crate::mesh::geometry::triangle_area_f64(r[t[0] as usize], r[t[1] as usize], r[t[2] as usize]);
+        let area =
+            crate::mesh::geometry::triangle_area_f64(r[t[0] as usize], r[t[1] as usize], r[t[2] as usize]);
         assert!(area > 0.0, "triangle {t:?} has area {area}");
     }
     // uv is affine in the rest position on the sheet: new nodes must match.
     if let Some(uv) = obj.nodes().uvs() {
         for i in 0..obj.nodes().len() {
             let want = Vec2::new(r[i].x / W, r[i].y / W);
-            assert!((uv[i] - want).length() < 1e-5, "uv of node {i}: {} vs {want}", uv[i]);
+            assert!(
+                (uv[i] - want).length() < 1e-5,
+                "uv of node {i}: {} vs {want}",
+                uv[i]
+            );
         }
     }
     for (i, f) in obj.nodes().flags().iter().enumerate() {
@@ -96,7 +101,9 @@ fn run_stroke(
 }
 
 fn line(from: Vec3, to: Vec3, steps: usize) -> Vec<Vec3> {
-    (0..=steps).map(|i| from.lerp(to, i as f32 / steps as f32)).collect()
+    (0..=steps)
+        .map(|i| from.lerp(to, i as f32 / steps as f32))
+        .collect()
 }
 
 const BLADE: Scalpel = Scalpel { length: 0.4 };
@@ -149,9 +156,22 @@ fn stroke_stopping_inside_a_triangle_leaves_one_component_and_a_crack_tip() {
     let mut cutter = SurfaceCutter::new(CutParameters::default());
     let y = 0.537;
     let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(0.555, y, 0.2), 50);
-    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &|p| (p.y - y).abs(), 1e-4, true);
+    run_stroke(
+        &mut obj,
+        &mut cutter,
+        &pts,
+        BLADE,
+        &|p| (p.y - y).abs(),
+        1e-4,
+        true,
+    );
     assert_eq!(components(&obj), 1);
-    let tips = obj.nodes().flags().iter().filter(|f| f.contains(NodeFlags::CRACK_TIP)).count();
+    let tips = obj
+        .nodes()
+        .flags()
+        .iter()
+        .filter(|f| f.contains(NodeFlags::CRACK_TIP))
+        .count();
     assert!(tips >= 1);
     // The opening never runs ahead of the tool: no node duplicated beyond x = 0.555.
     let r = obj.nodes().rest_positions();
@@ -178,7 +198,15 @@ fn stab_then_leave_through_an_edge_cuts_from_the_stab_point() {
     // Descend into the face at x = 0.43, then move along +x across the sheet's right edge.
     let mut pts = line(Vec3::new(0.43, y, 0.7), Vec3::new(0.43, y, 0.2), 10);
     pts.extend(line(Vec3::new(0.44, y, 0.2), Vec3::new(1.1, y, 0.2), 60));
-    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &|p| (p.y - y).abs(), 1e-4, true);
+    run_stroke(
+        &mut obj,
+        &mut cutter,
+        &pts,
+        BLADE,
+        &|p| (p.y - y).abs(),
+        1e-4,
+        true,
+    );
     assert_eq!(components(&obj), 1);
     assert_eq!(cutter.counters().skipped_cases(), 0, "{:?}", cutter.counters());
 }
@@ -213,8 +241,21 @@ fn curved_strokes_keep_every_invariant() {
         };
         // Direction-change re-meshes cut straight to the current sample: within the
         // tolerance (0.25 of an edge of 1/12) of the path.
-        run_stroke(&mut obj, &mut cutter, &pts, BLADE, &dist, 0.25 * 0.118 + 1e-3, true);
-        assert_eq!(components(&obj), 2, "amp {amp} phase {phase} y0 {y0}: {:?}", cutter.counters());
+        run_stroke(
+            &mut obj,
+            &mut cutter,
+            &pts,
+            BLADE,
+            &dist,
+            0.25 * 0.118 + 1e-3,
+            true,
+        );
+        assert_eq!(
+            components(&obj),
+            2,
+            "amp {amp} phase {phase} y0 {y0}: {:?}",
+            cutter.counters()
+        );
     }
 }
 
@@ -235,7 +276,15 @@ fn strokes_through_vertices_and_along_edges_never_corrupt_the_mesh() {
             let pts = line(from, to, 97);
             let d = (to - from).truncate().normalize();
             let dist = move |p: Vec3| (p.truncate() - from.truncate()).perp_dot(d).abs();
-            run_stroke(&mut obj, &mut cutter, &pts, BLADE, &dist, eps * 0.1415 + 1e-3, true);
+            run_stroke(
+                &mut obj,
+                &mut cutter,
+                &pts,
+                BLADE,
+                &dist,
+                eps * 0.1415 + 1e-3,
+                true,
+            );
             assert!(components(&obj) <= 2);
         }
     }
@@ -264,7 +313,9 @@ fn stroke_crossing_an_unfinished_cut_keeps_every_invariant() {
     run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
     let pts = line(Vec3::new(0.463, -0.1, 0.2), Vec3::new(0.463, 1.1, 0.2), 90);
     run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
-    assert_eq!(components(&obj), 2, "{:?}", cutter.counters());
+    // Left of the vertical cut the slit reaches the border (two pieces); right of it the
+    // slit is a dead end (one piece).
+    assert_eq!(components(&obj), 3, "{:?}", cutter.counters());
 }
 
 #[test]
@@ -275,7 +326,10 @@ fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
         o.springs()
             .endpoints()
             .iter()
-            .filter(|e| f[e[0] as usize].contains(NodeFlags::SECOND_LAYER) != f[e[1] as usize].contains(NodeFlags::SECOND_LAYER))
+            .filter(|e| {
+                f[e[0] as usize].contains(NodeFlags::SECOND_LAYER)
+                    != f[e[1] as usize].contains(NodeFlags::SECOND_LAYER)
+            })
             .count()
     };
     let before = springs_between(&obj);
@@ -283,7 +337,15 @@ fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
     let mut cutter = SurfaceCutter::new(CutParameters::default());
     let y = 0.53;
     let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(1.1, y, 0.2), 90);
-    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &|p| (p.y - y).abs(), 1e-4, true);
+    run_stroke(
+        &mut obj,
+        &mut cutter,
+        &pts,
+        BLADE,
+        &|p| (p.y - y).abs(),
+        1e-4,
+        true,
+    );
     // Two pieces, each still made of both layers joined by their own springs.
     assert_eq!(components(&obj), 2);
     let after = springs_between(&obj);
@@ -294,11 +356,13 @@ fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
         let (a, b) = (r[e[0] as usize], r[e[1] as usize]);
         assert!((a.y - y) * (b.y - y) >= -1e-6, "spring {e:?} crosses the cut");
     }
-    // Every first-layer node on the cut has a vertical spring.
+    // Every node at a grid position (an original node or a duplicate of one) keeps a
+    // vertical spring.
     let f = obj.nodes().flags();
     let topo = obj.topology();
+    let on_grid = |p: Vec3| (p.truncate() * 8.0 - (p.truncate() * 8.0).round()).length() < 1e-4;
     for i in 0..obj.nodes().len() {
-        if f[i].contains(NodeFlags::CUT_CREATED) {
+        if on_grid(r[i]) {
             let has = topo.node_springs().row(i).iter().any(|&s| {
                 let e = obj.springs().endpoints()[s as usize];
                 let o = if e[0] as usize == i { e[1] } else { e[0] };
@@ -335,10 +399,13 @@ fn injected_failure_leaves_the_object_exactly_as_before() {
 
 /// A crop of the real liver surface around a stroke, or `None` when the data is absent.
 fn liver_crop() -> Option<DeformableObject> {
-    let path = ["../data/liver_cgal_surface.obj", "/work/shared/data/liver_cgal_surface.obj"]
-        .into_iter()
-        .map(std::path::PathBuf::from)
-        .find(|p| p.exists());
+    let path = [
+        "../data/liver_cgal_surface.obj",
+        "/work/shared/data/liver_cgal_surface.obj",
+    ]
+    .into_iter()
+    .map(std::path::PathBuf::from)
+    .find(|p| p.exists());
     let Some(path) = path else {
         eprintln!("note: liver surface not found; skipping");
         return None;

@@ -148,8 +148,6 @@ pub(crate) struct PlannedGroup {
 /// The planned update of one re-mesh.
 #[derive(Clone, Debug)]
 pub(crate) struct Plan {
-    pub key: RecordKey,
-    pub case: TriangleCase,
     base: u32,
     pub new_nodes: Vec<NewNode>,
     pub removed: Vec<usize>,
@@ -304,7 +302,9 @@ impl<'a> Planner<'a> {
         match self.plan.new_nodes[(id - n) as usize].source {
             NewSource::Interp { corners, bary } => {
                 let r = self.obj.nodes().rest_positions();
-                r[corners[0] as usize] * bary.x + r[corners[1] as usize] * bary.y + r[corners[2] as usize] * bary.z
+                r[corners[0] as usize] * bary.x
+                    + r[corners[1] as usize] * bary.y
+                    + r[corners[2] as usize] * bary.z
             }
             NewSource::Copy(src) => self.rest(src),
         }
@@ -354,11 +354,7 @@ impl<'a> Planner<'a> {
 
     fn nodes_of(&self, t: TriRef) -> [u32; 3] {
         match t {
-            TriRef::Slot(s) => *self
-                .plan
-                .modified
-                .get(&s)
-                .unwrap_or(&self.obj.triangles().get(s)),
+            TriRef::Slot(s) => *self.plan.modified.get(&s).unwrap_or(&self.obj.triangles().get(s)),
             TriRef::Inserted(i) => self.plan.inserted[i].0,
         }
     }
@@ -400,7 +396,13 @@ impl<'a> Planner<'a> {
         self.cut_edges.insert(e);
     }
 
-    fn triangulate(&self, key: RecordKey, frame: &TriangleFrame, poly: &[PolyVert], what: &'static str) -> Result<Vec<[u32; 3]>, CutError> {
+    fn triangulate(
+        &self,
+        key: RecordKey,
+        frame: &TriangleFrame,
+        poly: &[PolyVert],
+        what: &'static str,
+    ) -> Result<Vec<[u32; 3]>, CutError> {
         let pts: Vec<Vec2> = poly.iter().map(|v| frame.local(v.bary)).collect();
         let tris = ear_clip(&pts).ok_or(CutError::Triangulation { key, what })?;
         Ok(tris
@@ -422,8 +424,6 @@ pub(crate) fn plan_remesh(
         obj,
         state,
         plan: Plan {
-            key,
-            case,
             base: obj.nodes().len() as u32,
             new_nodes: Vec::new(),
             removed: orig.removed.clone(),
@@ -488,8 +488,18 @@ pub(crate) fn plan_remesh(
     enum Shape {
         Complete { path: Vec<u32> },
         Partial { boundary: u32, face: u32 },
+        AlongEdge { path: Vec<u32> },
     }
     let shape = match case {
+        TriangleCase::AlongEdge { edge } => {
+            let (u, v) = (orig.corners[edge as usize], orig.corners[(edge as usize + 1) % 3]);
+            if obj.topology().edge_id(u, v).is_none() {
+                return Err(CutError::NotARemesh { key, case });
+            }
+            // Nothing is re-meshed: the edge joins the cut and its ends may open.
+            pl.plan.removed.clear();
+            Shape::AlongEdge { path: vec![u, v] }
+        }
         TriangleCase::Complete { entry, exit, mid } => {
             let a = boundary_node(&mut pl, entry);
             let b = boundary_node(&mut pl, exit);
@@ -592,8 +602,10 @@ pub(crate) fn plan_remesh(
             }
             pl.add_cut_edge(*boundary, *face);
         }
+        Shape::AlongEdge { path } => pl.add_cut_edge(path[0], path[1]),
     }
-    let tri_flags = ElementFlags(orig.flags.0 & !(ElementFlags::TEMPORARY.0) & 0b1000_0011 | ElementFlags::CUT_CREATED.0);
+    let tri_flags =
+        ElementFlags(orig.flags.0 & !(ElementFlags::TEMPORARY.0) & 0b1000_0011 | ElementFlags::CUT_CREATED.0);
     for t in out_tris {
         pl.plan.inserted.push((t, tri_flags));
         pl.plan.permanent_created += 1;
@@ -604,7 +616,7 @@ pub(crate) fn plan_remesh(
 
     // 4. Duplicate the path's boundary nodes where the cut separates their fan.
     let path_nodes: Vec<u32> = match &shape {
-        Shape::Complete { path } => path.clone(),
+        Shape::Complete { path } | Shape::AlongEdge { path } => path.clone(),
         Shape::Partial { boundary, face } => vec![*boundary, *face],
     };
     let mut splits: Vec<(u32, Vec<Vec<TriRef>>, Vec<u32>)> = Vec::new();
@@ -902,7 +914,11 @@ fn plan_springs(pl: &mut Planner<'_>, splits: &[(u32, Vec<Vec<TriRef>>, Vec<u32>
             match side {
                 Some(0) => {}
                 Some(c) => {
-                    let ne = if e[0] == *p { [copies[c], x] } else { [x, copies[c]] };
+                    let ne = if e[0] == *p {
+                        [copies[c], x]
+                    } else {
+                        [x, copies[c]]
+                    };
                     pl.plan.springs_reattach.push((s, ne));
                 }
                 None => {
@@ -978,6 +994,9 @@ fn plan_masses(pl: &mut Planner<'_>, key: RecordKey) -> Result<(), CutError> {
         }
     }
     affected.sort_unstable();
+    if affected.is_empty() {
+        return Ok(());
+    }
     let base = pl.plan.base;
     let total: f64 = affected
         .iter()
@@ -1024,7 +1043,11 @@ fn validate(pl: &Planner<'_>, key: RecordKey) -> Result<(), CutError> {
 }
 
 /// Applies a validated plan to the object and the cutter state.
-pub(crate) fn apply(plan: Plan, obj: &mut DeformableObject, state: &mut CutState) -> (RemeshOutcome, Vec<(usize, u32)>) {
+pub(crate) fn apply(
+    plan: Plan,
+    obj: &mut DeformableObject,
+    state: &mut CutState,
+) -> (RemeshOutcome, Vec<(usize, u32)>) {
     let outcome;
     let mut transfer = Vec::new();
     {
@@ -1034,7 +1057,8 @@ pub(crate) fn apply(plan: Plan, obj: &mut DeformableObject, state: &mut CutState
             let init = match nn.source {
                 NewSource::Interp { corners, bary } => {
                     let w = bary.to_array();
-                    let mix = |col: &[Vec3]| -> Vec3 { (0..3).map(|k| col[corners[k] as usize] * w[k]).sum() };
+                    let mix =
+                        |col: &[Vec3]| -> Vec3 { (0..3).map(|k| col[corners[k] as usize] * w[k]).sum() };
                     NodeInit {
                         position: mix(nodes.positions()),
                         velocity: mix(nodes.velocities()),

@@ -8,6 +8,7 @@
 //! |-------------------------------------|---------------------------------------------|
 //! | two boundary points on distinct edges | [`TriangleCase::Complete`] (optional mid node) |
 //! | one boundary point and a face point | [`TriangleCase::Partial`] (crack to/from F)  |
+//! | the two vertices of one edge        | [`TriangleCase::AlongEdge`] (the edge opens)  |
 //! | a face point only, a vertex only    | [`TriangleCase::NoChange`]                   |
 //! | anything else                       | [`TriangleCase::Skipped`], counted            |
 //!
@@ -100,6 +101,12 @@ pub enum TriangleCase {
         /// boundary point) rather than ending there.
         stab: bool,
     },
+    /// The cut runs along local edge `edge` (both ends snapped to its vertices): the edge
+    /// opens, no triangle is re-meshed.
+    AlongEdge {
+        /// Local edge.
+        edge: u8,
+    },
     /// No topological change (a face point only, or a vertex only).
     NoChange,
     /// Any other pattern: the triangle is left unchanged and the case counted.
@@ -132,7 +139,8 @@ const FACE_MARGIN: f32 = 1e-4;
 
 /// Classifies a record into a case of the table.
 pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
-    let eps = params.snap_epsilon.max(0.0);
+    // Crossings numerically at a vertex are at the vertex, whatever ε.
+    let eps = params.snap_epsilon.max(FACE_MARGIN);
     // Boundary points with their times, earliest first, vertices deduplicated.
     let mut pts: Vec<(PathPoint, f64)> = Vec::with_capacity(4);
     if let Some(v) = record.entry_vertex {
@@ -154,7 +162,7 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
         } else {
             PathPoint::Edge {
                 edge: k as u8,
-                t: e.t.clamp(FACE_MARGIN, 1.0 - FACE_MARGIN),
+                t: e.t,
             }
         };
         pts.push((p, e.time));
@@ -162,7 +170,7 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
     // Face points that snap to a vertex become vertex points.
     let snap_face = |b: Vec3| -> Option<u8> {
         let a = b.to_array();
-        (0..3).find(|&k| eps > 0.0 && a[k] >= 1.0 - eps).map(|k| k as u8)
+        (0..3).find(|&k| a[k] >= 1.0 - eps).map(|k| k as u8)
     };
     let mut face_first = record.first_face;
     let mut face_latest = record.latest_face;
@@ -181,9 +189,8 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
             uniq.push(p);
         }
     }
-    let interior = |f: Option<crate::cut::record::FacePoint>| {
-        f.filter(|fp| fp.bary.min_element() > FACE_MARGIN)
-    };
+    let interior =
+        |f: Option<crate::cut::record::FacePoint>| f.filter(|fp| fp.bary.min_element() > FACE_MARGIN);
     match uniq.len() {
         0 => TriangleCase::NoChange,
         1 => {
@@ -209,6 +216,11 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
         }
         2 => {
             let (a, b) = (uniq[0].0, uniq[1].0);
+            if let (PathPoint::Vertex(u), PathPoint::Vertex(v)) = (a, b) {
+                // Both ends snapped to the two vertices of one edge: cut along it.
+                let edge = if (u + 1) % 3 == v { u } else { v };
+                return TriangleCase::AlongEdge { edge };
+            }
             if (0..3).any(|k| a.on_edge(k) && b.on_edge(k)) {
                 return TriangleCase::Skipped(SkipReason::SameEdge);
             }
@@ -217,7 +229,11 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
             } else {
                 None
             };
-            TriangleCase::Complete { entry: a, exit: b, mid }
+            TriangleCase::Complete {
+                entry: a,
+                exit: b,
+                mid,
+            }
         }
         _ => TriangleCase::Skipped(SkipReason::TooManyCrossings),
     }

@@ -71,7 +71,8 @@ pub fn ear_clip(pts: &[Vec2]) -> Option<Vec<[usize; 3]>> {
         .iter()
         .map(|p| (*p - pts[0]).length_squared())
         .fold(0.0f32, f32::max);
-    let area_tol = 1e-9 * scale;
+    // f32 cross products of collinear points carry ~1e-7 relative rounding.
+    let area_tol = 1e-6 * scale;
     let mut idx: Vec<usize> = (0..n).collect();
     let mut out = Vec::with_capacity(n - 2);
     while idx.len() > 3 {
@@ -127,7 +128,10 @@ mod tests {
         ];
         let t = ear_clip(&pts).unwrap();
         assert_eq!(t.len(), 3);
-        let area: f32 = t.iter().map(|t| 0.5 * cross2(pts[t[0]], pts[t[1]], pts[t[2]])).sum();
+        let area: f32 = t
+            .iter()
+            .map(|t| 0.5 * cross2(pts[t[0]], pts[t[1]], pts[t[2]]))
+            .sum();
         assert!((area - 1.0).abs() < 1e-6);
         assert!(t.iter().all(|t| cross2(pts[t[0]], pts[t[1]], pts[t[2]]) > 0.0));
     }
