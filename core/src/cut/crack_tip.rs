@@ -15,7 +15,14 @@
 
 use glam::Vec3;
 
-use crate::cut::record::CutHit;
+use std::collections::BTreeMap;
+
+use glam::Vec2;
+
+use crate::cut::planner::{Planner, PolyVert, boundary_loop, excluded_flags, on_edges, resolve, sorted2};
+use crate::cut::record::{CutHit, RecordKey};
+use crate::cut::transaction::{CutError, PlannedGroup};
+use crate::cut::triangulate::{TriangleFrame, ear_clip};
 use crate::mesh::elements::{ElementFlags, TriangleSet};
 
 /// One piece of a temporarily re-meshed original triangle.
@@ -138,4 +145,129 @@ pub enum MappedHit {
     },
     /// Face point (barycentric in the original).
     Face(Vec3),
+}
+
+/// Plans the temporary re-mesh of the triangles across the new edge points of a re-mesh.
+pub(crate) fn plan_neighbours(
+    pl: &mut Planner<'_>,
+    key: RecordKey,
+    _corners: &[u32; 3],
+    lp: &[PolyVert],
+    new_points: &[Tip],
+) -> Result<(), CutError> {
+    let topo = pl.obj.topology();
+    let tris = pl.obj.triangles();
+    // neighbour key → tips to add (in the neighbour's numbering).
+    let mut work: BTreeMap<RecordKey, Vec<Tip>> = BTreeMap::new();
+    let m = lp.len();
+    for np in new_points {
+        let i = lp.iter().position(|v| v.node == np.node).unwrap();
+        let (u, v) = (lp[(i + m - 1) % m], lp[(i + 1) % m]);
+        let k = np.edge as usize;
+        let (tu, tv) = (u.bary.to_array()[(k + 1) % 3], v.bary.to_array()[(k + 1) % 3]);
+        let f = (np.t - tu) / (tv - tu);
+        if pl.cut_edges.remove(&sorted2(u.node, v.node)) {
+            pl.plan.cut_remove.push(sorted2(u.node, v.node));
+            pl.add_cut_edge(u.node, np.node);
+            pl.add_cut_edge(np.node, v.node);
+        }
+        let Some(eid) = topo.edge_id(u.node, v.node) else {
+            return Err(CutError::Topology {
+                key,
+                why: "an edge of the primitive is missing from the topology",
+            });
+        };
+        let others: Vec<usize> = topo
+            .edge_elements()
+            .row(eid)
+            .iter()
+            .map(|&s| s as usize)
+            .filter(|s| !pl.is_removed(*s))
+            .collect();
+        let s = match others.as_slice() {
+            [] => continue,
+            [s] => *s,
+            _ => {
+                return Err(CutError::Topology {
+                    key,
+                    why: "a cut edge is shared by more than two triangles",
+                });
+            }
+        };
+        let nk = pl.state.key_of_slot(s);
+        let nodes = tris.get(s);
+        let tip = match nk {
+            RecordKey::Triangle(_) => {
+                let j = (0..3)
+                    .find(|&j| sorted2(nodes[j], nodes[(j + 1) % 3]) == sorted2(u.node, v.node))
+                    .unwrap();
+                let t = if nodes[j] == u.node { f } else { 1.0 - f };
+                Tip {
+                    edge: j as u8,
+                    t,
+                    node: np.node,
+                }
+            }
+            RecordKey::Group(g) => {
+                let piece = pl.state.groups[&g].piece(s).copied().ok_or(CutError::Topology {
+                    key,
+                    why: "a piece is not in its group",
+                })?;
+                let lu = nodes.iter().position(|&x| x == u.node).unwrap();
+                let lv = nodes.iter().position(|&x| x == v.node).unwrap();
+                let b = piece.bary[lu].lerp(piece.bary[lv], f);
+                let (edge, t) = edge_of_bary(b).ok_or(CutError::Topology {
+                    key,
+                    why: "a neighbour's edge is internal to its group",
+                })?;
+                Tip {
+                    edge,
+                    t,
+                    node: np.node,
+                }
+            }
+        };
+        work.entry(nk).or_default().push(tip);
+    }
+    for (nk, new_tips) in work {
+        let orig = resolve(pl.obj, pl.state, nk)?;
+        let mut tips = orig.tips.clone();
+        tips.extend(new_tips);
+        let rest = pl.obj.nodes().rest_positions();
+        let frame = TriangleFrame::new(orig.corners.map(|c| rest[c as usize])).ok_or(CutError::Topology {
+            key,
+            why: "a neighbour is degenerate at rest",
+        })?;
+        let lp = boundary_loop(orig.corners, &tips);
+        let pts: Vec<Vec2> = lp.iter().map(|v| frame.local(v.bary)).collect();
+        let local = ear_clip(&pts).ok_or(CutError::Triangulation {
+            key,
+            what: "neighbour around a crack tip",
+        })?;
+        let mut group = PlannedGroup {
+            replaces: match nk {
+                RecordKey::Group(g) => Some(g),
+                RecordKey::Triangle(_) => None,
+            },
+            from_slot: match nk {
+                RecordKey::Triangle(s) => Some(s),
+                RecordKey::Group(_) => None,
+            },
+            pieces: Vec::new(),
+            original_flags: orig.flags,
+        };
+        pl.plan.removed.extend(orig.removed.iter().copied());
+        for t in local {
+            let b = [lp[t[0]].bary, lp[t[1]].bary, lp[t[2]].bary];
+            let on = on_edges(b);
+            let flags = ElementFlags(excluded_flags(on).0 | (orig.flags.0 & ElementFlags::CUT_SURFACE.0));
+            pl.plan
+                .inserted
+                .push(([lp[t[0]].node, lp[t[1]].node, lp[t[2]].node], flags));
+            pl.plan.temporary_created += 1;
+            group.pieces.push((pl.plan.inserted.len() - 1, b, on));
+        }
+        pl.plan.groups.push(group);
+    }
+    Ok(())
 }

@@ -189,9 +189,7 @@ impl SurfaceCutter {
         }
         todo.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         let keys: Vec<RecordKey> = todo.into_iter().map(|(_, k)| k).collect();
-        let mut out = self.remesh_keys(obj, keys, &forced);
-        out.primitives_cut = out.primitives_cut.max(0);
-        out
+        self.remesh_keys(obj, keys, &forced)
     }
 
     /// The tool is withdrawn: re-meshes every remaining record.

@@ -9,6 +9,10 @@
 
 use glam::Vec3;
 
+use crate::cut::planner::Planner;
+use crate::cut::record::RecordKey;
+use crate::cut::transaction::CutError;
+
 use crate::mesh::geometry::mixed_voronoi_areas;
 
 /// The mixed Voronoi area of node `p` over the rest triangles `fan` (each containing `p`).
@@ -33,6 +37,52 @@ pub fn redistribute(total: f64, areas: &[f64]) -> Option<Vec<f32>> {
         return None;
     }
     Some(areas.iter().map(|&a| (total * a / sum) as f32).collect())
+}
+
+/// Plans the new masses of every node a re-mesh touches.
+pub(crate) fn plan_masses(pl: &mut Planner<'_>, key: RecordKey) -> Result<(), CutError> {
+    let obj = pl.obj;
+    let mut affected: Vec<u32> = Vec::new();
+    let push = |n: u32, v: &mut Vec<u32>| {
+        if !v.contains(&n) {
+            v.push(n);
+        }
+    };
+    for &s in &pl.plan.removed {
+        for n in obj.triangles().get(s) {
+            push(n, &mut affected);
+        }
+    }
+    for (&s, t) in &pl.plan.modified {
+        for n in obj.triangles().get(s).into_iter().chain(*t) {
+            push(n, &mut affected);
+        }
+    }
+    for (t, _) in &pl.plan.inserted {
+        for &n in t {
+            push(n, &mut affected);
+        }
+    }
+    affected.sort_unstable();
+    if affected.is_empty() {
+        return Ok(());
+    }
+    let base = pl.plan.base;
+    let total: f64 = affected
+        .iter()
+        .filter(|&&n| n < base)
+        .map(|&n| obj.nodes().masses()[n as usize] as f64)
+        .sum();
+    let areas: Vec<f64> = affected
+        .iter()
+        .map(|&n| {
+            let fan: Vec<[u32; 3]> = pl.post_fan(n).iter().map(|&t| pl.nodes_of(t)).collect();
+            voronoi_area(n, &fan, |i| pl.rest(i))
+        })
+        .collect();
+    let m = redistribute(total, &areas).ok_or(CutError::Mass { key })?;
+    pl.plan.masses = affected.into_iter().zip(m).collect();
+    Ok(())
 }
 
 #[cfg(test)]

@@ -9,11 +9,13 @@ use std::collections::{BTreeMap, HashMap, HashSet};
 use glam::{Vec2, Vec3};
 use thiserror::Error;
 
-use crate::cut::crack_tip::{Piece, TempGroup, Tip, edge_of_bary};
-use crate::cut::mass::{redistribute, voronoi_area};
+use crate::cut::crack_tip::{Piece, TempGroup, Tip, plan_neighbours};
+use crate::cut::mass::plan_masses;
+use crate::cut::planner::{Planner, PolyVert, TIP_SNAP, boundary_loop, fan_components, resolve};
 use crate::cut::record::RecordKey;
+use crate::cut::springs::plan_springs;
 use crate::cut::triangle_cases::{PathPoint, TriangleCase};
-use crate::cut::triangulate::{TriangleFrame, cross2, ear_clip};
+use crate::cut::triangulate::{TriangleFrame, cross2};
 use crate::ids::NodeId;
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::nodes::{NodeFlags, NodeInit};
@@ -102,16 +104,6 @@ impl CutState {
     }
 }
 
-fn sorted2(a: u32, b: u32) -> [u32; 2] {
-    if a < b { [a, b] } else { [b, a] }
-}
-
-fn unit(k: usize) -> Vec3 {
-    let mut b = [0.0; 3];
-    b[k] = 1.0;
-    Vec3::from_array(b)
-}
-
 /// How a planned node gets its fields.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) enum NewSource {
@@ -123,13 +115,13 @@ pub(crate) enum NewSource {
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct NewNode {
-    pub source: NewSource,
-    pub flags: NodeFlags,
+    pub(crate) source: NewSource,
+    pub(crate) flags: NodeFlags,
 }
 
 /// A triangle of the plan: an existing slot or an inserted one.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-enum TriRef {
+pub(crate) enum TriRef {
     Slot(usize),
     Inserted(usize),
 }
@@ -137,38 +129,38 @@ enum TriRef {
 #[derive(Clone, Debug, PartialEq)]
 pub(crate) struct PlannedGroup {
     /// The group this one replaces (its pieces are removed), if any.
-    replaces: Option<u32>,
+    pub(crate) replaces: Option<u32>,
     /// The plain triangle it is made from, if any (its record moves to the group).
-    from_slot: Option<usize>,
+    pub(crate) from_slot: Option<usize>,
     /// (index into `inserted`, corner barys, on-edge).
-    pieces: Vec<(usize, [Vec3; 3], [Option<u8>; 3])>,
-    original_flags: ElementFlags,
+    pub(crate) pieces: Vec<(usize, [Vec3; 3], [Option<u8>; 3])>,
+    pub(crate) original_flags: ElementFlags,
 }
 
 /// The planned update of one re-mesh.
 #[derive(Clone, Debug)]
 pub(crate) struct Plan {
-    base: u32,
-    pub new_nodes: Vec<NewNode>,
-    pub removed: Vec<usize>,
-    pub inserted: Vec<([u32; 3], ElementFlags)>,
-    pub modified: BTreeMap<usize, [u32; 3]>,
-    groups: Vec<PlannedGroup>,
-    main_group: Option<u32>,
-    cut_add: Vec<[u32; 2]>,
-    cut_remove: Vec<[u32; 2]>,
-    springs_remove: Vec<usize>,
-    springs_reattach: Vec<(usize, [u32; 2])>,
-    springs_add: Vec<([u32; 2], f32, SpringMaterial)>,
-    masses: Vec<(u32, f32)>,
-    flags_on: Vec<(u32, NodeFlags)>,
-    flags_off: Vec<(u32, NodeFlags)>,
+    pub(crate) base: u32,
+    pub(crate) new_nodes: Vec<NewNode>,
+    pub(crate) removed: Vec<usize>,
+    pub(crate) inserted: Vec<([u32; 3], ElementFlags)>,
+    pub(crate) modified: BTreeMap<usize, [u32; 3]>,
+    pub(crate) groups: Vec<PlannedGroup>,
+    pub(crate) main_group: Option<u32>,
+    pub(crate) cut_add: Vec<[u32; 2]>,
+    pub(crate) cut_remove: Vec<[u32; 2]>,
+    pub(crate) springs_remove: Vec<usize>,
+    pub(crate) springs_reattach: Vec<(usize, [u32; 2])>,
+    pub(crate) springs_add: Vec<([u32; 2], f32, SpringMaterial)>,
+    pub(crate) masses: Vec<(u32, f32)>,
+    pub(crate) flags_on: Vec<(u32, NodeFlags)>,
+    pub(crate) flags_off: Vec<(u32, NodeFlags)>,
     /// Permanent triangles inserted (the cut primitive's replacement).
-    pub permanent_created: usize,
+    pub(crate) permanent_created: usize,
     /// Temporary pieces inserted (neighbours around crack tips).
-    pub temporary_created: usize,
+    pub(crate) temporary_created: usize,
     /// The face node of a partial re-mesh.
-    pub tip_node: Option<u32>,
+    pub(crate) tip_node: Option<u32>,
 }
 
 /// What one applied re-mesh changed (for BVH patching and counters).
@@ -190,226 +182,6 @@ pub struct RemeshOutcome {
     pub nodes_duplicated: usize,
     /// The face node a partial re-mesh left as a crack tip, if any.
     pub tip_node: Option<u32>,
-}
-
-/// The original triangle a re-mesh works on.
-struct Original {
-    corners: [u32; 3],
-    tips: Vec<Tip>,
-    removed: Vec<usize>,
-    flags: ElementFlags,
-}
-
-fn resolve(obj: &DeformableObject, state: &CutState, key: RecordKey) -> Result<Original, CutError> {
-    let tris = obj.triangles();
-    match key {
-        RecordKey::Triangle(s) => {
-            if !tris.is_alive(s) || state.piece_group.contains_key(&s) {
-                return Err(CutError::MissingPrimitive { key });
-            }
-            Ok(Original {
-                corners: tris.get(s),
-                tips: Vec::new(),
-                removed: vec![s],
-                flags: tris.flags(s),
-            })
-        }
-        RecordKey::Group(g) => {
-            let grp = state.groups.get(&g).ok_or(CutError::MissingPrimitive { key })?;
-            let corners = grp.corners(tris).ok_or(CutError::Topology {
-                key,
-                why: "crack-tip group lost a corner",
-            })?;
-            Ok(Original {
-                corners,
-                tips: grp.tips(tris),
-                removed: grp.pieces.iter().map(|p| p.slot).collect(),
-                flags: grp.original_flags,
-            })
-        }
-    }
-}
-
-/// A vertex of a polygon being triangulated: barycentric in its original, and node.
-#[derive(Clone, Copy, Debug)]
-struct PolyVert {
-    bary: Vec3,
-    node: u32,
-}
-
-/// The boundary loop of an original: corners and edge points, counter-clockwise.
-fn boundary_loop(corners: [u32; 3], points: &[Tip]) -> Vec<PolyVert> {
-    let mut out = Vec::with_capacity(3 + points.len());
-    for k in 0..3u8 {
-        out.push(PolyVert {
-            bary: unit(k as usize),
-            node: corners[k as usize],
-        });
-        let mut on: Vec<&Tip> = points.iter().filter(|t| t.edge == k).collect();
-        on.sort_by(|a, b| a.t.total_cmp(&b.t));
-        for t in on {
-            out.push(PolyVert {
-                bary: PathPoint::Edge { edge: k, t: t.t }.bary(),
-                node: t.node,
-            });
-        }
-    }
-    out
-}
-
-/// Which original edge each edge of a piece lies on.
-fn on_edges(b: [Vec3; 3]) -> [Option<u8>; 3] {
-    let mut out = [None; 3];
-    for k in 0..3 {
-        let (p, q) = (b[k].to_array(), b[(k + 1) % 3].to_array());
-        for j in 0..3 {
-            let opp = (j + 2) % 3;
-            if p[opp].abs() < 1e-6 && q[opp].abs() < 1e-6 {
-                out[k] = Some(j as u8);
-            }
-        }
-    }
-    out
-}
-
-fn excluded_flags(on: [Option<u8>; 3]) -> ElementFlags {
-    let mut f = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
-    for (k, e) in on.iter().enumerate() {
-        if e.is_none() {
-            f.0 |= ElementFlags::EXCLUDED_BASE << k;
-        }
-    }
-    f
-}
-
-/// Tolerance (edge parameter) within which a crossing uses an existing tip on its edge.
-const TIP_SNAP: f32 = 0.1;
-
-struct Planner<'a> {
-    obj: &'a DeformableObject,
-    state: &'a CutState,
-    plan: Plan,
-    /// Cut edges as the plan would leave them (state plus planned changes).
-    cut_edges: HashSet<[u32; 2]>,
-}
-
-impl<'a> Planner<'a> {
-    fn rest(&self, id: u32) -> Vec3 {
-        let n = self.obj.nodes().len() as u32;
-        if id < n {
-            return self.obj.nodes().rest_positions()[id as usize];
-        }
-        match self.plan.new_nodes[(id - n) as usize].source {
-            NewSource::Interp { corners, bary } => {
-                let r = self.obj.nodes().rest_positions();
-                r[corners[0] as usize] * bary.x
-                    + r[corners[1] as usize] * bary.y
-                    + r[corners[2] as usize] * bary.z
-            }
-            NewSource::Copy(src) => self.rest(src),
-        }
-    }
-
-    fn origin(&self, id: u32) -> u32 {
-        let n = self.obj.nodes().len() as u32;
-        if id < n {
-            return id;
-        }
-        match self.plan.new_nodes[(id - n) as usize].source {
-            NewSource::Copy(src) => self.origin(src),
-            NewSource::Interp { .. } => id,
-        }
-    }
-
-    fn new_node(&mut self, source: NewSource, flags: NodeFlags) -> u32 {
-        self.plan.new_nodes.push(NewNode { source, flags });
-        self.plan.base + self.plan.new_nodes.len() as u32 - 1
-    }
-
-    fn is_removed(&self, slot: usize) -> bool {
-        self.plan.removed.contains(&slot)
-    }
-
-    /// Live triangles of the current mesh containing node `p` (via its springs).
-    fn current_fan(&self, p: u32) -> Vec<usize> {
-        let topo = self.obj.topology();
-        let mut out = Vec::new();
-        if p as usize >= self.obj.nodes().len() {
-            return out;
-        }
-        let ep = self.obj.springs().endpoints();
-        for &s in topo.node_springs().row(p as usize) {
-            let e = ep[s as usize];
-            let x = if e[0] == p { e[1] } else { e[0] };
-            if let Some(id) = topo.edge_id(p, x) {
-                for &el in topo.edge_elements().row(id) {
-                    if !out.contains(&(el as usize)) {
-                        out.push(el as usize);
-                    }
-                }
-            }
-        }
-        out
-    }
-
-    fn nodes_of(&self, t: TriRef) -> [u32; 3] {
-        match t {
-            TriRef::Slot(s) => *self.plan.modified.get(&s).unwrap_or(&self.obj.triangles().get(s)),
-            TriRef::Inserted(i) => self.plan.inserted[i].0,
-        }
-    }
-
-    fn set_nodes(&mut self, t: TriRef, nodes: [u32; 3]) {
-        match t {
-            TriRef::Slot(s) => {
-                self.plan.modified.insert(s, nodes);
-            }
-            TriRef::Inserted(i) => self.plan.inserted[i].0 = nodes,
-        }
-    }
-
-    /// Triangles containing `p` after the plan.
-    fn post_fan(&self, p: u32) -> Vec<TriRef> {
-        let mut cands: Vec<usize> = self.current_fan(p);
-        for &s in self.plan.modified.keys() {
-            if !cands.contains(&s) {
-                cands.push(s);
-            }
-        }
-        let mut out: Vec<TriRef> = cands
-            .into_iter()
-            .filter(|&s| !self.is_removed(s))
-            .map(TriRef::Slot)
-            .filter(|&t| self.nodes_of(t).contains(&p))
-            .collect();
-        for (i, (n, _)) in self.plan.inserted.iter().enumerate() {
-            if n.contains(&p) {
-                out.push(TriRef::Inserted(i));
-            }
-        }
-        out
-    }
-
-    fn add_cut_edge(&mut self, a: u32, b: u32) {
-        let e = sorted2(a, b);
-        self.plan.cut_add.push(e);
-        self.cut_edges.insert(e);
-    }
-
-    fn triangulate(
-        &self,
-        key: RecordKey,
-        frame: &TriangleFrame,
-        poly: &[PolyVert],
-        what: &'static str,
-    ) -> Result<Vec<[u32; 3]>, CutError> {
-        let pts: Vec<Vec2> = poly.iter().map(|v| frame.local(v.bary)).collect();
-        let tris = ear_clip(&pts).ok_or(CutError::Triangulation { key, what })?;
-        Ok(tris
-            .iter()
-            .map(|t| [poly[t[0]].node, poly[t[1]].node, poly[t[2]].node])
-            .collect())
-    }
 }
 
 /// Plans the re-mesh of `key` for `case`, without touching anything.
@@ -656,365 +428,7 @@ pub(crate) fn plan_remesh(
     Ok(pl.plan)
 }
 
-/// Temporary re-mesh of the triangles across new edge points.
-fn plan_neighbours(
-    pl: &mut Planner<'_>,
-    key: RecordKey,
-    _corners: &[u32; 3],
-    lp: &[PolyVert],
-    new_points: &[Tip],
-) -> Result<(), CutError> {
-    let topo = pl.obj.topology();
-    let tris = pl.obj.triangles();
-    // neighbour key → tips to add (in the neighbour's numbering).
-    let mut work: BTreeMap<RecordKey, Vec<Tip>> = BTreeMap::new();
-    let m = lp.len();
-    for np in new_points {
-        let i = lp.iter().position(|v| v.node == np.node).unwrap();
-        let (u, v) = (lp[(i + m - 1) % m], lp[(i + 1) % m]);
-        let k = np.edge as usize;
-        let (tu, tv) = (u.bary.to_array()[(k + 1) % 3], v.bary.to_array()[(k + 1) % 3]);
-        let f = (np.t - tu) / (tv - tu);
-        if pl.cut_edges.remove(&sorted2(u.node, v.node)) {
-            pl.plan.cut_remove.push(sorted2(u.node, v.node));
-            pl.add_cut_edge(u.node, np.node);
-            pl.add_cut_edge(np.node, v.node);
-        }
-        let Some(eid) = topo.edge_id(u.node, v.node) else {
-            return Err(CutError::Topology {
-                key,
-                why: "an edge of the primitive is missing from the topology",
-            });
-        };
-        let others: Vec<usize> = topo
-            .edge_elements()
-            .row(eid)
-            .iter()
-            .map(|&s| s as usize)
-            .filter(|s| !pl.is_removed(*s))
-            .collect();
-        let s = match others.as_slice() {
-            [] => continue,
-            [s] => *s,
-            _ => {
-                return Err(CutError::Topology {
-                    key,
-                    why: "a cut edge is shared by more than two triangles",
-                });
-            }
-        };
-        let nk = pl.state.key_of_slot(s);
-        let nodes = tris.get(s);
-        let tip = match nk {
-            RecordKey::Triangle(_) => {
-                let j = (0..3)
-                    .find(|&j| sorted2(nodes[j], nodes[(j + 1) % 3]) == sorted2(u.node, v.node))
-                    .unwrap();
-                let t = if nodes[j] == u.node { f } else { 1.0 - f };
-                Tip {
-                    edge: j as u8,
-                    t,
-                    node: np.node,
-                }
-            }
-            RecordKey::Group(g) => {
-                let piece = pl.state.groups[&g].piece(s).copied().ok_or(CutError::Topology {
-                    key,
-                    why: "a piece is not in its group",
-                })?;
-                let lu = nodes.iter().position(|&x| x == u.node).unwrap();
-                let lv = nodes.iter().position(|&x| x == v.node).unwrap();
-                let b = piece.bary[lu].lerp(piece.bary[lv], f);
-                let (edge, t) = edge_of_bary(b).ok_or(CutError::Topology {
-                    key,
-                    why: "a neighbour's edge is internal to its group",
-                })?;
-                Tip {
-                    edge,
-                    t,
-                    node: np.node,
-                }
-            }
-        };
-        work.entry(nk).or_default().push(tip);
-    }
-    for (nk, new_tips) in work {
-        let orig = resolve(pl.obj, pl.state, nk)?;
-        let mut tips = orig.tips.clone();
-        tips.extend(new_tips);
-        let rest = pl.obj.nodes().rest_positions();
-        let frame = TriangleFrame::new(orig.corners.map(|c| rest[c as usize])).ok_or(CutError::Topology {
-            key,
-            why: "a neighbour is degenerate at rest",
-        })?;
-        let lp = boundary_loop(orig.corners, &tips);
-        let pts: Vec<Vec2> = lp.iter().map(|v| frame.local(v.bary)).collect();
-        let local = ear_clip(&pts).ok_or(CutError::Triangulation {
-            key,
-            what: "neighbour around a crack tip",
-        })?;
-        let mut group = PlannedGroup {
-            replaces: match nk {
-                RecordKey::Group(g) => Some(g),
-                RecordKey::Triangle(_) => None,
-            },
-            from_slot: match nk {
-                RecordKey::Triangle(s) => Some(s),
-                RecordKey::Group(_) => None,
-            },
-            pieces: Vec::new(),
-            original_flags: orig.flags,
-        };
-        pl.plan.removed.extend(orig.removed.iter().copied());
-        for t in local {
-            let b = [lp[t[0]].bary, lp[t[1]].bary, lp[t[2]].bary];
-            let on = on_edges(b);
-            let flags = ElementFlags(excluded_flags(on).0 | (orig.flags.0 & ElementFlags::CUT_SURFACE.0));
-            pl.plan
-                .inserted
-                .push(([lp[t[0]].node, lp[t[1]].node, lp[t[2]].node], flags));
-            pl.plan.temporary_created += 1;
-            group.pieces.push((pl.plan.inserted.len() - 1, b, on));
-        }
-        pl.plan.groups.push(group);
-    }
-    Ok(())
-}
-
-/// Connected components of `p`'s fan, adjacency across edges `p–x` that are not cut.
-fn fan_components(pl: &Planner<'_>, p: u32, fan: &[TriRef]) -> Vec<Vec<TriRef>> {
-    let nodes: Vec<[u32; 3]> = fan.iter().map(|&t| pl.nodes_of(t)).collect();
-    let mut parent: Vec<usize> = (0..fan.len()).collect();
-    fn find(parent: &mut [usize], i: usize) -> usize {
-        let mut r = i;
-        while parent[r] != r {
-            r = parent[r];
-        }
-        parent[i] = r;
-        r
-    }
-    for i in 0..fan.len() {
-        for j in i + 1..fan.len() {
-            for &x in &nodes[i] {
-                if x != p && nodes[j].contains(&x) && !pl.cut_edges.contains(&sorted2(p, x)) {
-                    let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                    parent[a] = b;
-                }
-            }
-        }
-    }
-    let mut comps: BTreeMap<usize, Vec<TriRef>> = BTreeMap::new();
-    for i in 0..fan.len() {
-        let r = find(&mut parent, i);
-        comps.entry(r).or_default().push(fan[i]);
-    }
-    comps.into_values().collect()
-}
-
-fn tri_edges(t: [u32; 3]) -> [[u32; 2]; 3] {
-    [sorted2(t[0], t[1]), sorted2(t[1], t[2]), sorted2(t[2], t[0])]
-}
-
-fn spring_between(obj: &DeformableObject, a: u32, b: u32) -> Option<usize> {
-    if a as usize >= obj.nodes().len() || b as usize >= obj.nodes().len() {
-        return None;
-    }
-    let ep = obj.springs().endpoints();
-    obj.topology()
-        .node_springs()
-        .row(a as usize)
-        .iter()
-        .map(|&s| s as usize)
-        .find(|&s| sorted2(ep[s][0], ep[s][1]) == sorted2(a, b))
-}
-
-fn material_of(obj: &DeformableObject, s: usize) -> SpringMaterial {
-    let sp = obj.springs();
-    SpringMaterial {
-        stiffness: sp.stiffnesses()[s],
-        damping: sp.dampings()[s],
-        law: sp.laws()[s],
-        breaking_force: obj.material().breaking_force,
-    }
-}
-
-fn plan_springs(pl: &mut Planner<'_>, splits: &[(u32, Vec<Vec<TriRef>>, Vec<u32>)]) {
-    let obj = pl.obj;
-    let topo = obj.topology();
-    let mut before: HashSet<[u32; 2]> = HashSet::new();
-    let mut affected_slots: HashSet<usize> = pl.plan.removed.iter().copied().collect();
-    for &s in &pl.plan.removed {
-        before.extend(tri_edges(obj.triangles().get(s)));
-    }
-    for &s in pl.plan.modified.keys() {
-        before.extend(tri_edges(obj.triangles().get(s)));
-        affected_slots.insert(s);
-    }
-    let mut after: HashSet<[u32; 2]> = HashSet::new();
-    for (t, _) in &pl.plan.inserted {
-        after.extend(tri_edges(*t));
-    }
-    for t in pl.plan.modified.values() {
-        after.extend(tri_edges(*t));
-    }
-    let mut removed_springs: Vec<usize> = Vec::new();
-    let mut before_sorted: Vec<_> = before.difference(&after).copied().collect();
-    before_sorted.sort_unstable();
-    for e in before_sorted {
-        let still_used = topo.edge_id(e[0], e[1]).is_some_and(|id| {
-            topo.edge_elements()
-                .row(id)
-                .iter()
-                .any(|&s| !affected_slots.contains(&(s as usize)))
-        });
-        if !still_used && let Some(s) = spring_between(obj, e[0], e[1]) {
-            removed_springs.push(s);
-        }
-    }
-    let mut after_sorted: Vec<_> = after.iter().copied().collect();
-    after_sorted.sort_unstable();
-    for e in after_sorted {
-        let exists = e[1] < pl.plan.base && topo.edge_id(e[0], e[1]).is_some();
-        if exists {
-            continue;
-        }
-        let (oa, ob) = (pl.origin(e[0]), pl.origin(e[1]));
-        let mat = spring_between(obj, oa, ob)
-            .map(|s| material_of(obj, s))
-            .unwrap_or(*obj.material());
-        let l = (pl.rest(e[0]) - pl.rest(e[1])).length();
-        pl.plan.springs_add.push((e, l, mat));
-    }
-    // Non-edge springs (between layers) at duplicated nodes: each side keeps its own.
-    for (p, comps, copies) in splits {
-        if *p >= pl.plan.base {
-            continue;
-        }
-        let rp = pl.rest(*p);
-        let offsets: Vec<Vec3> = comps
-            .iter()
-            .map(|c| {
-                let mut s = Vec3::ZERO;
-                for &t in c {
-                    let n = pl.nodes_of(t);
-                    s += (pl.rest(n[0]) + pl.rest(n[1]) + pl.rest(n[2])) / 3.0;
-                }
-                s / c.len().max(1) as f32 - rp
-            })
-            .collect();
-        let ep = obj.springs().endpoints();
-        for &s in topo.node_springs().row(*p as usize) {
-            let s = s as usize;
-            let e = ep[s];
-            let x = if e[0] == *p { e[1] } else { e[0] };
-            if topo.edge_id(*p, x).is_some() || removed_springs.contains(&s) {
-                continue;
-            }
-            let side = side_of_partner(pl, x, &offsets);
-            match side {
-                Some(0) => {}
-                Some(c) => {
-                    let ne = if e[0] == *p {
-                        [copies[c], x]
-                    } else {
-                        [x, copies[c]]
-                    };
-                    pl.plan.springs_reattach.push((s, ne));
-                }
-                None => {
-                    let l = obj.springs().rest_lengths()[s];
-                    for &c in &copies[1..] {
-                        pl.plan.springs_add.push(([c, x], l, material_of(obj, s)));
-                    }
-                }
-            }
-        }
-    }
-    pl.plan.springs_remove = removed_springs;
-}
-
-/// The side (component index) a non-edge spring partner `x` belongs to, or `None` when
-/// `x`'s own fan is closed or ambiguous (then the spring is duplicated to every side).
-fn side_of_partner(pl: &Planner<'_>, x: u32, offsets: &[Vec3]) -> Option<usize> {
-    let obj = pl.obj;
-    let fan = pl.current_fan(x);
-    if fan.is_empty() {
-        return None;
-    }
-    // A closed fan (every edge at x shared by two triangles) is not split: duplicate.
-    let mut count: HashMap<u32, usize> = HashMap::new();
-    let mut c = Vec3::ZERO;
-    for &s in &fan {
-        let n = obj.triangles().get(s);
-        for &y in &n {
-            if y != x {
-                *count.entry(y).or_default() += 1;
-            }
-        }
-        c += (pl.rest(n[0]) + pl.rest(n[1]) + pl.rest(n[2])) / 3.0;
-    }
-    if count.values().all(|&k| k == 2) {
-        return None;
-    }
-    let dx = c / fan.len() as f32 - pl.rest(x);
-    let mut dots: Vec<(f32, usize)> = offsets
-        .iter()
-        .enumerate()
-        .map(|(i, d)| (d.normalize_or_zero().dot(dx.normalize_or_zero()), i))
-        .collect();
-    dots.sort_by(|a, b| b.0.total_cmp(&a.0));
-    if dots.len() >= 2 && dots[0].0 - dots[1].0 > 0.3 {
-        Some(dots[0].1)
-    } else {
-        None
-    }
-}
-
-fn plan_masses(pl: &mut Planner<'_>, key: RecordKey) -> Result<(), CutError> {
-    let obj = pl.obj;
-    let mut affected: Vec<u32> = Vec::new();
-    let push = |n: u32, v: &mut Vec<u32>| {
-        if !v.contains(&n) {
-            v.push(n);
-        }
-    };
-    for &s in &pl.plan.removed {
-        for n in obj.triangles().get(s) {
-            push(n, &mut affected);
-        }
-    }
-    for (&s, t) in &pl.plan.modified {
-        for n in obj.triangles().get(s).into_iter().chain(*t) {
-            push(n, &mut affected);
-        }
-    }
-    for (t, _) in &pl.plan.inserted {
-        for &n in t {
-            push(n, &mut affected);
-        }
-    }
-    affected.sort_unstable();
-    if affected.is_empty() {
-        return Ok(());
-    }
-    let base = pl.plan.base;
-    let total: f64 = affected
-        .iter()
-        .filter(|&&n| n < base)
-        .map(|&n| obj.nodes().masses()[n as usize] as f64)
-        .sum();
-    let areas: Vec<f64> = affected
-        .iter()
-        .map(|&n| {
-            let fan: Vec<[u32; 3]> = pl.post_fan(n).iter().map(|&t| pl.nodes_of(t)).collect();
-            voronoi_area(n, &fan, |i| pl.rest(i))
-        })
-        .collect();
-    let m = redistribute(total, &areas).ok_or(CutError::Mass { key })?;
-    pl.plan.masses = affected.into_iter().zip(m).collect();
-    Ok(())
-}
-
+/// Checks a plan: every planned triangle non-degenerate, indices in range, masses finite.
 fn validate(pl: &Planner<'_>, key: RecordKey) -> Result<(), CutError> {
     let limit = pl.plan.base + pl.plan.new_nodes.len() as u32;
     let check = |t: [u32; 3]| -> Result<(), CutError> {
@@ -1025,7 +439,7 @@ fn validate(pl: &Planner<'_>, key: RecordKey) -> Result<(), CutError> {
             .max((c - b).length_squared())
             .max((a - c).length_squared()) as f64;
         let repeated = t[0] == t[1] || t[1] == t[2] || t[0] == t[2];
-        if repeated || t.iter().any(|&n| n >= limit) || !(area > 1e-12 * l2) {
+        if repeated || t.iter().any(|&n| n >= limit) || area.is_nan() || area <= 1e-12 * l2 {
             return Err(CutError::DegenerateTriangle { key, nodes: t, area });
         }
         Ok(())
