@@ -1,12 +1,412 @@
-//! `incise cut` (being built in its issue).
+//! `incise cut`: cut a surface offline with a scripted scalpel stroke.
+//!
+//! `incise cut --mesh FILE --tool scalpel --path STROKE.csv [--kind surface|layered]
+//! [--out FILE] [--json FILE] [--epsilon E] [--blade-length L] [--layer-thickness H]`
+//!
+//! The stroke CSV has the header `t,px,py,pz,qx,qy,qz,qw,jaw` (seconds; mesh units; unit
+//! quaternion x, y, z, w; jaw in radians, ignored by a scalpel). The scalpel's active
+//! edge runs from the tool origin along its −z axis and cuts along its +x axis. The
+//! JSON report's keys are documented in `docs/cutting.md`.
+//!
+//! Until the shared readers and the shared stroke parser land, this command carries a
+//! minimal OBJ reader/writer and CSV parser of its own (`obj_io`, `read_stroke`).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, anyhow, bail};
+use glam::{Quat, Vec3};
+use incise_core::cut::{CutParameters, Scalpel, SurfaceCutter, check_conforming, components};
+use incise_core::mesh::{DeformableObject, ElementFlags, SpringMaterial, SurfaceBuilder};
+use serde::Serialize;
 
 use crate::Failure;
 
+/// What the mesh is cut as.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Kind {
+    /// A single surface.
+    Surface,
+    /// A surface and an inner copy offset by `--layer-thickness`, joined by springs.
+    Layered,
+}
+
 /// Arguments of `incise cut`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Surface mesh to cut (OBJ).
+    #[arg(long)]
+    pub mesh: PathBuf,
+    /// Tool: `scalpel` (scissors and loop come with the tools issue).
+    #[arg(long, default_value = "scalpel")]
+    pub tool: String,
+    /// Stroke CSV: `t,px,py,pz,qx,qy,qz,qw,jaw`.
+    #[arg(long)]
+    pub path: PathBuf,
+    /// Cut as a single surface or a layered surface.
+    #[arg(long, value_enum, default_value_t = Kind::Surface)]
+    pub kind: Kind,
+    /// Write the cut mesh here (OBJ).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub json: Option<PathBuf>,
+    /// Snapping distance as a fraction of the edge (0 disables).
+    #[arg(long, default_value_t = 0.0)]
+    pub epsilon: f32,
+    /// Blade length (default: a quarter of the mesh's bounding-box diagonal).
+    #[arg(long)]
+    pub blade_length: Option<f32>,
+    /// Layer thickness of `--kind layered` (default: 1 % of the bounding-box diagonal).
+    #[arg(long)]
+    pub layer_thickness: Option<f32>,
+}
+
+/// One sample of a stroke.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Time (s).
+    pub t: f64,
+    /// Tool origin.
+    pub position: Vec3,
+    /// Tool orientation.
+    pub rotation: Quat,
+}
+
+/// Reads a stroke CSV with the header `t,px,py,pz,qx,qy,qz,qw,jaw`.
+pub fn read_stroke(path: &Path) -> anyhow::Result<Vec<Sample>> {
+    let mut rd = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_path(path)
+        .with_context(|| format!("cannot read stroke {}", path.display()))?;
+    let want = ["t", "px", "py", "pz", "qx", "qy", "qz", "qw", "jaw"];
+    let header: Vec<String> = rd.headers()?.iter().map(str::to_owned).collect();
+    if header != want {
+        bail!("{}: header is {:?}, expected {}", path.display(), header, want.join(","));
+    }
+    let mut out: Vec<Sample> = Vec::new();
+    for (i, rec) in rd.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
+        let mut v = [0f64; 9];
+        for (k, f) in rec.iter().enumerate().take(9) {
+            v[k] = f
+                .parse()
+                .map_err(|_| anyhow!("{}: row {}, column {}: not a number: {f:?}", path.display(), i + 2, want[k]))?;
+        }
+        if rec.len() != 9 || v.iter().any(|x| !x.is_finite()) {
+            bail!("{}: row {}: expected 9 finite numbers", path.display(), i + 2);
+        }
+        let q = Quat::from_xyzw(v[4] as f32, v[5] as f32, v[6] as f32, v[7] as f32);
+        if (q.length() - 1.0).abs() > 1e-3 {
+            bail!("{}: row {}: quaternion is not unit (|q| = {})", path.display(), i + 2, q.length());
+        }
+        if out.last().is_some_and(|p| v[0] < p.t) {
+            bail!("{}: row {}: time goes backwards", path.display(), i + 2);
+        }
+        out.push(Sample {
+            t: v[0],
+            position: Vec3::new(v[1] as f32, v[2] as f32, v[3] as f32),
+            rotation: q.normalize(),
+        });
+    }
+    if out.len() < 2 {
+        bail!("{}: a stroke needs at least two samples", path.display());
+    }
+    Ok(out)
+}
+
+/// Minimal OBJ reading and writing (positions and faces).
+pub mod obj_io {
+    use std::io::Write;
+    use std::path::Path;
+
+    use anyhow::{Context, bail};
+    use glam::Vec3;
+    use incise_core::mesh::DeformableObject;
+
+    /// Reads the positions and (fan-triangulated) faces of an OBJ file.
+    pub fn read(path: &Path) -> anyhow::Result<(Vec<Vec3>, Vec<[u32; 3]>)> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let mut v = Vec::new();
+        let mut f = Vec::new();
+        for (ln, line) in text.lines().enumerate() {
+            let mut it = line.split_whitespace();
+            match it.next() {
+                Some("v") => {
+                    let c: Vec<f32> = it.take(3).filter_map(|s| s.parse().ok()).collect();
+                    if c.len() != 3 {
+                        bail!("{}:{}: a vertex needs three numbers", path.display(), ln + 1);
+                    }
+                    v.push(Vec3::new(c[0], c[1], c[2]));
+                }
+                Some("f") => {
+                    let mut idx = Vec::new();
+                    for s in it {
+                        let i: i64 = s
+                            .split('/')
+                            .next()
+                            .and_then(|x| x.parse().ok())
+                            .with_context(|| format!("{}:{}: bad face index {s:?}", path.display(), ln + 1))?;
+                        let i = if i < 0 { v.len() as i64 + i } else { i - 1 };
+                        if i < 0 {
+                            bail!("{}:{}: face index out of range", path.display(), ln + 1);
+                        }
+                        idx.push(i as u32);
+                    }
+                    if idx.len() < 3 {
+                        bail!("{}:{}: a face needs three vertices", path.display(), ln + 1);
+                    }
+                    for k in 1..idx.len() - 1 {
+                        f.push([idx[0], idx[k], idx[k + 1]]);
+                    }
+                }
+                _ => {}
+            }
+        }
+        Ok((v, f))
+    }
+
+    /// Writes the object's current positions and live triangles as OBJ.
+    pub fn write(path: &Path, obj: &DeformableObject) -> anyhow::Result<()> {
+        let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let mut w = std::io::BufWriter::new(file);
+        writeln!(w, "# written by incise cut")?;
+        for p in obj.nodes().positions() {
+            writeln!(w, "v {} {} {}", p.x, p.y, p.z)?;
+        }
+        for (_, t) in obj.triangles().iter() {
+            writeln!(w, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1)?;
+        }
+        w.flush()?;
+        Ok(())
+    }
+}
+
+/// The JSON report of `incise cut` (keys documented in `docs/cutting.md`).
+#[derive(Debug, Serialize)]
+pub struct Report {
+    /// Primitives re-meshed permanently.
+    pub primitives_cut: usize,
+    /// Permanent triangles created.
+    pub primitives_created: usize,
+    /// Temporary pieces created around crack tips.
+    pub temporary_created: usize,
+    /// Nodes created.
+    pub nodes_created: usize,
+    /// Nodes duplicated where the cut opened.
+    pub nodes_duplicated: usize,
+    /// Records left unchanged because their pattern is not in the case table.
+    pub skipped_cases: usize,
+    /// Skipped cases by reason.
+    pub skipped_by_reason: BTreeMap<String, usize>,
+    /// Total mass before and after (kg or mesh units).
+    pub mass_before: f64,
+    /// Total mass after.
+    pub mass_after: f64,
+    /// Rest area before (both layers for a layered surface).
+    pub measure_before: f64,
+    /// Rest area after.
+    pub measure_after: f64,
+    /// Connected components before.
+    pub components_before: usize,
+    /// Connected components after.
+    pub components_after: usize,
+    /// Smallest shape quality `4√3·A / (l1² + l2² + l3²)` (1 equilateral) of the
+    /// permanent triangles the cut created (1 when none).
+    pub min_quality: f64,
+    /// Smallest angle of the created triangles, in degrees.
+    pub min_angle_deg: f64,
+    /// Wall time per stage (ms): read, build, collision, cut, check, write, total.
+    pub stage_times_ms: BTreeMap<String, f64>,
+    /// Steps (sub-steps of the stroke) and re-meshes.
+    pub steps: usize,
+    /// Applied re-meshes.
+    pub remeshes: usize,
+}
+
+fn bbox(p: &[Vec3]) -> (Vec3, Vec3) {
+    p.iter()
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), &x| (lo.min(x), hi.max(x)))
+}
+
+/// Shape quality and smallest angle (degrees) of the created permanent triangles.
+fn created_quality(obj: &DeformableObject) -> (f64, f64) {
+    let r = obj.nodes().rest_positions();
+    let mut q = 1.0f64;
+    let mut ang = 60.0f64;
+    for (s, t) in obj.triangles().iter() {
+        let f = obj.triangles().flags(s);
+        if !f.contains(ElementFlags::CUT_CREATED) || f.contains(ElementFlags::TEMPORARY) {
+            continue;
+        }
+        let p = t.map(|i| r[i as usize].as_dvec3());
+        let e = [p[1] - p[0], p[2] - p[1], p[0] - p[2]];
+        let area = 0.5 * e[0].cross(-e[2]).length();
+        let l2: f64 = e.iter().map(|v| v.length_squared()).sum();
+        q = q.min(4.0 * 3f64.sqrt() * area / l2);
+        for k in 0..3 {
+            let (u, v) = (e[k], -e[(k + 2) % 3]);
+            ang = ang.min(u.angle_between(v).to_degrees());
+        }
+    }
+    (q, ang)
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
 
 /// Runs `incise cut`.
-pub fn run(_args: Args) -> Result<(), Failure> {
-    Err(Failure::input(anyhow::anyhow!("incise cut is not built yet")))
+pub fn run(args: Args) -> Result<(), Failure> {
+    let total = Instant::now();
+    if args.tool != "scalpel" {
+        return Err(Failure::input(anyhow!(
+            "tool {:?} is not supported yet (supported: scalpel; scissors and loop come with the tools issue)",
+            args.tool
+        )));
+    }
+    if !(args.epsilon.is_finite() && (0.0..0.5).contains(&args.epsilon)) {
+        return Err(Failure::input(anyhow!("--epsilon must be in [0, 0.5), got {}", args.epsilon)));
+    }
+    let mut times = BTreeMap::new();
+    let t = Instant::now();
+    let (positions, triangles) = obj_io::read(&args.mesh).map_err(Failure::input)?;
+    let stroke = read_stroke(&args.path).map_err(Failure::input)?;
+    times.insert("read".to_owned(), ms(t));
+
+    let t = Instant::now();
+    let (lo, hi) = bbox(&positions);
+    let diag = (hi - lo).length();
+    let blade_length = args.blade_length.unwrap_or(0.25 * diag);
+    if !(blade_length.is_finite() && blade_length > 0.0) {
+        return Err(Failure::input(anyhow!("--blade-length must be > 0, got {blade_length}")));
+    }
+    let mut builder = SurfaceBuilder::new(positions, triangles);
+    if args.kind == Kind::Layered {
+        builder = builder.layered(args.layer_thickness.unwrap_or(0.01 * diag), SpringMaterial::default());
+    }
+    let mut obj = builder
+        .build()
+        .with_context(|| format!("{}: not a valid surface", args.mesh.display()))
+        .map_err(Failure::input)?;
+    let mass_before = obj.total_mass();
+    let measure_before = obj.rest_measure();
+    let components_before = components(&obj);
+    times.insert("build".to_owned(), ms(t));
+
+    let (steps, collision_ms, cut_ms, cutter) = run_stroke(&mut obj, &stroke, blade_length, args.epsilon);
+    times.insert("collision".to_owned(), collision_ms);
+    times.insert("cut".to_owned(), cut_ms);
+
+    let t = Instant::now();
+    obj.check_well_formed()
+        .context("the cut object is not well formed")
+        .map_err(Failure::property)?;
+    check_conforming(&obj)
+        .context("the cut surface is not conforming")
+        .map_err(Failure::property)?;
+    let (min_quality, min_angle_deg) = created_quality(&obj);
+    let c = cutter.counters();
+    let report = Report {
+        primitives_cut: c.primitives_cut,
+        primitives_created: c.primitives_created,
+        temporary_created: c.temporary_created,
+        nodes_created: c.nodes_created,
+        nodes_duplicated: c.nodes_duplicated,
+        skipped_cases: c.skipped_cases(),
+        skipped_by_reason: c.skipped.iter().map(|(k, v)| (format!("{k:?}"), *v)).collect(),
+        mass_before,
+        mass_after: obj.total_mass(),
+        measure_before,
+        measure_after: obj.rest_measure(),
+        components_before,
+        components_after: components(&obj),
+        min_quality,
+        min_angle_deg,
+        stage_times_ms: BTreeMap::new(),
+        steps,
+        remeshes: c.remeshes,
+    };
+    times.insert("check".to_owned(), ms(t));
+    let t = Instant::now();
+    if let Some(out) = &args.out {
+        obj_io::write(out, &obj).map_err(Failure::input)?;
+    }
+    times.insert("write".to_owned(), ms(t));
+    times.insert("total".to_owned(), ms(total));
+    let report = Report {
+        stage_times_ms: times,
+        ..report
+    };
+    println!(
+        "cut {} primitives -> {} created ({} temporary), {} nodes created, {} skipped; components {} -> {}; \
+         mass {:.6e} -> {:.6e}; min quality {:.3}",
+        report.primitives_cut,
+        report.primitives_created,
+        report.temporary_created,
+        report.nodes_created,
+        report.skipped_cases,
+        report.components_before,
+        report.components_after,
+        report.mass_before,
+        report.mass_after,
+        report.min_quality
+    );
+    if let Some(j) = &args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Failure::input(anyhow!(e)))?;
+        std::fs::write(j, text)
+            .with_context(|| format!("cannot write {}", j.display()))
+            .map_err(Failure::input)?;
+    }
+    Ok(())
+}
+
+/// Plays the stroke, sub-stepping so the blade moves at most a third of the mean edge
+/// length per step; returns (steps, collision ms, cut ms, cutter).
+fn run_stroke(
+    obj: &mut DeformableObject,
+    stroke: &[Sample],
+    blade_length: f32,
+    epsilon: f32,
+) -> (usize, f64, f64, SurfaceCutter) {
+    let r = obj.nodes().rest_positions();
+    let mean_edge = obj
+        .topology()
+        .edges()
+        .iter()
+        .map(|e| (r[e[0] as usize] - r[e[1] as usize]).length())
+        .sum::<f32>()
+        / obj.topology().edges().len().max(1) as f32;
+    let blade = Scalpel { length: blade_length };
+    let mut cutter = SurfaceCutter::new(CutParameters {
+        snap_epsilon: epsilon,
+        ..Default::default()
+    });
+    let (mut coll, mut cut, mut steps) = (0.0, 0.0, 0);
+    for w in stroke.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (ea, eb) = (blade.active_edge(a.position, a.rotation), blade.active_edge(b.position, b.rotation));
+        let travel = (eb.0 - ea.0).length().max((eb.1 - ea.1).length());
+        let n = ((travel / (0.33 * mean_edge)).ceil() as usize).clamp(1, 10_000);
+        for k in 0..n {
+            let s0 = k as f32 / n as f32;
+            let s1 = (k + 1) as f32 / n as f32;
+            let p0 = (a.position.lerp(b.position, s0), a.rotation.slerp(b.rotation, s0));
+            let p1 = (a.position.lerp(b.position, s1), a.rotation.slerp(b.rotation, s1));
+            let t = Instant::now();
+            let hits = blade.sweep_hits(obj, blade.active_edge(p0.0, p0.1), blade.active_edge(p1.0, p1.1));
+            coll += ms(t);
+            let t = Instant::now();
+            cutter.step(obj, &hits, blade.sweep_normal(p0, p1));
+            cut += ms(t);
+            steps += 1;
+        }
+    }
+    let t = Instant::now();
+    cutter.finish(obj);
+    cut += ms(t);
+    (steps, coll, cut, cutter)
 }
