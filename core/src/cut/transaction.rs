@@ -349,6 +349,10 @@ pub(crate) fn plan_remesh(
                 } else {
                     poly.extend(interior.iter().rev().copied());
                 }
+                if poly.len() < 3 {
+                    // The cut runs along this part of the boundary: nothing on this side.
+                    continue;
+                }
                 out_tris.extend(pl.triangulate(key, &frame, &poly, "cut sides")?);
             }
             for w in path.windows(2) {

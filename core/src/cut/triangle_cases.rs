@@ -221,7 +221,11 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
                 let edge = if (u + 1) % 3 == v { u } else { v };
                 return TriangleCase::AlongEdge { edge };
             }
-            if (0..3).any(|k| a.on_edge(k) && b.on_edge(k)) {
+            // Two edge points on one edge: in and out through the same side. (A vertex and
+            // a point on an edge through it is a cut along part of that edge: the complete
+            // case handles it, one side being empty.)
+            let both_edge = matches!((a, b), (PathPoint::Edge { .. }, PathPoint::Edge { .. }));
+            if both_edge && (0..3).any(|k| a.on_edge(k) && b.on_edge(k)) {
                 return TriangleCase::Skipped(SkipReason::SameEdge);
             }
             let mid = if params.mid_node {

@@ -1,0 +1,107 @@
+//! `incise cut` end to end: a bundled sheet and stroke, the JSON report's keys and
+//! values, and exit status 2 for bad input or an unsupported tool.
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn incise() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_incise"))
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("incise-cut-test-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn report(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn cut_sheet_writes_a_report_with_every_key_and_splits_the_sheet() {
+    let json = tmp("sheet.json");
+    let out = tmp("sheet_cut.obj");
+    let st = incise()
+        .args(["cut", "--mesh"])
+        .arg(repo().join("data/sheet_100mm.obj"))
+        .args(["--tool", "scalpel", "--path"])
+        .arg(repo().join("data/strokes/sheet_scalpel.csv"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--json")
+        .arg(&json)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let v = report(&json);
+    for key in [
+        "primitives_cut",
+        "primitives_created",
+        "nodes_created",
+        "skipped_cases",
+        "mass_before",
+        "mass_after",
+        "measure_before",
+        "measure_after",
+        "components_before",
+        "components_after",
+        "min_quality",
+        "stage_times_ms",
+    ] {
+        assert!(v.get(key).is_some(), "missing key {key}");
+    }
+    assert_eq!(v["components_before"], 1);
+    assert_eq!(v["components_after"], 2);
+    let (m0, m1) = (v["mass_before"].as_f64().unwrap(), v["mass_after"].as_f64().unwrap());
+    assert!(((m1 - m0) / m0).abs() < 1e-5);
+    let (a0, a1) = (v["measure_before"].as_f64().unwrap(), v["measure_after"].as_f64().unwrap());
+    assert!(((a1 - a0) / a0).abs() < 1e-5);
+    assert!(v["primitives_cut"].as_u64().unwrap() >= 20);
+    assert!(v["min_quality"].as_f64().unwrap() > 0.0);
+    // The written mesh has the original 441 vertices and the created ones.
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.lines().filter(|l| l.starts_with("v ")).count() > 441);
+}
+
+#[test]
+fn cut_layered_sheet_separates_into_two_pieces() {
+    let json = tmp("layered.json");
+    let st = incise()
+        .args(["cut", "--kind", "layered", "--layer-thickness", "2", "--epsilon", "0.05", "--mesh"])
+        .arg(repo().join("data/sheet_100mm.obj"))
+        .arg("--path")
+        .arg(repo().join("data/strokes/sheet_scalpel.csv"))
+        .arg("--json")
+        .arg(&json)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let v = report(&json);
+    assert_eq!(v["components_before"], 1);
+    assert_eq!(v["components_after"], 2);
+}
+
+#[test]
+fn unsupported_tool_and_bad_input_exit_with_status_2() {
+    let sheet = repo().join("data/sheet_100mm.obj");
+    let stroke = repo().join("data/strokes/sheet_scalpel.csv");
+    let code = |args: &[&OsStr]| incise().arg("cut").args(args).status().unwrap().code();
+    let (m, p, t) = (OsStr::new("--mesh"), OsStr::new("--path"), OsStr::new("--tool"));
+    assert_eq!(
+        code(&[m, sheet.as_os_str(), t, OsStr::new("scissors"), p, stroke.as_os_str()]),
+        Some(2)
+    );
+    assert_eq!(code(&[m, OsStr::new("/nonexistent.obj"), p, stroke.as_os_str()]), Some(2));
+    let bad = tmp("bad.csv");
+    std::fs::write(&bad, "t,x,y\n0,1,2\n").unwrap();
+    assert_eq!(code(&[m, sheet.as_os_str(), p, bad.as_os_str()]), Some(2));
+    let nan = tmp("nan.csv");
+    std::fs::write(&nan, "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n1,NaN,0,0,0,0,0,1,0\n").unwrap();
+    assert_eq!(code(&[m, sheet.as_os_str(), p, nan.as_os_str()]), Some(2));
+}
