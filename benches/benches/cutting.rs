@@ -1,1 +1,252 @@
-fn main() {}
+//! Cutting benches: the trade ε controls (element quality against path accuracy), the
+//! primitives created per primitive cut (beside the paper's Tables 6 and 8), and the time
+//! per re-mesh.
+//!
+//! `cargo bench -p incise-benches --bench cutting -- --warm-up-time 1 --measurement-time 3`
+//! prints the tables first (sheet strokes, then the real liver surface when
+//! `../shared/data` or `data/` has it), then times one stroke with criterion.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use criterion::{BatchSize, Criterion, criterion_group};
+use glam::{Quat, Vec3};
+use incise_core::cut::{CutParameters, Scalpel, SurfaceCutter, components};
+use incise_core::mesh::{DeformableObject, ElementFlags, NodeFlags, SurfaceBuilder};
+use incise_core::scene::procedural::sheet;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+const EPSILONS: [f32; 4] = [0.0, 0.01, 0.05, 0.10];
+
+fn sheet_object(n: usize) -> DeformableObject {
+    let m = sheet(n, n, 1.0, 1.0);
+    SurfaceBuilder::new(m.positions, m.triangles).build().unwrap()
+}
+
+fn mean_edge(obj: &DeformableObject) -> f32 {
+    let r = obj.nodes().rest_positions();
+    let e = obj.topology().edges();
+    e.iter().map(|e| (r[e[0] as usize] - r[e[1] as usize]).length()).sum::<f32>() / e.len() as f32
+}
+
+/// Plays a straight stroke of a vertical blade (origin `z`) from `a` to `b`.
+fn stroke(obj: &mut DeformableObject, cutter: &mut SurfaceCutter, a: Vec3, b: Vec3, blade: Scalpel, step: f32) {
+    let n = ((b - a).length() / step).ceil() as usize;
+    let q = Quat::IDENTITY;
+    for i in 0..n {
+        let (p0, p1) = (a.lerp(b, i as f32 / n as f32), a.lerp(b, (i + 1) as f32 / n as f32));
+        let hits = blade.sweep_hits(obj, blade.active_edge(p0, q), blade.active_edge(p1, q));
+        cutter.step(obj, &hits, blade.sweep_normal((p0, q), (p1, q)));
+    }
+    cutter.finish(obj);
+}
+
+#[derive(Default)]
+struct Row {
+    min_angle: f64,
+    mean_min_angle: f64,
+    max_dist: f64,
+    cut: usize,
+    created: usize,
+    temporary: usize,
+    skipped: usize,
+    split_ok: usize,
+    runs: usize,
+    remesh_us: f64,
+}
+
+/// Smallest angle (degrees) of the created permanent triangles, and the largest
+/// distance of a created node from the vertical plane through `a → b`.
+fn measure(obj: &DeformableObject, a: Vec3, b: Vec3) -> (f64, f64) {
+    let r = obj.nodes().rest_positions();
+    let mut ang = 180.0f64;
+    for (s, t) in obj.triangles().iter() {
+        let f = obj.triangles().flags(s);
+        if !f.contains(ElementFlags::CUT_CREATED) || f.contains(ElementFlags::TEMPORARY) {
+            continue;
+        }
+        let p = t.map(|i| r[i as usize].as_dvec3());
+        for k in 0..3 {
+            let (u, v) = (p[(k + 1) % 3] - p[k], p[(k + 2) % 3] - p[k]);
+            ang = ang.min(u.angle_between(v).to_degrees());
+        }
+    }
+    let d = (b - a).truncate().normalize();
+    let mut dist = 0.0f64;
+    for (i, f) in obj.nodes().flags().iter().enumerate() {
+        if f.contains(NodeFlags::CUT_CREATED) {
+            dist = dist.max((r[i].truncate() - a.truncate()).perp_dot(d).abs() as f64);
+        }
+    }
+    (ang, dist)
+}
+
+fn sheet_tradeoff() {
+    println!("\n## ε trade on a 40×40 sheet (3,200 triangles, edge 0.025), 12 seeded straight strokes\n");
+    println!("| ε (of edge) | min angle (°) | mean per-stroke min angle (°) | max distance from path (edge lengths) | cut | created | created per 100 cut | temporary | skipped | split in two | time per re-mesh (µs) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    for eps in EPSILONS {
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        let mut row = Row {
+            min_angle: 180.0,
+            ..Default::default()
+        };
+        let mut remesh_time = Duration::ZERO;
+        let mut remeshes = 0;
+        let mut edge = 0.0;
+        for _ in 0..12 {
+            let mut obj = sheet_object(40);
+            edge = mean_edge(&obj);
+            let th: f32 = rng.random_range(0.0..std::f32::consts::PI);
+            let c = Vec3::new(rng.random_range(0.4..0.6), rng.random_range(0.4..0.6), 0.2);
+            let d = Vec3::new(th.cos(), th.sin(), 0.0) * 0.8;
+            let mut cutter = SurfaceCutter::new(CutParameters {
+                snap_epsilon: eps,
+                ..Default::default()
+            });
+            stroke(&mut obj, &mut cutter, c - d, c + d, Scalpel { length: 0.4 }, edge / 3.0);
+            let (ang, dist) = measure(&obj, c - d, c + d);
+            let k = cutter.counters();
+            row.min_angle = row.min_angle.min(ang);
+            row.mean_min_angle += ang;
+            row.max_dist = row.max_dist.max(dist / edge as f64);
+            row.cut += k.primitives_cut;
+            row.created += k.primitives_created;
+            row.temporary += k.temporary_created;
+            row.skipped += k.skipped_cases();
+            row.split_ok += usize::from(components(&obj) == 2);
+            row.runs += 1;
+            remesh_time += k.remesh_time;
+            remeshes += k.remeshes;
+        }
+        let _ = edge;
+        row.remesh_us = remesh_time.as_secs_f64() * 1e6 / remeshes.max(1) as f64;
+        print_row(eps, &row);
+    }
+}
+
+fn print_row(eps: f32, r: &Row) {
+    println!(
+        "| {:.0} % | {:.2} | {:.2} | {:.4} | {} | {} | {:.0} | {} | {} | {}/{} | {:.0} |",
+        eps * 100.0,
+        r.min_angle,
+        r.mean_min_angle / r.runs as f64,
+        r.max_dist,
+        r.cut,
+        r.created,
+        100.0 * r.created as f64 / r.cut.max(1) as f64,
+        r.temporary,
+        r.skipped,
+        r.split_ok,
+        r.runs,
+        r.remesh_us
+    );
+}
+
+fn read_obj(path: &PathBuf) -> Option<(Vec<Vec3>, Vec<[u32; 3]>)> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let (mut v, mut f) = (Vec::new(), Vec::new());
+    for l in text.lines() {
+        let mut it = l.split_whitespace();
+        match it.next() {
+            Some("v") => {
+                let c: Vec<f32> = it.take(3).filter_map(|s| s.parse().ok()).collect();
+                v.push(Vec3::new(c[0], c[1], c[2]));
+            }
+            Some("f") => {
+                let c: Vec<u32> = it.filter_map(|s| s.split('/').next()?.parse().ok()).collect();
+                for k in 1..c.len() - 1 {
+                    f.push([c[0] - 1, c[k] - 1, c[k + 1] - 1]);
+                }
+            }
+            _ => {}
+        }
+    }
+    Some((v, f))
+}
+
+fn liver_tradeoff() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let Some(path) = [
+        root.join("data/liver_cgal_surface.obj"),
+        root.join("../shared/data/liver_cgal_surface.obj"),
+        PathBuf::from("/work/shared/data/liver_cgal_surface.obj"),
+    ]
+    .into_iter()
+    .find(|p| p.exists()) else {
+        println!("\n(liver surface not found; liver table skipped)");
+        return;
+    };
+    let Some((v, f)) = read_obj(&path) else { return };
+    let base = SurfaceBuilder::new(v, f).build().unwrap();
+    let edge = mean_edge(&base);
+    println!(
+        "\n## ε trade on the liver surface ({} triangles, mean edge {:.2} mm), stroke data/strokes/liver_scalpel.csv (x 30 → 175 at y 110.3, blade 76.5 mm from z 205)\n",
+        base.triangles().len(),
+        edge
+    );
+    println!("| ε (of edge) | min angle (°) | mean per-stroke min angle (°) | max distance from path (edge lengths) | cut | created | created per 100 cut | temporary | skipped | split in two | time per re-mesh (µs) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    let (a, b) = (Vec3::new(30.0, 110.3, 205.0), Vec3::new(175.0, 110.3, 205.0));
+    for eps in EPSILONS {
+        let mut obj = base.clone();
+        let mut cutter = SurfaceCutter::new(CutParameters {
+            snap_epsilon: eps,
+            ..Default::default()
+        });
+        stroke(&mut obj, &mut cutter, a, b, Scalpel { length: 76.5 }, edge / 3.0);
+        let (ang, dist) = measure(&obj, a, b);
+        let k = cutter.counters();
+        let row = Row {
+            min_angle: ang,
+            mean_min_angle: ang,
+            max_dist: dist / edge as f64,
+            cut: k.primitives_cut,
+            created: k.primitives_created,
+            temporary: k.temporary_created,
+            skipped: k.skipped_cases(),
+            split_ok: usize::from(components(&obj) == 2),
+            runs: 1,
+            remesh_us: k.remesh_time.as_secs_f64() * 1e6 / k.remeshes.max(1) as f64,
+        };
+        print_row(eps, &row);
+    }
+}
+
+fn bench_stroke(c: &mut Criterion) {
+    let mut g = c.benchmark_group("cutting");
+    g.sample_size(10);
+    for n in [20usize, 80] {
+        let base = sheet_object(n);
+        let edge = mean_edge(&base);
+        g.bench_function(format!("stroke_across_sheet_{n}x{n}"), |bch| {
+            bch.iter_batched(
+                || base.clone(),
+                |mut obj| {
+                    let mut cutter = SurfaceCutter::new(CutParameters::default());
+                    stroke(
+                        &mut obj,
+                        &mut cutter,
+                        Vec3::new(-0.05, 0.537, 0.2),
+                        Vec3::new(1.05, 0.537, 0.2),
+                        Scalpel { length: 0.4 },
+                        edge / 3.0,
+                    );
+                    obj
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_stroke);
+
+fn main() {
+    sheet_tradeoff();
+    liver_tradeoff();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}
