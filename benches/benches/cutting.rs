@@ -27,15 +27,28 @@ fn sheet_object(n: usize) -> DeformableObject {
 fn mean_edge(obj: &DeformableObject) -> f32 {
     let r = obj.nodes().rest_positions();
     let e = obj.topology().edges();
-    e.iter().map(|e| (r[e[0] as usize] - r[e[1] as usize]).length()).sum::<f32>() / e.len() as f32
+    e.iter()
+        .map(|e| (r[e[0] as usize] - r[e[1] as usize]).length())
+        .sum::<f32>()
+        / e.len() as f32
 }
 
 /// Plays a straight stroke of a vertical blade (origin `z`) from `a` to `b`.
-fn stroke(obj: &mut DeformableObject, cutter: &mut SurfaceCutter, a: Vec3, b: Vec3, blade: Scalpel, step: f32) {
+fn stroke(
+    obj: &mut DeformableObject,
+    cutter: &mut SurfaceCutter,
+    a: Vec3,
+    b: Vec3,
+    blade: Scalpel,
+    step: f32,
+) {
     let n = ((b - a).length() / step).ceil() as usize;
     let q = Quat::IDENTITY;
     for i in 0..n {
-        let (p0, p1) = (a.lerp(b, i as f32 / n as f32), a.lerp(b, (i + 1) as f32 / n as f32));
+        let (p0, p1) = (
+            a.lerp(b, i as f32 / n as f32),
+            a.lerp(b, (i + 1) as f32 / n as f32),
+        );
         let hits = blade.sweep_hits(obj, blade.active_edge(p0, q), blade.active_edge(p1, q));
         cutter.step(obj, &hits, blade.sweep_normal((p0, q), (p1, q)));
     }
@@ -84,7 +97,9 @@ fn measure(obj: &DeformableObject, a: Vec3, b: Vec3) -> (f64, f64) {
 
 fn sheet_tradeoff() {
     println!("\n## ε trade on a 40×40 sheet (3,200 triangles, edge 0.025), 12 seeded straight strokes\n");
-    println!("| ε (of edge) | min angle (°) | mean per-stroke min angle (°) | max distance from path (edge lengths) | cut | created | created per 100 cut | temporary | skipped | split in two | time per re-mesh (µs) |");
+    println!(
+        "| ε (of edge) | min angle (°) | mean per-stroke min angle (°) | max distance from path (edge lengths) | cut | created | created per 100 cut | temporary | skipped | split in two | time per re-mesh (µs) |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     for eps in EPSILONS {
         let mut rng = ChaCha8Rng::seed_from_u64(42);
@@ -105,7 +120,14 @@ fn sheet_tradeoff() {
                 snap_epsilon: eps,
                 ..Default::default()
             });
-            stroke(&mut obj, &mut cutter, c - d, c + d, Scalpel { length: 0.4 }, edge / 3.0);
+            stroke(
+                &mut obj,
+                &mut cutter,
+                c - d,
+                c + d,
+                Scalpel { length: 0.4 },
+                edge / 3.0,
+            );
             let (ang, dist) = measure(&obj, c - d, c + d);
             let k = cutter.counters();
             row.min_angle = row.min_angle.min(ang);
@@ -186,7 +208,9 @@ fn liver_tradeoff() {
         base.triangles().len(),
         edge
     );
-    println!("| ε (of edge) | min angle (°) | mean per-stroke min angle (°) | max distance from path (edge lengths) | cut | created | created per 100 cut | temporary | skipped | split in two | time per re-mesh (µs) |");
+    println!(
+        "| ε (of edge) | min angle (°) | mean per-stroke min angle (°) | max distance from path (edge lengths) | cut | created | created per 100 cut | temporary | skipped | split in two | time per re-mesh (µs) |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let (a, b) = (Vec3::new(30.0, 110.3, 205.0), Vec3::new(175.0, 110.3, 205.0));
     for eps in EPSILONS {

@@ -10,7 +10,10 @@ fn incise() -> Command {
 }
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -58,9 +61,15 @@ fn cut_sheet_writes_a_report_with_every_key_and_splits_the_sheet() {
     }
     assert_eq!(v["components_before"], 1);
     assert_eq!(v["components_after"], 2);
-    let (m0, m1) = (v["mass_before"].as_f64().unwrap(), v["mass_after"].as_f64().unwrap());
+    let (m0, m1) = (
+        v["mass_before"].as_f64().unwrap(),
+        v["mass_after"].as_f64().unwrap(),
+    );
     assert!(((m1 - m0) / m0).abs() < 1e-5);
-    let (a0, a1) = (v["measure_before"].as_f64().unwrap(), v["measure_after"].as_f64().unwrap());
+    let (a0, a1) = (
+        v["measure_before"].as_f64().unwrap(),
+        v["measure_after"].as_f64().unwrap(),
+    );
     assert!(((a1 - a0) / a0).abs() < 1e-5);
     assert!(v["primitives_cut"].as_u64().unwrap() >= 20);
     assert!(v["min_quality"].as_f64().unwrap() > 0.0);
@@ -73,7 +82,16 @@ fn cut_sheet_writes_a_report_with_every_key_and_splits_the_sheet() {
 fn cut_layered_sheet_separates_into_two_pieces() {
     let json = tmp("layered.json");
     let st = incise()
-        .args(["cut", "--kind", "layered", "--layer-thickness", "2", "--epsilon", "0.05", "--mesh"])
+        .args([
+            "cut",
+            "--kind",
+            "layered",
+            "--layer-thickness",
+            "2",
+            "--epsilon",
+            "0.05",
+            "--mesh",
+        ])
         .arg(repo().join("data/sheet_100mm.obj"))
         .arg("--path")
         .arg(repo().join("data/strokes/sheet_scalpel.csv"))
@@ -94,14 +112,28 @@ fn unsupported_tool_and_bad_input_exit_with_status_2() {
     let code = |args: &[&OsStr]| incise().arg("cut").args(args).status().unwrap().code();
     let (m, p, t) = (OsStr::new("--mesh"), OsStr::new("--path"), OsStr::new("--tool"));
     assert_eq!(
-        code(&[m, sheet.as_os_str(), t, OsStr::new("scissors"), p, stroke.as_os_str()]),
+        code(&[
+            m,
+            sheet.as_os_str(),
+            t,
+            OsStr::new("scissors"),
+            p,
+            stroke.as_os_str()
+        ]),
         Some(2)
     );
-    assert_eq!(code(&[m, OsStr::new("/nonexistent.obj"), p, stroke.as_os_str()]), Some(2));
+    assert_eq!(
+        code(&[m, OsStr::new("/nonexistent.obj"), p, stroke.as_os_str()]),
+        Some(2)
+    );
     let bad = tmp("bad.csv");
     std::fs::write(&bad, "t,x,y\n0,1,2\n").unwrap();
     assert_eq!(code(&[m, sheet.as_os_str(), p, bad.as_os_str()]), Some(2));
     let nan = tmp("nan.csv");
-    std::fs::write(&nan, "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n1,NaN,0,0,0,0,0,1,0\n").unwrap();
+    std::fs::write(
+        &nan,
+        "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n1,NaN,0,0,0,0,0,1,0\n",
+    )
+    .unwrap();
     assert_eq!(code(&[m, sheet.as_os_str(), p, nan.as_os_str()]), Some(2));
 }

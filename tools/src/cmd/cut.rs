@@ -85,23 +85,38 @@ pub fn read_stroke(path: &Path) -> anyhow::Result<Vec<Sample>> {
     let want = ["t", "px", "py", "pz", "qx", "qy", "qz", "qw", "jaw"];
     let header: Vec<String> = rd.headers()?.iter().map(str::to_owned).collect();
     if header != want {
-        bail!("{}: header is {:?}, expected {}", path.display(), header, want.join(","));
+        bail!(
+            "{}: header is {:?}, expected {}",
+            path.display(),
+            header,
+            want.join(",")
+        );
     }
     let mut out: Vec<Sample> = Vec::new();
     for (i, rec) in rd.records().enumerate() {
         let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
         let mut v = [0f64; 9];
         for (k, f) in rec.iter().enumerate().take(9) {
-            v[k] = f
-                .parse()
-                .map_err(|_| anyhow!("{}: row {}, column {}: not a number: {f:?}", path.display(), i + 2, want[k]))?;
+            v[k] = f.parse().map_err(|_| {
+                anyhow!(
+                    "{}: row {}, column {}: not a number: {f:?}",
+                    path.display(),
+                    i + 2,
+                    want[k]
+                )
+            })?;
         }
         if rec.len() != 9 || v.iter().any(|x| !x.is_finite()) {
             bail!("{}: row {}: expected 9 finite numbers", path.display(), i + 2);
         }
         let q = Quat::from_xyzw(v[4] as f32, v[5] as f32, v[6] as f32, v[7] as f32);
         if (q.length() - 1.0).abs() > 1e-3 {
-            bail!("{}: row {}: quaternion is not unit (|q| = {})", path.display(), i + 2, q.length());
+            bail!(
+                "{}: row {}: quaternion is not unit (|q| = {})",
+                path.display(),
+                i + 2,
+                q.length()
+            );
         }
         if out.last().is_some_and(|p| v[0] < p.t) {
             bail!("{}: row {}: time goes backwards", path.display(), i + 2);
@@ -129,7 +144,8 @@ pub mod obj_io {
 
     /// Reads the positions and (fan-triangulated) faces of an OBJ file.
     pub fn read(path: &Path) -> anyhow::Result<(Vec<Vec3>, Vec<[u32; 3]>)> {
-        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let text =
+            std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
         let mut v = Vec::new();
         let mut f = Vec::new();
         for (ln, line) in text.lines().enumerate() {
@@ -149,7 +165,9 @@ pub mod obj_io {
                             .split('/')
                             .next()
                             .and_then(|x| x.parse().ok())
-                            .with_context(|| format!("{}:{}: bad face index {s:?}", path.display(), ln + 1))?;
+                            .with_context(|| {
+                                format!("{}:{}: bad face index {s:?}", path.display(), ln + 1)
+                            })?;
                         let i = if i < 0 { v.len() as i64 + i } else { i - 1 };
                         if i < 0 {
                             bail!("{}:{}: face index out of range", path.display(), ln + 1);
@@ -171,7 +189,8 @@ pub mod obj_io {
 
     /// Writes the object's current positions and live triangles as OBJ.
     pub fn write(path: &Path, obj: &DeformableObject) -> anyhow::Result<()> {
-        let file = std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+        let file =
+            std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
         let mut w = std::io::BufWriter::new(file);
         writeln!(w, "# written by incise cut")?;
         for p in obj.nodes().positions() {
@@ -229,7 +248,9 @@ pub struct Report {
 
 fn bbox(p: &[Vec3]) -> (Vec3, Vec3) {
     p.iter()
-        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), &x| (lo.min(x), hi.max(x)))
+        .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), &x| {
+            (lo.min(x), hi.max(x))
+        })
 }
 
 /// Shape quality and smallest angle (degrees) of the created permanent triangles.
@@ -269,7 +290,10 @@ pub fn run(args: Args) -> Result<(), Failure> {
         )));
     }
     if !(args.epsilon.is_finite() && (0.0..0.5).contains(&args.epsilon)) {
-        return Err(Failure::input(anyhow!("--epsilon must be in [0, 0.5), got {}", args.epsilon)));
+        return Err(Failure::input(anyhow!(
+            "--epsilon must be in [0, 0.5), got {}",
+            args.epsilon
+        )));
     }
     let mut times = BTreeMap::new();
     let t = Instant::now();
@@ -282,11 +306,16 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let diag = (hi - lo).length();
     let blade_length = args.blade_length.unwrap_or(0.25 * diag);
     if !(blade_length.is_finite() && blade_length > 0.0) {
-        return Err(Failure::input(anyhow!("--blade-length must be > 0, got {blade_length}")));
+        return Err(Failure::input(anyhow!(
+            "--blade-length must be > 0, got {blade_length}"
+        )));
     }
     let mut builder = SurfaceBuilder::new(positions, triangles);
     if args.kind == Kind::Layered {
-        builder = builder.layered(args.layer_thickness.unwrap_or(0.01 * diag), SpringMaterial::default());
+        builder = builder.layered(
+            args.layer_thickness.unwrap_or(0.01 * diag),
+            SpringMaterial::default(),
+        );
     }
     let mut obj = builder
         .build()
@@ -388,7 +417,10 @@ fn run_stroke(
     let (mut coll, mut cut, mut steps) = (0.0, 0.0, 0);
     for w in stroke.windows(2) {
         let (a, b) = (w[0], w[1]);
-        let (ea, eb) = (blade.active_edge(a.position, a.rotation), blade.active_edge(b.position, b.rotation));
+        let (ea, eb) = (
+            blade.active_edge(a.position, a.rotation),
+            blade.active_edge(b.position, b.rotation),
+        );
         let travel = (eb.0 - ea.0).length().max((eb.1 - ea.1).length());
         let n = ((travel / (0.33 * mean_edge)).ceil() as usize).clamp(1, 10_000);
         for k in 0..n {
