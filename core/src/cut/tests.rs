@@ -480,4 +480,3 @@ fn stroke_on_the_real_liver_surface_keeps_every_invariant() {
     check_step(&obj, &c, &|p| (p.y - y).abs());
     assert!(cutter.counters().primitives_cut >= 20, "{:?}", cutter.counters());
 }
-

@@ -8,8 +8,8 @@
 //! edge runs from the tool origin along its −z axis and cuts along its +x axis. The
 //! JSON report's keys are documented in `docs/cutting.md`.
 //!
-//! Until the shared readers and the shared stroke parser land, this command carries a
-//! minimal OBJ reader/writer and CSV parser of its own (`obj_io`, `read_stroke`).
+//! Meshes are read with `incise_core::io::read_mesh` (any surface format, uv kept) and
+//! written with `io::write_object`; strokes with `incise_ipc::stroke::read_stroke`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -20,6 +20,8 @@ use glam::{Quat, Vec3};
 use incise_core::cut::{CutParameters, Scalpel, SurfaceCutter, check_conforming, components};
 use incise_core::mesh::{DeformableObject, ElementFlags, SpringMaterial, SurfaceBuilder};
 use serde::Serialize;
+
+use incise_tools::render::{RenderOptions, render_object, write_png};
 
 use crate::Failure;
 
@@ -62,146 +64,36 @@ pub struct Args {
     /// Layer thickness of `--kind layered` (default: 1 % of the bounding-box diagonal).
     #[arg(long)]
     pub layer_thickness: Option<f32>,
+    /// Render the mesh before the cut to this PNG.
+    #[arg(long)]
+    pub render_before: Option<PathBuf>,
+    /// Render the cut mesh to this PNG (created triangles highlighted).
+    #[arg(long)]
+    pub render: Option<PathBuf>,
 }
 
 /// One sample of a stroke.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Sample {
-    /// Time (s).
-    pub t: f64,
     /// Tool origin.
     pub position: Vec3,
     /// Tool orientation.
     pub rotation: Quat,
 }
 
-/// Reads a stroke CSV with the header `t,px,py,pz,qx,qy,qz,qw,jaw`.
+/// Reads a stroke CSV (`t,px,py,pz,qx,qy,qz,qw,jaw`) with the shared parser.
 pub fn read_stroke(path: &Path) -> anyhow::Result<Vec<Sample>> {
-    let mut rd = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_path(path)
-        .with_context(|| format!("cannot read stroke {}", path.display()))?;
-    let want = ["t", "px", "py", "pz", "qx", "qy", "qz", "qw", "jaw"];
-    let header: Vec<String> = rd.headers()?.iter().map(str::to_owned).collect();
-    if header != want {
-        bail!(
-            "{}: header is {:?}, expected {}",
-            path.display(),
-            header,
-            want.join(",")
-        );
-    }
-    let mut out: Vec<Sample> = Vec::new();
-    for (i, rec) in rd.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: row {}", path.display(), i + 2))?;
-        let mut v = [0f64; 9];
-        for (k, f) in rec.iter().enumerate().take(9) {
-            v[k] = f.parse().map_err(|_| {
-                anyhow!(
-                    "{}: row {}, column {}: not a number: {f:?}",
-                    path.display(),
-                    i + 2,
-                    want[k]
-                )
-            })?;
-        }
-        if rec.len() != 9 || v.iter().any(|x| !x.is_finite()) {
-            bail!("{}: row {}: expected 9 finite numbers", path.display(), i + 2);
-        }
-        let q = Quat::from_xyzw(v[4] as f32, v[5] as f32, v[6] as f32, v[7] as f32);
-        if (q.length() - 1.0).abs() > 1e-3 {
-            bail!(
-                "{}: row {}: quaternion is not unit (|q| = {})",
-                path.display(),
-                i + 2,
-                q.length()
-            );
-        }
-        if out.last().is_some_and(|p| v[0] < p.t) {
-            bail!("{}: row {}: time goes backwards", path.display(), i + 2);
-        }
-        out.push(Sample {
-            t: v[0],
-            position: Vec3::new(v[1] as f32, v[2] as f32, v[3] as f32),
-            rotation: q.normalize(),
-        });
-    }
-    if out.len() < 2 {
+    let samples = incise_ipc::stroke::read_stroke(path).with_context(|| format!("stroke {}", path.display()))?;
+    if samples.len() < 2 {
         bail!("{}: a stroke needs at least two samples", path.display());
     }
-    Ok(out)
-}
-
-/// Minimal OBJ reading and writing (positions and faces).
-pub mod obj_io {
-    use std::io::Write;
-    use std::path::Path;
-
-    use anyhow::{Context, bail};
-    use glam::Vec3;
-    use incise_core::mesh::DeformableObject;
-
-    /// Reads the positions and (fan-triangulated) faces of an OBJ file.
-    pub fn read(path: &Path) -> anyhow::Result<(Vec<Vec3>, Vec<[u32; 3]>)> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-        let mut v = Vec::new();
-        let mut f = Vec::new();
-        for (ln, line) in text.lines().enumerate() {
-            let mut it = line.split_whitespace();
-            match it.next() {
-                Some("v") => {
-                    let c: Vec<f32> = it.take(3).filter_map(|s| s.parse().ok()).collect();
-                    if c.len() != 3 {
-                        bail!("{}:{}: a vertex needs three numbers", path.display(), ln + 1);
-                    }
-                    v.push(Vec3::new(c[0], c[1], c[2]));
-                }
-                Some("f") => {
-                    let mut idx = Vec::new();
-                    for s in it {
-                        let i: i64 = s
-                            .split('/')
-                            .next()
-                            .and_then(|x| x.parse().ok())
-                            .with_context(|| {
-                                format!("{}:{}: bad face index {s:?}", path.display(), ln + 1)
-                            })?;
-                        let i = if i < 0 { v.len() as i64 + i } else { i - 1 };
-                        if i < 0 {
-                            bail!("{}:{}: face index out of range", path.display(), ln + 1);
-                        }
-                        idx.push(i as u32);
-                    }
-                    if idx.len() < 3 {
-                        bail!("{}:{}: a face needs three vertices", path.display(), ln + 1);
-                    }
-                    for k in 1..idx.len() - 1 {
-                        f.push([idx[0], idx[k], idx[k + 1]]);
-                    }
-                }
-                _ => {}
-            }
-        }
-        Ok((v, f))
-    }
-
-    /// Writes the object's current positions and live triangles as OBJ.
-    pub fn write(path: &Path, obj: &DeformableObject) -> anyhow::Result<()> {
-        let file =
-            std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
-        let mut w = std::io::BufWriter::new(file);
-        writeln!(w, "# written by incise cut")?;
-        for p in obj.nodes().positions() {
-            writeln!(w, "v {} {} {}", p.x, p.y, p.z)?;
-        }
-        for (_, t) in obj.triangles().iter() {
-            writeln!(w, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1)?;
-        }
-        w.flush()?;
-        Ok(())
-    }
+    Ok(samples
+        .iter()
+        .map(|s| Sample {
+            position: Vec3::from_array(s.position),
+            rotation: Quat::from_array(s.orientation),
+        })
+        .collect())
 }
 
 /// The JSON report of `incise cut` (keys documented in `docs/cutting.md`).
@@ -297,12 +189,20 @@ pub fn run(args: Args) -> Result<(), Failure> {
     }
     let mut times = BTreeMap::new();
     let t = Instant::now();
-    let (positions, triangles) = obj_io::read(&args.mesh).map_err(Failure::input)?;
+    let mesh = match incise_core::io::read_mesh(&args.mesh).map_err(Failure::input)? {
+        incise_core::io::MeshData::Surface(m) => m,
+        incise_core::io::MeshData::Volume(_) => {
+            return Err(Failure::input(anyhow!(
+                "{}: a volume mesh; incise cut cuts surfaces (volumes come with the volume issue)",
+                args.mesh.display()
+            )));
+        }
+    };
     let stroke = read_stroke(&args.path).map_err(Failure::input)?;
     times.insert("read".to_owned(), ms(t));
 
     let t = Instant::now();
-    let (lo, hi) = bbox(&positions);
+    let (lo, hi) = bbox(&mesh.positions);
     let diag = (hi - lo).length();
     let blade_length = args.blade_length.unwrap_or(0.25 * diag);
     if !(blade_length.is_finite() && blade_length > 0.0) {
@@ -310,7 +210,10 @@ pub fn run(args: Args) -> Result<(), Failure> {
             "--blade-length must be > 0, got {blade_length}"
         )));
     }
-    let mut builder = SurfaceBuilder::new(positions, triangles);
+    let mut builder = SurfaceBuilder::new(mesh.positions, mesh.triangles);
+    if let Some(uv) = mesh.uv {
+        builder = builder.uv(uv);
+    }
     if args.kind == Kind::Layered {
         builder = builder.layered(
             args.layer_thickness.unwrap_or(0.01 * diag),
@@ -321,6 +224,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
         .build()
         .with_context(|| format!("{}: not a valid surface", args.mesh.display()))
         .map_err(Failure::input)?;
+    if let Some(png) = &args.render_before {
+        write_png(png, &render_object(&obj, &RenderOptions::default())).map_err(Failure::input)?;
+    }
     let mass_before = obj.total_mass();
     let measure_before = obj.rest_measure();
     let components_before = components(&obj);
@@ -361,8 +267,15 @@ pub fn run(args: Args) -> Result<(), Failure> {
     };
     times.insert("check".to_owned(), ms(t));
     let t = Instant::now();
+    if let Some(png) = &args.render {
+        let opts = RenderOptions {
+            highlight_cut: true,
+            ..Default::default()
+        };
+        write_png(png, &render_object(&obj, &opts)).map_err(Failure::input)?;
+    }
     if let Some(out) = &args.out {
-        obj_io::write(out, &obj).map_err(Failure::input)?;
+        incise_core::io::write_object(out, &obj).map_err(Failure::input)?;
     }
     times.insert("write".to_owned(), ms(t));
     times.insert("total".to_owned(), ms(total));
