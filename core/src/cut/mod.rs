@@ -22,7 +22,7 @@ pub use check::{ConformityError, check_conforming, components};
 pub use crack_tip::{Piece, TempGroup, Tip};
 pub use cutter::{CutCounters, CutOutcome, CutParameters, SurfaceCutter};
 pub use record::{CutHit, CutRecord, RecordKey};
-pub use scalpel::{Scalpel, segment_triangle, sweep_hits};
+pub use scalpel::{Scalpel, sweep_hits};
 pub use transaction::{CutError, CutState, RemeshOutcome};
 pub use triangle_cases::{CaseParameters, PathPoint, SkipReason, TriangleCase, classify};
 
