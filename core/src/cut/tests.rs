@@ -313,7 +313,9 @@ fn stroke_crossing_an_unfinished_cut_keeps_every_invariant() {
     run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
     let pts = line(Vec3::new(0.463, -0.1, 0.2), Vec3::new(0.463, 1.1, 0.2), 90);
     run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
-    assert_eq!(components(&obj), 2, "{:?}", cutter.counters());
+    // Left of the vertical cut the slit reaches the border (two pieces); right of it the
+    // slit is a dead end (one piece).
+    assert_eq!(components(&obj), 3, "{:?}", cutter.counters());
 }
 
 #[test]
@@ -354,11 +356,13 @@ fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
         let (a, b) = (r[e[0] as usize], r[e[1] as usize]);
         assert!((a.y - y) * (b.y - y) >= -1e-6, "spring {e:?} crosses the cut");
     }
-    // Every first-layer node on the cut has a vertical spring.
+    // Every node at a grid position (an original node or a duplicate of one) keeps a
+    // vertical spring.
     let f = obj.nodes().flags();
     let topo = obj.topology();
+    let on_grid = |p: Vec3| (p.truncate() * 8.0 - (p.truncate() * 8.0).round()).length() < 1e-4;
     for i in 0..obj.nodes().len() {
-        if f[i].contains(NodeFlags::CUT_CREATED) {
+        if on_grid(r[i]) {
             let has = topo.node_springs().row(i).iter().any(|&s| {
                 let e = obj.springs().endpoints()[s as usize];
                 let o = if e[0] as usize == i { e[1] } else { e[0] };

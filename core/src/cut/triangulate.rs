@@ -71,7 +71,8 @@ pub fn ear_clip(pts: &[Vec2]) -> Option<Vec<[usize; 3]>> {
         .iter()
         .map(|p| (*p - pts[0]).length_squared())
         .fold(0.0f32, f32::max);
-    let area_tol = 1e-9 * scale;
+    // f32 cross products of collinear points carry ~1e-7 relative rounding.
+    let area_tol = 1e-6 * scale;
     let mut idx: Vec<usize> = (0..n).collect();
     let mut out = Vec::with_capacity(n - 2);
     while idx.len() > 3 {
