@@ -1,3 +1,6 @@
 //! Tests of the collision module.
 
+mod bvh_tests;
+mod data;
 mod narrow_tests;
+mod proximity_tests;

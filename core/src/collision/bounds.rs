@@ -1,0 +1,211 @@
+//! Bounding volumes behind one trait: axis-aligned boxes ([`Aabb`]) and spheres ([`Sphere`]).
+//!
+//! Every test here is conservative: it may report an overlap that the exact narrow phase
+//! then rejects, never the reverse (a small relative slack absorbs f32 rounding).
+
+use std::fmt::Debug;
+
+use glam::Vec3;
+
+use super::proximity::closest_point_on_triangle;
+
+/// Relative slack of the conservative overlap tests.
+const SLACK: f32 = 1e-5;
+
+/// A bounding volume of a BVH node.
+pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
+    /// Short name for reports ("aabb", "sphere").
+    const NAME: &'static str;
+    /// The volume that bounds nothing (the identity of [`Self::merge`]).
+    fn empty() -> Self;
+    /// Whether this bounds nothing.
+    fn is_empty(&self) -> bool;
+    /// A volume bounding `points` (empty for no point).
+    fn from_points(points: &[Vec3]) -> Self;
+    /// A volume bounding both.
+    fn merge(&self, other: &Self) -> Self;
+    /// Whether `other` lies inside this, up to an absolute tolerance `tol`.
+    fn contains(&self, other: &Self, tol: f32) -> bool;
+    /// Whether this may overlap the box `[min, max]` (conservative).
+    fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool;
+    /// Whether this may overlap triangle `tri` (conservative; degenerate triangles allowed).
+    fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool;
+    /// Surface area, the measure of the SAH cost.
+    fn surface_area(&self) -> f32;
+    /// Axis-aligned box around this.
+    fn to_aabb(&self) -> Aabb;
+}
+
+/// An axis-aligned box `[min, max]`; empty when `min > max` on some axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    /// Lower corner.
+    pub min: Vec3,
+    /// Upper corner.
+    pub max: Vec3,
+}
+
+impl Aabb {
+    /// The box `[min, max]`.
+    pub fn new(min: Vec3, max: Vec3) -> Self {
+        Self { min, max }
+    }
+    /// Centre of the box.
+    pub fn center(&self) -> Vec3 {
+        (self.min + self.max) * 0.5
+    }
+    /// Grows the box to hold `p`.
+    pub fn grow(&mut self, p: Vec3) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+    /// Whether the box holds `p` (closed).
+    pub fn contains_point(&self, p: Vec3) -> bool {
+        p.cmpge(self.min).all() && p.cmple(self.max).all()
+    }
+}
+
+impl BoundingVolume for Aabb {
+    const NAME: &'static str = "aabb";
+
+    fn empty() -> Self {
+        Self::new(Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY))
+    }
+    fn is_empty(&self) -> bool {
+        self.min.cmpgt(self.max).any()
+    }
+    fn from_points(points: &[Vec3]) -> Self {
+        let mut b = Self::empty();
+        for &p in points {
+            b.grow(p);
+        }
+        b
+    }
+    #[inline]
+    fn merge(&self, other: &Self) -> Self {
+        Self::new(self.min.min(other.min), self.max.max(other.max))
+    }
+    fn contains(&self, other: &Self, tol: f32) -> bool {
+        other.is_empty() || (other.min.cmpge(self.min - tol).all() && other.max.cmple(self.max + tol).all())
+    }
+    #[inline]
+    fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool {
+        self.min.cmple(max).all() && self.max.cmpge(min).all()
+    }
+    #[inline]
+    fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool {
+        let tmin = tri[0].min(tri[1]).min(tri[2]);
+        let tmax = tri[0].max(tri[1]).max(tri[2]);
+        if !self.intersects_aabb(tmin, tmax) {
+            return false;
+        }
+        // Separating axis along the triangle normal (the box axes were tested above).
+        let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+        let c = self.center();
+        let h = (self.max - self.min) * 0.5;
+        let r = n.abs().dot(h);
+        let dist = n.dot(c - tri[0]);
+        let slack = SLACK * (r + n.length() * (c - tri[0]).length()) + f32::MIN_POSITIVE;
+        dist.abs() <= r + slack
+    }
+    fn surface_area(&self) -> f32 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let e = self.max - self.min;
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+    fn to_aabb(&self) -> Aabb {
+        *self
+    }
+}
+
+/// A ball of centre `center` and radius `radius`; empty when the radius is negative.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sphere {
+    /// Centre.
+    pub center: Vec3,
+    /// Radius (negative for the empty sphere).
+    pub radius: f32,
+}
+
+impl BoundingVolume for Sphere {
+    const NAME: &'static str = "sphere";
+
+    fn empty() -> Self {
+        Self {
+            center: Vec3::ZERO,
+            radius: -1.0,
+        }
+    }
+    fn is_empty(&self) -> bool {
+        // NaN radii count as non-empty so that the tests below stay conservative.
+        self.radius < 0.0
+    }
+    fn from_points(points: &[Vec3]) -> Self {
+        if points.is_empty() {
+            return Self::empty();
+        }
+        let center = Aabb::from_points(points).center();
+        let r2 = points
+            .iter()
+            .map(|p| p.distance_squared(center))
+            .fold(0.0, f32::max);
+        Self {
+            center,
+            radius: r2.sqrt() * (1.0 + SLACK),
+        }
+    }
+    fn merge(&self, other: &Self) -> Self {
+        if self.is_empty() {
+            return *other;
+        }
+        if other.is_empty() {
+            return *self;
+        }
+        let d = other.center - self.center;
+        let dist = d.length();
+        if dist + other.radius <= self.radius {
+            return *self;
+        }
+        if dist + self.radius <= other.radius {
+            return *other;
+        }
+        let radius = (dist + self.radius + other.radius) * 0.5;
+        let center = self.center + d * ((radius - self.radius) / dist);
+        Self {
+            center,
+            radius: radius * (1.0 + SLACK),
+        }
+    }
+    fn contains(&self, other: &Self, tol: f32) -> bool {
+        other.is_empty() || self.center.distance(other.center) + other.radius <= self.radius + tol
+    }
+    #[inline]
+    fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool {
+        if self.is_empty() {
+            return false;
+        }
+        let q = self.center.clamp(min, max);
+        q.distance_squared(self.center) <= self.radius * self.radius
+    }
+    #[inline]
+    fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool {
+        if self.is_empty() {
+            return false;
+        }
+        let (q, _) = closest_point_on_triangle(self.center, tri);
+        let r = self.radius * (1.0 + SLACK) + SLACK * self.center.abs().max_element();
+        q.distance_squared(self.center) <= r * r
+    }
+    fn surface_area(&self) -> f32 {
+        if self.is_empty() {
+            0.0
+        } else {
+            4.0 * std::f32::consts::PI * self.radius * self.radius
+        }
+    }
+    fn to_aabb(&self) -> Aabb {
+        Aabb::new(self.center - self.radius, self.center + self.radius)
+    }
+}

@@ -1,0 +1,273 @@
+//! The bounding volume hierarchy: a forest of binary subtrees under a small top tree.
+//!
+//! Each leaf holds one primitive (an element slot). The hierarchy is split into a top tree
+//! whose leaves are subtrees, each with its own node columns, so that the parallel refit
+//! hands whole subtrees to threads without sharing a column (no `unsafe`), and a local
+//! insertion stays inside the subtree of the removed leaf.
+//!
+//! Aspects live in their own files: build (`bvh_build.rs`, binned SAH), refit and the
+//! deferred update (`bvh_refit.rs`), insertion (`bvh_insert.rs`), removal
+//! (`bvh_remove.rs`), validation (`bvh_validation.rs`), traversal (`query.rs`).
+//!
+//! # Invariants
+//! - Every live primitive slot has exactly one leaf, found through `leaf_of`; dead slots
+//!   have none (`[INVALID, INVALID]`).
+//! - Each node's bounds contain its children's bounds; a leaf's bounds contain its
+//!   primitive (after [`Bvh::refit`] or [`Bvh::finish_update`] for the current positions).
+//! - A top leaf's bounds contain its subtree's root bounds.
+
+use super::bounds::{Aabb, BoundingVolume};
+use crate::ids::INVALID;
+
+/// Flag of a leaf entry in `children[node][0]`; the low bits hold the payload (primitive
+/// slot in a subtree, subtree index in the top tree).
+pub(crate) const LEAF: u32 = 1 << 31;
+
+/// Parameters of a [`Bvh`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BvhParameters {
+    /// Rebuild when the SAH cost exceeds this multiple of the cost after the last build
+    /// (default 1.5).
+    pub rebuild_ratio: f32,
+    /// Primitives per subtree aimed at by the build (default 4096); smaller meshes get one.
+    pub subtree_size: usize,
+}
+
+impl Default for BvhParameters {
+    fn default() -> Self {
+        Self {
+            rebuild_ratio: 1.5,
+            subtree_size: 4096,
+        }
+    }
+}
+
+/// One binary tree: node columns indexed by node id.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct Tree<B> {
+    pub bounds: Vec<B>,
+    /// `[left, right]`, or `[LEAF | payload, INVALID]` for a leaf.
+    pub children: Vec<[u32; 2]>,
+    /// `INVALID` for the root and for free nodes.
+    pub parents: Vec<u32>,
+    /// Free node ids, reused by insertions.
+    pub free: Vec<u32>,
+    /// `INVALID` when the tree is empty.
+    pub root: u32,
+    /// Nodes in post-order (children before parents); rebuilt when `order_stale`.
+    pub post_order: Vec<u32>,
+    pub order_stale: bool,
+    /// Nodes whose ancestors' bounds must be tightened by `finish_update`.
+    pub dirty: Vec<u32>,
+}
+
+impl<B: BoundingVolume> Tree<B> {
+    pub fn empty() -> Self {
+        Self {
+            bounds: Vec::new(),
+            children: Vec::new(),
+            parents: Vec::new(),
+            free: Vec::new(),
+            root: INVALID,
+            post_order: Vec::new(),
+            order_stale: false,
+            dirty: Vec::new(),
+        }
+    }
+
+    #[inline]
+    pub fn is_leaf(&self, node: u32) -> bool {
+        self.children[node as usize][0] & LEAF != 0
+    }
+
+    #[inline]
+    pub fn payload(&self, node: u32) -> u32 {
+        self.children[node as usize][0] & !LEAF
+    }
+
+    /// A node id for new contents, reusing a free one.
+    pub fn alloc(&mut self, bounds: B, children: [u32; 2], parent: u32) -> u32 {
+        if let Some(n) = self.free.pop() {
+            let i = n as usize;
+            self.bounds[i] = bounds;
+            self.children[i] = children;
+            self.parents[i] = parent;
+            n
+        } else {
+            self.bounds.push(bounds);
+            self.children.push(children);
+            self.parents.push(parent);
+            (self.bounds.len() - 1) as u32
+        }
+    }
+
+    pub fn release(&mut self, node: u32) {
+        let i = node as usize;
+        self.children[i] = [INVALID, INVALID];
+        self.parents[i] = INVALID;
+        self.bounds[i] = B::empty();
+        self.free.push(node);
+    }
+
+    /// Number of live nodes.
+    pub fn node_count(&self) -> usize {
+        self.bounds.len() - self.free.len()
+    }
+
+    /// Recomputes `post_order` if stale.
+    pub fn ensure_order(&mut self) {
+        if !self.order_stale && self.post_order.len() == self.node_count() {
+            return;
+        }
+        self.post_order.clear();
+        if self.root != INVALID {
+            // Iterative post-order: push (node, expanded).
+            let mut stack = vec![(self.root, false)];
+            while let Some((n, expanded)) = stack.pop() {
+                if expanded || self.is_leaf(n) {
+                    self.post_order.push(n);
+                } else {
+                    let [l, r] = self.children[n as usize];
+                    stack.push((n, true));
+                    stack.push((r, false));
+                    stack.push((l, false));
+                }
+            }
+        }
+        self.order_stale = false;
+    }
+
+    /// Replaces child `old` of `parent` by `new` (or the root if `parent` is `INVALID`).
+    pub fn replace_child(&mut self, parent: u32, old: u32, new: u32) {
+        if parent == INVALID {
+            self.root = new;
+        } else {
+            let c = &mut self.children[parent as usize];
+            if c[0] == old {
+                c[0] = new;
+            } else {
+                c[1] = new;
+            }
+        }
+        if new != INVALID {
+            self.parents[new as usize] = parent;
+        }
+    }
+
+    /// SAH cost sum (areas of all nodes), not normalised.
+    pub fn area_sum(&self) -> f64 {
+        if self.root == INVALID {
+            return 0.0;
+        }
+        let mut sum = 0.0;
+        let mut stack = vec![self.root];
+        while let Some(n) = stack.pop() {
+            sum += self.bounds[n as usize].surface_area() as f64;
+            if !self.is_leaf(n) {
+                stack.extend_from_slice(&self.children[n as usize]);
+            }
+        }
+        sum
+    }
+}
+
+/// A bounding volume hierarchy over the live slots of an element set.
+///
+/// The default bound is [`Aabb`], which measured faster than [`super::Sphere`] for both
+/// refit and queries (see `docs/bench/collision.md`).
+///
+/// # Examples
+/// ```
+/// use incise_core::collision::Bvh;
+/// use incise_core::mesh::TriangleSet;
+/// use incise_core::scene::procedural;
+/// let m = procedural::sheet(8, 8, 1.0, 1.0);
+/// let tris = TriangleSet::from_elements(m.triangles.clone());
+/// let bvh: Bvh = Bvh::build_triangles(&m.positions, &tris);
+/// bvh.assert_well_formed(&m.positions, &tris);
+/// let mut out = Vec::new();
+/// bvh.query_aabb(glam::Vec3::splat(-0.01), glam::Vec3::splat(0.01), &mut out);
+/// assert!(!out.is_empty());
+/// ```
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bvh<B: BoundingVolume = Aabb> {
+    pub(crate) top: Tree<B>,
+    pub(crate) subtrees: Vec<Tree<B>>,
+    /// Per primitive slot: `[subtree, node]` of its leaf, or `[INVALID, INVALID]`.
+    pub(crate) leaf_of: Vec<[u32; 2]>,
+    /// Per subtree: its leaf in the top tree.
+    pub(crate) top_leaf: Vec<u32>,
+    /// Where the last removal left its sibling: `[subtree, node]` (insertion starts there).
+    pub(crate) insert_hint: [u32; 2],
+    /// Normalised SAH cost right after the last build.
+    pub(crate) built_cost: f64,
+    /// Insertions and removals since the last build or quality check.
+    pub(crate) mutations: usize,
+    pub(crate) params: BvhParameters,
+}
+
+impl<B: BoundingVolume> Bvh<B> {
+    /// Number of leaves (live primitives held).
+    pub fn leaf_count(&self) -> usize {
+        self.leaf_of.iter().filter(|l| l[0] != INVALID).count()
+    }
+    /// Number of subtrees under the top tree.
+    pub fn subtree_count(&self) -> usize {
+        self.subtrees.len()
+    }
+    /// Number of live nodes, top tree included.
+    pub fn node_count(&self) -> usize {
+        self.top.node_count() + self.subtrees.iter().map(Tree::node_count).sum::<usize>()
+    }
+    /// Whether `slot` has a leaf.
+    pub fn contains(&self, slot: u32) -> bool {
+        self.leaf_of.get(slot as usize).is_some_and(|l| l[0] != INVALID)
+    }
+    /// The bounds of the whole hierarchy (empty when it holds nothing).
+    pub fn root_bounds(&self) -> B {
+        if self.top.root == INVALID {
+            B::empty()
+        } else {
+            self.top.bounds[self.top.root as usize]
+        }
+    }
+    /// The parameters.
+    pub fn parameters(&self) -> BvhParameters {
+        self.params
+    }
+    /// Replaces the parameters (they act at the next build / [`Self::finish_update`]).
+    pub fn set_parameters(&mut self, params: BvhParameters) {
+        self.params = params;
+    }
+    /// Insertions and removals since the last build or quality check.
+    pub fn mutations_since_check(&self) -> usize {
+        self.mutations
+    }
+
+    /// The SAH cost: the summed surface area of all nodes over the root's area.
+    pub fn sah_cost(&self) -> f64 {
+        let root = self.root_bounds().surface_area() as f64;
+        if root <= 0.0 || !root.is_finite() {
+            return 0.0;
+        }
+        let sum = self.top.area_sum() + self.subtrees.iter().map(Tree::area_sum).sum::<f64>();
+        sum / root
+    }
+
+    /// The SAH cost against the cost right after the last build (1.0 when unchanged).
+    pub fn quality_ratio(&self) -> f64 {
+        if self.built_cost > 0.0 {
+            self.sah_cost() / self.built_cost
+        } else {
+            1.0
+        }
+    }
+
+    /// Approximate heap bytes held.
+    pub fn heap_bytes(&self) -> usize {
+        let per_node = size_of::<B>() + 8 + 4 + 4;
+        let tree =
+            |t: &Tree<B>| t.bounds.capacity() * per_node + (t.free.capacity() + t.dirty.capacity()) * 4;
+        tree(&self.top) + self.subtrees.iter().map(tree).sum::<usize>() + self.leaf_of.capacity() * 8
+    }
+}

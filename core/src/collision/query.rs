@@ -1,0 +1,241 @@
+//! Queries of a [`Bvh`]: boxes, and the surface swept by a tool's active edge.
+//!
+//! [`swept_hits`] culls with the two triangles of the swept patch (not only its box), so
+//! the nodes visited are those near the swept surface however far the tool jumped, then
+//! runs the exact narrow phase on each candidate primitive. Per tool, the primitives hit
+//! by the previous query are tested first; the traversal then skips them, so the result
+//! set always equals a full traversal's (and a brute-force scan's) — warm primitives come
+//! first in `out`.
+
+use glam::Vec3;
+
+use super::bounds::BoundingVolume;
+use super::bvh::{Bvh, LEAF};
+use super::excluded::ExcludedFeatures;
+use super::narrow::{EdgeCrossing, FacePierce, SweptEdge};
+use super::primitives::Primitives;
+use crate::ids::INVALID;
+
+/// Tree index of the top tree on a traversal stack.
+const TOP: u32 = u32::MAX;
+
+/// A hit of one active edge's sweep against a primitive.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SweptHit {
+    /// A primitive edge crossed the swept surface. `local_edge` uses TRI_EDGES / TET_EDGES numbering.
+    Edge {
+        /// Element slot.
+        primitive: u32,
+        /// Local edge id.
+        local_edge: u8,
+        /// Where it crossed.
+        crossing: EdgeCrossing,
+    },
+    /// The active edge at t pierced a primitive face (TET_FACES numbering; 0 for a triangle).
+    Face {
+        /// Element slot.
+        primitive: u32,
+        /// Local face id.
+        local_face: u8,
+        /// Where it pierced.
+        pierce: FacePierce,
+    },
+}
+
+impl SweptHit {
+    /// The element slot hit.
+    pub fn primitive(&self) -> u32 {
+        match self {
+            Self::Edge { primitive, .. } | Self::Face { primitive, .. } => *primitive,
+        }
+    }
+}
+
+/// Counters of the last [`swept_hits`] call.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SweptQueryCounters {
+    /// Warm primitives (hit last time) tested first.
+    pub warm_tested: u32,
+    /// Primitives reached by the traversal and tested exactly.
+    pub candidates: u32,
+    /// Tree nodes whose bounds were tested.
+    pub nodes_visited: u32,
+}
+
+/// Per-tool scratch of [`swept_hits`]: the primitives hit last (tested first) and the
+/// traversal stack. Hold one per active edge; it never shrinks, so steady-state queries
+/// do not allocate.
+#[derive(Clone, Debug, Default)]
+pub struct SweptQueryWorkspace {
+    last_hit: Vec<u32>,
+    warm_sorted: Vec<u32>,
+    stack: Vec<[u32; 2]>,
+    /// Counters of the last query.
+    pub counters: SweptQueryCounters,
+}
+
+impl SweptQueryWorkspace {
+    /// An empty workspace (nothing hit yet).
+    pub fn new() -> Self {
+        Self::default()
+    }
+    /// The primitives the last query hit, in the order found.
+    pub fn last_hit(&self) -> &[u32] {
+        &self.last_hit
+    }
+    /// Forgets the last hits (e.g. after the object was rebuilt).
+    pub fn clear(&mut self) {
+        self.last_hit.clear();
+    }
+}
+
+impl<B: BoundingVolume> Bvh<B> {
+    /// Visits every primitive whose leaf bounds pass `overlaps`; returns the nodes tested.
+    fn traverse(
+        &self,
+        stack: &mut Vec<[u32; 2]>,
+        overlaps: impl Fn(&B) -> bool,
+        mut visit: impl FnMut(u32),
+    ) -> u32 {
+        stack.clear();
+        let mut visited = 0;
+        if self.top.root == INVALID {
+            return 0;
+        }
+        stack.push([TOP, self.top.root]);
+        while let Some([t, n]) = stack.pop() {
+            let tree = if t == TOP {
+                &self.top
+            } else {
+                &self.subtrees[t as usize]
+            };
+            visited += 1;
+            if !overlaps(&tree.bounds[n as usize]) {
+                continue;
+            }
+            let [l, r] = tree.children[n as usize];
+            if l & LEAF != 0 {
+                let payload = l & !LEAF;
+                if t != TOP {
+                    visit(payload);
+                } else if let Some(st) = self.subtrees.get(payload as usize)
+                    && st.root != INVALID
+                {
+                    stack.push([payload, st.root]);
+                }
+            } else {
+                stack.push([t, r]);
+                stack.push([t, l]);
+            }
+        }
+        visited
+    }
+
+    /// Replaces `out` by the primitives whose leaf bounds overlap the box `[min, max]`.
+    pub fn query_aabb(&self, min: Vec3, max: Vec3, out: &mut Vec<u32>) {
+        let mut stack = Vec::with_capacity(64);
+        self.query_aabb_with(min, max, &mut stack, out);
+    }
+
+    /// [`Self::query_aabb`] with a caller-held traversal stack (no allocation once warm).
+    pub fn query_aabb_with(&self, min: Vec3, max: Vec3, stack: &mut Vec<[u32; 2]>, out: &mut Vec<u32>) {
+        out.clear();
+        self.traverse(stack, |b| b.intersects_aabb(min, max), |s| out.push(s));
+    }
+}
+
+/// Replaces `out` by every hit of `sweep` against the primitives of `bvh` (built over
+/// `prims`), skipping excluded features: each primitive edge crossing the swept surface
+/// ([`SweptHit::Edge`], once per primitive holding the edge) and each face the active edge
+/// at t pierces ([`SweptHit::Face`]). A non-finite sweep hits nothing.
+///
+/// # Examples
+/// ```
+/// use incise_core::collision::{Bvh, ExcludedFeatures, SweptEdge, SweptQueryWorkspace, swept_hits};
+/// use incise_core::glam::Vec3;
+/// use incise_core::mesh::TriangleSet;
+/// use incise_core::scene::procedural;
+/// let m = procedural::sheet(4, 4, 1.0, 1.0);
+/// let tris = TriangleSet::from_elements(m.triangles.clone());
+/// let bvh: Bvh = Bvh::build_triangles(&m.positions, &tris);
+/// // A scalpel stabbing down through the sheet while moving along x.
+/// let sweep = SweptEdge::new(
+///     Vec3::new(0.1, 0.4, 0.5), Vec3::new(0.1, 0.4, -0.5),
+///     Vec3::new(0.6, 0.4, 0.5), Vec3::new(0.6, 0.4, -0.5),
+/// );
+/// let (mut ws, mut hits) = (SweptQueryWorkspace::new(), Vec::new());
+/// swept_hits(&bvh, &m.positions, &tris, &ExcludedFeatures::new(), &sweep, &mut ws, &mut hits);
+/// assert!(!hits.is_empty());
+/// ```
+pub fn swept_hits<B: BoundingVolume, P: Primitives>(
+    bvh: &Bvh<B>,
+    positions: &[Vec3],
+    prims: &P,
+    excluded: &ExcludedFeatures,
+    sweep: &SweptEdge,
+    ws: &mut SweptQueryWorkspace,
+    out: &mut Vec<SweptHit>,
+) {
+    out.clear();
+    ws.counters = SweptQueryCounters::default();
+    if !sweep.is_finite() {
+        ws.last_hit.clear();
+        return;
+    }
+    let test = |slot: u32, out: &mut Vec<SweptHit>| {
+        let i = slot as usize;
+        let mask = prims.excluded_mask(i, excluded);
+        prims.swept_hits(i, positions, mask, sweep, out);
+    };
+    // Warm start: the primitives hit last time.
+    ws.warm_sorted.clear();
+    for &slot in &ws.last_hit {
+        if bvh.contains(slot) && prims.is_alive(slot as usize) {
+            ws.warm_sorted.push(slot);
+            test(slot, out);
+        }
+    }
+    ws.counters.warm_tested = ws.warm_sorted.len() as u32;
+    ws.warm_sorted.sort_unstable();
+    let (min, max) = sweep.aabb();
+    let tris = sweep.triangles();
+    let overlaps = |b: &B| {
+        b.intersects_aabb(min, max) && (b.intersects_triangle(&tris[0]) || b.intersects_triangle(&tris[1]))
+    };
+    let warm = &ws.warm_sorted;
+    let mut candidates = 0;
+    let visited = bvh.traverse(&mut ws.stack, overlaps, |slot| {
+        if warm.binary_search(&slot).is_err() && prims.is_alive(slot as usize) {
+            candidates += 1;
+            test(slot, out);
+        }
+    });
+    ws.counters.candidates = candidates;
+    ws.counters.nodes_visited = visited;
+    ws.last_hit.clear();
+    for h in out.iter() {
+        let p = h.primitive();
+        if ws.last_hit.last() != Some(&p) {
+            ws.last_hit.push(p);
+        }
+    }
+}
+
+/// The reference for [`swept_hits`]: every live primitive tested exactly, in slot order.
+pub fn swept_hits_brute_force<P: Primitives>(
+    positions: &[Vec3],
+    prims: &P,
+    excluded: &ExcludedFeatures,
+    sweep: &SweptEdge,
+    out: &mut Vec<SweptHit>,
+) {
+    out.clear();
+    if !sweep.is_finite() {
+        return;
+    }
+    for i in 0..prims.slot_count() {
+        if prims.is_alive(i) {
+            prims.swept_hits(i, positions, prims.excluded_mask(i, excluded), sweep, out);
+        }
+    }
+}

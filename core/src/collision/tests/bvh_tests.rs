@@ -1,0 +1,521 @@
+//! BVH and swept queries against brute force: builds, refits, removal/insertion sequences.
+
+use glam::Vec3;
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use super::data::{load_obj, load_tetgen};
+use crate::collision::{
+    Aabb, BoundingVolume, Bvh, BvhParameters, ExcludedFeatures, Primitives, Sphere, SweptEdge, SweptHit,
+    SweptQueryWorkspace, swept_hits, swept_hits_brute_force,
+};
+use crate::mesh::{ElementFlags, TetSet, TriangleSet};
+use crate::scene::procedural;
+
+fn rvec(rng: &mut ChaCha8Rng, lo: Vec3, hi: Vec3) -> Vec3 {
+    let t = Vec3::new(rng.random::<f32>(), rng.random::<f32>(), rng.random::<f32>());
+    lo + (hi - lo) * t
+}
+
+/// Sort key making hit lists comparable as sets.
+fn key(h: &SweptHit) -> (u32, u8, u8) {
+    match h {
+        SweptHit::Edge {
+            primitive,
+            local_edge,
+            ..
+        } => (*primitive, 0, *local_edge),
+        SweptHit::Face {
+            primitive,
+            local_face,
+            ..
+        } => (*primitive, 1, *local_face),
+    }
+}
+
+fn sorted(mut v: Vec<SweptHit>) -> Vec<SweptHit> {
+    v.sort_by_key(key);
+    v
+}
+
+/// A random sweep around the box `[lo, hi]`: short moves, near misses and far jumps.
+fn random_sweep(rng: &mut ChaCha8Rng, lo: Vec3, hi: Vec3, k: usize) -> SweptEdge {
+    let ext = (hi - lo).max(Vec3::splat((hi - lo).max_element() * 0.1));
+    let a0 = rvec(rng, lo - ext * 0.1, hi + ext * 0.1);
+    let len = ext.length() * rng.random_range(0.02f32..0.3);
+    let dir = rvec(rng, -Vec3::ONE, Vec3::ONE).normalize_or(Vec3::Z);
+    let b0 = a0 + dir * len;
+    let step = match k % 4 {
+        0 => Vec3::ZERO,                         // at rest
+        1 => rvec(rng, -ext * 0.02, ext * 0.02), // a small step
+        2 => rvec(rng, -ext, ext),               // a far jump
+        _ => rvec(rng, -ext * 0.2, ext * 0.2),
+    };
+    let twist = if k.is_multiple_of(3) {
+        rvec(rng, -ext * 0.02, ext * 0.02)
+    } else {
+        Vec3::ZERO
+    };
+    SweptEdge::new(a0, b0, a0 + step, b0 + step + twist)
+}
+
+/// Runs `n` random sweeps: the BVH's hits equal brute force's, as sets and bit for bit.
+fn check_against_brute_force<B: BoundingVolume, P: Primitives>(
+    bvh: &Bvh<B>,
+    positions: &[Vec3],
+    prims: &P,
+    excluded: &ExcludedFeatures,
+    seed: u64,
+    n: usize,
+) -> usize {
+    let lo = positions.iter().fold(Vec3::INFINITY, |a, &p| a.min(p));
+    let hi = positions.iter().fold(Vec3::NEG_INFINITY, |a, &p| a.max(p));
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (mut ws, mut got, mut want) = (SweptQueryWorkspace::new(), Vec::new(), Vec::new());
+    let mut total = 0;
+    let mut sweep = random_sweep(&mut rng, lo, hi, 0);
+    for k in 0..n {
+        // Every other query continues from the last pose (so the warm start is exercised).
+        sweep = if k % 2 == 1 {
+            let d = (hi - lo) * 0.01;
+            let step = rvec(&mut rng, -d, d);
+            SweptEdge::new(sweep.a1, sweep.b1, sweep.a1 + step, sweep.b1 + step)
+        } else {
+            random_sweep(&mut rng, lo, hi, k / 2)
+        };
+        swept_hits(bvh, positions, prims, excluded, &sweep, &mut ws, &mut got);
+        swept_hits_brute_force(positions, prims, excluded, &sweep, &mut want);
+        total += want.len();
+        let (g, w) = (sorted(got.clone()), sorted(want.clone()));
+        assert!(
+            g == w,
+            "sweep {k} {sweep:?}: bvh {} hits, brute force {}",
+            g.len(),
+            w.len()
+        );
+    }
+    total
+}
+
+fn tri_set(m: &procedural::SurfaceMesh) -> TriangleSet {
+    TriangleSet::from_elements(m.triangles.clone())
+}
+
+#[test]
+fn sheet_and_ellipsoid_queries_equal_brute_force() {
+    let m = procedural::sheet(20, 14, 2.0, 1.4);
+    let tris = tri_set(&m);
+    let bvh: Bvh = Bvh::build_triangles(&m.positions, &tris);
+    bvh.assert_well_formed(&m.positions, &tris);
+    let hits = check_against_brute_force(&bvh, &m.positions, &tris, &ExcludedFeatures::new(), 1, 400);
+    assert!(hits > 200, "{hits}");
+    let e = procedural::ellipsoid(Vec3::new(1.0, 0.7, 0.5), 3);
+    let etris = tri_set(&e);
+    let bvh: Bvh<Sphere> = Bvh::build_triangles(&e.positions, &etris);
+    bvh.assert_well_formed(&e.positions, &etris);
+    let hits = check_against_brute_force(&bvh, &e.positions, &etris, &ExcludedFeatures::new(), 2, 400);
+    assert!(hits > 200, "{hits}");
+}
+
+#[test]
+fn random_triangle_soup_queries_equal_brute_force_for_both_bounds() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let positions: Vec<Vec3> = (0..600).map(|_| rvec(&mut rng, Vec3::ZERO, Vec3::ONE)).collect();
+    let tris: Vec<[u32; 3]> = (0..400)
+        .map(|_| {
+            let a = rng.random_range(0..600u32);
+            let near = |rng: &mut ChaCha8Rng| (a as i64 + rng.random_range(-20i64..20)).clamp(0, 599) as u32;
+            [a, near(&mut rng), near(&mut rng)]
+        })
+        .collect();
+    let set = TriangleSet::from_elements(tris);
+    let a: Bvh<Aabb> = Bvh::build(
+        &positions,
+        &set,
+        BvhParameters {
+            subtree_size: 64,
+            ..Default::default()
+        },
+    );
+    let s: Bvh<Sphere> = Bvh::build(
+        &positions,
+        &set,
+        BvhParameters {
+            subtree_size: 64,
+            ..Default::default()
+        },
+    );
+    a.assert_well_formed(&positions, &set);
+    s.assert_well_formed(&positions, &set);
+    assert!(a.subtree_count() > 1);
+    check_against_brute_force(&a, &positions, &set, &ExcludedFeatures::new(), 3, 300);
+    check_against_brute_force(&s, &positions, &set, &ExcludedFeatures::new(), 3, 300);
+}
+
+#[test]
+fn tet_block_queries_equal_brute_force_after_deformation_and_refit() {
+    let m = procedural::tet_block(6, 1.0);
+    let tets = TetSet::from_elements(m.tets.clone());
+    let params = BvhParameters {
+        subtree_size: 128,
+        ..Default::default()
+    };
+    let mut bvh: Bvh = Bvh::build(&m.positions, &tets, params);
+    bvh.assert_well_formed(&m.positions, &tets);
+    check_against_brute_force(&bvh, &m.positions, &tets, &ExcludedFeatures::new(), 4, 150);
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut p = m.positions.clone();
+    for round in 0..3 {
+        for x in p.iter_mut() {
+            *x += Vec3::new((x.y * 3.0).sin(), (x.z * 2.0).cos(), x.x * x.y) * 0.05
+                + rvec(&mut rng, -Vec3::splat(0.01), Vec3::splat(0.01));
+        }
+        let mut serial = bvh.clone();
+        serial.refit(&p, &tets, None);
+        bvh.refit(&p, &tets, Some(&pool));
+        assert!(
+            serial == bvh,
+            "1 and 2 threads must give the same hierarchy, bit for bit"
+        );
+        bvh.assert_well_formed(&p, &tets);
+        check_against_brute_force(&bvh, &p, &tets, &ExcludedFeatures::new(), 10 + round, 100);
+    }
+}
+
+#[test]
+fn random_removal_and_insertion_keep_the_hierarchy_well_formed_and_exact() {
+    let m = procedural::tet_block(5, 1.0);
+    let mut tets = TetSet::from_elements(m.tets.clone());
+    let p = m.positions.clone();
+    let params = BvhParameters {
+        subtree_size: 100,
+        rebuild_ratio: 1e9,
+    };
+    let mut bvh: Bvh = Bvh::build(&p, &tets, params);
+    let mut rng = ChaCha8Rng::seed_from_u64(8);
+    for cut in 0..12 {
+        // One "cut": remove a few neighbouring tets, insert replacements under the same nodes.
+        let centre = rng.random_range(0..tets.slot_count());
+        for k in 0..rng.random_range(1..6usize) {
+            let slot = (centre + k * 7) % tets.slot_count();
+            if tets.remove(slot) {
+                assert!(bvh.remove(slot as u32));
+                bvh.assert_well_formed(&p, &tets);
+            }
+        }
+        for _ in 0..rng.random_range(1..9usize) {
+            let nodes = m.tets[rng.random_range(0..m.tets.len())];
+            let slot = tets.insert(nodes, ElementFlags::CUT_CREATED);
+            assert!(bvh.insert(slot as u32, tets.bounds(slot, &p)));
+            bvh.assert_well_formed(&p, &tets);
+        }
+        let up = bvh.finish_update(&p, &tets);
+        assert!(!up.rebuilt);
+        bvh.assert_well_formed(&p, &tets);
+        check_against_brute_force(&bvh, &p, &tets, &ExcludedFeatures::new(), 100 + cut, 30);
+    }
+    assert!(!bvh.remove(u32::MAX) && !bvh.remove(1 << 30));
+    assert!(!bvh.insert(u32::MAX, Aabb::empty()));
+}
+
+#[test]
+fn emptying_and_refilling_a_hierarchy_works() {
+    let m = procedural::sheet(3, 3, 1.0, 1.0);
+    let mut tris = tri_set(&m);
+    let mut bvh: Bvh = Bvh::build_triangles(&m.positions, &tris);
+    for slot in 0..tris.slot_count() {
+        tris.remove(slot);
+        bvh.remove(slot as u32);
+        bvh.assert_well_formed(&m.positions, &tris);
+    }
+    bvh.finish_update(&m.positions, &tris);
+    assert_eq!(bvh.leaf_count(), 0);
+    for t in &m.triangles {
+        let slot = tris.insert(*t, ElementFlags::NONE);
+        bvh.insert(slot as u32, tris.bounds(slot, &m.positions));
+        bvh.assert_well_formed(&m.positions, &tris);
+    }
+    bvh.finish_update(&m.positions, &tris);
+    check_against_brute_force(&bvh, &m.positions, &tris, &ExcludedFeatures::new(), 9, 100);
+    // An empty set builds an empty hierarchy that answers nothing.
+    let empty: Bvh = Bvh::build_triangles(&[], &TriangleSet::new());
+    let mut out = vec![1];
+    empty.query_aabb(Vec3::splat(-1e9), Vec3::splat(1e9), &mut out);
+    assert!(out.is_empty());
+}
+
+#[test]
+fn degraded_quality_triggers_a_rebuild() {
+    let m = procedural::tet_block(6, 1.0);
+    let mut tets = TetSet::from_elements(m.tets.clone());
+    let mut bvh: Bvh = Bvh::build(
+        &m.positions,
+        &tets,
+        BvhParameters {
+            rebuild_ratio: 1.05,
+            subtree_size: 256,
+        },
+    );
+    let built = bvh.sah_cost();
+    // Re-insert many tets with the insertion hint pointing far away from them.
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let mut rebuilt = false;
+    for _ in 0..20 {
+        for _ in 0..40 {
+            let slot = rng.random_range(0..tets.slot_count());
+            if tets.remove(slot) {
+                bvh.remove(slot as u32);
+                let far = (slot + tets.slot_count() / 2) % tets.slot_count();
+                let s = tets.insert(m.tets[slot], ElementFlags::NONE);
+                if tets.is_alive(far) {
+                    bvh.remove(far as u32);
+                    bvh.insert(far as u32, tets.bounds(far, &m.positions));
+                }
+                bvh.insert(s as u32, tets.bounds(s, &m.positions));
+            }
+        }
+        let up = bvh.finish_update(&m.positions, &tets);
+        bvh.assert_well_formed(&m.positions, &tets);
+        if up.rebuilt {
+            rebuilt = true;
+            assert!(up.quality_ratio.unwrap() > 1.05);
+            assert!((bvh.sah_cost() - built).abs() / built < 0.2);
+        }
+    }
+    assert!(rebuilt, "quality {}", bvh.quality_ratio());
+}
+
+#[test]
+fn excluded_features_are_never_reported() {
+    let m = procedural::tet_block(4, 1.0);
+    let tets = TetSet::from_elements(m.tets.clone());
+    let bvh: Bvh = Bvh::build_tets(&m.positions, &tets);
+    let mut ex = ExcludedFeatures::new();
+    let mut rng = ChaCha8Rng::seed_from_u64(13);
+    for _ in 0..120 {
+        let slot = rng.random_range(0..tets.slot_count()) as u32;
+        if rng.random_range(0..2) == 0 {
+            ex.exclude_edge(slot, rng.random_range(0..6));
+        } else {
+            ex.exclude_face(slot, rng.random_range(0..4));
+        }
+    }
+    check_against_brute_force(&bvh, &m.positions, &tets, &ex, 14, 200);
+    // A blade sweeping through the whole block reports no excluded feature.
+    let sweep = SweptEdge::new(
+        Vec3::new(-0.1, 0.5, 1.1),
+        Vec3::new(-0.1, 0.5, -0.1),
+        Vec3::new(1.1, 0.45, 1.1),
+        Vec3::new(1.1, 0.45, -0.1),
+    );
+    let (mut ws, mut out) = (SweptQueryWorkspace::new(), Vec::new());
+    swept_hits(&bvh, &m.positions, &tets, &ex, &sweep, &mut ws, &mut out);
+    assert!(out.len() > 100);
+    for h in &out {
+        let mask = ex.mask(h.primitive());
+        match h {
+            SweptHit::Edge { local_edge, .. } => {
+                assert_eq!(mask & ExcludedFeatures::edge_bit(*local_edge as usize), 0)
+            }
+            SweptHit::Face { local_face, .. } => {
+                assert_eq!(mask & ExcludedFeatures::face_bit(*local_face as usize), 0)
+            }
+        }
+    }
+    // Triangle edges flagged in ElementFlags are excluded too.
+    let s = procedural::sheet(4, 4, 1.0, 1.0);
+    let mut tris = tri_set(&s);
+    for i in 0..tris.slot_count() {
+        tris.set_flags(i, ElementFlags(ElementFlags::EXCLUDED_BASE << (i % 3)));
+    }
+    let bvh: Bvh = Bvh::build_triangles(&s.positions, &tris);
+    let sweep = SweptEdge::new(
+        Vec3::new(-0.1, 0.37, 0.5),
+        Vec3::new(-0.1, 0.37, -0.5),
+        Vec3::new(1.1, 0.41, 0.5),
+        Vec3::new(1.1, 0.41, -0.5),
+    );
+    swept_hits(
+        &bvh,
+        &s.positions,
+        &tris,
+        &ExcludedFeatures::new(),
+        &sweep,
+        &mut ws,
+        &mut out,
+    );
+    assert!(!out.is_empty());
+    for h in &out {
+        if let SweptHit::Edge {
+            primitive,
+            local_edge,
+            ..
+        } = h
+        {
+            assert_ne!(*local_edge as u32, primitive % 3);
+        }
+    }
+}
+
+#[test]
+fn shared_edges_are_reported_once_per_primitive() {
+    let s = procedural::sheet(6, 6, 1.0, 1.0);
+    let tris = tri_set(&s);
+    let bvh: Bvh = Bvh::build_triangles(&s.positions, &tris);
+    // A vertical blade crossing the sheet along y = 0.52 (no vertex hit).
+    let sweep = SweptEdge::new(
+        Vec3::new(-0.1, 0.52, 0.5),
+        Vec3::new(-0.1, 0.52, -0.5),
+        Vec3::new(1.1, 0.52, 0.5),
+        Vec3::new(1.1, 0.52, -0.5),
+    );
+    let (mut ws, mut out) = (SweptQueryWorkspace::new(), Vec::new());
+    swept_hits(
+        &bvh,
+        &s.positions,
+        &tris,
+        &ExcludedFeatures::new(),
+        &sweep,
+        &mut ws,
+        &mut out,
+    );
+    let mut by_edge = std::collections::HashMap::new();
+    for h in &out {
+        if let SweptHit::Edge {
+            primitive,
+            local_edge,
+            crossing,
+        } = h
+        {
+            let t = tris.get(*primitive as usize);
+            let e = crate::mesh::geometry::TRI_EDGES[*local_edge as usize];
+            let (a, b) = (t[e[0]].min(t[e[1]]), t[e[0]].max(t[e[1]]));
+            by_edge
+                .entry((a, b))
+                .or_insert_with(Vec::new)
+                .push(crossing.point);
+        }
+    }
+    assert!(by_edge.len() > 6);
+    for (edge, points) in &by_edge {
+        let interior = s.positions[edge.0 as usize].x > 0.0 || s.positions[edge.1 as usize].x > 0.0;
+        assert!(points.len() <= 2, "{edge:?}");
+        // Both triangles sharing an edge see the same crossing point, bit for bit.
+        assert!(
+            points.windows(2).all(|w| w[0] == w[1]),
+            "{edge:?} {points:?} {interior}"
+        );
+    }
+}
+
+#[test]
+fn far_jumps_visit_only_primitives_near_the_swept_surface() {
+    let s = procedural::sheet(100, 100, 1.0, 1.0);
+    let tris = tri_set(&s);
+    let bvh: Bvh = Bvh::build_triangles(&s.positions, &tris);
+    // A vertical blade jumping diagonally across the whole sheet in one sample.
+    let sweep = SweptEdge::new(
+        Vec3::new(0.0, 0.0, 0.1),
+        Vec3::new(0.0, 0.0, -0.1),
+        Vec3::new(1.0, 1.0, 0.1),
+        Vec3::new(1.0, 1.0, -0.1),
+    );
+    let (mut ws, mut out, mut want) = (SweptQueryWorkspace::new(), Vec::new(), Vec::new());
+    swept_hits(
+        &bvh,
+        &s.positions,
+        &tris,
+        &ExcludedFeatures::new(),
+        &sweep,
+        &mut ws,
+        &mut out,
+    );
+    swept_hits_brute_force(&s.positions, &tris, &ExcludedFeatures::new(), &sweep, &mut want);
+    assert_eq!(sorted(out.clone()), sorted(want));
+    let n = tris.len() as u32;
+    assert!(
+        ws.counters.candidates < n / 20,
+        "{} of {n} tested",
+        ws.counters.candidates
+    );
+    assert!(
+        ws.counters.nodes_visited < 2 * n / 20,
+        "{} nodes visited",
+        ws.counters.nodes_visited
+    );
+    // The same query again starts from the primitives hit, and finds the same set.
+    let first = sorted(out.clone());
+    swept_hits(
+        &bvh,
+        &s.positions,
+        &tris,
+        &ExcludedFeatures::new(),
+        &sweep,
+        &mut ws,
+        &mut out,
+    );
+    assert!(ws.counters.warm_tested > 0 && ws.counters.candidates == 0);
+    assert_eq!(sorted(out), first);
+}
+
+#[test]
+fn bad_input_does_not_panic() {
+    let s = procedural::sheet(4, 4, 1.0, 1.0);
+    let tris = tri_set(&s);
+    let mut bvh: Bvh = Bvh::build_triangles(&s.positions, &tris);
+    // Too few positions: leaves get empty bounds, queries return nothing for them.
+    bvh.refit(&s.positions[..3], &tris, None);
+    assert!(bvh.check_well_formed(&s.positions, &tris).is_err());
+    let (mut ws, mut out) = (SweptQueryWorkspace::new(), Vec::new());
+    let nan = SweptEdge::new(Vec3::NAN, Vec3::ONE, Vec3::ZERO, Vec3::ONE);
+    swept_hits(
+        &bvh,
+        &s.positions[..3],
+        &tris,
+        &ExcludedFeatures::new(),
+        &nan,
+        &mut ws,
+        &mut out,
+    );
+    assert!(out.is_empty());
+    let mut p = s.positions.clone();
+    p[4] = Vec3::NAN;
+    bvh.refit(&p, &tris, None);
+    let sweep = SweptEdge::new(
+        Vec3::new(-0.1, 0.5, 0.5),
+        Vec3::new(-0.1, 0.5, -0.5),
+        Vec3::new(1.1, 0.5, 0.5),
+        Vec3::new(1.1, 0.5, -0.5),
+    );
+    swept_hits(
+        &bvh,
+        &p,
+        &tris,
+        &ExcludedFeatures::new(),
+        &sweep,
+        &mut ws,
+        &mut out,
+    );
+    // Removing a slot the BVH never held is refused.
+    assert!(!bvh.remove(10_000));
+}
+
+#[test]
+fn real_liver_meshes_queries_equal_brute_force() {
+    let Some((p, tets)) = load_tetgen("liver_tet_25k") else {
+        eprintln!("note: /work/shared/data absent, skipping the real-mesh test");
+        return;
+    };
+    let tets = TetSet::from_elements(tets);
+    let bvh: Bvh = Bvh::build_tets(&p, &tets);
+    bvh.assert_well_formed(&p, &tets);
+    let hits = check_against_brute_force(&bvh, &p, &tets, &ExcludedFeatures::new(), 30, 12);
+    assert!(hits > 0);
+    if let Some((sp, st)) = load_obj("liver_cgal_surface.obj") {
+        let tris = TriangleSet::from_elements(st);
+        let bvh: Bvh<Sphere> = Bvh::build_triangles(&sp, &tris);
+        bvh.assert_well_formed(&sp, &tris);
+        check_against_brute_force(&bvh, &sp, &tris, &ExcludedFeatures::new(), 31, 10);
+    }
+}
