@@ -150,17 +150,18 @@ fn build_subtree<B: BoundingVolume, P: Primitives>(
     tree.children.reserve(n);
     tree.parents.reserve(n);
     if !refs.is_empty() {
-        tree.root = build_node(&mut tree, refs, INVALID, prims, positions, 0);
+        tree.root = build_node(&mut tree, refs, prims, positions, 0);
     }
     tree.order_stale = true;
     tree.ensure_order();
     tree
 }
 
+/// Builds the subtree over `refs`, children allocated before their parent (post-order),
+/// so a fresh subtree's refit walks its columns front to back.
 fn build_node<B: BoundingVolume, P: Primitives>(
     tree: &mut Tree<B>,
     refs: &mut [PrimRef],
-    parent: u32,
     prims: &P,
     positions: &[Vec3],
     depth: usize,
@@ -170,16 +171,17 @@ fn build_node<B: BoundingVolume, P: Primitives>(
         return tree.alloc(
             prims.bounds(slot as usize, positions),
             [LEAF | slot, INVALID],
-            parent,
+            INVALID,
         );
     }
-    let node = tree.alloc(B::empty(), [INVALID; 2], parent);
     let mid = split(refs, depth);
     let (l, r) = refs.split_at_mut(mid);
-    let left = build_node(tree, l, node, prims, positions, depth + 1);
-    let right = build_node(tree, r, node, prims, positions, depth + 1);
-    tree.children[node as usize] = [left, right];
-    tree.bounds[node as usize] = tree.bounds[left as usize].merge(&tree.bounds[right as usize]);
+    let left = build_node(tree, l, prims, positions, depth + 1);
+    let right = build_node(tree, r, prims, positions, depth + 1);
+    let bounds = tree.bounds[left as usize].merge(&tree.bounds[right as usize]);
+    let node = tree.alloc(bounds, [left, right], INVALID);
+    tree.parents[left as usize] = node;
+    tree.parents[right as usize] = node;
     node
 }
 

@@ -27,7 +27,7 @@ pub use bvh_refit::BvhUpdate;
 pub use bvh_validation::BvhError;
 pub use excluded::ExcludedFeatures;
 pub use narrow::{EdgeCrossing, FacePierce, SweptEdge, edge_vs_swept, segment_vs_triangle};
-pub use primitives::Primitives;
+pub use primitives::{Primitives, SweepTest};
 pub use proximity::{Contact, ProximityWorkspace, closest_contacts};
 pub use query::{SweptHit, SweptQueryCounters, SweptQueryWorkspace, swept_hits, swept_hits_brute_force};
 

@@ -7,6 +7,82 @@ use super::bounds::BoundingVolume;
 use super::excluded::{ExcludedFeatures, triangle_flag_mask};
 use super::narrow::{SweptEdge, edge_vs_swept, segment_vs_triangle};
 use super::query::SweptHit;
+
+/// Relative margin of the f32 prefilter: far above f32 rounding of the plane tests.
+const MARGIN: f32 = 1e-4;
+
+/// A sweep prepared for many primitives: the planes of its two triangles, used to skip
+/// the exact tests of features that lie strictly on one side (with a margin), so the
+/// prefilter never drops a hit the exact test would report.
+#[derive(Clone, Copy, Debug)]
+pub struct SweepTest {
+    /// The sweep.
+    pub sweep: SweptEdge,
+    origin: [Vec3; 2],
+    normal: [Vec3; 2],
+    scale: [f32; 2],
+}
+
+impl SweepTest {
+    /// Prepares `sweep`.
+    pub fn new(sweep: &SweptEdge) -> Self {
+        let [t0, t1] = sweep.triangles();
+        let plane = |t: [Vec3; 3]| {
+            let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+            (t[0], e1.cross(e2), MARGIN * e1.length() * e2.length())
+        };
+        let (o0, n0, s0) = plane(t0);
+        let (o1, n1, s1) = plane(t1);
+        Self {
+            sweep: *sweep,
+            origin: [o0, o1],
+            normal: [n0, n1],
+            scale: [s0, s1],
+        }
+    }
+
+    /// Side of `x` against both triangle planes: +1 / −1 when strictly beyond the margin,
+    /// 0 when close (must be tested exactly).
+    #[inline]
+    fn sides(&self, x: Vec3) -> [i8; 2] {
+        let mut out = [0; 2];
+        for k in 0..2 {
+            let r = x - self.origin[k];
+            let d = self.normal[k].dot(r);
+            let m = self.scale[k] * r.length() + f32::MIN_POSITIVE;
+            out[k] = if d > m {
+                1
+            } else if d < -m {
+                -1
+            } else {
+                0
+            };
+        }
+        out
+    }
+
+    /// Whether an edge with endpoint sides `a`, `b` may cross the swept surface.
+    #[inline]
+    fn edge_may_cross(a: [i8; 2], b: [i8; 2]) -> bool {
+        !(a[0] != 0 && a[0] == b[0] && a[1] != 0 && a[1] == b[1])
+    }
+}
+
+/// Whether the active edge a→b may pierce face `f` (false only when both ends lie
+/// strictly on one side of its plane, beyond the margin).
+#[inline]
+fn face_may_pierce(a: Vec3, b: Vec3, f: [Vec3; 3]) -> bool {
+    let (e1, e2) = (f[1] - f[0], f[2] - f[0]);
+    let n = e1.cross(e2);
+    let s = MARGIN * e1.length() * e2.length();
+    let (ra, rb) = (a - f[0], b - f[0]);
+    let (da, db) = (n.dot(ra), n.dot(rb));
+    let (ma, mb) = (
+        s * ra.length() + f32::MIN_POSITIVE,
+        s * rb.length() + f32::MIN_POSITIVE,
+    );
+    !((da > ma && db > mb) || (da < -ma && db < -mb))
+}
 use crate::mesh::geometry::{TET_EDGES, TET_FACES, TRI_EDGES};
 use crate::mesh::{TetSet, TriangleSet};
 
@@ -21,7 +97,7 @@ pub trait Primitives: Sync {
     /// Excluded-feature mask of slot `i` (see [`super::excluded`]).
     fn excluded_mask(&self, i: usize, excluded: &ExcludedFeatures) -> u16;
     /// Appends the hits of `sweep` against slot `i`, skipping features in `mask`.
-    fn swept_hits(&self, i: usize, positions: &[Vec3], mask: u16, sweep: &SweptEdge, out: &mut Vec<SweptHit>);
+    fn swept_hits(&self, i: usize, positions: &[Vec3], mask: u16, test: &SweepTest, out: &mut Vec<SweptHit>);
 }
 
 #[inline]
@@ -47,20 +123,16 @@ impl Primitives for TriangleSet {
     fn excluded_mask(&self, i: usize, excluded: &ExcludedFeatures) -> u16 {
         excluded.mask(i as u32) | triangle_flag_mask(self.flags(i))
     }
-    fn swept_hits(
-        &self,
-        i: usize,
-        positions: &[Vec3],
-        mask: u16,
-        sweep: &SweptEdge,
-        out: &mut Vec<SweptHit>,
-    ) {
+    fn swept_hits(&self, i: usize, positions: &[Vec3], mask: u16, test: &SweepTest, out: &mut Vec<SweptHit>) {
         let Some(c) = corners(self.raw_nodes()[i], positions) else {
             return;
         };
         let primitive = i as u32;
+        let sweep = &test.sweep;
+        let sides = c.map(|x| test.sides(x));
         for (k, e) in TRI_EDGES.iter().enumerate() {
             if mask & ExcludedFeatures::edge_bit(k) == 0
+                && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]])
                 && let Some(crossing) = edge_vs_swept(c[e[0]], c[e[1]], sweep)
             {
                 out.push(SweptHit::Edge {
@@ -71,6 +143,7 @@ impl Primitives for TriangleSet {
             }
         }
         if mask & ExcludedFeatures::face_bit(0) == 0
+            && face_may_pierce(sweep.a1, sweep.b1, c)
             && let Some(pierce) = segment_vs_triangle(sweep.a1, sweep.b1, c)
         {
             out.push(SweptHit::Face {
@@ -96,20 +169,16 @@ impl Primitives for TetSet {
     fn excluded_mask(&self, i: usize, excluded: &ExcludedFeatures) -> u16 {
         excluded.mask(i as u32)
     }
-    fn swept_hits(
-        &self,
-        i: usize,
-        positions: &[Vec3],
-        mask: u16,
-        sweep: &SweptEdge,
-        out: &mut Vec<SweptHit>,
-    ) {
+    fn swept_hits(&self, i: usize, positions: &[Vec3], mask: u16, test: &SweepTest, out: &mut Vec<SweptHit>) {
         let Some(c) = corners(self.raw_nodes()[i], positions) else {
             return;
         };
         let primitive = i as u32;
+        let sweep = &test.sweep;
+        let sides = c.map(|x| test.sides(x));
         for (k, e) in TET_EDGES.iter().enumerate() {
             if mask & ExcludedFeatures::edge_bit(k) == 0
+                && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]])
                 && let Some(crossing) = edge_vs_swept(c[e[0]], c[e[1]], sweep)
             {
                 out.push(SweptHit::Edge {
@@ -121,6 +190,7 @@ impl Primitives for TetSet {
         }
         for (k, f) in TET_FACES.iter().enumerate() {
             if mask & ExcludedFeatures::face_bit(k) == 0
+                && face_may_pierce(sweep.a1, sweep.b1, [c[f[0]], c[f[1]], c[f[2]]])
                 && let Some(pierce) = segment_vs_triangle(sweep.a1, sweep.b1, [c[f[0]], c[f[1]], c[f[2]]])
             {
                 out.push(SweptHit::Face {

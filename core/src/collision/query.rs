@@ -13,7 +13,7 @@ use super::bounds::BoundingVolume;
 use super::bvh::{Bvh, LEAF};
 use super::excluded::ExcludedFeatures;
 use super::narrow::{EdgeCrossing, FacePierce, SweptEdge};
-use super::primitives::Primitives;
+use super::primitives::{Primitives, SweepTest};
 use crate::ids::INVALID;
 
 /// Tree index of the top tree on a traversal stack.
@@ -182,10 +182,11 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
         ws.last_hit.clear();
         return;
     }
+    let prepared = SweepTest::new(sweep);
     let test = |slot: u32, out: &mut Vec<SweptHit>| {
         let i = slot as usize;
         let mask = prims.excluded_mask(i, excluded);
-        prims.swept_hits(i, positions, mask, sweep, out);
+        prims.swept_hits(i, positions, mask, &prepared, out);
     };
     // Warm start: the primitives hit last time.
     ws.warm_sorted.clear();
@@ -233,9 +234,10 @@ pub fn swept_hits_brute_force<P: Primitives>(
     if !sweep.is_finite() {
         return;
     }
+    let prepared = SweepTest::new(sweep);
     for i in 0..prims.slot_count() {
         if prims.is_alive(i) {
-            prims.swept_hits(i, positions, prims.excluded_mask(i, excluded), sweep, out);
+            prims.swept_hits(i, positions, prims.excluded_mask(i, excluded), &prepared, out);
         }
     }
 }

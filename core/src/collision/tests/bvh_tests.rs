@@ -519,3 +519,61 @@ fn real_liver_meshes_queries_equal_brute_force() {
         check_against_brute_force(&bvh, &sp, &tris, &ExcludedFeatures::new(), 31, 10);
     }
 }
+
+/// Every feature tested with the bare narrow functions, no prefilter, no BVH.
+fn unfiltered_hits(p: &[Vec3], tets: &TetSet, sweep: &SweptEdge) -> Vec<SweptHit> {
+    use crate::collision::{edge_vs_swept, segment_vs_triangle};
+    use crate::mesh::geometry::{TET_EDGES, TET_FACES};
+    let mut out = Vec::new();
+    for (i, t) in tets.iter() {
+        let c = t.map(|k| p[k as usize]);
+        for (k, e) in TET_EDGES.iter().enumerate() {
+            if let Some(crossing) = edge_vs_swept(c[e[0]], c[e[1]], sweep) {
+                out.push(SweptHit::Edge {
+                    primitive: i as u32,
+                    local_edge: k as u8,
+                    crossing,
+                });
+            }
+        }
+        for (k, f) in TET_FACES.iter().enumerate() {
+            if let Some(pierce) = segment_vs_triangle(sweep.a1, sweep.b1, [c[f[0]], c[f[1]], c[f[2]]]) {
+                out.push(SweptHit::Face {
+                    primitive: i as u32,
+                    local_face: k as u8,
+                    pierce,
+                });
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_prefilter_never_drops_an_exact_hit() {
+    let m = procedural::tet_block(5, 1.0);
+    let tets = TetSet::from_elements(m.tets.clone());
+    let mut rng = ChaCha8Rng::seed_from_u64(40);
+    let mut want = Vec::new();
+    for k in 0..120 {
+        let sweep = if k % 3 == 0 {
+            // Grid-aligned blades: through nodes, along edges and faces of the tets.
+            let x = rng.random_range(0..=5) as f32 / 5.0;
+            let y = rng.random_range(0..=5) as f32 / 5.0;
+            let dy = rng.random_range(0..=2) as f32 / 5.0;
+            SweptEdge::new(
+                Vec3::new(x, y, 1.2),
+                Vec3::new(x, y, -0.2),
+                Vec3::new(x, y + dy, 1.2),
+                Vec3::new(x, y + dy, -0.2),
+            )
+        } else {
+            random_sweep(&mut rng, Vec3::ZERO, Vec3::ONE, k)
+        };
+        swept_hits_brute_force(&m.positions, &tets, &ExcludedFeatures::new(), &sweep, &mut want);
+        assert!(
+            sorted(want.clone()) == sorted(unfiltered_hits(&m.positions, &tets, &sweep)),
+            "sweep {k}"
+        );
+    }
+}
