@@ -15,65 +15,22 @@ use incise_core::collision::{
     Aabb, BoundingVolume, Bvh, BvhParameters, ExcludedFeatures, Primitives, Sphere, SweptEdge,
     SweptQueryWorkspace, swept_hits, swept_hits_brute_force,
 };
+use incise_core::io::{MeshData, read_mesh};
 use incise_core::mesh::{TetSet, TriangleSet};
 use incise_core::scene::procedural;
 
 const DATA: &str = "/work/shared/data";
 
-fn rows(s: &str) -> Vec<Vec<f64>> {
-    s.lines()
-        .map(|l| l.split('#').next().unwrap_or(""))
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| l.split_whitespace().filter_map(|x| x.parse().ok()).collect())
-        .collect()
-}
-
-fn load_tetgen(stem: &str) -> Option<(Vec<Vec3>, Vec<[u32; 4]>)> {
-    let node = std::fs::read_to_string(Path::new(DATA).join(format!("{stem}.node"))).ok()?;
-    let ele = std::fs::read_to_string(Path::new(DATA).join(format!("{stem}.ele"))).ok()?;
-    let nodes = rows(&node);
-    let first = *nodes.get(1)?.first()? as u32;
-    let p = nodes[1..]
-        .iter()
-        .map(|r| Vec3::new(r[1] as f32, r[2] as f32, r[3] as f32))
-        .collect();
-    let t = rows(&ele)[1..]
-        .iter()
-        .map(|r| {
-            [
-                r[1] as u32 - first,
-                r[2] as u32 - first,
-                r[3] as u32 - first,
-                r[4] as u32 - first,
-            ]
-        })
-        .collect();
-    Some((p, t))
-}
-
-fn load_obj(name: &str) -> Option<(Vec<Vec3>, Vec<[u32; 3]>)> {
-    let text = std::fs::read_to_string(Path::new(DATA).join(name)).ok()?;
-    let (mut p, mut t) = (Vec::new(), Vec::new());
-    for line in text.lines() {
-        let mut it = line.split_whitespace();
-        match it.next() {
-            Some("v") => {
-                let c: Vec<f32> = it.take(3).filter_map(|x| x.parse().ok()).collect();
-                p.push(Vec3::new(c[0], c[1], c[2]));
-            }
-            Some("f") => {
-                let idx: Vec<u32> = it
-                    .filter_map(|x| x.split('/').next()?.parse::<u32>().ok())
-                    .map(|i| i - 1)
-                    .collect();
-                for k in 1..idx.len().saturating_sub(1) {
-                    t.push([idx[0], idx[k], idx[k + 1]]);
-                }
-            }
-            _ => {}
-        }
+/// Reads a mesh from the shared data folder (`None`, with a note, when absent).
+fn load(name: &str) -> Option<MeshData> {
+    let path = Path::new(DATA).join(name);
+    if !path.is_file() {
+        eprintln!("note: {} absent, skipping", path.display());
+        return None;
     }
-    Some((p, t))
+    read_mesh(&path)
+        .map_err(|e| eprintln!("note: {name} unreadable: {e}"))
+        .ok()
 }
 
 /// Three sweeps of a blade of 10 % of the object's diagonal: far (outside the bounds),
@@ -155,17 +112,13 @@ fn collision(c: &mut Criterion) {
     let m = procedural::tet_block(26, 1.0);
     let tets = TetSet::from_elements(m.tets);
     bench_mesh(c, "tet_block_26", &m.positions, &tets, tets.len(), true);
-    if let Some((p, t)) = load_obj("liver_cgal_surface.obj") {
-        let tris = TriangleSet::from_elements(t);
-        bench_mesh(c, "liver_surface", &p, &tris, tris.len(), true);
-    } else {
-        eprintln!("note: {DATA} absent, skipping the liver surface");
+    if let Some(MeshData::Surface(m)) = load("liver_cgal_surface.obj") {
+        let tris = TriangleSet::from_elements(m.triangles);
+        bench_mesh(c, "liver_surface", &m.positions, &tris, tris.len(), true);
     }
-    if let Some((p, t)) = load_tetgen("liver_tet_500k") {
-        let tets = TetSet::from_elements(t);
-        bench_mesh(c, "liver_tet_500k", &p, &tets, tets.len(), false);
-    } else {
-        eprintln!("note: {DATA} absent, skipping the 500k-tet liver");
+    if let Some(MeshData::Volume(m)) = load("liver_tet_500k.node") {
+        let tets = TetSet::from_elements(m.tets);
+        bench_mesh(c, "liver_tet_500k", &m.positions, &tets, tets.len(), false);
     }
     let m = procedural::tet_block(55, 1.0);
     let tets = TetSet::from_elements(m.tets);
