@@ -85,6 +85,17 @@ fn bench_bound<B: BoundingVolume, P: Primitives>(
             b.iter(|| bvh.refit(black_box(p), prims, Some(&pool)))
         });
     }
+    if B::NAME == "aabb" {
+        // Naive lower bound of a refit: every primitive's box into a flat column, no tree.
+        let mut flat = vec![Aabb::empty(); prims.slot_count()];
+        g.bench_function("leaf_boxes_only_threads/1", |b| {
+            b.iter(|| {
+                for (i, x) in flat.iter_mut().enumerate() {
+                    *x = prims.bounds(i, black_box(p));
+                }
+            })
+        });
+    }
     let ex = ExcludedFeatures::new();
     for (kind, sweep) in sweeps(p, n) {
         let (mut ws, mut out) = (SweptQueryWorkspace::new(), Vec::new());

@@ -15,6 +15,10 @@
 //! - Each node's bounds contain its children's bounds; a leaf's bounds contain its
 //!   primitive (after [`Bvh::refit`] or [`Bvh::finish_update`] for the current positions).
 //! - A top leaf's bounds contain its subtree's root bounds.
+//! - A leaf keeps a copy of its primitive's node ids (so a refit walks the subtree's columns
+//!   without gathering from the element set); an element changed in place
+//!   (`ElementSet::replace`) must be given to [`Bvh::insert`] again, or
+//!   `check_well_formed` reports [`super::BvhError::StaleLeafNodes`].
 
 use super::bounds::{Aabb, BoundingVolume};
 use crate::ids::INVALID;
@@ -50,6 +54,9 @@ pub(crate) struct Tree<B> {
     pub children: Vec<[u32; 2]>,
     /// `INVALID` for the root and for free nodes.
     pub parents: Vec<u32>,
+    /// Per leaf: a copy of its primitive's nodes (padded to 4), read by refits;
+    /// `[INVALID; 4]` for inner nodes and for leaves not yet refitted since insertion.
+    pub leaf_nodes: Vec<[u32; 4]>,
     /// Free node ids, reused by insertions.
     pub free: Vec<u32>,
     /// `INVALID` when the tree is empty.
@@ -67,6 +74,7 @@ impl<B: BoundingVolume> Tree<B> {
             bounds: Vec::new(),
             children: Vec::new(),
             parents: Vec::new(),
+            leaf_nodes: Vec::new(),
             free: Vec::new(),
             root: INVALID,
             post_order: Vec::new(),
@@ -92,11 +100,13 @@ impl<B: BoundingVolume> Tree<B> {
             self.bounds[i] = bounds;
             self.children[i] = children;
             self.parents[i] = parent;
+            self.leaf_nodes[i] = [INVALID; 4];
             n
         } else {
             self.bounds.push(bounds);
             self.children.push(children);
             self.parents.push(parent);
+            self.leaf_nodes.push([INVALID; 4]);
             (self.bounds.len() - 1) as u32
         }
     }
@@ -105,6 +115,7 @@ impl<B: BoundingVolume> Tree<B> {
         let i = node as usize;
         self.children[i] = [INVALID, INVALID];
         self.parents[i] = INVALID;
+        self.leaf_nodes[i] = [INVALID; 4];
         self.bounds[i] = B::empty();
         self.free.push(node);
     }
@@ -265,7 +276,7 @@ impl<B: BoundingVolume> Bvh<B> {
 
     /// Approximate heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        let per_node = size_of::<B>() + 8 + 4 + 4;
+        let per_node = size_of::<B>() + 8 + 4 + 16 + 4;
         let tree =
             |t: &Tree<B>| t.bounds.capacity() * per_node + (t.free.capacity() + t.dirty.capacity()) * 4;
         tree(&self.top) + self.subtrees.iter().map(tree).sum::<usize>() + self.leaf_of.capacity() * 8

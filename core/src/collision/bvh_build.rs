@@ -149,6 +149,7 @@ fn build_subtree<B: BoundingVolume, P: Primitives>(
     tree.bounds.reserve(n);
     tree.children.reserve(n);
     tree.parents.reserve(n);
+    tree.leaf_nodes.reserve(n);
     if !refs.is_empty() {
         tree.root = build_node(&mut tree, refs, prims, positions, 0);
     }
@@ -168,11 +169,13 @@ fn build_node<B: BoundingVolume, P: Primitives>(
 ) -> u32 {
     if refs.len() == 1 {
         let slot = refs[0].slot;
-        return tree.alloc(
+        let leaf = tree.alloc(
             prims.bounds(slot as usize, positions),
             [LEAF | slot, INVALID],
             INVALID,
         );
+        tree.leaf_nodes[leaf as usize] = prims.leaf_nodes(slot as usize);
+        return leaf;
     }
     let mid = split(refs, depth);
     let (l, r) = refs.split_at_mut(mid);

@@ -5,8 +5,9 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::bounds::BoundingVolume;
+use super::bvh::LEAF;
 use super::bvh::{Bvh, Tree};
-use super::primitives::Primitives;
+use super::primitives::{Primitives, bounds_of_nodes};
 use crate::ids::INVALID;
 
 /// What [`Bvh::finish_update`] did.
@@ -26,19 +27,25 @@ impl<B: BoundingVolume> Tree<B> {
         let Tree {
             bounds,
             children,
+            leaf_nodes,
             post_order,
             dirty,
             ..
         } = self;
         for &n in post_order.iter() {
-            let [l, r] = children[n as usize];
-            bounds[n as usize] = if l & super::bvh::LEAF != 0 {
-                let slot = (l & !super::bvh::LEAF) as usize;
-                if slot < prims.slot_count() {
-                    prims.bounds(slot, positions)
-                } else {
-                    B::empty()
+            let n = n as usize;
+            let [l, r] = children[n];
+            bounds[n] = if l & LEAF != 0 {
+                if leaf_nodes[n][0] == INVALID {
+                    // Inserted since the last refit: take the copy of its nodes now.
+                    let slot = (l & !LEAF) as usize;
+                    if slot >= prims.slot_count() {
+                        bounds[n] = B::empty();
+                        continue;
+                    }
+                    leaf_nodes[n] = prims.leaf_nodes(slot);
                 }
+                bounds_of_nodes(leaf_nodes[n], positions)
             } else {
                 bounds[l as usize].merge(&bounds[r as usize])
             };

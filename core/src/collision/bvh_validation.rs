@@ -39,6 +39,10 @@ pub enum BvhError {
     /// `leaf_of` disagrees with the leaf that holds a slot.
     #[error("primitive {slot}: the leaf index disagrees with the tree")]
     LeafIndexMismatch { slot: u32 },
+    /// A leaf's copy of its primitive's nodes is stale (the element was changed in place
+    /// without [`Bvh::insert`]).
+    #[error("the leaf of primitive {slot} holds stale node ids")]
+    StaleLeafNodes { slot: u32 },
     /// Live node count disagrees with the reachable nodes (a leaked node).
     #[error("tree {tree} has {live} live nodes but {reached} reachable")]
     LeakedNodes { tree: u32, live: usize, reached: usize },
@@ -145,6 +149,10 @@ impl<B: BoundingVolume> Bvh<B> {
                     return Err(BvhError::LeafIndexMismatch { slot });
                 }
                 held[i] = true;
+                let copy = t.leaf_nodes[node as usize];
+                if copy[0] != INVALID && copy != prims.leaf_nodes(i) {
+                    return Err(BvhError::StaleLeafNodes { slot });
+                }
                 let lb = &t.bounds[node as usize];
                 let pb: B = prims.bounds(i, positions);
                 if !lb.contains(&pb, tolerance(lb)) {

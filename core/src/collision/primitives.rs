@@ -94,10 +94,19 @@ pub trait Primitives: Sync {
     fn is_alive(&self, i: usize) -> bool;
     /// Bounds of slot `i` (empty if a node index is out of range of `positions`).
     fn bounds<B: BoundingVolume>(&self, i: usize, positions: &[Vec3]) -> B;
+    /// The nodes of slot `i` padded to four (a triangle repeats its last node), the copy
+    /// a BVH leaf keeps so that refits read its primitive without touching the element set.
+    fn leaf_nodes(&self, i: usize) -> [u32; 4];
     /// Excluded-feature mask of slot `i` (see [`super::excluded`]).
     fn excluded_mask(&self, i: usize, excluded: &ExcludedFeatures) -> u16;
     /// Appends the hits of `sweep` against slot `i`, skipping features in `mask`.
     fn swept_hits(&self, i: usize, positions: &[Vec3], mask: u16, test: &SweepTest, out: &mut Vec<SweptHit>);
+}
+
+/// Bounds of the four (padded) leaf nodes; empty if one is out of range of `positions`.
+#[inline]
+pub(crate) fn bounds_of_nodes<B: BoundingVolume>(nodes: [u32; 4], positions: &[Vec3]) -> B {
+    corners(nodes, positions).map_or(B::empty(), |c| B::from_points(&c))
 }
 
 #[inline]
@@ -119,6 +128,10 @@ impl Primitives for TriangleSet {
     #[inline]
     fn bounds<B: BoundingVolume>(&self, i: usize, positions: &[Vec3]) -> B {
         corners(self.raw_nodes()[i], positions).map_or(B::empty(), |c| B::from_points(&c))
+    }
+    fn leaf_nodes(&self, i: usize) -> [u32; 4] {
+        let [a, b, c] = self.raw_nodes()[i];
+        [a, b, c, c]
     }
     fn excluded_mask(&self, i: usize, excluded: &ExcludedFeatures) -> u16 {
         excluded.mask(i as u32) | triangle_flag_mask(self.flags(i))
@@ -165,6 +178,9 @@ impl Primitives for TetSet {
     #[inline]
     fn bounds<B: BoundingVolume>(&self, i: usize, positions: &[Vec3]) -> B {
         corners(self.raw_nodes()[i], positions).map_or(B::empty(), |c| B::from_points(&c))
+    }
+    fn leaf_nodes(&self, i: usize) -> [u32; 4] {
+        self.raw_nodes()[i]
     }
     fn excluded_mask(&self, i: usize, excluded: &ExcludedFeatures) -> u16 {
         excluded.mask(i as u32)

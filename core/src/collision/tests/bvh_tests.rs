@@ -213,6 +213,11 @@ fn random_removal_and_insertion_keep_the_hierarchy_well_formed_and_exact() {
         let up = bvh.finish_update(&p, &tets);
         assert!(!up.rebuilt);
         bvh.assert_well_formed(&p, &tets);
+        if cut % 3 == 0 {
+            // A refit takes the inserted leaves' node copies; the result stays exact.
+            bvh.refit(&p, &tets, None);
+            bvh.assert_well_formed(&p, &tets);
+        }
         check_against_brute_force(&bvh, &p, &tets, &ExcludedFeatures::new(), 100 + cut, 30);
     }
     assert!(!bvh.remove(u32::MAX) && !bvh.remove(1 << 30));
@@ -576,4 +581,21 @@ fn the_prefilter_never_drops_an_exact_hit() {
             "sweep {k}"
         );
     }
+}
+
+#[test]
+fn an_element_replaced_in_place_is_reported_until_reinserted() {
+    let m = procedural::tet_block(3, 1.0);
+    let mut tets = TetSet::from_elements(m.tets.clone());
+    let mut bvh: Bvh = Bvh::build_tets(&m.positions, &tets);
+    tets.replace(5, m.tets[40]);
+    assert_eq!(
+        bvh.check_well_formed(&m.positions, &tets),
+        Err(crate::collision::BvhError::StaleLeafNodes { slot: 5 })
+    );
+    bvh.insert(5, tets.bounds(5, &m.positions));
+    bvh.finish_update(&m.positions, &tets);
+    bvh.refit(&m.positions, &tets, None);
+    bvh.assert_well_formed(&m.positions, &tets);
+    check_against_brute_force(&bvh, &m.positions, &tets, &ExcludedFeatures::new(), 50, 40);
 }
