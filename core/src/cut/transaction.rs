@@ -468,6 +468,9 @@ pub(crate) fn apply(
 ) -> (RemeshOutcome, Vec<(usize, u32)>) {
     let outcome;
     let mut transfer = Vec::new();
+    // What changed, for a local patch of the topology instead of a rebuild.
+    let mut topo_removed: Vec<(usize, [u32; 3])> = Vec::new();
+    let mut topo_inserted: Vec<(usize, [u32; 3])> = Vec::new();
     {
         let parts = obj.parts_mut();
         let nodes = parts.nodes;
@@ -513,13 +516,20 @@ pub(crate) fn apply(
         }
         let tris = parts.triangles;
         for &s in &plan.removed {
+            if tris.is_alive(s) {
+                topo_removed.push((s, tris.get(s)));
+            }
             tris.remove(s);
         }
         let mut slots = Vec::with_capacity(plan.inserted.len());
         for &(t, f) in &plan.inserted {
-            slots.push(tris.insert(t, f));
+            let slot = tris.insert(t, f);
+            topo_inserted.push((slot, t));
+            slots.push(slot);
         }
         for (&s, &t) in &plan.modified {
+            topo_removed.push((s, tris.get(s)));
+            topo_inserted.push((s, t));
             tris.replace(s, t);
         }
         let springs = parts.springs;
@@ -597,6 +607,6 @@ pub(crate) fn apply(
             tip_node: plan.tip_node,
         };
     }
-    obj.rebuild_topology();
+    obj.patch_topology(&topo_removed, &topo_inserted);
     (outcome, transfer)
 }

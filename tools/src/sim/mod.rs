@@ -13,7 +13,10 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, bail};
 use glam::{Quat, Vec3};
-use incise_core::cut::{CutParameters, Scalpel, SurfaceCutter};
+use incise_core::collision::{
+    Aabb, Bvh, ExcludedFeatures, Primitives, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits,
+};
+use incise_core::cut::{CutHit, CutOutcome, CutParameters, Scalpel, SurfaceCutter};
 use incise_core::mesh::ObjectKind;
 use incise_core::pipeline::Pipeline;
 use incise_core::scene::Scene;
@@ -110,6 +113,8 @@ struct ToolRuntime {
     current: Option<Pose>,
     /// One cutter per object (surfaces and layered surfaces only).
     cutters: Vec<Option<SurfaceCutter>>,
+    /// One query workspace per object (remembers the primitives hit last).
+    queries: Vec<SweptQueryWorkspace>,
     force: ToolForce,
     contact_steps: u64,
 }
@@ -121,6 +126,11 @@ pub struct Simulation {
     pipeline: Pipeline,
     names: Vec<String>,
     tools: Vec<ToolRuntime>,
+    /// A BVH per object a tool can cut (none for an object no tool touches).
+    bvhs: Vec<Option<Bvh<Aabb>>>,
+    excluded: ExcludedFeatures,
+    hits: Vec<SweptHit>,
+    cut_hits: Vec<CutHit>,
     totals: SimTotals,
     dynamics_enabled: bool,
 }
@@ -157,16 +167,30 @@ impl Simulation {
                 spec,
                 previous: None,
                 current: None,
+                queries: (0..n).map(|_| SweptQueryWorkspace::new()).collect(),
                 cutters,
                 force: ToolForce::default(),
                 contact_steps: 0,
             });
         }
+        let bvhs = loaded
+            .scene
+            .objects()
+            .iter()
+            .map(|o| {
+                (!tools.is_empty() && o.kind() != ObjectKind::Volume)
+                    .then(|| Bvh::build_triangles(o.nodes().positions(), o.triangles()))
+            })
+            .collect();
         Ok(Self {
             scene: loaded.scene,
             pipeline,
             names: loaded.names,
             tools,
+            bvhs,
+            excluded: ExcludedFeatures::new(),
+            hits: Vec::new(),
+            cut_hits: Vec::new(),
             totals: SimTotals::default(),
             dynamics_enabled: true,
         })
@@ -271,16 +295,47 @@ impl Simulation {
         let mut cutting = false;
         let mut collision = Duration::ZERO;
         let mut cut = Duration::ZERO;
+        let sweep = SweptEdge::new(e0.0, e0.1, e1.0, e1.1);
         for (oi, cutter) in tool.cutters.iter_mut().enumerate() {
-            let Some(cutter) = cutter else { continue };
+            let (Some(cutter), Some(bvh)) = (cutter, &mut self.bvhs[oi]) else {
+                continue;
+            };
             let obj = &mut self.scene.objects_mut()[oi];
             let t = Instant::now();
-            let hits = tool.scalpel.sweep_hits(obj, e0, e1);
+            swept_hits(
+                bvh,
+                obj.nodes().positions(),
+                obj.triangles(),
+                &self.excluded,
+                &sweep,
+                &mut tool.queries[oi],
+                &mut self.hits,
+            );
+            self.cut_hits.clear();
+            self.cut_hits.extend(self.hits.iter().map(|h| match *h {
+                SweptHit::Edge {
+                    primitive,
+                    local_edge,
+                    crossing,
+                } => CutHit::Edge {
+                    triangle: primitive as usize,
+                    local_edge,
+                    t: crossing.t,
+                    s: crossing.s,
+                },
+                SweptHit::Face {
+                    primitive, pierce, ..
+                } => CutHit::Face {
+                    triangle: primitive as usize,
+                    bary: pierce.bary,
+                },
+            }));
             collision += t.elapsed();
-            touching |= !hits.is_empty();
+            touching |= !self.cut_hits.is_empty();
             let t = Instant::now();
             let before = cutter.counters().clone();
-            let out = cutter.step(obj, &hits, normal);
+            let out = cutter.step(obj, &self.cut_hits, normal);
+            patch_bvh(bvh, obj, &out);
             cut += t.elapsed();
             cutting |= out.primitives_cut > 0 || !cutter.records().is_empty();
             let after = cutter.counters();
@@ -331,7 +386,11 @@ impl Simulation {
             for (oi, cutter) in tool.cutters.iter_mut().enumerate() {
                 let Some(cutter) = cutter else { continue };
                 let before = cutter.counters().clone();
-                let out = cutter.finish(&mut self.scene.objects_mut()[oi]);
+                let obj = &mut self.scene.objects_mut()[oi];
+                let out = cutter.finish(obj);
+                if let Some(bvh) = &mut self.bvhs[oi] {
+                    patch_bvh(bvh, obj, &out);
+                }
                 let after = cutter.counters();
                 self.totals.primitives_cut += after.primitives_cut - before.primitives_cut;
                 self.totals.primitives_created += after.primitives_created - before.primitives_created;
@@ -342,4 +401,35 @@ impl Simulation {
             tool.force = ToolForce::default();
         }
     }
+}
+
+/// Replaces the BVH leaves of every triangle a re-mesh removed, inserted or changed in
+/// place, then tightens the touched paths (rebuilding if the quality degraded).
+fn patch_bvh(bvh: &mut Bvh<Aabb>, obj: &incise_core::mesh::DeformableObject, out: &CutOutcome) {
+    if out.removed_triangles.is_empty()
+        && out.inserted_triangles.is_empty()
+        && out.modified_triangles.is_empty()
+    {
+        return;
+    }
+    let tris = obj.triangles();
+    let p = obj.nodes().positions();
+    let mut slots: Vec<usize> = out
+        .removed_triangles
+        .iter()
+        .chain(&out.inserted_triangles)
+        .chain(&out.modified_triangles)
+        .copied()
+        .collect();
+    slots.sort_unstable();
+    slots.dedup();
+    for &s in &slots {
+        bvh.remove(s as u32);
+    }
+    for &s in &slots {
+        if tris.is_alive(s) {
+            bvh.insert(s as u32, tris.bounds::<Aabb>(s, p));
+        }
+    }
+    bvh.finish_update(p, tris);
 }
