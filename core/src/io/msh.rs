@@ -367,8 +367,9 @@ fn read_msh2(path: &Path, text: &str) -> Result<MeshData, MeshReadError> {
             "$MeshFormat" => skip_section(&mut t, tok)?,
             "$Nodes" => {
                 let n = t.expect_u64("number of nodes")?;
-                let n = capped_count(path, Some(t.line()), "nodes", n, t.remaining_bytes(), 8)?;
-                positions.reserve(n);
+                let cap = capped_count(path, Some(t.line()), "nodes", n, t.remaining_bytes(), 8)?;
+                positions.reserve(cap);
+                let n = n as usize;
                 for i in 0..n {
                     let what = format!("node {i} of {n}");
                     let tag = t.expect_u64(&what)?;
@@ -401,7 +402,8 @@ fn read_msh2(path: &Path, text: &str) -> Result<MeshData, MeshReadError> {
                     }));
                 }
                 let m = t.expect_u64("number of elements")?;
-                let m = capped_count(path, Some(t.line()), "elements", m, t.remaining_bytes(), 10)?;
+                capped_count(path, Some(t.line()), "elements", m, t.remaining_bytes(), 10)?;
+                let m = m as usize;
                 for e in 0..m {
                     let what = format!("element {e} of {m}");
                     t.expect_u64(&what)?;

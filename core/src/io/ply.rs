@@ -10,7 +10,7 @@ use ply_rs_bw::ply::{
 };
 
 use super::error::{MeshReadError, MeshReadErrorKind as K, MeshWriteError};
-use super::text::{check_finite, read_bytes};
+use super::text::{capped_count, check_finite, read_bytes};
 use crate::mesh::plain::SurfaceMesh;
 
 /// Encodings of the PLY writer.
@@ -48,9 +48,28 @@ fn list_i64(p: &Property) -> Option<Vec<i64>> {
     })
 }
 
+/// Rejects element counts the file cannot hold (each element takes at least a byte).
+fn precheck_header(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
+    for (i, raw) in bytes.split(|&b| b == b'\n').enumerate().take(1000) {
+        let Ok(line) = std::str::from_utf8(raw) else { break };
+        let mut it = line.split_ascii_whitespace();
+        match it.next() {
+            Some("end_header") => break,
+            Some("element") => {
+                if let Some(n) = it.nth(1).and_then(|t| t.parse::<u64>().ok()) {
+                    capped_count(path, Some(i + 1), "PLY elements", n, bytes.len(), 1)?;
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(())
+}
+
 /// Reads a PLY file.
 pub fn read_ply(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
     let bytes = read_bytes(path)?;
+    precheck_header(path, &bytes)?;
     let err = |line, kind| MeshReadError::new(path, line, kind);
     let mut reader = std::io::BufReader::new(&bytes[..]);
     let ply = ply_rs_bw::parser::Parser::<DefaultElement>::new()

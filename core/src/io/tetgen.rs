@@ -65,8 +65,9 @@ fn read_node(path: &Path) -> Result<(Vec<Vec3>, u8), MeshReadError> {
         }));
     }
     let per = 4 + nattr.min(1 << 20) as usize + nmark as usize;
-    let n = capped_count(path, Some(header_line), "nodes", n, t.remaining_bytes(), 2 * per)?;
-    let mut positions = Vec::with_capacity(n);
+    let cap = capped_count(path, Some(header_line), "nodes", n, t.remaining_bytes(), 2 * per)?;
+    let n = n as usize;
+    let mut positions = Vec::with_capacity(cap);
     let mut base = 0u8;
     for i in 0..n {
         let what = format!("node {i} of {n}");
@@ -112,8 +113,9 @@ fn read_ele(path: &Path, node_count: usize, base: u8) -> Result<Vec<[u32; 4]>, M
     }
     let nattr = t.expect_u64("number of attributes")?;
     let per = 1 + npt as usize + nattr.min(1 << 20) as usize;
-    let m = capped_count(path, Some(header_line), "tetrahedra", m, t.remaining_bytes(), 2 * per)?;
-    let mut tets = Vec::with_capacity(m);
+    let cap = capped_count(path, Some(header_line), "tetrahedra", m, t.remaining_bytes(), 2 * per)?;
+    let m = m as usize;
+    let mut tets = Vec::with_capacity(cap);
     for e in 0..m {
         let what = format!("tetrahedron {e} of {m}");
         let id = t.expect_i64(&what)?;

@@ -28,8 +28,15 @@ pub(crate) fn line_of(bytes: &[u8], offset: usize) -> usize {
     1 + bytes[..offset.min(bytes.len())].iter().filter(|&&b| b == b'\n').count()
 }
 
-/// Rejects a declared count that a file of `file_bytes` bytes cannot hold when each item
-/// takes at least `min_item_bytes`; returns a capacity safe to reserve.
+/// Declared counts at most this far beyond what the file can hold are left to the
+/// reading loop (which reports the truncation at its line); larger ones are rejected
+/// up front as [`K::CountTooLarge`].
+pub(crate) const GIGANTIC_MARGIN: u64 = 1 << 20;
+
+/// Checks a declared count against what `file_bytes` bytes can hold when each item
+/// takes at least `min_item_bytes`: rejects a gigantic one, and returns a capacity safe
+/// to reserve (never more than the file can hold). Read loops still run to the
+/// declared count and report a truncation where it happens.
 pub(crate) fn capped_count(
     path: &Path,
     line: Option<usize>,
@@ -39,7 +46,7 @@ pub(crate) fn capped_count(
     min_item_bytes: usize,
 ) -> Result<usize, MeshReadError> {
     let max = (file_bytes / min_item_bytes.max(1)) as u64;
-    if declared > max {
+    if declared > max.saturating_add(GIGANTIC_MARGIN) {
         return Err(MeshReadError::new(
             path,
             line,
@@ -51,7 +58,7 @@ pub(crate) fn capped_count(
             },
         ));
     }
-    Ok(declared as usize)
+    Ok(declared.min(max) as usize)
 }
 
 /// A cursor over whitespace-separated tokens that tracks line numbers and skips

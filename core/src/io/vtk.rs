@@ -88,7 +88,7 @@ fn precheck(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
             for tok in it.take(2) {
                 if let Ok(n) = tok.parse::<u64>() {
                     let max = (len / min_bytes) as u64;
-                    if n > max {
+                    if n > max.saturating_add(super::text::GIGANTIC_MARGIN) {
                         return Err(MeshReadError::new(
                             path,
                             Some(line_of(bytes, here)),
@@ -117,7 +117,7 @@ fn precheck(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
                         },
                     )
                 })?;
-                if n > len as u64 {
+                if n > (len as u64).saturating_add(super::text::GIGANTIC_MARGIN) {
                     return Err(MeshReadError::new(
                         path,
                         Some(line_of(bytes, here)),
@@ -307,7 +307,7 @@ fn convert(path: &Path, vtk: Vtk) -> Result<(MeshData, VtkExtras), MeshReadError
                     ));
                 };
                 let p = *p;
-                let (conn, offsets) = p.cells.cell_verts.into_xml();
+                let (conn, offsets) = cell_lists(path, p.cells.cell_verts)?;
                 add_piece(p.points, conn, offsets, Some(p.cells.types), p.data)?;
             }
         }
@@ -323,7 +323,10 @@ fn convert(path: &Path, vtk: Vtk) -> Result<(MeshData, VtkExtras), MeshReadError
                     ));
                 };
                 let p = *p;
-                let (conn, offsets) = p.polys.map(|v| v.into_xml()).unwrap_or_default();
+                let (conn, offsets) = match p.polys {
+                    Some(v) => cell_lists(path, v)?,
+                    None => Default::default(),
+                };
                 add_piece(p.points, conn, offsets, None, p.data)?;
             }
         }
@@ -345,6 +348,46 @@ fn convert(path: &Path, vtk: Vtk) -> Result<(MeshData, VtkExtras), MeshReadError
         extras.element_flags = side.into_iter().map(|s| s.1).collect();
     }
     Ok((mesh, extras))
+}
+
+/// Connectivity and end offsets of cells (vtkio's own `into_xml` asserts on
+/// inconsistent legacy lists; this reports them).
+fn cell_lists(path: &Path, v: VertexNumbers) -> Result<(Vec<u64>, Vec<u64>), MeshReadError> {
+    match v {
+        VertexNumbers::XML { connectivity, offsets } => Ok((connectivity, offsets)),
+        VertexNumbers::Legacy { num_cells, vertices } => {
+            let mut conn = Vec::with_capacity(vertices.len());
+            let mut offsets = Vec::new();
+            let mut i = 0usize;
+            while i < vertices.len() {
+                let n = vertices[i] as usize;
+                let cell = vertices.get(i + 1..i + 1 + n).ok_or_else(|| {
+                    MeshReadError::new(
+                        path,
+                        None,
+                        K::Truncated {
+                            expected: format!("{n} node numbers of cell {}", offsets.len()),
+                        },
+                    )
+                })?;
+                conn.extend(cell.iter().map(|&x| x as u64));
+                offsets.push(conn.len() as u64);
+                i += 1 + n;
+            }
+            if offsets.len() != num_cells as usize {
+                return Err(MeshReadError::new(
+                    path,
+                    None,
+                    K::CountMismatch {
+                        what: "cells",
+                        declared: num_cells as u64,
+                        found: offsets.len() as u64,
+                    },
+                ));
+            }
+            Ok((conn, offsets))
+        }
+    }
 }
 
 fn unstructured(points: Vec<f32>, cells: Vec<(CellType, Vec<u32>)>, cell_data: Vec<Attribute>, xml: bool) -> Vtk {
