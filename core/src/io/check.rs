@@ -6,7 +6,8 @@
 //! surfaces: a non-manifold edge (three or more triangles), inconsistent winding across
 //! an edge, a degenerate triangle or one that repeats a node; volumes: a face shared by
 //! three or more tets, a boundary that is not closed (a hanging node), an inverted or
-//! degenerate tet or one that repeats a node. An open surface with a clean boundary
+//! degenerate tet or one that repeats a node, a boundary edge with more than two boundary
+//! faces (a hanging node, or pieces touching only along an edge). An open surface with a clean boundary
 //! (like a sheet) is reported as open but is well formed.
 //!
 //! # Examples
@@ -71,7 +72,10 @@ pub struct VolumeTopology {
     /// Edges of the boundary surface not balanced (an odd count, or unequal numbers of
     /// faces traversing them each way): a hanging node or a crack that does not close.
     pub unbalanced_boundary_edges: usize,
-    /// Every face has one or two tets and the boundary closes up.
+    /// Every edge of the boundary surface has exactly two boundary faces.
+    pub boundary_manifold: bool,
+    /// Every face has one or two tets and the boundary is a closed 2-manifold (a
+    /// hanging node shows up as boundary edges of one or of four faces).
     pub conforming: bool,
 }
 
@@ -328,13 +332,15 @@ pub fn check_volume_parts(positions: &[Vec3], tets: &[[u32; 4]]) -> CheckReport 
         boundary_faces: boundary.len(),
         overshared_faces: inc.iter().filter(|f| f.2 > 2).count(),
         unbalanced_boundary_edges: unbalanced_edges(&boundary),
+        boundary_manifold: false,
         conforming: false,
     };
+    let top = surface_topology(positions.len(), &boundary);
     let vt = VolumeTopology {
-        conforming: vt.overshared_faces == 0 && vt.unbalanced_boundary_edges == 0,
+        boundary_manifold: top.manifold,
+        conforming: vt.overshared_faces == 0 && vt.unbalanced_boundary_edges == 0 && top.manifold,
         ..vt
     };
-    let top = surface_topology(positions.len(), &boundary);
     let quality = tet_mesh_quality(positions, tets);
     let mut r = CheckReport {
         kind: "volume",
@@ -370,8 +376,8 @@ pub fn check_volume_parts(positions: &[Vec3], tets: &[[u32; 4]]) -> CheckReport 
         ));
     }
     if !top.manifold {
-        r.notes.push(format!(
-            "the boundary surface has {} non-manifold edges (tets touching along an edge)",
+        r.problems.push(format!(
+            "not conforming: {} boundary edges have more than two boundary faces (a hanging node, or tets touching only along an edge)",
             top.non_manifold_edges
         ));
     }
