@@ -15,7 +15,12 @@ fn bundled_liver_meshes_read_with_their_documented_counts() {
         panic!("surface expected")
     };
     assert_eq!((s.positions.len(), s.triangles.len()), (56000, 111996));
-    for name in ["liver_tet_25k.msh", "liver_tet_25k.node", "liver_tet_25k.ele", "liver_tet_25k"] {
+    for name in [
+        "liver_tet_25k.msh",
+        "liver_tet_25k.node",
+        "liver_tet_25k.ele",
+        "liver_tet_25k",
+    ] {
         let MeshData::Volume(v) = read_mesh(&data(name)).unwrap_or_else(|e| panic!("{e}")) else {
             panic!("volume expected")
         };
@@ -62,13 +67,17 @@ fn volume_round_trips_are_bit_exact_for_every_volume_format() {
     for name in ["rt.msh", "rt.node", "rt.vtk", "rt.vtu"] {
         let p = tmp(name);
         incise_core::io::write_volume(&p, &v).unwrap();
-        let MeshData::Volume(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else { panic!() };
+        let MeshData::Volume(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else {
+            panic!()
+        };
         assert_eq!(w.tets, v.tets, "{name}");
         assert_eq!(w.positions, v.positions, "{name}");
     }
     let p = tmp("rt_bin.msh");
     incise_core::io::msh::write_msh_volume(&p, &v, incise_core::io::MshEncoding::Binary).unwrap();
-    let MeshData::Volume(w) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Volume(w) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!((w.tets == v.tets, w.positions == v.positions), (true, true));
 }
 
@@ -79,13 +88,17 @@ fn surface_round_trips_are_bit_exact_for_every_surface_format() {
     for name in ["rt.obj", "rt.ply", "rt_s.msh", "rt_s.vtk", "rt_s.vtu"] {
         let p = tmp(name);
         incise_core::io::write_surface(&p, &s).unwrap();
-        let MeshData::Surface(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else { panic!() };
+        let MeshData::Surface(w) = read_mesh(&p).unwrap_or_else(|e| panic!("{e}")) else {
+            panic!()
+        };
         assert_eq!(w.triangles, s.triangles, "{name}");
         assert_eq!(w.positions, s.positions, "{name}");
     }
     let p = tmp("rt.stl");
     incise_core::io::write_surface(&p, &s).unwrap();
-    let MeshData::Surface(w) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Surface(w) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     same_surface_up_to_renumbering(&s, &w);
 }
 
@@ -105,7 +118,11 @@ fn bad(name: &str, bytes: &[u8]) -> MeshReadError {
     let p = write(name, bytes);
     let e = read_mesh(&p).expect_err(name);
     // (TetGen errors name the .node or the .ele file.)
-    assert_eq!(e.path.with_extension(""), p.with_extension(""), "{name}: the error names the file");
+    assert_eq!(
+        e.path.with_extension(""),
+        p.with_extension(""),
+        "{name}: the error names the file"
+    );
     assert!(e.to_string().contains(e.path.to_str().unwrap()), "{name}: {e}");
     e
 }
@@ -151,15 +168,41 @@ fn obj_bad_files_name_the_line_and_the_problem() {
     let e = bad("t.obj", b"v 0 0 0\nv 1 0\n");
     assert!(matches!(e.kind, K::Truncated { .. }) && e.line == Some(2), "{e}");
     let e = bad("r.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 4\n");
-    assert!(matches!(e.kind, K::IndexOutOfRange { index: 4, .. }) && e.line == Some(4), "{e}");
+    assert!(
+        matches!(e.kind, K::IndexOutOfRange { index: 4, .. }) && e.line == Some(4),
+        "{e}"
+    );
     let e = bad("z.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 0 1 2\n");
-    assert!(matches!(e.kind, K::BadOneBasedIndex { index: 0, .. }) && e.line == Some(4), "{e}");
+    assert!(
+        matches!(e.kind, K::BadOneBasedIndex { index: 0, .. }) && e.line == Some(4),
+        "{e}"
+    );
     let e = bad("n.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -4 1 2\n");
     assert!(matches!(e.kind, K::BadOneBasedIndex { index: -4, .. }), "{e}");
     let e = bad("nan.obj", b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n");
-    assert!(matches!(e.kind, K::NonFinite { node: 1, axis: 'x', .. }) && e.line == Some(2), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::NonFinite {
+                node: 1,
+                axis: 'x',
+                ..
+            }
+        ) && e.line == Some(2),
+        "{e}"
+    );
     let e = bad("inf.obj", b"v 0 0 0\nv 1 0 0\nv 0 1e39 0\nf 1 2 3\n");
-    assert!(matches!(e.kind, K::NonFinite { node: 2, axis: 'y', .. }), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::NonFinite {
+                node: 2,
+                axis: 'y',
+                ..
+            }
+        ),
+        "{e}"
+    );
     let e = bad("s.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2\n");
     assert!(matches!(e.kind, K::Syntax { .. }) && e.line == Some(4), "{e}");
     let e = bad("x.obj", b"v 0 0 0\nv 1 0 zero\n");
@@ -168,7 +211,9 @@ fn obj_bad_files_name_the_line_and_the_problem() {
     assert!(matches!(e.kind, K::NoElements), "{e}");
     // Relative (negative) indices that resolve are fine.
     let p = write("neg.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -3 -2 -1\n");
-    let MeshData::Surface(s) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Surface(s) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!(s.triangles, vec![[0, 1, 2]]);
     // Degenerate triangles and repeated nodes load, but the strict reader names them.
     let e = bad_strict("d.obj", b"v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n");
@@ -187,11 +232,17 @@ fn obj_keeps_shared_vertices_at_uv_seams_and_triangulates_polygons() {
     assert_eq!(s.triangles, vec![[0, 1, 2], [0, 2, 3], [0, 2, 1]]);
     assert_eq!(info.polygons_triangulated, 1);
     assert_eq!(info.uv_conflicts, 1, "vertex 1 has uv (0,0) and (0.5,0.5)");
-    assert_eq!(s.uv.as_ref().unwrap()[0], glam::Vec2::new(0.0, 0.0), "the first uv wins");
+    assert_eq!(
+        s.uv.as_ref().unwrap()[0],
+        glam::Vec2::new(0.0, 0.0),
+        "the first uv wins"
+    );
     // Written with uv and read back: identical.
     let q = tmp("seam_rt.obj");
     incise_core::io::write_surface(&q, &s).unwrap();
-    let MeshData::Surface(t) = read_mesh(&q).unwrap() else { panic!() };
+    let MeshData::Surface(t) = read_mesh(&q).unwrap() else {
+        panic!()
+    };
     assert_eq!((t.positions, t.triangles, t.uv), (s.positions, s.triangles, s.uv));
 }
 
@@ -203,26 +254,78 @@ fn tetgen_bad_files_name_the_line_and_the_problem() {
         bad(&format!("{stem}.node"), node)
     };
     let e = pair("big", b"1000000000000 3 0 0\n0 0 0 0\n", ele);
-    assert!(matches!(e.kind, K::CountTooLarge { declared: 1_000_000_000_000, .. }) && e.line == Some(1), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::CountTooLarge {
+                declared: 1_000_000_000_000,
+                ..
+            }
+        ) && e.line == Some(1),
+        "{e}"
+    );
     let e = pair("trunc", b"4 3 0 0\n0 0 0 0\n1 1 0 0\n", ele);
     assert!(matches!(e.kind, K::Truncated { .. }), "{e}");
-    let e = pair("extra", format!("3 3 0 0\n0 {}", TET_NODES.replace('\n', "\n1 ").replace("1 0 0 1", "0 0 1")).as_bytes(), ele);
+    let e = pair(
+        "extra",
+        format!(
+            "3 3 0 0\n0 {}",
+            TET_NODES.replace('\n', "\n1 ").replace("1 0 0 1", "0 0 1")
+        )
+        .as_bytes(),
+        ele,
+    );
     println!("{e}");
     let node = b"4 3 0 0\n0 0 0 0\n1 1 0 0\n2 0 1 0\n3 0 0 1\n";
     let e = pair("count", b"3 3 0 0\n0 0 0 0\n1 1 0 0\n2 0 1 0\n3 0 0 1\n", ele);
-    assert!(matches!(e.kind, K::CountMismatch { declared: 3, .. }) && e.line == Some(5), "{e}");
+    assert!(
+        matches!(e.kind, K::CountMismatch { declared: 3, .. }) && e.line == Some(5),
+        "{e}"
+    );
     let e = pair("range", node, b"1 4 0\n0 0 1 2 4\n");
     assert!(
-        matches!(e.kind, K::IndexOutOfRange { index: 4, base: 0, .. }) && e.path.extension().unwrap() == "ele" && e.line == Some(2),
+        matches!(
+            e.kind,
+            K::IndexOutOfRange {
+                index: 4,
+                base: 0,
+                ..
+            }
+        ) && e.path.extension().unwrap() == "ele"
+            && e.line == Some(2),
         "{e}"
     );
     // 1-based nodes: index 0 is out of range.
-    let e = pair("onebased", b"4 3 0 0\n1 0 0 0\n2 1 0 0\n3 0 1 0\n4 0 0 1\n", b"1 4 0\n1 0 1 2 3\n");
-    assert!(matches!(e.kind, K::IndexOutOfRange { index: 0, base: 1, .. }), "{e}");
+    let e = pair(
+        "onebased",
+        b"4 3 0 0\n1 0 0 0\n2 1 0 0\n3 0 1 0\n4 0 0 1\n",
+        b"1 4 0\n1 0 1 2 3\n",
+    );
+    assert!(
+        matches!(
+            e.kind,
+            K::IndexOutOfRange {
+                index: 0,
+                base: 1,
+                ..
+            }
+        ),
+        "{e}"
+    );
     let e = pair("neg", node, b"1 4 0\n0 0 1 2 -3\n");
     assert!(matches!(e.kind, K::IndexOutOfRange { index: -3, .. }), "{e}");
     let e = pair("nan", b"4 3 0 0\n0 0 0 0\n1 1 0 0\n2 0 inf 0\n3 0 0 1\n", ele);
-    assert!(matches!(e.kind, K::NonFinite { node: 2, axis: 'y', .. }) && e.line == Some(4), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::NonFinite {
+                node: 2,
+                axis: 'y',
+                ..
+            }
+        ) && e.line == Some(4),
+        "{e}"
+    );
     let e = pair("gap", b"4 3 0 0\n0 0 0 0\n1 1 0 0\n3 0 1 0\n4 0 0 1\n", ele);
     assert!(matches!(e.kind, K::Syntax { .. }) && e.line == Some(4), "{e}");
     let e = pair("tri", node, b"1 3 0\n0 0 1 2\n");
@@ -232,8 +335,13 @@ fn tetgen_bad_files_name_the_line_and_the_problem() {
     assert!(matches!(e.kind, K::Io(_)) && e.path.ends_with("noele.ele"), "{e}");
     // Attributes, markers, 1-based numbering and comments are all accepted.
     write("attr.ele", b"# tets\n1 4 1\n1 1 2 3 4 7.5\n");
-    let p = write("attr.node", b"4 3 2 1 # header\n1 0 0 0 9 9 1\n2 1 0 0 9 9 0\n3 0 1 0 9 9 1\n4 0 0 1 9 9 1\n");
-    let MeshData::Volume(v) = read_mesh(&p).unwrap() else { panic!() };
+    let p = write(
+        "attr.node",
+        b"4 3 2 1 # header\n1 0 0 0 9 9 1\n2 1 0 0 9 9 0\n3 0 1 0 9 9 1\n4 0 0 1 9 9 1\n",
+    );
+    let MeshData::Volume(v) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!(v.tets, vec![[0, 1, 2, 3]]);
     // Inverted and degenerate tets load but the strict reader names them.
     write("inv.ele", b"1 4 0\n0 0 2 1 3\n");
@@ -251,27 +359,61 @@ $Elements\n4\n1 15 2 0 1 1\n2 2 2 0 1 1 2 3\n3 4 2 1 1 1 2 3 4\n4 4 2 1 1 2 3 4 
 #[test]
 fn msh2_ascii_reads_tets_and_ignores_lower_dimensional_elements() {
     let p = write("v2.msh", MSH2.as_bytes());
-    let MeshData::Volume(v) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Volume(v) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!(v.tets, vec![[0, 1, 2, 3], [1, 2, 3, 4]]);
     assert_eq!(v.positions.len(), 5);
 }
 
 #[test]
 fn msh_bad_files_name_the_line_or_element_and_the_problem() {
-    let e = bad("big2.msh", MSH2.replace("$Nodes\n5\n", "$Nodes\n99999999999\n").as_bytes());
-    assert!(matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(9), "{e}");
+    let e = bad(
+        "big2.msh",
+        MSH2.replace("$Nodes\n5\n", "$Nodes\n99999999999\n").as_bytes(),
+    );
+    assert!(
+        matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(9),
+        "{e}"
+    );
     let e = bad("trunc2.msh", &MSH2.as_bytes()[..MSH2.len() - 40]);
     assert!(matches!(e.kind, K::Truncated { .. }), "{e}");
-    let e = bad("count2.msh", MSH2.replace("$Elements\n4\n", "$Elements\n3\n").as_bytes());
+    let e = bad(
+        "count2.msh",
+        MSH2.replace("$Elements\n4\n", "$Elements\n3\n").as_bytes(),
+    );
     assert!(matches!(e.kind, K::CountMismatch { declared: 3, .. }), "{e}");
-    let e = bad("tag2.msh", MSH2.replace("4 4 2 1 1 2 3 4 5", "4 4 2 1 1 2 3 4 9").as_bytes());
-    assert!(matches!(e.kind, K::UnknownNodeTag { element: 3, tag: 9 }) && e.line == Some(21), "{e}");
-    let e = bad("mixed2.msh", MSH2.replace("4 4 2 1 1 2 3 4 5", "4 7 2 1 1 1 2 3 4 5").as_bytes());
+    let e = bad(
+        "tag2.msh",
+        MSH2.replace("4 4 2 1 1 2 3 4 5", "4 4 2 1 1 2 3 4 9").as_bytes(),
+    );
+    assert!(
+        matches!(e.kind, K::UnknownNodeTag { element: 3, tag: 9 }) && e.line == Some(21),
+        "{e}"
+    );
+    let e = bad(
+        "mixed2.msh",
+        MSH2.replace("4 4 2 1 1 2 3 4 5", "4 7 2 1 1 1 2 3 4 5")
+            .as_bytes(),
+    );
     assert!(matches!(e.kind, K::MixedElementTypes { element: 3, .. }), "{e}");
-    let e = bad("type2.msh", MSH2.replace("4 4 2 1 1 2 3 4 5", "4 99 2 1 1 2 3 4 5").as_bytes());
+    let e = bad(
+        "type2.msh",
+        MSH2.replace("4 4 2 1 1 2 3 4 5", "4 99 2 1 1 2 3 4 5").as_bytes(),
+    );
     assert!(matches!(e.kind, K::UnsupportedElement { element: 3, .. }), "{e}");
     let e = bad("nan2.msh", MSH2.replace("3 0 1 0", "3 0 nan 0").as_bytes());
-    assert!(matches!(e.kind, K::NonFinite { node: 2, axis: 'y', .. }) && e.line == Some(12), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::NonFinite {
+                node: 2,
+                axis: 'y',
+                ..
+            }
+        ) && e.line == Some(12),
+        "{e}"
+    );
     let e = bad("ver.msh", b"$MeshFormat\n3.0 0 8\n$EndMeshFormat\n");
     assert!(matches!(e.kind, K::Unsupported { .. }), "{e}");
     let e = bad("nothdr.msh", b"hello\n");
@@ -280,17 +422,53 @@ fn msh_bad_files_name_the_line_or_element_and_the_problem() {
     let liver = std::fs::read_to_string(data("liver_tet_25k.msh")).unwrap();
     let e = bad("trunc4.msh", &liver.as_bytes()[..liver.len() / 2]);
     println!("{e}");
-    let e = bad("big4.msh", liver.replacen("1 5337 1 5337\n3 0 0 5337", "1 5337 1 5337\n3 0 0 99999999999999", 1).as_bytes());
+    let e = bad(
+        "big4.msh",
+        liver
+            .replacen(
+                "1 5337 1 5337\n3 0 0 5337",
+                "1 5337 1 5337\n3 0 0 99999999999999",
+                1,
+            )
+            .as_bytes(),
+    );
     println!("{e}");
-    let e = bad("count4.msh", liver.replacen("1 5337 1 5337", "1 5338 1 5338", 1).as_bytes());
-    assert!(matches!(e.kind, K::CountMismatch { declared: 5338, found: 5337, .. }) || matches!(e.kind, K::Crate { .. }), "{e}");
-    let e = bad("tag4.msh", liver.replacen("\n1 ", "\n1 99999 ", 1).replacen("$Elements\n1 25789 1 25789\n3 0 4 25789\n1 ", "$Elements\n1 25789 1 25789\n3 0 4 25789\n1 77777 ", 1).as_bytes());
+    let e = bad(
+        "count4.msh",
+        liver.replacen("1 5337 1 5337", "1 5338 1 5338", 1).as_bytes(),
+    );
+    assert!(
+        matches!(
+            e.kind,
+            K::CountMismatch {
+                declared: 5338,
+                found: 5337,
+                ..
+            }
+        ) || matches!(e.kind, K::Crate { .. }),
+        "{e}"
+    );
+    let e = bad(
+        "tag4.msh",
+        liver
+            .replacen("\n1 ", "\n1 99999 ", 1)
+            .replacen(
+                "$Elements\n1 25789 1 25789\n3 0 4 25789\n1 ",
+                "$Elements\n1 25789 1 25789\n3 0 4 25789\n1 77777 ",
+                1,
+            )
+            .as_bytes(),
+    );
     println!("{e}");
     let tiny = "$MeshFormat\n4.1 0 8\n$EndMeshFormat\n$Nodes\n1 4 1 4\n3 1 0 4\n1\n2\n3\n4\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n$EndNodes\n\
 $Elements\n2 2 1 2\n3 1 4 1\n1 1 2 3 4\n3 1 5 1\n2 1 2 3 4 1 2 3 4\n$EndElements\n";
     let e = bad("mixed4.msh", tiny.as_bytes());
     assert!(matches!(e.kind, K::MixedElementTypes { element: 1, .. }), "{e}");
-    let e = bad("range4.msh", tiny.replace("3 1 5 1\n2 1 2 3 4 1 2 3 4", "3 1 4 1\n2 1 2 3 9").as_bytes());
+    let e = bad(
+        "range4.msh",
+        tiny.replace("3 1 5 1\n2 1 2 3 4 1 2 3 4", "3 1 4 1\n2 1 2 3 9")
+            .as_bytes(),
+    );
     assert!(matches!(e.kind, K::UnknownNodeTag { element: 1, tag: 9 }), "{e}");
     let e = bad("nan4.msh", tiny.replace("0 1 0\n", "0 1e999 0\n").as_bytes());
     println!("{e}");
@@ -308,7 +486,16 @@ fn stl_bad_files_are_rejected() {
     b[80..84].copy_from_slice(&1_000_000_000u32.to_le_bytes());
     b.extend_from_slice(&[0u8; 100]);
     let e = bad("big.stl", &b);
-    assert!(matches!(e.kind, K::CountTooLarge { declared: 1_000_000_000, .. }), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::CountTooLarge {
+                declared: 1_000_000_000,
+                ..
+            }
+        ),
+        "{e}"
+    );
     let mut b = vec![0u8; 84];
     b[80] = 1;
     b.extend_from_slice(&[0u8; 30]);
@@ -327,7 +514,10 @@ fn stl_bad_files_are_rejected() {
     b.extend_from_slice(&facet);
     let e = bad("nan.stl", &b);
     assert!(matches!(e.kind, K::NonFinite { .. }), "{e}");
-    let e = bad("ascii.stl", b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0\n");
+    let e = bad(
+        "ascii.stl",
+        b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0\n",
+    );
     println!("{e}");
     // ASCII STL reads, and identical vertices are welded.
     let p = write(
@@ -335,7 +525,9 @@ fn stl_bad_files_are_rejected() {
         b"solid x\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\n\
           facet normal 0 0 1\nouter loop\nvertex 1 0 0\nvertex 1 1 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid x\n",
     );
-    let MeshData::Surface(s) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Surface(s) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!((s.positions.len(), s.triangles.len()), (4, 2));
 }
 
@@ -345,31 +537,64 @@ element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0
 #[test]
 fn ply_bad_files_are_rejected() {
     let p = write("ok.ply", PLY.as_bytes());
-    let MeshData::Surface(s) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Surface(s) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!(s.triangles, vec![[0, 1, 2]]);
-    let e = bad("big.ply", PLY.replace("element vertex 3", "element vertex 999999999999").as_bytes());
-    assert!(matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(3), "{e}");
+    let e = bad(
+        "big.ply",
+        PLY.replace("element vertex 3", "element vertex 999999999999")
+            .as_bytes(),
+    );
+    assert!(
+        matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(3),
+        "{e}"
+    );
     let e = bad("range.ply", PLY.replace("3 0 1 2", "3 0 1 3").as_bytes());
-    assert!(matches!(e.kind, K::IndexOutOfRange { element: 0, index: 3, .. }), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::IndexOutOfRange {
+                element: 0,
+                index: 3,
+                ..
+            }
+        ),
+        "{e}"
+    );
     let e = bad("neg.ply", PLY.replace("3 0 1 2", "3 0 1 -1").as_bytes());
     assert!(matches!(e.kind, K::IndexOutOfRange { index: -1, .. }), "{e}");
     let e = bad("trunc.ply", PLY.replace("3 0 1 2\n", "").as_bytes());
     println!("{e}");
-    let e = bad("count.ply", PLY.replace("element vertex 3", "element vertex 4").as_bytes());
+    let e = bad(
+        "count.ply",
+        PLY.replace("element vertex 3", "element vertex 4").as_bytes(),
+    );
     println!("{e}");
     let e = bad("nan.ply", PLY.replace("1 0 0", "1 nan 0").as_bytes());
     println!("{e}");
-    assert!(matches!(e.kind, K::NonFinite { node: 1, .. }) || matches!(e.kind, K::Crate { .. }), "{e}");
+    assert!(
+        matches!(e.kind, K::NonFinite { node: 1, .. }) || matches!(e.kind, K::Crate { .. }),
+        "{e}"
+    );
     let mut s2 = match read_mesh(&p).unwrap() {
         MeshData::Surface(s) => s,
         _ => panic!(),
     };
     s2.uv = Some(vec![glam::Vec2::new(0.25, 0.5); 3]);
-    for enc in [incise_core::io::ply::PlyEncoding::Ascii, incise_core::io::ply::PlyEncoding::BinaryLittleEndian] {
+    for enc in [
+        incise_core::io::ply::PlyEncoding::Ascii,
+        incise_core::io::ply::PlyEncoding::BinaryLittleEndian,
+    ] {
         let q = tmp("uv.ply");
         incise_core::io::ply::write_ply(&q, &s2, enc).unwrap();
-        let MeshData::Surface(t) = read_mesh(&q).unwrap() else { panic!() };
-        assert_eq!((&t.positions, &t.triangles, &t.uv), (&s2.positions, &s2.triangles, &s2.uv));
+        let MeshData::Surface(t) = read_mesh(&q).unwrap() else {
+            panic!()
+        };
+        assert_eq!(
+            (&t.positions, &t.triangles, &t.uv),
+            (&s2.positions, &s2.triangles, &s2.uv)
+        );
     }
 }
 
@@ -379,23 +604,54 @@ const VTK: &str = "# vtk DataFile Version 4.2\ntet\nASCII\nDATASET UNSTRUCTURED_
 #[test]
 fn vtk_bad_files_are_rejected() {
     let p = write("ok.vtk", VTK.as_bytes());
-    let MeshData::Volume(v) = read_mesh(&p).unwrap() else { panic!() };
+    let MeshData::Volume(v) = read_mesh(&p).unwrap() else {
+        panic!()
+    };
     assert_eq!(v.tets, vec![[0, 1, 2, 3], [1, 2, 3, 4]]);
-    let e = bad("big.vtk", VTK.replace("POINTS 5", "POINTS 99999999999").as_bytes());
-    assert!(matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(5), "{e}");
-    let e = bad("big2.vtk", VTK.replace("CELLS 2 10", "CELLS 2 99999999999").as_bytes());
-    assert!(matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(7), "{e}");
-    let e = bad("mixed.vtk", VTK.replace("CELL_TYPES 2\n10\n10", "CELL_TYPES 2\n10\n12").as_bytes());
+    let e = bad(
+        "big.vtk",
+        VTK.replace("POINTS 5", "POINTS 99999999999").as_bytes(),
+    );
+    assert!(
+        matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(5),
+        "{e}"
+    );
+    let e = bad(
+        "big2.vtk",
+        VTK.replace("CELLS 2 10", "CELLS 2 99999999999").as_bytes(),
+    );
+    assert!(
+        matches!(e.kind, K::CountTooLarge { .. }) && e.line == Some(7),
+        "{e}"
+    );
+    let e = bad(
+        "mixed.vtk",
+        VTK.replace("CELL_TYPES 2\n10\n10", "CELL_TYPES 2\n10\n12")
+            .as_bytes(),
+    );
     println!("{e}");
     let e = bad(
         "mixed2.vtk",
-        VTK.replace("CELLS 2 10\n4 0 1 2 3\n4 1 2 3 4", "CELLS 2 14\n4 0 1 2 3\n8 0 1 2 3 4 0 1 2")
-            .replace("10\n10\n", "10\n12\n")
-            .as_bytes(),
+        VTK.replace(
+            "CELLS 2 10\n4 0 1 2 3\n4 1 2 3 4",
+            "CELLS 2 14\n4 0 1 2 3\n8 0 1 2 3 4 0 1 2",
+        )
+        .replace("10\n10\n", "10\n12\n")
+        .as_bytes(),
     );
     assert!(matches!(e.kind, K::MixedElementTypes { element: 1, .. }), "{e}");
     let e = bad("range.vtk", VTK.replace("4 1 2 3 4", "4 1 2 3 7").as_bytes());
-    assert!(matches!(e.kind, K::IndexOutOfRange { element: 1, index: 7, .. }), "{e}");
+    assert!(
+        matches!(
+            e.kind,
+            K::IndexOutOfRange {
+                element: 1,
+                index: 7,
+                ..
+            }
+        ),
+        "{e}"
+    );
     let e = bad("trunc.vtk", &VTK.as_bytes()[..VTK.len() - 12]);
     println!("{e}");
     let e = bad("nan.vtk", VTK.replace("0 0 1 1 1 1", "0 0 1 nan 1 1").as_bytes());
@@ -403,7 +659,11 @@ fn vtk_bad_files_are_rejected() {
     let vtu = tmp("ok.vtu");
     incise_core::io::write_volume(&vtu, &v).unwrap();
     let text = std::fs::read_to_string(&vtu).unwrap();
-    let e = bad("big.vtu", text.replace("NumberOfPoints=\"5\"", "NumberOfPoints=\"99999999999\"").as_bytes());
+    let e = bad(
+        "big.vtu",
+        text.replace("NumberOfPoints=\"5\"", "NumberOfPoints=\"99999999999\"")
+            .as_bytes(),
+    );
     assert!(matches!(e.kind, K::CountTooLarge { .. }), "{e}");
     let e = bad("trunc.vtu", &text.as_bytes()[..text.len() / 2]);
     println!("{e}");
@@ -441,11 +701,15 @@ fn seed_files() -> Vec<(String, Vec<u8>)> {
     for ext in ["msh", "vtk", "vtu", "node", "ele"] {
         add(&format!("v.{ext}"), &|p| write_volume(p, &vol).unwrap());
     }
-    add("vb.msh", &|p| msh::write_msh_volume(p, &vol, incise_core::io::MshEncoding::Binary).unwrap());
+    add("vb.msh", &|p| {
+        msh::write_msh_volume(p, &vol, incise_core::io::MshEncoding::Binary).unwrap()
+    });
     for ext in ["obj", "stl", "ply", "msh", "vtu"] {
         add(&format!("s.{ext}"), &|p| write_surface(p, &surf).unwrap());
     }
-    add("sa.ply", &|p| ply::write_ply(p, &surf, ply::PlyEncoding::Ascii).unwrap());
+    add("sa.ply", &|p| {
+        ply::write_ply(p, &surf, ply::PlyEncoding::Ascii).unwrap()
+    });
     add("v2.msh", &|p| std::fs::write(p, MSH2).unwrap());
     add("l.vtk", &|p| std::fs::write(p, VTK).unwrap());
     out
@@ -460,10 +724,10 @@ fn random_truncations_flips_and_bytes_never_panic_any_reader() {
     let mut runs = 0usize;
     let mut try_read = |name: &str, bytes: &[u8]| {
         let p = write(&format!("fuzz_{name}"), bytes);
-        if let Err(e) = read_mesh(&p) {
-            if e.to_string().contains("panicked") {
-                contained += 1;
-            }
+        if let Err(e) = read_mesh(&p)
+            && e.to_string().contains("panicked")
+        {
+            contained += 1;
         }
         runs += 1;
     };

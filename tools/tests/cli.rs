@@ -20,7 +20,10 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn incise(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_incise")).args(args).output().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_incise"))
+        .args(args)
+        .output()
+        .unwrap();
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -34,7 +37,8 @@ fn check(path: &Path) -> (i32, serde_json::Value) {
     let v = if code == 2 {
         serde_json::Value::Null
     } else {
-        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap_or_else(|e| panic!("{e}: {err}"))
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap())
+            .unwrap_or_else(|e| panic!("{e}: {err}"))
     };
     (code, v)
 }
@@ -50,12 +54,19 @@ fn check_reports_the_bundled_livers_closed_and_conforming() {
     assert_eq!(v["surface_topology"]["manifold"], true);
     assert_eq!(v["surface_topology"]["euler_characteristic"], 2);
     assert_eq!(v["components"], 1);
-    assert!((v["volume"].as_f64().unwrap() - 1596235.81).abs() < 1.0, "{}", v["volume"]);
+    assert!(
+        (v["volume"].as_f64().unwrap() - 1596235.81).abs() < 1.0,
+        "{}",
+        v["volume"]
+    );
     for name in ["liver_tet_25k.msh", "liver_tet_25k.node"] {
         let (code, v) = check(&data(name));
         assert_eq!(code, 0, "{name}");
         assert_eq!(v["kind"], "volume");
-        assert_eq!((v["nodes"].as_u64(), v["tets"].as_u64()), (Some(5337), Some(25789)));
+        assert_eq!(
+            (v["nodes"].as_u64(), v["tets"].as_u64()),
+            (Some(5337), Some(25789))
+        );
         assert_eq!(v["volume_topology"]["conforming"], true);
         assert_eq!(v["volume_topology"]["boundary_faces"], 3500);
         assert_eq!(v["surface_topology"]["closed"], true);
@@ -64,7 +75,10 @@ fn check_reports_the_bundled_livers_closed_and_conforming() {
         let rr = v["quality"]["radius_ratio"]["min"].as_f64().unwrap();
         assert!((rr - 0.1236).abs() < 1e-4, "{rr}");
         let d = &v["quality"]["dihedral_deg"];
-        assert!((d["min"].as_f64().unwrap() - 9.14).abs() < 0.01 && (d["max"].as_f64().unwrap() - 155.45).abs() < 0.01);
+        assert!(
+            (d["min"].as_f64().unwrap() - 9.14).abs() < 0.01
+                && (d["max"].as_f64().unwrap() - 155.45).abs() < 0.01
+        );
         assert!((v["volume"].as_f64().unwrap() - 1589213.6).abs() < 1.0);
     }
 }
@@ -188,7 +202,12 @@ fn check_exit_codes_follow_the_invariants() {
 
 #[test]
 fn check_json_to_stdout_is_one_object_with_the_documented_keys() {
-    let (code, out, _) = incise(&["check", data("liver_tet_25k.msh").to_str().unwrap(), "--json", "-"]);
+    let (code, out, _) = incise(&[
+        "check",
+        data("liver_tet_25k.msh").to_str().unwrap(),
+        "--json",
+        "-",
+    ]);
     assert_eq!(code, 0);
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     for key in [
@@ -220,30 +239,69 @@ fn check_json_to_stdout_is_one_object_with_the_documented_keys() {
 #[test]
 fn convert_round_trips_the_liver_through_every_volume_format() {
     let src = data("liver_tet_25k.msh");
-    let MeshData::Volume(orig) = read_mesh(&src).unwrap() else { panic!() };
+    let MeshData::Volume(orig) = read_mesh(&src).unwrap() else {
+        panic!()
+    };
     for ext in ["vtu", "vtk", "node", "msh"] {
         let out = tmp(&format!("liver.{ext}"));
         let (code, stdout, err) = incise(&["convert", src.to_str().unwrap(), out.to_str().unwrap()]);
         assert_eq!(code, 0, "{ext}: {err}");
         assert!(stdout.contains("25789 tets"), "{stdout}");
-        let MeshData::Volume(v) = read_mesh(&out).unwrap() else { panic!() };
-        assert_eq!((v.positions == orig.positions, v.tets == orig.tets), (true, true), "{ext}");
+        let MeshData::Volume(v) = read_mesh(&out).unwrap() else {
+            panic!()
+        };
+        assert_eq!(
+            (v.positions == orig.positions, v.tets == orig.tets),
+            (true, true),
+            "{ext}"
+        );
     }
     let out = tmp("liver_bin.msh");
-    assert_eq!(incise(&["convert", src.to_str().unwrap(), out.to_str().unwrap(), "--binary"]).0, 0);
-    let MeshData::Volume(v) = read_mesh(&out).unwrap() else { panic!() };
+    assert_eq!(
+        incise(&[
+            "convert",
+            src.to_str().unwrap(),
+            out.to_str().unwrap(),
+            "--binary"
+        ])
+        .0,
+        0
+    );
+    let MeshData::Volume(v) = read_mesh(&out).unwrap() else {
+        panic!()
+    };
     assert_eq!(v.tets, orig.tets);
     // A volume to OBJ: its boundary surface, closed.
     let out = tmp("liver_boundary.obj");
-    assert_eq!(incise(&["convert", src.to_str().unwrap(), out.to_str().unwrap()]).0, 0);
+    assert_eq!(
+        incise(&["convert", src.to_str().unwrap(), out.to_str().unwrap()]).0,
+        0
+    );
     let (code, v) = check(&out);
     assert_eq!(code, 0);
-    assert_eq!((v["triangles"].as_u64(), v["surface_topology"]["closed"].as_bool()), (Some(3500), Some(true)));
+    assert_eq!(
+        (v["triangles"].as_u64(), v["surface_topology"]["closed"].as_bool()),
+        (Some(3500), Some(true))
+    );
     // Bad input or an unwritable target: exit 2.
-    assert_eq!(incise(&["convert", "/nonexistent.obj", out.to_str().unwrap()]).0, 2);
-    assert_eq!(incise(&["convert", src.to_str().unwrap(), tmp("x.unknown").to_str().unwrap()]).0, 2);
+    assert_eq!(
+        incise(&["convert", "/nonexistent.obj", out.to_str().unwrap()]).0,
+        2
+    );
+    assert_eq!(
+        incise(&[
+            "convert",
+            src.to_str().unwrap(),
+            tmp("x.unknown").to_str().unwrap()
+        ])
+        .0,
+        2
+    );
     let surf = data("liver_cgal_surface.obj");
-    assert_eq!(incise(&["convert", surf.to_str().unwrap(), tmp("s.node").to_str().unwrap()]).0, 2);
+    assert_eq!(
+        incise(&["convert", surf.to_str().unwrap(), tmp("s.node").to_str().unwrap()]).0,
+        2
+    );
 }
 
 #[test]
@@ -263,10 +321,24 @@ fn render_writes_a_png_and_rejects_bad_input() {
     let img = read_png(&out).unwrap();
     assert_eq!((img.width, img.height), (120, 90));
     let bg = img.get(0, 0);
-    assert!(img.pixels.iter().filter(|p| **p != bg).count() > 120 * 90 / 5, "the liver covers the picture");
-    assert_eq!(incise(&["render", "/nonexistent.obj", "--out", out.to_str().unwrap()]).0, 2);
+    assert!(
+        img.pixels.iter().filter(|p| **p != bg).count() > 120 * 90 / 5,
+        "the liver covers the picture"
+    );
     assert_eq!(
-        incise(&["render", data("liver_tet_25k.msh").to_str().unwrap(), "--out", out.to_str().unwrap(), "--size", "0x5"]).0,
+        incise(&["render", "/nonexistent.obj", "--out", out.to_str().unwrap()]).0,
+        2
+    );
+    assert_eq!(
+        incise(&[
+            "render",
+            data("liver_tet_25k.msh").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--size",
+            "0x5"
+        ])
+        .0,
         2
     );
 }
@@ -302,7 +374,15 @@ fn render_matches_the_stored_snapshot() {
     let d = mean_abs_diff(&img, &stored);
     assert!(d < 1.0, "mean absolute difference {d} from {}", snap.display());
     // The comparison is not vacuous: another view differs by far more.
-    let side = render_mesh(&mesh, &[], &[], &RenderOptions { view: View::Side, ..opts });
+    let side = render_mesh(
+        &mesh,
+        &[],
+        &[],
+        &RenderOptions {
+            view: View::Side,
+            ..opts
+        },
+    );
     assert!(mean_abs_diff(&side, &stored) > 5.0);
 }
 
@@ -316,15 +396,82 @@ fn large_liver_reads_checks_and_round_trips_when_opted_in() {
     for name in ["liver_tet_500k.msh", "liver_tet_500k.node"] {
         let (code, v) = check(&dir.join(name));
         assert_eq!(code, 0, "{name}");
-        assert_eq!((v["nodes"].as_u64(), v["tets"].as_u64()), (Some(81467), Some(445677)));
+        assert_eq!(
+            (v["nodes"].as_u64(), v["tets"].as_u64()),
+            (Some(81467), Some(445677))
+        );
         assert_eq!(v["volume_topology"]["conforming"], true);
         assert_eq!(v["volume_topology"]["boundary_faces"], 19828);
     }
-    let MeshData::Volume(orig) = read_mesh(&dir.join("liver_tet_500k.msh")).unwrap() else { panic!() };
+    let MeshData::Volume(orig) = read_mesh(&dir.join("liver_tet_500k.msh")).unwrap() else {
+        panic!()
+    };
     for ext in ["vtu", "vtk", "node", "msh"] {
         let out = tmp(&format!("big.{ext}"));
         write_volume(&out, &orig).unwrap();
-        let MeshData::Volume(v) = read_mesh(&out).unwrap() else { panic!() };
-        assert_eq!((v.positions == orig.positions, v.tets == orig.tets), (true, true), "{ext}");
+        let MeshData::Volume(v) = read_mesh(&out).unwrap() else {
+            panic!()
+        };
+        assert_eq!(
+            (v.positions == orig.positions, v.tets == orig.tets),
+            (true, true),
+            "{ext}"
+        );
+    }
+}
+
+#[test]
+fn highlighted_cut_faces_get_the_second_colour_only_when_asked() {
+    use incise_core::mesh::{ElementFlags, VolumeBuilder};
+    use incise_tools::render::render_object;
+    let MeshData::Volume(v) = read_mesh(&data("liver_tet_25k.msh")).unwrap() else { panic!() };
+    let mut obj = VolumeBuilder::new(v.positions, v.tets).build().unwrap();
+    // Flag (by hand, no cut) the tets whose centroid lies in a slab, and their faces.
+    let p = obj.nodes().positions().to_vec();
+    let slab = |t: [u32; 4]| {
+        let c = t.iter().map(|&i| p[i as usize]).sum::<glam::Vec3>() / 4.0;
+        (120.0..140.0).contains(&c.x)
+    };
+    let flagged: Vec<usize> = obj.tets().unwrap().iter().filter(|(_, t)| slab(*t)).map(|(i, _)| i).collect();
+    assert!(!flagged.is_empty());
+    {
+        let parts = obj.parts_mut();
+        let tets = parts.tets.unwrap();
+        for &i in &flagged {
+            tets.set_flags(i, ElementFlags::CUT_CREATED);
+        }
+    }
+    let opts = RenderOptions {
+        width: 200,
+        height: 150,
+        highlight_cut: true,
+        ..RenderOptions::default()
+    };
+    let is_cut_colour = |c: [u8; 3]| c[1] > c[2] + 60 && c[0] > c[2] + 60; // yellow shades
+    let on = render_object(&obj, &opts);
+    let off = render_object(&obj, &RenderOptions { highlight_cut: false, ..opts });
+    let n_on = on.pixels.iter().filter(|c| is_cut_colour(**c)).count();
+    let n_off = off.pixels.iter().filter(|c| is_cut_colour(**c)).count();
+    assert!(n_on > 200 && n_off == 0, "{n_on} {n_off}");
+    // The same through a VTU file and the CLI.
+    let vtu = tmp("flagged.vtu");
+    incise_core::io::write_object(&vtu, &obj).unwrap();
+    let png = tmp("flagged.png");
+    let (code, _, err) = incise(&[
+        "render",
+        vtu.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+        "--size",
+        "200x150",
+        "--highlight-cut",
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let img = read_png(&png).unwrap();
+    assert_eq!(img, on, "file and object renders agree");
+    if std::env::var_os("INCISE_UPDATE_DOC_IMAGES").is_some() {
+        let big = render_object(&obj, &RenderOptions { width: 800, height: 600, ..opts });
+        let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/images/liver_tet_25k_flagged_slab.png");
+        incise_tools::render::write_png(&out, &big).unwrap();
     }
 }

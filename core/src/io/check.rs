@@ -156,7 +156,9 @@ fn components(n: usize, elements: impl Iterator<Item = Vec<u32>>) -> usize {
             uf.union(e[0], v);
         }
     }
-    (0..n as u32).filter(|&i| used[i as usize] && uf.find(i) == i).count()
+    (0..n as u32)
+        .filter(|&i| used[i as usize] && uf.find(i) == i)
+        .count()
 }
 
 /// Edge topology of `triangles` over `node_count` nodes.
@@ -246,7 +248,9 @@ fn bounds(p: &[Vec3]) -> Bounds {
 
 fn area_of(p: &[Vec3], tris: &[[u32; 3]]) -> f64 {
     tris.iter()
-        .map(|t| crate::mesh::geometry::triangle_area_f64(p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]))
+        .map(|t| {
+            crate::mesh::geometry::triangle_area_f64(p[t[0] as usize], p[t[1] as usize], p[t[2] as usize])
+        })
         .sum()
 }
 
@@ -283,16 +287,24 @@ pub fn check_surface_parts(positions: &[Vec3], triangles: &[[u32; 3]]) -> CheckR
             })
             .sum();
         if r.volume < 0.0 {
-            r.notes.push("the closed surface's triangles face inward (enclosed volume < 0)".into());
+            r.notes
+                .push("the closed surface's triangles face inward (enclosed volume < 0)".into());
         }
     } else {
-        r.notes.push(format!("open surface: {} boundary edges", top.boundary_edges));
+        r.notes
+            .push(format!("open surface: {} boundary edges", top.boundary_edges));
     }
     if top.non_manifold_edges > 0 {
-        r.problems.push(format!("{} non-manifold edges (3 or more triangles)", top.non_manifold_edges));
+        r.problems.push(format!(
+            "{} non-manifold edges (3 or more triangles)",
+            top.non_manifold_edges
+        ));
     }
     if top.inconsistent_edges > 0 {
-        r.problems.push(format!("{} edges with inconsistent winding", top.inconsistent_edges));
+        r.problems.push(format!(
+            "{} edges with inconsistent winding",
+            top.inconsistent_edges
+        ));
     }
     finish(r)
 }
@@ -313,10 +325,12 @@ fn finish(mut r: CheckReport) -> CheckReport {
         r.problems.push(format!("{} inverted tetrahedra", r.inverted));
     }
     if r.repeated_node_elements > 0 {
-        r.problems.push(format!("{} elements repeat a node", r.repeated_node_elements));
+        r.problems
+            .push(format!("{} elements repeat a node", r.repeated_node_elements));
     }
     if r.unreferenced_nodes > 0 {
-        r.notes.push(format!("{} nodes are used by no element", r.unreferenced_nodes));
+        r.notes
+            .push(format!("{} nodes are used by no element", r.unreferenced_nodes));
     }
     r.well_formed = r.problems.is_empty();
     r
@@ -367,7 +381,10 @@ pub fn check_volume_parts(positions: &[Vec3], tets: &[[u32; 4]]) -> CheckReport 
     };
     r.unreferenced_nodes = unreferenced(positions.len(), tets.iter().flat_map(|t| t.iter().copied()));
     if vt.overshared_faces > 0 {
-        r.problems.push(format!("not conforming: {} faces shared by 3 or more tets", vt.overshared_faces));
+        r.problems.push(format!(
+            "not conforming: {} faces shared by 3 or more tets",
+            vt.overshared_faces
+        ));
     }
     if vt.unbalanced_boundary_edges > 0 {
         r.problems.push(format!(

@@ -134,7 +134,10 @@ fn format_of(path: &Path) -> Result<MeshFormat, MeshReadError> {
             path,
             None,
             MeshReadErrorKind::UnknownFormat {
-                extension: path.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default(),
+                extension: path
+                    .extension()
+                    .map(|e| e.to_string_lossy().into_owned())
+                    .unwrap_or_default(),
                 supported: SUPPORTED_EXTENSIONS,
             },
         )
@@ -163,9 +166,8 @@ pub fn read_mesh_strict(path: &Path) -> Result<MeshData, MeshReadError> {
     Ok(data)
 }
 
-/// Relative measure below which an element is degenerate (as the mesh builders use):
-/// area against the squared longest edge, volume against its cube.
-pub const DEGENERATE_REL: f64 = 1e-12;
+pub use crate::mesh::quality::DEGENERATE_REL;
+use crate::mesh::quality::is_degenerate;
 
 fn check_indices(path: &Path, data: &MeshData) -> Result<(), MeshReadError> {
     let n = data.positions().len();
@@ -221,7 +223,10 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
     let repeated = |e: usize, t: &[u32]| -> Result<(), MeshReadError> {
         for k in 0..t.len() {
             if t[..k].contains(&t[k]) {
-                return Err(err(MeshReadErrorKind::RepeatedNode { element: e, node: t[k] }));
+                return Err(err(MeshReadErrorKind::RepeatedNode {
+                    element: e,
+                    node: t[k],
+                }));
             }
         }
         Ok(())
@@ -232,9 +237,15 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
                 repeated(e, t)?;
                 let (a, b, c) = (p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
                 let area = triangle_area_f64(a, b, c);
-                let l2 = (b - a).length_squared().max((c - b).length_squared()).max((a - c).length_squared()) as f64;
-                if !(area > DEGENERATE_REL * l2) {
-                    return Err(err(MeshReadErrorKind::Degenerate { element: e, measure: area }));
+                let l2 = (b - a)
+                    .length_squared()
+                    .max((c - b).length_squared())
+                    .max((a - c).length_squared()) as f64;
+                if is_degenerate(area, l2) {
+                    return Err(err(MeshReadErrorKind::Degenerate {
+                        element: e,
+                        measure: area,
+                    }));
                 }
             }
         }
@@ -247,11 +258,17 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
                     .iter()
                     .map(|k| (q[k[0]] - q[k[1]]).length() as f64)
                     .fold(0.0, f64::max);
-                if !(vol.abs() > DEGENERATE_REL * l * l * l) {
-                    return Err(err(MeshReadErrorKind::Degenerate { element: e, measure: vol }));
+                if is_degenerate(vol, l * l * l) {
+                    return Err(err(MeshReadErrorKind::Degenerate {
+                        element: e,
+                        measure: vol,
+                    }));
                 }
                 if vol < 0.0 {
-                    return Err(err(MeshReadErrorKind::Inverted { element: e, volume: vol }));
+                    return Err(err(MeshReadErrorKind::Inverted {
+                        element: e,
+                        volume: vol,
+                    }));
                 }
             }
         }
@@ -262,7 +279,10 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
 fn write_format(path: &Path, writable: &'static str) -> Result<MeshFormat, MeshWriteError> {
     MeshFormat::from_path(path).ok_or_else(|| MeshWriteError::UnknownFormat {
         path: path.to_path_buf(),
-        extension: path.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default(),
+        extension: path
+            .extension()
+            .map(|e| e.to_string_lossy().into_owned())
+            .unwrap_or_default(),
         supported: writable,
     })
 }

@@ -70,7 +70,10 @@ fn header(path: &Path, bytes: &[u8]) -> Result<(String, u8, u64, usize), MeshRea
         return Err(bad("not an MSH file: it must start with $MeshFormat"));
     }
     let rest = &head[b"$MeshFormat".len()..];
-    let text_end = rest.iter().position(|&b| b == b'\n' || b == b'\r').unwrap_or(rest.len());
+    let text_end = rest
+        .iter()
+        .position(|&b| b == b'\n' || b == b'\r')
+        .unwrap_or(rest.len());
     let after = &rest[text_end..];
     let after = &after[after.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(0)..];
     let eol = after.iter().position(|&b| b == b'\n').unwrap_or(after.len());
@@ -106,7 +109,10 @@ fn read_msh4(path: &Path, bytes: &[u8]) -> Result<MeshData, MeshReadError> {
     let msh = match parsed {
         Ok(Ok(m)) => m,
         Ok(Err((offset, message))) => {
-            let line = bytes.contains(&0).then_some(()).map_or(Some(line_of(bytes, offset)), |_| None);
+            let line = bytes
+                .contains(&0)
+                .then_some(())
+                .map_or(Some(line_of(bytes, offset)), |_| None);
             return Err(MeshReadError::new(
                 path,
                 line,
@@ -132,9 +138,11 @@ fn read_msh4(path: &Path, bytes: &[u8]) -> Result<MeshData, MeshReadError> {
         }
     };
     let err = |kind| MeshReadError::new(path, None, kind);
-    let nodes = msh.data.nodes.ok_or_else(|| err(K::Truncated {
-        expected: "a $Nodes section".into(),
-    }))?;
+    let nodes = msh.data.nodes.ok_or_else(|| {
+        err(K::Truncated {
+            expected: "a $Nodes section".into(),
+        })
+    })?;
     let mut positions = Vec::new();
     let mut tag_of_node: Vec<u64> = Vec::new();
     let mut running = nodes.min_node_tag;
@@ -171,7 +179,11 @@ fn read_msh4(path: &Path, bytes: &[u8]) -> Result<MeshData, MeshReadError> {
             found: positions.len() as u64,
         }));
     }
-    let index: HashMap<u64, u32> = tag_of_node.iter().enumerate().map(|(i, &t)| (t, i as u32)).collect();
+    let index: HashMap<u64, u32> = tag_of_node
+        .iter()
+        .enumerate()
+        .map(|(i, &t)| (t, i as u32))
+        .collect();
     let elements = msh.data.elements.ok_or_else(|| err(K::NoElements))?;
     let mut cells = Cells::default();
     let mut element = 0usize;
@@ -180,7 +192,11 @@ fn read_msh4(path: &Path, bytes: &[u8]) -> Result<MeshData, MeshReadError> {
         for el in &block.elements {
             let mut ids = Vec::with_capacity(el.nodes.len());
             for &tag in &el.nodes {
-                ids.push(*index.get(&tag).ok_or_else(|| err(K::UnknownNodeTag { element, tag }))?);
+                ids.push(
+                    *index
+                        .get(&tag)
+                        .ok_or_else(|| err(K::UnknownNodeTag { element, tag }))?,
+                );
             }
             cells.push(path, None, element, dim, kind, &ids)?;
             element += 1;
@@ -427,7 +443,11 @@ fn read_msh2(path: &Path, text: &str) -> Result<MeshData, MeshReadError> {
                     let mut ids = Vec::with_capacity(k);
                     for _ in 0..k {
                         let tag = t.expect_u64(&what)?;
-                        ids.push(*index.get(&tag).ok_or_else(|| t.err(K::UnknownNodeTag { element: e, tag }))?);
+                        ids.push(
+                            *index
+                                .get(&tag)
+                                .ok_or_else(|| t.err(K::UnknownNodeTag { element: e, tag }))?,
+                        );
                     }
                     let (dim, kind) = element_kind(ty as i32);
                     cells.push(path, line, e, dim, kind, &ids)?;
@@ -544,7 +564,11 @@ pub fn write_msh_volume(path: &Path, mesh: &VolumeMesh, encoding: MshEncoding) -
 }
 
 /// Writes a surface as MSH 4.1 (one node block, one triangle block on surface entity 1).
-pub fn write_msh_surface(path: &Path, mesh: &SurfaceMesh, encoding: MshEncoding) -> Result<(), MeshWriteError> {
+pub fn write_msh_surface(
+    path: &Path,
+    mesh: &SurfaceMesh,
+    encoding: MshEncoding,
+) -> Result<(), MeshWriteError> {
     let els: Vec<&[u32]> = mesh.triangles.iter().map(|t| &t[..]).collect();
     write_msh_parts(path, &mesh.positions, &els, 2, 2, encoding)
 }

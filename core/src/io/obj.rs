@@ -7,7 +7,9 @@
 //!
 //! Texture coordinates are per node (one uv column): a vertex referenced with several
 //! `vt` (a uv seam) keeps the first one; [`ObjReadInfo::uv_conflicts`] counts such
-//! vertices. Nodes never referenced with a `vt` get (0, 0) when any face has one.
+//! vertices. Nodes never referenced with a `vt` get (0, 0) when any face has one,
+//! except in a file with one `vt` per `v` referenced as `i/i` (what [`write_obj`]
+//! writes), whose uv column is the `vt` list itself.
 
 use std::io::Write;
 use std::path::Path;
@@ -28,6 +30,9 @@ pub struct ObjReadInfo {
     /// Vertices referenced by no face (kept, so numbering is preserved).
     pub unreferenced_vertices: usize,
 }
+
+/// A triangle as written: node indices, uv indices, line, face number.
+type RawTriangle = ([i64; 3], [Option<i64>; 3], usize, usize);
 
 struct Corner {
     v: i64,
@@ -70,8 +75,7 @@ fn parse_corner(tok: &str, nv: usize, nvt: usize, element: usize) -> Result<Corn
 fn parse_obj(path: &Path, text: &str) -> Result<(SurfaceMesh, ObjReadInfo), MeshReadError> {
     let mut positions: Vec<Vec3> = Vec::new();
     let mut texcoords: Vec<Vec2> = Vec::new();
-    // (triangle, uv indices, line, face number)
-    let mut tris: Vec<([i64; 3], [Option<i64>; 3], usize, usize)> = Vec::new();
+    let mut tris: Vec<RawTriangle> = Vec::new();
     let mut info = ObjReadInfo::default();
     let mut faces = 0usize;
     for (ln, raw) in text.lines().enumerate() {
@@ -91,7 +95,10 @@ fn parse_obj(path: &Path, text: &str) -> Result<(SurfaceMesh, ObjReadInfo), Mesh
                     })?;
                     c[k] = parse_f64(t).ok_or_else(|| {
                         err(K::Syntax {
-                            what: format!("vertex {}: coordinate {axis} is not a number: {t:?}", positions.len()),
+                            what: format!(
+                                "vertex {}: coordinate {axis} is not a number: {t:?}",
+                                positions.len()
+                            ),
                         })
                     })?;
                     check_finite(path, Some(line), positions.len(), axis, c[k])?;
@@ -105,7 +112,10 @@ fn parse_obj(path: &Path, text: &str) -> Result<(SurfaceMesh, ObjReadInfo), Mesh
                         Some(t) => {
                             c[k] = parse_f64(t).ok_or_else(|| {
                                 err(K::Syntax {
-                                    what: format!("texture coordinate {}: {axis} is not a number: {t:?}", texcoords.len()),
+                                    what: format!(
+                                        "texture coordinate {}: {axis} is not a number: {t:?}",
+                                        texcoords.len()
+                                    ),
                                 })
                             })?;
                             check_finite(path, Some(line), texcoords.len(), axis, c[k])?;
@@ -201,6 +211,11 @@ fn parse_obj(path: &Path, text: &str) -> Result<(SurfaceMesh, ObjReadInfo), Mesh
         ));
     }
     info.unreferenced_vertices = used.iter().filter(|u| !**u).count();
+    // One `vt` per `v`, every corner `i/i`: the uv column is the `vt` list itself (this
+    // keeps the uv of unreferenced vertices too, so our own files round-trip exactly).
+    if texcoords.len() == n && tris.iter().all(|t| (0..3).all(|k| t.1[k] == Some(t.0[k]))) {
+        uv = Some(texcoords);
+    }
     Ok((
         SurfaceMesh {
             positions,
@@ -226,7 +241,13 @@ pub(crate) fn write_obj_parts(
     let f = std::fs::File::create(path).map_err(|e| MeshWriteError::io(path, e))?;
     let mut w = std::io::BufWriter::new(f);
     let io = |e| MeshWriteError::io(path, e);
-    writeln!(w, "# written by incise: {} vertices, {} triangles", positions.len(), triangles.len()).map_err(io)?;
+    writeln!(
+        w,
+        "# written by incise: {} vertices, {} triangles",
+        positions.len(),
+        triangles.len()
+    )
+    .map_err(io)?;
     for p in positions {
         writeln!(w, "v {} {} {}", p.x, p.y, p.z).map_err(io)?;
     }

@@ -88,9 +88,11 @@ pub fn read_ply(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
     let faces = ply.payload.get("face").unwrap_or(&empty);
     let mut positions = Vec::with_capacity(verts.len());
     let uv_keys = [("u", "v"), ("s", "t"), ("texture_u", "texture_v")];
-    let uv_key = verts
-        .first()
-        .and_then(|v| uv_keys.into_iter().find(|(a, b)| v.contains_key(*a) && v.contains_key(*b)));
+    let uv_key = verts.first().and_then(|v| {
+        uv_keys
+            .into_iter()
+            .find(|(a, b)| v.contains_key(*a) && v.contains_key(*b))
+    });
     let mut uv = uv_key.map(|_| Vec::with_capacity(verts.len()));
     for (i, v) in verts.iter().enumerate() {
         let mut c = [0f64; 3];
@@ -154,7 +156,11 @@ pub fn read_ply(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
     if triangles.is_empty() {
         return Err(err(None, K::NoElements));
     }
-    Ok(SurfaceMesh { positions, triangles, uv })
+    Ok(SurfaceMesh {
+        positions,
+        triangles,
+        uv,
+    })
 }
 
 /// Writes `mesh` as PLY (float x, y, z, and u, v when present; uchar/uint face lists).
@@ -171,9 +177,10 @@ pub fn write_ply(path: &Path, mesh: &SurfaceMesh, encoding: PlyEncoding) -> Resu
         names.extend(["u", "v"]);
     }
     for name in &names {
-        vertex
-            .properties
-            .add(PropertyDef::new(name.to_string(), PropertyType::Scalar(ScalarType::Float)));
+        vertex.properties.add(PropertyDef::new(
+            name.to_string(),
+            PropertyType::Scalar(ScalarType::Float),
+        ));
     }
     ply.header.elements.add(vertex);
     let mut face = ElementDef::new("face".to_string());

@@ -25,24 +25,28 @@ pub fn read_stl(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
         let declared = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as u64;
         let found = (bytes.len() as u64 - 84) / 50;
         if declared != found || (bytes.len() - 84) % 50 != 0 {
-            return Err(err(if declared > found.saturating_add(super::text::GIGANTIC_MARGIN) {
-                K::CountTooLarge {
-                    what: "binary STL triangles",
-                    declared,
-                    max: found,
-                    file_bytes: bytes.len() as u64,
-                }
-            } else if declared > found {
-                K::Truncated {
-                    expected: format!("{declared} triangles of 50 bytes after the 84-byte header, found {found}"),
-                }
-            } else {
-                K::CountMismatch {
-                    what: "binary STL triangles (50 bytes each after the 84-byte header)",
-                    declared,
-                    found,
-                }
-            }));
+            return Err(err(
+                if declared > found.saturating_add(super::text::GIGANTIC_MARGIN) {
+                    K::CountTooLarge {
+                        what: "binary STL triangles",
+                        declared,
+                        max: found,
+                        file_bytes: bytes.len() as u64,
+                    }
+                } else if declared > found {
+                    K::Truncated {
+                        expected: format!(
+                            "{declared} triangles of 50 bytes after the 84-byte header, found {found}"
+                        ),
+                    }
+                } else {
+                    K::CountMismatch {
+                        what: "binary STL triangles (50 bytes each after the 84-byte header)",
+                        declared,
+                        found,
+                    }
+                },
+            ));
         }
     }
     let mut cursor = std::io::Cursor::new(&bytes);

@@ -81,7 +81,10 @@ fn read_node(path: &Path) -> Result<(Vec<Vec3>, u8), MeshReadError> {
             base = id as u8;
         } else if id != i as i64 + base as i64 {
             return Err(t.err(K::Syntax {
-                what: format!("node {i}: numbered {id}, expected {} (numbers must be consecutive)", i as i64 + base as i64),
+                what: format!(
+                    "node {i}: numbered {id}, expected {} (numbers must be consecutive)",
+                    i as i64 + base as i64
+                ),
             }));
         }
         let mut c = [0f64; 3];
@@ -113,7 +116,14 @@ fn read_ele(path: &Path, node_count: usize, base: u8) -> Result<Vec<[u32; 4]>, M
     }
     let nattr = t.expect_u64("number of attributes")?;
     let per = 1 + npt as usize + nattr.min(1 << 20) as usize;
-    let cap = capped_count(path, Some(header_line), "tetrahedra", m, t.remaining_bytes(), 2 * per)?;
+    let cap = capped_count(
+        path,
+        Some(header_line),
+        "tetrahedra",
+        m,
+        t.remaining_bytes(),
+        2 * per,
+    )?;
     let m = m as usize;
     let mut tets = Vec::with_capacity(cap);
     for e in 0..m {

@@ -25,7 +25,10 @@ pub(crate) fn as_text<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a str, MeshR
 
 /// 1-based line of byte `offset` in `bytes`.
 pub(crate) fn line_of(bytes: &[u8], offset: usize) -> usize {
-    1 + bytes[..offset.min(bytes.len())].iter().filter(|&&b| b == b'\n').count()
+    1 + bytes[..offset.min(bytes.len())]
+        .iter()
+        .filter(|&&b| b == b'\n')
+        .count()
 }
 
 /// Declared counts at most this far beyond what the file can hold are left to the

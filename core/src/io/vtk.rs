@@ -76,7 +76,9 @@ fn precheck(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
     for raw in bytes.split(|&b| b == b'\n') {
         let here = offset;
         offset += raw.len() + 1;
-        let Ok(line) = std::str::from_utf8(raw) else { continue };
+        let Ok(line) = std::str::from_utf8(raw) else {
+            continue;
+        };
         let mut it = line.split_ascii_whitespace();
         let key = it.next().unwrap_or("");
         let min_bytes = match key {
@@ -84,22 +86,22 @@ fn precheck(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
             "CELLS" | "CELL_TYPES" | "POINT_DATA" | "CELL_DATA" | "POLYGONS" => 1,
             _ => 0,
         };
-        if min_bytes > 0 {
+        if let Some(max) = len.checked_div(min_bytes) {
+            let max = max as u64;
             for tok in it.take(2) {
-                if let Ok(n) = tok.parse::<u64>() {
-                    let max = (len / min_bytes) as u64;
-                    if n > max.saturating_add(super::text::GIGANTIC_MARGIN) {
-                        return Err(MeshReadError::new(
-                            path,
-                            Some(line_of(bytes, here)),
-                            K::CountTooLarge {
-                                what: "VTK declared count",
-                                declared: n,
-                                max,
-                                file_bytes: len as u64,
-                            },
-                        ));
-                    }
+                if let Ok(n) = tok.parse::<u64>()
+                    && n > max.saturating_add(super::text::GIGANTIC_MARGIN)
+                {
+                    return Err(MeshReadError::new(
+                        path,
+                        Some(line_of(bytes, here)),
+                        K::CountTooLarge {
+                            what: "VTK declared count",
+                            declared: n,
+                            max,
+                            file_bytes: len as u64,
+                        },
+                    ));
                 }
             }
         }
@@ -354,7 +356,10 @@ fn convert(path: &Path, vtk: Vtk) -> Result<(MeshData, VtkExtras), MeshReadError
 /// inconsistent legacy lists; this reports them).
 fn cell_lists(path: &Path, v: VertexNumbers) -> Result<(Vec<u64>, Vec<u64>), MeshReadError> {
     match v {
-        VertexNumbers::XML { connectivity, offsets } => Ok((connectivity, offsets)),
+        VertexNumbers::XML {
+            connectivity,
+            offsets,
+        } => Ok((connectivity, offsets)),
         VertexNumbers::Legacy { num_cells, vertices } => {
             let mut conn = Vec::with_capacity(vertices.len());
             let mut offsets = Vec::new();
@@ -390,7 +395,12 @@ fn cell_lists(path: &Path, v: VertexNumbers) -> Result<(Vec<u64>, Vec<u64>), Mes
     }
 }
 
-fn unstructured(points: Vec<f32>, cells: Vec<(CellType, Vec<u32>)>, cell_data: Vec<Attribute>, xml: bool) -> Vtk {
+fn unstructured(
+    points: Vec<f32>,
+    cells: Vec<(CellType, Vec<u32>)>,
+    cell_data: Vec<Attribute>,
+    xml: bool,
+) -> Vtk {
     let types = cells.iter().map(|c| c.0).collect();
     let cell_verts = if xml {
         let mut conn = Vec::new();
@@ -475,14 +485,34 @@ fn flat(p: &[Vec3]) -> Vec<f32> {
 
 /// Writes a surface as triangle cells, with optional cell fields.
 pub fn write_vtk_surface(path: &Path, mesh: &SurfaceMesh, fields: &CellFields) -> Result<(), MeshWriteError> {
-    let cells = mesh.triangles.iter().map(|t| (CellType::Triangle, t.to_vec())).collect();
-    export(path, unstructured(flat(&mesh.positions), cells, fields_attrs(fields, None), is_xml(path)))
+    let cells = mesh
+        .triangles
+        .iter()
+        .map(|t| (CellType::Triangle, t.to_vec()))
+        .collect();
+    export(
+        path,
+        unstructured(
+            flat(&mesh.positions),
+            cells,
+            fields_attrs(fields, None),
+            is_xml(path),
+        ),
+    )
 }
 
 /// Writes a volume as tetra cells, with optional cell fields.
 pub fn write_vtk_volume(path: &Path, mesh: &VolumeMesh, fields: &CellFields) -> Result<(), MeshWriteError> {
     let cells = mesh.tets.iter().map(|t| (CellType::Tetra, t.to_vec())).collect();
-    export(path, unstructured(flat(&mesh.positions), cells, fields_attrs(fields, None), is_xml(path)))
+    export(
+        path,
+        unstructured(
+            flat(&mesh.positions),
+            cells,
+            fields_attrs(fields, None),
+            is_xml(path),
+        ),
+    )
 }
 
 fn flag(f: ElementFlags, bit: ElementFlags) -> u8 {
@@ -499,18 +529,26 @@ pub fn write_vtk_object(path: &Path, obj: &DeformableObject) -> Result<(), MeshW
     if let Some(tets) = obj.tets() {
         for (slot, t) in tets.iter() {
             cells.push((CellType::Tetra, t.to_vec()));
-            f.quality.push(tet_quality(t.map(|i| p[i as usize])).radius_ratio as f32);
-            f.created_by_cut.push(flag(tets.flags(slot), ElementFlags::CUT_CREATED));
+            f.quality
+                .push(tet_quality(t.map(|i| p[i as usize])).radius_ratio as f32);
+            f.created_by_cut
+                .push(flag(tets.flags(slot), ElementFlags::CUT_CREATED));
             f.cut_surface.push(0);
             boundary.push(0);
         }
     }
     for (slot, t) in tris.iter() {
         cells.push((CellType::Triangle, t.to_vec()));
-        f.quality.push((triangle_quality(t.map(|i| p[i as usize])).min_angle_deg / 60.0) as f32);
-        f.created_by_cut.push(flag(tris.flags(slot), ElementFlags::CUT_CREATED));
-        f.cut_surface.push(flag(tris.flags(slot), ElementFlags::CUT_SURFACE));
+        f.quality
+            .push((triangle_quality(t.map(|i| p[i as usize])).min_angle_deg / 60.0) as f32);
+        f.created_by_cut
+            .push(flag(tris.flags(slot), ElementFlags::CUT_CREATED));
+        f.cut_surface
+            .push(flag(tris.flags(slot), ElementFlags::CUT_SURFACE));
         boundary.push(u8::from(obj.tets().is_some()));
     }
-    export(path, unstructured(flat(p), cells, fields_attrs(&f, Some(boundary)), is_xml(path)))
+    export(
+        path,
+        unstructured(flat(p), cells, fields_attrs(&f, Some(boundary)), is_xml(path)),
+    )
 }

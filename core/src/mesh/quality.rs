@@ -11,7 +11,7 @@
 //! use incise_core::mesh::quality::tet_quality;
 //! use glam::Vec3;
 //! let s = 1.0 / 2f32.sqrt();
-//! let q = tet_quality([Vec3::new(1., 0., -s), Vec3::new(-1., 0., -s), Vec3::new(0., 1., s), Vec3::new(0., -1., s)]);
+//! let q = tet_quality([Vec3::new(1., 0., -s), Vec3::new(-1., 0., -s), Vec3::new(0., -1., s), Vec3::new(0., 1., s)]);
 //! assert!((q.radius_ratio - 1.0).abs() < 1e-5);
 //! assert!((q.min_dihedral_deg - 70.528_78).abs() < 1e-3);
 //! ```
@@ -20,6 +20,17 @@ use glam::{DVec3, Vec3};
 use serde::Serialize;
 
 use crate::mesh::geometry::{TET_EDGES, TET_FACES};
+
+/// Relative measure at or below which an element is degenerate (as the mesh builders
+/// use): area against the squared longest edge, volume against its cube.
+pub const DEGENERATE_REL: f64 = 1e-12;
+
+/// Whether `|measure| <= DEGENERATE_REL * scale` (or the measure is NaN), where `scale`
+/// is the squared (triangles) or cubed (tets) longest edge.
+#[inline]
+pub fn is_degenerate(measure: f64, scale: f64) -> bool {
+    measure.abs().partial_cmp(&(DEGENERATE_REL * scale)) != Some(std::cmp::Ordering::Greater)
+}
 
 /// Quality of one tetrahedron.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -77,9 +88,13 @@ pub fn tet_quality(p: [Vec3; 4]) -> TetQuality {
         .map(|f| 0.5 * (q[f[1]] - q[f[0]]).cross(q[f[2]] - q[f[0]]).length())
         .sum();
     let r_in = 3.0 * volume.abs() / area_sum;
-    let num = a.length_squared() * b.cross(c) + b.length_squared() * c.cross(a) + c.length_squared() * a.cross(b);
+    let num =
+        a.length_squared() * b.cross(c) + b.length_squared() * c.cross(a) + c.length_squared() * a.cross(b);
     let r_circ = num.length() / (2.0 * six_v.abs());
-    let l_max = TET_EDGES.iter().map(|e| (q[e[0]] - q[e[1]]).length()).fold(0.0, f64::max);
+    let l_max = TET_EDGES
+        .iter()
+        .map(|e| (q[e[0]] - q[e[1]]).length())
+        .fold(0.0, f64::max);
     let rho = if r_circ.is_finite() && r_circ > 0.0 && r_in.is_finite() {
         (3.0 * r_in / r_circ).copysign(volume)
     } else {
@@ -90,7 +105,11 @@ pub fn tet_quality(p: [Vec3; 4]) -> TetQuality {
         min_dihedral_deg: d.iter().copied().fold(f64::INFINITY, f64::min),
         max_dihedral_deg: d.iter().copied().fold(0.0, f64::max),
         radius_ratio: rho,
-        aspect: if r_in > 0.0 { l_max / (2.0 * 6f64.sqrt() * r_in) } else { f64::INFINITY },
+        aspect: if r_in > 0.0 {
+            l_max / (2.0 * 6f64.sqrt() * r_in)
+        } else {
+            f64::INFINITY
+        },
         volume,
     }
 }
@@ -105,14 +124,22 @@ pub fn triangle_quality(p: [Vec3; 3]) -> TriangleQuality {
         let c = (u.dot(v) / (u.length() * v.length())).clamp(-1.0, 1.0);
         angles[i] = if c.is_finite() { c.acos().to_degrees() } else { 0.0 };
     }
-    let l = [(q[1] - q[0]).length(), (q[2] - q[1]).length(), (q[0] - q[2]).length()];
+    let l = [
+        (q[1] - q[0]).length(),
+        (q[2] - q[1]).length(),
+        (q[0] - q[2]).length(),
+    ];
     let area = 0.5 * (q[1] - q[0]).cross(q[2] - q[0]).length();
     let r_in = 2.0 * area / (l[0] + l[1] + l[2]);
     let l_max = l[0].max(l[1]).max(l[2]);
     TriangleQuality {
         min_angle_deg: angles.iter().copied().fold(f64::INFINITY, f64::min),
         max_angle_deg: angles.iter().copied().fold(0.0, f64::max),
-        aspect: if r_in > 0.0 { l_max / (2.0 * 3f64.sqrt() * r_in) } else { f64::INFINITY },
+        aspect: if r_in > 0.0 {
+            l_max / (2.0 * 3f64.sqrt() * r_in)
+        } else {
+            f64::INFINITY
+        },
         area,
     }
 }
@@ -184,7 +211,7 @@ pub fn tet_mesh_quality(positions: &[Vec3], tets: &[[u32; 4]]) -> QualityStats {
             .iter()
             .map(|e| (p[e[0]] - p[e[1]]).length() as f64)
             .fold(0.0, f64::max);
-        if !(q.volume.abs() > 1e-12 * l * l * l) {
+        if is_degenerate(q.volume, l * l * l) {
             degenerate += 1;
         } else if q.volume < 0.0 {
             inverted += 1;
@@ -215,7 +242,7 @@ pub fn triangle_mesh_quality(positions: &[Vec3], triangles: &[[u32; 3]]) -> Qual
             .length_squared()
             .max((p[2] - p[1]).length_squared())
             .max((p[0] - p[2]).length_squared()) as f64;
-        if !(q.area > 1e-12 * l2) {
+        if is_degenerate(q.area, l2) {
             degenerate += 1;
         }
     }

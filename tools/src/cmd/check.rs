@@ -25,13 +25,21 @@ pub fn check_file(file: &std::path::Path) -> Result<CheckReport, Failure> {
     let mesh = read_mesh(file).map_err(Failure::input)?;
     let mut r = check_mesh(&mesh);
     r.file = Some(file.display().to_string());
-    r.format = Some(MeshFormat::from_path(file).map_or("tetgen", |f| f.name()).to_string());
+    r.format = Some(
+        MeshFormat::from_path(file)
+            .map_or("tetgen", |f| f.name())
+            .to_string(),
+    );
     Ok(r)
 }
 
 fn print_report(r: &CheckReport) {
     let s = &r.surface_topology;
-    println!("file        {} ({})", r.file.as_deref().unwrap_or("-"), r.format.as_deref().unwrap_or("-"));
+    println!(
+        "file        {} ({})",
+        r.file.as_deref().unwrap_or("-"),
+        r.format.as_deref().unwrap_or("-")
+    );
     println!(
         "kind        {}: {} nodes, {} triangles{}, {} tets",
         r.kind,
@@ -47,25 +55,47 @@ fn print_report(r: &CheckReport) {
     println!("components  {}", r.components);
     println!(
         "surface     closed {}, manifold {}, consistently wound {}, boundary edges {}, non-manifold edges {}, Euler {}",
-        s.closed, s.manifold, s.consistently_wound, s.boundary_edges, s.non_manifold_edges, s.euler_characteristic
+        s.closed,
+        s.manifold,
+        s.consistently_wound,
+        s.boundary_edges,
+        s.non_manifold_edges,
+        s.euler_characteristic
     );
     if let Some(v) = &r.volume_topology {
         println!(
             "volume      conforming {}: {} faces ({} interior, {} boundary, {} shared by 3+), {} unbalanced boundary edges",
-            v.conforming, v.faces, v.interior_faces, v.boundary_faces, v.overshared_faces, v.unbalanced_boundary_edges
+            v.conforming,
+            v.faces,
+            v.interior_faces,
+            v.boundary_faces,
+            v.overshared_faces,
+            v.unbalanced_boundary_edges
         );
     }
     println!("area        {:.6}", r.area);
     println!("volume      {:.6}", r.volume);
     let q = &r.quality;
     if let (Some(d), Some(rr)) = (&q.dihedral_deg, &q.radius_ratio) {
-        println!("dihedral    min {:.3}  median {:.3}  max {:.3} deg", d.min, d.median, d.max);
-        println!("radius rat. min {:.4}  median {:.4}  max {:.4}", rr.min, rr.median, rr.max);
+        println!(
+            "dihedral    min {:.3}  median {:.3}  max {:.3} deg",
+            d.min, d.median, d.max
+        );
+        println!(
+            "radius rat. min {:.4}  median {:.4}  max {:.4}",
+            rr.min, rr.median, rr.max
+        );
     }
     if let Some(a) = &q.min_angle_deg {
-        println!("min angle   min {:.3}  median {:.3}  max {:.3} deg", a.min, a.median, a.max);
+        println!(
+            "min angle   min {:.3}  median {:.3}  max {:.3} deg",
+            a.min, a.median, a.max
+        );
     }
-    println!("aspect      min {:.4}  median {:.4}  max {:.4}", q.aspect.min, q.aspect.median, q.aspect.max);
+    println!(
+        "aspect      min {:.4}  median {:.4}  max {:.4}",
+        q.aspect.min, q.aspect.median, q.aspect.max
+    );
     println!(
         "inverted    {}   degenerate {}   repeated-node elements {}",
         r.inverted, r.degenerate, r.repeated_node_elements

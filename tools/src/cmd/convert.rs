@@ -28,8 +28,12 @@ pub fn run(args: Args) -> Result<(), Failure> {
         .is_some_and(|e| e.eq_ignore_ascii_case("msh"));
     let written = if args.binary && is_msh {
         match &mesh {
-            MeshData::Surface(s) => incise_core::io::msh::write_msh_surface(&args.output, s, MshEncoding::Binary),
-            MeshData::Volume(v) => incise_core::io::msh::write_msh_volume(&args.output, v, MshEncoding::Binary),
+            MeshData::Surface(s) => {
+                incise_core::io::msh::write_msh_surface(&args.output, s, MshEncoding::Binary)
+            }
+            MeshData::Volume(v) => {
+                incise_core::io::msh::write_msh_volume(&args.output, v, MshEncoding::Binary)
+            }
         }
     } else {
         write_mesh(&args.output, &mesh)

@@ -38,13 +38,18 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
     let p = |v: &str| v.trim().parse::<u32>().ok().filter(|&n| (1..=8192).contains(&n));
     match (p(w), p(h)) {
         (Some(w), Some(h)) => Ok((w, h)),
-        _ => Err(format!("width and height must be integers in 1..=8192, found {s:?}")),
+        _ => Err(format!(
+            "width and height must be integers in 1..=8192, found {s:?}"
+        )),
     }
 }
 
 /// Runs `incise render`.
 pub fn run(args: Args) -> Result<(), Failure> {
-    let is_vtk = matches!(MeshFormat::from_path(&args.file), Some(MeshFormat::Vtk | MeshFormat::Vtu));
+    let is_vtk = matches!(
+        MeshFormat::from_path(&args.file),
+        Some(MeshFormat::Vtk | MeshFormat::Vtu)
+    );
     let (mesh, flags, faces) = if is_vtk {
         let (m, x) = read_vtk_with_extras(&args.file).map_err(Failure::input)?;
         let faces = x
@@ -59,7 +64,11 @@ pub fn run(args: Args) -> Result<(), Failure> {
             .collect();
         (m, x.element_flags, faces)
     } else {
-        (read_mesh(&args.file).map_err(Failure::input)?, Vec::new(), Vec::new())
+        (
+            read_mesh(&args.file).map_err(Failure::input)?,
+            Vec::new(),
+            Vec::new(),
+        )
     };
     let opts = RenderOptions {
         view: args.view,

@@ -106,10 +106,9 @@ pub fn render_object(obj: &DeformableObject, opts: &RenderOptions) -> RgbImage {
         let (Some(tets), Some(ft)) = (obj.tets(), obj.topology().face_tets()) else {
             return false;
         };
-        obj.topology()
-            .face_id(t)
-            .map(|f| ft[f][0])
-            .is_some_and(|k| tets.is_alive(k as usize) && tets.flags(k as usize).contains(ElementFlags::CUT_CREATED))
+        obj.topology().face_id(t).map(|f| ft[f][0]).is_some_and(|k| {
+            tets.is_alive(k as usize) && tets.flags(k as usize).contains(ElementFlags::CUT_CREATED)
+        })
     };
     for (slot, t) in tris.iter() {
         triangles.push(t);

@@ -115,7 +115,8 @@ pub fn render_scene(scene: &Scene<'_>, opts: &RenderOptions) -> RgbImage {
                     }
                 }
             }
-            out.pixels[(oy * out.width + ox) as usize] = acc.map(|v| (v * inv).round().clamp(0.0, 255.0) as u8);
+            out.pixels[(oy * out.width + ox) as usize] =
+                acc.map(|v| (v * inv).round().clamp(0.0, 255.0) as u8);
         }
     }
     out
