@@ -424,7 +424,9 @@ fn large_liver_reads_checks_and_round_trips_when_opted_in() {
 fn highlighted_cut_faces_get_the_second_colour_only_when_asked() {
     use incise_core::mesh::{ElementFlags, VolumeBuilder};
     use incise_tools::render::render_object;
-    let MeshData::Volume(v) = read_mesh(&data("liver_tet_25k.msh")).unwrap() else { panic!() };
+    let MeshData::Volume(v) = read_mesh(&data("liver_tet_25k.msh")).unwrap() else {
+        panic!()
+    };
     let mut obj = VolumeBuilder::new(v.positions, v.tets).build().unwrap();
     // Flag (by hand, no cut) the tets whose centroid lies in a slab, and their faces.
     let p = obj.nodes().positions().to_vec();
@@ -432,7 +434,13 @@ fn highlighted_cut_faces_get_the_second_colour_only_when_asked() {
         let c = t.iter().map(|&i| p[i as usize]).sum::<glam::Vec3>() / 4.0;
         (120.0..140.0).contains(&c.x)
     };
-    let flagged: Vec<usize> = obj.tets().unwrap().iter().filter(|(_, t)| slab(*t)).map(|(i, _)| i).collect();
+    let flagged: Vec<usize> = obj
+        .tets()
+        .unwrap()
+        .iter()
+        .filter(|(_, t)| slab(*t))
+        .map(|(i, _)| i)
+        .collect();
     assert!(!flagged.is_empty());
     {
         let parts = obj.parts_mut();
@@ -447,9 +455,15 @@ fn highlighted_cut_faces_get_the_second_colour_only_when_asked() {
         highlight_cut: true,
         ..RenderOptions::default()
     };
-    let is_cut_colour = |c: [u8; 3]| c[1] > c[2] + 60 && c[0] > c[2] + 60; // yellow shades
+    let is_cut_colour = |c: [u8; 3]| c[1] as i32 > c[2] as i32 + 60 && c[0] as i32 > c[2] as i32 + 60; // yellow
     let on = render_object(&obj, &opts);
-    let off = render_object(&obj, &RenderOptions { highlight_cut: false, ..opts });
+    let off = render_object(
+        &obj,
+        &RenderOptions {
+            highlight_cut: false,
+            ..opts
+        },
+    );
     let n_on = on.pixels.iter().filter(|c| is_cut_colour(**c)).count();
     let n_off = off.pixels.iter().filter(|c| is_cut_colour(**c)).count();
     assert!(n_on > 200 && n_off == 0, "{n_on} {n_off}");
@@ -470,7 +484,14 @@ fn highlighted_cut_faces_get_the_second_colour_only_when_asked() {
     let img = read_png(&png).unwrap();
     assert_eq!(img, on, "file and object renders agree");
     if std::env::var_os("INCISE_UPDATE_DOC_IMAGES").is_some() {
-        let big = render_object(&obj, &RenderOptions { width: 800, height: 600, ..opts });
+        let big = render_object(
+            &obj,
+            &RenderOptions {
+                width: 800,
+                height: 600,
+                ..opts
+            },
+        );
         let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("../docs/images/liver_tet_25k_flagged_slab.png");
         incise_tools::render::write_png(&out, &big).unwrap();
     }
