@@ -768,3 +768,25 @@ fn random_truncations_flips_and_bytes_never_panic_any_reader() {
     println!("{runs} malformed files read; {contained} parser panics contained and reported as errors");
     assert!(runs > 1000);
 }
+
+#[test]
+fn obj_reader_agrees_with_tobj_on_the_liver() {
+    let s = liver_surface();
+    let opts = tobj::LoadOptions {
+        triangulate: true,
+        single_index: false,
+        ..Default::default()
+    };
+    let (models, _) = tobj::load_obj(data("liver_cgal_surface.obj"), &opts).unwrap();
+    let m = &models[0].mesh;
+    assert_eq!(models.len(), 1);
+    assert_eq!(m.indices.len(), 3 * s.triangles.len());
+    assert_eq!(m.positions.len(), 3 * s.positions.len(), "no vertex duplicated");
+    for (k, t) in s.triangles.iter().enumerate() {
+        for c in 0..3 {
+            let i = m.indices[3 * k + c] as usize;
+            let tp = [m.positions[3 * i], m.positions[3 * i + 1], m.positions[3 * i + 2]];
+            assert_eq!(s.positions[t[c] as usize].to_array(), tp);
+        }
+    }
+}
