@@ -64,13 +64,14 @@ pub struct TriangleQuality {
 pub fn tet_dihedral_angles(p: [Vec3; 4]) -> [f64; 6] {
     let q = p.map(|v| v.as_dvec3());
     let mut out = [0.0; 6];
+    // The two vertices off edge k, in TET_EDGES order.
+    const OFF: [[usize; 2]; 6] = [[2, 3], [1, 3], [1, 2], [0, 3], [0, 2], [0, 1]];
     for (k, e) in TET_EDGES.iter().enumerate() {
         let (i, j) = (e[0], e[1]);
-        let others: Vec<usize> = (0..4).filter(|&m| m != i && m != j).collect();
         let u = (q[j] - q[i]).normalize_or_zero();
         let proj = |v: DVec3| v - u * v.dot(u);
-        let a = proj(q[others[0]] - q[i]);
-        let b = proj(q[others[1]] - q[i]);
+        let a = proj(q[OFF[k][0]] - q[i]);
+        let b = proj(q[OFF[k][1]] - q[i]);
         let c = (a.dot(b) / (a.length() * b.length())).clamp(-1.0, 1.0);
         out[k] = if c.is_finite() { c.acos().to_degrees() } else { 0.0 };
     }
@@ -79,6 +80,11 @@ pub fn tet_dihedral_angles(p: [Vec3; 4]) -> [f64; 6] {
 
 /// Quality of tetrahedron `p`.
 pub fn tet_quality(p: [Vec3; 4]) -> TetQuality {
+    tet_quality_with_angles(p).0
+}
+
+/// Quality of tetrahedron `p` and its six dihedral angles.
+fn tet_quality_with_angles(p: [Vec3; 4]) -> (TetQuality, [f64; 6]) {
     let q = p.map(|v| v.as_dvec3());
     let (a, b, c) = (q[1] - q[0], q[2] - q[0], q[3] - q[0]);
     let six_v = a.dot(b.cross(c));
@@ -101,7 +107,7 @@ pub fn tet_quality(p: [Vec3; 4]) -> TetQuality {
         0.0
     };
     let d = tet_dihedral_angles(p);
-    TetQuality {
+    let quality = TetQuality {
         min_dihedral_deg: d.iter().copied().fold(f64::INFINITY, f64::min),
         max_dihedral_deg: d.iter().copied().fold(0.0, f64::max),
         radius_ratio: rho,
@@ -111,7 +117,8 @@ pub fn tet_quality(p: [Vec3; 4]) -> TetQuality {
             f64::INFINITY
         },
         volume,
-    }
+    };
+    (quality, d)
 }
 
 /// Quality of triangle `p`.
@@ -158,19 +165,19 @@ pub struct Summary {
 }
 
 impl Summary {
-    /// Summarises `values` (NaN values are ignored; sorts the slice in place).
+    /// Summarises `values` (NaN values are ignored; reorders the vector).
     pub fn of(values: &mut Vec<f64>) -> Self {
         values.retain(|v| !v.is_nan());
         if values.is_empty() {
             return Self::default();
         }
-        values.sort_unstable_by(f64::total_cmp);
         let n = values.len();
+        let (_, &mut median, _) = values.select_nth_unstable_by((n - 1) / 2, f64::total_cmp);
         Self {
-            min: values[0],
-            median: values[(n - 1) / 2],
+            min: values.iter().copied().fold(f64::INFINITY, f64::min),
+            median,
             mean: values.iter().sum::<f64>() / n as f64,
-            max: values[n - 1],
+            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
         }
     }
 }
@@ -203,8 +210,8 @@ pub fn tet_mesh_quality(positions: &[Vec3], tets: &[[u32; 4]]) -> QualityStats {
     let (mut inverted, mut degenerate) = (0, 0);
     for t in tets {
         let p = t.map(|i| positions[i as usize]);
-        let q = tet_quality(p);
-        dihedral.extend_from_slice(&tet_dihedral_angles(p));
+        let (q, d) = tet_quality_with_angles(p);
+        dihedral.extend_from_slice(&d);
         rho.push(q.radius_ratio);
         aspect.push(q.aspect);
         let l = TET_EDGES
