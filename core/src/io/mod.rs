@@ -166,9 +166,8 @@ pub fn read_mesh_strict(path: &Path) -> Result<MeshData, MeshReadError> {
     Ok(data)
 }
 
-/// Relative measure below which an element is degenerate (as the mesh builders use):
-/// area against the squared longest edge, volume against its cube.
-pub const DEGENERATE_REL: f64 = 1e-12;
+pub use crate::mesh::quality::DEGENERATE_REL;
+use crate::mesh::quality::is_degenerate;
 
 fn check_indices(path: &Path, data: &MeshData) -> Result<(), MeshReadError> {
     let n = data.positions().len();
@@ -242,7 +241,7 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
                     .length_squared()
                     .max((c - b).length_squared())
                     .max((a - c).length_squared()) as f64;
-                if !(area > DEGENERATE_REL * l2) {
+                if is_degenerate(area, l2) {
                     return Err(err(MeshReadErrorKind::Degenerate {
                         element: e,
                         measure: area,
@@ -259,7 +258,7 @@ pub fn check_geometry(path: &Path, data: &MeshData) -> Result<(), MeshReadError>
                     .iter()
                     .map(|k| (q[k[0]] - q[k[1]]).length() as f64)
                     .fold(0.0, f64::max);
-                if !(vol.abs() > DEGENERATE_REL * l * l * l) {
+                if is_degenerate(vol, l * l * l) {
                     return Err(err(MeshReadErrorKind::Degenerate {
                         element: e,
                         measure: vol,
