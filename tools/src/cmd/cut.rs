@@ -83,7 +83,8 @@ pub struct Sample {
 
 /// Reads a stroke CSV (`t,px,py,pz,qx,qy,qz,qw,jaw`) with the shared parser.
 pub fn read_stroke(path: &Path) -> anyhow::Result<Vec<Sample>> {
-    let samples = incise_ipc::stroke::read_stroke(path).with_context(|| format!("stroke {}", path.display()))?;
+    let samples =
+        incise_ipc::stroke::read_stroke(path).with_context(|| format!("stroke {}", path.display()))?;
     if samples.len() < 2 {
         bail!("{}: a stroke needs at least two samples", path.display());
     }
