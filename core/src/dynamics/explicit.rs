@@ -42,9 +42,16 @@ pub fn explicit_euler(
     pool: &rayon::ThreadPool,
 ) -> Result<(), (usize, &'static str)> {
     let w = s.w;
-    let bad = accumulate_forces(model, method, s.x, s.v, s.f, &mut ws.spring_forces, pool, |i, f, x, v| {
-        (v + f * (dt * w[i])).is_finite() && (x + v * (dt * mobile(w[i]))).is_finite()
-    });
+    let bad = accumulate_forces(
+        model,
+        method,
+        s.x,
+        s.v,
+        s.f,
+        &mut ws.spring_forces,
+        pool,
+        |i, f, x, v| (v + f * (dt * w[i])).is_finite() && (x + v * (dt * mobile(w[i]))).is_finite(),
+    );
     if let Some(i) = bad {
         return Err((i, "velocity"));
     }
@@ -79,10 +86,19 @@ pub fn semi_implicit_euler(
     pool: &rayon::ThreadPool,
 ) -> Result<(), (usize, &'static str)> {
     let w = s.w;
-    let bad = accumulate_forces(model, method, s.x, s.v, s.f, spring_scratch, pool, |i, f, x, v| {
-        let vn = v + f * (dt * w[i]);
-        vn.is_finite() && (x + vn * (dt * mobile(w[i]))).is_finite()
-    });
+    let bad = accumulate_forces(
+        model,
+        method,
+        s.x,
+        s.v,
+        s.f,
+        spring_scratch,
+        pool,
+        |i, f, x, v| {
+            let vn = v + f * (dt * w[i]);
+            vn.is_finite() && (x + vn * (dt * mobile(w[i]))).is_finite()
+        },
+    );
     if let Some(i) = bad {
         return Err((i, "velocity"));
     }
@@ -129,7 +145,12 @@ fn commit(s: State<'_>, xt: &[Vec3], vt: &[Vec3], pool: &rayon::ThreadPool) -> R
             .filter_map(|(c, (xc, vc))| {
                 (0..xc.len())
                     .find(|&k| !xc[k].is_finite() || !vc[k].is_finite())
-                    .map(|k| (c * NODE_CHUNK + k, if xc[k].is_finite() { "velocity" } else { "position" }))
+                    .map(|k| {
+                        (
+                            c * NODE_CHUNK + k,
+                            if xc[k].is_finite() { "velocity" } else { "position" },
+                        )
+                    })
             })
             .min()
     });
@@ -160,7 +181,15 @@ pub fn rk2(
         ws.xt[i] = s.x[i] + s.v[i] * (h * m);
         ws.vt[i] = s.v[i] + s.f[i] * (h * w[i]);
     }
-    stage(model, method, &ws.xt, &ws.vt, &mut ws.f, &mut ws.spring_forces, pool)?;
+    stage(
+        model,
+        method,
+        &ws.xt,
+        &ws.vt,
+        &mut ws.f,
+        &mut ws.spring_forces,
+        pool,
+    )?;
     for i in 0..n {
         let m = mobile(w[i]);
         ws.dx[i] = s.x[i] + ws.vt[i] * (dt * m);
@@ -191,7 +220,15 @@ pub fn rk4(
         ws.vt[i] = s.v[i] + a * h;
     }
     for (weight, next) in [(2.0f32, h), (2.0, dt)] {
-        stage(model, method, &ws.xt, &ws.vt, &mut ws.f, &mut ws.spring_forces, pool)?;
+        stage(
+            model,
+            method,
+            &ws.xt,
+            &ws.vt,
+            &mut ws.f,
+            &mut ws.spring_forces,
+            pool,
+        )?;
         for i in 0..n {
             let (m, a) = (mobile(w[i]), ws.f[i] * w[i]);
             let vt = ws.vt[i] * m;
@@ -201,7 +238,15 @@ pub fn rk4(
             ws.vt[i] = s.v[i] + a * next;
         }
     }
-    stage(model, method, &ws.xt, &ws.vt, &mut ws.f, &mut ws.spring_forces, pool)?;
+    stage(
+        model,
+        method,
+        &ws.xt,
+        &ws.vt,
+        &mut ws.f,
+        &mut ws.spring_forces,
+        pool,
+    )?;
     let sixth = dt / 6.0;
     for i in 0..n {
         let (m, a) = (mobile(w[i]), ws.f[i] * w[i]);

@@ -37,7 +37,13 @@ pub struct ForceModel<'a> {
 impl<'a> ForceModel<'a> {
     /// A view over `springs`, their incidence `node_springs`, per-node `masses`, the
     /// gravity acceleration and the viscous drag per unit mass.
-    pub fn new(springs: &'a SpringSet, node_springs: &'a Csr, masses: &'a [f32], gravity: Vec3, drag: f32) -> Self {
+    pub fn new(
+        springs: &'a SpringSet,
+        node_springs: &'a Csr,
+        masses: &'a [f32],
+        gravity: Vec3,
+        drag: f32,
+    ) -> Self {
         Self {
             endpoints: springs.endpoints(),
             rest: springs.rest_lengths(),
@@ -183,15 +189,17 @@ where
             }
             let sf = &mut scratch[..m];
             let linear = model.linear;
-            sf.par_chunks_mut(SPRING_CHUNK).enumerate().for_each(|(c, chunk)| {
-                let base = c * SPRING_CHUNK;
-                for (k, o) in chunk.iter_mut().enumerate() {
-                    let s = base + k;
-                    let [a, b] = model.endpoints[s];
-                    let (a, b) = (a as usize, b as usize);
-                    *o = model.spring_on(s, x[a], v[a], x[b], v[b], linear);
-                }
-            });
+            sf.par_chunks_mut(SPRING_CHUNK)
+                .enumerate()
+                .for_each(|(c, chunk)| {
+                    let base = c * SPRING_CHUNK;
+                    for (k, o) in chunk.iter_mut().enumerate() {
+                        let s = base + k;
+                        let [a, b] = model.endpoints[s];
+                        let (a, b) = (a as usize, b as usize);
+                        *o = model.spring_on(s, x[a], v[a], x[b], v[b], linear);
+                    }
+                });
             let sf = &*sf;
             gather_pass(model, x, v, out, &accept, |i| {
                 let mut f = model.external(i, v[i]);

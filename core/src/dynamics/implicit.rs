@@ -81,7 +81,11 @@ fn linearise(model: &ForceModel<'_>, x: &[Vec3], dt: f32, iw: &mut ImplicitWorks
         let l = d.length();
         let (l0, _, c) = model.material(s);
         let (t, kt) = model.tension_tangent(s, l - l0);
-        let (n, g) = if l > 0.0 { (d / l, t.max(0.0) / l) } else { (Vec3::ZERO, kt) };
+        let (n, g) = if l > 0.0 {
+            (d / l, t.max(0.0) / l)
+        } else {
+            (Vec3::ZERO, kt)
+        };
         let dt2 = dt * dt;
         iw.n[s] = n;
         iw.k_alpha[s] = dt2 * (kt - g);
@@ -93,8 +97,19 @@ fn linearise(model: &ForceModel<'_>, x: &[Vec3], dt: f32, iw: &mut ImplicitWorks
 
 /// `Σ_s (a_s (n_s·u) n_s + b_s u)` over node `i`'s springs, `u = y_i − mob_j y_j`.
 #[inline(always)]
-fn spring_sum(model: &ForceModel<'_>, iw: &ImplicitWorkspace, y: &[Vec3], w: &[f32], i: usize, use_k: bool) -> Vec3 {
-    let (aa, bb) = if use_k { (&iw.k_alpha, &iw.k_beta) } else { (&iw.alpha, &iw.beta) };
+fn spring_sum(
+    model: &ForceModel<'_>,
+    iw: &ImplicitWorkspace,
+    y: &[Vec3],
+    w: &[f32],
+    i: usize,
+    use_k: bool,
+) -> Vec3 {
+    let (aa, bb) = if use_k {
+        (&iw.k_alpha, &iw.k_beta)
+    } else {
+        (&iw.alpha, &iw.beta)
+    };
     let mut acc = Vec3::ZERO;
     let iu = i as u32;
     for &s in model.row(i) {
@@ -109,7 +124,15 @@ fn spring_sum(model: &ForceModel<'_>, iw: &ImplicitWorkspace, y: &[Vec3], w: &[f
 }
 
 /// Right-hand side `dt f − dt² K v` (zero at pinned nodes) into `iw.rhs`.
-fn build_rhs(model: &ForceModel<'_>, f: &[Vec3], v: &[Vec3], w: &[f32], dt: f32, iw: &mut ImplicitWorkspace, pool: &rayon::ThreadPool) {
+fn build_rhs(
+    model: &ForceModel<'_>,
+    f: &[Vec3],
+    v: &[Vec3],
+    w: &[f32],
+    dt: f32,
+    iw: &mut ImplicitWorkspace,
+    pool: &rayon::ThreadPool,
+) {
     let mut rhs = std::mem::take(&mut iw.rhs);
     rhs.resize(f.len(), Vec3::ZERO);
     let iwr = &*iw;
@@ -135,7 +158,12 @@ fn dot(a: &[Vec3], b: &[Vec3], partials: &mut Vec<f64>, pool: &rayon::ThreadPool
     pool.install(|| {
         a.par_chunks(NODE_CHUNK)
             .zip(b.par_chunks(NODE_CHUNK))
-            .map(|(x, y)| x.iter().zip(y).map(|(p, q)| p.as_dvec3().dot(q.as_dvec3())).sum::<f64>())
+            .map(|(x, y)| {
+                x.iter()
+                    .zip(y)
+                    .map(|(p, q)| p.as_dvec3().dot(q.as_dvec3()))
+                    .sum::<f64>()
+            })
             .collect_into_vec(partials)
     });
     partials.iter().sum()
@@ -153,12 +181,21 @@ pub fn solve_cg(
 ) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
     let dt = p.dt;
     let n = s.x.len();
-    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| f.is_finite()) {
+    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| {
+        f.is_finite()
+    }) {
         return Err((i, "force", None));
     }
     linearise(model, s.x, dt, iw);
     build_rhs(model, s.f, s.v, s.w, dt, iw, pool);
-    for b in [&mut iw.dv, &mut iw.r, &mut iw.z, &mut iw.p, &mut iw.q, &mut iw.precond] {
+    for b in [
+        &mut iw.dv,
+        &mut iw.r,
+        &mut iw.z,
+        &mut iw.p,
+        &mut iw.q,
+        &mut iw.precond,
+    ] {
         b.resize(n, Vec3::ZERO);
     }
     let w = s.w;
@@ -170,12 +207,19 @@ pub fn solve_cg(
             let nn = iw.n[sp];
             d += nn * nn * iw.alpha[sp] + Vec3::splat(iw.beta[sp]);
         }
-        iw.precond[i] = if w[i] > 0.0 && d.min_element() > 0.0 { d.recip() } else { Vec3::ONE };
+        iw.precond[i] = if w[i] > 0.0 && d.min_element() > 0.0 {
+            d.recip()
+        } else {
+            Vec3::ONE
+        };
     }
     iw.dv.iter_mut().for_each(|d| *d = Vec3::ZERO);
     iw.r.copy_from_slice(&iw.rhs);
     let b_norm = dot(&iw.rhs, &iw.rhs, &mut iw.partials, pool).sqrt();
-    let mut report = SolveReport { converged: true, ..Default::default() };
+    let mut report = SolveReport {
+        converged: true,
+        ..Default::default()
+    };
     if b_norm > 0.0 && b_norm.is_finite() {
         for i in 0..n {
             iw.z[i] = iw.r[i] * iw.precond[i];
@@ -188,7 +232,7 @@ pub fn solve_cg(
         for it in 0..p.cg_max_iterations {
             apply(model, iw, w, dt, pool);
             let pq = dot(&iw.p, &iw.q, &mut iw.partials, pool);
-            if !(pq > 0.0) {
+            if pq.is_nan() || pq <= 0.0 {
                 break;
             }
             let alpha = (rz / pq) as f32;
@@ -269,7 +313,11 @@ fn mobility_hash(w: &[f32]) -> u64 {
 
 /// Builds the lower-triangular CSC pattern over the free DOFs and its symbolic
 /// Cholesky factorization.
-fn build_cache(model: &ForceModel<'_>, w: &[f32], key: (u64, usize, usize, u64)) -> Result<CholeskyCache, String> {
+fn build_cache(
+    model: &ForceModel<'_>,
+    w: &[f32],
+    key: (u64, usize, usize, u64),
+) -> Result<CholeskyCache, String> {
     let n = w.len();
     let mut free_index = vec![u32::MAX; n];
     let mut nf = 0u32;
@@ -316,7 +364,9 @@ fn build_cache(model: &ForceModel<'_>, w: &[f32], key: (u64, usize, usize, u64))
                 return u32::MAX;
             }
             let (lo, hi) = if fa < fb { (fa, fb) } else { (fb, fa) };
-            upper[lo as usize].binary_search(&hi).map_or(u32::MAX, |r| r as u32)
+            upper[lo as usize]
+                .binary_search(&hi)
+                .map_or(u32::MAX, |r| r as u32)
         })
         .collect();
     let nnz = row_idx.len();
@@ -348,7 +398,9 @@ pub fn solve_cholesky(
 ) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
     let dt = p.dt;
     let n = s.x.len();
-    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| f.is_finite()) {
+    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| {
+        f.is_finite()
+    }) {
         return Err((i, "force", None));
     }
     linearise(model, s.x, dt, iw);
@@ -357,11 +409,21 @@ pub fn solve_cholesky(
     let reused = iw.cholesky.as_ref().is_some_and(|c| c.key == key);
     if !reused {
         iw.cholesky = None;
-        let cache = pool.install(|| build_cache(model, s.w, key)).map_err(|e| (0, "symbolic", Some(e)))?;
+        let cache = pool
+            .install(|| build_cache(model, s.w, key))
+            .map_err(|e| (0, "symbolic", Some(e)))?;
         iw.cholesky = Some(cache);
         iw.symbolic_builds += 1;
     }
-    let ImplicitWorkspace { n: dirs, alpha, beta, rhs, dv, cholesky, .. } = iw;
+    let ImplicitWorkspace {
+        n: dirs,
+        alpha,
+        beta,
+        rhs,
+        dv,
+        cholesky,
+        ..
+    } = iw;
     let cache = cholesky.as_mut().expect("cache was just built");
     assemble(model, s.w, dt, dirs, alpha, beta, cache);
     for i in 0..n {

@@ -80,7 +80,10 @@ impl Integrator {
 
     /// Whether the method is (linearised) backward Euler.
     pub fn is_implicit(self) -> bool {
-        matches!(self, Integrator::ImplicitEulerCg | Integrator::ImplicitEulerCholesky)
+        matches!(
+            self,
+            Integrator::ImplicitEulerCg | Integrator::ImplicitEulerCholesky
+        )
     }
 
     /// Whether the method ignores inertia and relaxes towards static equilibrium.
@@ -97,7 +100,9 @@ impl fmt::Display for Integrator {
 
 /// An integrator name that names no integrator.
 #[derive(Clone, Debug, Error, PartialEq, Eq)]
-#[error("unknown integrator {name:?} (expected one of: explicit_euler, semi_implicit_euler, rk2, rk4, quasi_static, ordered_quasi_static, implicit_euler_cg, implicit_euler_cholesky)")]
+#[error(
+    "unknown integrator {name:?} (expected one of: explicit_euler, semi_implicit_euler, rk2, rk4, quasi_static, ordered_quasi_static, implicit_euler_cg, implicit_euler_cholesky)"
+)]
 pub struct IntegratorParseError {
     /// The name given.
     pub name: String,
@@ -181,8 +186,16 @@ impl IntegratorParameters {
         let p = self;
         let checks: [(&'static str, f32, bool); 5] = [
             ("dt", p.dt, p.dt > 0.0 && p.dt.is_finite()),
-            ("viscous_drag", p.viscous_drag, p.viscous_drag >= 0.0 && p.viscous_drag.is_finite()),
-            ("cg_tolerance", p.cg_tolerance, p.cg_tolerance > 0.0 && p.cg_tolerance.is_finite()),
+            (
+                "viscous_drag",
+                p.viscous_drag,
+                p.viscous_drag >= 0.0 && p.viscous_drag.is_finite(),
+            ),
+            (
+                "cg_tolerance",
+                p.cg_tolerance,
+                p.cg_tolerance > 0.0 && p.cg_tolerance.is_finite(),
+            ),
             (
                 "quasi_static_threshold",
                 p.quasi_static_threshold,

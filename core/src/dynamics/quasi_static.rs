@@ -51,9 +51,16 @@ pub fn quasi_static(
     let w = s.w;
     let mut updates = 0;
     for _ in 0..p.quasi_static_iterations {
-        let bad = accumulate_forces(model, method, &ws.xt, &ws.vt, &mut ws.f, &mut ws.spring_forces, pool, |_, f, _, _| {
-            f.is_finite()
-        });
+        let bad = accumulate_forces(
+            model,
+            method,
+            &ws.xt,
+            &ws.vt,
+            &mut ws.f,
+            &mut ws.spring_forces,
+            pool,
+            |_, f, _, _| f.is_finite(),
+        );
         if let Some(i) = bad {
             return Err((i, "force"));
         }
@@ -109,7 +116,8 @@ pub fn ordered_quasi_static(
         if contacts.is_empty() {
             ws.queue.extend(0..n as u32);
         } else {
-            ws.queue.extend(contacts.iter().copied().filter(|&c| (c as usize) < n));
+            ws.queue
+                .extend(contacts.iter().copied().filter(|&c| (c as usize) < n));
         }
         for &c in &ws.queue {
             ws.mark[c as usize] = stamp;

@@ -93,7 +93,13 @@ pub fn step_object(
         });
     }
     let (x, v, f, masses, w) = nodes.dynamics_columns_mut();
-    let model = ForceModel::new(springs, topology.node_springs(), masses, input.gravity, p.viscous_drag);
+    let model = ForceModel::new(
+        springs,
+        topology.node_springs(),
+        masses,
+        input.gravity,
+        p.viscous_drag,
+    );
     let method = p.force_accumulation;
     let state = State { x, v, f, w };
     let mobile = || w.iter().filter(|&&wi| wi > 0.0).count();
@@ -135,9 +141,26 @@ pub fn step_object(
         }
         Integrator::ImplicitEulerCg | Integrator::ImplicitEulerCholesky => {
             let solved = if input.integrator == Integrator::ImplicitEulerCg {
-                implicit::solve_cg(&model, method, state, p, &mut ws.implicit, &mut ws.spring_forces, pool)
+                implicit::solve_cg(
+                    &model,
+                    method,
+                    state,
+                    p,
+                    &mut ws.implicit,
+                    &mut ws.spring_forces,
+                    pool,
+                )
             } else {
-                implicit::solve_cholesky(&model, method, state, p, epoch, &mut ws.implicit, &mut ws.spring_forces, pool)
+                implicit::solve_cholesky(
+                    &model,
+                    method,
+                    state,
+                    p,
+                    epoch,
+                    &mut ws.implicit,
+                    &mut ws.spring_forces,
+                    pool,
+                )
             };
             let r = solved.map_err(|(node, field, reason)| match reason {
                 Some(reason) => DynamicsError::SolverFailed {

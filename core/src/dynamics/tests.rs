@@ -1,0 +1,592 @@
+use glam::Vec3;
+
+use crate::dynamics::*;
+use crate::ids::NodeId;
+use crate::mesh::{DeformableObject, NodeFlags, SpringMaterial, SurfaceBuilder, VolumeBuilder};
+use crate::scene::procedural::{sheet, tet_block};
+
+fn pool(threads: usize) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+}
+
+fn block(n: usize, stiffness: f32, damping: f32) -> DeformableObject {
+    let m = tet_block(n, 1.0);
+    VolumeBuilder::new(m.positions, m.tets)
+        .material(SpringMaterial {
+            stiffness,
+            damping,
+            ..Default::default()
+        })
+        .density(1000.0)
+        .build()
+        .unwrap()
+}
+
+/// Fixes the nodes at z = 0 and stretches the rest along z by 10 % (so it moves).
+fn hanging(mut obj: DeformableObject) -> DeformableObject {
+    obj.fix_nodes_where(|p| p.z < 1e-6);
+    for p in obj.nodes_mut().positions_mut() {
+        p.z *= 1.1;
+        p.x += 0.01 * p.y;
+    }
+    obj
+}
+
+fn run(
+    obj: &mut DeformableObject,
+    integrator: Integrator,
+    params: &IntegratorParameters,
+    steps: u64,
+    pool: &rayon::ThreadPool,
+) -> Result<(), DynamicsError> {
+    let mut ws = DynamicsWorkspace::new();
+    for step in 0..steps {
+        let input = StepInput {
+            integrator,
+            parameters: params,
+            gravity: Vec3::new(0.0, 0.0, -9.81),
+            contacts: &[],
+            step,
+            object: 0,
+        };
+        step_object(obj, &input, &mut ws, pool)?;
+    }
+    Ok(())
+}
+
+fn bits(obj: &DeformableObject) -> Vec<[u32; 3]> {
+    obj.nodes()
+        .positions()
+        .iter()
+        .map(|p| p.to_array().map(f32::to_bits))
+        .collect()
+}
+
+#[test]
+fn one_and_two_threads_give_the_same_bits_after_twenty_steps() {
+    let base = hanging(block(7, 1e3, 1.0));
+    let (p1, p2) = (pool(1), pool(2));
+    for method in [ForceAccumulation::NodeGather, ForceAccumulation::SpringScratch] {
+        for integrator in [
+            Integrator::SemiImplicitEuler,
+            Integrator::Rk4,
+            Integrator::ImplicitEulerCg,
+        ] {
+            let params = IntegratorParameters {
+                dt: 1e-3,
+                force_accumulation: method,
+                ..Default::default()
+            };
+            let (mut a, mut b) = (base.clone(), base.clone());
+            run(&mut a, integrator, &params, 20, &p1).unwrap();
+            run(&mut b, integrator, &params, 20, &p2).unwrap();
+            assert_eq!(bits(&a), bits(&b), "{integrator} {method:?}");
+            assert_ne!(bits(&a), bits(&base));
+        }
+    }
+}
+
+#[test]
+fn node_gather_and_spring_scratch_agree() {
+    let obj = hanging(block(5, 1e3, 2.0));
+    let n = obj.nodes().len();
+    let v: Vec<Vec3> = (0..n).map(|i| Vec3::new(0.01 * i as f32, 0.0, -0.02)).collect();
+    let model = ForceModel::new(
+        obj.springs(),
+        obj.topology().node_springs(),
+        obj.nodes().masses(),
+        Vec3::new(0.0, 0.0, -9.81),
+        0.1,
+    );
+    let p = pool(2);
+    let mut fa = vec![Vec3::ZERO; n];
+    let mut fb = vec![Vec3::ZERO; n];
+    let mut scratch = Vec::new();
+    let x = obj.nodes().positions();
+    accumulate_forces(
+        &model,
+        ForceAccumulation::NodeGather,
+        x,
+        &v,
+        &mut fa,
+        &mut scratch,
+        &p,
+        |_, _, _, _| true,
+    );
+    accumulate_forces(
+        &model,
+        ForceAccumulation::SpringScratch,
+        x,
+        &v,
+        &mut fb,
+        &mut scratch,
+        &p,
+        |_, _, _, _| true,
+    );
+    let scale = fa.iter().map(|f| f.length()).fold(0.0, f32::max);
+    for i in 0..n {
+        assert!(
+            (fa[i] - fb[i]).length() <= 1e-5 * scale,
+            "node {i}: {} vs {}",
+            fa[i],
+            fb[i]
+        );
+    }
+}
+
+#[test]
+fn spring_forces_conserve_momentum() {
+    let mut obj = block(4, 1e4, 3.0);
+    for (i, p) in obj.nodes_mut().positions_mut().iter_mut().enumerate() {
+        *p += Vec3::new((i % 7) as f32, (i % 3) as f32, (i % 5) as f32) * 0.01;
+    }
+    let n = obj.nodes().len();
+    let v: Vec<Vec3> = (0..n)
+        .map(|i| Vec3::new(0.0, 0.1 * (i % 4) as f32, 0.0))
+        .collect();
+    let model = ForceModel::new(
+        obj.springs(),
+        obj.topology().node_springs(),
+        obj.nodes().masses(),
+        Vec3::ZERO,
+        0.0,
+    );
+    let mut f = vec![Vec3::ZERO; n];
+    accumulate_forces(
+        &model,
+        ForceAccumulation::NodeGather,
+        obj.nodes().positions(),
+        &v,
+        &mut f,
+        &mut Vec::new(),
+        &pool(1),
+        |_, _, _, _| true,
+    );
+    let sum: glam::DVec3 = f.iter().map(|f| f.as_dvec3()).sum();
+    let mag: f64 = f.iter().map(|f| f.as_dvec3().length()).sum();
+    assert!(mag > 1.0);
+    assert!(sum.length() <= 1e-5 * mag, "net force {sum} of total {mag}");
+}
+
+#[test]
+fn an_unstretched_free_block_falls_with_gravity() {
+    let mut obj = block(3, 1e3, 1.0);
+    let params = IntegratorParameters::with_dt(1e-3);
+    for integrator in [
+        Integrator::ExplicitEuler,
+        Integrator::SemiImplicitEuler,
+        Integrator::Rk2,
+        Integrator::Rk4,
+        Integrator::ImplicitEulerCg,
+        Integrator::ImplicitEulerCholesky,
+    ] {
+        let mut o = obj.clone();
+        run(&mut o, integrator, &params, 100, &pool(1)).unwrap();
+        for v in o.nodes().velocities() {
+            assert!((v.z + 9.81 * 0.1).abs() < 1e-3, "{integrator}: {v}");
+            assert!(v.x.abs() < 1e-4 && v.y.abs() < 1e-4);
+        }
+    }
+    run(&mut obj, Integrator::SemiImplicitEuler, &params, 1, &pool(1)).unwrap();
+}
+
+#[test]
+fn fixed_nodes_never_move_under_any_integrator() {
+    let base = hanging(block(3, 1e3, 1.0));
+    let fixed: Vec<usize> = (0..base.nodes().len())
+        .filter(|&i| base.nodes().is_fixed(NodeId::new(i)))
+        .collect();
+    assert!(!fixed.is_empty());
+    for integrator in Integrator::ALL {
+        let mut o = base.clone();
+        run(
+            &mut o,
+            integrator,
+            &IntegratorParameters::with_dt(1e-3),
+            30,
+            &pool(2),
+        )
+        .unwrap();
+        for &i in &fixed {
+            assert_eq!(
+                o.nodes().positions()[i],
+                base.nodes().positions()[i],
+                "{integrator}"
+            );
+        }
+        assert!(o.nodes().positions().iter().all(|p| p.is_finite()));
+        assert_ne!(bits(&o), bits(&base), "{integrator} moved nothing");
+    }
+}
+
+#[test]
+fn rk4_conserves_energy_of_an_undamped_oscillating_block() {
+    let mut obj = block(3, 1e3, 0.0);
+    for p in obj.nodes_mut().positions_mut() {
+        p.z *= 1.1;
+    }
+    let energy = |o: &DeformableObject| {
+        let m = ForceModel::new(
+            o.springs(),
+            o.topology().node_springs(),
+            o.nodes().masses(),
+            Vec3::ZERO,
+            0.0,
+        );
+        total_energy(&m, o.nodes().positions(), o.nodes().velocities())
+    };
+    let e0 = energy(&obj);
+    let mut ws = DynamicsWorkspace::new();
+    let params = IntegratorParameters::with_dt(2e-4);
+    let p = pool(1);
+    let mut max_dev = 0.0f64;
+    for step in 0..500 {
+        let input = StepInput {
+            integrator: Integrator::Rk4,
+            parameters: &params,
+            gravity: Vec3::ZERO,
+            contacts: &[],
+            step,
+            object: 0,
+        };
+        step_object(&mut obj, &input, &mut ws, &p).unwrap();
+        max_dev = max_dev.max((energy(&obj) - e0).abs() / e0);
+    }
+    assert!(e0 > 0.0);
+    assert!(max_dev < 1e-3, "energy drift {max_dev}");
+}
+
+#[test]
+fn explicit_euler_diverges_where_implicit_euler_stays_stable() {
+    // Stiff: k = 1e6 with node masses ~ 0.4, dt = 5e-3 is ~ 10x the explicit limit.
+    let base = hanging(block(3, 1e6, 10.0));
+    let params = IntegratorParameters::with_dt(5e-3);
+    let p = pool(2);
+    for integrator in [
+        Integrator::ExplicitEuler,
+        Integrator::SemiImplicitEuler,
+        Integrator::Rk2,
+        Integrator::Rk4,
+    ] {
+        let mut o = base.clone();
+        let mut ws = DynamicsWorkspace::new();
+        let mut failed = None;
+        for step in 0..2000 {
+            let before = bits(&o);
+            let vbefore = o.nodes().velocities().to_vec();
+            let input = StepInput {
+                integrator,
+                parameters: &params,
+                gravity: Vec3::ZERO,
+                contacts: &[],
+                step,
+                object: 0,
+            };
+            if let Err(e) = step_object(&mut o, &input, &mut ws, &p) {
+                assert_eq!(bits(&o), before, "rejected step changed positions");
+                assert_eq!(o.nodes().velocities(), &vbefore[..]);
+                failed = Some(e);
+                break;
+            }
+        }
+        match failed {
+            Some(DynamicsError::NonFinite {
+                object: 0,
+                node,
+                step,
+                ..
+            }) => {
+                assert!((node as usize) < o.nodes().len());
+                assert!(step > 0);
+            }
+            other => panic!("{integrator} should diverge, got {other:?}"),
+        }
+        o.assert_well_formed();
+    }
+    for integrator in [Integrator::ImplicitEulerCg, Integrator::ImplicitEulerCholesky] {
+        let mut o = base.clone();
+        run(&mut o, integrator, &params, 100, &p).unwrap();
+        let max = o
+            .nodes()
+            .positions()
+            .iter()
+            .map(|p| p.length())
+            .fold(0.0, f32::max);
+        assert!(max < 3.0, "{integrator} blew up: {max}");
+        let vmax = o
+            .nodes()
+            .velocities()
+            .iter()
+            .map(|v| v.length())
+            .fold(0.0, f32::max);
+        assert!(vmax < 1.0, "{integrator}: velocity {vmax}");
+    }
+}
+
+#[test]
+fn cg_and_cholesky_give_the_same_step() {
+    let base = hanging(block(4, 1e4, 5.0));
+    let params = IntegratorParameters {
+        dt: 1e-2,
+        cg_tolerance: 1e-7,
+        cg_max_iterations: 2000,
+        ..Default::default()
+    };
+    let (mut a, mut b) = (base.clone(), base.clone());
+    run(&mut a, Integrator::ImplicitEulerCg, &params, 1, &pool(1)).unwrap();
+    run(&mut b, Integrator::ImplicitEulerCholesky, &params, 1, &pool(1)).unwrap();
+    let scale = base
+        .nodes()
+        .velocities()
+        .iter()
+        .chain(b.nodes().velocities())
+        .map(|v| v.length())
+        .fold(0.0, f32::max);
+    assert!(scale > 1e-3);
+    for (va, vb) in a.nodes().velocities().iter().zip(b.nodes().velocities()) {
+        assert!((*va - *vb).length() <= 1e-3 * scale, "{va} vs {vb}");
+    }
+}
+
+#[test]
+fn cholesky_symbolic_factorization_is_reused_until_the_epoch_changes() {
+    let mut obj = hanging(block(3, 1e4, 1.0));
+    let params = IntegratorParameters::with_dt(1e-2);
+    let p = pool(1);
+    let mut ws = DynamicsWorkspace::new();
+    let step = |obj: &mut DeformableObject, ws: &mut DynamicsWorkspace, i| {
+        let input = StepInput {
+            integrator: Integrator::ImplicitEulerCholesky,
+            parameters: &params,
+            gravity: Vec3::ZERO,
+            contacts: &[],
+            step: i,
+            object: 0,
+        };
+        step_object(obj, &input, ws, &p).unwrap()
+    };
+    assert!(!step(&mut obj, &mut ws, 0).symbolic_reused);
+    assert!(step(&mut obj, &mut ws, 1).symbolic_reused);
+    assert!(step(&mut obj, &mut ws, 2).symbolic_reused);
+    assert_eq!(ws.symbolic_factorizations(), 1);
+    obj.rebuild_topology();
+    assert!(!step(&mut obj, &mut ws, 3).symbolic_reused);
+    assert!(step(&mut obj, &mut ws, 4).symbolic_reused);
+    assert_eq!(ws.symbolic_factorizations(), 2);
+    // A change of the fixed set changes the system's unknowns: rebuilt too.
+    obj.nodes_mut().set_flags(NodeId::new(40), NodeFlags::FIXED, true);
+    assert!(!step(&mut obj, &mut ws, 5).symbolic_reused);
+    assert_eq!(ws.symbolic_factorizations(), 3);
+}
+
+#[test]
+fn ordered_quasi_static_updates_only_nodes_near_the_contact() {
+    let mut obj = block(8, 1e3, 0.0);
+    obj.fix_nodes_where(|p| p.z < 1e-6);
+    // Push one top node down: the contact.
+    let top = (0..obj.nodes().len())
+        .max_by(|&a, &b| {
+            let (pa, pb) = (obj.nodes().positions()[a], obj.nodes().positions()[b]);
+            (pa.z - (pa.x - 0.5).abs() - (pa.y - 0.5).abs())
+                .total_cmp(&(pb.z - (pb.x - 0.5).abs() - (pb.y - 0.5).abs()))
+        })
+        .unwrap();
+    obj.nodes_mut().positions_mut()[top].z -= 0.05;
+    let params = IntegratorParameters {
+        quasi_static_threshold: 1e-3,
+        quasi_static_iterations: 3,
+        ..Default::default()
+    };
+    let mut ws = DynamicsWorkspace::new();
+    let contacts = [top as u32];
+    let input = StepInput {
+        integrator: Integrator::OrderedQuasiStatic,
+        parameters: &params,
+        gravity: Vec3::ZERO,
+        contacts: &contacts,
+        step: 0,
+        object: 0,
+    };
+    let before = obj.nodes().positions().to_vec();
+    let r = step_object(&mut obj, &input, &mut ws, &pool(1)).unwrap();
+    let moved = (0..before.len())
+        .filter(|&i| obj.nodes().positions()[i] != before[i])
+        .count();
+    assert!(r.nodes_updated > 1, "{r:?}");
+    assert!(
+        r.nodes_updated < obj.nodes().len() / 4,
+        "updated {} of {}",
+        r.nodes_updated,
+        obj.nodes().len()
+    );
+    assert_eq!(moved, r.nodes_updated);
+    // With a zero threshold it spreads to every mobile node.
+    let params0 = IntegratorParameters {
+        quasi_static_threshold: 0.0,
+        quasi_static_iterations: 1,
+        ..params
+    };
+    let input0 = StepInput {
+        parameters: &params0,
+        ..input
+    };
+    let r0 = step_object(&mut obj, &input0, &mut ws, &pool(1)).unwrap();
+    let mobile = obj.nodes().inv_masses().iter().filter(|&&w| w > 0.0).count();
+    assert_eq!(r0.nodes_updated, mobile);
+}
+
+#[test]
+fn quasi_static_methods_reach_the_static_equilibrium() {
+    let m = sheet(6, 6, 1.0, 1.0);
+    let mut obj = SurfaceBuilder::new(m.positions, m.triangles)
+        .material(SpringMaterial {
+            stiffness: 1e3,
+            damping: 0.0,
+            ..Default::default()
+        })
+        .build()
+        .unwrap();
+    obj.fix_nodes_where(|p| p.y > 1.0 - 1e-6);
+    for integrator in [Integrator::QuasiStatic, Integrator::OrderedQuasiStatic] {
+        let mut o = obj.clone();
+        let params = IntegratorParameters {
+            quasi_static_iterations: 50,
+            ..Default::default()
+        };
+        let mut ws = DynamicsWorkspace::new();
+        for step in 0..60 {
+            let input = StepInput {
+                integrator,
+                parameters: &params,
+                gravity: Vec3::new(0.0, -9.81, 0.0),
+                contacts: &[],
+                step,
+                object: 0,
+            };
+            step_object(&mut o, &input, &mut ws, &pool(2)).unwrap();
+        }
+        let model = ForceModel::new(
+            o.springs(),
+            o.topology().node_springs(),
+            o.nodes().masses(),
+            Vec3::new(0.0, -9.81, 0.0),
+            0.0,
+        );
+        let n = o.nodes().len();
+        let mut f = vec![Vec3::ZERO; n];
+        accumulate_forces(
+            &model,
+            ForceAccumulation::NodeGather,
+            o.nodes().positions(),
+            &vec![Vec3::ZERO; n],
+            &mut f,
+            &mut Vec::new(),
+            &pool(1),
+            |_, _, _, _| true,
+        );
+        let weight = 9.81 * o.total_mass() as f32 / n as f32;
+        let resid = (0..n)
+            .filter(|&i| o.nodes().inv_masses()[i] > 0.0)
+            .map(|i| f[i].length())
+            .fold(0.0, f32::max);
+        assert!(
+            resid < 1e-2 * weight,
+            "{integrator}: residual {resid} vs node weight {weight}"
+        );
+        let sag = obj
+            .nodes()
+            .positions()
+            .iter()
+            .zip(o.nodes().positions())
+            .map(|(a, b)| a.y - b.y)
+            .fold(0.0, f32::max);
+        assert!(sag > 1e-4, "{integrator}: the sheet did not sag ({sag})");
+    }
+}
+
+#[test]
+fn non_finite_state_is_rejected_naming_node_and_step() {
+    let mut obj = block(3, 1e3, 1.0);
+    let params = IntegratorParameters::with_dt(1e-3);
+    let p = pool(2);
+    for integrator in Integrator::ALL {
+        let mut o = obj.clone();
+        run(&mut o, integrator, &params, 3, &p).unwrap();
+        o.nodes_mut().velocities_mut()[0] = Vec3::new(f32::NAN, 0.0, 0.0);
+        let before = o.nodes().positions().to_vec();
+        let mut ws = DynamicsWorkspace::new();
+        let input = StepInput {
+            integrator,
+            parameters: &params,
+            gravity: Vec3::ZERO,
+            contacts: &[],
+            step: 3,
+            object: 2,
+        };
+        match step_object(&mut o, &input, &mut ws, &p) {
+            Err(DynamicsError::NonFinite {
+                object: 2,
+                node: 0,
+                step: 3,
+                ..
+            }) => {}
+            Err(DynamicsError::SolverFailed { step: 3, .. }) if integrator.is_implicit() => {}
+            // Quasi-static methods ignore velocities and reset them: the NaN is cleared.
+            Ok(_) if integrator.is_quasi_static() => continue,
+            other => panic!("{integrator}: {other:?}"),
+        }
+        assert_eq!(o.nodes().positions(), &before[..]);
+    }
+    obj.nodes_mut().positions_mut()[5].y = f32::INFINITY;
+    let input = StepInput {
+        integrator: Integrator::QuasiStatic,
+        parameters: &params,
+        gravity: Vec3::ZERO,
+        contacts: &[],
+        step: 9,
+        object: 0,
+    };
+    let e = step_object(&mut obj, &input, &mut DynamicsWorkspace::new(), &p).unwrap_err();
+    assert!(matches!(e, DynamicsError::NonFinite { step: 9, .. }), "{e}");
+}
+
+#[test]
+fn invalid_parameters_are_reported() {
+    let mut obj = block(1, 1e3, 1.0);
+    for params in [
+        IntegratorParameters::with_dt(0.0),
+        IntegratorParameters::with_dt(f32::NAN),
+        IntegratorParameters {
+            cg_tolerance: -1.0,
+            ..Default::default()
+        },
+    ] {
+        let input = StepInput {
+            integrator: Integrator::Rk4,
+            parameters: &params,
+            gravity: Vec3::ZERO,
+            contacts: &[],
+            step: 0,
+            object: 0,
+        };
+        let e = step_object(&mut obj, &input, &mut DynamicsWorkspace::new(), &pool(1)).unwrap_err();
+        assert!(matches!(e, DynamicsError::InvalidParameter { .. }), "{e}");
+    }
+}
+
+#[test]
+fn integrator_names_round_trip_through_from_str() {
+    for i in Integrator::ALL {
+        assert_eq!(i.name().parse::<Integrator>().unwrap(), i);
+    }
+    assert!("leapfrog".parse::<Integrator>().is_err());
+    assert_eq!(
+        "Semi-Implicit-Euler".parse::<Integrator>().unwrap(),
+        Integrator::SemiImplicitEuler
+    );
+}
+
+mod extremes;

@@ -39,7 +39,13 @@ impl DynamicsWorkspace {
 
     /// Grows the node buffers to `n` entries (no-op once they are big enough).
     pub(crate) fn ensure_nodes(&mut self, n: usize) {
-        for b in [&mut self.xt, &mut self.vt, &mut self.dx, &mut self.dv, &mut self.f] {
+        for b in [
+            &mut self.xt,
+            &mut self.vt,
+            &mut self.dx,
+            &mut self.dv,
+            &mut self.f,
+        ] {
             if b.len() != n {
                 b.resize(n, Vec3::ZERO);
             }

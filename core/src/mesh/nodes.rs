@@ -252,6 +252,7 @@ impl NodeSet {
     /// The columns the dynamics kernels use, split borrows: (positions, velocities,
     /// forces, masses, inverse masses).
     #[inline]
+    #[allow(clippy::type_complexity)]
     pub fn dynamics_columns_mut(&mut self) -> (&mut [Vec3], &mut [Vec3], &mut [Vec3], &[f32], &[f32]) {
         (
             &mut self.position,

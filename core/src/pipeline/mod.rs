@@ -81,7 +81,13 @@ impl Pipeline {
     pub fn step(&mut self, scene: &mut Scene) -> Result<StepReport, DynamicsError> {
         let step = scene.steps();
         let mut durations = [Duration::ZERO; Stage::COUNT];
-        for stage in [Stage::ToolKinematics, Stage::Collision, Stage::Response, Stage::Cut, Stage::ObjectUpdate] {
+        for stage in [
+            Stage::ToolKinematics,
+            Stage::Collision,
+            Stage::Response,
+            Stage::Cut,
+            Stage::ObjectUpdate,
+        ] {
             // Empty until the tool, collision and cutting modules land.
             let t = Instant::now();
             durations[stage as usize] = t.elapsed();
