@@ -9,6 +9,7 @@ mod stages;
 
 pub use stages::{PipelineBuildError, Stage, StageTimers, StepCounters};
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::dynamics::{DynamicsError, DynamicsWorkspace, StepInput, step_object};
@@ -32,7 +33,7 @@ pub struct StepReport {
 /// The owner of the simulation's threads and scratch memory.
 #[derive(Debug)]
 pub struct Pipeline {
-    pool: rayon::ThreadPool,
+    pool: Arc<rayon::ThreadPool>,
     workspaces: Vec<DynamicsWorkspace>,
     timers: StageTimers,
     counters: StepCounters,
@@ -47,7 +48,7 @@ impl Pipeline {
             .build()
             .map_err(|e| PipelineBuildError::ThreadPool(e.to_string()))?;
         Ok(Self {
-            pool,
+            pool: Arc::new(pool),
             workspaces: Vec::new(),
             timers: StageTimers::default(),
             counters: StepCounters::default(),
@@ -58,6 +59,14 @@ impl Pipeline {
     pub fn pool(&self) -> &rayon::ThreadPool {
         &self.pool
     }
+    /// Runs `f` on one of the pipeline's own worker threads, so that every kernel it
+    /// starts runs on the pool without a hand-over per step (use it around a loop of
+    /// [`Self::step`] calls on small scenes, where the hand-over dominates).
+    pub fn run<R: Send>(&mut self, f: impl FnOnce(&mut Self) -> R + Send) -> R {
+        let pool = Arc::clone(&self.pool);
+        pool.install(|| f(self))
+    }
+
     /// Number of worker threads.
     pub fn threads(&self) -> usize {
         self.pool.current_num_threads()
@@ -94,7 +103,8 @@ impl Pipeline {
         }
 
         let t = Instant::now();
-        let result = self.dynamics(scene, step);
+        let pool = Arc::clone(&self.pool);
+        let result = pool.install(|| self.dynamics(scene, step));
         durations[Stage::Dynamics as usize] = t.elapsed();
 
         let t = Instant::now();
