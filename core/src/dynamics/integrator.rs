@@ -125,12 +125,13 @@ impl FromStr for Integrator {
 #[serde(rename_all = "snake_case")]
 pub enum ForceAccumulation {
     /// Each node walks its springs and recomputes each spring's force from its own
-    /// end (every spring is evaluated twice, no scratch traffic). The default: it
-    /// measured faster on the 100k- and 1M-tet blocks (see `docs/bench/dynamics.md`).
-    #[default]
+    /// end (every spring is evaluated twice, no scratch traffic).
     NodeGather,
     /// Spring forces are computed once into a scratch column (in parallel), then
-    /// gathered per node in node→spring CSR order.
+    /// gathered per node in node→spring CSR order. The default: it measured 1.2–1.4×
+    /// faster than [`Self::NodeGather`] on the 10k-, 100k- and 1M-tet blocks (see
+    /// `docs/bench/dynamics.md`).
+    #[default]
     SpringScratch,
 }
 
@@ -153,7 +154,7 @@ pub struct IntegratorParameters {
     pub quasi_static_threshold: f32,
     /// Relaxation factor of the quasi-static sweeps (0 < ω < 1 for Jacobi); default 0.9.
     pub quasi_static_relaxation: f32,
-    /// How spring forces are summed; default [`ForceAccumulation::NodeGather`].
+    /// How spring forces are summed; default [`ForceAccumulation::SpringScratch`].
     pub force_accumulation: ForceAccumulation,
 }
 
@@ -167,7 +168,7 @@ impl Default for IntegratorParameters {
             quasi_static_iterations: 10,
             quasi_static_threshold: 1e-6,
             quasi_static_relaxation: 0.9,
-            force_accumulation: ForceAccumulation::NodeGather,
+            force_accumulation: ForceAccumulation::SpringScratch,
         }
     }
 }
