@@ -24,7 +24,10 @@ const DT: f32 = 1e-4;
 
 fn block(n: usize) -> DeformableObject {
     let m = tet_block(n, 1.0);
-    let mut o = VolumeBuilder::new(m.positions, m.tets).density(1000.0).build().unwrap();
+    let mut o = VolumeBuilder::new(m.positions, m.tets)
+        .density(1000.0)
+        .build()
+        .unwrap();
     o.fix_nodes_where(|p| p.z < 1e-6);
     for (i, p) in o.nodes_mut().positions_mut().iter_mut().enumerate() {
         p.z *= 1.01 + 1e-3 * (i % 5) as f32;
@@ -33,7 +36,10 @@ fn block(n: usize) -> DeformableObject {
 }
 
 fn pool(threads: usize) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap()
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
 }
 
 /// Median-ish time of `f` over `iters`, run on `pool` (one hand-over per batch).
@@ -77,7 +83,16 @@ fn dynamics(c: &mut Criterion) {
                 g.bench_function(id, |b| {
                     b.iter_custom(|iters| {
                         timed(p, iters, || {
-                            accumulate_forces(&model, method, x, v, &mut out, &mut scratch, p, |_, _, _, _| true);
+                            accumulate_forces(
+                                &model,
+                                method,
+                                x,
+                                v,
+                                &mut out,
+                                &mut scratch,
+                                p,
+                                |_, _, _, _| true,
+                            );
                         })
                     })
                 });
@@ -109,7 +124,9 @@ fn dynamics(c: &mut Criterion) {
             }
         }
         let mut naive = NaiveSystem::from_object(&base, GRAVITY);
-        g.bench_function(BenchmarkId::new("naive_aos_step", "1t"), |b| b.iter(|| naive.step(DT)));
+        g.bench_function(BenchmarkId::new("naive_aos_step", "1t"), |b| {
+            b.iter(|| naive.step(DT))
+        });
         g.finish();
     }
 

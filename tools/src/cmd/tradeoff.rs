@@ -9,7 +9,7 @@
 //! the reference conserves energy), and whether the run diverged (a rejected step or a
 //! node more than 10 units from where it started). Each explicit method's stability
 //! limit is found by bisection on dt (stable = no divergence over the problem's duration,
-//! capped at 20000 steps, 2000 with `--quick`), and implicit Euler is run at 10× and
+//! capped at 4000 steps, 2000 with `--quick`), and implicit Euler is run at 10× and
 //! 100× the largest of those limits.
 
 mod plot;
@@ -226,7 +226,7 @@ fn run_problem(
     let factors: &[f64] = if quick {
         &[0.125, 0.5, 2.0, 16.0]
     } else {
-        &[1.0 / 16.0, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 16.0, 64.0]
+        &[0.125, 0.5, 1.0, 2.0, 4.0, 16.0, 64.0]
     };
     let mut runs = Vec::new();
     for &integrator in integrators {
@@ -257,7 +257,7 @@ fn run_problem(
         }
     }
 
-    let stab_steps = if quick { 2000 } else { 20000 };
+    let stab_steps = if quick { 2000 } else { 4000 };
     let stability_limits: Vec<Limit> = integrators
         .iter()
         .filter(|i| i.is_explicit())

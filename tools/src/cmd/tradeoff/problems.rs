@@ -60,14 +60,14 @@ fn hanging_sheet(cells: usize, stiffness: impl Fn(Vec3) -> f32) -> DeformableObj
 
 /// The three problems (smaller and shorter with `quick`).
 pub fn problems(quick: bool) -> Vec<Problem> {
-    let cells = if quick { 4 } else { 10 };
+    let cells = if quick { 4 } else { 8 };
     let sheet = Problem {
         name: "hanging_sheet",
         description: "1x1 sheet fixed along its top edge, hanging under gravity (in its plane) to static equilibrium",
         object: hanging_sheet(cells, |_| 1e3),
         gravity: Vec3::new(0.0, -9.81, 0.0),
         drag: 20.0,
-        duration: if quick { 1.0 } else { 2.0 },
+        duration: 1.0,
         stiffness_ratio: 1.0,
         equilibrium: true,
     };
@@ -102,7 +102,7 @@ pub fn problems(quick: bool) -> Vec<Problem> {
         object: hanging_sheet(cells, |c| if c.x < 0.5 { 1e2 } else { 1e6 }),
         gravity: Vec3::new(0.0, -9.81, 0.0),
         drag: 20.0,
-        duration: if quick { 0.1 } else { 0.3 },
+        duration: if quick { 0.1 } else { 0.2 },
         stiffness_ratio: 1e4,
         equilibrium: false,
     };
