@@ -29,14 +29,28 @@ pub fn voronoi_area(p: u32, fan: &[[u32; 3]], rest: impl Fn(u32) -> Vec3) -> f64
     a
 }
 
-/// New masses for `areas` sharing `total` in proportion; `None` when the areas sum to
-/// zero or are not finite.
+/// Smallest share of a node in a redistribution, as a fraction of the mean share of the
+/// affected nodes: 0.1.
+///
+/// A sliver left by a cut gives a node almost no Voronoi area, hence almost no mass, and
+/// an explicit integrator's stable step shrinks with `sqrt(m / k)`: one such node makes a
+/// whole simulation diverge. Raising such shares to this floor (and renormalising, so
+/// the total is still conserved exactly) moves a negligible amount of mass between
+/// neighbours and keeps the stable step of the mesh. Nodes above the floor keep shares
+/// proportional to their areas.
+pub const MIN_MASS_SHARE: f64 = 0.1;
+
+/// New masses for `areas` sharing `total` in proportion (each share at least
+/// [`MIN_MASS_SHARE`] of the mean); `None` when the areas sum to zero or are not finite.
 pub fn redistribute(total: f64, areas: &[f64]) -> Option<Vec<f32>> {
     let sum: f64 = areas.iter().sum();
     if !(sum > 0.0 && sum.is_finite() && total.is_finite()) {
         return None;
     }
-    Some(areas.iter().map(|&a| (total * a / sum) as f32).collect())
+    let floor = MIN_MASS_SHARE * sum / areas.len() as f64;
+    let shares: Vec<f64> = areas.iter().map(|&a| a.max(floor)).collect();
+    let ssum: f64 = shares.iter().sum();
+    Some(shares.iter().map(|&a| (total * a / ssum) as f32).collect())
 }
 
 /// Plans the new masses of every node a re-mesh touches.

@@ -232,7 +232,7 @@ pub fn solve_cg(
         for it in 0..p.cg_max_iterations {
             apply(model, iw, w, dt, pool);
             let pq = dot(&iw.p, &iw.q, &mut iw.partials, pool);
-            if !(pq > 0.0) {
+            if pq.is_nan() || pq <= 0.0 {
                 break;
             }
             let alpha = (rz / pq) as f32;
