@@ -227,7 +227,7 @@ impl SurfaceBuilder {
                 .length_squared()
                 .max((c - b).length_squared())
                 .max((a - c).length_squared()) as f64;
-            if !(area > DEGENERATE_REL * l2) {
+            if area.is_nan() || area <= DEGENERATE_REL * l2 {
                 return Err(MeshBuildError::DegenerateElement {
                     element: e,
                     measure: area,
@@ -397,7 +397,7 @@ impl VolumeBuilder {
                 .iter()
                 .map(|e| (p[t[e[0]] as usize] - p[t[e[1]] as usize]).length() as f64)
                 .fold(0.0, f64::max);
-            if !(v.abs() > DEGENERATE_REL * l * l * l) {
+            if v.is_nan() || v.abs() <= DEGENERATE_REL * l * l * l {
                 return Err(MeshBuildError::DegenerateElement {
                     element: e,
                     measure: v,

@@ -147,7 +147,8 @@ pub fn serve(
             m.f0 = f.f0;
             m.k = f.k;
             m.x0 = f.x0;
-            m.contact_flags = (f.touching as u32) * contact::TOUCHING | (f.cutting as u32) * contact::CUTTING;
+            m.contact_flags =
+                if f.touching { contact::TOUCHING } else { 0 } | if f.cutting { contact::CUTTING } else { 0 };
             endpoint.publish_force(&m).context("publishing a force model")?;
         }
         if last_status.elapsed() >= Duration::from_millis(50) {

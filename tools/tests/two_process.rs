@@ -1,0 +1,240 @@
+//! Two-process tests: the real `incise serve` / `incise demo` and the real
+//! `incise-haptic-loop` binary, talking over real iceoryx2 shared memory, each test
+//! under its own session name so they run in parallel.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn incise() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_incise"))
+}
+
+/// `incise-haptic-loop` is built next to `incise` by `cargo test --workspace`.
+fn haptic_loop() -> Command {
+    let exe = Path::new(env!("CARGO_BIN_EXE_incise")).with_file_name("incise-haptic-loop");
+    assert!(
+        exe.is_file(),
+        "{} is missing: run the workspace tests (cargo test --workspace) so it is built",
+        exe.display()
+    );
+    Command::new(exe)
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn tmp(test: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("incise-2p-{}-{test}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn session(test: &str) -> String {
+    format!("t{}-{test}", std::process::id())
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap()
+}
+
+/// A static sheet scene (no gravity) cut by one scalpel, as `incise cut` sees it.
+fn sheet_scene(dir: &Path) -> PathBuf {
+    let p = dir.join("sheet.toml");
+    let mesh = repo().join("data/sheet_100mm.obj");
+    std::fs::write(
+        &p,
+        format!(
+            "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, 0.0]\n\n\
+             [[objects]]\nmesh = {:?}\nkind = \"surface\"\n\n[[tools]]\nid = 0\nkind = \"scalpel\"\n",
+            mesh.display().to_string()
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn wait_with_timeout(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let end = Instant::now() + limit;
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        if Instant::now() > end {
+            let _ = child.kill();
+            panic!("process did not finish within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
+    let dir = tmp("same-cut");
+    let stroke = repo().join("data/strokes/sheet_scalpel.csv");
+    // Offline reference.
+    let offline = dir.join("offline.json");
+    let st = incise()
+        .args(["cut", "--mesh"])
+        .arg(repo().join("data/sheet_100mm.obj"))
+        .args(["--tool", "scalpel", "--path"])
+        .arg(&stroke)
+        .arg("--json")
+        .arg(&offline)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    // Two processes.
+    let s = session("same");
+    let served = dir.join("served.json");
+    let mut core = incise()
+        .arg("serve")
+        .arg(sheet_scene(&dir))
+        .args(["--session", &s, "--exit-when-stroke-ends", "--duration", "60"])
+        .arg("--out")
+        .arg(dir.join("out"))
+        .arg("--json")
+        .arg(&served)
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut haptic = haptic_loop()
+        .args(["--session", &s, "--device"])
+        .arg(format!("scripted:{}", stroke.display()))
+        .arg("--stats")
+        .arg(dir.join("haptic.json"))
+        .spawn()
+        .unwrap();
+    assert!(wait_with_timeout(&mut haptic, Duration::from_secs(60)).success());
+    assert!(wait_with_timeout(&mut core, Duration::from_secs(60)).success());
+    let a = json(&offline);
+    let b = json(&served);
+    assert!(a["primitives_cut"].as_u64().unwrap() > 10);
+    assert_eq!(
+        a["primitives_cut"], b["totals"]["primitives_cut"],
+        "offline {a}\nserved {b}"
+    );
+    assert_eq!(a["primitives_created"], b["totals"]["primitives_created"]);
+    assert_eq!(b["serve"]["tool_states_rejected"], 0);
+    assert!(b["serve"]["force_models_sent"].as_u64().unwrap() > 0);
+    // The served mesh passes `incise check` and is split in two like the offline one.
+    let check = dir.join("check.json");
+    let st = incise()
+        .arg("check")
+        .arg(dir.join("out/object0.obj"))
+        .arg("--json")
+        .arg(&check)
+        .status()
+        .unwrap();
+    assert!(st.success(), "the served cut mesh fails incise check");
+    assert_eq!(json(&check)["components"], a["components_after"]);
+}
+
+#[test]
+fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconnects() {
+    let dir = tmp("restart");
+    let s = session("restart");
+    let stroke = repo().join("data/strokes/sheet_scalpel.csv");
+    let served = dir.join("served.json");
+    let mut core = incise()
+        .arg("serve")
+        .arg(sheet_scene(&dir))
+        .args(["--session", &s, "--duration", "6"])
+        .arg("--json")
+        .arg(&served)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .stdin(Stdio::null())
+        .spawn()
+        .unwrap();
+    let spawn = || {
+        haptic_loop()
+            .args(["--session", &s, "--device"])
+            .arg(format!("scripted:{}", stroke.display()))
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut first = spawn();
+    std::thread::sleep(Duration::from_millis(1200));
+    first.kill().unwrap();
+    let _ = first.wait();
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        core.try_wait().unwrap().is_none(),
+        "the core died with the haptic process"
+    );
+    let mut second = spawn();
+    assert!(wait_with_timeout(&mut second, Duration::from_secs(30)).success());
+    assert!(wait_with_timeout(&mut core, Duration::from_secs(30)).success());
+    let b = json(&served);
+    assert!(b["serve"]["peer_restarts"].as_u64().unwrap() >= 1, "{b}");
+    let check = incise()
+        .arg("check")
+        .arg(dir.join("out/object0.obj"))
+        .status()
+        .unwrap();
+    assert!(check.success(), "mesh after a haptic restart fails incise check");
+}
+
+#[test]
+fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_named() {
+    let dir = tmp("version");
+    let s = session("version");
+    let mut core = incise()
+        .arg("serve")
+        .arg(sheet_scene(&dir))
+        .args(["--session", &s, "--duration", "8"])
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = haptic_loop()
+        .args([
+            "--session",
+            &s,
+            "--device",
+            "null",
+            "--duration",
+            "3",
+            "--protocol-version",
+            "42",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(3), "haptic loop should be refused");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("v1") && err.contains("v42"), "{err}");
+    let st = wait_with_timeout(&mut core, Duration::from_secs(30));
+    let mut text = String::new();
+    use std::io::Read;
+    core.stderr.take().unwrap().read_to_string(&mut text).unwrap();
+    assert!(!st.success(), "the core should refuse the mismatched peer");
+    assert!(text.contains("v1") && text.contains("v42"), "{text}");
+}
+
+#[test]
+fn demo_cuts_the_bundled_liver_over_two_processes() {
+    let dir = tmp("demo");
+    let st = incise().args(["demo", "--out"]).arg(&dir).status().unwrap();
+    assert!(st.success());
+    let r = json(&dir.join("report.json"));
+    assert!(r["primitives_cut"].as_u64().unwrap() > 100, "{r}");
+    assert_eq!(r["well_formed"], true);
+    assert_eq!(r["conforming"], true);
+    let (m0, m1) = (
+        r["mass_before"].as_f64().unwrap(),
+        r["mass_after"].as_f64().unwrap(),
+    );
+    assert!(((m1 - m0) / m0).abs() < 1e-5);
+    assert!(r["haptic"]["ticks"].as_u64().unwrap() > 1000);
+    for f in ["liver.obj", "render.png", "report.json"] {
+        assert!(dir.join(f).is_file(), "{f} missing");
+    }
+}
