@@ -87,6 +87,9 @@ fn port_error(service: String, e: impl core::fmt::Debug) -> IpcError {
 }
 
 fn create_node() -> Result<Node<ipc::Service>, IpcError> {
+    // iceoryx2 warns on stderr that it found no config file and uses its defaults, which
+    // is what we want; keep its errors, let IOX2_LOG_LEVEL override.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()

@@ -185,16 +185,27 @@ fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconn
 
 #[test]
 fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_named() {
+    use std::io::{BufRead, BufReader};
     let dir = tmp("version");
     let s = session("version");
+    let served = dir.join("served.json");
     let mut core = incise()
         .arg("serve")
         .arg(sheet_scene(&dir))
-        .args(["--session", &s, "--duration", "8"])
+        .args(["--session", &s, "--duration", "4"])
+        .arg("--json")
+        .arg(&served)
         .stdin(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
+    // Start the mismatched peer once the core listens.
+    let mut lines = BufReader::new(core.stderr.take().unwrap()).lines();
+    for line in lines.by_ref() {
+        if line.unwrap().contains("waiting for incise-haptic-loop") {
+            break;
+        }
+    }
     let out = haptic_loop()
         .args([
             "--session",
@@ -211,12 +222,15 @@ fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_na
     assert_eq!(out.status.code(), Some(3), "haptic loop should be refused");
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("v1") && err.contains("v42"), "{err}");
+    let rest: Vec<String> = lines.map(|l| l.unwrap()).collect();
     let st = wait_with_timeout(&mut core, Duration::from_secs(30));
-    let mut text = String::new();
-    use std::io::Read;
-    core.stderr.take().unwrap().read_to_string(&mut text).unwrap();
-    assert!(!st.success(), "the core should refuse the mismatched peer");
-    assert!(text.contains("v1") && text.contains("v42"), "{text}");
+    assert!(st.success(), "the core keeps serving after refusing a peer");
+    let text = rest.join("\n");
+    assert!(
+        text.contains("refused") && text.contains("v1") && text.contains("v42"),
+        "{text}"
+    );
+    assert_eq!(json(&served)["serve"]["peers_refused"], 1);
 }
 
 #[test]

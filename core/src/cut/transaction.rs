@@ -539,9 +539,12 @@ pub(crate) fn apply(
         for &(e, l, ref m) in &plan.springs_add {
             springs.push(NodeId(e[0]), NodeId(e[1]), l, m);
         }
-        let gone: HashSet<usize> = plan.springs_remove.iter().copied().collect();
+        // A handful of springs out of the whole set: a sorted list beats hashing every id.
+        let mut gone: Vec<usize> = plan.springs_remove.clone();
+        gone.sort_unstable();
+        gone.dedup();
         if !gone.is_empty() {
-            springs.retain(|id| !gone.contains(&id.index()));
+            springs.retain(|id| gone.binary_search(&id.index()).is_err());
         }
         // Cutter state: groups.
         if let Some(g) = plan.main_group

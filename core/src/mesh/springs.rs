@@ -150,19 +150,24 @@ impl SpringSet {
         self.law.swap_remove(i);
     }
 
-    /// Keeps only the springs for which `keep(id)` is true, preserving order.
+    /// Keeps only the springs for which `keep(id)` is true, preserving order (one pass
+    /// over every column, in place).
     pub fn retain(&mut self, mut keep: impl FnMut(SpringId) -> bool) {
-        let mask: Vec<bool> = (0..self.len()).map(|i| keep(SpringId::new(i))).collect();
-        let mut it = mask.iter();
-        self.endpoints.retain(|_| *it.next().unwrap());
-        let mut it = mask.iter();
-        self.rest_length.retain(|_| *it.next().unwrap());
-        let mut it = mask.iter();
-        self.stiffness.retain(|_| *it.next().unwrap());
-        let mut it = mask.iter();
-        self.damping.retain(|_| *it.next().unwrap());
-        let mut it = mask.iter();
-        self.law.retain(|_| *it.next().unwrap());
+        let n = self.len();
+        let mut w = 0;
+        for r in 0..n {
+            if keep(SpringId::new(r)) {
+                if w != r {
+                    self.endpoints[w] = self.endpoints[r];
+                    self.rest_length[w] = self.rest_length[r];
+                    self.stiffness[w] = self.stiffness[r];
+                    self.damping[w] = self.damping[r];
+                    self.law[w] = self.law[r];
+                }
+                w += 1;
+            }
+        }
+        self.truncate(w);
     }
 
     /// Removes the springs at index `len` and above.

@@ -58,6 +58,8 @@ pub struct ServeReport {
     pub peer_restarts: u64,
     /// Whether a haptic peer ever connected.
     pub peer_connected: bool,
+    /// Haptic peers refused (protocol version mismatch, malformed hello).
+    pub peers_refused: u64,
     /// Why the loop ended.
     pub stop_reason: String,
 }
@@ -85,6 +87,7 @@ pub fn serve(
     let mut last_status = Instant::now();
     let mut last_progress = Instant::now();
     let mut status = Status::new(Role::Core, endpoint.hello().instance_id);
+    let mut last_refusal: Option<String> = None;
     loop {
         if stop() {
             report.stop_reason = "stopped by signal".into();
@@ -98,7 +101,16 @@ pub fn serve(
         match endpoint.poll_handshake() {
             Ok(PeerState::Connected(_)) => report.peer_connected = true,
             Ok(_) => {}
-            Err(e) => return Err(anyhow::Error::new(e).context("haptic peer refused")),
+            // A mismatched peer is refused (it gets the same error on its side) and
+            // reported once; the core keeps serving for a peer of the right version.
+            Err(e) => {
+                let msg = e.to_string();
+                if last_refusal.as_deref() != Some(msg.as_str()) {
+                    eprintln!("incise serve: refused a haptic peer: {msg}");
+                    report.peers_refused += 1;
+                    last_refusal = Some(msg);
+                }
+            }
         }
         if !report.peer_connected
             && let Some(t) = options.connect_timeout
