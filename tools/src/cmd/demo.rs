@@ -216,10 +216,10 @@ pub fn run(args: Args) -> Result<(), Failure> {
         "  haptic: {} ticks, {} missed deadlines, period p99 {} us, round trip p50 {} us p99 {} us, max |F| {} N",
         h["ticks"],
         h["missed_deadlines"],
-        h["period"]["p99"],
-        h["round_trip"]["p50"],
-        h["round_trip"]["p99"],
-        h["max_force"]
+        h["period_us"]["p99"],
+        h["round_trip_us"]["p50"],
+        h["round_trip_us"]["p99"],
+        h["force"]["max_n"]
     );
     for w in written {
         println!("  wrote {w}");
