@@ -252,3 +252,128 @@ fn demo_cuts_the_bundled_liver_over_two_processes() {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
 }
+
+/// Force log rows `(t, |F|, model_age_ms)` of `incise-haptic-loop --force-log`.
+fn force_log(path: &Path) -> Vec<(f64, f64, f64)> {
+    let text = std::fs::read_to_string(path).unwrap();
+    text.lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
+            (v[0], (v[1] * v[1] + v[2] * v[2] + v[3] * v[3]).sqrt(), v[4])
+        })
+        .collect()
+}
+
+#[test]
+fn killing_the_core_fades_the_haptic_force_to_zero_within_the_watchdog_and_never_past_the_limit() {
+    let dir = tmp("kill-core");
+    let s = session("killcore");
+    // A long slow stroke through the sheet so the core is cutting (force on) when it dies.
+    let stroke = dir.join("slow.csv");
+    let mut rows = vec!["t,px,py,pz,qx,qy,qz,qw,jaw".to_string()];
+    for i in 0..=100 {
+        let t = i as f64 * 0.05;
+        rows.push(format!("{t:.3},{:.3},50.3,10,0,0,0,1,0", -5.0 + 22.0 * t));
+    }
+    std::fs::write(&stroke, rows.join("\n") + "\n").unwrap();
+    let mut core = incise()
+        .arg("serve")
+        .arg(sheet_scene(&dir))
+        .args(["--session", &s, "--duration", "30"])
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let log = dir.join("force.csv");
+    let (limit, watchdog_ms) = (0.5f64, 50.0f64);
+    let mut haptic = haptic_loop()
+        .args(["--session", &s, "--device"])
+        .arg(format!("scripted:{}", stroke.display()))
+        .args(["--max-force", "0.5", "--watchdog-ms", "50", "--duration", "4"])
+        .arg("--force-log")
+        .arg(&log)
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2000));
+    core.kill().unwrap();
+    let _ = core.wait();
+    assert!(wait_with_timeout(&mut haptic, Duration::from_secs(30)).success());
+    let rows = force_log(&log);
+    assert!(rows.len() > 2000, "{} ticks logged", rows.len());
+    assert!(
+        rows.iter().any(|r| r.1 > 0.05),
+        "the core never rendered a force before it died"
+    );
+    for &(t, f, age) in &rows {
+        assert!(
+            f <= limit * (1.0 + 1e-5),
+            "t={t}: |F| = {f} over the limit {limit}"
+        );
+        // The log rounds the model age to whole milliseconds.
+        if age >= watchdog_ms + 1.0 {
+            assert!(f == 0.0, "t={t}: |F| = {f} with a model {age} ms old");
+        }
+    }
+    // After the core died, the force is zero from some tick on, to the end.
+    let last = rows.last().unwrap();
+    assert_eq!(last.1, 0.0);
+    assert!(last.2 >= watchdog_ms);
+}
+
+#[test]
+fn malformed_and_non_finite_tool_states_are_rejected_and_counted_never_simulated() {
+    use incise_ipc::{HapticEndpoint, Hello, Role, ToolState};
+    let dir = tmp("malformed");
+    let s = session("malformed");
+    let served = dir.join("served.json");
+    let mut core = incise()
+        .arg("serve")
+        .arg(sheet_scene(&dir))
+        .args(["--session", &s, "--duration", "3"])
+        .arg("--json")
+        .arg(&served)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut hello = Hello::new(Role::Haptic, &[0]);
+    hello.max_force = 5.0;
+    let mut ep = HapticEndpoint::connect(&s, hello).unwrap();
+    let start = Instant::now();
+    let mut seq = 1;
+    // A NaN pose, a non-unit quaternion and a wrong header, each a few times, moving the
+    // "tool" right through the sheet: none of it may cut.
+    while start.elapsed() < Duration::from_millis(1500) {
+        let x = -5.0 + 80.0 * start.elapsed().as_secs_f32();
+        let mut states = [
+            ToolState::new(0, seq, [f32::NAN, 50.0, 10.0], [0.0, 0.0, 0.0, 1.0], 0.0),
+            ToolState::new(0, seq + 1, [x, 50.0, 10.0], [0.0, 0.0, 0.5, 1.0], 0.0),
+            ToolState::new(0, seq + 2, [x, 50.0, 10.0], [0.0, 0.0, 0.0, 1.0], 0.0),
+        ];
+        states[2].header.protocol_version = 99;
+        for st in &states {
+            ep.publish_tool_state(st).unwrap();
+            let _ = ep.poll_handshake();
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        seq += 3;
+    }
+    drop(ep);
+    assert!(wait_with_timeout(&mut core, Duration::from_secs(30)).success());
+    let b = json(&served);
+    assert!(b["serve"]["tool_states_rejected"].as_u64().unwrap() > 10, "{b}");
+    assert_eq!(
+        b["totals"]["primitives_cut"], 0,
+        "a rejected state was simulated: {b}"
+    );
+    assert_eq!(b["totals"]["nodes_created"], 0);
+    let check = incise()
+        .arg("check")
+        .arg(dir.join("out/object0.obj"))
+        .status()
+        .unwrap();
+    assert!(check.success());
+}
