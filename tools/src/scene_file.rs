@@ -234,12 +234,7 @@ pub fn build_object(
     layer_thickness: Option<f32>,
     texture: bool,
 ) -> anyhow::Result<DeformableObject> {
-    let diag = {
-        let p = data.positions();
-        let lo = p.iter().fold(Vec3::splat(f32::MAX), |a, &b| a.min(b));
-        let hi = p.iter().fold(Vec3::splat(f32::MIN), |a, &b| a.max(b));
-        (hi - lo).length()
-    };
+    let diag = bbox_diagonal(data.positions());
     match (data, kind) {
         (MeshData::Volume(VolumeMesh { positions, tets }), "volume") => {
             Ok(VolumeBuilder::new(positions, tets)
@@ -321,10 +316,7 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
             obj.fix_nodes_where(|x| x.cmpge(lo).all() && x.cmple(hi).all());
         }
         if first_diag.is_none() {
-            let p = obj.nodes().rest_positions();
-            let lo = p.iter().fold(Vec3::splat(f32::MAX), |a, &b| a.min(b));
-            let hi = p.iter().fold(Vec3::splat(f32::MIN), |a, &b| a.max(b));
-            first_diag = Some((hi - lo).length());
+            first_diag = Some(bbox_diagonal(obj.nodes().rest_positions()));
         }
         names.push(sec.name.clone().unwrap_or_else(|| format!("object{i}")));
         scene.add_object(obj);
@@ -357,6 +349,16 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
         tools,
         threads: sim.threads,
     })
+}
+
+/// Length of the diagonal of the bounding box of `p` (0 for no point).
+fn bbox_diagonal(p: &[Vec3]) -> f32 {
+    if p.is_empty() {
+        return 0.0;
+    }
+    let lo = p.iter().fold(Vec3::splat(f32::MAX), |a, &b| a.min(b));
+    let hi = p.iter().fold(Vec3::splat(f32::MIN), |a, &b| a.max(b));
+    (hi - lo).length()
 }
 
 fn generate(g: &Generator) -> MeshData {

@@ -16,7 +16,7 @@ use glam::{Quat, Vec3};
 use incise_core::collision::{
     Aabb, Bvh, ExcludedFeatures, Primitives, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits,
 };
-use incise_core::cut::{CutHit, CutOutcome, CutParameters, Scalpel, SurfaceCutter};
+use incise_core::cut::{CutCounters, CutHit, CutOutcome, CutParameters, Scalpel, SurfaceCutter};
 use incise_core::mesh::ObjectKind;
 use incise_core::pipeline::Pipeline;
 use incise_core::scene::Scene;
@@ -90,6 +90,17 @@ pub struct SimTotals {
     pub rejected_poses: u64,
     /// Seconds in each stage, summed over steps.
     pub stage_seconds: StageSeconds,
+}
+
+impl SimTotals {
+    /// Adds what one cutter step did (its counters before and after, and its outcome).
+    fn add_cut(&mut self, before: &CutCounters, after: &CutCounters, out: &CutOutcome) {
+        self.primitives_cut += after.primitives_cut - before.primitives_cut;
+        self.primitives_created += after.primitives_created - before.primitives_created;
+        self.nodes_created += after.nodes_created - before.nodes_created;
+        self.skipped_cases += after.skipped_cases() - before.skipped_cases();
+        self.failed_remeshes += out.failures.len();
+    }
 }
 
 /// Per-stage time totals (seconds).
@@ -338,12 +349,7 @@ impl Simulation {
             patch_bvh(bvh, obj, &out);
             cut += t.elapsed();
             cutting |= out.primitives_cut > 0 || !cutter.records().is_empty();
-            let after = cutter.counters();
-            self.totals.primitives_cut += after.primitives_cut - before.primitives_cut;
-            self.totals.primitives_created += after.primitives_created - before.primitives_created;
-            self.totals.nodes_created += after.nodes_created - before.nodes_created;
-            self.totals.skipped_cases += after.skipped_cases() - before.skipped_cases();
-            self.totals.failed_remeshes += out.failures.len();
+            self.totals.add_cut(&before, cutter.counters(), &out);
         }
         self.totals.stage_seconds.collision += collision.as_secs_f64();
         self.totals.stage_seconds.cut += cut.as_secs_f64();
@@ -391,12 +397,7 @@ impl Simulation {
                 if let Some(bvh) = &mut self.bvhs[oi] {
                     patch_bvh(bvh, obj, &out);
                 }
-                let after = cutter.counters();
-                self.totals.primitives_cut += after.primitives_cut - before.primitives_cut;
-                self.totals.primitives_created += after.primitives_created - before.primitives_created;
-                self.totals.nodes_created += after.nodes_created - before.nodes_created;
-                self.totals.skipped_cases += after.skipped_cases() - before.skipped_cases();
-                self.totals.failed_remeshes += out.failures.len();
+                self.totals.add_cut(&before, cutter.counters(), &out);
             }
             tool.force = ToolForce::default();
         }
