@@ -35,6 +35,30 @@ pub enum CutHit {
     },
 }
 
+impl From<&crate::collision::SweptHit> for CutHit {
+    /// A collision hit of a triangle as a cut hit (the local numbering is the same).
+    fn from(h: &crate::collision::SweptHit) -> Self {
+        match *h {
+            crate::collision::SweptHit::Edge {
+                primitive,
+                local_edge,
+                crossing,
+            } => CutHit::Edge {
+                triangle: primitive as usize,
+                local_edge,
+                t: crossing.t,
+                s: crossing.s,
+            },
+            crate::collision::SweptHit::Face {
+                primitive, pierce, ..
+            } => CutHit::Face {
+                triangle: primitive as usize,
+                bary: pierce.bary,
+            },
+        }
+    }
+}
+
 impl CutHit {
     /// The triangle slot the hit concerns.
     pub fn triangle(&self) -> usize {

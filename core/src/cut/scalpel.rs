@@ -9,10 +9,8 @@
 
 use glam::{Quat, Vec3};
 
-use crate::collision::narrow::{SweptEdge, edge_vs_swept, segment_vs_triangle};
+use crate::collision::{ExcludedFeatures, SweptEdge, swept_hits_brute_force};
 use crate::cut::record::CutHit;
-use crate::mesh::elements::ElementFlags;
-use crate::mesh::geometry::TRI_EDGES;
 use crate::mesh::object::DeformableObject;
 
 /// A scalpel: one active edge.
@@ -42,44 +40,19 @@ impl Scalpel {
     }
 }
 
-/// The hits of an active edge swept from `e0 = (a0, b0)` to `e1 = (a1, b1)`.
+/// The hits of an active edge swept from `e0 = (a0, b0)` to `e1 = (a1, b1)` against every
+/// live triangle: the collision module's exact reference query
+/// ([`swept_hits_brute_force`], which skips features flagged excluded), as [`CutHit`]s.
+/// A BVH query ([`crate::collision::swept_hits`]) gives the same hits faster.
 pub fn sweep_hits(obj: &DeformableObject, e0: (Vec3, Vec3), e1: (Vec3, Vec3)) -> Vec<CutHit> {
-    let (a0, b0) = e0;
-    let (a1, b1) = e1;
-    let sweep = SweptEdge::new(a0, b0, a1, b1);
-    let lo = a0.min(b0).min(a1).min(b1);
-    let hi = a0.max(b0).max(a1).max(b1);
-    let x = obj.nodes().positions();
-    let tris = obj.triangles();
-    let mut out = Vec::new();
-    for (slot, t) in tris.iter() {
-        let p = t.map(|i| x[i as usize]);
-        let tlo = p[0].min(p[1]).min(p[2]);
-        let thi = p[0].max(p[1]).max(p[2]);
-        if tlo.cmpgt(hi).any() || thi.cmplt(lo).any() {
-            continue;
-        }
-        let flags = tris.flags(slot);
-        for (k, e) in TRI_EDGES.iter().enumerate() {
-            if flags.0 & (ElementFlags::EXCLUDED_BASE << k) != 0 {
-                continue;
-            }
-            if let Some(c) = edge_vs_swept(p[e[0]], p[e[1]], &sweep) {
-                let (t, s) = (c.t, c.s);
-                out.push(CutHit::Edge {
-                    triangle: slot,
-                    local_edge: k as u8,
-                    t,
-                    s,
-                });
-            }
-        }
-        if let Some(f) = segment_vs_triangle(a1, b1, p) {
-            out.push(CutHit::Face {
-                triangle: slot,
-                bary: f.bary,
-            });
-        }
-    }
-    out
+    let sweep = SweptEdge::new(e0.0, e0.1, e1.0, e1.1);
+    let mut hits = Vec::new();
+    swept_hits_brute_force(
+        obj.nodes().positions(),
+        obj.triangles(),
+        &ExcludedFeatures::new(),
+        &sweep,
+        &mut hits,
+    );
+    hits.iter().map(CutHit::from).collect()
 }

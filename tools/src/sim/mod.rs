@@ -323,24 +323,7 @@ impl Simulation {
                 &mut self.hits,
             );
             self.cut_hits.clear();
-            self.cut_hits.extend(self.hits.iter().map(|h| match *h {
-                SweptHit::Edge {
-                    primitive,
-                    local_edge,
-                    crossing,
-                } => CutHit::Edge {
-                    triangle: primitive as usize,
-                    local_edge,
-                    t: crossing.t,
-                    s: crossing.s,
-                },
-                SweptHit::Face {
-                    primitive, pierce, ..
-                } => CutHit::Face {
-                    triangle: primitive as usize,
-                    bary: pierce.bary,
-                },
-            }));
+            self.cut_hits.extend(self.hits.iter().map(CutHit::from));
             collision += t.elapsed();
             touching |= !self.cut_hits.is_empty();
             let t = Instant::now();
