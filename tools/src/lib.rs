@@ -3,8 +3,10 @@
 //!
 //! - [`render`]: the headless software renderer behind `incise render`.
 //! - [`scene_file`]: TOML scene files.
+//! - [`journal`]: session journals and their replay.
 //! - [`sim`]: the simulation every command drives, and the core process loop.
 
 pub mod render;
 pub mod scene_file;
+pub mod journal;
 pub mod sim;

@@ -35,6 +35,8 @@ enum Command {
     Serve(cmd::serve::Args),
     /// Run a scene offline with scripted tools.
     Run(cmd::run::Args),
+    /// Re-run a recorded session journal bit for bit and compare the final state hash.
+    Replay(cmd::replay::Args),
     /// Stress benchmark: a scripted cut through a large mesh, per-stage timings.
     Stress(cmd::stress::Args),
 }
@@ -82,6 +84,7 @@ fn main() -> ExitCode {
         Command::Cut(a) => cmd::cut::run(a),
         Command::Serve(a) => cmd::serve::run(a),
         Command::Run(a) => cmd::run::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
         Command::Stress(a) => cmd::stress::run(a),
     };
     match result {

@@ -14,7 +14,8 @@ use incise_core::cut::{check_conforming, components};
 use incise_ipc::CoreEndpoint;
 use incise_tools::scene_file::load_scene;
 use incise_tools::sim::Simulation;
-use incise_tools::sim::serve_loop::{ServeOptions, serve};
+use incise_tools::journal::{JournalHeader, JournalWriter};
+use incise_tools::sim::serve_loop::{ServeOptions, serve_journaled};
 
 use crate::Failure;
 use crate::cmd::common::{cut_parameters, write_outputs};
@@ -37,6 +38,9 @@ pub struct Args {
     /// The haptic-loop binary (default: next to this executable).
     #[arg(long)]
     pub haptic_loop: Option<PathBuf>,
+    /// Write the session journal here (replay it with `incise replay`).
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
 }
 
 /// The bundled data folder: `$INCISE_DATA`, else the repository's `data/`, else `./data`.
@@ -107,7 +111,17 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let t0 = Instant::now();
     eprintln!("incise demo: loading {}", scene_path.display());
     let loaded = load_scene(&scene_path).map_err(Failure::input)?;
-    let mut sim = Simulation::new(loaded, cut_parameters(0.0)?).map_err(Failure::input)?;
+    let threads = loaded.threads;
+    let cut = cut_parameters(0.0)?;
+    let mut sim = Simulation::new(loaded, cut).map_err(Failure::input)?;
+    let mut journal = match &args.journal {
+        Some(p) => Some(
+            JournalHeader::new(&scene_path, &sim, cut, threads, &session)
+                .and_then(|h| JournalWriter::create(p, &h))
+                .map_err(Failure::input)?,
+        ),
+        None => None,
+    };
     let obj = &sim.scene().objects()[0];
     let mass_before = obj.total_mass();
     let measure_before = obj.rest_measure();
@@ -142,7 +156,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         progress_every: Some(Duration::from_millis(500)),
         ..Default::default()
     };
-    let report = serve(&mut sim, &mut endpoint, &options, &|| false)?;
+    let report = serve_journaled(&mut sim, &mut endpoint, &options, &|| false, journal.as_mut())?;
     // The haptic loop ends by itself shortly after its stroke; give it a moment.
     let deadline = Instant::now() + Duration::from_secs(10);
     let mut status = None;
@@ -185,6 +199,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         "conforming": conforming.is_ok(),
         "sim": report,
         "totals": totals,
+        "state_hash": incise_tools::journal::hex(sim.state_hash()),
         "haptic": haptic_json,
         "haptic_exit": status.map(|s| s.to_string()),
     });
@@ -223,6 +238,14 @@ pub fn run(args: Args) -> Result<(), Failure> {
     );
     for w in written {
         println!("  wrote {w}");
+    }
+    if let Some(j) = &journal {
+        println!(
+            "  journal {} ({} records, final state hash {})",
+            j.path().display(),
+            j.records(),
+            incise_tools::journal::hex(sim.state_hash())
+        );
     }
     if let Err(e) = well_formed.and(conforming) {
         return Err(Failure::property(anyhow!(

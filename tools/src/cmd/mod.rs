@@ -6,6 +6,7 @@ pub mod convert;
 pub mod cut;
 pub mod demo;
 pub mod render;
+pub mod replay;
 pub mod run;
 pub mod serve;
 pub mod stress;

@@ -13,7 +13,8 @@ use anyhow::Context;
 use incise_ipc::CoreEndpoint;
 use incise_tools::scene_file::load_scene;
 use incise_tools::sim::Simulation;
-use incise_tools::sim::serve_loop::{ServeOptions, serve};
+use incise_tools::journal::{JournalHeader, JournalWriter};
+use incise_tools::sim::serve_loop::{ServeOptions, serve_journaled};
 
 use crate::Failure;
 use crate::cmd::common::{cut_parameters, write_json, write_outputs};
@@ -47,6 +48,9 @@ pub struct Args {
     /// Print progress every second.
     #[arg(long)]
     pub progress: bool,
+    /// Write the session journal here (replay it with `incise replay`).
+    #[arg(long)]
+    pub journal: Option<PathBuf>,
 }
 
 /// Runs `incise serve`.
@@ -67,7 +71,17 @@ pub fn run(args: Args) -> Result<(), Failure> {
             "--duration {d} must be finite and > 0"
         )));
     }
-    let mut sim = Simulation::new(loaded, cut_parameters(args.epsilon)?).map_err(Failure::input)?;
+    let threads = loaded.threads;
+    let cut = cut_parameters(args.epsilon)?;
+    let mut sim = Simulation::new(loaded, cut).map_err(Failure::input)?;
+    let mut journal = match &args.journal {
+        Some(p) => Some(
+            JournalHeader::new(&args.scene, &sim, cut, threads, &args.session)
+                .and_then(|h| JournalWriter::create(p, &h))
+                .map_err(Failure::input)?,
+        ),
+        None => None,
+    };
     let mut endpoint = CoreEndpoint::open(&args.session)
         .with_context(|| format!("opening session {:?}", args.session))
         .map_err(Failure::input)?;
@@ -89,8 +103,18 @@ pub fn run(args: Args) -> Result<(), Failure> {
         progress_every: args.progress.then_some(Duration::from_secs(1)),
         ..Default::default()
     };
-    let report = serve(&mut sim, &mut endpoint, &options, &|| stop.load(Ordering::SeqCst))?;
-    let json = serde_json::json!({ "serve": report, "totals": sim.totals() });
+    let report = serve_journaled(
+        &mut sim,
+        &mut endpoint,
+        &options,
+        &|| stop.load(Ordering::SeqCst),
+        journal.as_mut(),
+    )?;
+    let json = serde_json::json!({
+        "serve": report,
+        "totals": sim.totals(),
+        "state_hash": incise_tools::journal::hex(sim.state_hash()),
+    });
     if let Some(dir) = &args.out {
         write_outputs(dir, &sim, &json)?;
     }

@@ -7,6 +7,7 @@
 //! run`, `incise serve` and `incise demo` all drive this one type, so the same stroke gives
 //! the same cut whichever command runs it.
 
+pub mod hash;
 pub mod serve_loop;
 
 use std::time::{Duration, Instant};

@@ -10,6 +10,7 @@ use incise_ipc::{CoreEndpoint, ForceModel, PeerState, Role, Status, ToolState};
 use serde::Serialize;
 
 use super::{Pose, Simulation};
+use crate::journal::{JournalWriter, Record};
 
 /// When the loop stops.
 #[derive(Clone, Debug)]
@@ -62,6 +63,30 @@ pub struct ServeReport {
     pub peers_refused: u64,
     /// Why the loop ended.
     pub stop_reason: String,
+    /// Journal records written (0 without a journal).
+    pub journal_records: u64,
+    /// Why the journal stopped being written, if it did (the session went on).
+    pub journal_error: Option<String>,
+}
+
+/// The journal of a running session: a write error is reported once and ends the journal,
+/// never the session (the device must keep getting force models).
+struct Journaling<'a> {
+    writer: Option<&'a mut JournalWriter>,
+    error: Option<String>,
+}
+
+impl Journaling<'_> {
+    fn with(&mut self, f: impl FnOnce(&mut JournalWriter) -> anyhow::Result<()>) {
+        if let Some(w) = self.writer.as_deref_mut()
+            && let Err(e) = f(w)
+        {
+            let msg = format!("{e:#}");
+            eprintln!("incise serve: journal stopped: {msg}");
+            self.error = Some(msg);
+            self.writer = None;
+        }
+    }
 }
 
 fn now_ns(start: Instant) -> u64 {
@@ -75,6 +100,22 @@ pub fn serve(
     options: &ServeOptions,
     stop: &dyn Fn() -> bool,
 ) -> anyhow::Result<ServeReport> {
+    serve_journaled(sim, endpoint, options, stop, None)
+}
+
+/// [`serve`], writing every tool state (with the step it was applied before), every
+/// reacquisition, a mark each 0.1 s and the end of the session to `journal`.
+pub fn serve_journaled(
+    sim: &mut Simulation,
+    endpoint: &mut CoreEndpoint,
+    options: &ServeOptions,
+    stop: &dyn Fn() -> bool,
+    journal: Option<&mut JournalWriter>,
+) -> anyhow::Result<ServeReport> {
+    let mut journal = Journaling {
+        writer: journal,
+        error: None,
+    };
     let start = Instant::now();
     let mut report = ServeReport::default();
     let mut states: Vec<ToolState> = Vec::with_capacity(8);
@@ -125,13 +166,32 @@ pub fn serve(
         if c.peer_restarts != restarts {
             restarts = c.peer_restarts;
             sim.reacquire_tools();
+            let step = sim.totals().steps;
+            let core_ns = now_ns(start);
+            journal.with(|j| j.record(&Record::Reacquire { step, core_ns }));
         }
         for s in &states {
             let pose = Pose {
                 position: Vec3::from_array(s.position),
                 orientation: Quat::from_array(s.orientation),
             };
-            if sim.set_tool_pose(s.tool_id, pose).is_err() {
+            let accepted = sim.set_tool_pose(s.tool_id, pose).is_ok();
+            let step = sim.totals().steps;
+            let core_ns = now_ns(start);
+            journal.with(|j| {
+                j.record(&Record::pose(
+                    step,
+                    s.tool_id,
+                    s.sequence,
+                    s.timestamp_ns,
+                    core_ns,
+                    s.position,
+                    s.orientation,
+                    s.buttons,
+                    accepted,
+                ))
+            });
+            if !accepted {
                 report.poses_refused += 1;
                 continue;
             }
@@ -144,7 +204,20 @@ pub fn serve(
         }
         // Never run ahead of the wall clock: simulated time follows real time.
         if sim_time <= start.elapsed().as_secs_f64() {
-            sim.step()?;
+            if let Err(e) = sim.step() {
+                let step = sim.totals().steps;
+                let core_ns = now_ns(start);
+                let reason = format!("{e:#}");
+                journal.with(|j| {
+                    j.record(&Record::Failed {
+                        step,
+                        core_ns,
+                        reason,
+                    })?;
+                    j.flush()
+                });
+                return Err(e);
+            }
             sim_time += dt;
         } else {
             std::thread::yield_now();
@@ -163,6 +236,8 @@ pub fn serve(
                 if f.touching { contact::TOUCHING } else { 0 } | if f.cutting { contact::CUTTING } else { 0 };
             endpoint.publish_force(&m).context("publishing a force model")?;
         }
+        let core_ns = now_ns(start);
+        journal.with(|j| j.tick(sim, core_ns));
         if last_status.elapsed() >= Duration::from_millis(50) {
             last_status = Instant::now();
             let c = endpoint.counters();
@@ -199,6 +274,10 @@ pub fn serve(
         }
     }
     sim.finish();
+    let core_ns = now_ns(start);
+    journal.with(|j| j.end(sim, core_ns, &report.stop_reason));
+    report.journal_records = journal.writer.as_ref().map_or(0, |w| w.records());
+    report.journal_error = journal.error;
     let c = endpoint.counters();
     report.wall_seconds = start.elapsed().as_secs_f64();
     report.sim_rate_hz = sim.totals().steps as f64 / report.wall_seconds.max(1e-9);

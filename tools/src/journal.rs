@@ -1,0 +1,654 @@
+//! Session journals: everything needed to re-run a session bit for bit, written while it
+//! runs, and the replay that re-runs it.
+//!
+//! # Format (version 1)
+//!
+//! A journal is UTF-8 text, one JSON object per line (JSON Lines). The first line is the
+//! [`JournalHeader`]:
+//!
+//! ```text
+//! {"format":"incise-journal","version":1,"scene":"/abs/demo.toml","scene_fnv1a64":"0x…",
+//!  "seed":0,"threads":1,"dt":0.001,"dynamics":true,
+//!  "cut":{"snap_epsilon":0.0,"mid_node":false,"direction_tolerance":0.25},
+//!  "initial_hash":"0x…","session":"demo-…","created_unix_s":…}
+//! ```
+//!
+//! Every following line is one [`Record`], tagged by `"k"`:
+//!
+//! - `pose`: a tool state as the core received it: the simulation `step` before which it
+//!   was applied (the number of steps already taken), `tool`, the sender's `seq` and
+//!   `time_ns`, the core's clock `core_ns`, the position `p` and quaternion `q` as IEEE-754
+//!   **bit patterns** (`u32`, so replay is exact and NaNs survive), `buttons`, and whether
+//!   the simulation `accepted` it (refused poses are replayed too and refused again).
+//! - `reacquire`: the haptic process restarted; every tool starts a new sweep.
+//! - `mark`: written at least every [`FLUSH_INTERVAL`] (0.1 s) together with a flush to the
+//!   OS: the steps taken so far and the [`Simulation::state_hash`] at that point.
+//! - `failed`: a step was rejected (the reason, as the pipeline gave it).
+//! - `end`: the session ended normally: total steps, the final state hash (after the open
+//!   cuts were finished), and why it ended.
+//!
+//! Hashes are `"0x"` + 16 hex digits (FNV-1a 64, see [`crate::sim::hash`]).
+//!
+//! # Crashes
+//!
+//! The writer flushes to the OS at every `mark`, so a crash of the process (SIGKILL, a
+//! panic) loses at most the last 0.1 s. A crash can leave a torn last line: the reader
+//! tolerates it and reports it ([`Journal::torn`]); a malformed line anywhere else is an
+//! error. A journal without `end` replays up to its last record and compares with the last
+//! mark.
+//!
+//! The simulation draws no random numbers; `seed` is recorded as 0 and kept for the day it
+//! does.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, anyhow, bail};
+use glam::{Quat, Vec3};
+use incise_core::cut::CutParameters;
+use serde::{Deserialize, Serialize};
+
+use crate::scene_file::load_scene;
+use crate::sim::hash::fnv1a64;
+use crate::sim::{Pose, Simulation};
+
+/// The value of the header's `format` field.
+pub const FORMAT: &str = "incise-journal";
+/// The format version this code writes and reads.
+pub const VERSION: u32 = 1;
+/// The writer flushes (and writes a `mark`) at least this often.
+pub const FLUSH_INTERVAL: Duration = Duration::from_millis(100);
+
+/// A hash as the journal writes it.
+pub fn hex(h: u64) -> String {
+    format!("0x{h:016x}")
+}
+
+/// The cut parameters, as recorded.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CutRecord {
+    /// [`CutParameters::snap_epsilon`].
+    pub snap_epsilon: f32,
+    /// [`CutParameters::mid_node`].
+    pub mid_node: bool,
+    /// [`CutParameters::direction_tolerance`].
+    pub direction_tolerance: f32,
+}
+
+impl From<CutParameters> for CutRecord {
+    fn from(c: CutParameters) -> Self {
+        Self {
+            snap_epsilon: c.snap_epsilon,
+            mid_node: c.mid_node,
+            direction_tolerance: c.direction_tolerance,
+        }
+    }
+}
+
+impl From<CutRecord> for CutParameters {
+    fn from(c: CutRecord) -> Self {
+        Self {
+            snap_epsilon: c.snap_epsilon,
+            mid_node: c.mid_node,
+            direction_tolerance: c.direction_tolerance,
+        }
+    }
+}
+
+/// The first line of a journal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct JournalHeader {
+    /// Always [`FORMAT`].
+    pub format: String,
+    /// [`VERSION`] of the writer.
+    pub version: u32,
+    /// The scene file (absolute path).
+    pub scene: PathBuf,
+    /// FNV-1a 64 of the scene file's bytes.
+    pub scene_fnv1a64: String,
+    /// Random seed (the pipeline draws none; 0).
+    pub seed: u64,
+    /// Threads of the simulation pool.
+    pub threads: usize,
+    /// Time step (s), from the scene.
+    pub dt: f32,
+    /// Whether dynamics ran.
+    pub dynamics: bool,
+    /// Cut parameters.
+    pub cut: CutRecord,
+    /// [`Simulation::state_hash`] right after loading.
+    pub initial_hash: String,
+    /// Session name.
+    pub session: String,
+    /// Wall-clock start (seconds since the Unix epoch).
+    pub created_unix_s: u64,
+}
+
+impl JournalHeader {
+    /// The header of a session on `scene` (read again to hash it), as `sim` was built.
+    pub fn new(
+        scene: &Path,
+        sim: &Simulation,
+        cut: CutParameters,
+        threads: usize,
+        session: &str,
+    ) -> anyhow::Result<Self> {
+        let bytes = std::fs::read(scene).with_context(|| format!("cannot read scene {}", scene.display()))?;
+        let abs = std::fs::canonicalize(scene).unwrap_or_else(|_| scene.to_path_buf());
+        Ok(Self {
+            format: FORMAT.into(),
+            version: VERSION,
+            scene: abs,
+            scene_fnv1a64: hex(fnv1a64(&bytes)),
+            seed: 0,
+            threads,
+            dt: sim.scene().parameters().dt,
+            dynamics: sim.dynamics_enabled(),
+            cut: cut.into(),
+            initial_hash: hex(sim.state_hash()),
+            session: session.into(),
+            created_unix_s: SystemTime::now()
+                .duration_since(UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs()),
+        })
+    }
+}
+
+/// One journal line after the header.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "k", rename_all = "snake_case")]
+pub enum Record {
+    /// A tool state applied before step `step`.
+    Pose {
+        /// Steps taken before this pose was applied.
+        step: u64,
+        /// Tool id.
+        tool: u32,
+        /// Sender's sequence number.
+        seq: u64,
+        /// Sender's clock (ns).
+        time_ns: u64,
+        /// Core clock at receipt (ns since the session started).
+        core_ns: u64,
+        /// Position bits.
+        p: [u32; 3],
+        /// Quaternion bits `[x, y, z, w]`.
+        q: [u32; 4],
+        /// Button flags.
+        buttons: u32,
+        /// Whether the simulation accepted the pose.
+        accepted: bool,
+    },
+    /// The haptic process restarted; every tool starts a new sweep.
+    Reacquire {
+        /// Steps taken.
+        step: u64,
+        /// Core clock (ns).
+        core_ns: u64,
+    },
+    /// A checkpoint: steps taken and the state hash then (written with each flush).
+    Mark {
+        /// Steps taken.
+        step: u64,
+        /// Core clock (ns).
+        core_ns: u64,
+        /// [`Simulation::state_hash`].
+        hash: String,
+    },
+    /// A step was rejected.
+    Failed {
+        /// Steps taken (the rejected step would have been this one).
+        step: u64,
+        /// Core clock (ns).
+        core_ns: u64,
+        /// The pipeline's reason.
+        reason: String,
+    },
+    /// The session ended normally.
+    End {
+        /// Steps taken.
+        steps: u64,
+        /// Core clock (ns).
+        core_ns: u64,
+        /// Final state hash (after the open cuts were finished).
+        hash: String,
+        /// Why it ended.
+        reason: String,
+    },
+}
+
+impl Record {
+    /// A `pose` record of a tool state.
+    #[allow(clippy::too_many_arguments)]
+    pub fn pose(
+        step: u64,
+        tool: u32,
+        seq: u64,
+        time_ns: u64,
+        core_ns: u64,
+        position: [f32; 3],
+        orientation: [f32; 4],
+        buttons: u32,
+        accepted: bool,
+    ) -> Self {
+        Record::Pose {
+            step,
+            tool,
+            seq,
+            time_ns,
+            core_ns,
+            p: position.map(f32::to_bits),
+            q: orientation.map(f32::to_bits),
+            buttons,
+            accepted,
+        }
+    }
+}
+
+/// Writes a journal while a session runs.
+#[derive(Debug)]
+pub struct JournalWriter {
+    out: BufWriter<File>,
+    path: PathBuf,
+    last_flush: Instant,
+    records: u64,
+}
+
+impl JournalWriter {
+    /// Creates (truncates) `path` and writes the header, flushed.
+    pub fn create(path: &Path, header: &JournalHeader) -> anyhow::Result<Self> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        }
+        let file = File::create(path).with_context(|| format!("cannot create journal {}", path.display()))?;
+        let mut w = Self {
+            out: BufWriter::new(file),
+            path: path.to_path_buf(),
+            last_flush: Instant::now(),
+            records: 0,
+        };
+        w.line(header)?;
+        w.flush()?;
+        Ok(w)
+    }
+
+    /// The journal's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Records written (not counting the header).
+    pub fn records(&self) -> u64 {
+        self.records
+    }
+
+    fn line<T: Serialize>(&mut self, v: &T) -> anyhow::Result<()> {
+        let mut s = serde_json::to_string(v).context("encoding a journal record")?;
+        s.push('\n');
+        self.out
+            .write_all(s.as_bytes())
+            .with_context(|| format!("writing journal {}", self.path.display()))
+    }
+
+    /// Appends a record (buffered; see [`JournalWriter::tick`]).
+    pub fn record(&mut self, r: &Record) -> anyhow::Result<()> {
+        self.records += 1;
+        self.line(r)
+    }
+
+    /// Writes what is buffered to the OS.
+    pub fn flush(&mut self) -> anyhow::Result<()> {
+        self.last_flush = Instant::now();
+        self.out
+            .flush()
+            .with_context(|| format!("flushing journal {}", self.path.display()))
+    }
+
+    /// Called once per loop iteration: when [`FLUSH_INTERVAL`] has passed since the last
+    /// flush, writes a `mark` (steps and state hash of `sim`) and flushes.
+    pub fn tick(&mut self, sim: &Simulation, core_ns: u64) -> anyhow::Result<()> {
+        if self.last_flush.elapsed() < FLUSH_INTERVAL {
+            return Ok(());
+        }
+        self.record(&Record::Mark {
+            step: sim.totals().steps,
+            core_ns,
+            hash: hex(sim.state_hash()),
+        })?;
+        self.flush()
+    }
+
+    /// Writes the `end` record, flushes and syncs the file to disk.
+    pub fn end(&mut self, sim: &Simulation, core_ns: u64, reason: &str) -> anyhow::Result<()> {
+        self.record(&Record::End {
+            steps: sim.totals().steps,
+            core_ns,
+            hash: hex(sim.state_hash()),
+            reason: reason.into(),
+        })?;
+        self.flush()?;
+        self.out
+            .get_ref()
+            .sync_all()
+            .with_context(|| format!("syncing journal {}", self.path.display()))
+    }
+}
+
+/// A torn last line (a crash mid-write), tolerated.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TornRecord {
+    /// 1-based line number.
+    pub line: usize,
+    /// Its length in bytes.
+    pub bytes: usize,
+    /// Why it did not parse.
+    pub error: String,
+}
+
+/// A journal as read back.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Journal {
+    /// The header.
+    pub header: JournalHeader,
+    /// The records, in order.
+    pub records: Vec<Record>,
+    /// A torn last line, if the writer crashed mid-line.
+    pub torn: Option<TornRecord>,
+}
+
+/// Why a journal cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum JournalError {
+    /// The file cannot be read.
+    #[error("cannot read journal {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// The file is empty or its first line is not a header.
+    #[error("{path}: line 1 is not an incise journal header: {reason}")]
+    BadHeader {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+    /// A version this code does not read.
+    #[error("{path}: journal version {found}, this incise reads version {VERSION}")]
+    Version {
+        /// The file.
+        path: PathBuf,
+        /// The version found.
+        found: u32,
+    },
+    /// A record before the last line is malformed (not a crash: a damaged file).
+    #[error("{path}: line {line}: malformed record: {reason}")]
+    BadRecord {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// Why.
+        reason: String,
+    },
+}
+
+impl Journal {
+    /// Reads `path`.
+    pub fn read(path: &Path) -> Result<Self, JournalError> {
+        let bytes = std::fs::read(path).map_err(|source| JournalError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        Self::parse(&bytes, path)
+    }
+
+    /// Parses journal bytes; `path` only names the source in errors.
+    pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, JournalError> {
+        let p = || path.to_path_buf();
+        let mut lines: Vec<&[u8]> = bytes.split(|&b| b == b'\n').collect();
+        // A complete file ends with '\n': the split leaves an empty last piece.
+        let complete_last = lines.last().is_some_and(|l| l.is_empty());
+        if complete_last {
+            lines.pop();
+        }
+        let first = lines.first().ok_or_else(|| JournalError::BadHeader {
+            path: p(),
+            reason: "empty file".into(),
+        })?;
+        let header: JournalHeader = std::str::from_utf8(first)
+            .map_err(|e| e.to_string())
+            .and_then(|s| serde_json::from_str(s).map_err(|e| e.to_string()))
+            .map_err(|reason| JournalError::BadHeader { path: p(), reason })?;
+        if header.format != FORMAT {
+            return Err(JournalError::BadHeader {
+                path: p(),
+                reason: format!("format is {:?}, not {FORMAT:?}", header.format),
+            });
+        }
+        if header.version != VERSION {
+            return Err(JournalError::Version {
+                path: p(),
+                found: header.version,
+            });
+        }
+        let mut records = Vec::with_capacity(lines.len());
+        let mut torn = None;
+        let n = lines.len();
+        for (i, line) in lines.iter().enumerate().skip(1) {
+            let parsed = std::str::from_utf8(line)
+                .map_err(|e| e.to_string())
+                .and_then(|s| serde_json::from_str::<Record>(s).map_err(|e| e.to_string()));
+            let last = i + 1 == n;
+            // A last line without its newline was cut mid-write, even if it parses.
+            if last && !complete_last {
+                torn = Some(TornRecord {
+                    line: i + 1,
+                    bytes: line.len(),
+                    error: parsed.err().unwrap_or_else(|| "no line end".into()),
+                });
+                break;
+            }
+            match parsed {
+                Ok(r) => records.push(r),
+                Err(reason) if last => {
+                    torn = Some(TornRecord {
+                        line: i + 1,
+                        bytes: line.len(),
+                        error: reason,
+                    })
+                }
+                Err(reason) => {
+                    return Err(JournalError::BadRecord {
+                        path: p(),
+                        line: i + 1,
+                        reason,
+                    });
+                }
+            }
+        }
+        Ok(Self {
+            header,
+            records,
+            torn,
+        })
+    }
+
+    /// The `end` record, if the session ended normally.
+    pub fn end(&self) -> Option<&Record> {
+        self.records.iter().rev().find(|r| matches!(r, Record::End { .. }))
+    }
+}
+
+/// How to replay.
+#[derive(Clone, Debug, Default)]
+pub struct ReplayOptions {
+    /// Threads of the simulation pool (default: as recorded).
+    pub threads: Option<usize>,
+    /// Load this scene file instead of the recorded path (its hash must still match).
+    pub scene: Option<PathBuf>,
+}
+
+/// What a replay found.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ReplayReport {
+    /// Steps re-run.
+    pub steps: u64,
+    /// Pose records applied (accepted or refused again).
+    pub poses: u64,
+    /// Poses the replay refused (should equal the recorded refusals).
+    pub poses_refused: u64,
+    /// Marks whose hash was compared.
+    pub marks_checked: u64,
+    /// The first mark (its step) whose hash differed, if any.
+    pub first_divergence: Option<u64>,
+    /// Whether the journal has its `end` record.
+    pub complete: bool,
+    /// The torn last line, if any.
+    pub torn: Option<TornRecord>,
+    /// The recorded final hash (`end`, else the last mark).
+    pub recorded_hash: Option<String>,
+    /// The replayed final hash.
+    pub replayed_hash: String,
+    /// Recorded and replayed hashes agree (and every mark agreed).
+    pub matches: bool,
+    /// Recorded step failures reproduced at the same step.
+    pub failures_reproduced: u64,
+    /// Threads the replay ran with.
+    pub threads: usize,
+    /// Records after the last mark of a journal without `end` (not replayed: no hash to
+    /// compare them with).
+    pub records_after_last_mark: u64,
+}
+
+/// Re-runs the session of `journal`: loads its scene (checking the file hash and the
+/// initial state hash), applies every record at its step, finishes the cut if the session
+/// ended normally, and compares the hashes.
+pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Simulation, ReplayReport)> {
+    let h = &journal.header;
+    let scene = options.scene.clone().unwrap_or_else(|| h.scene.clone());
+    let bytes = std::fs::read(&scene).with_context(|| format!("cannot read scene {}", scene.display()))?;
+    let scene_hash = hex(fnv1a64(&bytes));
+    if scene_hash != h.scene_fnv1a64 {
+        bail!(
+            "scene {} has hash {scene_hash}, the journal recorded {}: the scene changed since the session",
+            scene.display(),
+            h.scene_fnv1a64
+        );
+    }
+    let mut loaded = load_scene(&scene)?;
+    let threads = options.threads.unwrap_or(h.threads);
+    if !(1..=256).contains(&threads) {
+        bail!("threads {threads} must be in 1..=256");
+    }
+    loaded.threads = threads;
+    let mut sim = Simulation::new(loaded, h.cut.into())?;
+    sim.set_dynamics(h.dynamics);
+    if sim.scene().parameters().dt.to_bits() != h.dt.to_bits() {
+        bail!("scene dt {} differs from the recorded {}", sim.scene().parameters().dt, h.dt);
+    }
+    let initial = hex(sim.state_hash());
+    if initial != h.initial_hash {
+        bail!(
+            "the loaded scene has state hash {initial}, the journal recorded {}: a mesh it loads changed",
+            h.initial_hash
+        );
+    }
+    let mut report = ReplayReport {
+        threads,
+        torn: journal.torn.clone(),
+        ..Default::default()
+    };
+    let step_to = |sim: &mut Simulation, target: u64, report: &mut ReplayReport| -> anyhow::Result<()> {
+        while sim.totals().steps < target {
+            sim.step()
+                .with_context(|| format!("replayed step {} was rejected", sim.totals().steps))?;
+            report.steps += 1;
+        }
+        Ok(())
+    };
+    let mut last_mark: Option<String> = None;
+    // Without `end` (a crash), replay up to the last mark: its hash is the last one known.
+    let records = match journal.end() {
+        Some(_) => &journal.records[..],
+        None => {
+            let n = journal
+                .records
+                .iter()
+                .rposition(|r| matches!(r, Record::Mark { .. }))
+                .map_or(0, |i| i + 1);
+            report.records_after_last_mark = (journal.records.len() - n) as u64;
+            &journal.records[..n]
+        }
+    };
+    for r in records {
+        match r {
+            Record::Pose {
+                step,
+                tool,
+                p,
+                q,
+                accepted,
+                ..
+            } => {
+                step_to(&mut sim, *step, &mut report)?;
+                let pose = Pose {
+                    position: Vec3::from_array(p.map(f32::from_bits)),
+                    orientation: Quat::from_array(q.map(f32::from_bits)),
+                };
+                report.poses += 1;
+                let ok = sim.set_tool_pose(*tool, pose).is_ok();
+                if !ok {
+                    report.poses_refused += 1;
+                }
+                if ok != *accepted {
+                    bail!(
+                        "pose of tool {tool} before step {step}: recorded {}, replay {}",
+                        if *accepted { "accepted" } else { "refused" },
+                        if ok { "accepted" } else { "refused" }
+                    );
+                }
+            }
+            Record::Reacquire { step, .. } => {
+                step_to(&mut sim, *step, &mut report)?;
+                sim.reacquire_tools();
+            }
+            Record::Mark { step, hash, .. } => {
+                step_to(&mut sim, *step, &mut report)?;
+                report.marks_checked += 1;
+                if report.first_divergence.is_none() && hex(sim.state_hash()) != *hash {
+                    report.first_divergence = Some(*step);
+                }
+                last_mark = Some(hash.clone());
+            }
+            Record::Failed { step, .. } => {
+                step_to(&mut sim, *step, &mut report)?;
+                match sim.step() {
+                    Err(_) => report.failures_reproduced += 1,
+                    Ok(()) => bail!("step {step} was rejected in the session but not in the replay"),
+                }
+            }
+            Record::End { steps, hash, .. } => {
+                step_to(&mut sim, *steps, &mut report)?;
+                sim.finish();
+                report.complete = true;
+                last_mark = Some(hash.clone());
+            }
+        }
+    }
+    let replayed = hex(sim.state_hash());
+    report.matches = report.first_divergence.is_none() && last_mark.as_deref() == Some(replayed.as_str());
+    report.recorded_hash = last_mark;
+    report.replayed_hash = replayed;
+    Ok((sim, report))
+}
+
+/// Reads and replays `path` (what `incise replay` does).
+pub fn replay_file(path: &Path, options: &ReplayOptions) -> anyhow::Result<(Simulation, ReplayReport)> {
+    let journal = Journal::read(path).map_err(|e| anyhow!(e))?;
+    replay(&journal, options)
+}
