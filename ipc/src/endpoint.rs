@@ -18,6 +18,7 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
 use crate::services;
@@ -86,11 +87,75 @@ fn port_error(service: String, e: impl core::fmt::Debug) -> IpcError {
     }
 }
 
-fn create_node() -> Result<Node<ipc::Service>, IpcError> {
+/// The iceoryx2 node name of one side of a session: `incise-<core|haptic>-<session>`.
+pub fn node_name(session: &str, role: Role) -> String {
+    let r = match role {
+        Role::Core => "core",
+        Role::Haptic => "haptic",
+    };
+    format!("incise-{r}-{session}")
+}
+
+/// A node of the local iceoryx2 installation, as [`list_nodes`] sees it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NodeInfo {
+    /// The node's name (empty when its details cannot be read).
+    pub name: String,
+    /// Whether its process is alive (`false`: it died without cleaning up).
+    pub alive: bool,
+}
+
+/// Every node of the local iceoryx2 installation (alive and dead); nodes whose state
+/// cannot be read (being created or removed) are left out.
+pub fn list_nodes() -> Vec<NodeInfo> {
+    let mut out = Vec::new();
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        match &state {
+            NodeState::Alive(v) => out.push(NodeInfo {
+                name: v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(),
+                alive: true,
+            }),
+            NodeState::Dead(v) => out.push(NodeInfo {
+                name: v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(),
+                alive: false,
+            }),
+            _ => {}
+        }
+        CallbackProgression::Continue
+    });
+    out
+}
+
+/// Removes the shared-memory segments, locks and service registrations left behind by
+/// every dead node (a process that was SIGKILLed or crashed), using iceoryx2's dead-node
+/// detection. Returns how many dead nodes were cleaned up. Every endpoint calls this when
+/// it opens, so stale segments of a crashed session are gone at the next start.
+pub fn remove_dead_nodes() -> usize {
+    let mut dead = Vec::new();
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(v) = state {
+            dead.push(v);
+        }
+        CallbackProgression::Continue
+    });
+    dead.into_iter()
+        .filter(|v| v.clone().try_remove_stale_resources().is_ok())
+        .count()
+}
+
+fn create_node(session: &str, role: Role) -> Result<Node<ipc::Service>, IpcError> {
     // iceoryx2 warns on stderr that it found no config file and uses its defaults, which
     // is what we want; keep its errors, let IOX2_LOG_LEVEL override.
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let cleaned = remove_dead_nodes();
+    if cleaned > 0 {
+        eprintln!("incise-ipc: removed the stale resources of {cleaned} dead iceoryx2 node(s)");
+    }
+    let name = NodeName::new(&node_name(session, role)).map_err(|e| IpcError::NodeCreate {
+        reason: format!("{e:?}"),
+    })?;
     NodeBuilder::new()
+        .name(&name)
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()
         .map_err(|e| IpcError::NodeCreate {
@@ -278,7 +343,7 @@ impl CoreEndpoint {
     #[doc(hidden)]
     pub fn open_with_version(session: &str, version: u32) -> Result<Self, IpcError> {
         services::check_session(session)?;
-        let node = create_node()?;
+        let node = create_node(session, Role::Core)?;
         let mut own = Hello::new(Role::Core, &[]);
         own.header.protocol_version = version;
         let handshake = Handshake::open(&node, session, own, Role::Haptic)?;
@@ -444,7 +509,7 @@ impl HapticEndpoint {
         services::check_session(session)?;
         hello.role = Role::Haptic as u32;
         let version = hello.header.protocol_version;
-        let node = create_node()?;
+        let node = create_node(session, Role::Haptic)?;
         let handshake = Handshake::open(&node, session, hello, Role::Core)?;
         let name = |c| services::data_service_name(session, version, c);
         let ts = services::tool_state_service(&node, session, version)?;

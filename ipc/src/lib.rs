@@ -13,7 +13,10 @@ pub mod stroke;
 pub mod validate;
 pub mod wire;
 
-pub use endpoint::{CoreEndpoint, HandshakeError, HapticEndpoint, IpcError, PeerState};
+pub use endpoint::{
+    CoreEndpoint, HandshakeError, HapticEndpoint, IpcError, NodeInfo, PeerState, list_nodes, node_name,
+    remove_dead_nodes,
+};
 pub use validate::{ForceModelError, ToolStateError};
 pub use wire::{ForceModel, Hello, MessageHeader, PROTOCOL_VERSION, Role, Status, ToolState};
 
