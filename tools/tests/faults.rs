@@ -391,3 +391,67 @@ fn a_killed_core_loses_at_most_a_tenth_of_a_second_and_its_stale_segments_go_at_
     assert_force_safe(&force_log(&log2));
     assert_eq!(json(&dir.join("served.json"))["serve"]["peer_connected"], true);
 }
+
+/// Every file under `dir` (recursively) with its metadata.
+fn files_under(dir: &Path, out: &mut Vec<(PathBuf, std::fs::Metadata)>) {
+    let Ok(rd) = std::fs::read_dir(dir) else { return };
+    for e in rd.flatten() {
+        let p = e.path();
+        let Ok(m) = std::fs::symlink_metadata(&p) else { continue };
+        if m.is_dir() {
+            files_under(&p, out);
+        }
+        out.push((p, m));
+    }
+}
+
+#[test]
+fn shared_memory_and_iceoryx2_files_are_private_to_the_user_even_under_umask_000() {
+    use std::io::{BufRead, BufReader};
+    use std::os::unix::fs::MetadataExt;
+    let dir = tmp("perm");
+    let s = session("perm");
+    let me = std::fs::metadata(&dir).unwrap().uid();
+    let snapshot = || {
+        let mut v = Vec::new();
+        files_under(Path::new("/dev/shm"), &mut v);
+        files_under(Path::new("/tmp/iceoryx2"), &mut v);
+        v
+    };
+    let before: std::collections::HashSet<PathBuf> = snapshot().into_iter().map(|f| f.0).collect();
+    // A permissive umask must not widen the modes: iceoryx2 sets them explicitly.
+    let mut core = Command::new("sh")
+        .arg("-c")
+        .arg(format!(
+            "umask 000; exec {:?} serve {:?} --session {s} --duration 2",
+            env!("CARGO_BIN_EXE_incise"),
+            sheet_scene(&dir)
+        ))
+        .stdin(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut lines = BufReader::new(core.stderr.take().unwrap()).lines();
+    for line in lines.by_ref() {
+        if line.unwrap().contains("waiting for incise-haptic-loop") {
+            break;
+        }
+    }
+    let new: Vec<_> = snapshot().into_iter().filter(|f| !before.contains(&f.0)).collect();
+    let drain = std::thread::spawn(move || lines.count());
+    assert!(wait_with_timeout(&mut core, Duration::from_secs(30)).success());
+    drain.join().unwrap();
+    let shm: Vec<_> = new.iter().filter(|f| f.0.starts_with("/dev/shm")).collect();
+    assert!(!shm.is_empty(), "the core created no shared memory?");
+    for (p, m) in &new {
+        let mode = m.mode() & 0o777;
+        if m.uid() != me {
+            continue; // another user's (not ours to judge)
+        }
+        if m.is_dir() {
+            assert_eq!(mode & 0o027, 0, "{}: directory mode {mode:o} lets others in", p.display());
+        } else {
+            assert_eq!(mode & 0o077, 0, "{}: mode {mode:o} is not private to the user", p.display());
+        }
+    }
+}
