@@ -16,9 +16,9 @@
 
 use std::time::{Duration, Instant};
 
+use iceoryx2::node::NodeView;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 
 use crate::services;
@@ -112,11 +112,19 @@ pub fn list_nodes() -> Vec<NodeInfo> {
     let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
         match &state {
             NodeState::Alive(v) => out.push(NodeInfo {
-                name: v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(),
+                name: v
+                    .details()
+                    .as_ref()
+                    .map(|d| d.name().to_string())
+                    .unwrap_or_default(),
                 alive: true,
             }),
             NodeState::Dead(v) => out.push(NodeInfo {
-                name: v.details().as_ref().map(|d| d.name().to_string()).unwrap_or_default(),
+                name: v
+                    .details()
+                    .as_ref()
+                    .map(|d| d.name().to_string())
+                    .unwrap_or_default(),
                 alive: false,
             }),
             _ => {}

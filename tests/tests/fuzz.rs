@@ -23,7 +23,10 @@ use incise_core::io::{MeshData, read_mesh, read_mesh_strict};
 use incise_core::mesh::plain::{SurfaceMesh, VolumeMesh};
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 fn scratch(target: &str) -> PathBuf {
@@ -63,17 +66,60 @@ impl Rng {
         self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
     }
     fn below(&mut self, n: usize) -> usize {
-        if n == 0 { 0 } else { (self.next() % n as u64) as usize }
+        if n == 0 {
+            0
+        } else {
+            (self.next() % n as u64) as usize
+        }
     }
 }
 
 /// Tokens that break parsers: special numbers, huge counts, signs, separators.
 const TOKENS: &[&str] = &[
-    "nan", "NaN", "inf", "-inf", "1e39", "-1e39", "0", "-0", "-1", "4294967295", "4294967296",
-    "18446744073709551615", "99999999999", "2147483648", "1e-45", "0x10", " ", "\n", "\r\n", "\t", ",",
-    "/", "//", "#", "\"", "[", "]", "{", "}", "=", "$EndNodes", "$Elements", "end_header", "endsolid",
-    "facet", "</Piece>", "<DataArray", "NumberOfPoints=\"", "CELLS", "POINTS", "element vertex",
-    "\u{feff}", "\u{0}", "é",
+    "nan",
+    "NaN",
+    "inf",
+    "-inf",
+    "1e39",
+    "-1e39",
+    "0",
+    "-0",
+    "-1",
+    "4294967295",
+    "4294967296",
+    "18446744073709551615",
+    "99999999999",
+    "2147483648",
+    "1e-45",
+    "0x10",
+    " ",
+    "\n",
+    "\r\n",
+    "\t",
+    ",",
+    "/",
+    "//",
+    "#",
+    "\"",
+    "[",
+    "]",
+    "{",
+    "}",
+    "=",
+    "$EndNodes",
+    "$Elements",
+    "end_header",
+    "endsolid",
+    "facet",
+    "</Piece>",
+    "<DataArray",
+    "NumberOfPoints=\"",
+    "CELLS",
+    "POINTS",
+    "element vertex",
+    "\u{feff}",
+    "\u{0}",
+    "é",
 ];
 
 /// One mutation of `data` (byte flips, inserts, deletes, token splices, truncation,
@@ -119,8 +165,16 @@ fn mutate(rng: &mut Rng, data: &mut Vec<u8>, corpus: &[Vec<u8>]) {
         }
         7 if n >= 4 => {
             let i = rng.below(n - 3);
-            let v: u32 = [0, 1, u32::MAX, 0x7fff_ffff, 0x8000_0000, 0x7fc0_0000, 0x7f80_0000, 0xffff]
-                [rng.below(8)];
+            let v: u32 = [
+                0,
+                1,
+                u32::MAX,
+                0x7fff_ffff,
+                0x8000_0000,
+                0x7fc0_0000,
+                0x7f80_0000,
+                0xffff,
+            ][rng.below(8)];
             data[i..i + 4].copy_from_slice(&v.to_le_bytes());
         }
         8 if !corpus.is_empty() => {
@@ -238,7 +292,10 @@ fn mesh_check(path: PathBuf) -> impl Fn(&[u8]) {
             let (n, ok) = match &d {
                 MeshData::Surface(s) => (
                     s.positions.len(),
-                    s.triangles.iter().flatten().all(|&i| (i as usize) < s.positions.len()),
+                    s.triangles
+                        .iter()
+                        .flatten()
+                        .all(|&i| (i as usize) < s.positions.len()),
                 ),
                 MeshData::Volume(v) => (
                     v.positions.len(),
@@ -267,7 +324,9 @@ fn surface_target(target: &str, ext: &str, write: &dyn Fn(&Path, &SurfaceMesh), 
     let mut seeds = Vec::new();
     for tris in [1, 12, 200] {
         let m = liver_surface_slice(tris);
-        seeds.extend(seeds_written(&dir, &[&format!("seed{tris}.{ext}")], &|p| write(p, &m)));
+        seeds.extend(seeds_written(&dir, &[&format!("seed{tris}.{ext}")], &|p| {
+            write(p, &m)
+        }));
     }
     seeds.extend(extra);
     let runs = fuzz(target, &seeds, &mesh_check(dir.join(format!("fuzz.{ext}"))));
@@ -280,7 +339,9 @@ fn volume_target(target: &str, ext: &str, write: &dyn Fn(&Path, &VolumeMesh), ex
     let mut seeds = Vec::new();
     for tets in [1, 8, 120] {
         let m = liver_volume_slice(tets);
-        seeds.extend(seeds_written(&dir, &[&format!("seed{tets}.{ext}")], &|p| write(p, &m)));
+        seeds.extend(seeds_written(&dir, &[&format!("seed{tets}.{ext}")], &|p| {
+            write(p, &m)
+        }));
     }
     seeds.extend(extra);
     let runs = fuzz(target, &seeds, &mesh_check(dir.join(format!("fuzz.{ext}"))));
@@ -290,10 +351,17 @@ fn volume_target(target: &str, ext: &str, write: &dyn Fn(&Path, &VolumeMesh), ex
 
 #[test]
 fn fuzz_obj() {
-    surface_target("obj", "obj", &|p, m| incise_core::io::write_surface(p, m).unwrap(), vec![
-        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1\nf -1 -2 -3\n".to_vec(),
-        b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\ng a\no b\ns off\nmtllib x.mtl\nusemtl m\n".to_vec(),
-    ]);
+    surface_target(
+        "obj",
+        "obj",
+        &|p, m| incise_core::io::write_surface(p, m).unwrap(),
+        vec![
+            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\nvn 0 0 1\nf 1/1/1 2/2/1 3/3/1\nf -1 -2 -3\n"
+                .to_vec(),
+            b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\ng a\no b\ns off\nmtllib x.mtl\nusemtl m\n"
+                .to_vec(),
+        ],
+    );
 }
 
 #[test]
@@ -310,31 +378,55 @@ fn fuzz_ply() {
     use incise_core::io::ply::{PlyEncoding, write_ply};
     let dir = scratch("ply-b");
     let m = liver_surface_slice(20);
-    let bin = seeds_written(&dir, &["b.ply"], &|p| write_ply(p, &m, PlyEncoding::BinaryLittleEndian).unwrap());
-    surface_target("ply", "ply", &|p, m| write_ply(p, m, PlyEncoding::Ascii).unwrap(), bin);
+    let bin = seeds_written(&dir, &["b.ply"], &|p| {
+        write_ply(p, &m, PlyEncoding::BinaryLittleEndian).unwrap()
+    });
+    surface_target(
+        "ply",
+        "ply",
+        &|p, m| write_ply(p, m, PlyEncoding::Ascii).unwrap(),
+        bin,
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn fuzz_msh() {
-    use incise_core::io::msh::write_msh_volume;
     use incise_core::io::MshEncoding;
+    use incise_core::io::msh::write_msh_volume;
     let dir = scratch("msh-b");
     let m = liver_volume_slice(10);
-    let bin = seeds_written(&dir, &["b.msh"], &|p| write_msh_volume(p, &m, MshEncoding::Binary).unwrap());
+    let bin = seeds_written(&dir, &["b.msh"], &|p| {
+        write_msh_volume(p, &m, MshEncoding::Binary).unwrap()
+    });
     let v22 = b"$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n4\n1 0 0 0\n2 1 0 0\n3 0 1 0\n4 0 0 1\n\
 $EndNodes\n$Elements\n2\n1 4 2 0 1 1 2 3 4\n2 2 2 0 1 1 2 3\n$EndElements\n"
         .to_vec();
     let mut extra = bin;
     extra.push(v22);
-    volume_target("msh", "msh", &|p, m| write_msh_volume(p, m, MshEncoding::Ascii).unwrap(), extra);
+    volume_target(
+        "msh",
+        "msh",
+        &|p, m| write_msh_volume(p, m, MshEncoding::Ascii).unwrap(),
+        extra,
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn fuzz_vtk_and_vtu() {
-    volume_target("vtk", "vtk", &|p, m| incise_core::io::write_volume(p, m).unwrap(), vec![]);
-    volume_target("vtu", "vtu", &|p, m| incise_core::io::write_volume(p, m).unwrap(), vec![]);
+    volume_target(
+        "vtk",
+        "vtk",
+        &|p, m| incise_core::io::write_volume(p, m).unwrap(),
+        vec![],
+    );
+    volume_target(
+        "vtu",
+        "vtu",
+        &|p, m| incise_core::io::write_volume(p, m).unwrap(),
+        vec![],
+    );
 }
 
 #[test]
@@ -356,7 +448,7 @@ fn fuzz_tetgen_node_and_ele() {
             std::fs::write(t.with_extension(other_ext), &o).unwrap();
             mesh_check(t.with_extension("node"))(&std::fs::read(t.with_extension("node")).unwrap());
         };
-        fuzz(&format!("tetgen-{which}"), &[seed.clone()], &check);
+        fuzz(&format!("tetgen-{which}"), std::slice::from_ref(seed), &check);
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

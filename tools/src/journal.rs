@@ -480,7 +480,10 @@ impl Journal {
 
     /// The `end` record, if the session ended normally.
     pub fn end(&self) -> Option<&Record> {
-        self.records.iter().rev().find(|r| matches!(r, Record::End { .. }))
+        self.records
+            .iter()
+            .rev()
+            .find(|r| matches!(r, Record::End { .. }))
     }
 }
 
@@ -549,7 +552,11 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
     let mut sim = Simulation::new(loaded, h.cut.into())?;
     sim.set_dynamics(h.dynamics);
     if sim.scene().parameters().dt.to_bits() != h.dt.to_bits() {
-        bail!("scene dt {} differs from the recorded {}", sim.scene().parameters().dt, h.dt);
+        bail!(
+            "scene dt {} differs from the recorded {}",
+            sim.scene().parameters().dt,
+            h.dt
+        );
     }
     let initial = hex(sim.state_hash());
     if initial != h.initial_hash {

@@ -6,7 +6,7 @@
 //! - [`journal`]: session journals and their replay.
 //! - [`sim`]: the simulation every command drives, and the core process loop.
 
+pub mod journal;
 pub mod render;
 pub mod scene_file;
-pub mod journal;
 pub mod sim;

@@ -16,7 +16,10 @@ use incise_tools::sim::{Pose, Simulation};
 const BREAKING: f32 = 0.5;
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 /// The 100 mm sheet (21 × 21 nodes, 5 mm apart, z = 0) with one scalpel, blade 20 mm.
@@ -56,11 +59,17 @@ fn assert_sane(sim: &Simulation, what: &str) {
     for (oi, o) in sim.scene().objects().iter().enumerate() {
         let n = o.nodes();
         for (i, (p, v)) in n.positions().iter().zip(n.velocities()).enumerate() {
-            assert!(p.is_finite() && v.is_finite(), "{what}: object {oi} node {i}: {p} / {v}");
+            assert!(
+                p.is_finite() && v.is_finite(),
+                "{what}: object {oi} node {i}: {p} / {v}"
+            );
         }
         for (i, (&m, &im)) in n.masses().iter().zip(n.inv_masses()).enumerate() {
             assert!(m.is_finite() && m >= 0.0, "{what}: node {i} has mass {m}");
-            assert!(im.is_finite() && im >= 0.0, "{what}: node {i} has inverse mass {im}");
+            assert!(
+                im.is_finite() && im >= 0.0,
+                "{what}: node {i} has inverse mass {im}"
+            );
         }
     }
     for id in sim.tool_ids() {
@@ -70,7 +79,10 @@ fn assert_sane(sim: &Simulation, what: &str) {
             "{what}: non-finite force model {f:?}"
         );
         let m = Vec3::from_array(f.f0).length();
-        assert!(m <= BREAKING * 1.0001, "{what}: |F0| = {m} over the breaking force");
+        assert!(
+            m <= BREAKING * 1.0001,
+            "{what}: |F0| = {m} over the breaking force"
+        );
     }
 }
 
@@ -79,7 +91,8 @@ fn assert_sane(sim: &Simulation, what: &str) {
 fn drive(sim: &mut Simulation, poses: impl IntoIterator<Item = Pose>, what: &str) {
     for (k, p) in poses.into_iter().enumerate() {
         sim.set_tool_pose(0, p).unwrap();
-        sim.step().unwrap_or_else(|e| panic!("{what}: step {k} rejected: {e:#}"));
+        sim.step()
+            .unwrap_or_else(|e| panic!("{what}: step {k} rejected: {e:#}"));
         assert_sane(sim, &format!("{what}, step {k}"));
     }
     sim.finish();
@@ -99,12 +112,18 @@ fn line(y: f32, x0: f32, x1: f32, steps: usize) -> Vec<Pose> {
 #[test]
 fn cuts_along_edges_through_vertices_and_at_epsilon_from_them_stay_well_formed() {
     // y = 50 runs along a row of edges and through its vertices; the others are ε away.
-    for (k, dy) in [0.0f32, 1e-6, -1e-6, 1e-4, 2.5e-3, 5.0 - 1e-5].into_iter().enumerate() {
+    for (k, dy) in [0.0f32, 1e-6, -1e-6, 1e-4, 2.5e-3, 5.0 - 1e-5]
+        .into_iter()
+        .enumerate()
+    {
         for eps in [0.0, 0.1] {
             let what = format!("y = 50 + {dy}, snap ε {eps}");
             let mut sim = sheet_sim(&format!("eps{k}-{eps}"), "semi_implicit_euler", 50.0, 0.0, eps);
             drive(&mut sim, line(50.0 + dy, -5.0, 105.0, 60), &what);
-            assert!(sim.totals().primitives_cut > 0 || dy == 0.0, "{what}: nothing cut");
+            assert!(
+                sim.totals().primitives_cut > 0 || dy == 0.0,
+                "{what}: nothing cut"
+            );
         }
     }
     // Through a vertex exactly, diagonally, and ε from it.
@@ -180,7 +199,10 @@ fn huge_stiffness_with_every_integrator_never_leaves_a_nan_and_a_rejection_says_
                 Ok(()) => assert_sane(&sim, &format!("{name} step {k}")),
                 Err(e) => {
                     let why = format!("{e:#}");
-                    assert!(why.contains("rejected"), "{name}: a rejection without a reason: {why}");
+                    assert!(
+                        why.contains("rejected"),
+                        "{name}: a rejection without a reason: {why}"
+                    );
                     // The state is the one before the step: still sane.
                     assert_sane(&sim, &format!("{name} after the rejection at step {k}"));
                     rejected = Some(why);

@@ -27,7 +27,10 @@ fn haptic_loop() -> Command {
 }
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 fn tmp(test: &str) -> PathBuf {
@@ -116,7 +119,14 @@ fn haptic(s: &str, stroke: &Path, duration: &str, log: &Path) -> Child {
     haptic_loop()
         .args(["--session", s, "--device"])
         .arg(format!("scripted:{}", stroke.display()))
-        .args(["--max-force", "0.5", "--watchdog-ms", "50", "--duration", duration])
+        .args([
+            "--max-force",
+            "0.5",
+            "--watchdog-ms",
+            "50",
+            "--duration",
+            duration,
+        ])
         .arg("--force-log")
         .arg(log)
         .stderr(Stdio::null())
@@ -141,7 +151,10 @@ fn assert_force_safe(rows: &[(f64, f64, f64)]) {
     assert!(rows.len() > 500, "{} ticks logged", rows.len());
     for &(t, f, age) in rows {
         assert!(f.is_finite(), "t={t}: non-finite force");
-        assert!(f <= LIMIT * (1.0 + 1e-5), "t={t}: |F| = {f} over the limit {LIMIT}");
+        assert!(
+            f <= LIMIT * (1.0 + 1e-5),
+            "t={t}: |F| = {f} over the limit {LIMIT}"
+        );
         // The log rounds the model age to whole milliseconds.
         if age >= WATCHDOG_MS + 1.0 {
             assert!(f == 0.0, "t={t}: |F| = {f} with a model {age} ms old");
@@ -175,7 +188,10 @@ fn core_frozen_and_resumed_fades_the_force_and_recovers() {
     let rows = force_log(&log);
     assert_force_safe(&rows);
     // The freeze is visible (models went stale) and the force came back after it.
-    let stale = rows.iter().position(|r| r.2 > 400.0).expect("no stale period in the log");
+    let stale = rows
+        .iter()
+        .position(|r| r.2 > 400.0)
+        .expect("no stale period in the log");
     assert!(
         rows[stale..].iter().any(|r| r.2 < 20.0),
         "models never resumed after SIGCONT"
@@ -195,7 +211,10 @@ fn haptic_frozen_and_resumed_keeps_the_core_serving_and_the_force_safe() {
     std::thread::sleep(Duration::from_millis(1800));
     signal(&h, "STOP");
     std::thread::sleep(Duration::from_millis(800));
-    assert!(core.try_wait().unwrap().is_none(), "the core died while the haptic loop was frozen");
+    assert!(
+        core.try_wait().unwrap().is_none(),
+        "the core died while the haptic loop was frozen"
+    );
     signal(&h, "CONT");
     assert!(wait_with_timeout(&mut h, Duration::from_secs(30)).success());
     assert!(wait_with_timeout(&mut core, Duration::from_secs(30)).success());
@@ -216,7 +235,16 @@ fn haptic_killed_then_a_wrong_version_is_refused_then_the_right_one_reconnects()
     first.kill().unwrap();
     let _ = first.wait();
     let out = haptic_loop()
-        .args(["--session", &s, "--device", "null", "--duration", "1", "--protocol-version", "7"])
+        .args([
+            "--session",
+            &s,
+            "--device",
+            "null",
+            "--duration",
+            "1",
+            "--protocol-version",
+            "7",
+        ])
         .output()
         .unwrap();
     assert_eq!(out.status.code(), Some(3), "a v7 haptic loop must be refused");
@@ -231,7 +259,9 @@ fn haptic_killed_then_a_wrong_version_is_refused_then_the_right_one_reconnects()
     assert_eq!(b["serve"]["peers_refused"], 1, "{b}");
     let j = assert_replays(&journal);
     assert!(
-        j.records.iter().any(|r| matches!(r, incise_tools::journal::Record::Reacquire { .. })),
+        j.records
+            .iter()
+            .any(|r| matches!(r, incise_tools::journal::Record::Reacquire { .. })),
         "the restart is not in the journal"
     );
 }
@@ -259,7 +289,7 @@ fn a_flood_of_tool_states_is_survived_and_journaled() {
             _ => ToolState::new(0, seq, [x, 50.3, 10.0], [0.0, 0.0, 0.0, 1.0], 0.0),
         };
         ep.publish_tool_state(&st).unwrap();
-        if seq % 64 == 0 {
+        if seq.is_multiple_of(64) {
             let _ = ep.poll_handshake();
         }
         seq += 1;
@@ -274,7 +304,13 @@ fn a_flood_of_tool_states_is_survived_and_journaled() {
     let j = assert_replays(&journal);
     // Every pose the core applied is in the journal, and the huge one was applied as given
     // (a valid but absurd pose jumps the tool; the simulation survives it).
-    assert!(j.records.iter().filter(|r| matches!(r, incise_tools::journal::Record::Pose { .. })).count() > 10);
+    assert!(
+        j.records
+            .iter()
+            .filter(|r| matches!(r, incise_tools::journal::Record::Pose { .. }))
+            .count()
+            > 10
+    );
 }
 
 #[test]
@@ -332,7 +368,10 @@ fn a_rogue_core_flooding_absurd_force_models_never_moves_the_device_past_its_lim
     assert!(published > 100, "only {published} models published");
     let rows = force_log(&log);
     assert_force_safe(&rows);
-    assert!(rows.iter().any(|r| r.1 > 0.1), "the well-formed model was never rendered");
+    assert!(
+        rows.iter().any(|r| r.1 > 0.1),
+        "the well-formed model was never rendered"
+    );
     let last = rows.last().unwrap();
     assert_eq!(last.1, 0.0, "force did not fade to zero on silence");
 }
@@ -381,7 +420,10 @@ fn a_killed_core_loses_at_most_a_tenth_of_a_second_and_its_stale_segments_go_at_
         .into_iter()
         .filter(|n| n.name == name && !n.alive)
         .collect();
-    assert!(dead.is_empty(), "stale node of the killed core still there: {dead:?}");
+    assert!(
+        dead.is_empty(),
+        "stale node of the killed core still there: {dead:?}"
+    );
     assert!(
         incise_ipc::list_nodes().iter().any(|n| n.name == name && n.alive),
         "the restarted core has no node"
@@ -397,7 +439,9 @@ fn files_under(dir: &Path, out: &mut Vec<(PathBuf, std::fs::Metadata)>) {
     let Ok(rd) = std::fs::read_dir(dir) else { return };
     for e in rd.flatten() {
         let p = e.path();
-        let Ok(m) = std::fs::symlink_metadata(&p) else { continue };
+        let Ok(m) = std::fs::symlink_metadata(&p) else {
+            continue;
+        };
         if m.is_dir() {
             files_under(&p, out);
         }
@@ -437,7 +481,10 @@ fn shared_memory_and_iceoryx2_files_are_private_to_the_user_even_under_umask_000
             break;
         }
     }
-    let new: Vec<_> = snapshot().into_iter().filter(|f| !before.contains(&f.0)).collect();
+    let new: Vec<_> = snapshot()
+        .into_iter()
+        .filter(|f| !before.contains(&f.0))
+        .collect();
     let drain = std::thread::spawn(move || lines.count());
     assert!(wait_with_timeout(&mut core, Duration::from_secs(30)).success());
     drain.join().unwrap();
@@ -449,9 +496,19 @@ fn shared_memory_and_iceoryx2_files_are_private_to_the_user_even_under_umask_000
             continue; // another user's (not ours to judge)
         }
         if m.is_dir() {
-            assert_eq!(mode & 0o027, 0, "{}: directory mode {mode:o} lets others in", p.display());
+            assert_eq!(
+                mode & 0o027,
+                0,
+                "{}: directory mode {mode:o} lets others in",
+                p.display()
+            );
         } else {
-            assert_eq!(mode & 0o077, 0, "{}: mode {mode:o} is not private to the user", p.display());
+            assert_eq!(
+                mode & 0o077,
+                0,
+                "{}: mode {mode:o} is not private to the user",
+                p.display()
+            );
         }
     }
 }

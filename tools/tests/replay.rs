@@ -38,7 +38,10 @@ fn a_recorded_demo_replays_bit_for_bit_with_one_and_two_threads() {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let report = json(&dir.join("out/report.json"));
     let recorded = report["state_hash"].as_str().unwrap().to_string();
-    assert!(report["primitives_cut"].as_u64().unwrap() > 10, "the demo cut nothing");
+    assert!(
+        report["primitives_cut"].as_u64().unwrap() > 10,
+        "the demo cut nothing"
+    );
 
     let j = Journal::read(&journal).unwrap();
     assert!(j.torn.is_none());
@@ -54,7 +57,11 @@ fn a_recorded_demo_replays_bit_for_bit_with_one_and_two_threads() {
             .unwrap();
         assert!(st.success(), "replay with {threads} threads differs");
         let r = json(&rj);
-        assert_eq!(r["replayed_hash"].as_str().unwrap(), recorded, "{threads} threads");
+        assert_eq!(
+            r["replayed_hash"].as_str().unwrap(),
+            recorded,
+            "{threads} threads"
+        );
         assert_eq!(r["matches"], true);
         assert!(r["marks_checked"].as_u64().unwrap() >= 1);
     }
@@ -129,6 +136,14 @@ fn journals_that_are_not_journals_are_refused_by_name() {
     let f = dir.join("j.jsonl");
     std::fs::write(&f, "nope\n").unwrap();
     assert_eq!(incise().arg("replay").arg(&f).status().unwrap().code(), Some(2));
-    assert_eq!(incise().arg("replay").arg(dir.join("missing")).status().unwrap().code(), Some(2));
+    assert_eq!(
+        incise()
+            .arg("replay")
+            .arg(dir.join("missing"))
+            .status()
+            .unwrap()
+            .code(),
+        Some(2)
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

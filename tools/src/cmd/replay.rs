@@ -68,7 +68,11 @@ pub fn run(args: Args) -> Result<(), Failure> {
         report.poses_refused,
         report.marks_checked,
         report.threads,
-        if report.complete { "" } else { " (no end record: replayed up to the last mark)" }
+        if report.complete {
+            ""
+        } else {
+            " (no end record: replayed up to the last mark)"
+        }
     );
     println!(
         "  recorded hash {}, replayed hash {}: {}",
@@ -82,6 +86,8 @@ pub fn run(args: Args) -> Result<(), Failure> {
     if report.matches {
         Ok(())
     } else {
-        Err(Failure::property(anyhow!("the replay does not reproduce the recorded session")))
+        Err(Failure::property(anyhow!(
+            "the replay does not reproduce the recorded session"
+        )))
     }
 }

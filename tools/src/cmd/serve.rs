@@ -11,9 +11,9 @@ use std::time::Duration;
 
 use anyhow::Context;
 use incise_ipc::CoreEndpoint;
+use incise_tools::journal::{JournalHeader, JournalWriter};
 use incise_tools::scene_file::load_scene;
 use incise_tools::sim::Simulation;
-use incise_tools::journal::{JournalHeader, JournalWriter};
 use incise_tools::sim::serve_loop::{ServeOptions, serve_journaled};
 
 use crate::Failure;
