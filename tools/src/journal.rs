@@ -23,7 +23,8 @@
 //! - `reacquire`: the haptic process restarted; every tool starts a new sweep.
 //! - `mark`: written at least every [`FLUSH_INTERVAL`] (0.1 s) together with a flush to the
 //!   OS: the steps taken so far and the [`Simulation::state_hash`] at that point.
-//! - `failed`: a step was rejected (the reason, as the pipeline gave it).
+//! - `failed`: a step was rejected and the session ended with that error (the reason, as
+//!   the pipeline gave it, and the state hash after it); replay reproduces the rejection.
 //! - `end`: the session ended normally: total steps, the final state hash (after the open
 //!   cuts were finished), and why it ended.
 //!
@@ -197,7 +198,7 @@ pub enum Record {
         /// [`Simulation::state_hash`].
         hash: String,
     },
-    /// A step was rejected.
+    /// A step was rejected and the session ended with that error.
     Failed {
         /// Steps taken (the rejected step would have been this one).
         step: u64,
@@ -205,6 +206,9 @@ pub enum Record {
         core_ns: u64,
         /// The pipeline's reason.
         reason: String,
+        /// [`Simulation::state_hash`] after the rejected step (the cut applied, the
+        /// dynamics not).
+        hash: String,
     },
     /// The session ended normally.
     End {
@@ -362,12 +366,12 @@ pub struct Journal {
 #[derive(Debug, thiserror::Error)]
 pub enum JournalError {
     /// The file cannot be read.
-    #[error("cannot read journal {path}: {source}")]
+    #[error("cannot read journal {path}: {cause}")]
     Io {
         /// The file.
         path: PathBuf,
         /// The cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// The file is empty or its first line is not a header.
     #[error("{path}: line 1 is not an incise journal header: {reason}")]
@@ -400,9 +404,9 @@ pub enum JournalError {
 impl Journal {
     /// Reads `path`.
     pub fn read(path: &Path) -> Result<Self, JournalError> {
-        let bytes = std::fs::read(path).map_err(|source| JournalError::Io {
+        let bytes = std::fs::read(path).map_err(|cause| JournalError::Io {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Self::parse(&bytes, path)
     }
@@ -509,7 +513,7 @@ pub struct ReplayReport {
     pub marks_checked: u64,
     /// The first mark (its step) whose hash differed, if any.
     pub first_divergence: Option<u64>,
-    /// Whether the journal has its `end` record.
+    /// Whether the journal has its `end` (or `failed`) record.
     pub complete: bool,
     /// The torn last line, if any.
     pub torn: Option<TornRecord>,
@@ -579,9 +583,14 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
         Ok(())
     };
     let mut last_mark: Option<String> = None;
-    // Without `end` (a crash), replay up to the last mark: its hash is the last one known.
-    let records = match journal.end() {
-        Some(_) => &journal.records[..],
+    // Without `end` or `failed` (a crash), replay up to the last mark: its hash is the last
+    // one known.
+    let terminal = journal
+        .records
+        .iter()
+        .position(|r| matches!(r, Record::End { .. } | Record::Failed { .. }));
+    let records = match terminal {
+        Some(i) => &journal.records[..=i],
         None => {
             let n = journal
                 .records
@@ -632,12 +641,14 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
                 }
                 last_mark = Some(hash.clone());
             }
-            Record::Failed { step, .. } => {
+            Record::Failed { step, hash, .. } => {
                 step_to(&mut sim, *step, &mut report)?;
                 match sim.step() {
                     Err(_) => report.failures_reproduced += 1,
                     Ok(()) => bail!("step {step} was rejected in the session but not in the replay"),
                 }
+                report.complete = true;
+                last_mark = Some(hash.clone());
             }
             Record::End { steps, hash, .. } => {
                 step_to(&mut sim, *steps, &mut report)?;

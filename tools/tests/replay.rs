@@ -66,9 +66,55 @@ fn a_recorded_demo_replays_bit_for_bit_with_one_and_two_threads() {
         assert!(r["marks_checked"].as_u64().unwrap() >= 1);
     }
 
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+/// Records `incise demo` on the bundled sheet (fast) and returns the journal path.
+fn sheet_demo(dir: &Path) -> PathBuf {
+    let scene = dir.join("sheet.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, -9810.0]\n\n\
+             [[objects]]\nmesh = {:?}\nkind = \"surface\"\n\
+             fixed = [{{ min = [-1.0, -1.0, -1.0], max = [101.0, 1.0, 1.0] }}]\n\n\
+             [[tools]]\nid = 0\nkind = \"scalpel\"\n",
+            repo().join("data/sheet_100mm.obj").display().to_string()
+        ),
+    )
+    .unwrap();
+    let journal = dir.join("session.jsonl");
+    let out = incise()
+        .args(["demo", "--session"])
+        .arg(format!("rs{}", std::process::id()))
+        .arg("--scene")
+        .arg(&scene)
+        .arg("--path")
+        .arg(repo().join("data/strokes/sheet_scalpel.csv"))
+        .arg("--out")
+        .arg(dir.join("out"))
+        .arg("--journal")
+        .arg(&journal)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    journal
+}
+
+#[test]
+fn torn_damaged_and_tampered_journals_are_reported_never_a_panic() {
+    let dir = tmp("sheet");
+    let journal = sheet_demo(&dir);
+    let text = std::fs::read_to_string(&journal).unwrap();
+    let bytes = text.as_bytes();
     // A crash mid-write: cut the journal in the middle of its last lines.
-    let bytes = std::fs::read(&journal).unwrap();
-    let text = String::from_utf8(bytes.clone()).unwrap();
     let end_line = text.rfind("{\"k\":\"end\"").unwrap();
     let torn = dir.join("torn.jsonl");
     std::fs::write(&torn, &bytes[..end_line + 10]).unwrap();
@@ -145,5 +191,48 @@ fn journals_that_are_not_journals_are_refused_by_name() {
             .code(),
         Some(2)
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn a_session_ended_by_a_rejected_step_replays_to_the_same_rejection() {
+    let dir = tmp("failed");
+    // Stiffness 1e9 with an explicit integrator: the dynamics rejects a step within a few.
+    let scene = dir.join("stiff.toml");
+    std::fs::write(
+        &scene,
+        format!(
+            "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, -9810.0]\n\n\
+             [[objects]]\nmesh = {:?}\nkind = \"surface\"\n\
+             material = {{ stiffness = 1e9, damping = 0.01, breaking_force = 0.5 }}\n\
+             fixed = [{{ min = [-1.0, -1.0, -1.0], max = [101.0, 1.0, 1.0] }}]\n",
+            repo().join("data/sheet_100mm.obj").display().to_string()
+        ),
+    )
+    .unwrap();
+    let journal = dir.join("j.jsonl");
+    let out = incise()
+        .arg("serve")
+        .arg(&scene)
+        .args(["--duration", "3", "--session"])
+        .arg(format!("rf{}", std::process::id()))
+        .arg("--journal")
+        .arg(&journal)
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "the rejected step must end serve with its reason"
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("non-finite") && err.contains("rejected"), "{err}");
+    let j = Journal::read(&journal).unwrap();
+    assert!(j.records.iter().any(
+        |r| matches!(r, incise_tools::journal::Record::Failed { reason, .. } if reason.contains("rejected"))
+    ));
+    let (_, r) = replay(&j, &ReplayOptions::default()).unwrap();
+    assert_eq!(r.failures_reproduced, 1, "{r:?}");
+    assert!(r.complete && r.matches, "{r:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

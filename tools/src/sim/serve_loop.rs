@@ -53,6 +53,8 @@ pub struct ServeReport {
     pub tool_states_rejected: u64,
     /// Poses refused by the simulation (unknown tool, …).
     pub poses_refused: u64,
+    /// Why the last refused pose was refused.
+    pub last_pose_refusal: Option<String>,
     /// Force models published.
     pub force_models_sent: u64,
     /// Times a restarted haptic process reconnected.
@@ -175,7 +177,11 @@ pub fn serve_journaled(
                 position: Vec3::from_array(s.position),
                 orientation: Quat::from_array(s.orientation),
             };
-            let accepted = sim.set_tool_pose(s.tool_id, pose).is_ok();
+            let result = sim.set_tool_pose(s.tool_id, pose);
+            let accepted = result.is_ok();
+            if let Err(e) = result {
+                report.last_pose_refusal = Some(e.to_string());
+            }
             let step = sim.totals().steps;
             let core_ns = now_ns(start);
             journal.with(|j| {
@@ -208,11 +214,13 @@ pub fn serve_journaled(
                 let step = sim.totals().steps;
                 let core_ns = now_ns(start);
                 let reason = format!("{e:#}");
+                let hash = crate::journal::hex(sim.state_hash());
                 journal.with(|j| {
                     j.record(&Record::Failed {
                         step,
                         core_ns,
                         reason,
+                        hash,
                     })?;
                     j.flush()
                 });
