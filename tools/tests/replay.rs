@@ -53,6 +53,8 @@ fn a_recorded_demo_replays_bit_for_bit_with_one_and_two_threads() {
             .arg(&journal)
             .args(["--threads", threads, "--json"])
             .arg(&rj)
+            .arg("--out")
+            .arg(dir.join(format!("replay{threads}.obj")))
             .status()
             .unwrap();
         assert!(st.success(), "replay with {threads} threads differs");
@@ -63,6 +65,11 @@ fn a_recorded_demo_replays_bit_for_bit_with_one_and_two_threads() {
             "{threads} threads"
         );
         assert_eq!(r["matches"], true);
+        assert!(
+            std::fs::read(dir.join(format!("replay{threads}.obj"))).unwrap()
+                == std::fs::read(dir.join("out/liver.obj")).unwrap(),
+            "the replayed mesh file differs from the one the demo wrote"
+        );
         assert!(r["marks_checked"].as_u64().unwrap() >= 1);
     }
 
