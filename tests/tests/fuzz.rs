@@ -1,7 +1,8 @@
 //! The stable-toolchain fuzz harness: a deterministic mutation fuzzer (seeded xorshift, no
 //! nightly, no extra crates) over every decoder a user or a peer process can feed:
 //! every mesh reader (OBJ, STL ASCII/binary, PLY ASCII/binary, MSH 4.1 ASCII/binary and
-//! 2.2, TetGen `.node`/`.ele`, VTK legacy, VTU), the TOML scene file, the stroke CSV, and
+//! 2.2, TetGen `.node`/`.ele`, VTK legacy, VTU), the TOML scene file (loaded, then simulated
+//! for 3 steps), the stroke CSV, and
 //! the IPC messages (decoding raw bytes, then validation).
 //!
 //! Seeds come from the real bundled meshes (`data/`): small slices of the liver surface and
@@ -122,6 +123,37 @@ const TOKENS: &[&str] = &[
     "é",
 ];
 
+/// Numbers that break sizes and counts.
+const NUMBERS: &[&str] = &[
+    "0",
+    "1",
+    "2",
+    "3",
+    "7",
+    "-1",
+    "255",
+    "256",
+    "65535",
+    "65536",
+    "100000",
+    "99999999",
+    "2147483647",
+    "2147483648",
+    "4294967295",
+    "4294967296",
+    "9223372036854775807",
+    "18446744073709551615",
+    "18446744073709551616",
+    "1e9",
+    "1e39",
+    "1e308",
+    "nan",
+    "inf",
+    "-0",
+    "0.0",
+    "1e-45",
+];
+
 /// One mutation of `data` (byte flips, inserts, deletes, token splices, truncation,
 /// duplication of a chunk, interesting 32-bit values for binary formats).
 fn mutate(rng: &mut Rng, data: &mut Vec<u8>, corpus: &[Vec<u8>]) {
@@ -141,14 +173,18 @@ fn mutate(rng: &mut Rng, data: &mut Vec<u8>, corpus: &[Vec<u8>]) {
             data.splice(i..i, t.iter().copied());
         }
         3 if n > 0 => {
-            // Replace a run of digits (a number or a count) with a token.
-            let i = rng.below(n);
-            let mut j = i;
-            while j < n && (data[j].is_ascii_digit() || data[j] == b'.' || data[j] == b'-') {
-                j += 1;
+            // Replace a whole number (a count, an index, a size) with an interesting one.
+            let starts: Vec<usize> = (0..n)
+                .filter(|&i| data[i].is_ascii_digit() && (i == 0 || !data[i - 1].is_ascii_digit()))
+                .collect();
+            if let Some(&i) = starts.get(rng.below(starts.len())) {
+                let mut j = i;
+                while j < n && (data[j].is_ascii_digit() || data[j] == b'.' || data[j] == b'e') {
+                    j += 1;
+                }
+                let t = NUMBERS[rng.below(NUMBERS.len())].as_bytes();
+                data.splice(i..j, t.iter().copied());
             }
-            let t = TOKENS[rng.below(TOKENS.len())].as_bytes();
-            data.splice(i..j.max(i + 1).min(n), t.iter().copied());
         }
         4 if n > 0 => {
             let i = rng.below(n);
@@ -485,18 +521,36 @@ fn fuzz_scene_file() {
     let demo = String::from_utf8(demo)
         .unwrap()
         .replace("../liver_cgal_surface.obj", &sheet.display().to_string());
-    let generated = "[simulation]\nintegrator = \"implicit_euler\"\ndt = 0.001\n\n[[objects]]\nname = \"b\"\n\
-generator = { block = { n = 2, size = 10.0 } }\nkind = \"volume\"\ndensity = 1e-6\n\n[[objects]]\n\
-generator = { sheet = { nx = 3, ny = 3, width = 1.0, height = 1.0 } }\nlayer_thickness = 0.1\nkind = \"layered\"\n\
-[[objects]]\ngenerator = { ellipsoid = { radii = [1.0, 2.0, 3.0], subdivisions = 1 } }\n\
+    let generated = "[simulation]\nintegrator = \"implicit_euler_cg\"\ndt = 0.001\n\n[[objects]]\nname = \"b\"\n\
+generator = { kind = \"block\", n = 2, size = 10.0 }\nkind = \"volume\"\ndensity = 1e-6\n\n[[objects]]\n\
+generator = { kind = \"sheet\", nx = 3, ny = 3, width = 1.0, height = 1.0 }\nlayer_thickness = 0.1\nkind = \"layered\"\n\
+[[objects]]\ngenerator = { kind = \"ellipsoid\", radii = [1.0, 2.0, 3.0], subdivisions = 1 }\n\
 [[tools]]\nid = 3\nkind = \"scalpel\"\nblade_length = 5.0\n";
     let seeds = vec![demo.into_bytes(), generated.as_bytes().to_vec()];
     let path = dir.join("fuzz.toml");
+    for s in &seeds {
+        std::fs::write(&path, s).unwrap();
+        incise_tools::scene_file::load_scene(&path)
+            .unwrap_or_else(|e| panic!("a seed scene does not load: {e:#}"));
+    }
     fuzz("scene", &seeds, &|b| {
         std::fs::write(&path, b).unwrap();
         if let Ok(loaded) = incise_tools::scene_file::load_scene(&path) {
             for o in loaded.scene.objects() {
                 assert!(o.nodes().positions().iter().all(|p| p.is_finite()));
+            }
+            // What loads also simulates: a few steps are accepted with a finite state, or
+            // rejected with a reason (bad dt, drag, …), never a panic.
+            let cut = incise_core::cut::CutParameters::default();
+            if let Ok(mut sim) = incise_tools::sim::Simulation::new(loaded, cut) {
+                for _ in 0..3 {
+                    if sim.step().is_err() {
+                        break;
+                    }
+                    for o in sim.scene().objects() {
+                        assert!(o.nodes().positions().iter().all(|p| p.is_finite()));
+                    }
+                }
             }
         }
     });

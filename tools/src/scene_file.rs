@@ -297,7 +297,7 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
                 let p = base.join(m);
                 read_mesh(&p).with_context(ctx)?
             }
-            (None, Some(g)) => generate(g),
+            (None, Some(g)) => generate(g).with_context(ctx)?,
             _ => bail!("{}: give exactly one of `mesh` and `generator`", ctx()),
         };
         let kind = object_kind(sec, data.is_volume()).with_context(ctx)?;
@@ -361,17 +361,49 @@ fn bbox_diagonal(p: &[Vec3]) -> f32 {
     (hi - lo).length()
 }
 
-fn generate(g: &Generator) -> MeshData {
-    match *g {
+/// Largest generated meshes: 4 M sheet quads, 100 cubes per block side (6 M tets), 8
+/// ellipsoid subdivisions (1.3 M triangles). Larger values would overflow or exhaust memory.
+const MAX_SHEET_QUADS: usize = 4 << 20;
+const MAX_BLOCK_N: usize = 100;
+const MAX_ELLIPSOID_SUBDIVISIONS: usize = 8;
+
+fn generate(g: &Generator) -> anyhow::Result<MeshData> {
+    let positive = |name: &str, v: f32| -> anyhow::Result<()> {
+        if v.is_finite() && v > 0.0 {
+            Ok(())
+        } else {
+            bail!("generator {name} = {v} must be finite and > 0")
+        }
+    };
+    Ok(match *g {
         Generator::Sheet {
             nx,
             ny,
             width,
             height,
-        } => MeshData::Surface(procedural::sheet(nx, ny, width, height)),
-        Generator::Block { n, size } => MeshData::Volume(procedural::tet_block(n, size)),
+        } => {
+            if nx == 0 || ny == 0 || nx.saturating_mul(ny) > MAX_SHEET_QUADS {
+                bail!("generator sheet nx = {nx}, ny = {ny}: need 1 ≤ nx·ny ≤ {MAX_SHEET_QUADS}");
+            }
+            positive("width", width)?;
+            positive("height", height)?;
+            MeshData::Surface(procedural::sheet(nx, ny, width, height))
+        }
+        Generator::Block { n, size } => {
+            if !(1..=MAX_BLOCK_N).contains(&n) {
+                bail!("generator block n = {n} must be in 1..={MAX_BLOCK_N}");
+            }
+            positive("size", size)?;
+            MeshData::Volume(procedural::tet_block(n, size))
+        }
         Generator::Ellipsoid { radii, subdivisions } => {
+            if subdivisions > MAX_ELLIPSOID_SUBDIVISIONS {
+                bail!("generator ellipsoid subdivisions = {subdivisions} must be ≤ {MAX_ELLIPSOID_SUBDIVISIONS}");
+            }
+            for r in radii {
+                positive("radius", r)?;
+            }
             MeshData::Surface(procedural::ellipsoid(Vec3::from_array(radii), subdivisions))
         }
-    }
+    })
 }
