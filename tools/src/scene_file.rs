@@ -398,7 +398,9 @@ fn generate(g: &Generator) -> anyhow::Result<MeshData> {
         }
         Generator::Ellipsoid { radii, subdivisions } => {
             if subdivisions > MAX_ELLIPSOID_SUBDIVISIONS {
-                bail!("generator ellipsoid subdivisions = {subdivisions} must be ≤ {MAX_ELLIPSOID_SUBDIVISIONS}");
+                bail!(
+                    "generator ellipsoid subdivisions = {subdivisions} must be ≤ {MAX_ELLIPSOID_SUBDIVISIONS}"
+                );
             }
             for r in radii {
                 positive("radius", r)?;
