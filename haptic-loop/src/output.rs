@@ -55,6 +55,7 @@ pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
             "rejected": s.models_rejected,
             "late": s.models_late,
             "other_tool": s.models_other_tool,
+            "foreign": s.models_foreign,
         },
         "watchdog": {
             "ms": report.safety.watchdog.as_secs_f64() * 1e3,

@@ -306,6 +306,11 @@ fn take_models(
             stats.models_other_tool += 1;
             continue;
         }
+        // Only the core we are connected to (its hello's instance id) may drive the device.
+        if ts.core_instance == 0 || m.core_tag != ts.core_instance as u32 {
+            stats.models_foreign += 1;
+            continue;
+        }
         if m.validate().is_err() || m.sequence == 0 || m.sequence > ts.seq {
             stats.models_rejected += 1;
             continue;

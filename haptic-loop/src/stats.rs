@@ -114,6 +114,8 @@ pub struct LoopStats {
     pub models_rejected: u64,
     pub models_late: u64,
     pub models_other_tool: u64,
+    /// Models not stamped by the core we are connected to (another or a previous core).
+    pub models_foreign: u64,
     pub watchdog_expired_ticks: u64,
     pub watchdog_fades: u64,
     pub force_log_dropped: u64,
@@ -136,6 +138,7 @@ impl Default for LoopStats {
             models_rejected: 0,
             models_late: 0,
             models_other_tool: 0,
+            models_foreign: 0,
             watchdog_expired_ticks: 0,
             watchdog_fades: 0,
             force_log_dropped: 0,

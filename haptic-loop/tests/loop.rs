@@ -387,3 +387,57 @@ fn a_killed_haptic_process_can_restart_and_reconnect_to_a_running_core() {
     assert!(second.wait().unwrap().success());
     assert_eq!(core.counters().tool_states_rejected, 0);
 }
+
+/// Only the connected core drives the device: an impostor that publishes on the session's
+/// force-model service without being that core (no hello of its own; it reads the tool
+/// states to echo valid sequences) is counted as foreign and never rendered.
+#[test]
+fn models_not_stamped_by_the_connected_core_are_never_rendered() {
+    use iceoryx2::prelude::*;
+    let s = session("foreign");
+    let dir = tmp_dir("foreign");
+    fn small(st: &ToolState) -> ForceModel {
+        let mut m = ForceModel::zero(st.tool_id, st.sequence);
+        m.f0 = [0.0, 0.0, 0.5];
+        m
+    }
+    let core = FakeCore::spawn(&s, PROTOCOL_VERSION, Duration::from_secs(5), small);
+    let stop = Arc::new(AtomicBool::new(false));
+    let (s2, flag) = (s.clone(), stop.clone());
+    let impostor = std::thread::spawn(move || {
+        let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+        let ts = incise_ipc::services::tool_state_service(&node, &s2, PROTOCOL_VERSION).unwrap();
+        let fm = incise_ipc::services::force_model_service(&node, &s2, PROTOCOL_VERSION).unwrap();
+        let sub = ts.subscriber_builder().create().unwrap();
+        let publ = fm.publisher_builder().create().unwrap();
+        let mut sent = 0u64;
+        while !flag.load(Ordering::Relaxed) {
+            while let Ok(Some(st)) = sub.receive() {
+                let mut m = ForceModel::zero(st.tool_id, st.sequence);
+                m.f0 = [0.0, 0.0, 4.0];
+                m.core_tag = 0xdead_beef;
+                publ.send_copy(m).unwrap();
+                sent += 1;
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        sent
+    });
+    let (out, stats, rows) = run_loop_bin(&s, &dir, &["--duration", "0.6"]);
+    stop.store(true, Ordering::Relaxed);
+    let sent = impostor.join().unwrap();
+    core.finish();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(sent > 50, "the impostor sent only {sent} models");
+    assert!(stats["models"]["foreign"].as_u64().unwrap() > 50, "{stats}");
+    assert!(stats["models"]["accepted"].as_u64().unwrap() > 50, "{stats}");
+    for r in &rows {
+        let f = norm([r[1], r[2], r[3]]);
+        assert!(
+            f <= 0.5 + 1e-5,
+            "t={}: |F| = {f}: the impostor's 4 N model was rendered",
+            r[0]
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

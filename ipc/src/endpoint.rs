@@ -443,8 +443,11 @@ impl CoreEndpoint {
     }
 
     /// Publishes a force model for one tool.
+    /// The model is stamped with this core's tag ([`ForceModel::core_tag`]).
     pub fn publish_force(&mut self, model: &ForceModel) -> Result<(), IpcError> {
-        self.forces.send_copy(*model).map_err(|e| IpcError::Send {
+        let mut m = *model;
+        m.core_tag = self.handshake.own.instance_id as u32;
+        self.forces.send_copy(m).map_err(|e| IpcError::Send {
             service: services::FORCE_MODEL,
             reason: format!("{e:?}"),
         })?;

@@ -109,7 +109,10 @@ pub struct ForceModel {
     pub k: [f32; 9],
     /// Linearisation point, mesh units.
     pub x0: [f32; 3],
-    pub _pad: u32,
+    /// The low 32 bits of the publishing core's [`Hello::instance_id`], stamped by
+    /// `CoreEndpoint::publish_force`: the haptic loop renders only models of the core it
+    /// is connected to (not a second or a previous core on the same session).
+    pub core_tag: u32,
 }
 
 /// Who sends a [`Status`] or [`Hello`].
@@ -210,7 +213,7 @@ impl ForceModel {
             f0: [0.0; 3],
             k: [0.0; 9],
             x0: [0.0; 3],
-            _pad: 0,
+            core_tag: 0,
         }
     }
 
