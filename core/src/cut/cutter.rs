@@ -99,6 +99,10 @@ pub struct CutOutcome {
     pub inserted_triangles: Vec<usize>,
     /// Live slots relabelled in place (same geometry; BVH leaves unchanged).
     pub modified_triangles: Vec<usize>,
+    /// Tet slots removed, in order (volumes; their boundary triangles are rebuilt).
+    pub removed_tets: Vec<usize>,
+    /// Tet slots inserted, in order (volumes; a slot may be removed then reused).
+    pub inserted_tets: Vec<usize>,
     /// Nodes created.
     pub nodes_created: usize,
     /// Primitives re-meshed permanently.

@@ -17,6 +17,7 @@ mod springs;
 pub mod transaction;
 pub mod triangle_cases;
 pub mod triangulate;
+pub mod volume;
 
 pub use check::{ConformityError, check_conforming, components};
 pub use crack_tip::{Piece, TempGroup, Tip};
@@ -25,6 +26,7 @@ pub use record::{CutHit, CutRecord, RecordKey};
 pub use scalpel::{Scalpel, sweep_hits};
 pub use transaction::{CutError, CutState, RemeshOutcome};
 pub use triangle_cases::{CaseParameters, PathPoint, SkipReason, TriangleCase, classify};
+pub use volume::{ObjectCutter, VolumeCutter, check_conforming_volume, volume_components};
 
 #[cfg(test)]
 mod tests;

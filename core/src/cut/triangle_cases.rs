@@ -75,6 +75,8 @@ pub enum SkipReason {
     /// The planned re-mesh failed validation (a degenerate piece, a conflict with a
     /// neighbour); the transaction was not applied.
     Rejected,
+    /// A tet's cut-edge pattern has no re-mesh (see [`crate::cut::volume::TetSkip`]).
+    TetPattern,
 }
 
 /// What to do with one triangle, from its record.

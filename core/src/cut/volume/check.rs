@@ -1,0 +1,219 @@
+//! Executable invariants of a cut volume: conformity (every interior face shared by
+//! exactly two tets, every boundary face by one, no hanging node on any face or edge),
+//! connected components, and the quality of the tets a cut created.
+
+use std::collections::HashMap;
+
+use glam::Vec3;
+use thiserror::Error;
+
+use crate::mesh::elements::ElementFlags;
+use crate::mesh::geometry::TET_FACES;
+use crate::mesh::object::DeformableObject;
+use crate::mesh::quality::tet_quality;
+
+/// Why a volume is not conforming.
+#[derive(Clone, Debug, Error, PartialEq)]
+pub enum VolumeConformityError {
+    /// The object has no tets.
+    #[error("the object is not a volume")]
+    NotAVolume,
+    /// A face is used by more than two tets.
+    #[error("face {face:?} is used by {count} tets")]
+    NonManifoldFace {
+        /// The face (sorted nodes).
+        face: [u32; 3],
+        /// How many tets use it.
+        count: usize,
+    },
+    /// Two tets sharing a face lie on the same side of it.
+    #[error("face {face:?} is traversed the same way by both its tets")]
+    InconsistentOrientation {
+        /// The face (sorted nodes).
+        face: [u32; 3],
+    },
+    /// A node lies inside a boundary face or on one of its edges without being one of
+    /// its corners or coinciding with one (a hanging node).
+    #[error("node {node} hangs on boundary face {face:?}")]
+    HangingNode {
+        /// The node.
+        node: u32,
+        /// The face.
+        face: [u32; 3],
+    },
+    /// The object's triangles are not its boundary faces.
+    #[error("{boundary} boundary faces but {triangles} boundary triangles")]
+    BoundaryMismatch {
+        /// Faces used by one tet.
+        boundary: usize,
+        /// Live triangles.
+        triangles: usize,
+    },
+}
+
+fn sorted3(mut t: [u32; 3]) -> [u32; 3] {
+    t.sort_unstable();
+    t
+}
+
+/// Checks every face is used by one or two tets with opposite orientations, the
+/// triangles are the boundary faces, and no node hangs on a boundary face (rest
+/// configuration; a node coinciding with a corner — a duplicate across the cut — is
+/// not hanging).
+pub fn check_conforming_volume(obj: &DeformableObject) -> Result<(), VolumeConformityError> {
+    let tets = obj.tets().ok_or(VolumeConformityError::NotAVolume)?;
+    let mut uses: HashMap<[u32; 3], Vec<[u32; 3]>> = HashMap::new();
+    for (_, t) in tets.iter() {
+        for f in TET_FACES {
+            let tri = [t[f[0]], t[f[1]], t[f[2]]];
+            uses.entry(sorted3(tri)).or_default().push(tri);
+        }
+    }
+    let mut boundary: Vec<[u32; 3]> = Vec::new();
+    let mut keys: Vec<&[u32; 3]> = uses.keys().collect();
+    keys.sort_unstable();
+    for k in keys {
+        let u = &uses[k];
+        match u.len() {
+            1 => boundary.push(u[0]),
+            2 => {
+                // Opposite orientations: the second is an odd permutation of the first.
+                let a = u[0];
+                let b = u[1];
+                let rot = |t: [u32; 3], i: usize| [t[i], t[(i + 1) % 3], t[(i + 2) % 3]];
+                if (0..3).any(|i| rot(a, i) == b) {
+                    return Err(VolumeConformityError::InconsistentOrientation { face: *k });
+                }
+            }
+            n => {
+                return Err(VolumeConformityError::NonManifoldFace { face: *k, count: n });
+            }
+        }
+    }
+    if boundary.len() != obj.triangles().len() {
+        return Err(VolumeConformityError::BoundaryMismatch {
+            boundary: boundary.len(),
+            triangles: obj.triangles().len(),
+        });
+    }
+    hanging_nodes(obj, &boundary)
+}
+
+fn hanging_nodes(obj: &DeformableObject, boundary: &[[u32; 3]]) -> Result<(), VolumeConformityError> {
+    let rest = obj.nodes().rest_positions();
+    let tets = obj.tets().ok_or(VolumeConformityError::NotAVolume)?;
+    let mut used: Vec<u32> = tets.iter().flat_map(|(_, t)| t).collect();
+    used.sort_unstable();
+    used.dedup();
+    let mut mean = 0.0f32;
+    for f in boundary {
+        mean += (rest[f[0] as usize] - rest[f[1] as usize]).length();
+    }
+    let cell = (mean / boundary.len().max(1) as f32).max(1e-12);
+    let key_of = |p: Vec3| (p / cell).floor().as_ivec3().to_array();
+    let mut grid: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
+    for &n in &used {
+        grid.entry(key_of(rest[n as usize])).or_default().push(n);
+    }
+    for f in boundary {
+        let c = f.map(|i| rest[i as usize]);
+        let (e1, e2) = (c[1] - c[0], c[2] - c[0]);
+        let n = e1.cross(e2);
+        let a2 = n.length_squared();
+        if a2 <= 0.0 {
+            continue;
+        }
+        let scale = e1.length().max(e2.length()).max((c[2] - c[1]).length());
+        let lo = key_of(c[0].min(c[1]).min(c[2]));
+        let hi = key_of(c[0].max(c[1]).max(c[2]));
+        for i in lo[0]..=hi[0] {
+            for j in lo[1]..=hi[1] {
+                for k in lo[2]..=hi[2] {
+                    for &v in grid.get(&[i, j, k]).map_or(&[][..], |v| v) {
+                        if f.contains(&v) {
+                            continue;
+                        }
+                        let p = rest[v as usize];
+                        if c.iter().any(|&q| (q - p).length() <= 1e-5 * scale) {
+                            continue;
+                        }
+                        let d = (p - c[0]).dot(n) / a2.sqrt();
+                        if d.abs() > 1e-5 * scale {
+                            continue;
+                        }
+                        let r = p - c[0];
+                        let b1 = r.cross(e2).dot(n) / a2;
+                        let b2 = e1.cross(r).dot(n) / a2;
+                        let b0 = 1.0 - b1 - b2;
+                        let tol = -1e-5;
+                        if b0 >= tol && b1 >= tol && b2 >= tol {
+                            return Err(VolumeConformityError::HangingNode { node: v, face: *f });
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Number of connected components of the tets (joined through shared nodes).
+pub fn volume_components(obj: &DeformableObject) -> usize {
+    let Some(tets) = obj.tets() else { return 0 };
+    let n = obj.nodes().len();
+    let mut parent: Vec<u32> = (0..n as u32).collect();
+    fn find(p: &mut [u32], mut i: u32) -> u32 {
+        while p[i as usize] != i {
+            p[i as usize] = p[p[i as usize] as usize];
+            i = p[i as usize];
+        }
+        i
+    }
+    let mut used = vec![false; n];
+    for (_, t) in tets.iter() {
+        for &k in &t {
+            used[k as usize] = true;
+        }
+        for k in 1..4 {
+            let (a, b) = (find(&mut parent, t[0]), find(&mut parent, t[k]));
+            if a != b {
+                parent[a as usize] = b;
+            }
+        }
+    }
+    (0..n as u32)
+        .filter(|&i| used[i as usize] && find(&mut parent, i) == i)
+        .count()
+}
+
+/// Quality of the tets a cut created (flagged `CUT_CREATED`, temporary ones included).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CreatedTetQuality {
+    /// Created tets (permanent and temporary).
+    pub count: usize,
+    /// Smallest dihedral angle, degrees (90 when none).
+    pub min_dihedral_deg: f64,
+    /// Smallest radius ratio `3 r_in / r_circ` (1 regular; 1 when none).
+    pub min_radius_ratio: f64,
+}
+
+/// The quality of the created tets in the rest configuration.
+pub fn created_tet_quality(obj: &DeformableObject) -> CreatedTetQuality {
+    let mut q = CreatedTetQuality {
+        count: 0,
+        min_dihedral_deg: 90.0,
+        min_radius_ratio: 1.0,
+    };
+    let Some(tets) = obj.tets() else { return q };
+    let r = obj.nodes().rest_positions();
+    for (s, t) in tets.iter() {
+        if !tets.flags(s).contains(ElementFlags::CUT_CREATED) {
+            continue;
+        }
+        let tq = tet_quality(t.map(|i| r[i as usize]));
+        q.count += 1;
+        q.min_dihedral_deg = q.min_dihedral_deg.min(tq.min_dihedral_deg);
+        q.min_radius_ratio = q.min_radius_ratio.min(tq.radius_ratio);
+    }
+    q
+}

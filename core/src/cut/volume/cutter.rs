@@ -1,0 +1,305 @@
+//! The volume cutter: cut records per original tet in contact, fed the swept hits of
+//! each step, re-meshing every tet the tool has left (non-progressive) in one
+//! transaction per step; and [`ObjectCutter`], one cutter per object whatever its kind.
+//!
+//! # Examples
+//! ```
+//! use incise_core::cut::CutParameters;
+//! use incise_core::cut::volume::{VolumeCutter, check_conforming_volume, sweep_hits_volume, volume_components};
+//! use incise_core::mesh::VolumeBuilder;
+//! use incise_core::scene::procedural::tet_block;
+//! use glam::Vec3;
+//! let m = tet_block(4, 1.0);
+//! let mut obj = VolumeBuilder::new(m.positions, m.tets).build().unwrap();
+//! let mut cutter = VolumeCutter::new(CutParameters::default());
+//! // A blade longer than the block, swept along +x through the plane y = 0.53.
+//! let edge = |x: f32| (Vec3::new(x, 0.53, 1.2), Vec3::new(x, 0.53, -0.2));
+//! for i in 0..30 {
+//!     let (a, b) = (edge(-0.1 + i as f32 * 0.05), edge(-0.05 + i as f32 * 0.05));
+//!     let hits = sweep_hits_volume(&obj, cutter.excluded(), a, b);
+//!     cutter.step(&mut obj, &hits, Vec3::Y);
+//! }
+//! cutter.finish(&mut obj);
+//! obj.assert_well_formed();
+//! check_conforming_volume(&obj).unwrap();
+//! assert_eq!(volume_components(&obj), 2);
+//! ```
+
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+use glam::Vec3;
+
+use crate::collision::{ExcludedFeatures, SweptHit};
+use crate::cut::cutter::{CutCounters, CutOutcome, CutParameters, SurfaceCutter};
+use crate::cut::record::CutHit;
+use crate::cut::triangle_cases::SkipReason;
+use crate::cut::volume::record::{TetRecord, VolumeCutState, VolumeKey, add_hit};
+use crate::cut::volume::tet_cases::{TetCase, TetSkip, classify};
+use crate::cut::volume::transaction::{VolumeCutError, VolumePlan, VolumeRemeshOutcome};
+use crate::mesh::object::{DeformableObject, ObjectKind};
+
+/// Cuts tetrahedral volumes from swept hits per step (see the module docs).
+#[derive(Clone, Debug)]
+pub struct VolumeCutter {
+    params: CutParameters,
+    records: BTreeMap<VolumeKey, TetRecord>,
+    state: VolumeCutState,
+    step: u64,
+    counters: CutCounters,
+    tet_skips: BTreeMap<TetSkip, usize>,
+    last_error: Option<VolumeCutError>,
+    /// Test hook: reject every plan after validation.
+    #[cfg(test)]
+    pub(crate) inject_failure: bool,
+}
+
+impl VolumeCutter {
+    /// A cutter with no records. `params.snap_epsilon` keeps crossings at least that
+    /// fraction of the edge away from its ends (never below
+    /// [`MIN_T`](crate::cut::volume::MIN_T)); `mid_node` and `direction_tolerance` are
+    /// not used by volumes.
+    pub fn new(params: CutParameters) -> Self {
+        Self {
+            params,
+            records: BTreeMap::new(),
+            state: VolumeCutState::default(),
+            step: 0,
+            counters: CutCounters::default(),
+            tet_skips: BTreeMap::new(),
+            last_error: None,
+            #[cfg(test)]
+            inject_failure: false,
+        }
+    }
+
+    /// Parameters.
+    pub fn parameters(&self) -> &CutParameters {
+        &self.params
+    }
+    /// Running totals (`primitives_*` count tets).
+    pub fn counters(&self) -> &CutCounters {
+        &self.counters
+    }
+    /// Skipped tet patterns by reason.
+    pub fn tet_skips(&self) -> &BTreeMap<TetSkip, usize> {
+        &self.tet_skips
+    }
+    /// Records of the tets in contact.
+    pub fn records(&self) -> &BTreeMap<VolumeKey, TetRecord> {
+        &self.records
+    }
+    /// Groups, split edges and cut faces.
+    pub fn state(&self) -> &VolumeCutState {
+        &self.state
+    }
+    /// The internal features of temporary pieces, to pass to the swept query.
+    pub fn excluded(&self) -> &ExcludedFeatures {
+        &self.state.excluded
+    }
+    /// The last rejected plan's error, if any.
+    pub fn last_error(&self) -> Option<&VolumeCutError> {
+        self.last_error.as_ref()
+    }
+
+    /// Feeds one step's hits (from [`crate::collision::swept_hits`] over the tets, or
+    /// [`super::sweep_hits_volume`]); re-meshes every record the tool has left.
+    /// `sweep_normal` is accepted for the surface cutter's shape and not used.
+    pub fn step(&mut self, obj: &mut DeformableObject, hits: &[SweptHit], sweep_normal: Vec3) -> CutOutcome {
+        let _ = sweep_normal;
+        let t0 = self.step as f64;
+        self.step += 1;
+        for r in self.records.values_mut() {
+            r.touched = false;
+        }
+        for hit in hits {
+            self.record_hit(obj, hit, t0);
+        }
+        let mut todo: Vec<(f64, VolumeKey)> = self
+            .records
+            .iter()
+            .filter(|(_, r)| !r.touched)
+            .map(|(&k, r)| (r.opened, k))
+            .collect();
+        todo.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        self.remesh_keys(obj, todo.into_iter().map(|(_, k)| k).collect())
+    }
+
+    /// The tool is withdrawn: re-meshes every remaining record.
+    pub fn finish(&mut self, obj: &mut DeformableObject) -> CutOutcome {
+        let mut todo: Vec<(f64, VolumeKey)> = self.records.iter().map(|(&k, r)| (r.opened, k)).collect();
+        todo.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        self.remesh_keys(obj, todo.into_iter().map(|(_, k)| k).collect())
+    }
+
+    fn record_hit(&mut self, obj: &DeformableObject, hit: &SweptHit, t0: f64) {
+        let Some(tets) = obj.tets() else { return };
+        let slot = hit.primitive() as usize;
+        if !tets.is_alive(slot) {
+            return;
+        }
+        let key = self.state.key_of_slot(slot);
+        let nodes = tets.get(slot);
+        let corners = match key {
+            VolumeKey::Tet(_) => nodes,
+            VolumeKey::Group(g) => match self.state.groups.get(&g) {
+                Some(grp) => grp.corners,
+                None => return,
+            },
+        };
+        let Some(mapped) = self.state.map_hit(&corners, &nodes, hit) else {
+            return;
+        };
+        let opened = match *hit {
+            SweptHit::Edge { crossing, .. } => t0 + crossing.s as f64,
+            SweptHit::Face { .. } => t0 + 1.0,
+        };
+        let rec = self.records.entry(key).or_insert_with(|| TetRecord::new(opened));
+        add_hit(rec, mapped, t0);
+    }
+
+    fn remesh_keys(&mut self, obj: &mut DeformableObject, keys: Vec<VolumeKey>) -> CutOutcome {
+        let mut out = CutOutcome::default();
+        if keys.is_empty() || obj.tets().is_none() {
+            return out;
+        }
+        let start = Instant::now();
+        let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon);
+        let mut planned = 0;
+        for key in keys {
+            let Some(rec) = self.records.remove(&key) else { continue };
+            let case = classify(rec.mask());
+            match case {
+                TetCase::NoChange => {
+                    self.counters.no_change += 1;
+                    continue;
+                }
+                TetCase::Skipped(r) => {
+                    *self.tet_skips.entry(r).or_default() += 1;
+                    *self.counters.skipped.entry(SkipReason::TetPattern).or_default() += 1;
+                    continue;
+                }
+                _ => {}
+            }
+            let edges: Vec<(usize, f32)> = rec
+                .edges
+                .iter()
+                .enumerate()
+                .filter_map(|(k, e)| e.map(|e| (k, e.t)))
+                .collect();
+            if plan.remesh(key, case, &edges) {
+                planned += 1;
+            }
+        }
+        if planned == 0 {
+            return out;
+        }
+        let ready = plan.finish();
+        #[cfg(test)]
+        let ready = if self.inject_failure {
+            ready.and(Err(VolumeCutError::Injected))
+        } else {
+            ready
+        };
+        match ready {
+            Ok(ready) => {
+                let (state, o) = ready.apply(obj);
+                self.state = state;
+                self.transfer(&o);
+                self.count(&o, &mut out, start.elapsed());
+            }
+            Err(e) => {
+                *self.counters.skipped.entry(SkipReason::Rejected).or_default() += planned;
+                self.last_error = Some(e);
+            }
+        }
+        out
+    }
+
+    fn transfer(&mut self, o: &VolumeRemeshOutcome) {
+        for &(s, g) in &o.transfers {
+            if let Some(r) = self.records.remove(&VolumeKey::Tet(s)) {
+                self.records.insert(VolumeKey::Group(g), r);
+            }
+        }
+        // Records of originals that no longer exist (re-meshed by this step) are dropped.
+        let state = &self.state;
+        self.records.retain(|k, _| match *k {
+            VolumeKey::Group(g) => state.groups.contains_key(&g),
+            VolumeKey::Tet(_) => true,
+        });
+    }
+
+    fn count(&mut self, o: &VolumeRemeshOutcome, out: &mut CutOutcome, time: Duration) {
+        let c = &mut self.counters;
+        c.remeshes += 1;
+        c.remesh_time += time;
+        c.primitives_cut += o.tets_cut;
+        c.primitives_created += o.tets_created;
+        c.temporary_created += o.temporary_created;
+        c.nodes_created += o.nodes_created;
+        c.nodes_duplicated += o.nodes_duplicated;
+        out.primitives_cut = o.tets_cut;
+        out.primitives_created = o.tets_created;
+        out.nodes_created = o.nodes_created;
+        out.removed_tets = o.removed_tets.clone();
+        out.inserted_tets = o.inserted_tets.clone();
+    }
+}
+
+/// One cutter per object: a surface cutter for surfaces and layered surfaces, a volume
+/// cutter for volumes.
+#[derive(Clone, Debug)]
+pub enum ObjectCutter {
+    /// Surfaces and layered surfaces.
+    Surface(SurfaceCutter),
+    /// Tetrahedral volumes.
+    Volume(VolumeCutter),
+}
+
+impl ObjectCutter {
+    /// The cutter for `obj`'s kind.
+    pub fn for_object(obj: &DeformableObject, params: CutParameters) -> Self {
+        match obj.kind() {
+            ObjectKind::Volume => Self::Volume(VolumeCutter::new(params)),
+            _ => Self::Surface(SurfaceCutter::new(params)),
+        }
+    }
+
+    /// Feeds one step's swept hits (triangle hits for a surface, tet hits for a volume).
+    pub fn step(&mut self, obj: &mut DeformableObject, hits: &[SweptHit], sweep_normal: Vec3) -> CutOutcome {
+        match self {
+            Self::Surface(c) => {
+                let hits: Vec<CutHit> = hits.iter().map(CutHit::from).collect();
+                c.step(obj, &hits, sweep_normal)
+            }
+            Self::Volume(c) => c.step(obj, hits, sweep_normal),
+        }
+    }
+
+    /// The tool is withdrawn: re-meshes every remaining record.
+    pub fn finish(&mut self, obj: &mut DeformableObject) -> CutOutcome {
+        match self {
+            Self::Surface(c) => c.finish(obj),
+            Self::Volume(c) => c.finish(obj),
+        }
+    }
+
+    /// Running totals.
+    pub fn counters(&self) -> &CutCounters {
+        match self {
+            Self::Surface(c) => c.counters(),
+            Self::Volume(c) => c.counters(),
+        }
+    }
+
+    /// Features the swept query must skip (a volume's temporary pieces; surfaces carry
+    /// theirs in the triangle flags, so this is empty for them).
+    pub fn excluded(&self) -> &ExcludedFeatures {
+        static NONE: std::sync::OnceLock<ExcludedFeatures> = std::sync::OnceLock::new();
+        match self {
+            Self::Surface(_) => NONE.get_or_init(ExcludedFeatures::new),
+            Self::Volume(c) => c.excluded(),
+        }
+    }
+}

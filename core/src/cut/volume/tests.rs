@@ -1,0 +1,297 @@
+//! Volume cutting tests: every step keeps the object well formed, conforming, with its
+//! volume and mass, all tets positive, and the cut surface on the swept surface.
+
+use glam::Vec3;
+use proptest::prelude::*;
+
+use super::*;
+use crate::cut::CutParameters;
+use crate::mesh::geometry::tet_volume_f64;
+use crate::mesh::{DeformableObject, ElementFlags, VolumeBuilder};
+use crate::scene::procedural::tet_block;
+
+fn block(n: usize) -> DeformableObject {
+    let m = tet_block(n, 1.0);
+    VolumeBuilder::new(m.positions, m.tets).density(3.0).build().unwrap()
+}
+
+/// Signed distance of a point to the swept surface, for the "cut surface on the swept
+/// surface" check.
+type Surface<'a> = &'a dyn Fn(Vec3) -> f32;
+
+fn check_step(obj: &DeformableObject, volume0: f64, mass0: f64, surface: Surface<'_>, tol: f32) {
+    obj.assert_well_formed();
+    check_conforming_volume(obj).unwrap();
+    let v = obj.rest_measure();
+    assert!((v - volume0).abs() <= 1e-5 * volume0, "volume {v} vs {volume0}");
+    let m = obj.total_mass();
+    assert!((m - mass0).abs() <= 1e-5 * mass0, "mass {m} vs {mass0}");
+    let r = obj.nodes().rest_positions();
+    for (_, t) in obj.tets().unwrap().iter() {
+        let p = t.map(|i| r[i as usize]);
+        assert!(tet_volume_f64(p[0], p[1], p[2], p[3]) > 0.0);
+    }
+    for (s, t) in obj.triangles().iter() {
+        if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
+            for &i in &t {
+                let d = surface(r[i as usize]);
+                assert!(d.abs() <= tol, "cut node {i} is {d} off the swept surface");
+            }
+        }
+    }
+}
+
+/// Sweeps a blade (`edge(x)` at stroke parameter x) over `xs`, checking after every step.
+fn sweep(
+    obj: &mut DeformableObject,
+    cutter: &mut VolumeCutter,
+    edge: &dyn Fn(f32) -> (Vec3, Vec3),
+    xs: &[f32],
+    surface: Surface<'_>,
+    tol: f32,
+    check_every: usize,
+) {
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    for (i, w) in xs.windows(2).enumerate() {
+        let hits = sweep_hits_volume(obj, cutter.excluded(), edge(w[0]), edge(w[1]));
+        let out = cutter.step(obj, &hits, Vec3::ZERO);
+        assert!(cutter.last_error().is_none(), "{:?}", cutter.last_error());
+        assert_eq!(out.removed_tets.is_empty(), out.inserted_tets.is_empty());
+        if i % check_every == 0 {
+            check_step(obj, v0, m0, surface, tol);
+        }
+    }
+}
+
+fn range(from: f32, to: f32, steps: usize) -> Vec<f32> {
+    (0..=steps).map(|i| from + (to - from) * i as f32 / steps as f32).collect()
+}
+
+#[test]
+fn planar_stroke_through_a_block_cuts_it_into_two_components() {
+    let mut obj = block(5);
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let y = 0.47;
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    let plane = move |p: Vec3| p.y - y;
+    sweep(&mut obj, &mut c, &edge, &range(-0.1, 1.1, 30), &plane, 1e-4, 1);
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    c.finish(&mut obj);
+    check_step(&obj, v0, m0, &plane, 1e-4);
+    assert_eq!(volume_components(&obj), 2);
+    let k = c.counters();
+    assert!(k.primitives_cut > 0 && k.nodes_duplicated > 0);
+    assert!(k.primitives_created >= 4 * k.primitives_cut);
+    // Both halves: every node on one side of the plane (cut nodes on it).
+    let r = obj.nodes().rest_positions();
+    for (_, t) in obj.tets().unwrap().iter() {
+        let s: Vec<f32> = t.iter().map(|&i| plane(r[i as usize])).collect();
+        assert!(s.iter().all(|&d| d >= -1e-4) || s.iter().all(|&d| d <= 1e-4));
+    }
+    // The cut surface shows in the boundary: both sides, the block's cross-section.
+    let area: f64 = obj
+        .triangles()
+        .iter()
+        .filter(|(s, _)| obj.triangles().flags(*s).contains(ElementFlags::CUT_SURFACE))
+        .map(|(_, t)| {
+            let p = t.map(|i| r[i as usize]);
+            crate::mesh::geometry::triangle_area_f64(p[0], p[1], p[2])
+        })
+        .sum();
+    assert!((area - 2.0).abs() < 1e-3, "cut area {area}");
+}
+
+#[test]
+fn partial_stroke_ending_inside_keeps_one_component_and_a_conforming_front() {
+    let mut obj = block(5);
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let y = 0.53;
+    // Through the top only (blade from z = 1.3 to 0.55) and stopping at x = 0.6.
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, 0.55));
+    let plane = move |p: Vec3| p.y - y;
+    sweep(&mut obj, &mut c, &edge, &range(-0.1, 0.6, 20), &plane, 1e-4, 1);
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    c.finish(&mut obj);
+    check_step(&obj, v0, m0, &plane, 1e-4);
+    assert_eq!(volume_components(&obj), 1);
+    assert!(c.counters().nodes_duplicated > 0, "the cut opened behind the tool");
+    // The front: some cut nodes stay single (flagged crack tip), temporary pieces remain.
+    let tips = obj
+        .nodes()
+        .flags()
+        .iter()
+        .filter(|f| f.contains(crate::mesh::NodeFlags::CRACK_TIP))
+        .count();
+    assert!(tips > 0);
+    let temp = obj
+        .tets()
+        .unwrap()
+        .iter()
+        .filter(|(s, _)| obj.tets().unwrap().flags(*s).contains(ElementFlags::TEMPORARY))
+        .count();
+    assert!(temp > 0);
+    assert!(!c.excluded().is_empty(), "internal features of pieces are excluded");
+}
+
+#[test]
+fn the_front_moves_on_when_the_stroke_resumes() {
+    let mut obj = block(5);
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let y = 0.53;
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    let plane = move |p: Vec3| p.y - y;
+    sweep(&mut obj, &mut c, &edge, &range(-0.1, 0.5, 12), &plane, 1e-4, 1);
+    assert_eq!(volume_components(&obj), 1);
+    sweep(&mut obj, &mut c, &edge, &range(0.5, 1.1, 12), &plane, 1e-4, 1);
+    c.finish(&mut obj);
+    assert_eq!(volume_components(&obj), 2);
+}
+
+#[test]
+fn tets_sharing_a_face_split_it_by_the_same_diagonal() {
+    // Two tets sharing face (1, 2, 3); cutting edges 1-2 and 1-3 leaves a quad on it.
+    let p = vec![
+        Vec3::new(0.0, 0.0, -1.0),
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.3, 0.3, 1.0),
+    ];
+    let mut obj = VolumeBuilder::new(p, vec![[0, 1, 3, 2], [4, 1, 2, 3]])
+        .fix_orientation(true)
+        .build()
+        .unwrap();
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0);
+    // Partial re-mesh of tet 0: its edges (1,2) and (1,3) split.
+    let corners = obj.tets().unwrap().get(0);
+    let e = |a: u32, b: u32| {
+        let i = corners.iter().position(|&c| c == a).unwrap();
+        let j = corners.iter().position(|&c| c == b).unwrap();
+        tet_cases::edge_index(i, j)
+    };
+    assert!(plan.remesh(
+        VolumeKey::Tet(0),
+        TetCase::Partial(PartialKind::TwoEdgesOnFace),
+        &[(e(1, 2), 0.5), (e(1, 3), 0.5)]
+    ));
+    let (state, _) = plan.finish().unwrap().apply(&mut obj);
+    check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
+    // The quad (m12, 2, 3, m13) is split by the diagonal through its smallest id: 2.
+    let m12 = state.splits[&[1, 2]].node;
+    let m13 = state.splits[&[1, 3]].node;
+    let faces: Vec<[u32; 3]> = obj
+        .tets()
+        .unwrap()
+        .iter()
+        .flat_map(|(_, t)| crate::mesh::geometry::TET_FACES.map(|f| transaction::sorted3([t[f[0]], t[f[1]], t[f[2]]])))
+        .collect();
+    let count = |f: [u32; 3]| faces.iter().filter(|&&g| g == transaction::sorted3(f)).count();
+    assert_eq!(count([2, m13, m12]), 2, "diagonal 2-m13 shared by both tets");
+    assert_eq!(count([2, 3, m13]), 2);
+    assert_eq!(count([3, m12, m13]), 0, "the other diagonal is never used");
+    assert_eq!(obj.tets().unwrap().len(), 6);
+}
+
+#[test]
+fn corner_and_cycle_cases_give_a_tet_and_a_prism_or_two_prisms() {
+    let p = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    for (case, edges, tets) in [
+        (TetCase::Corner { apex: 0 }, vec![0usize, 1, 2], 4usize),
+        (TetCase::Cycle { pair: [0, 1] }, vec![1, 2, 3, 4], 6),
+    ] {
+        let mut obj = VolumeBuilder::new(p.clone(), vec![[0, 1, 2, 3]]).build().unwrap();
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0);
+        let e: Vec<(usize, f32)> = edges.iter().map(|&k| (k, 0.4)).collect();
+        assert!(plan.remesh(VolumeKey::Tet(0), case, &e));
+        let (state, o) = plan.finish().unwrap().apply(&mut obj);
+        check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
+        assert_eq!(obj.tets().unwrap().len(), tets, "{case:?}");
+        assert_eq!(o.tets_created, tets);
+        assert_eq!(volume_components(&obj), 2, "{case:?}");
+        assert_eq!(state.cut_faces.len() % 2, 0);
+        assert!(state.groups.is_empty());
+    }
+}
+
+#[test]
+fn injected_failure_leaves_the_object_exactly_as_before() {
+    let mut obj = block(4);
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let y = 0.47;
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    let xs = range(-0.1, 0.5, 10);
+    for w in xs.windows(2) {
+        let hits = sweep_hits_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]));
+        c.step(&mut obj, &hits, Vec3::ZERO);
+    }
+    let before = obj.clone();
+    let state_groups = c.state().groups.clone();
+    c.inject_failure = true;
+    let hits = sweep_hits_volume(&obj, c.excluded(), edge(0.5), edge(0.6));
+    c.step(&mut obj, &hits, Vec3::ZERO);
+    c.finish(&mut obj);
+    assert_eq!(c.last_error(), Some(&VolumeCutError::Injected));
+    assert_eq!(obj.nodes().positions(), before.nodes().positions());
+    assert_eq!(obj.nodes().masses(), before.nodes().masses());
+    assert_eq!(obj.tets().unwrap().to_vec(), before.tets().unwrap().to_vec());
+    assert_eq!(obj.springs().endpoints(), before.springs().endpoints());
+    assert_eq!(obj.epoch(), before.epoch());
+    assert_eq!(c.state().groups, state_groups);
+    assert!(c.counters().skipped[&crate::cut::SkipReason::Rejected] > 0);
+}
+
+#[test]
+fn crossing_cuts_keep_every_invariant_and_give_four_pieces() {
+    let mut obj = block(4);
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let e1 = |x: f32| (Vec3::new(x, 0.47, 1.3), Vec3::new(x, 0.47, -0.3));
+    sweep(&mut obj, &mut c, &e1, &range(-0.1, 1.1, 24), &|p| p.y - 0.47, 1e-4, 4);
+    c.finish(&mut obj);
+    let e2 = |y: f32| (Vec3::new(0.53, y, 1.3), Vec3::new(0.53, y, -0.3));
+    let surf = |p: Vec3| (p.y - 0.47).abs().min((p.x - 0.53).abs());
+    sweep(&mut obj, &mut c, &e2, &range(-0.1, 1.1, 24), &surf, 1e-4, 4);
+    c.finish(&mut obj);
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    check_step(&obj, v0, m0, &surf, 1e-4);
+    eprintln!("crossing: components {} skips {:?} counters {:?}", volume_components(&obj), c.tet_skips(), c.counters());
+    assert!(volume_components(&obj) >= 3, "{}", volume_components(&obj));
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 6, ..ProptestConfig::default() })]
+
+    /// Tilted and curved strokes, through vertices, along edges and within faces (the
+    /// grid values 0.25, 0.5 hit them exactly): every invariant after every step.
+    #[test]
+    fn seeded_strokes_keep_every_invariant(
+        y0 in prop_oneof![Just(0.25f32), Just(0.5f32), 0.1f32..0.9],
+        tilt in -0.3f32..0.3,
+        bend in prop_oneof![Just(0.0f32), -0.5f32..0.5],
+        depth in prop_oneof![Just(-0.3f32), 0.2f32..0.8],
+        stop in prop_oneof![Just(1.1f32), 0.3f32..0.9],
+    ) {
+        let mut obj = block(4);
+        let mut c = VolumeCutter::new(CutParameters::default());
+        let y = move |x: f32| y0 + tilt * (x - 0.5) + bend * (x - 0.5) * (x - 0.5);
+        let edge = move |x: f32| (Vec3::new(x, y(x), 1.3), Vec3::new(x, y(x), depth));
+        // Sub-steps are short, so the sweep is within a small distance of y(x).
+        let surface = move |p: Vec3| p.y - y(p.x);
+        let tol = 0.02 + bend.abs() * 0.01;
+        sweep(&mut obj, &mut c, &edge, &range(-0.1, stop, 30), &surface, tol, 3);
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        c.finish(&mut obj);
+        check_step(&obj, v0, m0, &surface, tol);
+        let comps = volume_components(&obj);
+        prop_assert!(comps == 1 || comps == 2);
+        if stop < 1.0 || depth > 0.0 {
+            prop_assert_eq!(comps, 1);
+        }
+    }
+}

@@ -1,0 +1,800 @@
+//! The object update of one volume cutter step, as one transaction: every re-mesh of the
+//! step is planned on an overlay of the tet set (edge bisections of every tet of each
+//! split edge's ring, cut faces, node duplications, springs, masses), the plan is
+//! validated, then applied at once; a rejected plan leaves the object and the cutter
+//! state exactly as before.
+//!
+//! # The split rule
+//! Each cut edge is split by bisecting every live tet that holds it (`(a,b,c,d)` →
+//! `(m,b,c,d)`, `(a,m,c,d)`), edges taken in decreasing `(max id, min id)` order. A tet
+//! halved this way is always positive, its halves cover it exactly, and neighbours are
+//! split together, so the mesh stays conforming with no Steiner point and no
+//! intersection test. On a face with two split edges this order puts the quad's
+//! diagonal through its smallest-id corner (Dompierre et al.'s rule), from global ids
+//! only, so both tets sharing the face agree.
+
+use std::collections::{BTreeSet, HashMap, HashSet};
+
+use glam::Vec3;
+
+use crate::cut::mass::redistribute;
+use crate::cut::springs::spring_between;
+use crate::cut::volume::record::{EdgeSplit, TetGroup, VolumeCutState, VolumeKey};
+use crate::cut::volume::tet_cases::TetCase;
+use crate::ids::NodeId;
+use crate::mesh::elements::ElementFlags;
+use crate::mesh::geometry::{TET_EDGES, TET_FACES, tet_volume_f64};
+use crate::mesh::nodes::{NodeFlags, NodeInit};
+use crate::mesh::object::DeformableObject;
+
+/// Why a volume step's re-meshes were not applied; the object is unchanged.
+#[derive(Clone, Debug, thiserror::Error, PartialEq)]
+pub enum VolumeCutError {
+    /// The object has no tets.
+    #[error("the object is not a volume")]
+    NotAVolume,
+    /// A planned tet is degenerate, inverted or repeats a node.
+    #[error("{key:?}: planned tet {nodes:?} is degenerate (rest volume {volume:e})")]
+    DegenerateTet {
+        /// The record being re-meshed (or the last one) when it was found.
+        key: VolumeKey,
+        /// The tet's nodes.
+        nodes: [u32; 4],
+        /// Its rest volume.
+        volume: f64,
+    },
+    /// The masses could not be redistributed (zero or non-finite volume).
+    #[error("mass redistribution failed (zero or non-finite dual volume)")]
+    Mass,
+    /// A failure injected by a test, after planning and before applying.
+    #[error("injected failure")]
+    Injected,
+}
+
+/// A tet of the plan: an existing slot or an inserted one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub(crate) enum TetRef {
+    Slot(usize),
+    New(usize),
+}
+
+#[derive(Clone, Copy, Debug)]
+enum Source {
+    Lerp { a: u32, b: u32, t: f32 },
+    Copy(u32),
+}
+
+#[derive(Clone, Copy, Debug)]
+struct NewNode {
+    source: Source,
+    rest: Vec3,
+}
+
+#[derive(Clone, Debug)]
+struct NewTet {
+    nodes: [u32; 4],
+    flags: ElementFlags,
+    group: Option<u32>,
+    alive: bool,
+}
+
+/// What one applied step changed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct VolumeRemeshOutcome {
+    /// Tet slots removed.
+    pub removed_tets: Vec<usize>,
+    /// Tet slots inserted (a slot may also be in `removed_tets`, reused).
+    pub inserted_tets: Vec<usize>,
+    /// Nodes created.
+    pub nodes_created: usize,
+    /// Nodes duplicated where the cut opened.
+    pub nodes_duplicated: usize,
+    /// Original tets re-meshed permanently (complete cases).
+    pub tets_cut: usize,
+    /// Permanent tets those re-meshes left.
+    pub tets_created: usize,
+    /// Temporary pieces created (the rings of split edges).
+    pub temporary_created: usize,
+    /// Record transfers: a plain tet slot whose record now belongs to a group.
+    pub transfers: Vec<(usize, u32)>,
+}
+
+/// The plan of one step: an overlay of the object's tets.
+pub(crate) struct VolumePlan<'a> {
+    obj: &'a DeformableObject,
+    pub(crate) state: VolumeCutState,
+    base: u32,
+    new_nodes: Vec<NewNode>,
+    removed: HashSet<usize>,
+    removed_order: Vec<usize>,
+    new_tets: Vec<NewTet>,
+    new_by_node: HashMap<u32, Vec<usize>>,
+    /// Groups as planned: id → (corners, pieces); `None` = dissolved.
+    groups: HashMap<u32, Option<([u32; 4], Vec<TetRef>)>>,
+    transfers: HashMap<usize, u32>,
+    candidates: BTreeSet<u32>,
+    tets_cut: usize,
+    tets_created: usize,
+    temporary_created: usize,
+    snap: f32,
+    last_key: VolumeKey,
+}
+
+const TEMP_FLAGS: ElementFlags = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
+
+impl<'a> VolumePlan<'a> {
+    /// An empty plan over `obj` (a volume) with a copy of the cutter state.
+    pub(crate) fn new(obj: &'a DeformableObject, state: &VolumeCutState, snap: f32) -> Self {
+        Self {
+            obj,
+            state: state.clone(),
+            base: obj.nodes().len() as u32,
+            new_nodes: Vec::new(),
+            removed: HashSet::new(),
+            removed_order: Vec::new(),
+            new_tets: Vec::new(),
+            new_by_node: HashMap::new(),
+            groups: HashMap::new(),
+            transfers: HashMap::new(),
+            candidates: BTreeSet::new(),
+            tets_cut: 0,
+            tets_created: 0,
+            temporary_created: 0,
+            snap: snap.clamp(MIN_T, 0.45),
+            last_key: VolumeKey::Tet(0),
+        }
+    }
+
+    fn tets(&self) -> &'a crate::mesh::TetSet {
+        self.obj.tets().expect("a volume")
+    }
+
+    fn rest(&self, n: u32) -> Vec3 {
+        if n < self.base {
+            self.obj.nodes().rest_positions()[n as usize]
+        } else {
+            self.new_nodes[(n - self.base) as usize].rest
+        }
+    }
+
+    fn nodes_of(&self, r: TetRef) -> [u32; 4] {
+        match r {
+            TetRef::Slot(s) => self.tets().get(s),
+            TetRef::New(i) => self.new_tets[i].nodes,
+        }
+    }
+
+    fn alive(&self, r: TetRef) -> bool {
+        match r {
+            TetRef::Slot(s) => self.tets().is_alive(s) && !self.removed.contains(&s),
+            TetRef::New(i) => self.new_tets[i].alive,
+        }
+    }
+
+    fn group_of(&self, r: TetRef) -> Option<u32> {
+        match r {
+            TetRef::Slot(s) => {
+                let g = *self.state.piece_group.get(&s)?;
+                match self.groups.get(&g) {
+                    Some(None) => None,
+                    _ => Some(g),
+                }
+            }
+            TetRef::New(i) => self.new_tets[i].group,
+        }
+    }
+
+    fn flags_of(&self, r: TetRef) -> ElementFlags {
+        match r {
+            TetRef::Slot(s) => self.tets().flags(s),
+            TetRef::New(i) => self.new_tets[i].flags,
+        }
+    }
+
+    /// The pre-existing tets around `p` (through its springs: every tet edge has one).
+    fn old_tets_with_node(&self, p: u32, out: &mut Vec<TetRef>) {
+        if p >= self.base {
+            return;
+        }
+        let topo = self.obj.topology();
+        let ep = self.obj.springs().endpoints();
+        for &s in topo.node_springs().row(p as usize) {
+            let e = ep[s as usize];
+            let q = if e[0] == p { e[1] } else { e[0] };
+            if let Some(id) = topo.edge_id(p, q) {
+                for &t in topo.edge_elements().row(id) {
+                    out.push(TetRef::Slot(t as usize));
+                }
+            }
+        }
+    }
+
+    /// Live tets of the plan holding node `p`, deterministic order.
+    fn tets_with_node(&self, p: u32) -> Vec<TetRef> {
+        let mut out = Vec::new();
+        self.old_tets_with_node(p, &mut out);
+        if let Some(v) = self.new_by_node.get(&p) {
+            out.extend(v.iter().map(|&i| TetRef::New(i)));
+        }
+        out.sort_unstable();
+        out.dedup();
+        out.retain(|&r| self.alive(r) && self.nodes_of(r).contains(&p));
+        out
+    }
+
+    fn tets_with_edge(&self, a: u32, b: u32) -> Vec<TetRef> {
+        let mut out = Vec::new();
+        if a < self.base && b < self.base {
+            let topo = self.obj.topology();
+            if let Some(id) = topo.edge_id(a, b) {
+                out.extend(topo.edge_elements().row(id).iter().map(|&t| TetRef::Slot(t as usize)));
+            }
+        }
+        if let Some(v) = self.new_by_node.get(&a) {
+            out.extend(v.iter().map(|&i| TetRef::New(i)));
+        }
+        out.sort_unstable();
+        out.dedup();
+        out.retain(|&r| {
+            let n = self.nodes_of(r);
+            self.alive(r) && n.contains(&a) && n.contains(&b)
+        });
+        out
+    }
+
+    fn remove(&mut self, r: TetRef) {
+        match r {
+            TetRef::Slot(s) => {
+                if self.removed.insert(s) {
+                    self.removed_order.push(s);
+                }
+            }
+            TetRef::New(i) => self.new_tets[i].alive = false,
+        }
+        if let Some(g) = self.group_of(r) {
+            self.touch_group(g);
+            if let Some(Some((_, p))) = self.groups.get_mut(&g) {
+                p.retain(|&x| x != r);
+            }
+        }
+    }
+
+    fn insert(&mut self, nodes: [u32; 4], flags: ElementFlags, group: Option<u32>) -> TetRef {
+        let i = self.new_tets.len();
+        self.new_tets.push(NewTet {
+            nodes,
+            flags,
+            group,
+            alive: true,
+        });
+        for &n in &nodes {
+            self.new_by_node.entry(n).or_default().push(i);
+        }
+        let r = TetRef::New(i);
+        if let Some(g) = group {
+            self.touch_group(g);
+            if let Some(Some((_, p))) = self.groups.get_mut(&g) {
+                p.push(r);
+            }
+        }
+        r
+    }
+
+    /// Copies group `g` from the state into the plan on first touch.
+    fn touch_group(&mut self, g: u32) {
+        if self.groups.contains_key(&g) {
+            return;
+        }
+        let entry = self
+            .state
+            .groups
+            .get(&g)
+            .map(|grp| (grp.corners, grp.pieces.iter().map(|&s| TetRef::Slot(s)).collect()));
+        self.groups.insert(g, entry);
+    }
+
+    fn new_node(&mut self, source: Source) -> u32 {
+        let rest = match source {
+            Source::Lerp { a, b, t } => self.rest(a).lerp(self.rest(b), t),
+            Source::Copy(p) => self.rest(p),
+        };
+        self.new_nodes.push(NewNode { source, rest });
+        self.base + self.new_nodes.len() as u32 - 1
+    }
+
+    /// The node on original edge `(a, b)` at parameter `t` from `a`: the existing split
+    /// node, or a new one with every tet of the edge's ring bisected.
+    fn split_edge(&mut self, a: u32, b: u32, t: f32) -> u32 {
+        let e = if a < b { [a, b] } else { [b, a] };
+        if let Some(s) = self.state.splits.get(&e) {
+            return s.node;
+        }
+        let t = t.clamp(self.snap, 1.0 - self.snap);
+        let te = if a < b { t } else { 1.0 - t };
+        let m = self.new_node(Source::Lerp { a: e[0], b: e[1], t: te });
+        self.state.splits.insert(e, EdgeSplit { node: m, t: te });
+        self.state.split_of.insert(m, (e, te));
+        for r in self.tets_with_edge(a, b) {
+            let n = self.nodes_of(r);
+            let group = match self.group_of(r) {
+                Some(g) => g,
+                None => {
+                    // A plain tet becomes the original of a new group.
+                    let g = self.state.next_group;
+                    self.state.next_group += 1;
+                    self.groups.insert(g, Some((n, vec![r])));
+                    match r {
+                        TetRef::Slot(s) => {
+                            self.state.piece_group.insert(s, g);
+                            self.transfers.insert(s, g);
+                        }
+                        TetRef::New(i) => self.new_tets[i].group = Some(g),
+                    }
+                    g
+                }
+            };
+            self.remove(r);
+            for x in [e[0], e[1]] {
+                let child = n.map(|v| if v == x { m } else { v });
+                self.insert(child, TEMP_FLAGS, Some(group));
+                self.temporary_created += 1;
+            }
+        }
+        m
+    }
+
+    /// The corners of a record's original, following transfers within this plan.
+    fn resolve(&self, key: VolumeKey) -> Option<(VolumeKey, [u32; 4])> {
+        match key {
+            VolumeKey::Tet(s) => match self.transfers.get(&s) {
+                Some(&g) => self.resolve(VolumeKey::Group(g)),
+                None => {
+                    let r = TetRef::Slot(s);
+                    (self.alive(r) && self.group_of(r).is_none()).then(|| (key, self.nodes_of(r)))
+                }
+            },
+            VolumeKey::Group(g) => match self.groups.get(&g) {
+                Some(Some((c, _))) => Some((key, *c)),
+                Some(None) => None,
+                None => self.state.groups.get(&g).map(|grp| (key, grp.corners)),
+            },
+        }
+    }
+
+    /// Plans the re-mesh of one record: its cut edges split; for a complete case the
+    /// cut faces are marked, the original becomes permanent and its cut nodes are
+    /// candidates for duplication. `false` when the original no longer exists.
+    pub(crate) fn remesh(&mut self, key: VolumeKey, case: TetCase, edges: &[(usize, f32)]) -> bool {
+        let Some((key, corners)) = self.resolve(key) else {
+            return false;
+        };
+        self.last_key = key;
+        let mut cut_nodes = Vec::new();
+        // Decreasing (max, min) id order: the quad diagonal through the smallest id.
+        let mut order: Vec<(usize, f32)> = edges.to_vec();
+        let ekey = |k: usize| {
+            let (a, b) = (corners[TET_EDGES[k][0]], corners[TET_EDGES[k][1]]);
+            (a.max(b), a.min(b))
+        };
+        order.sort_by(|x, y| ekey(y.0).cmp(&ekey(x.0)));
+        for &(k, t) in &order {
+            let (a, b) = (corners[TET_EDGES[k][0]], corners[TET_EDGES[k][1]]);
+            cut_nodes.push(self.split_edge(a, b, t));
+        }
+        if !case.is_complete() {
+            return true;
+        }
+        // The original is a group now (at least one of its edges is split).
+        let g = match key {
+            VolumeKey::Group(g) => g,
+            VolumeKey::Tet(s) => match self.transfers.get(&s) {
+                Some(&g) => g,
+                None => return true,
+            },
+        };
+        self.touch_group(g);
+        let pieces = match self.groups.get(&g) {
+            Some(Some((_, p))) => p.clone(),
+            _ => return true,
+        };
+        let cut: HashSet<u32> = cut_nodes.iter().copied().collect();
+        for &r in &pieces {
+            let n = self.nodes_of(r);
+            for f in TET_FACES {
+                let tri = [n[f[0]], n[f[1]], n[f[2]]];
+                if tri.iter().all(|v| cut.contains(v)) {
+                    self.state.cut_faces.insert(sorted3(tri));
+                }
+            }
+            // The pieces become permanent tets.
+            let flags = ElementFlags(self.flags_of(r).0 & !ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
+            match r {
+                TetRef::New(i) => {
+                    self.new_tets[i].flags = flags;
+                    self.new_tets[i].group = None;
+                }
+                TetRef::Slot(s) => {
+                    // A piece from an earlier step: re-insert it as a plain tet.
+                    self.removed.insert(s);
+                    self.removed_order.push(s);
+                    self.insert(n, flags, None);
+                }
+            }
+        }
+        self.groups.insert(g, None);
+        self.tets_cut += 1;
+        self.tets_created += pieces.len();
+        self.candidates.extend(cut_nodes);
+        true
+    }
+
+    /// Duplicates every candidate node whose star the cut faces separate.
+    fn duplicate(&mut self) -> usize {
+        let mut duplicated = 0;
+        let candidates: Vec<u32> = self.candidates.iter().copied().collect();
+        for p in candidates {
+            let star = self.tets_with_node(p);
+            if star.len() < 2 {
+                continue;
+            }
+            let mut parent: Vec<usize> = (0..star.len()).collect();
+            fn find(p: &mut [usize], mut i: usize) -> usize {
+                while p[i] != i {
+                    p[i] = p[p[i]];
+                    i = p[i];
+                }
+                i
+            }
+            let mut first: HashMap<[u32; 3], usize> = HashMap::new();
+            for (i, &r) in star.iter().enumerate() {
+                let n = self.nodes_of(r);
+                for f in TET_FACES {
+                    let tri = sorted3([n[f[0]], n[f[1]], n[f[2]]]);
+                    if !tri.contains(&p) || self.state.cut_faces.contains(&tri) {
+                        continue;
+                    }
+                    match first.get(&tri) {
+                        Some(&j) => {
+                            let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                            parent[a] = b;
+                        }
+                        None => {
+                            first.insert(tri, i);
+                        }
+                    }
+                }
+            }
+            let roots: Vec<usize> = (0..star.len()).map(|i| find(&mut parent, i)).collect();
+            let mut comps: Vec<usize> = Vec::new();
+            for &r in &roots {
+                if !comps.contains(&r) {
+                    comps.push(r);
+                }
+            }
+            if comps.len() < 2 {
+                continue;
+            }
+            for &root in &comps[1..] {
+                let c = self.new_node(Source::Copy(p));
+                duplicated += 1;
+                if let Some(&s) = self.state.split_of.get(&p) {
+                    self.state.split_of.insert(c, s);
+                }
+                for (i, &r) in star.iter().enumerate() {
+                    if roots[i] != root {
+                        continue;
+                    }
+                    let n = self.nodes_of(r);
+                    for f in TET_FACES {
+                        let tri = sorted3([n[f[0]], n[f[1]], n[f[2]]]);
+                        if tri.contains(&p) && self.state.cut_faces.contains(&tri) {
+                            self.state
+                                .cut_faces
+                                .insert(sorted3(tri.map(|v| if v == p { c } else { v })));
+                        }
+                    }
+                    let relabelled = n.map(|v| if v == p { c } else { v });
+                    let group = self.group_of(r);
+                    if let Some(g) = group {
+                        self.touch_group(g);
+                        if let Some(Some((corners, _))) = self.groups.get_mut(&g) {
+                            for v in corners.iter_mut() {
+                                if *v == p {
+                                    *v = c;
+                                }
+                            }
+                        }
+                    }
+                    match r {
+                        TetRef::New(j) => {
+                            self.new_tets[j].nodes = relabelled;
+                            self.new_by_node.entry(c).or_default().push(j);
+                        }
+                        TetRef::Slot(_) => {
+                            let flags = self.flags_of(r);
+                            self.remove(r);
+                            self.insert(relabelled, flags, group);
+                        }
+                    }
+                }
+            }
+        }
+        duplicated
+    }
+
+    /// Finishes the plan (duplications, springs, masses) and validates it.
+    pub(crate) fn finish(mut self) -> Result<ReadyPlan, VolumeCutError> {
+        let duplicated = self.duplicate();
+        let obj = self.obj;
+        let key = self.last_key;
+        // Validate the tets.
+        for t in self.new_tets.iter().filter(|t| t.alive) {
+            let n = t.nodes;
+            let p = n.map(|v| self.rest(v));
+            let v = tet_volume_f64(p[0], p[1], p[2], p[3]);
+            let l = TET_EDGES
+                .iter()
+                .map(|e| (p[e[0]] - p[e[1]]).length() as f64)
+                .fold(0.0, f64::max);
+            let repeated = (0..4).any(|i| (0..i).any(|j| n[i] == n[j]));
+            if repeated || !(v > 1e-12 * l * l * l) {
+                return Err(VolumeCutError::DegenerateTet {
+                    key,
+                    nodes: n,
+                    volume: v,
+                });
+            }
+        }
+        // Springs: edges of removed tets no tet uses any more go; new edges get one.
+        let edges_of = |n: [u32; 4]| TET_EDGES.map(|e| sorted2(n[e[0]], n[e[1]]));
+        let mut before: BTreeSet<[u32; 2]> = BTreeSet::new();
+        for &s in &self.removed_order {
+            before.extend(edges_of(self.tets().get(s)));
+        }
+        let mut after: BTreeSet<[u32; 2]> = BTreeSet::new();
+        for t in self.new_tets.iter().filter(|t| t.alive) {
+            after.extend(edges_of(t.nodes));
+        }
+        let topo = obj.topology();
+        let mut springs_remove = Vec::new();
+        for e in before.difference(&after) {
+            let used = topo.edge_id(e[0], e[1]).is_some_and(|id| {
+                topo.edge_elements()
+                    .row(id)
+                    .iter()
+                    .any(|&t| !self.removed.contains(&(t as usize)))
+            });
+            if !used && let Some(s) = spring_between(obj, e[0], e[1]) {
+                springs_remove.push(s);
+            }
+        }
+        let mut springs_add = Vec::new();
+        for e in after.difference(&before) {
+            if spring_between(obj, e[0], e[1]).is_none() {
+                springs_add.push((*e, (self.rest(e[0]) - self.rest(e[1])).length()));
+            }
+        }
+        // Masses: the affected nodes share their old total by dual volume.
+        let mut affected: BTreeSet<u32> = BTreeSet::new();
+        for &s in &self.removed_order {
+            affected.extend(self.tets().get(s));
+        }
+        for t in self.new_tets.iter().filter(|t| t.alive) {
+            affected.extend(t.nodes);
+        }
+        let affected: Vec<u32> = affected.into_iter().collect();
+        let total: f64 = affected
+            .iter()
+            .filter(|&&n| n < self.base)
+            .map(|&n| obj.nodes().masses()[n as usize] as f64)
+            .sum();
+        let dual: Vec<f64> = affected
+            .iter()
+            .map(|&n| {
+                self.tets_with_node(n)
+                    .iter()
+                    .map(|&r| {
+                        let p = self.nodes_of(r).map(|v| self.rest(v));
+                        0.25 * tet_volume_f64(p[0], p[1], p[2], p[3])
+                    })
+                    .sum()
+            })
+            .collect();
+        let masses = if affected.is_empty() {
+            Vec::new()
+        } else {
+            let m = redistribute(total, &dual).ok_or(VolumeCutError::Mass)?;
+            affected.into_iter().zip(m).collect()
+        };
+        Ok(ReadyPlan {
+            state: self.state,
+            base: self.base,
+            new_nodes: self.new_nodes,
+            removed: self.removed_order,
+            new_tets: self.new_tets,
+            groups: self.groups,
+            springs_remove,
+            springs_add,
+            masses,
+            candidates: self.candidates.into_iter().collect(),
+            duplicated,
+            tets_cut: self.tets_cut,
+            tets_created: self.tets_created,
+            temporary_created: self.temporary_created,
+            transfers: self.transfers.into_iter().collect(),
+        })
+    }
+}
+
+/// Smallest crossing parameter kept off a vertex, so no split makes a sliver that f32
+/// rest positions cannot hold: 1e-3.
+pub const MIN_T: f32 = 1e-3;
+
+/// A validated plan.
+pub(crate) struct ReadyPlan {
+    state: VolumeCutState,
+    base: u32,
+    new_nodes: Vec<NewNode>,
+    removed: Vec<usize>,
+    new_tets: Vec<NewTet>,
+    groups: HashMap<u32, Option<([u32; 4], Vec<TetRef>)>>,
+    springs_remove: Vec<usize>,
+    springs_add: Vec<([u32; 2], f32)>,
+    masses: Vec<(u32, f32)>,
+    candidates: Vec<u32>,
+    duplicated: usize,
+    tets_cut: usize,
+    tets_created: usize,
+    temporary_created: usize,
+    transfers: Vec<(usize, u32)>,
+}
+
+impl ReadyPlan {
+    /// Applies the plan to the object and returns the new state and what changed.
+    pub(crate) fn apply(self, obj: &mut DeformableObject) -> (VolumeCutState, VolumeRemeshOutcome) {
+        let mut state = self.state;
+        let material = *obj.material();
+        let mut slot_of: Vec<Option<usize>> = vec![None; self.new_tets.len()];
+        let mut removed: Vec<usize> = self.removed.clone();
+        removed.sort_unstable();
+        removed.dedup();
+        {
+            let parts = obj.parts_mut();
+            let nodes = parts.nodes;
+            debug_assert_eq!(nodes.len() as u32, self.base);
+            for nn in &self.new_nodes {
+                let init = match nn.source {
+                    Source::Lerp { a, b, t } => {
+                        let (a, b) = (a as usize, b as usize);
+                        NodeInit {
+                            position: nodes.positions()[a].lerp(nodes.positions()[b], t),
+                            velocity: nodes.velocities()[a].lerp(nodes.velocities()[b], t),
+                            rest: nn.rest,
+                            mass: 0.0,
+                            uv: nodes.uvs().map(|uv| uv[a].lerp(uv[b], t)),
+                            flags: NodeFlags::CUT_CREATED,
+                        }
+                    }
+                    Source::Copy(p) => {
+                        let i = p as usize;
+                        NodeInit {
+                            position: nodes.positions()[i],
+                            velocity: nodes.velocities()[i],
+                            rest: nodes.rest_positions()[i],
+                            mass: 0.0,
+                            uv: nodes.uvs().map(|uv| uv[i]),
+                            flags: NodeFlags(nodes.flags()[i].0 | NodeFlags::CUT_CREATED.0),
+                        }
+                    }
+                };
+                nodes.push(init);
+            }
+            for &(n, m) in &self.masses {
+                nodes.set_mass(NodeId(n), m);
+            }
+            let tets = parts.tets.expect("a volume");
+            for &s in &removed {
+                tets.remove(s);
+                state.excluded.clear_slot(s as u32);
+                state.piece_group.remove(&s);
+            }
+            for (i, t) in self.new_tets.iter().enumerate() {
+                if t.alive {
+                    let slot = tets.insert(t.nodes, t.flags);
+                    slot_of[i] = Some(slot);
+                    state.excluded.clear_slot(slot as u32);
+                }
+            }
+            let springs = parts.springs;
+            for &(e, l) in &self.springs_add {
+                springs.push(NodeId(e[0]), NodeId(e[1]), l, &material);
+            }
+            let mut gone = self.springs_remove.clone();
+            gone.sort_unstable();
+            gone.dedup();
+            if !gone.is_empty() {
+                springs.retain(|id| gone.binary_search(&id.index()).is_err());
+            }
+        }
+        // Groups: pieces as slots, excluded internal features.
+        let mut groups: Vec<(u32, Option<([u32; 4], Vec<TetRef>)>)> = self.groups.into_iter().collect();
+        groups.sort_by_key(|g| g.0);
+        for (g, entry) in groups {
+            if let Some(old) = state.groups.remove(&g) {
+                for s in old.pieces {
+                    if state.piece_group.get(&s) == Some(&g) {
+                        state.piece_group.remove(&s);
+                    }
+                }
+            }
+            let Some((corners, pieces)) = entry else { continue };
+            let slots: Vec<usize> = pieces
+                .iter()
+                .filter_map(|&r| match r {
+                    TetRef::Slot(s) => obj.tets().unwrap().is_alive(s).then_some(s),
+                    TetRef::New(i) => slot_of[i],
+                })
+                .collect();
+            if slots.is_empty() {
+                continue;
+            }
+            for &s in &slots {
+                state.piece_group.insert(s, g);
+                let nodes = obj.tets().unwrap().get(s);
+                let mask = state.piece_mask(&corners, &nodes);
+                state.excluded.set(s as u32, mask);
+            }
+            state.groups.insert(g, TetGroup { corners, pieces: slots });
+        }
+        // Crack-front flags: a candidate whose star stayed whole is a front node.
+        {
+            let nodes = obj.nodes_mut();
+            for &c in &self.candidates {
+                nodes.set_flags(NodeId(c), NodeFlags::CRACK_TIP, true);
+            }
+            for i in 0..self.new_nodes.len() {
+                if let Source::Copy(p) = self.new_nodes[i].source {
+                    nodes.set_flags(NodeId(p), NodeFlags::CRACK_TIP, false);
+                    nodes.set_flags(NodeId(self.base + i as u32), NodeFlags::CRACK_TIP, false);
+                }
+            }
+        }
+        obj.rebuild_topology();
+        obj.rebuild_boundary();
+        flag_cut_faces(obj, &state);
+        let inserted: Vec<usize> = slot_of.iter().flatten().copied().collect();
+        let outcome = VolumeRemeshOutcome {
+            removed_tets: removed,
+            inserted_tets: inserted,
+            nodes_created: self.new_nodes.len(),
+            nodes_duplicated: self.duplicated,
+            tets_cut: self.tets_cut,
+            tets_created: self.tets_created,
+            temporary_created: self.temporary_created,
+            transfers: self.transfers,
+        };
+        (state, outcome)
+    }
+}
+
+/// Flags the boundary triangles lying on the cut surface `CUT_SURFACE | CUT_CREATED`.
+pub(crate) fn flag_cut_faces(obj: &mut DeformableObject, state: &VolumeCutState) {
+    let tris = obj.parts_mut().triangles;
+    for s in 0..tris.slot_count() {
+        if tris.is_alive(s) && state.cut_faces.contains(&sorted3(tris.get(s))) {
+            tris.set_flags(
+                s,
+                ElementFlags(ElementFlags::CUT_SURFACE.0 | ElementFlags::CUT_CREATED.0),
+            );
+        }
+    }
+}
+
+pub(crate) fn sorted2(a: u32, b: u32) -> [u32; 2] {
+    if a < b { [a, b] } else { [b, a] }
+}
+
+pub(crate) fn sorted3(mut t: [u32; 3]) -> [u32; 3] {
+    t.sort_unstable();
+    t
+}
