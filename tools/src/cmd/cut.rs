@@ -32,6 +32,8 @@ pub enum Kind {
     Surface,
     /// A surface and an inner copy offset by `--layer-thickness`, joined by springs.
     Layered,
+    /// A tetrahedral volume (`.msh`, `.node`/`.ele`, `.vtu`); see [`run_volume`].
+    Volume,
 }
 
 /// Arguments of `incise cut`.
@@ -187,6 +189,9 @@ pub fn run(args: Args) -> Result<(), Failure> {
             "--epsilon must be in [0, 0.5), got {}",
             args.epsilon
         )));
+    }
+    if args.kind == Kind::Volume {
+        return run_volume(&args);
     }
     let mut times = BTreeMap::new();
     let t = Instant::now();
@@ -355,4 +360,268 @@ fn run_stroke(
     cutter.finish(obj);
     cut += ms(t);
     (steps, coll, cut, cutter)
+}
+
+/// The JSON report of `incise cut --kind volume` (keys documented in `docs/cutting.md`).
+#[derive(Debug, Serialize)]
+pub struct VolumeReport {
+    /// Tets in the mesh before the cut.
+    pub tets_before: usize,
+    /// Tets after.
+    pub tets_after: usize,
+    /// Original tets re-meshed permanently (complete cases).
+    pub tets_cut: usize,
+    /// Permanent tets those re-meshes left.
+    pub tets_created: usize,
+    /// Temporary pieces created (rings of split edges).
+    pub temporary_created: usize,
+    /// Nodes created.
+    pub nodes_created: usize,
+    /// Nodes duplicated where the cut opened.
+    pub nodes_duplicated: usize,
+    /// Skipped tet patterns by reason.
+    pub skipped_by_reason: BTreeMap<String, usize>,
+    /// Rejected steps (plans that failed validation; the mesh is as before each).
+    pub rejected: usize,
+    /// Total mass before.
+    pub mass_before: f64,
+    /// Total mass after.
+    pub mass_after: f64,
+    /// Rest volume before.
+    pub measure_before: f64,
+    /// Rest volume after.
+    pub measure_after: f64,
+    /// Connected components (of the tets) before.
+    pub components_before: usize,
+    /// Connected components after.
+    pub components_after: usize,
+    /// Created tets (permanent and temporary).
+    pub created_tets: usize,
+    /// Smallest dihedral angle of the created tets, degrees.
+    pub min_dihedral_deg: f64,
+    /// Smallest radius ratio of the created tets (1 regular).
+    pub min_radius_ratio: f64,
+    /// Boundary triangles on the cut surface.
+    pub cut_faces: usize,
+    /// Steps and applied re-mesh transactions.
+    pub steps: usize,
+    /// Applied re-mesh transactions (at most one per step).
+    pub remeshes: usize,
+    /// Time in re-mesh transactions (ms), and per permanent or temporary tet created (µs).
+    pub remesh_ms: f64,
+    /// `remesh_ms` per tet created (permanent and temporary), µs.
+    pub us_per_tet_remeshed: f64,
+    /// Wall time per stage (ms): read, build, collision, cut, check, write, total.
+    pub stage_times_ms: BTreeMap<String, f64>,
+}
+
+/// `incise cut --kind volume`: reads a tet mesh with `io::read_mesh`, plays the stroke
+/// with a [`incise_core::cut::VolumeCutter`] fed by a BVH over the tets (patched after
+/// every re-mesh), checks every invariant and writes the object (VTU flags the created
+/// tets and the cut faces).
+pub fn run_volume(args: &Args) -> Result<(), Failure> {
+    use incise_core::collision::{Aabb, Bvh, Primitives, SweptEdge, SweptQueryWorkspace, swept_hits};
+    use incise_core::cut::volume::{VolumeCutter, check_conforming_volume, created_tet_quality, volume_components};
+    let total = Instant::now();
+    let mut times = BTreeMap::new();
+    let t = Instant::now();
+    let mesh = match incise_core::io::read_mesh(&args.mesh).map_err(Failure::input)? {
+        incise_core::io::MeshData::Volume(m) => m,
+        incise_core::io::MeshData::Surface(_) => {
+            return Err(Failure::input(anyhow!(
+                "{}: a surface mesh; --kind volume needs tetrahedra (.msh, .node/.ele, .vtu)",
+                args.mesh.display()
+            )));
+        }
+    };
+    let stroke = read_stroke(&args.path).map_err(Failure::input)?;
+    times.insert("read".to_owned(), ms(t));
+    let t = Instant::now();
+    let (lo, hi) = bbox(&mesh.positions);
+    let blade_length = args.blade_length.unwrap_or(0.25 * (hi - lo).length());
+    if !(blade_length.is_finite() && blade_length > 0.0) {
+        return Err(Failure::input(anyhow!(
+            "--blade-length must be > 0, got {blade_length}"
+        )));
+    }
+    let mut obj = incise_core::mesh::VolumeBuilder::new(mesh.positions, mesh.tets)
+        .fix_orientation(true)
+        .build()
+        .with_context(|| format!("{}: not a valid volume", args.mesh.display()))
+        .map_err(Failure::input)?;
+    if let Some(png) = &args.render_before {
+        write_png(png, &render_object(&obj, &RenderOptions::default())).map_err(Failure::input)?;
+    }
+    let tets_before = obj.tets().map_or(0, |t| t.len());
+    let (mass_before, measure_before) = (obj.total_mass(), obj.rest_measure());
+    let components_before = volume_components(&obj);
+    let mut bvh: Bvh<Aabb> = Bvh::build_tets(obj.nodes().positions(), obj.tets().expect("a volume"));
+    times.insert("build".to_owned(), ms(t));
+
+    let r = obj.nodes().rest_positions();
+    let edges = obj.topology().edges();
+    let mean_edge = edges
+        .iter()
+        .map(|e| (r[e[0] as usize] - r[e[1] as usize]).length())
+        .sum::<f32>()
+        / edges.len().max(1) as f32;
+    let blade = Scalpel { length: blade_length };
+    let mut cutter = VolumeCutter::new(CutParameters {
+        snap_epsilon: args.epsilon,
+        ..Default::default()
+    });
+    let (mut coll, mut cut, mut steps) = (0.0, 0.0, 0usize);
+    let mut ws = SweptQueryWorkspace::new();
+    let mut hits = Vec::new();
+    let patch = |bvh: &mut Bvh<Aabb>, obj: &DeformableObject, out: &incise_core::cut::CutOutcome| {
+        if out.removed_tets.is_empty() && out.inserted_tets.is_empty() {
+            return;
+        }
+        let tets = obj.tets().expect("a volume");
+        let p = obj.nodes().positions();
+        let mut slots: Vec<usize> = out.removed_tets.iter().chain(&out.inserted_tets).copied().collect();
+        slots.sort_unstable();
+        slots.dedup();
+        for &s in &slots {
+            bvh.remove(s as u32);
+        }
+        for &s in &slots {
+            if tets.is_alive(s) {
+                bvh.insert(s as u32, tets.bounds::<Aabb>(s, p));
+            }
+        }
+        bvh.finish_update(p, tets);
+    };
+    for w in stroke.windows(2) {
+        let (a, b) = (w[0], w[1]);
+        let (ea, eb) = (
+            blade.active_edge(a.position, a.rotation),
+            blade.active_edge(b.position, b.rotation),
+        );
+        let travel = (eb.0 - ea.0).length().max((eb.1 - ea.1).length());
+        let n = ((travel / (0.33 * mean_edge)).ceil() as usize).clamp(1, 10_000);
+        for k in 0..n {
+            let s0 = k as f32 / n as f32;
+            let s1 = (k + 1) as f32 / n as f32;
+            let p0 = (a.position.lerp(b.position, s0), a.rotation.slerp(b.rotation, s0));
+            let p1 = (a.position.lerp(b.position, s1), a.rotation.slerp(b.rotation, s1));
+            let t = Instant::now();
+            let (e0, e1) = (blade.active_edge(p0.0, p0.1), blade.active_edge(p1.0, p1.1));
+            let sweep = SweptEdge::new(e0.0, e0.1, e1.0, e1.1);
+            let tets = obj.tets().expect("a volume");
+            swept_hits(&bvh, obj.nodes().positions(), tets, cutter.excluded(), &sweep, &mut ws, &mut hits);
+            coll += ms(t);
+            let t = Instant::now();
+            let out = cutter.step(&mut obj, &hits, blade.sweep_normal(p0, p1));
+            patch(&mut bvh, &obj, &out);
+            cut += ms(t);
+            steps += 1;
+        }
+    }
+    let t = Instant::now();
+    let out = cutter.finish(&mut obj);
+    patch(&mut bvh, &obj, &out);
+    cut += ms(t);
+    times.insert("collision".to_owned(), collision_ms_round(coll));
+    times.insert("cut".to_owned(), cut);
+
+    let t = Instant::now();
+    obj.check_well_formed()
+        .context("the cut object is not well formed")
+        .map_err(Failure::property)?;
+    check_conforming_volume(&obj)
+        .context("the cut volume is not conforming")
+        .map_err(Failure::property)?;
+    let q = created_tet_quality(&obj);
+    let c = cutter.counters();
+    let remesh_ms = c.remesh_time.as_secs_f64() * 1e3;
+    let created = c.primitives_created + c.temporary_created;
+    let report = VolumeReport {
+        tets_before,
+        tets_after: obj.tets().map_or(0, |t| t.len()),
+        tets_cut: c.primitives_cut,
+        tets_created: c.primitives_created,
+        temporary_created: c.temporary_created,
+        nodes_created: c.nodes_created,
+        nodes_duplicated: c.nodes_duplicated,
+        skipped_by_reason: cutter
+            .tet_skips()
+            .iter()
+            .map(|(k, v)| (format!("{k:?}"), *v))
+            .collect(),
+        rejected: c
+            .skipped
+            .get(&incise_core::cut::SkipReason::Rejected)
+            .copied()
+            .unwrap_or(0),
+        mass_before,
+        mass_after: obj.total_mass(),
+        measure_before,
+        measure_after: obj.rest_measure(),
+        components_before,
+        components_after: volume_components(&obj),
+        created_tets: q.count,
+        min_dihedral_deg: q.min_dihedral_deg,
+        min_radius_ratio: q.min_radius_ratio,
+        cut_faces: obj
+            .triangles()
+            .iter()
+            .filter(|(s, _)| obj.triangles().flags(*s).contains(ElementFlags::CUT_SURFACE))
+            .count(),
+        steps,
+        remeshes: c.remeshes,
+        remesh_ms,
+        us_per_tet_remeshed: if created > 0 {
+            remesh_ms * 1e3 / created as f64
+        } else {
+            0.0
+        },
+        stage_times_ms: BTreeMap::new(),
+    };
+    times.insert("check".to_owned(), ms(t));
+    let t = Instant::now();
+    if let Some(png) = &args.render {
+        let opts = RenderOptions {
+            highlight_cut: true,
+            ..Default::default()
+        };
+        write_png(png, &render_object(&obj, &opts)).map_err(Failure::input)?;
+    }
+    if let Some(out) = &args.out {
+        incise_core::io::write_object(out, &obj).map_err(Failure::input)?;
+    }
+    times.insert("write".to_owned(), ms(t));
+    times.insert("total".to_owned(), ms(total));
+    let report = VolumeReport {
+        stage_times_ms: times,
+        ..report
+    };
+    println!(
+        "cut {} tets -> {} created ({} temporary), {} nodes created ({} duplicated), {} skipped; \
+         components {} -> {}; volume {:.6e} -> {:.6e}; mass {:.6e} -> {:.6e}; min dihedral {:.2} deg",
+        report.tets_cut,
+        report.tets_created,
+        report.temporary_created,
+        report.nodes_created,
+        report.nodes_duplicated,
+        report.skipped_by_reason.values().sum::<usize>(),
+        report.components_before,
+        report.components_after,
+        report.measure_before,
+        report.measure_after,
+        report.mass_before,
+        report.mass_after,
+        report.min_dihedral_deg
+    );
+    if let Some(j) = &args.json {
+        let text = serde_json::to_string_pretty(&report).map_err(|e| Failure::input(anyhow!(e)))?;
+        std::fs::write(j, text)
+            .with_context(|| format!("cannot write {}", j.display()))
+            .map_err(Failure::input)?;
+    }
+    Ok(())
+}
+
+fn collision_ms_round(x: f64) -> f64 {
+    (x * 1e3).round() / 1e3
 }

@@ -260,8 +260,7 @@ fn crossing_cuts_keep_every_invariant_and_give_four_pieces() {
     c.finish(&mut obj);
     let (v0, m0) = (obj.rest_measure(), obj.total_mass());
     check_step(&obj, v0, m0, &surf, 1e-4);
-    eprintln!("crossing: components {} skips {:?} counters {:?}", volume_components(&obj), c.tet_skips(), c.counters());
-    assert!(volume_components(&obj) >= 3, "{}", volume_components(&obj));
+    assert_eq!(volume_components(&obj), 4);
 }
 
 proptest! {

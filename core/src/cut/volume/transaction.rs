@@ -99,6 +99,9 @@ pub struct VolumeRemeshOutcome {
     pub transfers: Vec<(usize, u32)>,
 }
 
+/// A group as planned: corners and pieces; `None` once dissolved.
+type PlannedGroup = Option<([u32; 4], Vec<TetRef>)>;
+
 /// The plan of one step: an overlay of the object's tets.
 pub(crate) struct VolumePlan<'a> {
     obj: &'a DeformableObject,
@@ -110,7 +113,7 @@ pub(crate) struct VolumePlan<'a> {
     new_tets: Vec<NewTet>,
     new_by_node: HashMap<u32, Vec<usize>>,
     /// Groups as planned: id → (corners, pieces); `None` = dissolved.
-    groups: HashMap<u32, Option<([u32; 4], Vec<TetRef>)>>,
+    groups: HashMap<u32, PlannedGroup>,
     transfers: HashMap<usize, u32>,
     candidates: BTreeSet<u32>,
     tets_cut: usize,
@@ -376,7 +379,7 @@ impl<'a> VolumePlan<'a> {
             let (a, b) = (corners[TET_EDGES[k][0]], corners[TET_EDGES[k][1]]);
             (a.max(b), a.min(b))
         };
-        order.sort_by(|x, y| ekey(y.0).cmp(&ekey(x.0)));
+        order.sort_by_key(|x| std::cmp::Reverse(ekey(x.0)));
         for &(k, t) in &order {
             let (a, b) = (corners[TET_EDGES[k][0]], corners[TET_EDGES[k][1]]);
             cut_nodes.push(self.split_edge(a, b, t));
@@ -537,7 +540,7 @@ impl<'a> VolumePlan<'a> {
                 .map(|e| (p[e[0]] - p[e[1]]).length() as f64)
                 .fold(0.0, f64::max);
             let repeated = (0..4).any(|i| (0..i).any(|j| n[i] == n[j]));
-            if repeated || !(v > 1e-12 * l * l * l) {
+            if repeated || v.is_nan() || v <= 1e-12 * l * l * l {
                 return Err(VolumeCutError::DegenerateTet {
                     key,
                     nodes: n,
@@ -637,7 +640,7 @@ pub(crate) struct ReadyPlan {
     new_nodes: Vec<NewNode>,
     removed: Vec<usize>,
     new_tets: Vec<NewTet>,
-    groups: HashMap<u32, Option<([u32; 4], Vec<TetRef>)>>,
+    groups: HashMap<u32, PlannedGroup>,
     springs_remove: Vec<usize>,
     springs_add: Vec<([u32; 2], f32)>,
     masses: Vec<(u32, f32)>,
@@ -717,7 +720,7 @@ impl ReadyPlan {
             }
         }
         // Groups: pieces as slots, excluded internal features.
-        let mut groups: Vec<(u32, Option<([u32; 4], Vec<TetRef>)>)> = self.groups.into_iter().collect();
+        let mut groups: Vec<(u32, PlannedGroup)> = self.groups.into_iter().collect();
         groups.sort_by_key(|g| g.0);
         for (g, entry) in groups {
             if let Some(old) = state.groups.remove(&g) {
