@@ -72,6 +72,10 @@ pub struct Args {
     /// Render the cut mesh to this PNG (created triangles highlighted).
     #[arg(long)]
     pub render: Option<PathBuf>,
+    /// `--kind volume`: for the render only, move the cut faces' nodes this far (mesh
+    /// units) along their outward normals so the closed cut shows (default 0).
+    #[arg(long, default_value_t = 0.0)]
+    pub open_cut: f32,
 }
 
 /// One sample of a stroke.
@@ -585,7 +589,7 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
             highlight_cut: true,
             ..Default::default()
         };
-        write_png(png, &render_object(&obj, &opts)).map_err(Failure::input)?;
+        write_png(png, &render_object(&opened(&obj, args.open_cut), &opts)).map_err(Failure::input)?;
     }
     if let Some(out) = &args.out {
         incise_core::io::write_object(out, &obj).map_err(Failure::input)?;
@@ -620,6 +624,30 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
             .map_err(Failure::input)?;
     }
     Ok(())
+}
+
+/// A copy of `obj` whose cut-face nodes moved `d` along the mean outward normal of their
+/// cut faces (the two sides move apart; front nodes, shared by both, stay).
+fn opened(obj: &DeformableObject, d: f32) -> DeformableObject {
+    let mut o = obj.clone();
+    if d == 0.0 {
+        return o;
+    }
+    let p = obj.nodes().positions();
+    let mut n = vec![Vec3::ZERO; p.len()];
+    for (s, t) in obj.triangles().iter() {
+        if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
+            let [a, b, c] = t.map(|i| p[i as usize]);
+            let w = (b - a).cross(c - a);
+            for &i in &t {
+                n[i as usize] += w;
+            }
+        }
+    }
+    for (x, v) in o.nodes_mut().positions_mut().iter_mut().zip(&n) {
+        *x += v.normalize_or_zero() * d;
+    }
+    o
 }
 
 fn collision_ms_round(x: f64) -> f64 {
