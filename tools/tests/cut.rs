@@ -137,3 +137,48 @@ fn unsupported_tool_and_bad_input_exit_with_status_2() {
     .unwrap();
     assert_eq!(code(&[m, sheet.as_os_str(), p, nan.as_os_str()]), Some(2));
 }
+
+#[test]
+fn cut_liver_volume_conserves_volume_and_mass_and_flags_the_cut_in_the_vtu() {
+    let json = tmp("liver_tet.json");
+    let out = tmp("liver_tet_cut.vtu");
+    let st = incise()
+        .args(["cut", "--kind", "volume", "--blade-length", "120", "--mesh"])
+        .arg(repo().join("data/liver_tet_25k.msh"))
+        .arg("--path")
+        .arg(repo().join("data/strokes/liver_tet_scalpel.csv"))
+        .arg("--out")
+        .arg(&out)
+        .arg("--json")
+        .arg(&json)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let v = report(&json);
+    let rel = |a: &str, b: &str| {
+        let (x, y) = (v[a].as_f64().unwrap(), v[b].as_f64().unwrap());
+        ((y - x) / x).abs()
+    };
+    assert!(rel("mass_before", "mass_after") < 1e-5);
+    assert!(rel("measure_before", "measure_after") < 1e-5);
+    assert_eq!(v["tets_before"], 25789);
+    assert!(v["tets_cut"].as_u64().unwrap() >= 100, "{v}");
+    assert!(v["nodes_duplicated"].as_u64().unwrap() > 0);
+    assert!(v["cut_faces"].as_u64().unwrap() > 0);
+    assert_eq!(v["rejected"], 0);
+    assert!(v["min_dihedral_deg"].as_f64().unwrap() > 0.0);
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.contains("created_by_cut") && text.contains("cut_surface"));
+}
+
+#[test]
+fn volume_kind_on_a_surface_mesh_exits_with_status_2() {
+    let st = incise()
+        .args(["cut", "--kind", "volume", "--mesh"])
+        .arg(repo().join("data/sheet_100mm.obj"))
+        .arg("--path")
+        .arg(repo().join("data/strokes/sheet_scalpel.csv"))
+        .status()
+        .unwrap();
+    assert_eq!(st.code(), Some(2));
+}
