@@ -15,5 +15,6 @@ pub mod io;
 pub mod mesh;
 pub mod pipeline;
 pub mod scene;
+pub mod tool;
 
 pub use glam;

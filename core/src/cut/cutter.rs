@@ -168,14 +168,35 @@ impl SurfaceCutter {
     /// swept surface this step (zero disables the change-of-direction test). Re-meshes
     /// every record the tool has left.
     pub fn step(&mut self, obj: &mut DeformableObject, hits: &[CutHit], sweep_normal: Vec3) -> CutOutcome {
+        self.step_with_normals(obj, hits, |_| sweep_normal)
+    }
+
+    /// [`Self::step`] for tools with several active edges: `normals[i]` is the normal of
+    /// the surface swept by the edge that produced `hits[i]` (a missing entry is zero,
+    /// which disables the change-of-direction test for that hit).
+    pub fn step_multi(
+        &mut self,
+        obj: &mut DeformableObject,
+        hits: &[CutHit],
+        normals: &[Vec3],
+    ) -> CutOutcome {
+        self.step_with_normals(obj, hits, |i| normals.get(i).copied().unwrap_or(Vec3::ZERO))
+    }
+
+    fn step_with_normals(
+        &mut self,
+        obj: &mut DeformableObject,
+        hits: &[CutHit],
+        normal_of: impl Fn(usize) -> Vec3,
+    ) -> CutOutcome {
         let t0 = self.step as f64;
         self.step += 1;
         for r in self.records.values_mut() {
             r.touched = false;
             r.pierced = false;
         }
-        for hit in hits {
-            self.record_hit(obj, hit, t0, sweep_normal);
+        for (i, hit) in hits.iter().enumerate() {
+            self.record_hit(obj, hit, t0, normal_of(i));
         }
         let mut todo: Vec<(f64, RecordKey)> = Vec::new();
         let mut forced: Vec<RecordKey> = Vec::new();

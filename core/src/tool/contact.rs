@@ -1,0 +1,437 @@
+//! Contact response of one tool against one object: per active edge, cut or push.
+//!
+//! Each step, every active edge is swept from its pose at t−1 to its pose at t and
+//! queried against the object's BVH ([`swept_hits`]). The edge then
+//! - **cuts** when its behaviour cuts, the tool allows it (scissors: closing on tissue
+//!   between the blades), its motion lies within `allowed_angle` of its cutting
+//!   direction, and its contact force has reached the material's `breaking_force` (or it
+//!   was already cutting): its hits go to the object's cutter, the nodes it held are let
+//!   go, and its contact force is the cutting resistance `breaking_force` against the
+//!   motion;
+//! - **pushes** otherwise: the nodes of every primitive it hits are displaced along its
+//!   motion until they lie `margin` ahead of it (re-queried up to `push_iterations`
+//!   times, until it is out of collision); displaced nodes stay held while they are
+//!   within `reach` of the edge, and the edge's contact force is the sum of the spring
+//!   forces on its held nodes (the reaction of the springs), its stiffness their
+//!   tangent stiffness.
+//!
+//! Fixed nodes are never displaced.
+
+use glam::{Mat3, Vec3};
+
+use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
+use crate::cut::CutHit;
+use crate::mesh::DeformableObject;
+use crate::tool::model::{Tool, ToolKind, WorldEdge};
+
+/// Parameters of the contact response.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactParameters {
+    /// Half-angle of the allowed cutting range around the cutting direction (radians);
+    /// default 45°.
+    pub allowed_angle: f32,
+    /// How far ahead of a pushing edge displaced nodes are put (mesh units); default
+    /// 1 % of the mean edge length ([`Self::for_object`]).
+    pub margin: f32,
+    /// A held node farther than this from its edge is let go (mesh units); default 75 %
+    /// of the mean edge length.
+    pub reach: f32,
+    /// Re-queries per push until out of collision; default 6.
+    pub push_iterations: usize,
+}
+
+impl Default for ContactParameters {
+    fn default() -> Self {
+        Self {
+            allowed_angle: std::f32::consts::FRAC_PI_4,
+            margin: 1e-3,
+            reach: 0.05,
+            push_iterations: 6,
+        }
+    }
+}
+
+impl ContactParameters {
+    /// Defaults scaled to the mean rest edge length of `obj`.
+    pub fn for_object(obj: &DeformableObject) -> Self {
+        let r = obj.nodes().rest_positions();
+        let e = obj.topology().edges();
+        let mean = e
+            .iter()
+            .map(|e| (r[e[0] as usize] - r[e[1] as usize]).length())
+            .sum::<f32>()
+            / e.len().max(1) as f32;
+        let mean = if mean > 0.0 && mean.is_finite() { mean } else { 1.0 };
+        Self {
+            margin: 0.01 * mean,
+            reach: 0.75 * mean,
+            ..Self::default()
+        }
+    }
+}
+
+/// What an active edge is doing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum EdgeMode {
+    /// Not in contact.
+    #[default]
+    Free,
+    /// Pushing (holding displaced nodes).
+    Push,
+    /// Cutting.
+    Cut,
+}
+
+#[derive(Clone, Debug, Default)]
+struct EdgeState {
+    mode: EdgeMode,
+    held: Vec<u32>,
+    push_dir: Vec3,
+    force: Vec3,
+    stiffness: Mat3,
+    query: SweptQueryWorkspace,
+}
+
+/// What one [`ToolContact::step`] did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ContactStep {
+    /// Edges cutting this step.
+    pub cutting_edges: usize,
+    /// Edges pushing this step.
+    pub pushing_edges: usize,
+    /// Node displacements applied by pushes.
+    pub displaced: usize,
+    /// Hits handed to the cutter.
+    pub cut_hits: usize,
+    /// Push iterations that ended still in collision (a fixed node in the way, or the
+    /// iteration cap).
+    pub unresolved: usize,
+}
+
+/// The contact state of one tool against one object (see the module docs).
+#[derive(Clone, Debug, Default)]
+pub struct ToolContact {
+    edges: Vec<EdgeState>,
+    hits: Vec<SweptHit>,
+    moved: Vec<u32>,
+}
+
+impl ToolContact {
+    /// No contact yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Mode of active edge `i` after the last step.
+    pub fn mode(&self, i: usize) -> EdgeMode {
+        self.edges.get(i).map_or(EdgeMode::Free, |e| e.mode)
+    }
+    /// Nodes held by active edge `i`.
+    pub fn held(&self, i: usize) -> &[u32] {
+        self.edges.get(i).map_or(&[], |e| &e.held)
+    }
+    /// Contact force of active edge `i` (what the tissue exerts on it).
+    pub fn edge_force(&self, i: usize) -> Vec3 {
+        self.edges.get(i).map_or(Vec3::ZERO, |e| e.force)
+    }
+
+    /// The average of the contact forces of the edges in contact and of their contact
+    /// stiffnesses (the paper's single resultant force), and whether any edge cuts.
+    pub fn averaged(&self) -> Option<(Vec3, Mat3, bool)> {
+        let mut n = 0;
+        let (mut f, mut k, mut cutting) = (Vec3::ZERO, Mat3::ZERO, false);
+        for e in &self.edges {
+            if e.mode != EdgeMode::Free {
+                n += 1;
+                f += e.force;
+                k += e.stiffness;
+                cutting |= e.mode == EdgeMode::Cut;
+            }
+        }
+        (n > 0).then(|| (f / n as f32, k * (1.0 / n as f32), cutting))
+    }
+
+    /// Lets go of everything (the tool was withdrawn).
+    pub fn release(&mut self) {
+        for e in &mut self.edges {
+            e.mode = EdgeMode::Free;
+            e.held.clear();
+            e.force = Vec3::ZERO;
+            e.stiffness = Mat3::ZERO;
+        }
+    }
+
+    /// One step of `tool` (its edges at t−1 and t) against `obj`: pushes, and appends
+    /// the hits to cut (with the swept-surface normal of each) to `cut_hits` and
+    /// `normals`. `bvh` holds `obj`'s triangles and is refitted after pushes.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step(
+        &mut self,
+        tool: &Tool,
+        obj: &mut DeformableObject,
+        bvh: &mut Bvh<Aabb>,
+        excluded: &ExcludedFeatures,
+        params: &ContactParameters,
+        cut_hits: &mut Vec<CutHit>,
+        normals: &mut Vec<Vec3>,
+    ) -> ContactStep {
+        let (prev, cur) = (tool.previous_edges(), tool.current_edges());
+        self.edges.resize_with(cur.len(), EdgeState::default);
+        let mut out = ContactStep::default();
+        let breaking = obj.material().breaking_force;
+        let cos_allowed = params.allowed_angle.cos();
+        for i in 0..cur.len() {
+            let (e0, e1) = (prev[i], cur[i]);
+            let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
+            let state = &mut self.edges[i];
+            swept_hits(
+                bvh,
+                obj.nodes().positions(),
+                obj.triangles(),
+                excluded,
+                &sweep,
+                &mut state.query,
+                &mut self.hits,
+            );
+            let motion = e1.midpoint() - e0.midpoint();
+            let dir = motion.normalize_or_zero();
+            let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
+            let gate =
+                e1.behaviour.cuts() && e1.may_cut && along && cut_gate(tool, i, obj, &self.hits, state);
+            let strong = state.mode == EdgeMode::Cut || state.force.length() >= breaking;
+            let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
+            if (gate && strong || paused) && !self.hits.is_empty() {
+                state.mode = EdgeMode::Cut;
+                state.held.clear();
+                if dir != Vec3::ZERO {
+                    state.force = -dir * breaking;
+                }
+                state.stiffness = Mat3::ZERO;
+                let n = sweep_normal(&e0, &e1);
+                cut_hits.extend(self.hits.iter().map(CutHit::from));
+                normals.extend(std::iter::repeat_n(n, self.hits.len()));
+                out.cutting_edges += 1;
+                out.cut_hits += self.hits.len();
+                continue;
+            }
+            if dir != Vec3::ZERO {
+                state.push_dir = dir;
+            }
+            let (displaced, unresolved) = push_edge(
+                state,
+                &e0,
+                &e1,
+                obj,
+                bvh,
+                excluded,
+                params,
+                &mut self.hits,
+                &mut self.moved,
+            );
+            out.displaced += displaced;
+            out.unresolved += unresolved as usize;
+            spring_reaction(state, obj);
+            state.mode = if state.held.is_empty() {
+                EdgeMode::Free
+            } else {
+                out.pushing_edges += 1;
+                EdgeMode::Push
+            };
+        }
+        out
+    }
+}
+
+/// Normal of the surface an edge swept between two instants.
+fn sweep_normal(e0: &WorldEdge, e1: &WorldEdge) -> Vec3 {
+    ((e0.b - e0.a) + (e1.b - e1.a))
+        .cross((e1.a - e0.a) + (e1.b - e0.b))
+        .normalize_or_zero()
+}
+
+/// Tool-specific condition for cutting: scissors cut only on tissue between the blades
+/// (straddling), or once the blades meet (pinching).
+fn cut_gate(tool: &Tool, edge: usize, obj: &DeformableObject, hits: &[SweptHit], state: &EdgeState) -> bool {
+    let ToolKind::Scissors(s) = tool.kind() else {
+        return true;
+    };
+    let Some(pose) = tool.pose() else { return false };
+    if edge != 0 {
+        return false;
+    }
+    if pose.jaw <= s.jaw_meet {
+        return true;
+    }
+    let inv = pose.orientation.inverse();
+    let x = obj.nodes().positions();
+    let between = |n: u32| s.local_between(inv * (x[n as usize] - pose.position), pose.jaw);
+    state.held.iter().any(|&n| between(n))
+        || hits.iter().any(|h| {
+            obj.triangles()
+                .get(h.primitive() as usize)
+                .iter()
+                .any(|&n| between(n))
+        })
+}
+
+/// The point of segment `a→b` whose projection along `m` is closest to `x`'s.
+fn shadow_point(a: Vec3, b: Vec3, m: Vec3, x: Vec3) -> Vec3 {
+    let flat = |p: Vec3| p - m * p.dot(m);
+    let (fa, fb, fx) = (flat(a), flat(b), flat(x));
+    let d = fb - fa;
+    let l2 = d.length_squared();
+    if l2 < 1e-12 * (a - b).length_squared().max(1e-30) {
+        // The edge moves along itself: its leading end.
+        return if (b - a).dot(m) > 0.0 { b } else { a };
+    }
+    let u = ((fx - fa).dot(d) / l2).clamp(0.0, 1.0);
+    a.lerp(b, u)
+}
+
+fn distance_to_segment(a: Vec3, b: Vec3, x: Vec3) -> f32 {
+    let d = b - a;
+    let u = ((x - a).dot(d) / d.length_squared().max(1e-30)).clamp(0.0, 1.0);
+    (a + d * u).distance(x)
+}
+
+/// Displaces node `n` so that it lies `margin` ahead of edge `e` along `m`, unless it
+/// lies behind the edge's earlier position `from` (the edge never swept over it: it is
+/// tissue the edge is embedded in, not tissue in its way); returns whether it moved.
+fn push_node(
+    obj: &mut DeformableObject,
+    n: u32,
+    from: Option<&WorldEdge>,
+    e: &WorldEdge,
+    m: Vec3,
+    margin: f32,
+) -> bool {
+    if obj.nodes().inv_masses()[n as usize] == 0.0 {
+        return false;
+    }
+    let x = obj.nodes().positions()[n as usize];
+    if let Some(f) = from
+        && (x - shadow_point(f.a, f.b, m, x)).dot(m) < -margin
+    {
+        return false;
+    }
+    let c = shadow_point(e.a, e.b, m, x);
+    let behind = (c - x).dot(m) + margin;
+    if behind <= 0.0 {
+        return false;
+    }
+    obj.nodes_mut().positions_mut()[n as usize] = x + m * behind;
+    true
+}
+
+/// The push of one edge: re-projects held nodes, displaces the nodes of hit primitives
+/// until out of collision, lets go of nodes out of reach. Returns (displacements,
+/// still in collision).
+#[allow(clippy::too_many_arguments)]
+fn push_edge(
+    state: &mut EdgeState,
+    e0: &WorldEdge,
+    e1: &WorldEdge,
+    obj: &mut DeformableObject,
+    bvh: &mut Bvh<Aabb>,
+    excluded: &ExcludedFeatures,
+    params: &ContactParameters,
+    hits: &mut Vec<SweptHit>,
+    moved: &mut Vec<u32>,
+) -> (usize, bool) {
+    let m = state.push_dir;
+    let mut displaced = 0;
+    if m == Vec3::ZERO {
+        state.held.clear();
+        return (0, !hits.is_empty());
+    }
+    moved.clear();
+    for &n in &state.held {
+        if push_node(obj, n, None, e1, m, params.margin) {
+            moved.push(n);
+        }
+    }
+    let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
+    let mut unresolved = false;
+    let mut iter = 0;
+    while !hits.is_empty() {
+        if iter == params.push_iterations {
+            unresolved = true;
+            break;
+        }
+        iter += 1;
+        let mut any = false;
+        for h in hits.iter() {
+            let tri = obj.triangles().get(h.primitive() as usize);
+            for n in tri {
+                if push_node(obj, n, Some(e0), e1, m, params.margin) {
+                    any = true;
+                    moved.push(n);
+                    if !state.held.contains(&n) {
+                        state.held.push(n);
+                    }
+                }
+            }
+        }
+        if !moved.is_empty() {
+            bvh.refit(obj.nodes().positions(), obj.triangles(), None);
+            displaced += moved.len();
+            moved.clear();
+        }
+        if !any {
+            unresolved = true;
+            break;
+        }
+        swept_hits(
+            bvh,
+            obj.nodes().positions(),
+            obj.triangles(),
+            excluded,
+            &sweep,
+            &mut state.query,
+            hits,
+        );
+    }
+    if !moved.is_empty() {
+        bvh.refit(obj.nodes().positions(), obj.triangles(), None);
+        displaced += moved.len();
+        moved.clear();
+    }
+    let x = obj.nodes().positions();
+    state.held.retain(|&n| {
+        (n as usize) < x.len() && distance_to_segment(e1.a, e1.b, x[n as usize]) <= params.reach
+    });
+    (displaced, unresolved)
+}
+
+/// Sum of the spring forces on the held nodes and their tangent stiffness.
+fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
+    let x = obj.nodes().positions();
+    let springs = obj.springs();
+    let csr = obj.topology().node_springs();
+    let (mut f, mut k) = (Vec3::ZERO, Mat3::ZERO);
+    for &n in &state.held {
+        if n as usize >= csr.rows() {
+            continue;
+        }
+        for &s in csr.row(n as usize) {
+            let s = s as usize;
+            let [p, q] = springs.endpoints()[s];
+            let other = if p == n { q } else { p };
+            let d = x[other as usize] - x[n as usize];
+            let l = d.length();
+            if l <= 1e-12 {
+                continue;
+            }
+            let u = d / l;
+            let (kk, l0, law) = (
+                springs.stiffnesses()[s],
+                springs.rest_lengths()[s],
+                springs.laws()[s],
+            );
+            f += u * law.tension(kk, l0, l - l0);
+            k -= Mat3::from_cols(u * u.x, u * u.y, u * u.z) * law.tangent(kk, l0, l - l0);
+        }
+    }
+    state.force = f;
+    state.stiffness = k;
+}

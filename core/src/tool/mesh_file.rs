@@ -1,0 +1,174 @@
+//! Tool mesh files: an OBJ whose faces are the render mesh and whose `l` (polyline)
+//! elements are the active edges.
+//!
+//! Convention (also in `docs/tools.md`):
+//! - `v x y z` vertices and `f` faces (triangles or fans) in the tool frame form the
+//!   render mesh;
+//! - `l a b` marks the edge `a–b` active; its behaviour is the current group
+//!   (`g cut` — the default — or `g push`; any group name starting with `cut` or `push`);
+//! - `l a b c` (three vertices, in a `cut` group) cuts towards vertex `c`: the cutting
+//!   direction is `c − (a + b)/2`, made perpendicular to the edge; `l a b` cuts along the
+//!   tool's +x axis. A longer polyline `l a b c d …` in a `push` group marks each of its
+//!   segments.
+//!
+//! Vertex indices are 1-based (negative: relative to the end), as in OBJ.
+
+use std::path::Path;
+
+use glam::Vec3;
+
+use crate::mesh::SurfaceMesh;
+use crate::tool::model::{ActiveEdge, Behaviour};
+
+/// Why a tool mesh could not be read. Lines are 1-based.
+#[derive(Debug, thiserror::Error)]
+pub enum ToolMeshError {
+    /// The file could not be read.
+    #[error("cannot read tool mesh {path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// A line could not be parsed.
+    #[error("tool mesh line {line}: {what}")]
+    Parse {
+        /// Line number.
+        line: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// No `l` element marks an active edge.
+    #[error("tool mesh has no active edge (mark them with `l a b` lines)")]
+    NoActiveEdge,
+}
+
+/// Reads a tool mesh file (see the module docs).
+pub fn read_tool_mesh(path: &Path) -> Result<(SurfaceMesh, Vec<ActiveEdge>), ToolMeshError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ToolMeshError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    parse_tool_obj(&text)
+}
+
+fn index(tok: &str, n: usize, line: usize) -> Result<usize, ToolMeshError> {
+    let bad = |what: String| ToolMeshError::Parse { line, what };
+    let first = tok.split('/').next().unwrap_or("");
+    let i: i64 = first
+        .parse()
+        .map_err(|_| bad(format!("bad vertex index {tok:?}")))?;
+    let idx = if i > 0 { i - 1 } else { n as i64 + i };
+    if idx < 0 || idx as usize >= n {
+        return Err(bad(format!("vertex index {i} out of range (1..={n})")));
+    }
+    Ok(idx as usize)
+}
+
+/// Parses the text of a tool mesh file (see the module docs).
+///
+/// # Examples
+/// ```
+/// use incise_core::tool::{Behaviour, parse_tool_obj};
+/// let (mesh, edges) = parse_tool_obj("v 0 0 0\nv 0 0 -1\nv 1 0 -0.5\nf 1 2 3\ng cut\nl 1 2 3\n").unwrap();
+/// assert_eq!(mesh.triangles.len(), 1);
+/// assert_eq!(edges[0].behaviour, Behaviour::Cut);
+/// assert!((edges[0].cut_direction.x - 1.0).abs() < 1e-6);
+/// ```
+pub fn parse_tool_obj(text: &str) -> Result<(SurfaceMesh, Vec<ActiveEdge>), ToolMeshError> {
+    let mut mesh = SurfaceMesh::default();
+    let mut edges = Vec::new();
+    let mut behaviour = Behaviour::Cut;
+    for (ln, raw) in text.lines().enumerate() {
+        let line = ln + 1;
+        let raw = raw.split('#').next().unwrap_or("");
+        let mut tok = raw.split_whitespace();
+        let Some(head) = tok.next() else { continue };
+        let rest: Vec<&str> = tok.collect();
+        let bad = |what: String| ToolMeshError::Parse { line, what };
+        match head {
+            "v" => {
+                if rest.len() < 3 {
+                    return Err(bad("a vertex needs x y z".into()));
+                }
+                let mut c = [0.0f32; 3];
+                for (k, t) in rest.iter().take(3).enumerate() {
+                    c[k] = t.parse().map_err(|_| bad(format!("bad coordinate {t:?}")))?;
+                    if !c[k].is_finite() {
+                        return Err(bad(format!("coordinate {t:?} is not finite")));
+                    }
+                }
+                mesh.positions.push(Vec3::from_array(c));
+            }
+            "f" => {
+                let n = mesh.positions.len();
+                let ids = rest
+                    .iter()
+                    .map(|t| index(t, n, line))
+                    .collect::<Result<Vec<_>, _>>()?;
+                if ids.len() < 3 {
+                    return Err(bad("a face needs three vertices".into()));
+                }
+                for k in 1..ids.len() - 1 {
+                    mesh.triangles
+                        .push([ids[0] as u32, ids[k] as u32, ids[k + 1] as u32]);
+                }
+            }
+            "g" | "o" => {
+                let name = rest.first().copied().unwrap_or("").to_ascii_lowercase();
+                if name.starts_with("push") {
+                    behaviour = Behaviour::Push;
+                } else if name.starts_with("cut") || name.is_empty() {
+                    behaviour = Behaviour::Cut;
+                }
+            }
+            "l" => {
+                let n = mesh.positions.len();
+                let ids = rest
+                    .iter()
+                    .map(|t| index(t, n, line))
+                    .collect::<Result<Vec<_>, _>>()?;
+                if ids.len() < 2 {
+                    return Err(bad("an active edge needs two vertices".into()));
+                }
+                let p = &mesh.positions;
+                if behaviour == Behaviour::Cut {
+                    if ids.len() > 3 {
+                        return Err(bad("a cut edge is `l a b` or `l a b c`".into()));
+                    }
+                    let (a, b) = (p[ids[0]], p[ids[1]]);
+                    let axis = (b - a).normalize_or_zero();
+                    if axis == Vec3::ZERO {
+                        return Err(bad("an active edge has zero length".into()));
+                    }
+                    let want = ids.get(2).map_or(Vec3::X, |&c| p[c] - 0.5 * (a + b));
+                    let dir = (want - axis * want.dot(axis)).normalize_or_zero();
+                    if dir == Vec3::ZERO {
+                        return Err(bad("the cutting direction is parallel to the edge".into()));
+                    }
+                    edges.push(ActiveEdge {
+                        a,
+                        b,
+                        behaviour,
+                        cut_direction: dir,
+                    });
+                } else {
+                    for w in ids.windows(2) {
+                        edges.push(ActiveEdge {
+                            a: p[w[0]],
+                            b: p[w[1]],
+                            behaviour,
+                            cut_direction: Vec3::ZERO,
+                        });
+                    }
+                }
+            }
+            _ => {}
+        }
+    }
+    if edges.is_empty() {
+        return Err(ToolMeshError::NoActiveEdge);
+    }
+    Ok((mesh, edges))
+}

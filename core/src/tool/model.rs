@@ -1,0 +1,243 @@
+//! The tool model: pose, render mesh, active edges with a behaviour and a cutting
+//! direction, and the built-in kinds.
+
+use glam::{Quat, Vec3};
+
+use crate::cut::Scalpel;
+use crate::mesh::SurfaceMesh;
+use crate::tool::loop_cautery::{LoopCautery, LoopState};
+use crate::tool::scissors::Scissors;
+
+/// What an active primitive does to tissue it meets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[non_exhaustive]
+pub enum Behaviour {
+    /// Cuts when moved along its cutting direction with enough force; pushes otherwise.
+    Cut,
+    /// Only pushes (a blunt edge, the stabilising blade of a pair).
+    Push,
+    /// Reserved: holds the nodes it touches (handled as [`Behaviour::Push`] for now).
+    Grasp,
+    /// Reserved: cuts and coagulates (handled as [`Behaviour::Cut`] for now).
+    Cauterize,
+}
+
+impl Behaviour {
+    /// Whether this behaviour may cut.
+    pub fn cuts(self) -> bool {
+        matches!(self, Behaviour::Cut | Behaviour::Cauterize)
+    }
+}
+
+/// An active edge in the tool frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActiveEdge {
+    /// First end (tool frame).
+    pub a: Vec3,
+    /// Second end (tool frame).
+    pub b: Vec3,
+    /// What it does.
+    pub behaviour: Behaviour,
+    /// Unit cutting direction (tool frame; zero for a push-only edge).
+    pub cut_direction: Vec3,
+}
+
+/// An active edge in the world at one instant.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WorldEdge {
+    /// First end.
+    pub a: Vec3,
+    /// Second end.
+    pub b: Vec3,
+    /// What it does.
+    pub behaviour: Behaviour,
+    /// Unit cutting direction (zero for a push-only edge).
+    pub cut_direction: Vec3,
+    /// Whether the tool's own state allows cutting this step (scissors: closing).
+    pub may_cut: bool,
+}
+
+impl WorldEdge {
+    /// Midpoint of the edge.
+    pub fn midpoint(&self) -> Vec3 {
+        0.5 * (self.a + self.b)
+    }
+}
+
+/// A tool pose: origin, orientation and jaw (radians; scissors and loop).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToolPose {
+    /// Tool origin (mesh units).
+    pub position: Vec3,
+    /// Unit quaternion.
+    pub orientation: Quat,
+    /// Jaw angle in radians (scissors: opening angle; loop: opening, 0 = tight).
+    pub jaw: f32,
+}
+
+impl Default for ToolPose {
+    fn default() -> Self {
+        Self {
+            position: Vec3::ZERO,
+            orientation: Quat::IDENTITY,
+            jaw: 0.0,
+        }
+    }
+}
+
+impl ToolPose {
+    /// Maps a tool-frame point to the world.
+    pub fn to_world(&self, p: Vec3) -> Vec3 {
+        self.position + self.orientation * p
+    }
+}
+
+/// The built-in kinds of tool, and tools read from a mesh file.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ToolKind {
+    /// One active edge from the origin along −z, cutting along +x.
+    Scalpel(Scalpel),
+    /// Two blades about a pivot, opening by the jaw angle (see [`Scissors`]).
+    Scissors(Scissors),
+    /// A wire loop of N edges with its own dynamics (see [`LoopCautery`]).
+    Loop(LoopCautery),
+    /// Fixed active edges read from a tool mesh.
+    Mesh(Vec<ActiveEdge>),
+}
+
+/// A rigid tool: kind, render mesh, pose, and its active edges at t−1 and t.
+#[derive(Clone, Debug)]
+pub struct Tool {
+    kind: ToolKind,
+    render_mesh: Option<SurfaceMesh>,
+    pose: Option<ToolPose>,
+    previous_jaw: f32,
+    wire: Option<LoopState>,
+    previous: Vec<WorldEdge>,
+    current: Vec<WorldEdge>,
+}
+
+impl Tool {
+    /// A tool of `kind` with no pose yet.
+    pub fn new(kind: ToolKind) -> Self {
+        Self {
+            kind,
+            render_mesh: None,
+            pose: None,
+            previous_jaw: 0.0,
+            wire: None,
+            previous: Vec::new(),
+            current: Vec::new(),
+        }
+    }
+
+    /// A scalpel with a blade of `length`.
+    pub fn scalpel(length: f32) -> Self {
+        Self::new(ToolKind::Scalpel(Scalpel { length }))
+    }
+
+    /// Scissors with the given blades.
+    pub fn scissors(s: Scissors) -> Self {
+        Self::new(ToolKind::Scissors(s))
+    }
+
+    /// A loop cautery with the given wire.
+    pub fn loop_cautery(l: LoopCautery) -> Self {
+        Self::new(ToolKind::Loop(l))
+    }
+
+    /// A tool whose active edges come from a tool mesh ([`crate::tool::read_tool_mesh`]).
+    pub fn from_mesh(mesh: SurfaceMesh, edges: Vec<ActiveEdge>) -> Self {
+        let mut t = Self::new(ToolKind::Mesh(edges));
+        t.render_mesh = Some(mesh);
+        t
+    }
+
+    /// Attaches a render mesh (tool frame).
+    pub fn with_render_mesh(mut self, mesh: SurfaceMesh) -> Self {
+        self.render_mesh = Some(mesh);
+        self
+    }
+
+    /// The kind.
+    pub fn kind(&self) -> &ToolKind {
+        &self.kind
+    }
+    /// The render mesh in the tool frame, if any.
+    pub fn render_mesh(&self) -> Option<&SurfaceMesh> {
+        self.render_mesh.as_ref()
+    }
+    /// The current pose (none before the first [`Self::set_pose`]).
+    pub fn pose(&self) -> Option<ToolPose> {
+        self.pose
+    }
+    /// The wire state of a loop.
+    pub fn wire(&self) -> Option<&LoopState> {
+        self.wire.as_ref()
+    }
+    /// Active edges at the previous pose (same length and order as [`Self::current_edges`]).
+    pub fn previous_edges(&self) -> &[WorldEdge] {
+        &self.previous
+    }
+    /// Active edges at the current pose.
+    pub fn current_edges(&self) -> &[WorldEdge] {
+        &self.current
+    }
+
+    /// Forgets the previous pose: the next pose starts a new sweep.
+    pub fn reacquire(&mut self) {
+        self.pose = None;
+        self.previous.clear();
+        self.current.clear();
+        self.wire = None;
+    }
+
+    /// Moves the tool to `pose` over `dt` seconds: the edges at the old pose become the
+    /// previous edges, a loop's wire takes its dynamics steps, and the new edges are
+    /// computed. The first pose gives previous = current (no sweep).
+    pub fn set_pose(&mut self, pose: ToolPose, dt: f32) {
+        let first = self.pose.is_none();
+        let prev_jaw = self.pose.map_or(pose.jaw, |p| p.jaw);
+        self.previous_jaw = prev_jaw;
+        std::mem::swap(&mut self.previous, &mut self.current);
+        self.current.clear();
+        match &self.kind {
+            ToolKind::Scalpel(s) => {
+                let (a, b) = s.active_edge(pose.position, pose.orientation);
+                self.current.push(WorldEdge {
+                    a,
+                    b,
+                    behaviour: Behaviour::Cut,
+                    cut_direction: pose.orientation * Vec3::X,
+                    may_cut: true,
+                });
+            }
+            ToolKind::Scissors(s) => s.world_edges(&pose, prev_jaw, &mut self.current),
+            ToolKind::Loop(l) => {
+                let wire = self.wire.get_or_insert_with(|| l.initial_state(&pose));
+                l.step_wire(wire, &pose, dt);
+                l.world_edges(wire, &pose, &mut self.current);
+            }
+            ToolKind::Mesh(edges) => {
+                for e in edges {
+                    self.current.push(WorldEdge {
+                        a: pose.to_world(e.a),
+                        b: pose.to_world(e.b),
+                        behaviour: e.behaviour,
+                        cut_direction: (pose.orientation * e.cut_direction).normalize_or_zero(),
+                        may_cut: true,
+                    });
+                }
+            }
+        }
+        if first || self.previous.len() != self.current.len() {
+            self.previous.clone_from(&self.current);
+        }
+        self.pose = Some(pose);
+    }
+
+    /// Jaw change of the last [`Self::set_pose`] (negative while closing).
+    pub fn jaw_rate(&self) -> f32 {
+        self.pose.map_or(0.0, |p| p.jaw - self.previous_jaw)
+    }
+}
