@@ -17,8 +17,17 @@
 //!
 //! [[tools]]
 //! id = 0
-//! kind = "scalpel"
-//! blade_length = 60.0
+//! name = "left"                        # for `incise run --path left=stroke.csv`; default the id
+//! kind = "scalpel"                     # scalpel | scissors | loop
+//! blade_length = 60.0                  # scalpel and scissors blades
+//! # jaw_min = -0.05, jaw_max = 0.8     # scissors jaw range (radians)
+//! # edges = 20, loop_radius = 20.0, wire_stiffness = 98696.0, jaw_max = 1.0   # loop
+//! # mesh = "tool.obj"                  # a tool mesh with active edges (`l` lines)
+//! # allowed_angle_deg = 45.0           # cutting range around the cutting direction
+//!
+//! [needs]
+//! texture = false                      # uv columns for every object (else per object)
+//! haptics = false                      # a haptic process renders the force model
 //! ```
 //!
 //! Unknown keys are errors (a typo must not silently fall back to a default).
@@ -48,6 +57,23 @@ pub struct SceneFile {
     /// Tools.
     #[serde(default)]
     pub tools: Vec<ToolSection>,
+    /// What the scene needs built.
+    #[serde(default)]
+    pub needs: Needs,
+}
+
+/// `[needs]`: what the engine builds beyond the meshes (DESIGN.md, "Model only what a
+/// scene requires").
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Needs {
+    /// Keep uv columns on every object (an object's own `texture = true` keeps its
+    /// own); default false.
+    #[serde(default)]
+    pub texture: bool,
+    /// A haptic process renders the tools' force models; default false.
+    #[serde(default)]
+    pub haptics: bool,
 }
 
 /// `[simulation]`.
@@ -118,6 +144,17 @@ pub enum Generator {
         /// Edge length of the block.
         size: f32,
     },
+    /// `incise_core::tool::polyp`: a disc with a finger-like polyp (the loop's test shape).
+    Polyp {
+        /// Disc radius.
+        outer: f32,
+        /// Polyp radius.
+        radius: f32,
+        /// Polyp height.
+        height: f32,
+        /// Segments around.
+        segments: usize,
+    },
     /// `procedural::ellipsoid`.
     Ellipsoid {
         /// Semi-axes.
@@ -175,10 +212,28 @@ fn default_density() -> f32 {
 pub struct ToolSection {
     /// Tool id (as the haptic device sends it); default its index.
     pub id: Option<u32>,
+    /// Name for `incise run --path NAME=STROKE`; default the id.
+    pub name: Option<String>,
     /// `scalpel`, `scissors` or `loop`.
     pub kind: String,
     /// Blade length; default a quarter of the first object's bounding-box diagonal.
     pub blade_length: Option<f32>,
+    /// Scissors: smallest jaw angle (radians); default −0.05.
+    pub jaw_min: Option<f32>,
+    /// Scissors: largest jaw angle (radians), default 0.8; loop: the jaw of the fully
+    /// open loop, default 1.
+    pub jaw_max: Option<f32>,
+    /// Loop: number of active edges of the wire; default 20.
+    pub edges: Option<usize>,
+    /// Loop: radius of the open loop; default the blade length.
+    pub loop_radius: Option<f32>,
+    /// Loop: stiffness of the wire per unit mass (1/s²); default (2π·50 Hz)².
+    pub wire_stiffness: Option<f32>,
+    /// A tool mesh file with its active edges marked (`docs/tools.md`), relative to the
+    /// scene file; replaces the built-in edges of `kind` (scalpel only).
+    pub mesh: Option<PathBuf>,
+    /// Half-angle of the cutting range around the cutting direction (degrees); default 45.
+    pub allowed_angle_deg: Option<f32>,
 }
 
 /// A tool as the simulation uses it.
@@ -186,10 +241,46 @@ pub struct ToolSection {
 pub struct ToolSpec {
     /// Tool id.
     pub id: u32,
+    /// Name (default the id as text).
+    pub name: String,
     /// Kind name.
     pub kind: String,
     /// Blade length (mesh units).
     pub blade_length: f32,
+    /// Scissors jaw range (radians).
+    pub jaw_min: f32,
+    /// Largest jaw (scissors: radians; loop: the open loop's jaw).
+    pub jaw_max: f32,
+    /// Loop: active edges.
+    pub edges: usize,
+    /// Loop: open radius.
+    pub loop_radius: f32,
+    /// Loop: wire stiffness per unit mass (1/s²).
+    pub wire_stiffness: f32,
+    /// Tool mesh file (resolved against the scene's folder).
+    pub mesh: Option<PathBuf>,
+    /// Cutting range half-angle (radians).
+    pub allowed_angle: f32,
+}
+
+impl ToolSpec {
+    /// A tool of `kind` with id 0 and defaults for everything else.
+    pub fn new(kind: &str, blade_length: f32) -> Self {
+        let loop_kind = kind == "loop";
+        Self {
+            id: 0,
+            name: "0".into(),
+            kind: kind.into(),
+            blade_length,
+            jaw_min: -0.05,
+            jaw_max: if loop_kind { 1.0 } else { 0.8 },
+            edges: 20,
+            loop_radius: blade_length,
+            wire_stiffness: (std::f32::consts::TAU * 50.0).powi(2),
+            mesh: None,
+            allowed_angle: 45f32.to_radians(),
+        }
+    }
 }
 
 /// A scene built from a file.
@@ -203,6 +294,8 @@ pub struct LoadedScene {
     pub tools: Vec<ToolSpec>,
     /// Threads of the simulation pool.
     pub threads: usize,
+    /// What the scene needs.
+    pub needs: Needs,
 }
 
 /// Parses and builds the scene in `path`; errors name the file and the key.
@@ -308,7 +401,7 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
             sec.density,
             material,
             sec.layer_thickness,
-            sec.texture,
+            sec.texture || file.needs.texture,
         )
         .with_context(ctx)?;
         for r in &sec.fixed {
@@ -337,18 +430,74 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
         if tools.iter().any(|x: &ToolSpec| x.id == id) {
             bail!("[[tools]] #{i}: tool id {id} is used twice");
         }
-        tools.push(ToolSpec {
-            id,
-            kind: t.kind.clone(),
-            blade_length,
-        });
+        tools.push(tool_spec(t, id, blade_length, base).with_context(|| format!("[[tools]] #{i}"))?);
+    }
+    for (i, t) in tools.iter().enumerate() {
+        if tools[..i].iter().any(|x| x.name == t.name) {
+            bail!("[[tools]] #{i}: tool name {:?} is used twice", t.name);
+        }
     }
     Ok(LoadedScene {
         scene,
         names,
         tools,
         threads: sim.threads,
+        needs: file.needs,
     })
+}
+
+fn tool_spec(t: &ToolSection, id: u32, blade_length: f32, base: &Path) -> anyhow::Result<ToolSpec> {
+    let mut spec = ToolSpec::new(&t.kind, blade_length);
+    spec.id = id;
+    spec.name = t.name.clone().unwrap_or_else(|| id.to_string());
+    let positive = |name: &str, v: f32| {
+        if v.is_finite() && v > 0.0 {
+            Ok(v)
+        } else {
+            Err(anyhow!("{name} = {v} must be finite and > 0"))
+        }
+    };
+    if let Some(v) = t.jaw_min {
+        spec.jaw_min = v;
+    }
+    if let Some(v) = t.jaw_max {
+        spec.jaw_max = positive("jaw_max", v)?;
+    }
+    if !(spec.jaw_min.is_finite() && spec.jaw_min < spec.jaw_max) {
+        bail!(
+            "jaw_min = {} must be finite and below jaw_max = {}",
+            spec.jaw_min,
+            spec.jaw_max
+        );
+    }
+    if let Some(n) = t.edges {
+        if !(3..=1000).contains(&n) {
+            bail!("edges = {n} must be in 3..=1000");
+        }
+        spec.edges = n;
+    }
+    if let Some(v) = t.loop_radius {
+        spec.loop_radius = positive("loop_radius", v)?;
+    }
+    if let Some(v) = t.wire_stiffness {
+        spec.wire_stiffness = positive("wire_stiffness", v)?;
+    }
+    if let Some(v) = t.allowed_angle_deg {
+        if !(v.is_finite() && (0.0..=90.0).contains(&v)) {
+            bail!("allowed_angle_deg = {v} must be in [0, 90]");
+        }
+        spec.allowed_angle = v.to_radians();
+    }
+    if let Some(m) = &t.mesh {
+        if t.kind != "scalpel" {
+            bail!(
+                "a tool mesh replaces a scalpel's edge; kind {:?} builds its own",
+                t.kind
+            );
+        }
+        spec.mesh = Some(base.join(m));
+    }
+    Ok(spec)
 }
 
 /// Length of the diagonal of the bounding box of `p` (0 for no point).
@@ -370,6 +519,17 @@ fn generate(g: &Generator) -> MeshData {
             height,
         } => MeshData::Surface(procedural::sheet(nx, ny, width, height)),
         Generator::Block { n, size } => MeshData::Volume(procedural::tet_block(n, size)),
+        Generator::Polyp {
+            outer,
+            radius,
+            height,
+            segments,
+        } => MeshData::Surface(incise_core::tool::polyp(
+            outer,
+            radius,
+            height,
+            segments.clamp(3, 4096),
+        )),
         Generator::Ellipsoid { radii, subdivisions } => {
             MeshData::Surface(procedural::ellipsoid(Vec3::from_array(radii), subdivisions))
         }

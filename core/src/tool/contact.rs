@@ -31,7 +31,7 @@ pub struct ContactParameters {
     /// default 45°.
     pub allowed_angle: f32,
     /// How far ahead of a pushing edge displaced nodes are put (mesh units); default
-    /// 1 % of the mean edge length ([`Self::for_object`]).
+    /// 0.1 % of the mean edge length ([`Self::for_object`]).
     pub margin: f32,
     /// A held node farther than this from its edge is let go (mesh units); default 75 %
     /// of the mean edge length.
@@ -63,7 +63,7 @@ impl ContactParameters {
             / e.len().max(1) as f32;
         let mean = if mean > 0.0 && mean.is_finite() { mean } else { 1.0 };
         Self {
-            margin: 0.01 * mean,
+            margin: 1e-3 * mean,
             reach: 0.75 * mean,
             ..Self::default()
         }
@@ -135,11 +135,10 @@ impl ToolContact {
         self.edges.get(i).map_or(Vec3::ZERO, |e| e.force)
     }
 
-    /// The average of the contact forces of the edges in contact and of their contact
-    /// stiffnesses (the paper's single resultant force), and whether any edge cuts.
-    pub fn averaged(&self) -> Option<(Vec3, Mat3, bool)> {
-        let mut n = 0;
-        let (mut f, mut k, mut cutting) = (Vec3::ZERO, Mat3::ZERO, false);
+    /// The sum of the contact forces and stiffnesses of the edges in contact, how many
+    /// edges are in contact, and whether any cuts (to average over several objects).
+    pub fn contact_sum(&self) -> (Vec3, Mat3, usize, bool) {
+        let (mut f, mut k, mut n, mut cutting) = (Vec3::ZERO, Mat3::ZERO, 0, false);
         for e in &self.edges {
             if e.mode != EdgeMode::Free {
                 n += 1;
@@ -148,6 +147,14 @@ impl ToolContact {
                 cutting |= e.mode == EdgeMode::Cut;
             }
         }
+        (f, k, n, cutting)
+    }
+
+    /// The average of the contact forces of the edges in contact and of their contact
+    /// stiffnesses (the paper's single resultant force), and whether any edge cuts;
+    /// `None` when no edge touches.
+    pub fn averaged(&self) -> Option<(Vec3, Mat3, bool)> {
+        let (f, k, n, cutting) = self.contact_sum();
         (n > 0).then(|| (f / n as f32, k * (1.0 / n as f32), cutting))
     }
 
@@ -212,6 +219,14 @@ impl ToolContact {
                 normals.extend(std::iter::repeat_n(n, self.hits.len()));
                 out.cutting_edges += 1;
                 out.cut_hits += self.hits.len();
+                continue;
+            }
+            if gate && strong && !state.held.is_empty() {
+                // Ready to cut but the held tissue lies just ahead: stop pushing it so
+                // the edge reaches it (and cuts it) next step.
+                spring_reaction(state, obj);
+                state.mode = EdgeMode::Push;
+                out.pushing_edges += 1;
                 continue;
             }
             if dir != Vec3::ZERO {

@@ -40,7 +40,8 @@ pub struct Args {
     /// Surface mesh to cut (OBJ).
     #[arg(long)]
     pub mesh: PathBuf,
-    /// Tool: `scalpel` (scissors and loop come with the tools issue).
+    /// Tool: `scalpel`, `scissors` (jaw from the stroke's `jaw` column) or `loop` (a
+    /// 20-edge wire tightened as `jaw` goes from 1 to 0).
     #[arg(long, default_value = "scalpel")]
     pub tool: String,
     /// Stroke CSV: `t,px,py,pz,qx,qy,qz,qw,jaw`.
@@ -139,6 +140,11 @@ pub struct Report {
     pub remeshes: usize,
 }
 
+fn bbox_diag(p: &[Vec3]) -> f32 {
+    let (lo, hi) = bbox(p);
+    (hi - lo).length()
+}
+
 fn bbox(p: &[Vec3]) -> (Vec3, Vec3) {
     p.iter()
         .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), &x| {
@@ -177,10 +183,21 @@ fn ms(t: Instant) -> f64 {
 pub fn run(args: Args) -> Result<(), Failure> {
     let total = Instant::now();
     if args.tool != "scalpel" {
-        return Err(Failure::input(anyhow!(
-            "tool {:?} is not supported yet (supported: scalpel; scissors and loop come with the tools issue)",
-            args.tool
-        )));
+        // Scissors and loop: multi-edge tools, through the simulation (`incise run`).
+        let layered = (args.kind == Kind::Layered).then_some(args.layer_thickness).map(|h| {
+            h.unwrap_or_else(|| 0.01 * incise_core::io::read_mesh(&args.mesh).map_or(1.0, |m| bbox_diag(m.positions())))
+        });
+        return super::run::cut_with_tool(
+            &args.mesh,
+            &args.tool,
+            &args.path,
+            layered,
+            args.blade_length,
+            args.epsilon,
+            args.out.as_deref(),
+            args.json.as_deref(),
+            args.render.as_deref(),
+        );
     }
     if !(args.epsilon.is_finite() && (0.0..0.5).contains(&args.epsilon)) {
         return Err(Failure::input(anyhow!(

@@ -9,20 +9,22 @@
 
 pub mod serve_loop;
 
-use std::time::{Duration, Instant};
+use std::time::Instant;
 
 use anyhow::{Context, bail};
-use glam::{Quat, Vec3};
-use incise_core::collision::{
-    Aabb, Bvh, ExcludedFeatures, Primitives, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits,
-};
-use incise_core::cut::{CutCounters, CutHit, CutOutcome, CutParameters, Scalpel, SurfaceCutter};
+use glam::{Mat3, Quat, Vec3};
+use incise_core::collision::{Aabb, Bvh, ExcludedFeatures, Primitives};
+use incise_core::cut::{CutCounters, CutHit, CutOutcome, CutParameters, SurfaceCutter};
 use incise_core::mesh::ObjectKind;
 use incise_core::pipeline::Pipeline;
 use incise_core::scene::Scene;
+use incise_core::tool::{
+    ContactParameters, ForceParameters, LoopCautery, Scissors, Tool, ToolContact, ToolForceModel, ToolPose,
+    read_tool_mesh,
+};
 use serde::Serialize;
 
-use crate::scene_file::{LoadedScene, ToolSpec};
+use crate::scene_file::{LoadedScene, Needs, ToolSpec};
 
 /// A tool's pose: origin and orientation (the scalpel's blade runs along −z, cuts along +x).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -116,18 +118,38 @@ pub struct StageSeconds {
     pub force_model: f64,
 }
 
+/// What one tool did over a run (per tool, its own).
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct ToolStats {
+    /// Steps with some active edge in contact.
+    pub contact_steps: u64,
+    /// Steps with some active edge cutting.
+    pub cut_steps: u64,
+    /// Steps with some active edge pushing (and none cutting).
+    pub push_steps: u64,
+    /// Hits handed to the cutters.
+    pub cut_hits: u64,
+    /// Node displacements applied by pushes.
+    pub displaced: u64,
+    /// Largest magnitude of the force model's F0 (N).
+    pub max_force: f32,
+    /// Largest change of F0 between two steps (N).
+    pub max_force_jump: f32,
+}
+
 #[derive(Debug)]
 struct ToolRuntime {
     spec: ToolSpec,
-    scalpel: Scalpel,
-    previous: Option<Pose>,
+    tool: Tool,
+    /// The latest pose received (the tool moves to it at the next step).
     current: Option<Pose>,
-    /// One cutter per object (surfaces and layered surfaces only).
-    cutters: Vec<Option<SurfaceCutter>>,
-    /// One query workspace per object (remembers the primitives hit last).
-    queries: Vec<SweptQueryWorkspace>,
+    jaw: f32,
+    /// One contact state per object (surfaces and layered surfaces only).
+    contacts: Vec<ToolContact>,
+    allowed_angle: f32,
+    model: ToolForceModel,
     force: ToolForce,
-    contact_steps: u64,
+    stats: ToolStats,
 }
 
 /// A scene, its pipeline and its tools.
@@ -136,72 +158,102 @@ pub struct Simulation {
     scene: Scene,
     pipeline: Pipeline,
     names: Vec<String>,
+    needs: Needs,
     tools: Vec<ToolRuntime>,
     /// A BVH per object a tool can cut (none for an object no tool touches).
     bvhs: Vec<Option<Bvh<Aabb>>>,
+    /// One cutter per object, shared by every tool (one set of crack tips per mesh).
+    cutters: Vec<Option<SurfaceCutter>>,
+    /// Contact parameters per object (scaled to its mean edge length).
+    contact_params: Vec<ContactParameters>,
+    force_params: ForceParameters,
     excluded: ExcludedFeatures,
-    hits: Vec<SweptHit>,
     cut_hits: Vec<CutHit>,
+    normals: Vec<Vec3>,
     totals: SimTotals,
     dynamics_enabled: bool,
 }
 
-/// Smoothing factor of the force model between steps (0..1; 1 = no smoothing): keeps
-/// the force continuous when a primitive is re-meshed.
-const FORCE_SMOOTHING: f32 = 0.2;
+/// Builds the core tool a spec describes.
+pub fn build_tool(spec: &ToolSpec) -> anyhow::Result<Tool> {
+    Ok(match spec.kind.as_str() {
+        "scalpel" => match &spec.mesh {
+            Some(path) => {
+                let (mesh, edges) =
+                    read_tool_mesh(path).with_context(|| format!("tool {}: {}", spec.id, path.display()))?;
+                Tool::from_mesh(mesh, edges)
+            }
+            None => Tool::scalpel(spec.blade_length),
+        },
+        "scissors" => Tool::scissors(Scissors {
+            jaw_min: spec.jaw_min,
+            jaw_max: spec.jaw_max,
+            ..Scissors::new(spec.blade_length)
+        }),
+        "loop" => Tool::loop_cautery(LoopCautery {
+            edges: spec.edges,
+            jaw_max: spec.jaw_max,
+            frequency: spec.wire_stiffness.sqrt() / std::f32::consts::TAU,
+            ..LoopCautery::new(spec.loop_radius)
+        }),
+        other => bail!(
+            "tool {}: unknown kind {other:?} (expected scalpel, scissors or loop)",
+            spec.id
+        ),
+    })
+}
 
 impl Simulation {
     /// Builds the simulation of a loaded scene; `cut` parameterises every cutter.
     pub fn new(loaded: LoadedScene, cut: CutParameters) -> anyhow::Result<Self> {
         let pipeline = Pipeline::new(loaded.threads).context("cannot start the simulation thread pool")?;
         let n = loaded.scene.objects().len();
-        let mut tools = Vec::new();
-        for spec in loaded.tools {
-            if spec.kind != "scalpel" {
-                bail!(
-                    "tool {}: {} is not supported yet (scalpel only)",
-                    spec.id,
-                    spec.kind
-                );
-            }
-            let cutters = loaded
-                .scene
-                .objects()
-                .iter()
-                .map(|o| (o.kind() != ObjectKind::Volume).then(|| SurfaceCutter::new(cut)))
-                .collect::<Vec<_>>();
-            debug_assert_eq!(cutters.len(), n);
-            tools.push(ToolRuntime {
-                scalpel: Scalpel {
-                    length: spec.blade_length,
-                },
-                spec,
-                previous: None,
-                current: None,
-                queries: (0..n).map(|_| SweptQueryWorkspace::new()).collect(),
-                cutters,
-                force: ToolForce::default(),
-                contact_steps: 0,
-            });
-        }
-        let bvhs = loaded
+        let touchable = |o: &incise_core::mesh::DeformableObject| o.kind() != ObjectKind::Volume;
+        let contact_params: Vec<ContactParameters> = loaded
             .scene
             .objects()
             .iter()
+            .map(ContactParameters::for_object)
+            .collect();
+        let mut tools = Vec::new();
+        for spec in loaded.tools {
+            tools.push(ToolRuntime {
+                tool: build_tool(&spec)?,
+                current: None,
+                jaw: spec.jaw_max,
+                contacts: (0..n).map(|_| ToolContact::new()).collect(),
+                allowed_angle: spec.allowed_angle,
+                model: ToolForceModel::default(),
+                force: ToolForce::default(),
+                stats: ToolStats::default(),
+                spec,
+            });
+        }
+        let any_tool = !tools.is_empty();
+        let objects = loaded.scene.objects();
+        let bvhs = objects
+            .iter()
             .map(|o| {
-                (!tools.is_empty() && o.kind() != ObjectKind::Volume)
-                    .then(|| Bvh::build_triangles(o.nodes().positions(), o.triangles()))
+                (any_tool && touchable(o)).then(|| Bvh::build_triangles(o.nodes().positions(), o.triangles()))
             })
+            .collect();
+        let cutters = objects
+            .iter()
+            .map(|o| (any_tool && touchable(o)).then(|| SurfaceCutter::new(cut)))
             .collect();
         Ok(Self {
             scene: loaded.scene,
             pipeline,
             names: loaded.names,
+            needs: loaded.needs,
             tools,
             bvhs,
+            cutters,
+            contact_params,
+            force_params: ForceParameters::default(),
             excluded: ExcludedFeatures::new(),
-            hits: Vec::new(),
             cut_hits: Vec::new(),
+            normals: Vec::new(),
             totals: SimTotals::default(),
             dynamics_enabled: true,
         })
@@ -227,6 +279,45 @@ impl Simulation {
     /// Tool ids, in scene order.
     pub fn tool_ids(&self) -> Vec<u32> {
         self.tools.iter().map(|t| t.spec.id).collect()
+    }
+    /// Tool specs, in scene order.
+    pub fn tool_specs(&self) -> Vec<&ToolSpec> {
+        self.tools.iter().map(|t| &t.spec).collect()
+    }
+    /// What tool `id` did so far.
+    pub fn tool_stats(&self, id: u32) -> Option<&ToolStats> {
+        self.tools.iter().find(|t| t.spec.id == id).map(|t| &t.stats)
+    }
+    /// The core tool `id` (its kind, pose and active edges).
+    pub fn tool(&self, id: u32) -> Option<&Tool> {
+        self.tools.iter().find(|t| t.spec.id == id).map(|t| &t.tool)
+    }
+    /// What the scene needs (texture, haptics).
+    pub fn needs(&self) -> Needs {
+        self.needs
+    }
+    /// The cutter of object `i` (none for an object no tool can cut).
+    pub fn cutter(&self, i: usize) -> Option<&SurfaceCutter> {
+        self.cutters.get(i).and_then(|c| c.as_ref())
+    }
+    /// The BVH of object `i` (none for an object no tool can touch).
+    pub fn bvh(&self, i: usize) -> Option<&Bvh<Aabb>> {
+        self.bvhs.get(i).and_then(|b| b.as_ref())
+    }
+
+    /// Sets the jaw of tool `id` (radians; scissors, loop) for the next step; a
+    /// non-finite jaw is refused and counted (the tool keeps its jaw).
+    pub fn set_tool_jaw(&mut self, id: u32, jaw: f32) -> Result<(), PoseError> {
+        let Some(tool) = self.tools.iter_mut().find(|t| t.spec.id == id) else {
+            self.totals.rejected_poses += 1;
+            return Err(PoseError::UnknownTool(id));
+        };
+        if !jaw.is_finite() {
+            self.totals.rejected_poses += 1;
+            return Err(PoseError::NonFinite(id));
+        }
+        tool.jaw = jaw;
+        Ok(())
     }
 
     /// Sets the pose of tool `id` for the next step. A non-finite or non-unit pose is
@@ -267,7 +358,7 @@ impl Simulation {
     /// instead of cutting across the gap (a restarted haptic process).
     pub fn reacquire_tools(&mut self) {
         for t in &mut self.tools {
-            t.previous = None;
+            t.tool.reacquire();
         }
     }
 
@@ -276,10 +367,23 @@ impl Simulation {
         self.tools.iter().find(|t| t.spec.id == id).map(|t| t.force)
     }
 
-    /// One step: cut with every tool that moved, then dynamics, then the force models.
+    /// One step: move the tools, push or cut with each against every object it can
+    /// touch (one cutter per object takes every tool's hits), then dynamics, then the
+    /// force models.
     pub fn step(&mut self) -> anyhow::Result<()> {
-        for ti in 0..self.tools.len() {
-            self.step_tool(ti);
+        let dt = self.scene.parameters().dt;
+        for t in &mut self.tools {
+            if let Some(p) = t.current {
+                let pose = ToolPose {
+                    position: p.position,
+                    orientation: p.orientation,
+                    jaw: t.jaw,
+                };
+                t.tool.set_pose(pose, dt);
+            }
+        }
+        for oi in 0..self.scene.objects().len() {
+            self.step_object(oi);
         }
         if self.dynamics_enabled {
             let t = Instant::now();
@@ -288,100 +392,108 @@ impl Simulation {
                 .context("dynamics step rejected")?;
             self.totals.stage_seconds.dynamics += t.elapsed().as_secs_f64();
         }
+        let t = Instant::now();
+        self.update_forces();
+        self.totals.stage_seconds.force_model += t.elapsed().as_secs_f64();
         self.totals.steps += 1;
         Ok(())
     }
 
-    fn step_tool(&mut self, ti: usize) {
-        let tool = &mut self.tools[ti];
-        let Some(cur) = tool.current else { return };
-        let prev = tool.previous.unwrap_or(cur);
-        tool.previous = Some(cur);
-        let e0 = tool.scalpel.active_edge(prev.position, prev.orientation);
-        let e1 = tool.scalpel.active_edge(cur.position, cur.orientation);
-        let normal = tool
-            .scalpel
-            .sweep_normal((prev.position, prev.orientation), (cur.position, cur.orientation));
-        let mut touching = false;
-        let mut cutting = false;
-        let mut collision = Duration::ZERO;
-        let mut cut = Duration::ZERO;
-        let sweep = SweptEdge::new(e0.0, e0.1, e1.0, e1.1);
-        for (oi, cutter) in tool.cutters.iter_mut().enumerate() {
-            let (Some(cutter), Some(bvh)) = (cutter, &mut self.bvhs[oi]) else {
-                continue;
-            };
-            let obj = &mut self.scene.objects_mut()[oi];
-            let t = Instant::now();
-            swept_hits(
-                bvh,
+    /// Contact and cut of every tool against object `oi`.
+    fn step_object(&mut self, oi: usize) {
+        let (Some(cutter), Some(bvh)) = (&mut self.cutters[oi], &mut self.bvhs[oi]) else {
+            return;
+        };
+        let obj = &mut self.scene.objects_mut()[oi];
+        let t = Instant::now();
+        if self.dynamics_enabled {
+            // Dynamics moved the nodes since the last query.
+            bvh.refit(
                 obj.nodes().positions(),
                 obj.triangles(),
-                &self.excluded,
-                &sweep,
-                &mut tool.queries[oi],
-                &mut self.hits,
+                Some(self.pipeline.pool()),
             );
-            self.cut_hits.clear();
-            self.cut_hits.extend(self.hits.iter().map(CutHit::from));
-            collision += t.elapsed();
-            touching |= !self.cut_hits.is_empty();
-            let t = Instant::now();
-            let before = cutter.counters().clone();
-            let out = cutter.step(obj, &self.cut_hits, normal);
-            patch_bvh(bvh, obj, &out);
-            cut += t.elapsed();
-            cutting |= out.primitives_cut > 0 || !cutter.records().is_empty();
-            self.totals.add_cut(&before, cutter.counters(), &out);
         }
-        self.totals.stage_seconds.collision += collision.as_secs_f64();
-        self.totals.stage_seconds.cut += cut.as_secs_f64();
+        self.cut_hits.clear();
+        self.normals.clear();
+        for tool in &mut self.tools {
+            if tool.tool.pose().is_none() {
+                continue;
+            }
+            let params = ContactParameters {
+                allowed_angle: tool.allowed_angle,
+                ..self.contact_params[oi]
+            };
+            let s = tool.contacts[oi].step(
+                &tool.tool,
+                obj,
+                bvh,
+                &self.excluded,
+                &params,
+                &mut self.cut_hits,
+                &mut self.normals,
+            );
+            tool.stats.cut_hits += s.cut_hits as u64;
+            tool.stats.displaced += s.displaced as u64;
+        }
+        self.totals.stage_seconds.collision += t.elapsed().as_secs_f64();
         let t = Instant::now();
-        // Cutting resistance: the material's breaking force against the cut motion,
-        // smoothed so that re-meshing never makes it jump.
-        let motion = cur.position - prev.position;
-        let breaking = self
-            .scene
-            .objects()
-            .first()
-            .map_or(0.0, |o| o.material().breaking_force);
-        let target = if cutting || touching {
-            -motion.normalize_or_zero() * breaking
-        } else {
-            Vec3::ZERO
-        };
-        let old = Vec3::from_array(tool.force.f0);
-        let f0 = if motion.length_squared() > 0.0 || target == Vec3::ZERO {
-            old + (target - old) * FORCE_SMOOTHING
-        } else {
-            old
-        };
-        tool.force = ToolForce {
-            f0: f0.to_array(),
-            k: [0.0; 9],
-            x0: cur.position.to_array(),
-            touching,
-            cutting,
-        };
-        if touching {
-            tool.contact_steps += 1;
+        let before = cutter.counters().clone();
+        let out = cutter.step_multi(obj, &self.cut_hits, &self.normals);
+        patch_bvh(bvh, obj, &out);
+        self.totals.add_cut(&before, cutter.counters(), &out);
+        self.totals.stage_seconds.cut += t.elapsed().as_secs_f64();
+    }
+
+    /// Per tool: the average of its contact forces over every object, and K.
+    fn update_forces(&mut self) {
+        for tool in &mut self.tools {
+            let Some(pose) = tool.tool.pose() else { continue };
+            let (mut f, mut k, mut n, mut cutting) = (Vec3::ZERO, Mat3::ZERO, 0, false);
+            for c in &tool.contacts {
+                let (cf, ck, cn, cc) = c.contact_sum();
+                f += cf;
+                k += ck;
+                n += cn;
+                cutting |= cc;
+            }
+            let target = (n > 0).then(|| (f / n as f32, k * (1.0 / n as f32), cutting));
+            let old = tool.model.f0;
+            tool.model.update(target, pose.position, &self.force_params);
+            let m = &tool.model;
+            tool.force = ToolForce {
+                f0: m.f0.to_array(),
+                k: m.k.transpose().to_cols_array(),
+                x0: m.x0.to_array(),
+                touching: m.touching,
+                cutting: m.cutting,
+            };
+            let s = &mut tool.stats;
+            s.contact_steps += m.touching as u64;
+            s.cut_steps += m.cutting as u64;
+            s.push_steps += (m.touching && !m.cutting) as u64;
+            s.max_force = s.max_force.max(m.f0.length());
+            s.max_force_jump = s.max_force_jump.max((m.f0 - old).length());
         }
-        self.totals.stage_seconds.force_model += t.elapsed().as_secs_f64();
     }
 
     /// The tools are withdrawn: re-meshes every record still open.
     pub fn finish(&mut self) {
-        for tool in &mut self.tools {
-            for (oi, cutter) in tool.cutters.iter_mut().enumerate() {
-                let Some(cutter) = cutter else { continue };
-                let before = cutter.counters().clone();
-                let obj = &mut self.scene.objects_mut()[oi];
-                let out = cutter.finish(obj);
-                if let Some(bvh) = &mut self.bvhs[oi] {
-                    patch_bvh(bvh, obj, &out);
-                }
-                self.totals.add_cut(&before, cutter.counters(), &out);
+        for (oi, cutter) in self.cutters.iter_mut().enumerate() {
+            let Some(cutter) = cutter else { continue };
+            let before = cutter.counters().clone();
+            let obj = &mut self.scene.objects_mut()[oi];
+            let out = cutter.finish(obj);
+            if let Some(bvh) = &mut self.bvhs[oi] {
+                patch_bvh(bvh, obj, &out);
             }
+            self.totals.add_cut(&before, cutter.counters(), &out);
+        }
+        for tool in &mut self.tools {
+            for c in &mut tool.contacts {
+                c.release();
+            }
+            tool.model = ToolForceModel::default();
             tool.force = ToolForce::default();
         }
     }
