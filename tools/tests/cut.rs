@@ -116,7 +116,7 @@ fn unsupported_tool_and_bad_input_exit_with_status_2() {
             m,
             sheet.as_os_str(),
             t,
-            OsStr::new("scissors"),
+            OsStr::new("laser"),
             p,
             stroke.as_os_str()
         ]),

@@ -46,14 +46,22 @@ fn json(path: &Path) -> serde_json::Value {
 
 /// A static sheet scene (no gravity) cut by one scalpel, as `incise cut` sees it.
 fn sheet_scene(dir: &Path) -> PathBuf {
+    sheet_scene_with(dir, 1.0)
+}
+
+/// The bundled sheet with a material that breaks at `breaking_force` (0: parts on
+/// contact, like `incise cut`'s geometric scalpel).
+fn sheet_scene_with(dir: &Path, breaking_force: f32) -> PathBuf {
     let p = dir.join("sheet.toml");
     let mesh = repo().join("data/sheet_100mm.obj");
     std::fs::write(
         &p,
         format!(
             "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, 0.0]\n\n\
-             [[objects]]\nmesh = {:?}\nkind = \"surface\"\n\n[[tools]]\nid = 0\nkind = \"scalpel\"\n",
-            mesh.display().to_string()
+             [[objects]]\nmesh = {:?}\nkind = \"surface\"\n\
+             material = {{ breaking_force = {:?} }}\n\n[[tools]]\nid = 0\nkind = \"scalpel\"\n",
+            mesh.display().to_string(),
+            breaking_force
         ),
     )
     .unwrap();
@@ -95,7 +103,7 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
     let served = dir.join("served.json");
     let mut core = incise()
         .arg("serve")
-        .arg(sheet_scene(&dir))
+        .arg(sheet_scene_with(&dir, 0.0))
         .args(["--session", &s, "--exit-when-stroke-ends", "--duration", "60"])
         .arg("--out")
         .arg(dir.join("out"))

@@ -140,11 +140,6 @@ pub struct Report {
     pub remeshes: usize,
 }
 
-fn bbox_diag(p: &[Vec3]) -> f32 {
-    let (lo, hi) = bbox(p);
-    (hi - lo).length()
-}
-
 fn bbox(p: &[Vec3]) -> (Vec3, Vec3) {
     p.iter()
         .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(lo, hi), &x| {
@@ -184,14 +179,11 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let total = Instant::now();
     if args.tool != "scalpel" {
         // Scissors and loop: multi-edge tools, through the simulation (`incise run`).
-        let layered = (args.kind == Kind::Layered).then_some(args.layer_thickness).map(|h| {
-            h.unwrap_or_else(|| 0.01 * incise_core::io::read_mesh(&args.mesh).map_or(1.0, |m| bbox_diag(m.positions())))
-        });
         return super::run::cut_with_tool(
             &args.mesh,
             &args.tool,
             &args.path,
-            layered,
+            (args.kind == Kind::Layered, args.layer_thickness),
             args.blade_length,
             args.epsilon,
             args.out.as_deref(),

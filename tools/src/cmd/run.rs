@@ -267,15 +267,15 @@ fn finish_outputs(
     Ok(())
 }
 
-/// `incise cut --tool scissors|loop`: the mesh as a one-object scene (no dynamics), the
-/// tool of that kind following the stroke; writes the mesh (`--out`), the render
+/// `incise cut --tool scissors|loop`: the mesh as a one-object scene (no dynamics, a
+/// material that parts on contact), the tool of that kind following the stroke; writes the mesh (`--out`), the render
 /// (`--render`) and the JSON report (`--json`, the keys of `incise run`'s report).
 #[allow(clippy::too_many_arguments)]
 pub fn cut_with_tool(
     mesh: &Path,
     tool: &str,
     stroke: &Path,
-    layered: Option<f32>,
+    (layered, layer_thickness): (bool, Option<f32>),
     blade_length: Option<f32>,
     epsilon: f32,
     out: Option<&Path>,
@@ -308,8 +308,15 @@ pub fn cut_with_tool(
             "--blade-length must be > 0, got {length}"
         )));
     }
-    let kind = if layered.is_some() { "layered" } else { "surface" };
-    let obj = build_object(data, kind, 1.0, SpringMaterial::default(), layered, true)
+    let kind = if layered { "layered" } else { "surface" };
+    let thickness = Some(layer_thickness.unwrap_or(0.01 * diag));
+    // Like the scalpel branch of `incise cut`, a geometric cut: the tissue parts on
+    // contact (breaking force 0); scissors still cut only while closing.
+    let material = SpringMaterial {
+        breaking_force: 0.0,
+        ..SpringMaterial::default()
+    };
+    let obj = build_object(data, kind, 1.0, material, thickness, true)
         .with_context(|| format!("{}: not a valid surface", mesh.display()))
         .map_err(Failure::input)?;
     let mut scene = Scene::new(
