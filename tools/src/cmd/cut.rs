@@ -42,7 +42,8 @@ pub struct Args {
     /// Surface mesh to cut (OBJ).
     #[arg(long)]
     pub mesh: PathBuf,
-    /// Tool: `scalpel` (scissors and loop come with the tools issue).
+    /// Tool: `scalpel`, `scissors` (jaw from the stroke's `jaw` column) or `loop` (a
+    /// 20-edge wire tightened as `jaw` goes from 1 to 0).
     #[arg(long, default_value = "scalpel")]
     pub tool: String,
     /// Stroke CSV: `t,px,py,pz,qx,qy,qz,qw,jaw`.
@@ -183,10 +184,18 @@ fn ms(t: Instant) -> f64 {
 pub fn run(args: Args) -> Result<(), Failure> {
     let total = Instant::now();
     if args.tool != "scalpel" {
-        return Err(Failure::input(anyhow!(
-            "tool {:?} is not supported yet (supported: scalpel; scissors and loop come with the tools issue)",
-            args.tool
-        )));
+        // Scissors and loop: multi-edge tools, through the simulation (`incise run`).
+        return super::run::cut_with_tool(
+            &args.mesh,
+            &args.tool,
+            &args.path,
+            (args.kind == Kind::Layered, args.layer_thickness),
+            args.blade_length,
+            args.epsilon,
+            args.out.as_deref(),
+            args.json.as_deref(),
+            args.render.as_deref(),
+        );
     }
     if !(args.epsilon.is_finite() && (0.0..0.5).contains(&args.epsilon)) {
         return Err(Failure::input(anyhow!(
