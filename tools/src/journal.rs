@@ -17,8 +17,8 @@
 //!
 //! - `pose`: a tool state as the core received it: the simulation `step` before which it
 //!   was applied (the number of steps already taken), `tool`, the sender's `seq` and
-//!   `time_ns`, the core's clock `core_ns`, the position `p` and quaternion `q` as IEEE-754
-//!   **bit patterns** (`u32`, so replay is exact and NaNs survive), `buttons`, and whether
+//!   `time_ns`, the core's clock `core_ns`, the position `p`, quaternion `q` and `jaw` as
+//!   IEEE-754 **bit patterns** (`u32`, so replay is exact and NaNs survive), `buttons`, and whether
 //!   the simulation `accepted` it (refused poses are replayed too and refused again).
 //! - `reacquire`: the haptic process restarted; every tool starts a new sweep.
 //! - `mark`: written at least every [`FLUSH_INTERVAL`] (0.1 s) together with a flush to the
@@ -177,6 +177,9 @@ pub enum Record {
         p: [u32; 3],
         /// Quaternion bits `[x, y, z, w]`.
         q: [u32; 4],
+        /// Jaw angle bits (radians), applied after the pose; absent: the jaw is not set.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        jaw: Option<u32>,
         /// Button flags.
         buttons: u32,
         /// Whether the simulation accepted the pose.
@@ -234,6 +237,7 @@ impl Record {
         core_ns: u64,
         position: [f32; 3],
         orientation: [f32; 4],
+        jaw: f32,
         buttons: u32,
         accepted: bool,
     ) -> Self {
@@ -245,6 +249,7 @@ impl Record {
             core_ns,
             p: position.map(f32::to_bits),
             q: orientation.map(f32::to_bits),
+            jaw: Some(jaw.to_bits()),
             buttons,
             accepted,
         }
@@ -608,6 +613,7 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
                 tool,
                 p,
                 q,
+                jaw,
                 accepted,
                 ..
             } => {
@@ -617,7 +623,10 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
                     orientation: Quat::from_array(q.map(f32::from_bits)),
                 };
                 report.poses += 1;
-                let ok = sim.set_tool_pose(*tool, pose).is_ok();
+                let ok = sim
+                    .set_tool_pose(*tool, pose)
+                    .and_then(|()| jaw.map_or(Ok(()), |j| sim.set_tool_jaw(*tool, f32::from_bits(j))))
+                    .is_ok();
                 if !ok {
                     report.poses_refused += 1;
                 }

@@ -334,7 +334,12 @@ fn push_node(
     if behind <= 0.0 {
         return false;
     }
-    obj.nodes_mut().positions_mut()[n as usize] = x + m * behind;
+    let to = x + m * behind;
+    // A tool at absurd (finite) coordinates must not push a node to inf/NaN.
+    if !to.is_finite() {
+        return false;
+    }
+    obj.nodes_mut().positions_mut()[n as usize] = to;
     true
 }
 

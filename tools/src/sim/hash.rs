@@ -4,7 +4,7 @@
 //! The hash is FNV-1a (64 bit) over, per object in scene order: the node count, the bits
 //! of every position, velocity, rest position and mass; the live triangles and tets
 //! (slot and nodes); the springs (endpoints, rest-length bits); then, per tool, the bits
-//! of its current pose and force model. Floats enter as their IEEE-754 bits, so `-0.0`
+//! of its current pose, jaw and force model. Floats enter as their IEEE-754 bits, so `-0.0`
 //! and `0.0` differ and any change in any bit changes the hash (with probability
 //! 1 − 2⁻⁶⁴). It does not depend on timings, thread counts or the wall clock.
 
@@ -113,6 +113,7 @@ impl Simulation {
                 }
                 None => h.u32(u32::MAX),
             }
+            h.f32(t.jaw);
             let f = &t.force;
             f.f0.iter().chain(&f.k).chain(&f.x0).for_each(|&c| h.f32(c));
             h.u32(u32::from(f.touching) | u32::from(f.cutting) << 1);

@@ -177,7 +177,10 @@ pub fn serve_journaled(
                 position: Vec3::from_array(s.position),
                 orientation: Quat::from_array(s.orientation),
             };
-            let result = sim.set_tool_pose(s.tool_id, pose);
+            // Pose, then jaw (scissors, loop); replay applies them in the same order.
+            let result = sim
+                .set_tool_pose(s.tool_id, pose)
+                .and_then(|()| sim.set_tool_jaw(s.tool_id, s.jaw));
             let accepted = result.is_ok();
             if let Err(e) = result {
                 report.last_pose_refusal = Some(e.to_string());
@@ -193,6 +196,7 @@ pub fn serve_journaled(
                     core_ns,
                     s.position,
                     s.orientation,
+                    s.jaw,
                     s.buttons,
                     accepted,
                 ))
