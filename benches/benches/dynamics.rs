@@ -7,14 +7,14 @@
 
 use std::time::{Duration, Instant};
 
-use criterion::{BenchmarkId, Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{BenchmarkId, Criterion, Throughput, criterion_group};
 use glam::Vec3;
 use incise_benches::naive::NaiveSystem;
 use incise_benches::semi_implicit_step_bytes;
 use incise_benches::triad::Triad;
 use incise_core::dynamics::{
     DynamicsWorkspace, ForceAccumulation, ForceModel, Integrator, IntegratorParameters, StepInput,
-    accumulate_forces, step_object,
+    accumulate_forces, signed_incidence, step_object,
 };
 use incise_core::mesh::{DeformableObject, VolumeBuilder};
 use incise_core::scene::procedural::tet_block;
@@ -66,20 +66,52 @@ fn dynamics(c: &mut Criterion) {
         g.sample_size(10);
         g.throughput(Throughput::Bytes(bytes as u64));
 
+        let mut signed = Vec::new();
+        assert!(signed_incidence(
+            base.topology().node_springs(),
+            base.springs().endpoints(),
+            &mut signed
+        ));
         for (threads, p) in &pools {
-            for method in [ForceAccumulation::NodeGather, ForceAccumulation::SpringScratch] {
+            // (label, method, signed incidence, runtime-dispatched SIMD)
+            let variants = [
+                ("forces_NodeGather", ForceAccumulation::NodeGather, false, true),
+                (
+                    "forces_SpringScratch_unsigned",
+                    ForceAccumulation::SpringScratch,
+                    false,
+                    true,
+                ),
+                (
+                    "forces_SpringScratch_scalar",
+                    ForceAccumulation::SpringScratch,
+                    true,
+                    false,
+                ),
+                (
+                    "forces_SpringScratch",
+                    ForceAccumulation::SpringScratch,
+                    true,
+                    true,
+                ),
+            ];
+            for (name, method, use_signed, simd) in variants {
                 let obj = base.clone();
-                let model = ForceModel::new(
+                let mut model = ForceModel::new(
                     obj.springs(),
                     obj.topology().node_springs(),
                     obj.nodes().masses(),
                     GRAVITY,
                     0.0,
-                );
+                )
+                .with_simd(simd);
+                if use_signed {
+                    model = model.with_signed_incidence(&signed);
+                }
                 let (x, v) = (obj.nodes().positions(), obj.nodes().velocities());
                 let mut out = vec![Vec3::ZERO; nodes];
                 let mut scratch = Vec::new();
-                let id = BenchmarkId::new(format!("forces_{method:?}"), format!("{threads}t"));
+                let id = BenchmarkId::new(name, format!("{threads}t"));
                 g.bench_function(id, |b| {
                     b.iter_custom(|iters| {
                         timed(p, iters, || {
@@ -144,5 +176,98 @@ fn dynamics(c: &mut Criterion) {
     std::hint::black_box(triad.first());
 }
 
+/// `INCISE_DYN_COUNT=n:variant:steps` runs `steps` calls of one variant on
+/// `block(n)` on one thread and exits, for instruction counts that are stable under
+/// load: `valgrind --tool=callgrind --toggle-collect='*run_counted*' <bench binary>`.
+/// Variants: `naive`, `step_NodeGather`, `step_SpringScratch`, and `forces_<label>`
+/// for the force variants above.
+fn count_mode(spec: &str) {
+    let parts: Vec<&str> = spec.split(':').collect();
+    let [n, variant, steps] = parts[..] else {
+        panic!("INCISE_DYN_COUNT wants n:variant:steps, got {spec}");
+    };
+    let (n, steps): (usize, u64) = (n.parse().unwrap(), steps.parse().unwrap());
+    let base = block(n);
+    let p = pool(1);
+    let mut signed = Vec::new();
+    signed_incidence(
+        base.topology().node_springs(),
+        base.springs().endpoints(),
+        &mut signed,
+    );
+    let mut obj = base.clone();
+    let mut ws = DynamicsWorkspace::new();
+    let mut naive = NaiveSystem::from_object(&base, GRAVITY);
+    let mut out = vec![Vec3::ZERO; base.nodes().len()];
+    let mut scratch = Vec::new();
+    let model = ForceModel::new(
+        base.springs(),
+        base.topology().node_springs(),
+        base.nodes().masses(),
+        GRAVITY,
+        0.0,
+    );
+    let mut run = || match variant {
+        "naive" => naive.step(DT),
+        "step_NodeGather" | "step_SpringScratch" => {
+            let params = IntegratorParameters {
+                dt: DT,
+                force_accumulation: if variant == "step_NodeGather" {
+                    ForceAccumulation::NodeGather
+                } else {
+                    ForceAccumulation::SpringScratch
+                },
+                ..Default::default()
+            };
+            let input = StepInput {
+                integrator: Integrator::SemiImplicitEuler,
+                parameters: &params,
+                gravity: GRAVITY,
+                contacts: &[],
+                step: 0,
+                object: 0,
+            };
+            step_object(&mut obj, &input, &mut ws, &p).unwrap();
+        }
+        _ => {
+            let (method, model) = match variant {
+                "forces_NodeGather" => (ForceAccumulation::NodeGather, model),
+                "forces_SpringScratch_unsigned" => (ForceAccumulation::SpringScratch, model),
+                "forces_SpringScratch_scalar" => (
+                    ForceAccumulation::SpringScratch,
+                    model.with_signed_incidence(&signed).with_simd(false),
+                ),
+                "forces_SpringScratch" => (
+                    ForceAccumulation::SpringScratch,
+                    model.with_signed_incidence(&signed),
+                ),
+                other => panic!("unknown variant {other}"),
+            };
+            let (x, v) = (base.nodes().positions(), base.nodes().velocities());
+            accumulate_forces(&model, method, x, v, &mut out, &mut scratch, &p, |_, _, _, _| {
+                true
+            });
+        }
+    };
+    run();
+    run_counted(steps, &mut run);
+    std::hint::black_box(&out);
+}
+
+#[inline(never)]
+fn run_counted(steps: u64, run: &mut dyn FnMut()) {
+    for _ in 0..steps {
+        run();
+    }
+}
+
 criterion_group!(benches, dynamics);
-criterion_main!(benches);
+
+fn main() {
+    if let Ok(spec) = std::env::var("INCISE_DYN_COUNT") {
+        count_mode(&spec);
+        return;
+    }
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

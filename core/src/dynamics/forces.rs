@@ -32,6 +32,8 @@ pub struct ForceModel<'a> {
     masses: &'a [f32],
     gravity: Vec3,
     drag: f32,
+    signed: Option<&'a [u32]>,
+    simd: bool,
 }
 
 impl<'a> ForceModel<'a> {
@@ -56,7 +58,30 @@ impl<'a> ForceModel<'a> {
             masses,
             gravity,
             drag,
+            signed: None,
+            simd: true,
         }
+    }
+
+    /// The same view, gathering through `signed`, the signed incidence of the CSR this
+    /// model was built with (from [`signed_incidence`]): each entry is
+    /// `spring << 1 | (node is the spring's second endpoint)`, so the gather streams one
+    /// column instead of looking up each spring's endpoints. Ignored when its length
+    /// does not match the CSR's.
+    pub fn with_signed_incidence(mut self, signed: &'a [u32]) -> Self {
+        if signed.len() == self.items.len() {
+            self.signed = Some(signed);
+        }
+        self
+    }
+
+    /// The same view with the runtime-dispatched wide-SIMD spring kernel switched on
+    /// (the default) or off. Off, the spring pass is compiled for the build target
+    /// only (SSE2 on x86-64). Both give the same bits: the kernel uses no fused
+    /// multiply-add and only correctly rounded operations.
+    pub fn with_simd(mut self, on: bool) -> Self {
+        self.simd = on;
+        self
     }
 
     /// Number of nodes.
@@ -188,31 +213,190 @@ where
                 scratch.resize(m, Vec3::ZERO);
             }
             let sf = &mut scratch[..m];
-            let linear = model.linear;
-            sf.par_chunks_mut(SPRING_CHUNK)
-                .enumerate()
-                .for_each(|(c, chunk)| {
-                    let base = c * SPRING_CHUNK;
-                    for (k, o) in chunk.iter_mut().enumerate() {
-                        let s = base + k;
-                        let [a, b] = model.endpoints[s];
-                        let (a, b) = (a as usize, b as usize);
-                        *o = model.spring_on(s, x[a], v[a], x[b], v[b], linear);
-                    }
-                });
+            spring_pass(model, x, v, sf);
             let sf = &*sf;
-            gather_pass(model, x, v, out, &accept, |i| {
-                let mut f = model.external(i, v[i]);
-                let iu = i as u32;
-                for &s in model.row(i) {
-                    let s = s as usize;
-                    let fs = sf[s];
-                    f += if model.endpoints[s][0] == iu { fs } else { -fs };
-                }
-                f
-            })
+            match model.signed {
+                Some(signed) => gather_pass(model, x, v, out, &accept, |i| {
+                    let row = &signed[model.offsets[i] as usize..model.offsets[i + 1] as usize];
+                    let mut f = model.external(i, v[i]);
+                    for &e in row {
+                        // ×(±1) is exact: the same bits as a branch, without one.
+                        f += sf[(e >> 1) as usize] * SIGN[(e & 1) as usize];
+                    }
+                    f
+                }),
+                None => gather_pass(model, x, v, out, &accept, |i| {
+                    let mut f = model.external(i, v[i]);
+                    let iu = i as u32;
+                    for &s in model.row(i) {
+                        let s = s as usize;
+                        f += sf[s] * SIGN[(model.endpoints[s][0] != iu) as usize];
+                    }
+                    f
+                }),
+            }
         }
     })
+}
+
+/// Fills `out` (one entry per spring, the signed incidence of `node_springs`): for
+/// every node row, `spring << 1 | (node is the spring's second endpoint)`. Returns false
+/// (and leaves `out` empty) when a spring index does not fit in 31 bits or an entry of
+/// the CSR is not a spring incident to its row's node.
+pub fn signed_incidence(node_springs: &Csr, endpoints: &[[u32; 2]], out: &mut Vec<u32>) -> bool {
+    out.clear();
+    if endpoints.len() >= 1 << 31 {
+        return false;
+    }
+    out.reserve(node_springs.items().len());
+    for i in 0..node_springs.rows() {
+        let iu = i as u32;
+        for &s in node_springs.row(i) {
+            match endpoints.get(s as usize) {
+                Some(&[a, _]) if a == iu => out.push(s << 1),
+                Some(&[_, b]) if b == iu => out.push(s << 1 | 1),
+                _ => {
+                    out.clear();
+                    return false;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// The sign of a spring's scratch force on its first and second endpoint.
+const SIGN: [f32; 2] = [1.0, -1.0];
+
+/// Springs per SIMD block of the linear kernel.
+const LANES: usize = 64;
+
+/// Per-spring forces (on each spring's first endpoint) into `sf`, in parallel over
+/// spring chunks: a specialised loop for all-linear springs (runtime-dispatched to the
+/// widest SIMD level `pulp` detects, unless switched off), the law dispatch otherwise.
+fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], sf: &mut [Vec3]) {
+    let arch = pulp::Arch::new();
+    let simd = model.simd;
+    sf.par_chunks_mut(SPRING_CHUNK)
+        .enumerate()
+        .for_each(|(c, chunk)| {
+            let base = c * SPRING_CHUNK;
+            let r = base..base + chunk.len();
+            if model.linear {
+                let k = LinearSprings {
+                    ends: &model.endpoints[r.clone()],
+                    rest: &model.rest[r.clone()],
+                    stiffness: &model.stiffness[r.clone()],
+                    damping: &model.damping[r],
+                    x,
+                    v,
+                    out: chunk,
+                };
+                if simd { arch.dispatch(k) } else { k.run() }
+            } else {
+                for (k, o) in chunk.iter_mut().enumerate() {
+                    let s = base + k;
+                    let [a, b] = model.endpoints[s];
+                    let (a, b) = (a as usize, b as usize);
+                    *o = model.spring_on(s, x[a], v[a], x[b], v[b], false);
+                }
+            }
+        });
+}
+
+/// One chunk of linear springs: the columns of the chunk and the state.
+struct LinearSprings<'a, 'b> {
+    ends: &'a [[u32; 2]],
+    rest: &'a [f32],
+    stiffness: &'a [f32],
+    damping: &'a [f32],
+    x: &'a [Vec3],
+    v: &'a [Vec3],
+    out: &'b mut [Vec3],
+}
+
+impl pulp::WithSimd for LinearSprings<'_, '_> {
+    type Output = ();
+    #[inline(always)]
+    fn with_simd<S: pulp::Simd>(self, _simd: S) {
+        self.run();
+    }
+}
+
+impl LinearSprings<'_, '_> {
+    /// Blocks of [`LANES`] springs: gather both ends' differences into lane arrays, then
+    /// the arithmetic lane-wise (vectorised), then store. The same operations in the
+    /// same order as [`ForceModel::spring_on`] for a linear law.
+    #[inline(always)]
+    fn run(self) {
+        let m = self.out.len();
+        let n = self.x.len().min(self.v.len());
+        if m == 0 || n == 0 {
+            return;
+        }
+        let hi = n - 1;
+        let (x, v) = (&self.x[..n], &self.v[..n]);
+        let full = m - m % LANES;
+        let (ends, rest, k, c) = (
+            &self.ends[..m],
+            &self.rest[..m],
+            &self.stiffness[..m],
+            &self.damping[..m],
+        );
+        for (bi, o) in self.out[..full].chunks_exact_mut(LANES).enumerate() {
+            let b0 = bi * LANES;
+            let e: &[[u32; 2]; LANES] = ends[b0..b0 + LANES].try_into().unwrap();
+            let r: &[f32; LANES] = rest[b0..b0 + LANES].try_into().unwrap();
+            let kk: &[f32; LANES] = k[b0..b0 + LANES].try_into().unwrap();
+            let cc: &[f32; LANES] = c[b0..b0 + LANES].try_into().unwrap();
+            let (mut dx, mut dy, mut dz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+            let (mut ux, mut uy, mut uz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+            for l in 0..LANES {
+                // Clamping keeps the index provably in bounds (no panic path in the
+                // loop); a well-formed object never needs it.
+                let a = (e[l][0] as usize).min(hi);
+                let b = (e[l][1] as usize).min(hi);
+                let d = x[b] - x[a];
+                let dv = v[b] - v[a];
+                (dx[l], dy[l], dz[l]) = (d.x, d.y, d.z);
+                (ux[l], uy[l], uz[l]) = (dv.x, dv.y, dv.z);
+            }
+            // Lane-wise arithmetic over plain arrays: the loop vectoriser's case.
+            for l in 0..LANES {
+                let l2 = dx[l] * dx[l] + dy[l] * dy[l] + dz[l] * dz[l];
+                let len = l2.sqrt();
+                let inv_l = if l2 > 0.0 { 1.0 / len } else { 0.0 };
+                let (nx, ny, nz) = (dx[l] * inv_l, dy[l] * inv_l, dz[l] * inv_l);
+                let t = kk[l] * (len - r[l]);
+                let s = t + cc[l] * (ux[l] * nx + uy[l] * ny + uz[l] * nz);
+                (dx[l], dy[l], dz[l]) = (nx * s, ny * s, nz * s);
+            }
+            for l in 0..LANES {
+                o[l] = Vec3::new(dx[l], dy[l], dz[l]);
+            }
+        }
+        for s in full..m {
+            let a = (ends[s][0] as usize).min(hi);
+            let b = (ends[s][1] as usize).min(hi);
+            let dx = x[b] - x[a];
+            let dv = v[b] - v[a];
+            let (fx, fy, fz) = linear_force(dx.to_array(), dv.to_array(), rest[s], k[s], c[s]);
+            self.out[s] = Vec3::new(fx, fy, fz);
+        }
+    }
+}
+
+/// Force of a linear spring on its first end, from the end-to-end difference `d` of
+/// positions and `dv` of velocities: the operations of [`ForceModel::spring_on`].
+#[inline(always)]
+fn linear_force(d: [f32; 3], dv: [f32; 3], rest: f32, k: f32, c: f32) -> (f32, f32, f32) {
+    let l2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+    let l = l2.sqrt();
+    let inv_l = if l2 > 0.0 { 1.0 / l } else { 0.0 };
+    let n = [d[0] * inv_l, d[1] * inv_l, d[2] * inv_l];
+    let t = k * (l - rest);
+    let s = t + c * (dv[0] * n[0] + dv[1] * n[1] + dv[2] * n[2]);
+    (n[0] * s, n[1] * s, n[2] * s)
 }
 
 fn gather_pass<C, G>(

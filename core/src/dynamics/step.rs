@@ -92,16 +92,43 @@ pub fn step_object(
             nodes: n,
         });
     }
+    let key = (epoch, n, springs.len(), topology.node_springs().items().len());
+    let signed_ok = ws.refresh_signed(key, topology.node_springs(), springs.endpoints());
+    // Moved out for the step so the model can borrow it while the kernels borrow `ws`.
+    let signed = std::mem::take(&mut ws.signed);
     let (x, v, f, masses, w) = nodes.dynamics_columns_mut();
-    let model = ForceModel::new(
+    let mut model = ForceModel::new(
         springs,
         topology.node_springs(),
         masses,
         input.gravity,
         p.viscous_drag,
     );
+    if signed_ok {
+        model = model.with_signed_incidence(&signed);
+    }
+    let r = step_with(&model, input, state_parts(x, v, f, w), epoch, ws, pool);
+    ws.signed = signed;
+    r
+}
+
+/// The columns of one object's state as a [`State`].
+fn state_parts<'a>(x: &'a mut [Vec3], v: &'a mut [Vec3], f: &'a mut [Vec3], w: &'a [f32]) -> State<'a> {
+    State { x, v, f, w }
+}
+
+/// [`step_object`] once the model is built.
+fn step_with(
+    model: &ForceModel<'_>,
+    input: &StepInput<'_>,
+    state: State<'_>,
+    epoch: u64,
+    ws: &mut DynamicsWorkspace,
+    pool: &rayon::ThreadPool,
+) -> Result<ObjectStepReport, DynamicsError> {
+    let p = input.parameters;
+    let w = state.w;
     let method = p.force_accumulation;
-    let state = State { x, v, f, w };
     let mobile = || w.iter().filter(|&&wi| wi > 0.0).count();
     let reject = |(node, field): (usize, &'static str)| DynamicsError::NonFinite {
         object: input.object,
@@ -115,34 +142,34 @@ pub fn step_object(
     };
     match input.integrator {
         Integrator::ExplicitEuler => {
-            explicit::explicit_euler(&model, method, state, p.dt, ws, pool).map_err(reject)?;
+            explicit::explicit_euler(model, method, state, p.dt, ws, pool).map_err(reject)?;
             report.nodes_updated = mobile();
         }
         Integrator::SemiImplicitEuler => {
-            explicit::semi_implicit_euler(&model, method, state, p.dt, &mut ws.spring_forces, pool)
+            explicit::semi_implicit_euler(model, method, state, p.dt, &mut ws.spring_forces, pool)
                 .map_err(reject)?;
             report.nodes_updated = mobile();
         }
         Integrator::Rk2 => {
-            explicit::rk2(&model, method, state, p.dt, ws, pool).map_err(reject)?;
+            explicit::rk2(model, method, state, p.dt, ws, pool).map_err(reject)?;
             report.nodes_updated = mobile();
         }
         Integrator::Rk4 => {
-            explicit::rk4(&model, method, state, p.dt, ws, pool).map_err(reject)?;
+            explicit::rk4(model, method, state, p.dt, ws, pool).map_err(reject)?;
             report.nodes_updated = mobile();
         }
         Integrator::QuasiStatic => {
-            quasi_static::quasi_static(&model, method, state, p, ws, pool).map_err(reject)?;
+            quasi_static::quasi_static(model, method, state, p, ws, pool).map_err(reject)?;
             report.nodes_updated = mobile();
         }
         Integrator::OrderedQuasiStatic => {
             report.nodes_updated =
-                quasi_static::ordered_quasi_static(&model, state, input.contacts, p, ws).map_err(reject)?;
+                quasi_static::ordered_quasi_static(model, state, input.contacts, p, ws).map_err(reject)?;
         }
         Integrator::ImplicitEulerCg | Integrator::ImplicitEulerCholesky => {
             let solved = if input.integrator == Integrator::ImplicitEulerCg {
                 implicit::solve_cg(
-                    &model,
+                    model,
                     method,
                     state,
                     p,
@@ -152,7 +179,7 @@ pub fn step_object(
                 )
             } else {
                 implicit::solve_cholesky(
-                    &model,
+                    model,
                     method,
                     state,
                     p,

@@ -590,3 +590,137 @@ fn integrator_names_round_trip_through_from_str() {
 }
 
 mod extremes;
+
+/// A block with every node displaced and moving, so every spring is stretched and damped.
+fn perturbed(n: usize) -> (DeformableObject, Vec<Vec3>) {
+    let mut obj = block(n, 1e3, 2.0);
+    for (i, p) in obj.nodes_mut().positions_mut().iter_mut().enumerate() {
+        *p += Vec3::new((i % 7) as f32, (i % 3) as f32, (i % 5) as f32) * 0.013;
+    }
+    let v = (0..obj.nodes().len())
+        .map(|i| Vec3::new(0.01 * (i % 9) as f32, -0.02 * (i % 4) as f32, 0.005))
+        .collect();
+    (obj, v)
+}
+
+#[test]
+fn signed_incidence_names_each_spring_and_which_end() {
+    let (obj, _) = perturbed(3);
+    let (csr, ends) = (obj.topology().node_springs(), obj.springs().endpoints());
+    let mut signed = Vec::new();
+    assert!(signed_incidence(csr, ends, &mut signed));
+    assert_eq!(signed.len(), csr.items().len());
+    for i in 0..csr.rows() {
+        let row = &signed[csr.offsets()[i] as usize..csr.offsets()[i + 1] as usize];
+        for (&e, &s) in row.iter().zip(csr.row(i)) {
+            assert_eq!(e >> 1, s);
+            assert_eq!(ends[s as usize][(e & 1) as usize], i as u32);
+        }
+    }
+    // A CSR that does not belong to these springs is refused, not mis-signed.
+    let mut wrong = ends.to_vec();
+    wrong[0] = [wrong[0][1] + 1, wrong[0][1] + 2];
+    assert!(!signed_incidence(csr, &wrong, &mut signed));
+    assert!(signed.is_empty());
+}
+
+#[test]
+fn spring_scratch_variants_give_the_same_bits_and_match_a_brute_force_sum() {
+    let (obj, v) = perturbed(6);
+    let n = obj.nodes().len();
+    let x = obj.nodes().positions();
+    let g = Vec3::new(0.0, 0.0, -9.81);
+    let mut signed = Vec::new();
+    assert!(signed_incidence(
+        obj.topology().node_springs(),
+        obj.springs().endpoints(),
+        &mut signed
+    ));
+    let mut results = Vec::new();
+    for threads in [1, 2] {
+        let p = pool(threads);
+        for (use_signed, simd) in [(false, false), (false, true), (true, false), (true, true)] {
+            let mut model = ForceModel::new(
+                obj.springs(),
+                obj.topology().node_springs(),
+                obj.nodes().masses(),
+                g,
+                0.1,
+            )
+            .with_simd(simd);
+            if use_signed {
+                model = model.with_signed_incidence(&signed);
+            }
+            let mut f = vec![Vec3::ZERO; n];
+            accumulate_forces(
+                &model,
+                ForceAccumulation::SpringScratch,
+                x,
+                &v,
+                &mut f,
+                &mut Vec::new(),
+                &p,
+                |_, _, _, _| true,
+            );
+            results.push(
+                f.iter()
+                    .map(|f| f.to_array().map(f32::to_bits))
+                    .collect::<Vec<_>>(),
+            );
+        }
+    }
+    assert!(results.windows(2).all(|w| w[0] == w[1]));
+    // Brute force in f64: scatter every spring into both ends.
+    let s = obj.springs();
+    let m = obj.nodes().masses();
+    let mut want: Vec<glam::DVec3> = (0..n)
+        .map(|i| (g.as_dvec3() - v[i].as_dvec3() * 0.1) * m[i] as f64)
+        .collect();
+    for (k, &[a, b]) in s.endpoints().iter().enumerate() {
+        let (a, b) = (a as usize, b as usize);
+        let d = x[b].as_dvec3() - x[a].as_dvec3();
+        let l = d.length();
+        let dir = d / l;
+        let t = s.stiffnesses()[k] as f64 * (l - s.rest_lengths()[k] as f64)
+            + s.dampings()[k] as f64 * (v[b].as_dvec3() - v[a].as_dvec3()).dot(dir);
+        want[a] += dir * t;
+        want[b] -= dir * t;
+    }
+    let scale = want.iter().map(|f| f.length()).fold(0.0, f64::max);
+    assert!(scale > 1.0);
+    for (i, bits) in results[0].iter().enumerate() {
+        let got = Vec3::from_array(bits.map(f32::from_bits)).as_dvec3();
+        assert!(
+            (got - want[i]).length() <= 1e-5 * scale,
+            "node {i}: {got} vs {}",
+            want[i]
+        );
+    }
+}
+
+#[test]
+fn the_step_follows_a_spring_change_after_rebuild_topology() {
+    // The signed incidence is cached per topology epoch: removing springs and
+    // rebuilding the topology must be seen by the next step.
+    let base = hanging(block(4, 1e3, 1.0));
+    let params = IntegratorParameters::with_dt(1e-3);
+    let p = pool(2);
+    let mut ws = DynamicsWorkspace::new();
+    let mut a = base.clone();
+    let input = StepInput {
+        integrator: Integrator::SemiImplicitEuler,
+        parameters: &params,
+        gravity: Vec3::new(0.0, 0.0, -9.81),
+        contacts: &[],
+        step: 0,
+        object: 0,
+    };
+    step_object(&mut a, &input, &mut ws, &p).unwrap();
+    let half = a.springs().len() / 2;
+    a.springs_mut().truncate(half);
+    a.rebuild_topology();
+    let mut b = a.clone();
+    step_object(&mut a, &input, &mut ws, &p).unwrap();
+    step_object(&mut b, &input, &mut DynamicsWorkspace::new(), &p).unwrap();
+    assert_eq!(bits(&a), bits(&b));
+}

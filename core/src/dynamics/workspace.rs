@@ -2,6 +2,7 @@
 
 use glam::Vec3;
 
+use crate::dynamics::forces::signed_incidence;
 use crate::dynamics::implicit::ImplicitWorkspace;
 
 /// Scratch buffers of one object's dynamics (stage states, accumulators, per-spring
@@ -23,6 +24,10 @@ pub struct DynamicsWorkspace {
     pub(crate) snapshot_x: Vec<Vec3>,
     pub(crate) snapshot_v: Vec<Vec3>,
     pub(crate) implicit: ImplicitWorkspace,
+    /// Signed node→spring incidence (see [`crate::dynamics::signed_incidence`]) and
+    /// the (epoch, nodes, springs, incidences) it was built for.
+    pub(crate) signed: Vec<u32>,
+    pub(crate) signed_key: Option<(u64, usize, usize, usize)>,
 }
 
 impl DynamicsWorkspace {
@@ -35,6 +40,20 @@ impl DynamicsWorkspace {
     /// while the object's topology epoch and fixed-node set stay the same).
     pub fn symbolic_factorizations(&self) -> u64 {
         self.implicit.symbolic_builds
+    }
+
+    /// Rebuilds the cached signed incidence when `key` (topology epoch and sizes)
+    /// differs from the one it was built for; returns whether it is usable.
+    pub(crate) fn refresh_signed(
+        &mut self,
+        key: (u64, usize, usize, usize),
+        node_springs: &crate::mesh::topology::Csr,
+        endpoints: &[[u32; 2]],
+    ) -> bool {
+        if self.signed_key != Some(key) {
+            self.signed_key = signed_incidence(node_springs, endpoints, &mut self.signed).then_some(key);
+        }
+        self.signed_key.is_some()
     }
 
     /// Grows the node buffers to `n` entries (no-op once they are big enough).
