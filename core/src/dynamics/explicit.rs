@@ -82,7 +82,7 @@ pub fn semi_implicit_euler(
     method: ForceAccumulation,
     s: State<'_>,
     dt: f32,
-    spring_scratch: &mut Vec<Vec3>,
+    spring_scratch: &mut Vec<glam::Vec3A>,
     pool: &rayon::ThreadPool,
 ) -> Result<(), (usize, &'static str)> {
     let w = s.w;
@@ -127,7 +127,7 @@ fn stage(
     x: &[Vec3],
     v: &[Vec3],
     f: &mut [Vec3],
-    scratch: &mut Vec<Vec3>,
+    scratch: &mut Vec<glam::Vec3A>,
     pool: &rayon::ThreadPool,
 ) -> Result<(), Rejection> {
     match accumulate_forces(model, method, x, v, f, scratch, pool, |_, f, _, _| f.is_finite()) {

@@ -3,10 +3,14 @@
 //!
 //! Two strategies ([`ForceAccumulation`]): recompute each spring from both of its ends
 //! ([`ForceAccumulation::NodeGather`]), or compute each spring once into a scratch
-//! column and gather it ([`ForceAccumulation::SpringScratch`]). A linear-law fast path
-//! skips the law dispatch when every spring is linear.
+//! column and gather it ([`ForceAccumulation::SpringScratch`]). When every spring is
+//! linear the spring pass is a specialised block kernel, runtime-dispatched (through
+//! `pulp`) to the widest SIMD level the CPU has; it gives the same bits as the scalar
+//! build (no FMA, only correctly rounded operations). With a signed incidence
+//! ([`signed_incidence`], cached per topology epoch by [`crate::dynamics::step_object`])
+//! the gather streams one column instead of re-reading each spring's endpoints.
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 use rayon::prelude::*;
 
 use crate::dynamics::integrator::ForceAccumulation;
@@ -189,7 +193,7 @@ pub fn accumulate_forces<C>(
     x: &[Vec3],
     v: &[Vec3],
     out: &mut [Vec3],
-    scratch: &mut Vec<Vec3>,
+    scratch: &mut Vec<Vec3A>,
     pool: &rayon::ThreadPool,
     accept: C,
 ) -> Option<usize>
@@ -210,7 +214,7 @@ where
         ForceAccumulation::SpringScratch => {
             let m = model.endpoints.len();
             if scratch.len() < m {
-                scratch.resize(m, Vec3::ZERO);
+                scratch.resize(m, Vec3A::ZERO);
             }
             let sf = &mut scratch[..m];
             spring_pass(model, x, v, sf);
@@ -218,21 +222,22 @@ where
             match model.signed {
                 Some(signed) => gather_pass(model, x, v, out, &accept, |i| {
                     let row = &signed[model.offsets[i] as usize..model.offsets[i + 1] as usize];
-                    let mut f = model.external(i, v[i]);
+                    // 16-byte lanes: one load, one multiply, one add per incidence.
+                    let mut f = Vec3A::from(model.external(i, v[i]));
                     for &e in row {
                         // ×(±1) is exact: the same bits as a branch, without one.
                         f += sf[(e >> 1) as usize] * SIGN[(e & 1) as usize];
                     }
-                    f
+                    Vec3::from(f)
                 }),
                 None => gather_pass(model, x, v, out, &accept, |i| {
-                    let mut f = model.external(i, v[i]);
+                    let mut f = Vec3A::from(model.external(i, v[i]));
                     let iu = i as u32;
                     for &s in model.row(i) {
                         let s = s as usize;
                         f += sf[s] * SIGN[(model.endpoints[s][0] != iu) as usize];
                     }
-                    f
+                    Vec3::from(f)
                 }),
             }
         }
@@ -274,7 +279,7 @@ const LANES: usize = 64;
 /// Per-spring forces (on each spring's first endpoint) into `sf`, in parallel over
 /// spring chunks: a specialised loop for all-linear springs (runtime-dispatched to the
 /// widest SIMD level `pulp` detects, unless switched off), the law dispatch otherwise.
-fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], sf: &mut [Vec3]) {
+fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], sf: &mut [Vec3A]) {
     let arch = pulp::Arch::new();
     let simd = model.simd;
     sf.par_chunks_mut(SPRING_CHUNK)
@@ -298,7 +303,7 @@ fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], sf: &mut [Vec3]) 
                     let s = base + k;
                     let [a, b] = model.endpoints[s];
                     let (a, b) = (a as usize, b as usize);
-                    *o = model.spring_on(s, x[a], v[a], x[b], v[b], false);
+                    *o = model.spring_on(s, x[a], v[a], x[b], v[b], false).into();
                 }
             }
         });
@@ -312,7 +317,7 @@ struct LinearSprings<'a, 'b> {
     damping: &'a [f32],
     x: &'a [Vec3],
     v: &'a [Vec3],
-    out: &'b mut [Vec3],
+    out: &'b mut [Vec3A],
 }
 
 impl pulp::WithSimd for LinearSprings<'_, '_> {
@@ -372,7 +377,7 @@ impl LinearSprings<'_, '_> {
                 (dx[l], dy[l], dz[l]) = (nx * s, ny * s, nz * s);
             }
             for l in 0..LANES {
-                o[l] = Vec3::new(dx[l], dy[l], dz[l]);
+                o[l] = Vec3A::new(dx[l], dy[l], dz[l]);
             }
         }
         for s in full..m {
@@ -381,7 +386,7 @@ impl LinearSprings<'_, '_> {
             let dx = x[b] - x[a];
             let dv = v[b] - v[a];
             let (fx, fy, fz) = linear_force(dx.to_array(), dv.to_array(), rest[s], k[s], c[s]);
-            self.out[s] = Vec3::new(fx, fy, fz);
+            self.out[s] = Vec3A::new(fx, fy, fz);
         }
     }
 }
