@@ -115,13 +115,13 @@ pub struct FacePierce {
 }
 
 #[inline]
-fn d(v: Vec3) -> DVec3 {
+pub(crate) fn d(v: Vec3) -> DVec3 {
     v.as_dvec3()
 }
 
 /// Total order on points (lexicographic on x, y, z with `f32::total_cmp`).
 #[inline]
-fn less(a: Vec3, b: Vec3) -> bool {
+pub(crate) fn less(a: Vec3, b: Vec3) -> bool {
     a.x.total_cmp(&b.x)
         .then(a.y.total_cmp(&b.y))
         .then(a.z.total_cmp(&b.z))
@@ -130,7 +130,7 @@ fn less(a: Vec3, b: Vec3) -> bool {
 
 /// Signed volume `((x − p) × (y − p)) · (q − p)`: the side of line p→q that edge x→y passes.
 #[inline]
-fn orient(p: DVec3, q: DVec3, x: DVec3, y: DVec3) -> f64 {
+pub(crate) fn orient(p: DVec3, q: DVec3, x: DVec3, y: DVec3) -> f64 {
     (x - p).cross(y - p).dot(q - p)
 }
 
@@ -162,7 +162,7 @@ fn same_sign(w: [f64; 3]) -> bool {
 /// Line p→q against triangle (x, y, z) given its three edge orientations
 /// `[w_x, w_y, w_z]` (`w_x` from the edge opposite x): the barycentrics, if inside.
 #[inline]
-fn line_bary(w: [f64; 3]) -> Option<[f64; 3]> {
+pub(crate) fn line_bary(w: [f64; 3]) -> Option<[f64; 3]> {
     if !same_sign(w) {
         return None;
     }
@@ -176,7 +176,7 @@ fn line_bary(w: [f64; 3]) -> Option<[f64; 3]> {
 /// Parameter where segment p→q crosses the plane of (x, y, z), if it does (closed at both
 /// ends; `None` when the segment lies in the plane or the triangle is degenerate).
 #[inline]
-fn segment_plane(p: DVec3, q: DVec3, tri: [DVec3; 3]) -> Option<f64> {
+pub(crate) fn segment_plane(p: DVec3, q: DVec3, tri: [DVec3; 3]) -> Option<f64> {
     let vp = side(tri[0], tri[1], tri[2], p);
     let vq = side(tri[0], tri[1], tri[2], q);
     if (vp > 0.0 && vq > 0.0) || (vp < 0.0 && vq < 0.0) || (vp == 0.0 && vq == 0.0) {
@@ -215,23 +215,68 @@ pub fn edge_vs_swept(p: Vec3, q: Vec3, sweep: &SweptEdge) -> Option<EdgeCrossing
     })
 }
 
+/// The sweep's five quad edges (four sides and the diagonal) in f64, each as its
+/// canonically ordered endpoint pair and the sign that restores its direction, and the two
+/// triangles of the split: what [`edge_vs_swept`] computes per call, prepared once per query.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct SweepPairs {
+    /// `(a0,b0), (b0,b1), (b1,a0), (b1,a1), (a1,a0)`: `(first, second, sign)`.
+    pairs: [(DVec3, DVec3, f64); 5],
+    t0: [DVec3; 3],
+    t1: [DVec3; 3],
+}
+
+impl SweepPairs {
+    pub(crate) fn new(sw: &SweptEdge) -> Self {
+        let pair = |x: Vec3, y: Vec3| {
+            if less(y, x) {
+                (d(y), d(x), -1.0)
+            } else {
+                (d(x), d(y), 1.0)
+            }
+        };
+        Self {
+            pairs: [
+                pair(sw.a0, sw.b0),
+                pair(sw.b0, sw.b1),
+                pair(sw.b1, sw.a0),
+                pair(sw.b1, sw.a1),
+                pair(sw.a1, sw.a0),
+            ],
+            t0: [d(sw.a0), d(sw.b0), d(sw.b1)],
+            t1: [d(sw.a0), d(sw.b1), d(sw.a1)],
+        }
+    }
+
+    /// [`edge_orient`] of quad edge `k`, bit for bit (a sign of −1 negates exactly).
+    #[inline]
+    fn orient(&self, k: usize, p: DVec3, q: DVec3) -> f64 {
+        let (x, y, sign) = self.pairs[k];
+        sign * orient(p, q, x, y)
+    }
+}
+
 /// [`edge_vs_swept`] on canonically ordered endpoints: `(t, u, s)` in f64.
 fn edge_vs_swept_canonical(p: Vec3, q: Vec3, sw: &SweptEdge) -> Option<(f64, f64, f64)> {
-    let (dp, dq) = (d(p), d(q));
+    edge_vs_sweep_pairs(d(p), d(q), &SweepPairs::new(sw))
+}
+
+/// [`edge_vs_swept_canonical`] against a prepared sweep.
+#[inline]
+pub(crate) fn edge_vs_sweep_pairs(dp: DVec3, dq: DVec3, sw: &SweepPairs) -> Option<(f64, f64, f64)> {
     // The five edges of the split quad; the diagonal's orientation is shared exactly.
-    let e_a0b0 = edge_orient(dp, dq, sw.a0, sw.b0);
-    let e_b0b1 = edge_orient(dp, dq, sw.b0, sw.b1);
-    let e_b1a0 = edge_orient(dp, dq, sw.b1, sw.a0);
-    let e_b1a1 = edge_orient(dp, dq, sw.b1, sw.a1);
-    let e_a1a0 = edge_orient(dp, dq, sw.a1, sw.a0);
+    let e_a0b0 = sw.orient(0, dp, dq);
+    let e_b0b1 = sw.orient(1, dp, dq);
+    let e_b1a0 = sw.orient(2, dp, dq);
+    let e_b1a1 = sw.orient(3, dp, dq);
+    let e_a1a0 = sw.orient(4, dp, dq);
     // T0 = (a0, b0, b1): weights of a0, b0, b1 come from the opposite edges.
     // The diagonal is half-open: a zero diagonal weight belongs to T0 only.
-    if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0]) {
-        let tri = [d(sw.a0), d(sw.b0), d(sw.b1)];
-        if let Some(t) = segment_plane(dp, dq, tri) {
-            // (u, s) of a0, b0, b1 = (0, 0), (1, 0), (1, 1).
-            return Some((t, (w[1] + w[2]).clamp(0.0, 1.0), w[2].clamp(0.0, 1.0)));
-        }
+    if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0])
+        && let Some(t) = segment_plane(dp, dq, sw.t0)
+    {
+        // (u, s) of a0, b0, b1 = (0, 0), (1, 0), (1, 1).
+        return Some((t, (w[1] + w[2]).clamp(0.0, 1.0), w[2].clamp(0.0, 1.0)));
     }
     // T1 = (a0, b1, a1): the diagonal b1→a0 seen from T1 is a0→b1, value −e_b1a0.
     let w = [e_b1a1, e_a1a0, -e_b1a0];
@@ -239,8 +284,7 @@ fn edge_vs_swept_canonical(p: Vec3, q: Vec3, sw: &SweptEdge) -> Option<(f64, f64
         return None; // on the diagonal: owned by T0
     }
     let w = line_bary(w)?;
-    let tri = [d(sw.a0), d(sw.b1), d(sw.a1)];
-    let t = segment_plane(dp, dq, tri)?;
+    let t = segment_plane(dp, dq, sw.t1)?;
     // (u, s) of a0, b1, a1 = (0, 0), (1, 1), (0, 1).
     Some((t, w[1].clamp(0.0, 1.0), (w[1] + w[2]).clamp(0.0, 1.0)))
 }

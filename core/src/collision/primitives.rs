@@ -1,11 +1,12 @@
 //! The element sets a BVH can be built over (triangles, tetrahedra) and their exact tests
 //! against a swept active edge.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use super::bounds::BoundingVolume;
 use super::excluded::{ExcludedFeatures, triangle_flag_mask};
-use super::narrow::{SweptEdge, edge_vs_swept, segment_vs_triangle};
+use super::narrow::{SweepPairs, SweptEdge, d, edge_vs_swept, segment_vs_triangle};
+use super::narrow_batch::{NarrowScratch, Shape, primitive_hits};
 use super::query::SweptHit;
 
 /// Relative margin of the f32 prefilter: far above f32 rounding of the plane tests.
@@ -21,6 +22,11 @@ pub struct SweepTest {
     origin: [Vec3; 2],
     normal: [Vec3; 2],
     scale: [f32; 2],
+    /// The sweep's quad edges prepared for the exact edge tests.
+    pub(crate) pairs: SweepPairs,
+    /// The active edge at t, in f64.
+    pub(crate) a1: DVec3,
+    pub(crate) b1: DVec3,
 }
 
 impl SweepTest {
@@ -38,13 +44,16 @@ impl SweepTest {
             origin: [o0, o1],
             normal: [n0, n1],
             scale: [s0, s1],
+            pairs: SweepPairs::new(sweep),
+            a1: d(sweep.a1),
+            b1: d(sweep.b1),
         }
     }
 
     /// Side of `x` against both triangle planes: +1 / −1 when strictly beyond the margin,
     /// 0 when close (must be tested exactly).
     #[inline]
-    fn sides(&self, x: Vec3) -> [i8; 2] {
+    pub(crate) fn sides(&self, x: Vec3) -> [i8; 2] {
         let mut out = [0; 2];
         for k in 0..2 {
             let r = x - self.origin[k];
@@ -63,7 +72,7 @@ impl SweepTest {
 
     /// Whether an edge with endpoint sides `a`, `b` may cross the swept surface.
     #[inline]
-    fn edge_may_cross(a: [i8; 2], b: [i8; 2]) -> bool {
+    pub(crate) fn edge_may_cross(a: [i8; 2], b: [i8; 2]) -> bool {
         !(a[0] != 0 && a[0] == b[0] && a[1] != 0 && a[1] == b[1])
     }
 }
@@ -101,7 +110,29 @@ pub trait Primitives: Sync {
     fn excluded_mask(&self, i: usize, excluded: &ExcludedFeatures) -> u16;
     /// Appends the hits of `sweep` against slot `i`, skipping features in `mask`.
     fn swept_hits(&self, i: usize, positions: &[Vec3], mask: u16, test: &SweepTest, out: &mut Vec<SweptHit>);
+    /// Appends the hits of `test` against each of `slots` in order, with each slot's
+    /// excluded mask: the same hits, bit for bit and in the same order, as
+    /// [`Self::swept_hits`] on each slot. Implementations share the work of common edges
+    /// through `scratch` (the default just loops).
+    fn swept_hits_many(
+        &self,
+        slots: &[u32],
+        positions: &[Vec3],
+        excluded: &ExcludedFeatures,
+        test: &SweepTest,
+        scratch: &mut NarrowScratch,
+        out: &mut Vec<SweptHit>,
+    ) {
+        scratch.begin(0);
+        for &s in slots {
+            let i = s as usize;
+            self.swept_hits(i, positions, self.excluded_mask(i, excluded), test, out);
+        }
+    }
 }
+
+const TRI_SHAPE: Shape<3, 3, 1> = Shape::new(TRI_EDGES, [[0, 1, 2]]);
+const TET_SHAPE: Shape<4, 6, 4> = Shape::new(TET_EDGES, TET_FACES);
 
 /// Bounds of the four (padded) leaf nodes; empty if one is out of range of `positions`.
 #[inline]
@@ -166,6 +197,23 @@ impl Primitives for TriangleSet {
             });
         }
     }
+    fn swept_hits_many(
+        &self,
+        slots: &[u32],
+        positions: &[Vec3],
+        excluded: &ExcludedFeatures,
+        test: &SweepTest,
+        scratch: &mut NarrowScratch,
+        out: &mut Vec<SweptHit>,
+    ) {
+        scratch.begin(slots.len() * 3);
+        let nodes = self.raw_nodes();
+        for &s in slots {
+            let i = s as usize;
+            let mask = self.excluded_mask(i, excluded);
+            primitive_hits(&TRI_SHAPE, s, nodes[i], positions, mask, test, scratch, out);
+        }
+    }
 }
 
 impl Primitives for TetSet {
@@ -215,6 +263,24 @@ impl Primitives for TetSet {
                     pierce,
                 });
             }
+        }
+    }
+    fn swept_hits_many(
+        &self,
+        slots: &[u32],
+        positions: &[Vec3],
+        excluded: &ExcludedFeatures,
+        test: &SweepTest,
+        scratch: &mut NarrowScratch,
+        out: &mut Vec<SweptHit>,
+    ) {
+        scratch.begin(slots.len() * 6);
+        let nodes = self.raw_nodes();
+        let plain = excluded.is_empty();
+        for &s in slots {
+            let i = s as usize;
+            let mask = if plain { 0 } else { excluded.mask(s) };
+            primitive_hits(&TET_SHAPE, s, nodes[i], positions, mask, test, scratch, out);
         }
     }
 }

@@ -13,6 +13,7 @@ use super::bounds::BoundingVolume;
 use super::bvh::{Bvh, LEAF};
 use super::excluded::ExcludedFeatures;
 use super::narrow::{EdgeCrossing, FacePierce, SweptEdge};
+use super::narrow_batch::NarrowScratch;
 use super::primitives::{Primitives, SweepTest};
 use crate::ids::INVALID;
 
@@ -60,6 +61,10 @@ pub struct SweptQueryCounters {
     pub candidates: u32,
     /// Tree nodes whose bounds were tested.
     pub nodes_visited: u32,
+    /// Unique primitive edges among the primitives tested (each tested at most once).
+    pub unique_edges: u32,
+    /// Exact edge-vs-sweep tests run (unique edges the plane prefilter let through).
+    pub edge_tests: u32,
 }
 
 /// Per-tool scratch of [`swept_hits`]: the primitives hit last (tested first) and the
@@ -70,6 +75,9 @@ pub struct SweptQueryWorkspace {
     last_hit: Vec<u32>,
     warm_sorted: Vec<u32>,
     stack: Vec<[u32; 2]>,
+    /// Primitives to test, warm ones first.
+    candidates: Vec<u32>,
+    narrow: NarrowScratch,
     /// Counters of the last query.
     pub counters: SweptQueryCounters,
 }
@@ -183,17 +191,13 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
         return;
     }
     let prepared = SweepTest::new(sweep);
-    let test = |slot: u32, out: &mut Vec<SweptHit>| {
-        let i = slot as usize;
-        let mask = prims.excluded_mask(i, excluded);
-        prims.swept_hits(i, positions, mask, &prepared, out);
-    };
-    // Warm start: the primitives hit last time.
+    // Warm start: the primitives hit last time come first.
     ws.warm_sorted.clear();
+    ws.candidates.clear();
     for &slot in &ws.last_hit {
         if bvh.contains(slot) && prims.is_alive(slot as usize) {
             ws.warm_sorted.push(slot);
-            test(slot, out);
+            ws.candidates.push(slot);
         }
     }
     ws.counters.warm_tested = ws.warm_sorted.len() as u32;
@@ -203,16 +207,25 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
     let overlaps = |b: &B| {
         b.intersects_aabb(min, max) && (b.intersects_triangle(&tris[0]) || b.intersects_triangle(&tris[1]))
     };
-    let warm = &ws.warm_sorted;
-    let mut candidates = 0;
-    let visited = bvh.traverse(&mut ws.stack, overlaps, |slot| {
-        if warm.binary_search(&slot).is_err() && prims.is_alive(slot as usize) {
-            candidates += 1;
-            test(slot, out);
+    let SweptQueryWorkspace {
+        warm_sorted,
+        stack,
+        candidates,
+        narrow,
+        counters,
+        ..
+    } = ws;
+    let visited = bvh.traverse(stack, overlaps, |slot| {
+        if warm_sorted.binary_search(&slot).is_err() && prims.is_alive(slot as usize) {
+            candidates.push(slot);
         }
     });
-    ws.counters.candidates = candidates;
-    ws.counters.nodes_visited = visited;
+    counters.candidates = candidates.len() as u32 - counters.warm_tested;
+    counters.nodes_visited = visited;
+    // All candidates together: shared edges are tested once.
+    prims.swept_hits_many(candidates, positions, excluded, &prepared, narrow, out);
+    counters.unique_edges = narrow.unique_edges;
+    counters.edge_tests = narrow.edge_tests;
     ws.last_hit.clear();
     for h in out.iter() {
         let p = h.primitive();
