@@ -1,7 +1,8 @@
 //! Collision benches: BVH build, refit (1 and 2 threads), and one swept-edge query far
 //! from contact, near contact and during a cut, for AABB and sphere bounds, on tet blocks
 //! (105k and ~1M tets) and the real liver meshes in `/work/shared/data` (skipped when
-//! absent). A brute-force query (every primitive tested) is the naive baseline.
+//! absent). A brute-force query (every primitive tested) is the naive baseline; the cut
+//! query also runs cold (workspace cleared: no warm start) to measure what the warm start buys.
 //!
 //! `cargo bench -p incise-benches --bench collision -j2 -- --warm-up-time 1 --measurement-time 3`
 
@@ -100,16 +101,28 @@ fn bench_bound<B: BoundingVolume, P: Primitives>(
     for (kind, sweep) in sweeps(p, n) {
         let (mut ws, mut out) = (SweptQueryWorkspace::new(), Vec::new());
         swept_hits(&bvh, p, prims, &ex, &sweep, &mut ws, &mut out);
+        let c = ws.counters;
         eprintln!(
-            "{name}/{}/{kind}: {} hits, {} candidates, {} nodes visited",
+            "{name}/{}/{kind}: {} hits, {} candidates, {} nodes visited, {} unique edges, {} exact edge tests",
             B::NAME,
             out.len(),
-            ws.counters.candidates,
-            ws.counters.nodes_visited
+            c.candidates,
+            c.nodes_visited,
+            c.unique_edges,
+            c.edge_tests
         );
         g.bench_function(BenchmarkId::new("query", kind), |b| {
             b.iter(|| swept_hits(&bvh, p, prims, &ex, black_box(&sweep), &mut ws, &mut out))
         });
+        if kind == "cut" {
+            // The same query without the warm start (nothing hit last time).
+            g.bench_function(BenchmarkId::new("query_cold", kind), |b| {
+                b.iter(|| {
+                    ws.clear();
+                    swept_hits(&bvh, p, prims, &ex, black_box(&sweep), &mut ws, &mut out)
+                })
+            });
+        }
         if brute && kind == "cut" {
             g.bench_function("query_brute_force", |b| {
                 b.iter(|| swept_hits_brute_force(p, prims, &ex, black_box(&sweep), &mut out))

@@ -1,6 +1,7 @@
 //! The bounding volume hierarchy: a forest of binary subtrees under a small top tree.
 //!
-//! Each leaf holds one primitive (an element slot). The hierarchy is split into a top tree
+//! Each leaf holds up to [`LEAF_SIZE`] primitives (element slots), so a tree over `n`
+//! primitives has about `n / 2` nodes instead of `2n`. The hierarchy is split into a top tree
 //! whose leaves are subtrees, each with its own node columns, so that the parallel refit
 //! hands whole subtrees to threads without sharing a column (no `unsafe`), and a local
 //! insertion stays inside the subtree of the removed leaf.
@@ -10,8 +11,9 @@
 //! (`bvh_remove.rs`), validation (`bvh_validation.rs`), traversal (`query.rs`).
 //!
 //! # Invariants
-//! - Every live primitive slot has exactly one leaf, found through `leaf_of`; dead slots
-//!   have none (`[INVALID, INVALID]`).
+//! - Every live primitive slot is held by exactly one leaf, found through `leaf_of`; dead
+//!   slots have none (`[INVALID, INVALID]`). A leaf holds 1 to [`LEAF_SIZE`] slots, packed
+//!   at the front of its record.
 //! - Each node's bounds contain its children's bounds; a leaf's bounds contain its
 //!   primitive (after [`Bvh::refit`] or [`Bvh::finish_update`] for the current positions).
 //! - A top leaf's bounds contain its subtree's root bounds.
@@ -23,9 +25,38 @@
 use super::bounds::{Aabb, BoundingVolume};
 use crate::ids::INVALID;
 
-/// Flag of a leaf entry in `children[node][0]`; the low bits hold the payload (primitive
-/// slot in a subtree, subtree index in the top tree).
+/// Flag of a leaf entry in `children[node][0]`; the low bits hold the payload (leaf record
+/// in a subtree, subtree index in the top tree).
 pub(crate) const LEAF: u32 = 1 << 31;
+
+/// Most primitives one leaf holds.
+pub const LEAF_SIZE: usize = 4;
+
+/// The primitives of one subtree leaf: slots packed at the front (`INVALID` after), and a
+/// copy of each one's nodes (padded to 4), read by refits; `[INVALID; 4]` for a slot not
+/// yet refitted since its insertion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct Leaf {
+    pub slots: [u32; LEAF_SIZE],
+    pub nodes: [[u32; 4]; LEAF_SIZE],
+}
+
+impl Leaf {
+    pub const EMPTY: Self = Self {
+        slots: [INVALID; LEAF_SIZE],
+        nodes: [[INVALID; 4]; LEAF_SIZE],
+    };
+    /// Number of slots held.
+    #[inline]
+    pub fn len(&self) -> usize {
+        self.slots.iter().take_while(|&&s| s != INVALID).count()
+    }
+    /// The slots held.
+    #[inline]
+    pub fn held(&self) -> &[u32] {
+        &self.slots[..self.len()]
+    }
+}
 
 /// Parameters of a [`Bvh`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -54,9 +85,10 @@ pub(crate) struct Tree<B> {
     pub children: Vec<[u32; 2]>,
     /// `INVALID` for the root and for free nodes.
     pub parents: Vec<u32>,
-    /// Per leaf: a copy of its primitive's nodes (padded to 4), read by refits;
-    /// `[INVALID; 4]` for inner nodes and for leaves not yet refitted since insertion.
-    pub leaf_nodes: Vec<[u32; 4]>,
+    /// Leaf records, indexed by a subtree leaf's payload (unused by the top tree).
+    pub leaves: Vec<Leaf>,
+    /// Free leaf records.
+    pub free_leaves: Vec<u32>,
     /// Free node ids, reused by insertions.
     pub free: Vec<u32>,
     /// `INVALID` when the tree is empty.
@@ -74,7 +106,8 @@ impl<B: BoundingVolume> Tree<B> {
             bounds: Vec::new(),
             children: Vec::new(),
             parents: Vec::new(),
-            leaf_nodes: Vec::new(),
+            leaves: Vec::new(),
+            free_leaves: Vec::new(),
             free: Vec::new(),
             root: INVALID,
             post_order: Vec::new(),
@@ -100,22 +133,37 @@ impl<B: BoundingVolume> Tree<B> {
             self.bounds[i] = bounds;
             self.children[i] = children;
             self.parents[i] = parent;
-            self.leaf_nodes[i] = [INVALID; 4];
             n
         } else {
             self.bounds.push(bounds);
             self.children.push(children);
             self.parents.push(parent);
-            self.leaf_nodes.push([INVALID; 4]);
             (self.bounds.len() - 1) as u32
         }
     }
 
-    pub fn release(&mut self, node: u32) {
+    /// A subtree leaf node holding `leaf`.
+    pub fn alloc_leaf(&mut self, bounds: B, leaf: Leaf, parent: u32) -> u32 {
+        let id = if let Some(id) = self.free_leaves.pop() {
+            self.leaves[id as usize] = leaf;
+            id
+        } else {
+            self.leaves.push(leaf);
+            (self.leaves.len() - 1) as u32
+        };
+        self.alloc(bounds, [LEAF | id, INVALID], parent)
+    }
+
+    /// Frees `node` (and its leaf record when `leaf` and it is a leaf).
+    pub fn release(&mut self, node: u32, leaf: bool) {
         let i = node as usize;
+        if leaf && self.children[i][0] != INVALID && self.children[i][0] & LEAF != 0 {
+            let id = self.children[i][0] & !LEAF;
+            self.leaves[id as usize] = Leaf::EMPTY;
+            self.free_leaves.push(id);
+        }
         self.children[i] = [INVALID, INVALID];
         self.parents[i] = INVALID;
-        self.leaf_nodes[i] = [INVALID; 4];
         self.bounds[i] = B::empty();
         self.free.push(node);
     }
@@ -276,9 +324,12 @@ impl<B: BoundingVolume> Bvh<B> {
 
     /// Approximate heap bytes held.
     pub fn heap_bytes(&self) -> usize {
-        let per_node = size_of::<B>() + 8 + 4 + 16 + 4;
-        let tree =
-            |t: &Tree<B>| t.bounds.capacity() * per_node + (t.free.capacity() + t.dirty.capacity()) * 4;
+        let per_node = size_of::<B>() + 8 + 4 + 4;
+        let tree = |t: &Tree<B>| {
+            t.bounds.capacity() * per_node
+                + t.leaves.capacity() * size_of::<Leaf>()
+                + (t.free.capacity() + t.free_leaves.capacity() + t.dirty.capacity()) * 4
+        };
         tree(&self.top) + self.subtrees.iter().map(tree).sum::<usize>() + self.leaf_of.capacity() * 8
     }
 }

@@ -1,11 +1,11 @@
-//! Building a [`Bvh`]: top-down binned SAH (16 bins on the longest centroid axis), one
-//! primitive per leaf, subtrees built in parallel.
+//! Building a [`Bvh`]: top-down binned SAH (16 bins on the longest centroid axis), up to
+//! [`LEAF_SIZE`] primitives per leaf, subtrees built in parallel.
 
 use glam::Vec3;
 use rayon::prelude::*;
 
 use super::bounds::{Aabb, BoundingVolume};
-use super::bvh::{Bvh, BvhParameters, LEAF, Tree};
+use super::bvh::{Bvh, BvhParameters, LEAF, LEAF_SIZE, Leaf, Tree};
 use super::primitives::Primitives;
 use crate::ids::INVALID;
 use crate::mesh::{TetSet, TriangleSet};
@@ -108,7 +108,9 @@ impl<B: BoundingVolume> Bvh<B> {
         for (s, tree) in self.subtrees.iter().enumerate() {
             for (n, c) in tree.children.iter().enumerate() {
                 if c[0] != INVALID && c[0] & LEAF != 0 {
-                    self.leaf_of[(c[0] & !LEAF) as usize] = [s as u32, n as u32];
+                    for &slot in tree.leaves[(c[0] & !LEAF) as usize].held() {
+                        self.leaf_of[slot as usize] = [s as u32, n as u32];
+                    }
                 }
             }
         }
@@ -145,11 +147,11 @@ fn build_subtree<B: BoundingVolume, P: Primitives>(
     positions: &[Vec3],
 ) -> Tree<B> {
     let mut tree = Tree::empty();
-    let n = 2 * refs.len();
+    let n = 2 * refs.len().div_ceil(LEAF_SIZE) + 1;
     tree.bounds.reserve(n);
     tree.children.reserve(n);
     tree.parents.reserve(n);
-    tree.leaf_nodes.reserve(n);
+    tree.leaves.reserve(n / 2 + 1);
     if !refs.is_empty() {
         tree.root = build_node(&mut tree, refs, prims, positions, 0);
     }
@@ -167,15 +169,16 @@ fn build_node<B: BoundingVolume, P: Primitives>(
     positions: &[Vec3],
     depth: usize,
 ) -> u32 {
-    if refs.len() == 1 {
-        let slot = refs[0].slot;
-        let leaf = tree.alloc(
-            prims.bounds(slot as usize, positions),
-            [LEAF | slot, INVALID],
-            INVALID,
-        );
-        tree.leaf_nodes[leaf as usize] = prims.leaf_nodes(slot as usize);
-        return leaf;
+    if refs.len() <= LEAF_SIZE {
+        let mut leaf = Leaf::EMPTY;
+        let mut bounds = B::empty();
+        for (j, r) in refs.iter().enumerate() {
+            let slot = r.slot as usize;
+            leaf.slots[j] = r.slot;
+            leaf.nodes[j] = prims.leaf_nodes(slot);
+            bounds = bounds.merge(&prims.bounds(slot, positions));
+        }
+        return tree.alloc_leaf(bounds, leaf, INVALID);
     }
     let mid = split(refs, depth);
     let (l, r) = refs.split_at_mut(mid);

@@ -1,10 +1,10 @@
-//! Inserting a primitive's leaf into a [`Bvh`] locally: from where the last removal left
-//! its sibling (the removed leaf's parent's place), up until the node bounds the new
-//! primitive, then down by least enlargement. Ancestors grow at once (queries stay
+//! Inserting a primitive into a [`Bvh`] locally: from where the last removal left its leaf
+//! (or the removed leaf's sibling), up until the node bounds the new primitive, then down by
+//! least enlargement to a leaf, which takes it if it has room, else gets a new sibling leaf. Ancestors grow at once (queries stay
 //! correct); tightening is deferred to [`Bvh::finish_update`].
 
 use super::bounds::BoundingVolume;
-use super::bvh::{Bvh, LEAF, Tree};
+use super::bvh::{Bvh, LEAF, LEAF_SIZE, Leaf, Tree};
 use crate::ids::INVALID;
 
 /// Growth of `node`'s surface area if it had to hold `b`.
@@ -32,12 +32,16 @@ impl<B: BoundingVolume> Bvh<B> {
             INVALID
         };
         let t = &mut self.subtrees[s as usize];
-        let leaf = t.alloc(bounds, [LEAF | slot, INVALID], INVALID);
-        if t.root == INVALID {
+        let mut one = Leaf::EMPTY;
+        one.slots[0] = slot;
+        let held_by = if t.root == INVALID {
+            let leaf = t.alloc_leaf(bounds, one, INVALID);
             t.root = leaf;
+            t.order_stale = true;
+            leaf
         } else {
             let live = |n: u32| (n as usize) < t.children.len() && t.children[n as usize][0] != INVALID;
-            let mut n = if hint != INVALID && live(hint) && hint != leaf {
+            let mut n = if hint != INVALID && live(hint) {
                 hint
             } else {
                 t.root
@@ -53,20 +57,34 @@ impl<B: BoundingVolume> Bvh<B> {
                     r
                 };
             }
-            let p = t.parents[n as usize];
-            let inner = t.alloc(t.bounds[n as usize].merge(&bounds), [n, leaf], p);
-            t.replace_child(p, n, inner);
-            t.parents[n as usize] = inner;
-            t.parents[leaf as usize] = inner;
-            let mut a = p;
+            let id = t.payload(n) as usize;
+            let len = t.leaves[id].len();
+            let (held_by, grow_from) = if len < LEAF_SIZE {
+                // Room in the leaf: the slot joins it (its nodes are copied at the next refit).
+                t.leaves[id].slots[len] = slot;
+                t.leaves[id].nodes[len] = [INVALID; 4];
+                t.bounds[n as usize] = t.bounds[n as usize].merge(&bounds);
+                self.insert_hint = [s, n];
+                (n, t.parents[n as usize])
+            } else {
+                let p = t.parents[n as usize];
+                let leaf = t.alloc_leaf(bounds, one, INVALID);
+                let inner = t.alloc(t.bounds[n as usize].merge(&bounds), [n, leaf], p);
+                t.replace_child(p, n, inner);
+                t.parents[n as usize] = inner;
+                t.parents[leaf as usize] = inner;
+                t.order_stale = true;
+                self.insert_hint = [s, inner];
+                (leaf, p)
+            };
+            let mut a = grow_from;
             while a != INVALID {
                 t.bounds[a as usize] = t.bounds[a as usize].merge(&bounds);
                 a = t.parents[a as usize];
             }
-            self.insert_hint = [s, inner];
-        }
-        t.order_stale = true;
-        self.leaf_of[slot as usize] = [s, leaf];
+            held_by
+        };
+        self.leaf_of[slot as usize] = [s, held_by];
         // Grow the top tree's path to this subtree.
         let mut a = self.top_leaf[s as usize];
         while a != INVALID {

@@ -5,8 +5,8 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::bounds::BoundingVolume;
-use super::bvh::LEAF;
 use super::bvh::{Bvh, Tree};
+use super::bvh::{LEAF, LEAF_SIZE, Leaf};
 use super::primitives::{Primitives, bounds_of_nodes};
 use crate::ids::INVALID;
 
@@ -20,6 +20,27 @@ pub struct BvhUpdate {
     pub quality_ratio: Option<f64>,
 }
 
+/// The bounds of a leaf's primitives at `positions`, taking the copy of the nodes of slots
+/// inserted since the last refit.
+#[inline]
+fn leaf_bounds<B: BoundingVolume, P: Primitives>(leaf: &mut Leaf, positions: &[Vec3], prims: &P) -> B {
+    let mut b = B::empty();
+    for j in 0..LEAF_SIZE {
+        let slot = leaf.slots[j];
+        if slot == INVALID {
+            break;
+        }
+        if leaf.nodes[j][0] == INVALID {
+            if slot as usize >= prims.slot_count() {
+                continue;
+            }
+            leaf.nodes[j] = prims.leaf_nodes(slot as usize);
+        }
+        b = b.merge(&bounds_of_nodes(leaf.nodes[j], positions));
+    }
+    b
+}
+
 impl<B: BoundingVolume> Tree<B> {
     /// Recomputes every bound bottom-up: leaves from the primitives, nodes from children.
     fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
@@ -27,7 +48,7 @@ impl<B: BoundingVolume> Tree<B> {
         let Tree {
             bounds,
             children,
-            leaf_nodes,
+            leaves,
             post_order,
             dirty,
             ..
@@ -36,16 +57,7 @@ impl<B: BoundingVolume> Tree<B> {
             let n = n as usize;
             let [l, r] = children[n];
             bounds[n] = if l & LEAF != 0 {
-                if leaf_nodes[n][0] == INVALID {
-                    // Inserted since the last refit: take the copy of its nodes now.
-                    let slot = (l & !LEAF) as usize;
-                    if slot >= prims.slot_count() {
-                        bounds[n] = B::empty();
-                        continue;
-                    }
-                    leaf_nodes[n] = prims.leaf_nodes(slot);
-                }
-                bounds_of_nodes(leaf_nodes[n], positions)
+                leaf_bounds(&mut leaves[(l & !LEAF) as usize], positions, prims)
             } else {
                 bounds[l as usize].merge(&bounds[r as usize])
             };

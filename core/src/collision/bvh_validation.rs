@@ -43,6 +43,9 @@ pub enum BvhError {
     /// without [`Bvh::insert`]).
     #[error("the leaf of primitive {slot} holds stale node ids")]
     StaleLeafNodes { slot: u32 },
+    /// A leaf holds no primitive, or its slots are not packed at the front.
+    #[error("leaf node {node} of tree {tree} is empty or not packed")]
+    EmptyLeaf { tree: u32, node: u32 },
     /// Live node count disagrees with the reachable nodes (a leaked node).
     #[error("tree {tree} has {live} live nodes but {reached} reachable")]
     LeakedNodes { tree: u32, live: usize, reached: usize },
@@ -140,23 +143,38 @@ impl<B: BoundingVolume> Bvh<B> {
     pub fn check_well_formed<P: Primitives>(&self, positions: &[Vec3], prims: &P) -> Result<(), BvhError> {
         let mut held = vec![false; self.leaf_of.len().max(prims.slot_count())];
         for (s, t) in self.subtrees.iter().enumerate() {
-            t.check(s as u32, |node, slot| {
-                let i = slot as usize;
-                if !prims.is_alive(i) || i >= held.len() {
-                    return Err(BvhError::LeafOfDeadPrimitive { slot });
+            t.check(s as u32, |node, id| {
+                let Some(leaf) = t.leaves.get(id as usize) else {
+                    return Err(BvhError::ChildOutOfRange {
+                        tree: s as u32,
+                        node,
+                        child: id,
+                    });
+                };
+                if leaf.len() == 0 {
+                    return Err(BvhError::EmptyLeaf { tree: s as u32, node });
                 }
-                if held[i] || self.leaf_of.get(i) != Some(&[s as u32, node]) {
-                    return Err(BvhError::LeafIndexMismatch { slot });
-                }
-                held[i] = true;
-                let copy = t.leaf_nodes[node as usize];
-                if copy[0] != INVALID && copy != prims.leaf_nodes(i) {
-                    return Err(BvhError::StaleLeafNodes { slot });
+                if leaf.slots[leaf.len()..].iter().any(|&x| x != INVALID) {
+                    return Err(BvhError::EmptyLeaf { tree: s as u32, node });
                 }
                 let lb = &t.bounds[node as usize];
-                let pb: B = prims.bounds(i, positions);
-                if !lb.contains(&pb, tolerance(lb)) {
-                    return Err(BvhError::PrimitiveNotBounded { slot });
+                for (j, &slot) in leaf.held().iter().enumerate() {
+                    let i = slot as usize;
+                    if !prims.is_alive(i) || i >= held.len() {
+                        return Err(BvhError::LeafOfDeadPrimitive { slot });
+                    }
+                    if held[i] || self.leaf_of.get(i) != Some(&[s as u32, node]) {
+                        return Err(BvhError::LeafIndexMismatch { slot });
+                    }
+                    held[i] = true;
+                    let copy = leaf.nodes[j];
+                    if copy[0] != INVALID && copy != prims.leaf_nodes(i) {
+                        return Err(BvhError::StaleLeafNodes { slot });
+                    }
+                    let pb: B = prims.bounds(i, positions);
+                    if !lb.contains(&pb, tolerance(lb)) {
+                        return Err(BvhError::PrimitiveNotBounded { slot });
+                    }
                 }
                 Ok(())
             })?;

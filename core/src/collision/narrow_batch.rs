@@ -17,7 +17,9 @@
 use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
-use super::narrow::{EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, less, line_bary, orient, segment_plane};
+use super::narrow::{
+    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, less, line_bary, orient, segment_plane,
+};
 use super::primitives::SweepTest;
 use super::query::SweptHit;
 
@@ -104,12 +106,13 @@ impl NarrowScratch {
     }
 }
 
-/// For each face, the local edge of each of its directed sides `(f1,f2), (f2,f0), (f0,f1)`.
+/// For each face, the local edge of each of its directed sides `(f1,f2), (f2,f0), (f0,f1)`
+/// and whether the side runs against the edge's local direction.
 const fn face_edges<const E: usize, const F: usize>(
     edges: [[usize; 2]; E],
     faces: [[usize; 3]; F],
-) -> [[usize; 3]; F] {
-    let mut out = [[0; 3]; F];
+) -> [[(usize, bool); 3]; F] {
+    let mut out = [[(0, false); 3]; F];
     let mut f = 0;
     while f < F {
         let v = faces[f];
@@ -119,8 +122,10 @@ const fn face_edges<const E: usize, const F: usize>(
             let mut k = 0;
             while k < E {
                 let e = edges[k];
-                if (e[0] == sides[s][0] && e[1] == sides[s][1]) || (e[0] == sides[s][1] && e[1] == sides[s][0]) {
-                    out[f][s] = k;
+                if e[0] == sides[s][0] && e[1] == sides[s][1] {
+                    out[f][s] = (k, false);
+                } else if e[0] == sides[s][1] && e[1] == sides[s][0] {
+                    out[f][s] = (k, true);
                 }
                 k += 1;
             }
@@ -135,7 +140,7 @@ const fn face_edges<const E: usize, const F: usize>(
 pub(crate) struct Shape<const V: usize, const E: usize, const F: usize> {
     pub edges: [[usize; 2]; E],
     pub faces: [[usize; 3]; F],
-    face_edges: [[usize; 3]; F],
+    face_edges: [[(usize, bool); 3]; F],
 }
 
 impl<const V: usize, const E: usize, const F: usize> Shape<V, E, F> {
@@ -170,17 +175,35 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         }
     }
     let (a1, b1) = (test.a1, test.b1);
-    let sides = c.map(|x| test.sides(x));
-    // Per local edge: its table entry and whether its endpoints are in descending order.
+    let sides = c.map(|x| test.sides_fast(x));
+    // Early outs on the swept triangles' planes (conservative, with the prefilter's margin):
+    // an edge with both ends strictly on one side of both planes cannot cross; a primitive
+    // strictly on one side of T1's plane cannot meet the active edge a1→b1, which lies in it.
+    let mut may_cross = [false; E];
+    for (k, e) in shape.edges.iter().enumerate() {
+        may_cross[k] =
+            mask & ExcludedFeatures::edge_bit(k) == 0 && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]]);
+    }
+    let s1 = sides[0][1];
+    let faces_apart = s1 != 0 && sides.iter().all(|x| x[1] == s1);
+    if faces_apart && !may_cross.iter().any(|&m| m) {
+        return;
+    }
+    // Per local edge: its table entry and the order of its endpoints (`lt`: q < p, `gt`: p < q).
     let mut entry = [0usize; E];
     let mut lt = [false; E];
+    let mut gt = [false; E];
     for (k, e) in shape.edges.iter().enumerate() {
+        if faces_apart && !may_cross[k] {
+            continue;
+        }
         let (p, q) = (c[e[0]], c[e[1]]);
         lt[k] = less(q, p);
+        gt[k] = less(p, q);
         entry[k] = scratch.entry(nodes[e[0]], nodes[e[1]], p, q, lt[k], a1, b1);
     }
     for (k, e) in shape.edges.iter().enumerate() {
-        if mask & ExcludedFeatures::edge_bit(k) != 0 || !SweepTest::edge_may_cross(sides[e[0]], sides[e[1]]) {
+        if !may_cross[k] {
             continue;
         }
         let i = entry[k];
@@ -215,16 +238,21 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
             });
         }
     }
+    if faces_apart {
+        return;
+    }
     for (k, f) in shape.faces.iter().enumerate() {
         if mask & ExcludedFeatures::face_bit(k) != 0 {
             continue;
         }
-        // Orientation of directed side (x, y): the canonical value, negated when y < x.
-        let side = |s: usize, x: usize, y: usize| {
-            let o = scratch.entries[entry[shape.face_edges[k][s]]].face_orient;
-            if less(c[y], c[x]) { -o } else { o }
+        // Orientation of directed side (x, y) of edge j: the canonical value, negated when
+        // y < x (`lt` along the edge's direction, `gt` against it).
+        let side = |s: usize| {
+            let (j, rev) = shape.face_edges[k][s];
+            let o = scratch.entries[entry[j]].face_orient;
+            if (if rev { gt[j] } else { lt[j] }) { -o } else { o }
         };
-        let w = [side(0, f[1], f[2]), side(1, f[2], f[0]), side(2, f[0], f[1])];
+        let w = [side(0), side(1), side(2)];
         let Some(w) = line_bary(w) else {
             continue;
         };

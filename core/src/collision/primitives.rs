@@ -70,6 +70,21 @@ impl SweepTest {
         out
     }
 
+    /// [`Self::sides`] without a square root: the margin uses `|r|₁ ≥ |r|₂`, so it is at
+    /// least as wide (as conservative), and a point strictly beyond it is strictly beyond
+    /// the other.
+    #[inline]
+    pub(crate) fn sides_fast(&self, x: Vec3) -> [i8; 2] {
+        let mut out = [0; 2];
+        for k in 0..2 {
+            let r = x - self.origin[k];
+            let d = self.normal[k].dot(r);
+            let m = self.scale[k] * r.abs().element_sum() + f32::MIN_POSITIVE;
+            out[k] = (d > m) as i8 - (d < -m) as i8;
+        }
+        out
+    }
+
     /// Whether an edge with endpoint sides `a`, `b` may cross the swept surface.
     #[inline]
     pub(crate) fn edge_may_cross(a: [i8; 2], b: [i8; 2]) -> bool {
@@ -137,7 +152,11 @@ const TET_SHAPE: Shape<4, 6, 4> = Shape::new(TET_EDGES, TET_FACES);
 /// Bounds of the four (padded) leaf nodes; empty if one is out of range of `positions`.
 #[inline]
 pub(crate) fn bounds_of_nodes<B: BoundingVolume>(nodes: [u32; 4], positions: &[Vec3]) -> B {
-    corners(nodes, positions).map_or(B::empty(), |c| B::from_points(&c))
+    let top = nodes[0].max(nodes[1]).max(nodes[2].max(nodes[3])) as usize;
+    if top >= positions.len() {
+        return B::empty();
+    }
+    B::from_corners(&nodes.map(|n| positions[n as usize]))
 }
 
 #[inline]
@@ -158,7 +177,7 @@ impl Primitives for TriangleSet {
     }
     #[inline]
     fn bounds<B: BoundingVolume>(&self, i: usize, positions: &[Vec3]) -> B {
-        corners(self.raw_nodes()[i], positions).map_or(B::empty(), |c| B::from_points(&c))
+        bounds_of_nodes(self.leaf_nodes(i), positions)
     }
     fn leaf_nodes(&self, i: usize) -> [u32; 4] {
         let [a, b, c] = self.raw_nodes()[i];
@@ -225,7 +244,7 @@ impl Primitives for TetSet {
     }
     #[inline]
     fn bounds<B: BoundingVolume>(&self, i: usize, positions: &[Vec3]) -> B {
-        corners(self.raw_nodes()[i], positions).map_or(B::empty(), |c| B::from_points(&c))
+        bounds_of_nodes(self.leaf_nodes(i), positions)
     }
     fn leaf_nodes(&self, i: usize) -> [u32; 4] {
         self.raw_nodes()[i]

@@ -125,7 +125,9 @@ impl<B: BoundingVolume> Bvh<B> {
             if l & LEAF != 0 {
                 let payload = l & !LEAF;
                 if t != TOP {
-                    visit(payload);
+                    for &slot in tree.leaves[payload as usize].held() {
+                        visit(slot);
+                    }
                 } else if let Some(st) = self.subtrees.get(payload as usize)
                     && st.root != INVALID
                 {

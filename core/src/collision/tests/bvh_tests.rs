@@ -449,8 +449,11 @@ fn far_jumps_visit_only_primitives_near_the_swept_surface() {
         "{} nodes visited",
         ws.counters.nodes_visited
     );
-    // The same query again starts from the primitives hit, and finds the same set.
+    // The same query again starts from the primitives hit, tests the same primitives (the
+    // hit ones first, then their leaf mates the traversal reaches), and finds the same set.
     let first = sorted(out.clone());
+    let tested = ws.counters.candidates + ws.counters.warm_tested;
+    let hit_primitives = ws.last_hit().len() as u32;
     swept_hits(
         &bvh,
         &s.positions,
@@ -460,7 +463,8 @@ fn far_jumps_visit_only_primitives_near_the_swept_surface() {
         &mut ws,
         &mut out,
     );
-    assert!(ws.counters.warm_tested > 0 && ws.counters.candidates == 0);
+    assert_eq!(ws.counters.warm_tested, hit_primitives);
+    assert_eq!(ws.counters.candidates + ws.counters.warm_tested, tested);
     assert_eq!(sorted(out), first);
 }
 
