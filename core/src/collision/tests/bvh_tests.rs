@@ -603,3 +603,119 @@ fn an_element_replaced_in_place_is_reported_until_reinserted() {
     bvh.assert_well_formed(&m.positions, &tets);
     check_against_brute_force(&bvh, &m.positions, &tets, &ExcludedFeatures::new(), 50, 40);
 }
+
+/// Grid-aligned sweeps over the unit block (through nodes, along edges, in face planes) and
+/// random ones, as in `the_prefilter_never_drops_an_exact_hit`.
+fn block_sweep(rng: &mut ChaCha8Rng, k: usize, cells: usize) -> SweptEdge {
+    let g = cells as f32;
+    if k % 3 == 0 {
+        let x = rng.random_range(0..=cells) as f32 / g;
+        let y = rng.random_range(0..=cells) as f32 / g;
+        let dy = rng.random_range(0..=2) as f32 / g;
+        let dx = if k % 2 == 0 {
+            0.0
+        } else {
+            rng.random_range(0..=1) as f32 / g
+        };
+        SweptEdge::new(
+            Vec3::new(x, y, 1.2),
+            Vec3::new(x, y, -0.2),
+            Vec3::new(x + dx, y + dy, 1.2),
+            Vec3::new(x + dx, y + dy, -0.2),
+        )
+    } else {
+        random_sweep(rng, Vec3::ZERO, Vec3::ONE, k)
+    }
+}
+
+#[test]
+fn batched_narrow_phase_equals_the_per_primitive_path_with_duplicated_nodes_and_exclusions() {
+    // Every other tet gets its own copies of its nodes at the same positions (as a cut
+    // leaves them), so edges with equal endpoints have different node pairs; some tets
+    // exclude features of edges their neighbours share.
+    let m = procedural::tet_block(4, 1.0);
+    let mut positions = m.positions.clone();
+    let mut elements = m.tets.clone();
+    for (i, t) in elements.iter_mut().enumerate() {
+        if i % 2 == 1 {
+            for n in t.iter_mut() {
+                positions.push(positions[*n as usize]);
+                *n = (positions.len() - 1) as u32;
+            }
+        }
+    }
+    let tets = TetSet::from_elements(elements);
+    let bvh: Bvh = Bvh::build_tets(&positions, &tets);
+    bvh.assert_well_formed(&positions, &tets);
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    let mut ex = ExcludedFeatures::new();
+    for _ in 0..60 {
+        let slot = rng.random_range(0..tets.slot_count()) as u32;
+        ex.exclude_edge(slot, rng.random_range(0..6));
+    }
+    let none = ExcludedFeatures::new();
+    let (mut ws, mut got, mut want) = (SweptQueryWorkspace::new(), Vec::new(), Vec::new());
+    let mut hits = 0;
+    for k in 0..150 {
+        let sweep = block_sweep(&mut rng, k, 4);
+        for excluded in [&none, &ex] {
+            swept_hits(&bvh, &positions, &tets, excluded, &sweep, &mut ws, &mut got);
+            swept_hits_brute_force(&positions, &tets, excluded, &sweep, &mut want);
+            assert!(sorted(got.clone()) == sorted(want.clone()), "sweep {k}");
+        }
+        swept_hits(&bvh, &positions, &tets, &none, &sweep, &mut ws, &mut got);
+        assert!(
+            sorted(got.clone()) == sorted(unfiltered_hits(&positions, &tets, &sweep)),
+            "sweep {k}: the batched early outs dropped an exact hit"
+        );
+        hits += got.len();
+    }
+    assert!(hits > 1000, "{hits}");
+    // Shared edges are tested once: fewer exact tests than edge features tested.
+    let sweep = SweptEdge::new(
+        Vec3::new(-0.1, 0.5, 1.1),
+        Vec3::new(-0.1, 0.5, -0.1),
+        Vec3::new(1.1, 0.45, 1.1),
+        Vec3::new(1.1, 0.45, -0.1),
+    );
+    let plain = TetSet::from_elements(m.tets.clone());
+    let bvh: Bvh = Bvh::build_tets(&m.positions, &plain);
+    swept_hits(&bvh, &m.positions, &plain, &none, &sweep, &mut ws, &mut got);
+    let edge_hits = got.iter().filter(|h| matches!(h, SweptHit::Edge { .. })).count() as u32;
+    assert!(
+        ws.counters.edge_tests > 0 && ws.counters.edge_tests * 2 < edge_hits,
+        "{:?}",
+        ws.counters
+    );
+}
+
+#[test]
+fn batched_narrow_phase_equals_the_per_primitive_path_on_grid_aligned_sheet_sweeps() {
+    let s = procedural::sheet(5, 5, 1.0, 1.0);
+    let tris = tri_set(&s);
+    let bvh: Bvh = Bvh::build_triangles(&s.positions, &tris);
+    let mut rng = ChaCha8Rng::seed_from_u64(78);
+    let (mut ws, mut got, mut want) = (SweptQueryWorkspace::new(), Vec::new(), Vec::new());
+    let mut hits = 0;
+    for k in 0..150 {
+        // The sheet lies in z = 0: lift the blade so it ends in the sheet's plane sometimes.
+        let mut sweep = block_sweep(&mut rng, k, 5);
+        if k % 5 == 0 {
+            sweep.b0.z = 0.0;
+            sweep.b1.z = 0.0;
+        }
+        swept_hits(
+            &bvh,
+            &s.positions,
+            &tris,
+            &ExcludedFeatures::new(),
+            &sweep,
+            &mut ws,
+            &mut got,
+        );
+        swept_hits_brute_force(&s.positions, &tris, &ExcludedFeatures::new(), &sweep, &mut want);
+        assert!(sorted(got.clone()) == sorted(want.clone()), "sweep {k} {sweep:?}");
+        hits += got.len();
+    }
+    assert!(hits > 200, "{hits}");
+}
