@@ -5,7 +5,7 @@
 
 use std::fmt::Debug;
 
-use glam::{Vec3, Vec3A};
+use glam::Vec3;
 
 use super::proximity::closest_point_on_triangle;
 
@@ -22,12 +22,6 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
     fn is_empty(&self) -> bool;
     /// A volume bounding `points` (empty for no point).
     fn from_points(points: &[Vec3]) -> Self;
-    /// A volume bounding the four corners of a (padded) primitive, as
-    /// [`Self::from_points`] on them; the refit's hot path.
-    #[inline]
-    fn from_corners(corners: &[Vec3; 4]) -> Self {
-        Self::from_points(corners)
-    }
     /// A volume bounding both.
     fn merge(&self, other: &Self) -> Self;
     /// Whether `other` lies inside this, up to an absolute tolerance `tol`.
@@ -86,16 +80,6 @@ impl BoundingVolume for Aabb {
             b.grow(p);
         }
         b
-    }
-    #[inline]
-    fn from_corners(c: &[Vec3; 4]) -> Self {
-        // Min/max on 16-byte lanes; the same values as growing an empty box point by point.
-        let v = c.map(Vec3A::from);
-        let (lo, hi) = (
-            v[0].min(v[1]).min(v[2].min(v[3])),
-            v[0].max(v[1]).max(v[2].max(v[3])),
-        );
-        Self::new(lo.into(), hi.into())
     }
     #[inline]
     fn merge(&self, other: &Self) -> Self {

@@ -250,7 +250,8 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         let side = |s: usize| {
             let (j, rev) = shape.face_edges[k][s];
             let o = scratch.entries[entry[j]].face_orient;
-            if (if rev { gt[j] } else { lt[j] }) { -o } else { o }
+            let flip = if rev { gt[j] } else { lt[j] };
+            if flip { -o } else { o }
         };
         let w = [side(0), side(1), side(2)];
         let Some(w) = line_bary(w) else {

@@ -152,11 +152,7 @@ const TET_SHAPE: Shape<4, 6, 4> = Shape::new(TET_EDGES, TET_FACES);
 /// Bounds of the four (padded) leaf nodes; empty if one is out of range of `positions`.
 #[inline]
 pub(crate) fn bounds_of_nodes<B: BoundingVolume>(nodes: [u32; 4], positions: &[Vec3]) -> B {
-    let top = nodes[0].max(nodes[1]).max(nodes[2].max(nodes[3])) as usize;
-    if top >= positions.len() {
-        return B::empty();
-    }
-    B::from_corners(&nodes.map(|n| positions[n as usize]))
+    corners(nodes, positions).map_or(B::empty(), |c| B::from_points(&c))
 }
 
 #[inline]
@@ -177,7 +173,7 @@ impl Primitives for TriangleSet {
     }
     #[inline]
     fn bounds<B: BoundingVolume>(&self, i: usize, positions: &[Vec3]) -> B {
-        bounds_of_nodes(self.leaf_nodes(i), positions)
+        corners(self.raw_nodes()[i], positions).map_or(B::empty(), |c| B::from_points(&c))
     }
     fn leaf_nodes(&self, i: usize) -> [u32; 4] {
         let [a, b, c] = self.raw_nodes()[i];
@@ -244,7 +240,7 @@ impl Primitives for TetSet {
     }
     #[inline]
     fn bounds<B: BoundingVolume>(&self, i: usize, positions: &[Vec3]) -> B {
-        bounds_of_nodes(self.leaf_nodes(i), positions)
+        corners(self.raw_nodes()[i], positions).map_or(B::empty(), |c| B::from_points(&c))
     }
     fn leaf_nodes(&self, i: usize) -> [u32; 4] {
         self.raw_nodes()[i]

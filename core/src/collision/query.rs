@@ -192,7 +192,6 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
         ws.last_hit.clear();
         return;
     }
-    let prepared = SweepTest::new(sweep);
     // Warm start: the primitives hit last time come first.
     ws.warm_sorted.clear();
     ws.candidates.clear();
@@ -225,9 +224,12 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
     counters.candidates = candidates.len() as u32 - counters.warm_tested;
     counters.nodes_visited = visited;
     // All candidates together: shared edges are tested once.
-    prims.swept_hits_many(candidates, positions, excluded, &prepared, narrow, out);
-    counters.unique_edges = narrow.unique_edges;
-    counters.edge_tests = narrow.edge_tests;
+    if !candidates.is_empty() {
+        let prepared = SweepTest::new(sweep);
+        prims.swept_hits_many(candidates, positions, excluded, &prepared, narrow, out);
+        counters.unique_edges = narrow.unique_edges;
+        counters.edge_tests = narrow.edge_tests;
+    }
     ws.last_hit.clear();
     for h in out.iter() {
         let p = h.primitive();

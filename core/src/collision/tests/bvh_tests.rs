@@ -608,11 +608,11 @@ fn an_element_replaced_in_place_is_reported_until_reinserted() {
 /// random ones, as in `the_prefilter_never_drops_an_exact_hit`.
 fn block_sweep(rng: &mut ChaCha8Rng, k: usize, cells: usize) -> SweptEdge {
     let g = cells as f32;
-    if k % 3 == 0 {
+    if k.is_multiple_of(3) {
         let x = rng.random_range(0..=cells) as f32 / g;
         let y = rng.random_range(0..=cells) as f32 / g;
         let dy = rng.random_range(0..=2) as f32 / g;
-        let dx = if k % 2 == 0 {
+        let dx = if k.is_multiple_of(2) {
             0.0
         } else {
             rng.random_range(0..=1) as f32 / g
