@@ -363,7 +363,7 @@ fn bbox(p: &[Vec3]) -> (Vec3, Vec3) {
         })
 }
 
-fn mean_edge(obj: &DeformableObject) -> f32 {
+pub(super) fn mean_edge(obj: &DeformableObject) -> f32 {
     let r = obj.nodes().rest_positions();
     let e = obj.topology().edges();
     let sum: f64 = e

@@ -9,9 +9,13 @@
 //! - **dynamics**: one [`Pipeline::step`] (force accumulation and the integrator);
 //! - **BVH refit**: [`Bvh::refit`] of a tet BVH on the pipeline's pool (the refit a
 //!   volume cut needs every step);
-//! - **swept query**: [`swept_hits`] of a scalpel standing through the block (blade from
-//!   z = 1.1 to z = −0.1 at y = 0.5) advancing one cube width per step along x, with the
+//! - **swept query**: [`swept_hits`] of a scalpel standing through the mesh (blade from
+//!   10 % of the height above its bounding box to 10 % below, at the middle in y), from a
+//!   quarter of the box along x, advancing one mean edge length per step along x, with the
 //!   warm-start workspace a simulation keeps.
+//!
+//! `--mesh FILE` (a tet mesh) measures that mesh instead of the blocks, its bottom tenth
+//! (by z) fixed.
 //!
 //! Each is timed over `--steps` steps after two warm-up steps; the table gives medians.
 //! Memory per tet: the bytes of the object's columns and topology
@@ -22,12 +26,14 @@
 //! `a = b + s·c` over three `--triad-len` f32 arrays run on the same pool in the same run
 //! (best of 5).
 
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use glam::Vec3;
 use incise_core::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptQueryWorkspace, swept_hits};
 use incise_core::dynamics::{Integrator, IntegratorParameters};
+use incise_core::io::{MeshData, read_mesh};
 use incise_core::mesh::{DeformableObject, SpringMaterial, VolumeBuilder};
 use incise_core::pipeline::{Pipeline, Stage};
 use incise_core::scene::{Scene, procedural};
@@ -41,7 +47,9 @@ use crate::cmd::common::write_json;
 /// One block size at one thread count.
 #[derive(Clone, Debug, Serialize)]
 pub struct ScalingRow {
-    /// Cubes per side.
+    /// `block N` or the mesh file.
+    pub mesh: String,
+    /// Cubes per side (0 for a mesh file).
     pub n: usize,
     /// Tets.
     pub tets: usize,
@@ -118,10 +126,43 @@ fn block(n: usize, dt: f32) -> DeformableObject {
         .expect("a generated block is well formed");
     super::cutrun::scale_masses(&mut o, material, dt);
     o.fix_nodes_where(|p| p.z < 1e-6);
-    for (i, p) in o.nodes_mut().positions_mut().iter_mut().enumerate() {
-        p.z *= 1.01 + 1e-3 * (i % 5) as f32;
-    }
+    stretch(&mut o);
     o
+}
+
+/// A volume mesh from a file, set up as a block is (its bottom tenth by z fixed).
+fn file_object(path: &Path, dt: f32) -> Result<DeformableObject, Failure> {
+    let data = read_mesh(path).map_err(Failure::input)?;
+    let MeshData::Volume(m) = data else {
+        return Err(Failure::input(anyhow!(
+            "{}: --scaling --mesh needs a tetrahedral mesh",
+            path.display()
+        )));
+    };
+    let material = SpringMaterial::default();
+    let mut o = VolumeBuilder::new(m.positions, m.tets)
+        .density(1000.0)
+        .material(material)
+        .build()
+        .with_context(|| format!("{}: not a valid volume", path.display()))
+        .map_err(Failure::input)?;
+    super::cutrun::scale_masses(&mut o, material, dt);
+    let r = o.nodes().rest_positions();
+    let (lo, hi) = r
+        .iter()
+        .fold((f32::MAX, f32::MIN), |(a, b), p| (a.min(p.z), b.max(p.z)));
+    let floor = lo + 0.1 * (hi - lo);
+    o.fix_nodes_where(|p| p.z <= floor);
+    stretch(&mut o);
+    Ok(o)
+}
+
+/// Stretches every node 1–1.5 % along z about the lowest rest z, so springs carry force.
+fn stretch(o: &mut DeformableObject) {
+    let z0 = o.nodes().rest_positions().iter().fold(f32::MAX, |a, p| a.min(p.z));
+    for (i, p) in o.nodes_mut().positions_mut().iter_mut().enumerate() {
+        p.z = z0 + (p.z - z0) * (1.01 + 1e-3 * (i % 5) as f32);
+    }
 }
 
 /// Best-of-5 triad bandwidth (GiB/s) over three `len`-entry f32 arrays on `pool`.
@@ -192,11 +233,24 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         "triad",
         "%"
     );
-    for &n in &args.sizes {
+    let sources: Vec<(usize, Option<&Path>)> = match &args.mesh {
+        Some(p) => vec![(0, Some(p.as_path()))],
+        None => args.sizes.iter().map(|&n| (n, None)).collect(),
+    };
+    for (n, file) in sources {
         let r0 = rss().map_or(0, |r| r.0);
-        let obj = block(n, args.dt);
+        let obj = match file {
+            Some(p) => file_object(p, args.dt)?,
+            None => block(n, args.dt),
+        };
+        let label = file.map_or_else(|| format!("block {n}"), |p| p.display().to_string());
         let mut bvh: Bvh<Aabb> = Bvh::build_tets(obj.nodes().positions(), obj.tets().expect("a volume"));
         let r1 = rss().map_or(0, |r| r.0);
+        let (lo, hi) = obj.nodes().rest_positions().iter().fold(
+            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
+            |(a, b), &p| (a.min(p), b.max(p)),
+        );
+        let advance = super::cutrun::mean_edge(&obj);
         let tets = obj.tets().map_or(0, |t| t.len());
         let (nodes, springs) = (obj.nodes().len(), obj.springs().len());
         let object_bytes = obj.heap_bytes();
@@ -214,7 +268,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             let mut ws = SweptQueryWorkspace::new();
             let mut hits = Vec::new();
             let excluded = ExcludedFeatures::new();
-            let h = 1.0 / n as f32;
             for s in 0..args.steps + 2 {
                 let rep = pipeline
                     .step(&mut scene)
@@ -225,13 +278,15 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 let t = Instant::now();
                 bvh.refit(obj.nodes().positions(), tets_set, Some(pipeline.pool()));
                 let refit = t.elapsed();
-                let x0 = (0.25 + s as f32 * h).min(0.95);
-                let x1 = (x0 + h).min(1.0);
+                let x0 = (lo.x + 0.25 * (hi.x - lo.x) + s as f32 * advance).min(hi.x);
+                let x1 = x0 + advance;
+                let (y, dz) = (0.5 * (lo.y + hi.y), 0.1 * (hi.z - lo.z));
+                let (top, bottom) = (hi.z + dz, lo.z - dz);
                 let sweep = SweptEdge::new(
-                    Vec3::new(x0, 0.5, 1.1),
-                    Vec3::new(x0, 0.5, -0.1),
-                    Vec3::new(x1, 0.5, 1.1),
-                    Vec3::new(x1, 0.5, -0.1),
+                    Vec3::new(x0, y, top),
+                    Vec3::new(x0, y, bottom),
+                    Vec3::new(x1, y, top),
+                    Vec3::new(x1, y, bottom),
                 );
                 let t = Instant::now();
                 swept_hits(&bvh, obj.nodes().positions(), tets_set, &excluded, &sweep, &mut ws, &mut hits);
@@ -252,6 +307,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             let dyn_gib = sb as f64 / (dynamics_ms * 1e-3) / (1u64 << 30) as f64;
             let triad_gib = triad(pipeline.pool(), args.triad_len);
             let row = ScalingRow {
+                mesh: label.clone(),
                 n,
                 tets,
                 nodes,
