@@ -40,7 +40,7 @@ use incise_tools::scene_file::{LoadedScene, ToolSpec, build_object};
 use incise_tools::sim::{Pose, Simulation};
 use serde::Serialize;
 
-use super::{Args, Kind, plot, supported};
+use super::{Args, Kind, cpu_seconds, plot, supported};
 use crate::Failure;
 use crate::cmd::common::write_json;
 
@@ -145,6 +145,11 @@ pub struct Report {
     pub setup_ms: std::collections::BTreeMap<String, f64>,
     /// Interaction loops run.
     pub loops: usize,
+    /// Wall time of all the interaction loops (s).
+    pub wall_seconds: f64,
+    /// CPU time (user + system, all threads) the process used over those loops (s; 10 ms
+    /// resolution; NaN where `/proc` is missing): the share of a core the run got.
+    pub cpu_seconds: f64,
     /// Re-meshing the records still open after the stroke (ms).
     pub finish_ms: f64,
     /// Primitives cut permanently, in all.
@@ -270,6 +275,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     setup.insert("simulation".to_owned(), ms(t));
 
     let bar = progress(args.quiet, poses.len() as u64);
+    let (wall0, cpu0) = (Instant::now(), cpu_seconds());
     let mut per_loop = Vec::with_capacity(poses.len());
     let mut before: Vec<Vec3> = Vec::new();
     for pose in &poses {
@@ -306,6 +312,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     if let Some(b) = bar {
         b.finish_and_clear();
     }
+    let wall_seconds = wall0.elapsed().as_secs_f64();
+    let cpu_seconds = match (cpu0, cpu_seconds()) {
+        (Some(a), Some(b)) => b - a,
+        _ => f64::NAN,
+    };
     let t = Instant::now();
     sim.finish();
     let finish_ms = ms(t);
@@ -329,6 +340,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         blade_length,
         setup_ms: setup,
         loops: per_loop.len(),
+        wall_seconds,
+        cpu_seconds,
         finish_ms,
         primitives_cut: tot.primitives_cut,
         primitives_created: tot.primitives_created,
@@ -577,5 +590,11 @@ fn print_table(r: &Report) {
     println!(
         "cut {} primitives -> {} created, {} nodes created, {} skipped, {} failed; finish {:.2} ms",
         r.primitives_cut, r.primitives_created, r.nodes_created, r.skipped_cases, r.failed_remeshes, r.finish_ms
+    );
+    println!(
+        "the loops took {:.2} s wall, {:.2} s CPU ({:.0} % of one core)",
+        r.wall_seconds,
+        r.cpu_seconds,
+        100.0 * r.cpu_seconds / r.wall_seconds
     );
 }

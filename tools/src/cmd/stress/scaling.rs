@@ -40,7 +40,7 @@ use incise_core::scene::{Scene, procedural};
 use rayon::prelude::*;
 use serde::Serialize;
 
-use super::{Args, plot, rss};
+use super::{Args, cpu_seconds, plot, rss};
 use crate::Failure;
 use crate::cmd::common::write_json;
 
@@ -87,6 +87,9 @@ pub struct ScalingRow {
     pub triad_gib_s: f64,
     /// `dynamics_gib_s / triad_gib_s`.
     pub fraction_of_triad: f64,
+    /// CPU seconds over wall seconds of the timed steps (all threads; 10 ms resolution):
+    /// how many cores the row got on a shared machine.
+    pub cores_used: f64,
 }
 
 /// The JSON report of the scaling mode.
@@ -216,7 +219,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         args.steps
     );
     println!(
-        "{:>9} {:>8} {:>9} {:>3} | {:>9} {:>8} {:>8} {:>9} {:>8} | {:>6} {:>5} {:>6} | {:>7} {:>7} {:>5}",
+        "{:>9} {:>8} {:>9} {:>3} | {:>9} {:>8} {:>8} {:>9} {:>8} | {:>6} {:>5} {:>6} | {:>7} {:>7} {:>5} | {:>5}",
         "tets",
         "nodes",
         "springs",
@@ -231,7 +234,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         "rss B",
         "dyn GiB",
         "triad",
-        "%"
+        "%",
+        "cores"
     );
     let sources: Vec<(usize, Option<&Path>)> = match &args.mesh {
         Some(p) => vec![(0, Some(p.as_path()))],
@@ -268,7 +272,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             let mut ws = SweptQueryWorkspace::new();
             let mut hits = Vec::new();
             let excluded = ExcludedFeatures::new();
+            let (mut wall, mut cpu) = (Duration::ZERO, 0.0);
             for s in 0..args.steps + 2 {
+                if s == 2 {
+                    wall = Duration::ZERO;
+                    cpu = -cpu_seconds().unwrap_or(f64::NAN);
+                }
+                let ts = Instant::now();
                 let rep = pipeline
                     .step(&mut scene)
                     .context("the dynamics rejected a step")
@@ -291,6 +301,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 let t = Instant::now();
                 swept_hits(&bvh, obj.nodes().positions(), tets_set, &excluded, &sweep, &mut ws, &mut hits);
                 let query = t.elapsed();
+                wall += ts.elapsed();
                 if s >= 2 {
                     dyn_t.push(rep.stage_durations[Stage::Dynamics as usize]);
                     refit_t.push(refit);
@@ -298,6 +309,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                     hits_n.push(hits.len());
                 }
             }
+            cpu += cpu_seconds().unwrap_or(f64::NAN);
             hits_n.sort_unstable();
             let dynamics_ms = median(&mut dyn_t);
             let refit_ms = median(&mut refit_t);
@@ -327,9 +339,10 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 dynamics_gib_s: dyn_gib,
                 triad_gib_s: triad_gib,
                 fraction_of_triad: dyn_gib / triad_gib,
+                cores_used: cpu / wall.as_secs_f64(),
             };
             println!(
-                "{:>9} {:>8} {:>9} {:>3} | {:>9.3} {:>8.3} {:>8.4} {:>9.3} {:>8.1} | {:>6.0} {:>5.0} {:>6.0} | {:>7.2} {:>7.2} {:>4.0}%",
+                "{:>9} {:>8} {:>9} {:>3} | {:>9.3} {:>8.3} {:>8.4} {:>9.3} {:>8.1} | {:>6.0} {:>5.0} {:>6.0} | {:>7.2} {:>7.2} {:>4.0}% | {:>5.2}",
                 row.tets,
                 row.nodes,
                 row.springs,
@@ -344,7 +357,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                 row.rss_bytes_per_tet,
                 row.dynamics_gib_s,
                 row.triad_gib_s,
-                100.0 * row.fraction_of_triad
+                100.0 * row.fraction_of_triad,
+                row.cores_used
             );
             rows.push(row);
         }
