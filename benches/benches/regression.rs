@@ -142,7 +142,15 @@ fn regression(c: &mut Criterion) {
         g.bench_function("swept_query_liver_cold", |b| {
             b.iter(|| {
                 let mut ws = SweptQueryWorkspace::new();
-                swept_hits(&bvh, o.nodes().positions(), o.triangles(), &excluded, &sweep, &mut ws, &mut hits);
+                swept_hits(
+                    &bvh,
+                    o.nodes().positions(),
+                    o.triangles(),
+                    &excluded,
+                    &sweep,
+                    &mut ws,
+                    &mut hits,
+                );
                 hits.len()
             })
         });

@@ -12,7 +12,10 @@ fn incise() -> Command {
 }
 
 fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap().to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -41,7 +44,8 @@ fn stress(extra: &[&str], json: &Path) -> Value {
 }
 
 fn f(v: &Value, k: &str) -> f64 {
-    v[k].as_f64().unwrap_or_else(|| panic!("{k} is not a number: {v}"))
+    v[k].as_f64()
+        .unwrap_or_else(|| panic!("{k} is not a number: {v}"))
 }
 
 #[test]
@@ -78,7 +82,10 @@ fn surface_rows_follow_the_paper_and_the_report_is_consistent() {
     // The loop's wall time encloses every stage timed inside it.
     for l in loops {
         let inner = f(l, "dynamics_ms") + f(l, "collision_ms") + f(l, "cut_ms") + f(l, "force_ms");
-        assert!(f(l, "loop_ms") + 1e-6 >= inner, "loop {l} shorter than its stages");
+        assert!(
+            f(l, "loop_ms") + 1e-6 >= inner,
+            "loop {l} shorter than its stages"
+        );
     }
     // Running counts never decrease.
     for w in loops.windows(2) {
@@ -89,7 +96,10 @@ fn surface_rows_follow_the_paper_and_the_report_is_consistent() {
     let ms: Vec<u64> = rows.iter().map(|r| r["milestone"].as_u64().unwrap()).collect();
     assert_eq!(&ms[..3], &[0, 1, 25]);
     for r in rows {
-        let (m, step) = (r["milestone"].as_u64().unwrap(), r["step"].as_u64().unwrap() as usize);
+        let (m, step) = (
+            r["milestone"].as_u64().unwrap(),
+            r["step"].as_u64().unwrap() as usize,
+        );
         assert!(r["primitives_cut"].as_u64().unwrap() >= m);
         assert_eq!(loops[step]["primitives_cut"], r["primitives_cut"]);
         if step > 0 {
@@ -172,7 +182,10 @@ fn scaling_mode_reports_every_size_and_thread_count() {
         assert!(f(r, "object_bytes_per_tet") > 0.0);
         assert!(f(r, "bvh_bytes_per_tet") > 0.0);
         assert!(f(r, "triad_gib_s") > 0.0);
-        assert!(r["query_hits"].as_u64().unwrap() > 0, "the blade stands in the block");
+        assert!(
+            r["query_hits"].as_u64().unwrap() > 0,
+            "the blade stands in the block"
+        );
         let springs = r["springs"].as_u64().unwrap();
         assert_eq!(
             r["step_bytes"].as_u64().unwrap(),
@@ -199,7 +212,12 @@ fn what_this_build_cannot_do_and_bad_input_exit_2() {
     ];
     for c in cases {
         let out = incise().arg("stress").args(&c).output().unwrap();
-        assert_eq!(out.status.code(), Some(2), "{c:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{c:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         assert!(!out.stderr.is_empty(), "{c:?}: no message");
     }
 }

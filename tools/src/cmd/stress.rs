@@ -124,7 +124,10 @@ pub struct Args {
 /// Runs `incise stress`.
 pub fn run(args: Args) -> Result<(), Failure> {
     if !(1..=256).contains(&args.threads) {
-        return Err(Failure::input(anyhow!("--threads {} must be in 1..=256", args.threads)));
+        return Err(Failure::input(anyhow!(
+            "--threads {} must be in 1..=256",
+            args.threads
+        )));
     }
     if args.scaling {
         return scaling::run(&args);

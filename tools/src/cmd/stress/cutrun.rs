@@ -179,27 +179,48 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             if !(1..=200).contains(&n) {
                 return Err(Failure::input(anyhow!("--block {n} must be in 1..=200")));
             }
-            (MeshData::Volume(procedural::tet_block(n, 1.0)), format!("block {n}"))
+            (
+                MeshData::Volume(procedural::tet_block(n, 1.0)),
+                format!("block {n}"),
+            )
         }
-        _ => return Err(Failure::input(anyhow!("give --mesh FILE or --block N (or --scaling)"))),
+        _ => {
+            return Err(Failure::input(anyhow!(
+                "give --mesh FILE or --block N (or --scaling)"
+            )));
+        }
     };
-    let kind = args.kind.unwrap_or(if data.is_volume() { Kind::Volume } else { Kind::Surface });
+    let kind = args.kind.unwrap_or(if data.is_volume() {
+        Kind::Volume
+    } else {
+        Kind::Surface
+    });
     match (data.is_volume(), kind) {
         (true, Kind::Surface | Kind::Layered) => {
-            return Err(Failure::input(anyhow!("{source}: a tetrahedral mesh cannot be cut as a surface")));
+            return Err(Failure::input(anyhow!(
+                "{source}: a tetrahedral mesh cannot be cut as a surface"
+            )));
         }
         (false, Kind::Volume) => {
-            return Err(Failure::input(anyhow!("{source}: a triangle mesh cannot be cut as a volume")));
+            return Err(Failure::input(anyhow!(
+                "{source}: a triangle mesh cannot be cut as a volume"
+            )));
         }
         _ => {}
     }
     supported(kind, args.tool)?;
-    let integrator: Integrator = args.integrator.parse().map_err(|e| Failure::input(anyhow!("{e}")))?;
+    let integrator: Integrator = args
+        .integrator
+        .parse()
+        .map_err(|e| Failure::input(anyhow!("{e}")))?;
     if !(args.dt.is_finite() && args.dt > 0.0) {
         return Err(Failure::input(anyhow!("--dt {} must be finite and > 0", args.dt)));
     }
     if !(args.advance.is_finite() && args.advance > 0.0 && args.advance <= 10.0) {
-        return Err(Failure::input(anyhow!("--advance {} must be in (0, 10]", args.advance)));
+        return Err(Failure::input(anyhow!(
+            "--advance {} must be in (0, 10]",
+            args.advance
+        )));
     }
     let stroke = match &args.path {
         Some(p) => Some(read_poses(p).map_err(Failure::input)?),
@@ -291,7 +312,8 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         let loop_ms = ms(t);
         let tot = sim.totals();
         let p = sim.scene().objects()[0].nodes().positions();
-        let moved = p.iter().zip(&before).filter(|(a, b)| a != b).count() + p.len().saturating_sub(before.len());
+        let moved =
+            p.iter().zip(&before).filter(|(a, b)| a != b).count() + p.len().saturating_sub(before.len());
         let f = sim.force(0).unwrap_or_default();
         per_loop.push(LoopSample {
             loop_ms,
@@ -422,7 +444,10 @@ fn read_poses(path: &Path) -> anyhow::Result<Vec<Pose>> {
             let q = Quat::from_array(s.orientation);
             let p = Vec3::from_array(s.position);
             if !(p.is_finite() && q.is_finite() && (q.length() - 1.0).abs() <= 1e-3) {
-                anyhow::bail!("{}: sample {i}: not a finite pose with a unit quaternion", path.display());
+                anyhow::bail!(
+                    "{}: sample {i}: not a finite pose with a unit quaternion",
+                    path.display()
+                );
             }
             Ok(Pose {
                 position: p,
@@ -438,7 +463,9 @@ fn subdivide(poses: &[Pose], blade: f32, step: f32) -> Vec<Pose> {
     let mut out = vec![poses[0]];
     for w in poses.windows(2) {
         let (a, b) = (w[0], w[1]);
-        let travel = (b.position - a.position).length().max((tip(&b) - tip(&a)).length());
+        let travel = (b.position - a.position)
+            .length()
+            .max((tip(&b) - tip(&a)).length());
         let n = ((travel / step.max(1e-12)).ceil() as usize).clamp(1, 100_000);
         for k in 1..=n {
             let s = k as f32 / n as f32;
@@ -456,7 +483,9 @@ fn progress(quiet: bool, len: u64) -> Option<indicatif::ProgressBar> {
         return None;
     }
     let bar = indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::stderr());
-    if let Ok(style) = indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} loops, {msg} [{elapsed}]") {
+    if let Ok(style) =
+        indicatif::ProgressStyle::with_template("{bar:40} {pos}/{len} loops, {msg} [{elapsed}]")
+    {
         bar.set_style(style);
     }
     Some(bar)
@@ -556,7 +585,16 @@ fn print_table(r: &Report) {
     );
     println!(
         "{:>6} {:>8} {:>9} {:>9} | {:>10} {:>8} | {:>10} | {:>10} {:>10} {:>8}",
-        "cut", "created", "loop ms", "mean ms", "object ms", "nodes", "detect ms", "respond ms", "cut ms", "order ms"
+        "cut",
+        "created",
+        "loop ms",
+        "mean ms",
+        "object ms",
+        "nodes",
+        "detect ms",
+        "respond ms",
+        "cut ms",
+        "order ms"
     );
     for row in &r.rows {
         println!(
@@ -589,7 +627,12 @@ fn print_table(r: &Report) {
     );
     println!(
         "cut {} primitives -> {} created, {} nodes created, {} skipped, {} failed; finish {:.2} ms",
-        r.primitives_cut, r.primitives_created, r.nodes_created, r.skipped_cases, r.failed_remeshes, r.finish_ms
+        r.primitives_cut,
+        r.primitives_created,
+        r.nodes_created,
+        r.skipped_cases,
+        r.failed_remeshes,
+        r.finish_ms
     );
     println!(
         "the loops took {:.2} s wall, {:.2} s CPU ({:.0} % of one core)",

@@ -111,7 +111,11 @@ fn draw_into(
 ) -> anyhow::Result<()> {
     let ys = series.iter().flat_map(|s| s.1.iter().map(|p| p.1));
     let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), y| (a.min(y), b.max(y)));
-    let (y0, y1) = if y0 <= y1 { (y0 / 2.0, y1 * 2.0) } else { (1e-3, 1.0) };
+    let (y0, y1) = if y0 <= y1 {
+        (y0 / 2.0, y1 * 2.0)
+    } else {
+        (1e-3, 1.0)
+    };
     let root = BitMapBackend::with_buffer(buffer, (W, H)).into_drawing_area();
     root.fill(&WHITE)?;
     let mut builder = ChartBuilder::on(&root);
@@ -159,7 +163,10 @@ where
     for (i, (name, pts)) in series.iter().enumerate() {
         let color = COLORS[i % COLORS.len()];
         let dashed = i >= COLORS.len();
-        let s = chart.draw_series(LineSeries::new(pts.clone(), color.stroke_width(if dashed { 1 } else { 2 })))?;
+        let s = chart.draw_series(LineSeries::new(
+            pts.clone(),
+            color.stroke_width(if dashed { 1 } else { 2 }),
+        ))?;
         if text {
             s.label(name.as_str())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));

@@ -162,7 +162,11 @@ fn file_object(path: &Path, dt: f32) -> Result<DeformableObject, Failure> {
 
 /// Stretches every node 1–1.5 % along z about the lowest rest z, so springs carry force.
 fn stretch(o: &mut DeformableObject) {
-    let z0 = o.nodes().rest_positions().iter().fold(f32::MAX, |a, p| a.min(p.z));
+    let z0 = o
+        .nodes()
+        .rest_positions()
+        .iter()
+        .fold(f32::MAX, |a, p| a.min(p.z));
     for (i, p) in o.nodes_mut().positions_mut().iter_mut().enumerate() {
         p.z = z0 + (p.z - z0) * (1.01 + 1e-3 * (i % 5) as f32);
     }
@@ -195,18 +199,29 @@ fn triad(pool: &rayon::ThreadPool, len: usize) -> f64 {
 
 /// Runs the scaling mode.
 pub fn run(args: &Args) -> Result<(), Failure> {
-    let integrator: Integrator = args.integrator.parse().map_err(|e| Failure::input(anyhow!("{e}")))?;
+    let integrator: Integrator = args
+        .integrator
+        .parse()
+        .map_err(|e| Failure::input(anyhow!("{e}")))?;
     if args.sizes.is_empty() || args.sizes.iter().any(|&n| !(1..=120).contains(&n)) {
         return Err(Failure::input(anyhow!("--sizes: each N must be in 1..=120")));
     }
     if args.thread_counts.is_empty() || args.thread_counts.iter().any(|&t| !(1..=256).contains(&t)) {
-        return Err(Failure::input(anyhow!("--thread-counts: each must be in 1..=256")));
+        return Err(Failure::input(anyhow!(
+            "--thread-counts: each must be in 1..=256"
+        )));
     }
     if !(1..=100_000).contains(&args.steps) {
-        return Err(Failure::input(anyhow!("--steps {} must be in 1..=100000", args.steps)));
+        return Err(Failure::input(anyhow!(
+            "--steps {} must be in 1..=100000",
+            args.steps
+        )));
     }
     if !(1 << 16..=1 << 30).contains(&args.triad_len) {
-        return Err(Failure::input(anyhow!("--triad-len {} must be in 2^16..=2^30", args.triad_len)));
+        return Err(Failure::input(anyhow!(
+            "--triad-len {} must be in 2^16..=2^30",
+            args.triad_len
+        )));
     }
     if !(args.dt.is_finite() && args.dt > 0.0) {
         return Err(Failure::input(anyhow!("--dt {} must be finite and > 0", args.dt)));
@@ -250,10 +265,13 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         let label = file.map_or_else(|| format!("block {n}"), |p| p.display().to_string());
         let mut bvh: Bvh<Aabb> = Bvh::build_tets(obj.nodes().positions(), obj.tets().expect("a volume"));
         let r1 = rss().map_or(0, |r| r.0);
-        let (lo, hi) = obj.nodes().rest_positions().iter().fold(
-            (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)),
-            |(a, b), &p| (a.min(p), b.max(p)),
-        );
+        let (lo, hi) = obj
+            .nodes()
+            .rest_positions()
+            .iter()
+            .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(a, b), &p| {
+                (a.min(p), b.max(p))
+            });
         let advance = super::cutrun::mean_edge(&obj);
         let tets = obj.tets().map_or(0, |t| t.len());
         let (nodes, springs) = (obj.nodes().len(), obj.springs().len());
@@ -299,7 +317,15 @@ pub fn run(args: &Args) -> Result<(), Failure> {
                     Vec3::new(x1, y, bottom),
                 );
                 let t = Instant::now();
-                swept_hits(&bvh, obj.nodes().positions(), tets_set, &excluded, &sweep, &mut ws, &mut hits);
+                swept_hits(
+                    &bvh,
+                    obj.nodes().positions(),
+                    tets_set,
+                    &excluded,
+                    &sweep,
+                    &mut ws,
+                    &mut hits,
+                );
                 let query = t.elapsed();
                 wall += ts.elapsed();
                 if s >= 2 {
