@@ -62,8 +62,9 @@ fn liver() -> DeformableObject {
 /// A 40×40-quad sheet cut by one oblique scalpel stroke, as `incise stress` scripts it.
 fn sheet_simulation() -> (Simulation, Vec<Pose>) {
     let m = procedural::sheet(40, 40, 1.0, 1.0);
+    // Density 1000: node masses of about 0.6, so ω·dt ≈ 0.03 at k = 100, dt = 1 ms.
     let mut o = SurfaceBuilder::new(m.positions, m.triangles)
-        .density(1.0)
+        .density(1000.0)
         .material(SpringMaterial::default())
         .build()
         .unwrap();
