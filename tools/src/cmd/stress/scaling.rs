@@ -11,8 +11,9 @@
 //!   volume cut needs every step);
 //! - **swept query**: [`swept_hits`] of a scalpel standing through the mesh (blade from
 //!   10 % of the height above its bounding box to 10 % below, at the middle in y), from a
-//!   quarter of the box along x, advancing one mean edge length per step along x, with the
-//!   warm-start workspace a simulation keeps.
+//!   quarter of the box along x, advancing one mean edge length per step along x (less
+//!   when that would leave the box before the last step), with the warm-start workspace a
+//!   simulation keeps.
 //!
 //! `--mesh FILE` (a tet mesh) measures that mesh instead of the blocks, its bottom tenth
 //! (by z) fixed.
@@ -272,7 +273,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             .fold((Vec3::splat(f32::MAX), Vec3::splat(f32::MIN)), |(a, b), &p| {
                 (a.min(p), b.max(p))
             });
-        let advance = super::cutrun::mean_edge(&obj);
+        // One mean edge per step, but never so far that the blade leaves the box before
+        // the last step (it starts a quarter of the way along x).
+        let advance = super::cutrun::mean_edge(&obj).min(0.5 * (hi.x - lo.x) / (args.steps + 2) as f32);
         let tets = obj.tets().map_or(0, |t| t.len());
         let (nodes, springs) = (obj.nodes().len(), obj.springs().len());
         let object_bytes = obj.heap_bytes();
