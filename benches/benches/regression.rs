@@ -76,12 +76,9 @@ fn sheet_simulation() -> (Simulation, Vec<Pose>) {
     let loaded = LoadedScene {
         scene,
         names: vec!["sheet".into()],
-        tools: vec![ToolSpec {
-            id: 0,
-            kind: "scalpel".into(),
-            blade_length: 0.2,
-        }],
+        tools: vec![ToolSpec::new("scalpel", 0.2)],
         threads: 1,
+        needs: Default::default(),
     };
     let sim = Simulation::new(loaded, CutParameters::default()).unwrap();
     let steps = 400;

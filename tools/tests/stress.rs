@@ -149,6 +149,27 @@ fn a_given_stroke_is_played_and_other_integrators_run() {
 }
 
 #[test]
+fn scissors_follow_the_strokes_jaw() {
+    let v = stress(
+        &[
+            "--tool",
+            "scissors",
+            "--blade-length",
+            "50",
+            "--path",
+            repo().join("data/strokes/scissors_snip.csv").to_str().unwrap(),
+        ],
+        &tmp("scissors.json"),
+    );
+    assert_eq!(v["tool"], "scissors");
+    assert!(
+        v["primitives_cut"].as_u64().unwrap() > 10,
+        "{}",
+        v["primitives_cut"]
+    );
+}
+
+#[test]
 fn scaling_mode_reports_every_size_and_thread_count() {
     let json = tmp("scaling.json");
     let png = tmp("scaling.png");

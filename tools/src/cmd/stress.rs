@@ -92,6 +92,10 @@ pub struct Args {
     /// How far the blade moves per interaction loop, as a fraction of the mean edge length.
     #[arg(long, default_value_t = 0.33)]
     pub advance: f32,
+    /// Blade length (scissors: each blade; loop: the open loop's radius); default from the
+    /// bounding box (see the cut mode's docs).
+    #[arg(long)]
+    pub blade_length: Option<f32>,
     /// Layer thickness of `--kind layered` (default: 2 % of the bounding-box diagonal).
     #[arg(long)]
     pub layer_thickness: Option<f32>,
@@ -137,16 +141,12 @@ pub fn run(args: Args) -> Result<(), Failure> {
 
 /// Whether this build can cut `kind` with `tool`; the error says what is missing.
 ///
-/// Volume cutting and the scissors and loop tools are built in their own issues; when
-/// they land on main, widening this match (and passing the tool kind to the scene) is
-/// the whole change.
+/// Scissors and loop run through the simulation like the scalpel (with `--path`: the
+/// stroke's jaw column drives them). Volume cutting is in core but not yet in
+/// [`incise_tools::sim::Simulation`] (it builds no BVH for volumes); when the simulation
+/// cuts volumes, dropping the volume arm here is the whole change.
 fn supported(kind: Kind, tool: Tool) -> Result<(), Failure> {
-    if tool != Tool::Scalpel {
-        return Err(Failure::input(anyhow!(
-            "--tool {}: not available in this build yet (scalpel only; scissors and loop come with the tools issue)",
-            tool.name()
-        )));
-    }
+    let _ = tool;
     if kind == Kind::Volume {
         return Err(Failure::input(anyhow!(
             "--kind volume: not available in this build yet (volume cutting comes with the volume issue; \

@@ -222,6 +222,12 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             args.advance
         )));
     }
+    if args.tool != super::Tool::Scalpel && args.path.is_none() {
+        return Err(Failure::input(anyhow!(
+            "--tool {} needs --path STROKE.csv with its jaw column (the generated stroke is a scalpel's)",
+            args.tool.name()
+        )));
+    }
     let stroke = match &args.path {
         Some(p) => Some(read_poses(p).map_err(Failure::input)?),
         None => None,
@@ -251,7 +257,14 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         obj.fix_nodes_where(|x| x.x <= edge);
     }
     let depth = (0.5 * (hi.z - lo.z)).max(0.1 * diag);
-    let blade_length = depth + 0.02 * diag;
+    let blade_length = args.blade_length.unwrap_or(depth + 0.02 * diag);
+    if !(blade_length.is_finite() && blade_length > 0.0) {
+        return Err(Failure::input(anyhow!(
+            "--blade-length {blade_length} must be finite and > 0"
+        )));
+    }
+    let mut spec = ToolSpec::new(args.tool.name(), blade_length);
+    spec.name = args.tool.name().to_owned();
     let poses = match stroke {
         Some(s) => s,
         None => {
@@ -259,15 +272,22 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             // a structured mesh (vertex and edge hits re-mesh nothing).
             let (w, z) = (hi.x - lo.x, hi.z + 0.02 * diag);
             let (y0, y1) = (lo.y + 0.4937 * (hi.y - lo.y), lo.y + 0.5263 * (hi.y - lo.y));
+            let jaw = spec.jaw_max;
             vec![
-                Pose {
-                    position: Vec3::new(lo.x - 0.02 * w, y0, z),
-                    orientation: Quat::IDENTITY,
-                },
-                Pose {
-                    position: Vec3::new(hi.x + 0.02 * w, y1, z),
-                    orientation: Quat::IDENTITY,
-                },
+                (
+                    Pose {
+                        position: Vec3::new(lo.x - 0.02 * w, y0, z),
+                        orientation: Quat::IDENTITY,
+                    },
+                    jaw,
+                ),
+                (
+                    Pose {
+                        position: Vec3::new(hi.x + 0.02 * w, y1, z),
+                        orientation: Quat::IDENTITY,
+                    },
+                    jaw,
+                ),
             ]
         }
     };
@@ -285,12 +305,9 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let loaded = LoadedScene {
         scene,
         names: vec!["object".to_owned()],
-        tools: vec![ToolSpec {
-            id: 0,
-            kind: args.tool.name().to_owned(),
-            blade_length,
-        }],
+        tools: vec![spec],
         threads: args.threads,
+        needs: Default::default(),
     };
     let mut sim = Simulation::new(loaded, CutParameters::default()).map_err(Failure::input)?;
     setup.insert("simulation".to_owned(), ms(t));
@@ -299,9 +316,11 @@ pub fn run(args: &Args) -> Result<(), Failure> {
     let (wall0, cpu0) = (Instant::now(), cpu_seconds());
     let mut per_loop = Vec::with_capacity(poses.len());
     let mut before: Vec<Vec3> = Vec::new();
-    for pose in &poses {
+    for (pose, jaw) in &poses {
         sim.set_tool_pose(0, *pose)
             .map_err(|e| Failure::input(anyhow!("stroke pose: {e}")))?;
+        sim.set_tool_jaw(0, *jaw)
+            .map_err(|e| Failure::input(anyhow!("stroke jaw: {e}")))?;
         let s0 = sim.totals().stage_seconds.clone();
         before.clear();
         before.extend_from_slice(sim.scene().objects()[0].nodes().positions());
@@ -431,7 +450,7 @@ pub(super) fn scale_masses(obj: &mut DeformableObject, material: SpringMaterial,
 }
 
 /// Reads a stroke CSV into poses.
-fn read_poses(path: &Path) -> anyhow::Result<Vec<Pose>> {
+fn read_poses(path: &Path) -> anyhow::Result<Vec<(Pose, f32)>> {
     let samples =
         incise_ipc::stroke::read_stroke(path).with_context(|| format!("stroke {}", path.display()))?;
     if samples.len() < 2 {
@@ -449,30 +468,40 @@ fn read_poses(path: &Path) -> anyhow::Result<Vec<Pose>> {
                     path.display()
                 );
             }
-            Ok(Pose {
-                position: p,
-                orientation: q.normalize(),
-            })
+            if !s.jaw.is_finite() {
+                anyhow::bail!("{}: sample {i}: jaw is not finite", path.display());
+            }
+            Ok((
+                Pose {
+                    position: p,
+                    orientation: q.normalize(),
+                },
+                s.jaw,
+            ))
         })
         .collect()
 }
 
-/// Splits each segment so that the blade's ends move at most `step` per pose.
-fn subdivide(poses: &[Pose], blade: f32, step: f32) -> Vec<Pose> {
+/// Splits each segment so that the blade's ends move at most `step` per pose (position
+/// and jaw linear, orientation slerped).
+fn subdivide(poses: &[(Pose, f32)], blade: f32, step: f32) -> Vec<(Pose, f32)> {
     let tip = |p: &Pose| p.position + p.orientation * (-Vec3::Z) * blade;
     let mut out = vec![poses[0]];
     for w in poses.windows(2) {
-        let (a, b) = (w[0], w[1]);
+        let ((a, ja), (b, jb)) = (w[0], w[1]);
         let travel = (b.position - a.position)
             .length()
             .max((tip(&b) - tip(&a)).length());
         let n = ((travel / step.max(1e-12)).ceil() as usize).clamp(1, 100_000);
         for k in 1..=n {
             let s = k as f32 / n as f32;
-            out.push(Pose {
-                position: a.position.lerp(b.position, s),
-                orientation: a.orientation.slerp(b.orientation, s).normalize(),
-            });
+            out.push((
+                Pose {
+                    position: a.position.lerp(b.position, s),
+                    orientation: a.orientation.slerp(b.orientation, s).normalize(),
+                },
+                ja + (jb - ja) * s,
+            ));
         }
     }
     out
