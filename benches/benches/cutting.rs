@@ -11,9 +11,11 @@ use std::time::Duration;
 
 use criterion::{BatchSize, Criterion, criterion_group};
 use glam::{Quat, Vec3};
+use incise_core::cut::volume::{VolumeCutter, created_tet_quality, sweep_hits_volume, volume_components};
 use incise_core::cut::{CutParameters, Scalpel, SurfaceCutter, components};
+use incise_core::mesh::VolumeBuilder;
 use incise_core::mesh::{DeformableObject, ElementFlags, NodeFlags, SurfaceBuilder};
-use incise_core::scene::procedural::sheet;
+use incise_core::scene::procedural::{sheet, tet_block};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -266,11 +268,94 @@ fn bench_stroke(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench_stroke);
+/// Plays a vertical blade (z from 1.3 to −0.3) along x at `y` through a tet block.
+fn volume_stroke(obj: &mut DeformableObject, cutter: &mut VolumeCutter, y: f32, steps: usize) {
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    for i in 0..steps {
+        let x0 = -0.1 + 1.2 * i as f32 / steps as f32;
+        let x1 = -0.1 + 1.2 * (i + 1) as f32 / steps as f32;
+        let hits = sweep_hits_volume(obj, cutter.excluded(), edge(x0), edge(x1));
+        cutter.step(obj, &hits, Vec3::Y);
+    }
+    cutter.finish(obj);
+}
+
+fn tet_block_object(n: usize) -> DeformableObject {
+    let m = tet_block(n, 1.0);
+    VolumeBuilder::new(m.positions, m.tets).build().unwrap()
+}
+
+/// The volume ε trade: a planar cut through a 10³-cube block (6,000 tets) at y = 0.503
+/// (close to a layer of vertices), for each ε: min dihedral and radius ratio of the
+/// created tets against the largest distance of a cut-face node from the plane (in mean
+/// edge lengths); tets created per tet cut; µs per tet created (permanent and
+/// temporary) in re-mesh transactions.
+fn volume_tradeoff() {
+    println!("volume ε trade (tet_block(10), planar cut at y = 0.503)");
+    println!(
+        "eps     min_dihedral  min_radius_ratio  max_dev/edge  cut  created  temp  created/cut  components  us/tet"
+    );
+    for eps in [0.0f32, 0.01, 0.05, 0.1, 0.2] {
+        let mut obj = tet_block_object(10);
+        let edge = mean_edge(&obj);
+        let mut c = VolumeCutter::new(CutParameters {
+            snap_epsilon: eps,
+            ..Default::default()
+        });
+        volume_stroke(&mut obj, &mut c, 0.503, 60);
+        let q = created_tet_quality(&obj);
+        let r = obj.nodes().rest_positions();
+        let mut dev = 0.0f32;
+        for (s, t) in obj.triangles().iter() {
+            if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
+                for &i in &t {
+                    dev = dev.max((r[i as usize].y - 0.503).abs());
+                }
+            }
+        }
+        let k = c.counters();
+        let created = k.primitives_created + k.temporary_created;
+        println!(
+            "{eps:<7} {:<13.2} {:<17.4} {:<13.4} {:<4} {:<8} {:<5} {:<12.2} {:<11} {:.1}",
+            q.min_dihedral_deg,
+            q.min_radius_ratio,
+            dev / edge,
+            k.primitives_cut,
+            k.primitives_created,
+            k.temporary_created,
+            k.primitives_created as f64 / k.primitives_cut.max(1) as f64,
+            volume_components(&obj),
+            k.remesh_time.as_secs_f64() * 1e6 / created.max(1) as f64,
+        );
+    }
+}
+
+fn bench_volume(c: &mut Criterion) {
+    let mut g = c.benchmark_group("cutting_volume");
+    g.sample_size(10);
+    for n in [6usize, 10] {
+        let base = tet_block_object(n);
+        g.bench_function(format!("planar_cut_through_tet_block_{n}"), |bch| {
+            bch.iter_batched(
+                || base.clone(),
+                |mut obj| {
+                    let mut cutter = VolumeCutter::new(CutParameters::default());
+                    volume_stroke(&mut obj, &mut cutter, 0.503, 6 * n);
+                    obj
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench_stroke, bench_volume);
 
 fn main() {
     sheet_tradeoff();
     liver_tradeoff();
+    volume_tradeoff();
     benches();
     Criterion::default().configure_from_args().final_summary();
 }

@@ -425,7 +425,9 @@ pub struct VolumeReport {
 /// tets and the cut faces).
 pub fn run_volume(args: &Args) -> Result<(), Failure> {
     use incise_core::collision::{Aabb, Bvh, Primitives, SweptEdge, SweptQueryWorkspace, swept_hits};
-    use incise_core::cut::volume::{VolumeCutter, check_conforming_volume, created_tet_quality, volume_components};
+    use incise_core::cut::volume::{
+        VolumeCutter, check_conforming_volume, created_tet_quality, volume_components,
+    };
     let total = Instant::now();
     let mut times = BTreeMap::new();
     let t = Instant::now();
@@ -483,7 +485,12 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
         }
         let tets = obj.tets().expect("a volume");
         let p = obj.nodes().positions();
-        let mut slots: Vec<usize> = out.removed_tets.iter().chain(&out.inserted_tets).copied().collect();
+        let mut slots: Vec<usize> = out
+            .removed_tets
+            .iter()
+            .chain(&out.inserted_tets)
+            .copied()
+            .collect();
         slots.sort_unstable();
         slots.dedup();
         for &s in &slots {
@@ -513,7 +520,15 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
             let (e0, e1) = (blade.active_edge(p0.0, p0.1), blade.active_edge(p1.0, p1.1));
             let sweep = SweptEdge::new(e0.0, e0.1, e1.0, e1.1);
             let tets = obj.tets().expect("a volume");
-            swept_hits(&bvh, obj.nodes().positions(), tets, cutter.excluded(), &sweep, &mut ws, &mut hits);
+            swept_hits(
+                &bvh,
+                obj.nodes().positions(),
+                tets,
+                cutter.excluded(),
+                &sweep,
+                &mut ws,
+                &mut hits,
+            );
             coll += ms(t);
             let t = Instant::now();
             let out = cutter.step(&mut obj, &hits, blade.sweep_normal(p0, p1));

@@ -167,7 +167,9 @@ impl VolumeCutter {
         let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon);
         let mut planned = 0;
         for key in keys {
-            let Some(rec) = self.records.remove(&key) else { continue };
+            let Some(rec) = self.records.remove(&key) else {
+                continue;
+            };
             let case = classify(rec.mask());
             match case {
                 TetCase::NoChange => {

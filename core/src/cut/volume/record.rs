@@ -124,7 +124,12 @@ impl VolumeCutState {
 
     /// Maps a hit on piece `nodes` of the original `corners` to the original's numbering;
     /// `None` for hits on internal features.
-    pub(crate) fn map_hit(&self, corners: &[u32; 4], nodes: &[u32; 4], hit: &SweptHit) -> Option<MappedTetHit> {
+    pub(crate) fn map_hit(
+        &self,
+        corners: &[u32; 4],
+        nodes: &[u32; 4],
+        hit: &SweptHit,
+    ) -> Option<MappedTetHit> {
         const TOL: f32 = 1e-6;
         match *hit {
             SweptHit::Edge {

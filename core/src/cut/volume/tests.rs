@@ -12,7 +12,10 @@ use crate::scene::procedural::tet_block;
 
 fn block(n: usize) -> DeformableObject {
     let m = tet_block(n, 1.0);
-    VolumeBuilder::new(m.positions, m.tets).density(3.0).build().unwrap()
+    VolumeBuilder::new(m.positions, m.tets)
+        .density(3.0)
+        .build()
+        .unwrap()
 }
 
 /// Signed distance of a point to the swept surface, for the "cut surface on the swept
@@ -64,7 +67,9 @@ fn sweep(
 }
 
 fn range(from: f32, to: f32, steps: usize) -> Vec<f32> {
-    (0..=steps).map(|i| from + (to - from) * i as f32 / steps as f32).collect()
+    (0..=steps)
+        .map(|i| from + (to - from) * i as f32 / steps as f32)
+        .collect()
 }
 
 #[test]
@@ -114,7 +119,10 @@ fn partial_stroke_ending_inside_keeps_one_component_and_a_conforming_front() {
     c.finish(&mut obj);
     check_step(&obj, v0, m0, &plane, 1e-4);
     assert_eq!(volume_components(&obj), 1);
-    assert!(c.counters().nodes_duplicated > 0, "the cut opened behind the tool");
+    assert!(
+        c.counters().nodes_duplicated > 0,
+        "the cut opened behind the tool"
+    );
     // The front: some cut nodes stay single (flagged crack tip), temporary pieces remain.
     let tips = obj
         .nodes()
@@ -130,7 +138,10 @@ fn partial_stroke_ending_inside_keeps_one_component_and_a_conforming_front() {
         .filter(|(s, _)| obj.tets().unwrap().flags(*s).contains(ElementFlags::TEMPORARY))
         .count();
     assert!(temp > 0);
-    assert!(!c.excluded().is_empty(), "internal features of pieces are excluded");
+    assert!(
+        !c.excluded().is_empty(),
+        "internal features of pieces are excluded"
+    );
 }
 
 #[test]
@@ -184,7 +195,9 @@ fn tets_sharing_a_face_split_it_by_the_same_diagonal() {
         .tets()
         .unwrap()
         .iter()
-        .flat_map(|(_, t)| crate::mesh::geometry::TET_FACES.map(|f| transaction::sorted3([t[f[0]], t[f[1]], t[f[2]]])))
+        .flat_map(|(_, t)| {
+            crate::mesh::geometry::TET_FACES.map(|f| transaction::sorted3([t[f[0]], t[f[1]], t[f[2]]]))
+        })
         .collect();
     let count = |f: [u32; 3]| faces.iter().filter(|&&g| g == transaction::sorted3(f)).count();
     assert_eq!(count([2, m13, m12]), 2, "diagonal 2-m13 shared by both tets");
@@ -252,7 +265,15 @@ fn crossing_cuts_keep_every_invariant_and_give_four_pieces() {
     let mut obj = block(4);
     let mut c = VolumeCutter::new(CutParameters::default());
     let e1 = |x: f32| (Vec3::new(x, 0.47, 1.3), Vec3::new(x, 0.47, -0.3));
-    sweep(&mut obj, &mut c, &e1, &range(-0.1, 1.1, 24), &|p| p.y - 0.47, 1e-4, 4);
+    sweep(
+        &mut obj,
+        &mut c,
+        &e1,
+        &range(-0.1, 1.1, 24),
+        &|p| p.y - 0.47,
+        1e-4,
+        4,
+    );
     c.finish(&mut obj);
     let e2 = |y: f32| (Vec3::new(0.53, y, 1.3), Vec3::new(0.53, y, -0.3));
     let surf = |p: Vec3| (p.y - 0.47).abs().min((p.x - 0.53).abs());
@@ -293,4 +314,97 @@ proptest! {
             prop_assert_eq!(comps, 1);
         }
     }
+}
+
+/// The bundled 25,789-tet liver, or `None` when absent.
+fn liver(name: &str) -> Option<DeformableObject> {
+    let path = [format!("../data/{name}"), format!("/work/shared/data/{name}")]
+        .into_iter()
+        .map(std::path::PathBuf::from)
+        .find(|p| p.exists());
+    let Some(path) = path else {
+        eprintln!("note: {name} not found; skipping");
+        return None;
+    };
+    let crate::io::MeshData::Volume(m) = crate::io::read_mesh(&path).ok()? else {
+        return None;
+    };
+    Some(
+        VolumeBuilder::new(m.positions, m.tets)
+            .fix_orientation(true)
+            .build()
+            .unwrap(),
+    )
+}
+
+/// A deep vertical cut across the liver (blade from z = 230 down to z = 110 along
+/// y = 110.3), checked every `every` steps.
+fn deep_liver_cut(obj: &mut DeformableObject, steps: usize, every: usize) -> VolumeCutter {
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let y = 110.3;
+    let edge = |x: f32| (Vec3::new(x, y, 230.0), Vec3::new(x, y, 110.0));
+    let plane = move |p: Vec3| p.y - y;
+    sweep(
+        obj,
+        &mut c,
+        &edge,
+        &range(20.0, 250.0, steps),
+        &plane,
+        1e-2,
+        every,
+    );
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    c.finish(obj);
+    check_step(obj, v0, m0, &plane, 1e-2);
+    c
+}
+
+#[test]
+fn deep_cut_into_the_bundled_liver_keeps_every_invariant() {
+    let Some(mut obj) = liver("liver_tet_25k.msh") else {
+        return;
+    };
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    let c = deep_liver_cut(&mut obj, 200, 25);
+    assert!(c.counters().primitives_cut >= 100, "{:?}", c.counters());
+    assert!((obj.rest_measure() - v0).abs() <= 1e-5 * v0);
+    assert!((obj.total_mass() - m0).abs() <= 1e-5 * m0);
+}
+
+/// The 445,677-tet liver: opt-in (`INCISE_BIG_LIVER=1`), skipped when the data is absent.
+#[test]
+fn deep_cut_into_the_445k_liver_keeps_every_invariant() {
+    if std::env::var_os("INCISE_BIG_LIVER").is_none() {
+        eprintln!("note: set INCISE_BIG_LIVER=1 to run the 445k liver test; skipping");
+        return;
+    }
+    let Some(mut obj) = liver("liver_tet_500k.msh") else {
+        return;
+    };
+    let c = deep_liver_cut(&mut obj, 400, 100);
+    assert!(c.counters().primitives_cut >= 1000, "{:?}", c.counters());
+}
+
+#[test]
+fn object_cutter_picks_the_cutter_of_the_object_kind_and_cuts_a_block() {
+    let m = crate::scene::procedural::sheet(3, 3, 1.0, 1.0);
+    let sheet = crate::mesh::SurfaceBuilder::new(m.positions, m.triangles)
+        .build()
+        .unwrap();
+    assert!(matches!(
+        ObjectCutter::for_object(&sheet, CutParameters::default()),
+        ObjectCutter::Surface(_)
+    ));
+    let mut obj = block(3);
+    let mut c = ObjectCutter::for_object(&obj, CutParameters::default());
+    assert!(matches!(c, ObjectCutter::Volume(_)));
+    let edge = |x: f32| (Vec3::new(x, 0.47, 1.3), Vec3::new(x, 0.47, -0.3));
+    for w in range(-0.1, 1.1, 20).windows(2) {
+        let hits = sweep_hits_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]));
+        c.step(&mut obj, &hits, Vec3::Y);
+    }
+    c.finish(&mut obj);
+    check_conforming_volume(&obj).unwrap();
+    assert_eq!(volume_components(&obj), 2);
+    assert!(c.counters().primitives_cut > 0);
 }

@@ -230,7 +230,12 @@ impl<'a> VolumePlan<'a> {
         if a < self.base && b < self.base {
             let topo = self.obj.topology();
             if let Some(id) = topo.edge_id(a, b) {
-                out.extend(topo.edge_elements().row(id).iter().map(|&t| TetRef::Slot(t as usize)));
+                out.extend(
+                    topo.edge_elements()
+                        .row(id)
+                        .iter()
+                        .map(|&t| TetRef::Slot(t as usize)),
+                );
             }
         }
         if let Some(v) = self.new_by_node.get(&a) {
@@ -314,7 +319,11 @@ impl<'a> VolumePlan<'a> {
         }
         let t = t.clamp(self.snap, 1.0 - self.snap);
         let te = if a < b { t } else { 1.0 - t };
-        let m = self.new_node(Source::Lerp { a: e[0], b: e[1], t: te });
+        let m = self.new_node(Source::Lerp {
+            a: e[0],
+            b: e[1],
+            t: te,
+        });
         self.state.splits.insert(e, EdgeSplit { node: m, t: te });
         self.state.split_of.insert(m, (e, te));
         for r in self.tets_with_edge(a, b) {
@@ -410,7 +419,8 @@ impl<'a> VolumePlan<'a> {
                 }
             }
             // The pieces become permanent tets.
-            let flags = ElementFlags(self.flags_of(r).0 & !ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
+            let flags =
+                ElementFlags(self.flags_of(r).0 & !ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
             match r {
                 TetRef::New(i) => {
                     self.new_tets[i].flags = flags;
@@ -747,7 +757,13 @@ impl ReadyPlan {
                 let mask = state.piece_mask(&corners, &nodes);
                 state.excluded.set(s as u32, mask);
             }
-            state.groups.insert(g, TetGroup { corners, pieces: slots });
+            state.groups.insert(
+                g,
+                TetGroup {
+                    corners,
+                    pieces: slots,
+                },
+            );
         }
         // Crack-front flags: a candidate whose star stayed whole is a front node.
         {
