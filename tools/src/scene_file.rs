@@ -557,7 +557,12 @@ fn generate(g: &Generator) -> anyhow::Result<MeshData> {
             if radius >= outer {
                 bail!("generator polyp radius = {radius} must be smaller than outer = {outer}");
             }
-            MeshData::Surface(incise_core::tool::polyp(outer, radius, height, segments.clamp(3, 4096)))
+            MeshData::Surface(incise_core::tool::polyp(
+                outer,
+                radius,
+                height,
+                segments.clamp(3, 4096),
+            ))
         }
         Generator::Ellipsoid { radii, subdivisions } => {
             if subdivisions > MAX_ELLIPSOID_SUBDIVISIONS {
