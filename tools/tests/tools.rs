@@ -278,3 +278,56 @@ fn a_surface_scene_builds_no_volume_structures_and_no_uv_without_texture() {
     let sim = Simulation::new(loaded, CutParameters::default()).unwrap();
     assert!(sim.bvh(0).is_none() && sim.cutter(0).is_none(), "no tool, no BVH");
 }
+
+#[test]
+fn a_tool_mesh_file_gives_the_scalpel_its_active_edge() {
+    let scene = std::fs::read_to_string(repo().join("data/scenes/two_hands.toml")).unwrap();
+    let mesh = repo().join("data/sheet_100mm.obj");
+    let tool = repo().join("data/tools/scalpel_20mm.obj");
+    let cut = scene.find("[[tools]]").unwrap();
+    let text = format!(
+        "{}[[tools]]\nname = \"left\"\nkind = \"scalpel\"\nmesh = {:?}\n",
+        scene[..cut].replace("../sheet_100mm.obj", &mesh.display().to_string()),
+        tool.display().to_string()
+    );
+    let p = tmp("tool_mesh.toml");
+    std::fs::write(&p, text).unwrap();
+    let out = tmp("tool_mesh");
+    let st = incise()
+        .arg("run")
+        .arg(&p)
+        .arg("--path")
+        .arg(format!(
+            "left={}",
+            repo().join("data/strokes/left_scalpel.csv").display()
+        ))
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let v = report(&out.join("report.json"));
+    assert_eq!(v["objects"][0]["components_after"], 2, "{v}");
+    assert_eq!(v["tools"][0]["active_edges"], 1);
+}
+
+#[test]
+fn bad_tool_sections_are_input_errors() {
+    let base = "[[objects]]\ngenerator = { kind = \"sheet\", nx = 4, ny = 4, width = 1.0, height = 1.0 }\n";
+    for (tool, what) in [
+        ("kind = \"loop\"\nedges = 2", "edges"),
+        ("kind = \"scissors\"\njaw_min = 0.9\njaw_max = 0.5", "jaw_min"),
+        ("kind = \"scissors\"\nmesh = \"x.obj\"", "tool mesh"),
+        (
+            "kind = \"scalpel\"\nallowed_angle_deg = 120.0",
+            "allowed_angle_deg",
+        ),
+        ("kind = \"laser\"", "unknown kind"),
+        ("kind = \"loop\"\nwire_stiffness = -1.0", "wire_stiffness"),
+    ] {
+        let p = tmp("bad_tool.toml");
+        std::fs::write(&p, format!("{base}[[tools]]\n{tool}\n")).unwrap();
+        let e = format!("{:#}", load_scene(&p).unwrap_err());
+        assert!(e.contains(what), "{tool}: {e}");
+    }
+}
