@@ -273,11 +273,14 @@ fn force_is_bounded_and_continuous_over_a_stroke_across_a_fresh_cut() {
         prev = f.f0;
     }
     rig.finish();
+    println!(
+        "force: largest jump {max_jump}, on a re-mesh {remesh_jump}, largest |F0| {max_f}, raw {max_raw}"
+    );
     assert_eq!(rig.failures, 0);
     assert!(remeshes > 10);
     // Bounded: never above the largest raw contact force; continuous: per step at most
     // 2·smoothing of it, and at most 0.25·breaking_force on any step that re-meshed
-    // (measured: largest jump 0.30 with a largest raw force of 1.48; 0.14 on a re-mesh).
+    // (measured: largest jump 0.28 with a largest raw force of 1.41; 0.14 on a re-mesh).
     assert!(max_f > 0.5 * breaking, "the tool felt the tissue: {max_f}");
     assert!(max_f <= max_raw + 1e-4, "{max_f} vs raw {max_raw}");
     assert!(
@@ -477,4 +480,55 @@ fn tool_mesh_files_mark_active_edges_and_bad_ones_are_errors() {
         parse_tool_obj("v 0 0 0\nv 1 0 0\nl 1 2 2\n"),
         Err(ToolMeshError::Parse { line: 3, .. })
     ));
+}
+
+#[test]
+fn force_model_moves_a_fifth_of_the_way_and_evaluates_the_linear_model() {
+    let mut m = ToolForceModel::default();
+    let k = glam::Mat3::from_diagonal(Vec3::splat(-10.0));
+    m.update(
+        Some((Vec3::new(0.0, 0.0, 5.0), k, false)),
+        Vec3::X,
+        &ForceParameters::default(),
+    );
+    assert!((m.f0 - Vec3::new(0.0, 0.0, 1.0)).length() < 1e-6);
+    assert!(m.touching && !m.cutting);
+    // F(x) = F0 + K (x − x0)
+    assert!((m.evaluate(Vec3::new(1.0, 0.0, 0.1)) - Vec3::new(0.0, 0.0, 0.8)).length() < 1e-5);
+    m.update(None, Vec3::X, &ForceParameters::default());
+    assert!(
+        (m.f0.z - 0.8).abs() < 1e-6 && !m.touching,
+        "fades, never jumps to zero"
+    );
+    m.update(
+        Some((Vec3::splat(f32::NAN), k, true)),
+        Vec3::X,
+        &ForceParameters::default(),
+    );
+    assert!(m.f0.is_finite(), "a non-finite target is ignored");
+}
+
+#[test]
+fn scissors_blades_open_symmetrically_and_close_towards_each_other() {
+    let s = Scissors::new(2.0);
+    let [(up, up_close), (lo, lo_close)] = s.local_blades(0.6);
+    assert!((up.z - 0.3f32.sin()).abs() < 1e-6 && (lo.z + 0.3f32.sin()).abs() < 1e-6);
+    assert!(up_close.dot(lo - up) > 0.0 && lo_close.dot(up - lo) > 0.0);
+    assert!(up_close.dot(up).abs() < 1e-6);
+    assert_eq!(s.clamp_jaw(3.0), s.jaw_max);
+    assert_eq!(s.clamp_jaw(f32::NAN), s.jaw_max);
+    assert!(s.local_between(Vec3::new(1.0, 0.0, 0.1), 0.6));
+    assert!(!s.local_between(Vec3::new(1.0, 0.0, 0.5), 0.6));
+    // Closing gives a cutting upper blade; opening does not.
+    let mut tool = Tool::scissors(s);
+    let pose = |jaw| ToolPose {
+        jaw,
+        ..ToolPose::default()
+    };
+    tool.set_pose(pose(0.6), 1e-3);
+    tool.set_pose(pose(0.5), 1e-3);
+    assert!(tool.current_edges()[0].may_cut && tool.jaw_rate() < 0.0);
+    assert_eq!(tool.current_edges()[1].behaviour, Behaviour::Push);
+    tool.set_pose(pose(0.7), 1e-3);
+    assert!(!tool.current_edges()[0].may_cut);
 }

@@ -1,11 +1,15 @@
 //! The core's simulation as the CLI runs it: a scene, its step pipeline, and the tools
-//! that cut it, stepped from tool poses (scripted offline, or received from the haptic
-//! process), with a force model per tool.
+//! that push and cut it, stepped from tool poses (scripted offline, or received from the
+//! haptic process), with a force model per tool.
 //!
-//! One [`Simulation::step`] is the pipeline of DESIGN.md: tool kinematics → collision →
-//! cut (re-mesh what the tool has left) → dynamics → force model. `incise cut`, `incise
-//! run`, `incise serve` and `incise demo` all drive this one type, so the same stroke gives
-//! the same cut whichever command runs it.
+//! One [`Simulation::step`] is the pipeline of DESIGN.md: tool kinematics (each
+//! [`incise_core::tool::Tool`] moves to its latest pose and jaw; a loop steps its wire) →
+//! BVH refit and swept queries per active edge → push or cut per edge
+//! ([`incise_core::tool::ToolContact`]; one cutter per object takes the hits of every
+//! tool) → re-mesh what the tools have left and patch the BVH → dynamics → the force
+//! model per tool (the average of its contact forces and K). `incise cut`, `incise run`,
+//! `incise serve` and `incise demo` all drive this one type. Tools come from the scene's
+//! `[[tools]]` ([`build_tool`]); see `docs/tools.md`.
 
 pub mod serve_loop;
 
