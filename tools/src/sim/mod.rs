@@ -11,6 +11,7 @@
 //! `incise serve` and `incise demo` all drive this one type. Tools come from the scene's
 //! `[[tools]]` ([`build_tool`]); see `docs/tools.md`.
 
+pub mod hash;
 pub mod serve_loop;
 
 use std::time::Instant;
