@@ -441,6 +441,24 @@ impl Simulation {
             tool.stats.cut_hits += s.cut_hits as u64;
             tool.stats.displaced += s.displaced as u64;
         }
+        // Where the tools touch this object: the nodes their edges hold and the nodes of
+        // the primitives they hit. Ordered quasi-static starts its sweeps there (an empty
+        // list means "no contact": it sweeps every node, as before).
+        let mut contact: Vec<u32> = Vec::new();
+        for tool in &self.tools {
+            for e in 0..tool.tool.current_edges().len() {
+                contact.extend_from_slice(tool.contacts[oi].held(e));
+            }
+        }
+        let tris = obj.triangles();
+        for h in &self.cut_hits {
+            let tri = h.triangle();
+            if tris.is_alive(tri) {
+                contact.extend_from_slice(&tris.get(tri));
+            }
+        }
+        contact.sort_unstable();
+        contact.dedup();
         self.totals.stage_seconds.collision += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let before = cutter.counters().clone();
@@ -448,6 +466,7 @@ impl Simulation {
         patch_bvh(bvh, obj, &out);
         self.totals.add_cut(&before, cutter.counters(), &out);
         self.totals.stage_seconds.cut += t.elapsed().as_secs_f64();
+        self.scene.set_contact_nodes(oi, contact);
     }
 
     /// Per tool: the average of its contact forces over every object, and K.
