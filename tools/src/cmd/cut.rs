@@ -153,6 +153,15 @@ fn bbox(p: &[Vec3]) -> (Vec3, Vec3) {
         })
 }
 
+/// `--blade-length`, or a quarter of the bounding-box diagonal `diag`; must be positive.
+fn blade_length(args: &Args, diag: f32) -> Result<f32, Failure> {
+    let l = args.blade_length.unwrap_or(0.25 * diag);
+    if !(l.is_finite() && l > 0.0) {
+        return Err(Failure::input(anyhow!("--blade-length must be > 0, got {l}")));
+    }
+    Ok(l)
+}
+
 /// Shape quality and smallest angle (degrees) of the created permanent triangles.
 fn created_quality(obj: &DeformableObject) -> (f64, f64) {
     let r = obj.nodes().rest_positions();
@@ -212,7 +221,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         incise_core::io::MeshData::Surface(m) => m,
         incise_core::io::MeshData::Volume(_) => {
             return Err(Failure::input(anyhow!(
-                "{}: a volume mesh; incise cut cuts surfaces (volumes come with the volume issue)",
+                "{}: a volume mesh; cut it with --kind volume",
                 args.mesh.display()
             )));
         }
@@ -223,12 +232,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let t = Instant::now();
     let (lo, hi) = bbox(&mesh.positions);
     let diag = (hi - lo).length();
-    let blade_length = args.blade_length.unwrap_or(0.25 * diag);
-    if !(blade_length.is_finite() && blade_length > 0.0) {
-        return Err(Failure::input(anyhow!(
-            "--blade-length must be > 0, got {blade_length}"
-        )));
-    }
+    let blade_length = blade_length(&args, diag)?;
     let mut builder = SurfaceBuilder::new(mesh.positions, mesh.triangles);
     if let Some(uv) = mesh.uv {
         builder = builder.uv(uv);
@@ -453,12 +457,7 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
     times.insert("read".to_owned(), ms(t));
     let t = Instant::now();
     let (lo, hi) = bbox(&mesh.positions);
-    let blade_length = args.blade_length.unwrap_or(0.25 * (hi - lo).length());
-    if !(blade_length.is_finite() && blade_length > 0.0) {
-        return Err(Failure::input(anyhow!(
-            "--blade-length must be > 0, got {blade_length}"
-        )));
-    }
+    let blade_length = blade_length(args, (hi - lo).length())?;
     let mut obj = incise_core::mesh::VolumeBuilder::new(mesh.positions, mesh.tets)
         .fix_orientation(true)
         .build()
