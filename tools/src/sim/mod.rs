@@ -20,6 +20,7 @@ use anyhow::{Context, bail};
 use glam::{Mat3, Quat, Vec3};
 use incise_core::collision::{Aabb, Bvh, ExcludedFeatures, Primitives};
 use incise_core::cut::{CutCounters, CutHit, CutOutcome, CutParameters, SurfaceCutter};
+use incise_core::dynamics::Integrator;
 use incise_core::mesh::ObjectKind;
 use incise_core::pipeline::Pipeline;
 use incise_core::scene::Scene;
@@ -406,6 +407,8 @@ impl Simulation {
 
     /// Contact and cut of every tool against object `oi`.
     fn step_object(&mut self, oi: usize) {
+        // Only ordered quasi-static reads the contact nodes.
+        let ordered = matches!(self.scene.integrator(), Integrator::OrderedQuasiStatic);
         let (Some(cutter), Some(bvh)) = (&mut self.cutters[oi], &mut self.bvhs[oi]) else {
             return;
         };
@@ -445,20 +448,22 @@ impl Simulation {
         // the primitives they hit. Ordered quasi-static starts its sweeps there (an empty
         // list means "no contact": it sweeps every node, as before).
         let mut contact: Vec<u32> = Vec::new();
-        for tool in &self.tools {
-            for e in 0..tool.tool.current_edges().len() {
-                contact.extend_from_slice(tool.contacts[oi].held(e));
+        if ordered {
+            for tool in &self.tools {
+                for e in 0..tool.tool.current_edges().len() {
+                    contact.extend_from_slice(tool.contacts[oi].held(e));
+                }
             }
-        }
-        let tris = obj.triangles();
-        for h in &self.cut_hits {
-            let tri = h.triangle();
-            if tris.is_alive(tri) {
-                contact.extend_from_slice(&tris.get(tri));
+            let tris = obj.triangles();
+            for h in &self.cut_hits {
+                let tri = h.triangle();
+                if tris.is_alive(tri) {
+                    contact.extend_from_slice(&tris.get(tri));
+                }
             }
+            contact.sort_unstable();
+            contact.dedup();
         }
-        contact.sort_unstable();
-        contact.dedup();
         self.totals.stage_seconds.collision += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let before = cutter.counters().clone();
@@ -466,7 +471,9 @@ impl Simulation {
         patch_bvh(bvh, obj, &out);
         self.totals.add_cut(&before, cutter.counters(), &out);
         self.totals.stage_seconds.cut += t.elapsed().as_secs_f64();
-        self.scene.set_contact_nodes(oi, contact);
+        if ordered {
+            self.scene.set_contact_nodes(oi, contact);
+        }
     }
 
     /// Per tool: the average of its contact forces over every object, and K.
