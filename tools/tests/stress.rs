@@ -221,7 +221,6 @@ fn what_this_build_cannot_do_and_bad_input_exit_2() {
     let sheet = repo().join("data/sheet_100mm.obj");
     let sheet = sheet.to_str().unwrap();
     let cases: Vec<Vec<&str>> = vec![
-        vec!["--block", "3"],
         vec!["--mesh", sheet, "--tool", "scissors"],
         vec!["--mesh", sheet, "--tool", "loop"],
         vec!["--mesh", sheet, "--kind", "volume"],

@@ -15,7 +15,8 @@
 //!   forces on its held nodes (the reaction of the springs), its stiffness their
 //!   tangent stiffness.
 //!
-//! Fixed nodes are never displaced.
+//! Fixed nodes are never displaced. Volumes go through [`ToolContact::step_volume`]
+//! (`contact/volume.rs`): the cut query over the tets, the push over the boundary.
 
 use glam::{Mat3, Vec3};
 
@@ -23,6 +24,9 @@ use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQu
 use crate::cut::CutHit;
 use crate::mesh::DeformableObject;
 use crate::tool::model::{Tool, ToolKind, WorldEdge};
+
+mod volume;
+use volume::VolumeScratch;
 
 /// Parameters of the contact response.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -114,6 +118,7 @@ pub struct ToolContact {
     edges: Vec<EdgeState>,
     hits: Vec<SweptHit>,
     moved: Vec<u32>,
+    volume: VolumeScratch,
 }
 
 impl ToolContact {

@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use anyhow::{Context, anyhow};
 use glam::{Quat, Vec3};
-use incise_core::cut::{check_conforming, components};
+use incise_core::cut::{check_conforming, check_conforming_volume, components, volume_components};
 use incise_core::io::MeshData;
 use incise_core::mesh::{ObjectKind, SpringMaterial};
 use incise_core::scene::Scene;
@@ -129,8 +129,28 @@ fn play(sim: &mut Simulation, strokes: &[(u32, PathBuf, Vec<StrokeSample>)]) -> 
     Ok(steps + 1)
 }
 
+/// Connected components of an object: of its tets for a volume, of its triangles
+/// otherwise.
+fn object_components(o: &incise_core::mesh::DeformableObject) -> usize {
+    if o.kind() == ObjectKind::Volume {
+        volume_components(o)
+    } else {
+        components(o)
+    }
+}
+
+/// What `summarize` compares against: each object's mass, components and rest measure
+/// before the run.
+fn measure_before(scene: &Scene) -> Vec<(f64, usize, f64)> {
+    scene
+        .objects()
+        .iter()
+        .map(|o| (o.total_mass(), object_components(o), o.rest_measure()))
+        .collect()
+}
+
 /// The report's per-object and per-tool sections, and whether every object is sound.
-fn summarize(sim: &Simulation, before: &[(f64, usize)]) -> (serde_json::Value, serde_json::Value, bool) {
+fn summarize(sim: &Simulation, before: &[(f64, usize, f64)]) -> (serde_json::Value, serde_json::Value, bool) {
     let mut sound = true;
     let objects: Vec<serde_json::Value> = sim
         .scene()
@@ -140,7 +160,7 @@ fn summarize(sim: &Simulation, before: &[(f64, usize)]) -> (serde_json::Value, s
         .map(|(i, o)| {
             let well_formed = o.check_well_formed().err().map(|e| e.to_string());
             let conforming = if o.kind() == ObjectKind::Volume {
-                None
+                check_conforming_volume(o).err().map(|e| e.to_string())
             } else {
                 check_conforming(o).err().map(|e| e.to_string())
             };
@@ -154,15 +174,20 @@ fn summarize(sim: &Simulation, before: &[(f64, usize)]) -> (serde_json::Value, s
                 "has_uv": o.nodes().has_uv(),
                 "has_bvh": sim.bvh(i).is_some(),
                 "components_before": before[i].1,
-                "components_after": components(o),
+                "components_after": object_components(o),
                 "mass_before": before[i].0,
                 "mass_after": o.total_mass(),
+                "measure_before": before[i].2,
+                "measure_after": o.rest_measure(),
                 "well_formed": well_formed.is_none(),
                 "well_formed_error": well_formed,
                 "conforming": conforming.is_none(),
                 "conforming_error": conforming,
                 "primitives_cut": sim.cutter(i).map(|c| c.counters().primitives_cut),
+                "primitives_created": sim.cutter(i).map(|c| c.counters().primitives_created),
+                "nodes_created": sim.cutter(i).map(|c| c.counters().nodes_created),
                 "skipped_cases": sim.cutter(i).map(|c| c.counters().skipped_cases()),
+                "has_boundary_bvh": sim.boundary_bvh(i).is_some(),
             })
         })
         .collect();
@@ -194,12 +219,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
             "give at least one --path TOOL=STROKE.csv"
         )));
     }
-    let before: Vec<(f64, usize)> = sim
-        .scene()
-        .objects()
-        .iter()
-        .map(|o| (o.total_mass(), components(o)))
-        .collect();
+    let before = measure_before(sim.scene());
     let steps = play(&mut sim, &strokes)?;
     let (objects, tools, sound) = summarize(&sim, &before);
     let needs = sim.needs();
@@ -340,10 +360,7 @@ pub fn cut_with_tool(
         .with_context(|| format!("stroke {}", stroke.display()))
         .map_err(Failure::input)?;
     let strokes = vec![(0u32, stroke.to_path_buf(), samples)];
-    let before = vec![(
-        sim.scene().objects()[0].total_mass(),
-        components(&sim.scene().objects()[0]),
-    )];
+    let before = measure_before(sim.scene());
     let steps = play(&mut sim, &strokes)?;
     let (objects, tools, sound) = summarize(&sim, &before);
     let c = sim.cutter(0).map(|c| c.counters().clone()).unwrap_or_default();

@@ -139,23 +139,6 @@ pub fn run(args: Args) -> Result<(), Failure> {
     cutrun::run(&args)
 }
 
-/// Whether this build can cut `kind` with `tool`; the error says what is missing.
-///
-/// Scissors and loop run through the simulation like the scalpel (with `--path`: the
-/// stroke's jaw column drives them). Volume cutting is in core but not yet in
-/// [`incise_tools::sim::Simulation`] (it builds no BVH for volumes); when the simulation
-/// cuts volumes, dropping the volume arm here is the whole change.
-fn supported(kind: Kind, tool: Tool) -> Result<(), Failure> {
-    let _ = tool;
-    if kind == Kind::Volume {
-        return Err(Failure::input(anyhow!(
-            "--kind volume: not available in this build yet (volume cutting comes with the volume issue; \
-             `incise stress --scaling` measures tet blocks without cutting)"
-        )));
-    }
-    Ok(())
-}
-
 /// The process's resident set and its peak (bytes), from `/proc/self/status`; `None`
 /// where that file is missing.
 fn rss() -> Option<(u64, u64)> {

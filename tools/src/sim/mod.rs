@@ -7,7 +7,14 @@
 //! BVH refit and swept queries per active edge → push or cut per edge
 //! ([`incise_core::tool::ToolContact`]; one cutter per object takes the hits of every
 //! tool) → re-mesh what the tools have left and patch the BVH → dynamics → the force
-//! model per tool (the average of its contact forces and K). `incise cut`, `incise run`,
+//! model per tool (the average of its contact forces and K).
+//!
+//! Every kind of object is cut and pushed. A surface or layered surface has one BVH over
+//! its triangles (cut and push queries) and a [`incise_core::cut::SurfaceCutter`]; a
+//! volume has a BVH over its tets (the cut query, skipping the volume cutter's excluded
+//! features), a second BVH over its boundary triangles (the push query; rebuilt when a
+//! cut changes the boundary) and a [`incise_core::cut::VolumeCutter`], both cutters
+//! behind [`ObjectCutter`]. `incise cut`, `incise run`,
 //! `incise serve` and `incise demo` all drive this one type. Tools come from the scene's
 //! `[[tools]]` ([`build_tool`]); see `docs/tools.md`.
 
@@ -18,8 +25,8 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use glam::{Mat3, Quat, Vec3};
-use incise_core::collision::{Aabb, Bvh, ExcludedFeatures, Primitives};
-use incise_core::cut::{CutCounters, CutHit, CutOutcome, CutParameters, SurfaceCutter};
+use incise_core::collision::{Aabb, Bvh, ExcludedFeatures, Primitives, SweptHit};
+use incise_core::cut::{CutCounters, CutHit, CutOutcome, CutParameters, ObjectCutter};
 use incise_core::dynamics::Integrator;
 use incise_core::mesh::ObjectKind;
 use incise_core::pipeline::Pipeline;
@@ -150,7 +157,7 @@ struct ToolRuntime {
     /// The latest pose received (the tool moves to it at the next step).
     current: Option<Pose>,
     jaw: f32,
-    /// One contact state per object (surfaces and layered surfaces only).
+    /// One contact state per object.
     contacts: Vec<ToolContact>,
     allowed_angle: f32,
     model: ToolForceModel,
@@ -166,16 +173,21 @@ pub struct Simulation {
     names: Vec<String>,
     needs: Needs,
     tools: Vec<ToolRuntime>,
-    /// A BVH per object a tool can cut (none for an object no tool touches).
+    /// A BVH per object a tool can cut, over what its cut query tests: the triangles of
+    /// a surface, the tets of a volume (none for an object no tool touches).
     bvhs: Vec<Option<Bvh<Aabb>>>,
+    /// A BVH over the boundary triangles of each volume a tool can touch (the push
+    /// query; none for surfaces, whose `bvhs` entry serves both queries).
+    boundary_bvhs: Vec<Option<Bvh<Aabb>>>,
     /// One cutter per object, shared by every tool (one set of crack tips per mesh).
-    cutters: Vec<Option<SurfaceCutter>>,
+    cutters: Vec<Option<ObjectCutter>>,
     /// Contact parameters per object (scaled to its mean edge length).
     contact_params: Vec<ContactParameters>,
     force_params: ForceParameters,
     excluded: ExcludedFeatures,
     cut_hits: Vec<CutHit>,
     normals: Vec<Vec3>,
+    tet_hits: Vec<SweptHit>,
     totals: SimTotals,
     dynamics_enabled: bool,
 }
@@ -214,7 +226,6 @@ impl Simulation {
     pub fn new(loaded: LoadedScene, cut: CutParameters) -> anyhow::Result<Self> {
         let pipeline = Pipeline::new(loaded.threads).context("cannot start the simulation thread pool")?;
         let n = loaded.scene.objects().len();
-        let touchable = |o: &incise_core::mesh::DeformableObject| o.kind() != ObjectKind::Volume;
         let contact_params: Vec<ContactParameters> = loaded
             .scene
             .objects()
@@ -240,12 +251,22 @@ impl Simulation {
         let bvhs = objects
             .iter()
             .map(|o| {
-                (any_tool && touchable(o)).then(|| Bvh::build_triangles(o.nodes().positions(), o.triangles()))
+                any_tool.then(|| match o.tets() {
+                    Some(tets) => Bvh::build_tets(o.nodes().positions(), tets),
+                    None => Bvh::build_triangles(o.nodes().positions(), o.triangles()),
+                })
+            })
+            .collect();
+        let boundary_bvhs = objects
+            .iter()
+            .map(|o| {
+                (any_tool && o.kind() == ObjectKind::Volume)
+                    .then(|| Bvh::build_triangles(o.nodes().positions(), o.triangles()))
             })
             .collect();
         let cutters = objects
             .iter()
-            .map(|o| (any_tool && touchable(o)).then(|| SurfaceCutter::new(cut)))
+            .map(|o| any_tool.then(|| ObjectCutter::for_object(o, cut)))
             .collect();
         Ok(Self {
             scene: loaded.scene,
@@ -254,12 +275,14 @@ impl Simulation {
             needs: loaded.needs,
             tools,
             bvhs,
+            boundary_bvhs,
             cutters,
             contact_params,
             force_params: ForceParameters::default(),
             excluded: ExcludedFeatures::new(),
             cut_hits: Vec::new(),
             normals: Vec::new(),
+            tet_hits: Vec::new(),
             totals: SimTotals::default(),
             dynamics_enabled: true,
         })
@@ -302,13 +325,20 @@ impl Simulation {
     pub fn needs(&self) -> Needs {
         self.needs
     }
-    /// The cutter of object `i` (none for an object no tool can cut).
-    pub fn cutter(&self, i: usize) -> Option<&SurfaceCutter> {
+    /// The cutter of object `i` (none for an object no tool can cut): a surface cutter
+    /// for a surface or layered surface, a volume cutter for a volume.
+    pub fn cutter(&self, i: usize) -> Option<&ObjectCutter> {
         self.cutters.get(i).and_then(|c| c.as_ref())
     }
-    /// The BVH of object `i` (none for an object no tool can touch).
+    /// The cut-query BVH of object `i`: over its triangles (a surface) or its tets (a
+    /// volume); none for an object no tool can touch.
     pub fn bvh(&self, i: usize) -> Option<&Bvh<Aabb>> {
         self.bvhs.get(i).and_then(|b| b.as_ref())
+    }
+    /// The push-query BVH of volume `i`, over its boundary triangles (none for a surface,
+    /// whose [`Self::bvh`] serves both queries, or an object no tool can touch).
+    pub fn boundary_bvh(&self, i: usize) -> Option<&Bvh<Aabb>> {
+        self.boundary_bvhs.get(i).and_then(|b| b.as_ref())
     }
 
     /// Sets the jaw of tool `id` (radians; scissors, loop) for the next step; a
@@ -407,9 +437,19 @@ impl Simulation {
 
     /// Contact and cut of every tool against object `oi`.
     fn step_object(&mut self, oi: usize) {
+        match self.cutters[oi] {
+            Some(ObjectCutter::Surface(_)) => self.step_surface(oi),
+            Some(ObjectCutter::Volume(_)) => self.step_volume(oi),
+            None => {}
+        }
+    }
+
+    /// Contact and cut of every tool against surface `oi`.
+    fn step_surface(&mut self, oi: usize) {
         // Only ordered quasi-static reads the contact nodes.
         let ordered = matches!(self.scene.integrator(), Integrator::OrderedQuasiStatic);
-        let (Some(cutter), Some(bvh)) = (&mut self.cutters[oi], &mut self.bvhs[oi]) else {
+        let (Some(ObjectCutter::Surface(cutter)), Some(bvh)) = (&mut self.cutters[oi], &mut self.bvhs[oi])
+        else {
             return;
         };
         let obj = &mut self.scene.objects_mut()[oi];
@@ -476,6 +516,85 @@ impl Simulation {
         }
     }
 
+    /// Contact and cut of every tool against volume `oi`: tet hits for the cut, the
+    /// boundary triangles for the push, the volume cutter, the BVH patches.
+    fn step_volume(&mut self, oi: usize) {
+        let ordered = matches!(self.scene.integrator(), Integrator::OrderedQuasiStatic);
+        let (Some(ObjectCutter::Volume(cutter)), Some(tet_bvh), Some(boundary)) = (
+            &mut self.cutters[oi],
+            &mut self.bvhs[oi],
+            &mut self.boundary_bvhs[oi],
+        ) else {
+            return;
+        };
+        let obj = &mut self.scene.objects_mut()[oi];
+        let Some(tets) = obj.tets() else { return };
+        let t = Instant::now();
+        if self.dynamics_enabled {
+            // Dynamics moved the nodes since the last query.
+            let pool = Some(self.pipeline.pool());
+            tet_bvh.refit(obj.nodes().positions(), tets, pool);
+            boundary.refit(obj.nodes().positions(), obj.triangles(), pool);
+        }
+        self.tet_hits.clear();
+        for tool in &mut self.tools {
+            if tool.tool.pose().is_none() {
+                continue;
+            }
+            let params = ContactParameters {
+                allowed_angle: tool.allowed_angle,
+                ..self.contact_params[oi]
+            };
+            let s = tool.contacts[oi].step_volume(
+                &tool.tool,
+                obj,
+                boundary,
+                tet_bvh,
+                cutter.excluded(),
+                &params,
+                &mut self.tet_hits,
+            );
+            tool.stats.cut_hits += s.cut_hits as u64;
+            tool.stats.displaced += s.displaced as u64;
+            if s.displaced > 0
+                && let Some(tets) = obj.tets()
+            {
+                // The next tool's tet query must see the pushed nodes.
+                tet_bvh.refit(obj.nodes().positions(), tets, None);
+            }
+        }
+        // The nodes the tools hold and the nodes of the tets they cut: where ordered
+        // quasi-static starts its sweeps.
+        let mut contact: Vec<u32> = Vec::new();
+        if ordered {
+            for tool in &self.tools {
+                for e in 0..tool.tool.current_edges().len() {
+                    contact.extend_from_slice(tool.contacts[oi].held(e));
+                }
+            }
+            if let Some(tets) = obj.tets() {
+                for h in &self.tet_hits {
+                    let s = h.primitive() as usize;
+                    if tets.is_alive(s) {
+                        contact.extend_from_slice(&tets.get(s));
+                    }
+                }
+            }
+            contact.sort_unstable();
+            contact.dedup();
+        }
+        self.totals.stage_seconds.collision += t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let before = cutter.counters().clone();
+        let out = cutter.step(obj, &self.tet_hits, Vec3::ZERO);
+        patch_volume_bvhs(tet_bvh, boundary, obj, &out);
+        self.totals.add_cut(&before, cutter.counters(), &out);
+        self.totals.stage_seconds.cut += t.elapsed().as_secs_f64();
+        if ordered {
+            self.scene.set_contact_nodes(oi, contact);
+        }
+    }
+
     /// Per tool: the average of its contact forces over every object, and K.
     fn update_forces(&mut self) {
         for tool in &mut self.tools {
@@ -515,8 +634,10 @@ impl Simulation {
             let before = cutter.counters().clone();
             let obj = &mut self.scene.objects_mut()[oi];
             let out = cutter.finish(obj);
-            if let Some(bvh) = &mut self.bvhs[oi] {
-                patch_bvh(bvh, obj, &out);
+            match (&mut self.bvhs[oi], &mut self.boundary_bvhs[oi]) {
+                (Some(tets), Some(boundary)) => patch_volume_bvhs(tets, boundary, obj, &out),
+                (Some(bvh), None) => patch_bvh(bvh, obj, &out),
+                _ => {}
             }
             self.totals.add_cut(&before, cutter.counters(), &out);
         }
@@ -559,4 +680,43 @@ fn patch_bvh(bvh: &mut Bvh<Aabb>, obj: &incise_core::mesh::DeformableObject, out
         }
     }
     bvh.finish_update(p, tris);
+}
+
+/// Patches a volume's BVHs after a re-mesh: the tet BVH leaf by leaf from the removed
+/// and inserted tets; the boundary BVH from the triangle slots the outcome names, or
+/// rebuilt when the tets changed and it names none (the volume cutter rebuilds the
+/// boundary, so its triangle slots are all new).
+fn patch_volume_bvhs(
+    tets_bvh: &mut Bvh<Aabb>,
+    boundary: &mut Bvh<Aabb>,
+    obj: &incise_core::mesh::DeformableObject,
+    out: &CutOutcome,
+) {
+    if out.removed_tets.is_empty() && out.inserted_tets.is_empty() {
+        return;
+    }
+    let Some(tets) = obj.tets() else { return };
+    let p = obj.nodes().positions();
+    let mut slots: Vec<usize> = out
+        .removed_tets
+        .iter()
+        .chain(&out.inserted_tets)
+        .copied()
+        .collect();
+    slots.sort_unstable();
+    slots.dedup();
+    for &s in &slots {
+        tets_bvh.remove(s as u32);
+    }
+    for &s in &slots {
+        if tets.is_alive(s) {
+            tets_bvh.insert(s as u32, tets.bounds::<Aabb>(s, p));
+        }
+    }
+    tets_bvh.finish_update(p, tets);
+    if out.removed_triangles.is_empty() && out.inserted_triangles.is_empty() {
+        *boundary = Bvh::build_triangles(p, obj.triangles());
+    } else {
+        patch_bvh(boundary, obj, out);
+    }
 }

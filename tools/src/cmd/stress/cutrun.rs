@@ -40,7 +40,7 @@ use incise_tools::scene_file::{LoadedScene, ToolSpec, build_object};
 use incise_tools::sim::{Pose, Simulation};
 use serde::Serialize;
 
-use super::{Args, Kind, cpu_seconds, plot, supported};
+use super::{Args, Kind, cpu_seconds, plot};
 use crate::Failure;
 use crate::cmd::common::write_json;
 
@@ -208,7 +208,6 @@ pub fn run(args: &Args) -> Result<(), Failure> {
         }
         _ => {}
     }
-    supported(kind, args.tool)?;
     let integrator: Integrator = args
         .integrator
         .parse()

@@ -1,0 +1,308 @@
+//! Contact response against a tetrahedral volume: the cut query runs over the tets, the
+//! push over the boundary triangles.
+//!
+//! Per active edge and step, [`ToolContact::step_volume`] sweeps the edge against the
+//! tet BVH (skipping the volume cutter's excluded features). Tet hits decide contact the
+//! way triangle hits do for a surface: an edge allowed to cut (direction, breaking force,
+//! the tool's own gate) with tet hits hands them to the volume cutter; any other edge
+//! pushes the boundary triangles it sweeps (`obj.triangles()` holds a volume's boundary)
+//! with the surface's push ([`super::push_edge`]), and its contact force and stiffness
+//! are the spring reaction on the nodes it holds. A boundary triangle edge is a tet edge,
+//! so an edge that touches the boundary always has tet hits.
+
+use glam::{Mat3, Vec3};
+
+use super::{ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, push_edge, spring_reaction};
+use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
+use crate::mesh::DeformableObject;
+use crate::tool::model::{Tool, ToolKind};
+
+/// Scratch of the tet queries: one workspace per active edge, and the hits.
+#[derive(Clone, Debug, Default)]
+pub(super) struct VolumeScratch {
+    queries: Vec<SweptQueryWorkspace>,
+    hits: Vec<SweptHit>,
+    none: ExcludedFeatures,
+}
+
+impl ToolContact {
+    /// One step of `tool` (its edges at t−1 and t) against the volume `obj`: pushes its
+    /// boundary, and appends the tet hits to cut to `cut_hits` (for the object's
+    /// [`crate::cut::VolumeCutter`]). `boundary` holds `obj`'s boundary triangles and is
+    /// refitted after pushes; `tets` holds its tets (the caller refits it after a step
+    /// that displaced nodes: [`ContactStep::displaced`]); `tet_excluded` is the volume
+    /// cutter's [`crate::cut::VolumeCutter::excluded`]. Nothing happens for a surface.
+    pub fn step_volume(
+        &mut self,
+        tool: &Tool,
+        obj: &mut DeformableObject,
+        boundary: &mut Bvh<Aabb>,
+        tets: &Bvh<Aabb>,
+        tet_excluded: &ExcludedFeatures,
+        params: &ContactParameters,
+        cut_hits: &mut Vec<SweptHit>,
+    ) -> ContactStep {
+        let (prev, cur) = (tool.previous_edges(), tool.current_edges());
+        self.edges.resize_with(cur.len(), EdgeState::default);
+        self.volume
+            .queries
+            .resize_with(cur.len(), SweptQueryWorkspace::default);
+        let mut out = ContactStep::default();
+        if obj.tets().is_none() {
+            return out;
+        }
+        let breaking = obj.material().breaking_force;
+        let cos_allowed = params.allowed_angle.cos();
+        for i in 0..cur.len() {
+            let (e0, e1) = (prev[i], cur[i]);
+            let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
+            let tet_set = obj.tets().expect("checked above");
+            swept_hits(
+                tets,
+                obj.nodes().positions(),
+                tet_set,
+                tet_excluded,
+                &sweep,
+                &mut self.volume.queries[i],
+                &mut self.volume.hits,
+            );
+            let state = &mut self.edges[i];
+            let motion = e1.midpoint() - e0.midpoint();
+            let dir = motion.normalize_or_zero();
+            let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
+            let gate = e1.behaviour.cuts()
+                && e1.may_cut
+                && along
+                && volume_cut_gate(tool, i, obj, &self.volume.hits, state);
+            let strong = state.mode == EdgeMode::Cut || state.force.length() >= breaking;
+            let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
+            if (gate && strong || paused) && !self.volume.hits.is_empty() {
+                state.mode = EdgeMode::Cut;
+                state.held.clear();
+                if dir != Vec3::ZERO {
+                    state.force = -dir * breaking;
+                }
+                state.stiffness = Mat3::ZERO;
+                cut_hits.extend_from_slice(&self.volume.hits);
+                out.cutting_edges += 1;
+                out.cut_hits += self.volume.hits.len();
+                continue;
+            }
+            if gate && strong && !state.held.is_empty() {
+                // Ready to cut but the held boundary lies just ahead: stop pushing it so
+                // the edge enters the tets (and cuts them) next step.
+                spring_reaction(state, obj);
+                state.mode = EdgeMode::Push;
+                out.pushing_edges += 1;
+                continue;
+            }
+            if dir != Vec3::ZERO {
+                state.push_dir = dir;
+            }
+            swept_hits(
+                boundary,
+                obj.nodes().positions(),
+                obj.triangles(),
+                &self.volume.none,
+                &sweep,
+                &mut state.query,
+                &mut self.hits,
+            );
+            let (displaced, unresolved) = push_edge(
+                state,
+                &e0,
+                &e1,
+                obj,
+                boundary,
+                &self.volume.none,
+                params,
+                &mut self.hits,
+                &mut self.moved,
+            );
+            out.displaced += displaced;
+            out.unresolved += unresolved as usize;
+            spring_reaction(state, obj);
+            state.mode = if state.held.is_empty() {
+                EdgeMode::Free
+            } else {
+                out.pushing_edges += 1;
+                EdgeMode::Push
+            };
+        }
+        out
+    }
+}
+
+/// [`super::cut_gate`] for tet hits: scissors cut only tissue between the blades (a held
+/// node or a node of a hit tet), or once the blades meet; other tools always may.
+fn volume_cut_gate(
+    tool: &Tool,
+    edge: usize,
+    obj: &DeformableObject,
+    hits: &[SweptHit],
+    state: &EdgeState,
+) -> bool {
+    let ToolKind::Scissors(s) = tool.kind() else {
+        return true;
+    };
+    let Some(pose) = tool.pose() else { return false };
+    if edge != 0 {
+        return false;
+    }
+    if pose.jaw <= s.jaw_meet {
+        return true;
+    }
+    let Some(tets) = obj.tets() else { return false };
+    let inv = pose.orientation.inverse();
+    let x = obj.nodes().positions();
+    let between = |n: u32| s.local_between(inv * (x[n as usize] - pose.position), pose.jaw);
+    state.held.iter().any(|&n| between(n))
+        || hits
+            .iter()
+            .any(|h| tets.get(h.primitive() as usize).iter().any(|&n| between(n)))
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{Quat, Vec3};
+
+    use super::*;
+    use crate::cut::volume::{VolumeCutter, check_conforming_volume, volume_components};
+    use crate::cut::{CutOutcome, CutParameters};
+    use crate::mesh::{SpringMaterial, VolumeBuilder};
+    use crate::scene::procedural::tet_block;
+    use crate::tool::{ToolContact, ToolPose};
+
+    fn block(breaking_force: f32) -> DeformableObject {
+        let m = tet_block(5, 1.0);
+        VolumeBuilder::new(m.positions, m.tets)
+            .material(SpringMaterial {
+                breaking_force,
+                ..SpringMaterial::default()
+            })
+            .build()
+            .unwrap()
+    }
+
+    fn patch(bvh: &mut Bvh<Aabb>, boundary: &mut Bvh<Aabb>, obj: &DeformableObject, out: &CutOutcome) {
+        if out.removed_tets.is_empty() && out.inserted_tets.is_empty() {
+            return;
+        }
+        *bvh = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
+        *boundary = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+    }
+
+    /// Plays a scalpel (blade from z = 1.3 down to z = −0.3) from `from` to `to` in
+    /// `steps` steps; returns (steps that pushed, steps that cut, displaced, cutter).
+    fn play(
+        obj: &mut DeformableObject,
+        from: Vec3,
+        to: Vec3,
+        steps: usize,
+    ) -> (usize, usize, usize, VolumeCutter) {
+        let mut tool = Tool::scalpel(1.6);
+        let mut contact = ToolContact::new();
+        let mut cutter = VolumeCutter::new(CutParameters::default());
+        let mut bvh = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
+        let mut boundary = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+        let params = ContactParameters::for_object(obj);
+        let (mut pushed, mut cut, mut displaced) = (0, 0, 0);
+        let mut hits = Vec::new();
+        for i in 0..=steps {
+            let pose = ToolPose {
+                position: from.lerp(to, i as f32 / steps as f32),
+                orientation: Quat::IDENTITY,
+                jaw: 0.0,
+            };
+            tool.set_pose(pose, 1e-3);
+            hits.clear();
+            let s = contact.step_volume(
+                &tool,
+                obj,
+                &mut boundary,
+                &bvh,
+                cutter.excluded(),
+                &params,
+                &mut hits,
+            );
+            if s.displaced > 0 {
+                bvh.refit(obj.nodes().positions(), obj.tets().unwrap(), None);
+            }
+            pushed += (s.pushing_edges > 0) as usize;
+            cut += (s.cutting_edges > 0) as usize;
+            displaced += s.displaced;
+            assert_eq!(s.cut_hits, hits.len());
+            let out = cutter.step(obj, &hits, Vec3::ZERO);
+            patch(&mut bvh, &mut boundary, obj, &out);
+        }
+        let out = cutter.finish(obj);
+        patch(&mut bvh, &mut boundary, obj, &out);
+        (pushed, cut, displaced, cutter)
+    }
+
+    #[test]
+    fn a_scalpel_along_its_cutting_direction_cuts_a_block_in_two() {
+        let mut obj = block(0.0);
+        let (m0, v0) = (obj.total_mass(), obj.rest_measure());
+        let (_, cut, _, cutter) = play(
+            &mut obj,
+            Vec3::new(-0.1, 0.53, 1.3),
+            Vec3::new(1.1, 0.53, 1.3),
+            60,
+        );
+        assert!(cut > 10, "cut steps {cut}");
+        assert!(cutter.counters().primitives_cut > 0);
+        obj.assert_well_formed();
+        check_conforming_volume(&obj).unwrap();
+        assert_eq!(volume_components(&obj), 2);
+        assert!(((obj.total_mass() - m0) / m0).abs() < 1e-5);
+        assert!(((obj.rest_measure() - v0) / v0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_sideways_scalpel_pushes_the_boundary_and_cuts_nothing() {
+        let mut obj = block(0.0);
+        // Cutting direction +x, moved along +y into the y = 0 face.
+        let (pushed, cut, displaced, cutter) = play(
+            &mut obj,
+            Vec3::new(0.47, -0.2, 1.3),
+            Vec3::new(0.47, 0.15, 1.3),
+            30,
+        );
+        assert_eq!(cut, 0);
+        assert_eq!(cutter.counters().primitives_cut, 0);
+        assert!(
+            pushed > 5 && displaced > 0,
+            "pushed {pushed}, displaced {displaced}"
+        );
+        obj.assert_well_formed();
+        // Pushed along the motion only: moved nodes went +y, x and z stayed (to rounding).
+        let p = obj.nodes().positions();
+        let r = obj.nodes().rest_positions();
+        let moved: Vec<usize> = (0..p.len()).filter(|&i| p[i] != r[i]).collect();
+        assert!(!moved.is_empty());
+        for &i in &moved {
+            assert!(
+                p[i].y > r[i].y && (p[i].x - r[i].x).abs() < 1e-5 && (p[i].z - r[i].z).abs() < 1e-5,
+                "node {i}: {} from {}",
+                p[i],
+                r[i]
+            );
+        }
+    }
+
+    #[test]
+    fn below_the_breaking_force_the_blade_pushes_first_then_cuts() {
+        let mut obj = block(0.5);
+        let (pushed, cut, displaced, _) = play(
+            &mut obj,
+            Vec3::new(-0.1, 0.53, 1.3),
+            Vec3::new(1.1, 0.53, 1.3),
+            60,
+        );
+        assert!(pushed > 0 && displaced > 0, "pushed {pushed}");
+        assert!(cut > 0, "cut {cut}");
+        obj.assert_well_formed();
+        check_conforming_volume(&obj).unwrap();
+    }
+}
