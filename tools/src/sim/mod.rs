@@ -398,6 +398,12 @@ impl Simulation {
         }
     }
 
+    /// The contact state of tool `id` against object `i` (its edges' modes, held nodes
+    /// and raw contact forces).
+    pub fn contact(&self, id: u32, i: usize) -> Option<&ToolContact> {
+        self.tools.iter().find(|t| t.spec.id == id).and_then(|t| t.contacts.get(i))
+    }
+
     /// The current force model of tool `id`.
     pub fn force(&self, id: u32) -> Option<ToolForce> {
         self.tools.iter().find(|t| t.spec.id == id).map(|t| t.force)
@@ -556,12 +562,6 @@ impl Simulation {
             );
             tool.stats.cut_hits += s.cut_hits as u64;
             tool.stats.displaced += s.displaced as u64;
-            if s.displaced > 0
-                && let Some(tets) = obj.tets()
-            {
-                // The next tool's tet query must see the pushed nodes.
-                tet_bvh.refit(obj.nodes().positions(), tets, None);
-            }
         }
         // The nodes the tools hold and the nodes of the tets they cut: where ordered
         // quasi-static starts its sweeps.

@@ -9,63 +9,124 @@
 //! with the surface's push ([`super::push_edge`]), and its contact force and stiffness
 //! are the spring reaction on the nodes it holds. A boundary triangle edge is a tet edge,
 //! so an edge that touches the boundary always has tet hits.
+//!
+//! A push that cannot get the edge out of collision (a fixed node in the way) while the
+//! edge may cut and its reaction has reached the breaking force cuts in the same step
+//! what it is still in collision with: the edge has swept those tet edges, and no later
+//! sweep would cross them again (their crossings would be lost, and the cut would leave
+//! a bridge of uncut tets at the entry). And from the step an edge turns from pushing to
+//! cutting until it has moved `reach` further, its tet query sweeps from where the push
+//! began, so that the tet edges it crossed while pushing, and the pushed nodes that slip
+//! back behind it as they relax, are cut too.
 
 use glam::{Mat3, Vec3};
 
 use super::{ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, push_edge, spring_reaction};
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
 use crate::mesh::DeformableObject;
-use crate::tool::model::{Tool, ToolKind};
+use crate::tool::model::{Tool, ToolKind, WorldEdge};
 
-/// Scratch of the tet queries: one workspace per active edge, and the hits.
+/// Scratch of the tet queries: one workspace per active edge, the hits, and where each
+/// edge's push began (for the catch-up sweep when it turns to cutting).
 #[derive(Clone, Debug, Default)]
 pub(super) struct VolumeScratch {
     queries: Vec<SweptQueryWorkspace>,
     hits: Vec<SweptHit>,
     none: ExcludedFeatures,
+    /// The edge at the start of its current push (none while free, and once caught up).
+    push_from: Vec<Option<WorldEdge>>,
+    /// Distance from `push_from` (midpoints) up to which cutting steps sweep from there.
+    catch_up_to: Vec<f32>,
+}
+
+impl VolumeScratch {
+    /// The tet hits of edge `i` swept by `sweep`.
+    fn query(
+        &mut self,
+        i: usize,
+        tets: &Bvh<Aabb>,
+        obj: &DeformableObject,
+        excluded: &ExcludedFeatures,
+        sweep: &SweptEdge,
+    ) {
+        match obj.tets() {
+            Some(set) => swept_hits(
+                tets,
+                obj.nodes().positions(),
+                set,
+                excluded,
+                sweep,
+                &mut self.queries[i],
+                &mut self.hits,
+            ),
+            None => self.hits.clear(),
+        }
+    }
+
+    /// Edge `i` cuts this step, ending at `e1`, after being in `mode_before`: the sweep
+    /// to re-query from where its push began, while it is catching up. It catches up
+    /// from the step it turns from pushing to cutting until it has moved `reach` past
+    /// that point: the nodes it pushed, let go, relax over several steps and may slip
+    /// back behind it meanwhile (no step's own sweep would cross their edges then).
+    fn catch_up_sweep(
+        &mut self,
+        i: usize,
+        mode_before: EdgeMode,
+        e1: &WorldEdge,
+        reach: f32,
+    ) -> Option<SweptEdge> {
+        let from = self.push_from[i]?;
+        let d = (e1.midpoint() - from.midpoint()).length();
+        if mode_before == EdgeMode::Push {
+            self.catch_up_to[i] = d + reach;
+        }
+        if d > self.catch_up_to[i] {
+            self.push_from[i] = None;
+            return None;
+        }
+        Some(SweptEdge::new(from.a, from.b, e1.a, e1.b))
+    }
 }
 
 impl ToolContact {
     /// One step of `tool` (its edges at t−1 and t) against the volume `obj`: pushes its
     /// boundary, and appends the tet hits to cut to `cut_hits` (for the object's
-    /// [`crate::cut::VolumeCutter`]). `boundary` holds `obj`'s boundary triangles and is
-    /// refitted after pushes; `tets` holds its tets (the caller refits it after a step
-    /// that displaced nodes: [`ContactStep::displaced`]); `tet_excluded` is the volume
+    /// [`crate::cut::VolumeCutter`]). `boundary` holds `obj`'s boundary triangles and
+    /// `tets` its tets; both are refitted after pushes. `tet_excluded` is the volume
     /// cutter's [`crate::cut::VolumeCutter::excluded`]. Nothing happens for a surface.
+    ///
+    /// From the step an edge turns from pushing to cutting until it has moved
+    /// `params.reach` further, its tet query sweeps from where the push began: the tet
+    /// edges it crossed while pushing were not cut then, and the pushed nodes, let go,
+    /// may slip back behind it.
+    #[allow(clippy::too_many_arguments)]
     pub fn step_volume(
         &mut self,
         tool: &Tool,
         obj: &mut DeformableObject,
         boundary: &mut Bvh<Aabb>,
-        tets: &Bvh<Aabb>,
+        tets: &mut Bvh<Aabb>,
         tet_excluded: &ExcludedFeatures,
         params: &ContactParameters,
         cut_hits: &mut Vec<SweptHit>,
     ) -> ContactStep {
         let (prev, cur) = (tool.previous_edges(), tool.current_edges());
-        self.edges.resize_with(cur.len(), EdgeState::default);
-        self.volume
-            .queries
-            .resize_with(cur.len(), SweptQueryWorkspace::default);
+        let n = cur.len();
+        self.edges.resize_with(n, EdgeState::default);
+        let v = &mut self.volume;
+        v.queries.resize_with(n, SweptQueryWorkspace::default);
+        v.push_from.resize(n, None);
+        v.catch_up_to.resize(n, 0.0);
         let mut out = ContactStep::default();
         if obj.tets().is_none() {
             return out;
         }
         let breaking = obj.material().breaking_force;
         let cos_allowed = params.allowed_angle.cos();
-        for i in 0..cur.len() {
+        for i in 0..n {
             let (e0, e1) = (prev[i], cur[i]);
             let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
-            let tet_set = obj.tets().expect("checked above");
-            swept_hits(
-                tets,
-                obj.nodes().positions(),
-                tet_set,
-                tet_excluded,
-                &sweep,
-                &mut self.volume.queries[i],
-                &mut self.volume.hits,
-            );
+            self.volume.query(i, tets, obj, tet_excluded, &sweep);
             let state = &mut self.edges[i];
             let motion = e1.midpoint() - e0.midpoint();
             let dir = motion.normalize_or_zero();
@@ -77,15 +138,10 @@ impl ToolContact {
             let strong = state.mode == EdgeMode::Cut || state.force.length() >= breaking;
             let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
             if (gate && strong || paused) && !self.volume.hits.is_empty() {
-                state.mode = EdgeMode::Cut;
-                state.held.clear();
-                if dir != Vec3::ZERO {
-                    state.force = -dir * breaking;
+                if let Some(long) = self.volume.catch_up_sweep(i, state.mode, &e1, params.reach) {
+                    self.volume.query(i, tets, obj, tet_excluded, &long);
                 }
-                state.stiffness = Mat3::ZERO;
-                cut_hits.extend_from_slice(&self.volume.hits);
-                out.cutting_edges += 1;
-                out.cut_hits += self.volume.hits.len();
+                enter_cut(state, dir, breaking, &self.volume.hits, cut_hits, &mut out);
                 continue;
             }
             if gate && strong && !state.held.is_empty() {
@@ -121,8 +177,29 @@ impl ToolContact {
             );
             out.displaced += displaced;
             out.unresolved += unresolved as usize;
+            if displaced > 0
+                && let Some(tet_set) = obj.tets()
+            {
+                tets.refit(obj.nodes().positions(), tet_set, None);
+            }
             spring_reaction(state, obj);
+            if displaced > 0 || !state.held.is_empty() {
+                self.volume.push_from[i].get_or_insert(e0);
+            }
+            if unresolved && gate && state.force.length() >= breaking {
+                // Stuck on what it cannot push (a fixed node), hard enough to cut: cut
+                // what it is still in collision with now (no later sweep crosses it
+                // again), and catch up next step on what the push left just ahead.
+                if let Some(long) = self.volume.catch_up_sweep(i, EdgeMode::Push, &e1, params.reach) {
+                    self.volume.query(i, tets, obj, tet_excluded, &long);
+                }
+                if !self.volume.hits.is_empty() {
+                    enter_cut(state, dir, breaking, &self.volume.hits, cut_hits, &mut out);
+                    continue;
+                }
+            }
             state.mode = if state.held.is_empty() {
+                self.volume.push_from[i] = None;
                 EdgeMode::Free
             } else {
                 out.pushing_edges += 1;
@@ -131,6 +208,27 @@ impl ToolContact {
         }
         out
     }
+}
+
+/// The edge cuts: lets go of what it held; its contact force is the breaking force
+/// against its motion (kept while it pauses); its hits go to the cutter.
+fn enter_cut(
+    state: &mut EdgeState,
+    dir: Vec3,
+    breaking: f32,
+    hits: &[SweptHit],
+    cut_hits: &mut Vec<SweptHit>,
+    out: &mut ContactStep,
+) {
+    state.mode = EdgeMode::Cut;
+    state.held.clear();
+    if dir != Vec3::ZERO {
+        state.force = -dir * breaking;
+    }
+    state.stiffness = Mat3::ZERO;
+    cut_hits.extend_from_slice(hits);
+    out.cutting_edges += 1;
+    out.cut_hits += hits.len();
 }
 
 /// [`super::cut_gate`] for tet hits: scissors cut only tissue between the blades (a held
@@ -220,14 +318,11 @@ mod tests {
                 &tool,
                 obj,
                 &mut boundary,
-                &bvh,
+                &mut bvh,
                 cutter.excluded(),
                 &params,
                 &mut hits,
             );
-            if s.displaced > 0 {
-                bvh.refit(obj.nodes().positions(), obj.tets().unwrap(), None);
-            }
             pushed += (s.pushing_edges > 0) as usize;
             cut += (s.cutting_edges > 0) as usize;
             displaced += s.displaced;

@@ -1,0 +1,335 @@
+//! Volumes in the simulation: `incise run` cuts the bundled 25k-tet liver and a tet
+//! block with a scalpel (well formed and conforming after, mass and rest volume
+//! conserved, the block cut through falls into two components); through the
+//! `Simulation` API, a sideways scalpel pushes a volume and cuts nothing, the force over a
+//! stroke is bounded and has no jumps, two scalpels cut one volume, and ordered
+//! quasi-static gets the nodes of the tets a tool cuts as its contact nodes.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use glam::{Quat, Vec3};
+use incise_core::cut::{CutParameters, check_conforming_volume, volume_components};
+use incise_tools::scene_file::load_scene;
+use incise_tools::sim::{Pose, Simulation};
+
+fn incise() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_incise"))
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("incise-volume-sim-test-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+fn report(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn pose(p: Vec3) -> Pose {
+    Pose {
+        position: p,
+        orientation: Quat::IDENTITY,
+    }
+}
+
+/// Relative change from `a` to `b`.
+fn rel(a: f64, b: f64) -> f64 {
+    ((b - a) / a).abs()
+}
+
+/// Checks what every cut volume must satisfy in an `incise run` report's object entry.
+fn sound_volume(o: &serde_json::Value) {
+    assert_eq!(o["kind"], "volume", "{o}");
+    assert_eq!(o["well_formed"], true, "{o}");
+    assert_eq!(o["conforming"], true, "{o}");
+    assert_eq!(o["has_bvh"], true);
+    assert_eq!(o["has_boundary_bvh"], true);
+    assert!(o["primitives_cut"].as_u64().unwrap() > 0, "no tet cut: {o}");
+    let f = |k: &str| o[k].as_f64().unwrap();
+    assert!(rel(f("mass_before"), f("mass_after")) < 1e-5, "{o}");
+    assert!(rel(f("measure_before"), f("measure_after")) < 1e-5, "{o}");
+}
+
+/// A stroke CSV (`t,px,py,pz,qx,qy,qz,qw,jaw`) moving the upright tool from `a` to `b`
+/// over `secs` seconds in `n` segments.
+fn write_line_stroke(name: &str, a: Vec3, b: Vec3, secs: f32, n: usize) -> PathBuf {
+    let p = tmp(name);
+    let mut s = String::from("t,px,py,pz,qx,qy,qz,qw,jaw\n");
+    for i in 0..=n {
+        let u = i as f32 / n as f32;
+        let x = a.lerp(b, u);
+        s += &format!("{},{},{},{},0,0,0,1,0\n", secs * u, x.x, x.y, x.z);
+    }
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+/// A scene of one generated 6×6×6 tet block ([0, 1]³, 1296 tets) held along its
+/// bottom face, with scalpels named `tools` (blades 1.6 long).
+fn block_scene(name: &str, integrator: &str, breaking_force: f32, tools: &[&str]) -> PathBuf {
+    let mut s = format!(
+        "[simulation]\nintegrator = \"{integrator}\"\ndt = 0.001\ngravity = [0.0, 0.0, 0.0]\nviscous_drag = 20.0\n\n\
+         [[objects]]\nname = \"block\"\ngenerator = {{ kind = \"block\", n = 6, size = 1.0 }}\nkind = \"volume\"\n\
+         material = {{ stiffness = 10.0, damping = 0.01, breaking_force = {breaking_force} }}\n\
+         fixed = [{{ min = [-1.0, -1.0, -1.0], max = [2.0, 2.0, 0.01] }}]\n"
+    );
+    for t in tools {
+        s += &format!("\n[[tools]]\nname = \"{t}\"\nkind = \"scalpel\"\nblade_length = 1.6\n");
+    }
+    let p = tmp(name);
+    std::fs::write(&p, s).unwrap();
+    p
+}
+
+#[test]
+fn incise_run_cuts_the_bundled_liver_volume() {
+    // The first 0.2 s of the bundled stroke: the blade pushes the boundary, enters and
+    // cuts ~140 steps (the whole stroke runs the same way; it is only longer).
+    let text = std::fs::read_to_string(repo().join("data/strokes/liver_volume_scalpel.csv")).unwrap();
+    let stroke = tmp("liver_volume_head.csv");
+    std::fs::write(
+        &stroke,
+        text.lines().take(22).collect::<Vec<_>>().join("\n") + "\n",
+    )
+    .unwrap();
+    let out = tmp("liver_volume");
+    let st = incise()
+        .arg("run")
+        .arg(repo().join("data/scenes/liver_volume.toml"))
+        .arg("--path")
+        .arg(format!("scalpel={}", stroke.display()))
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success(), "incise run failed: {st}");
+    let v = report(&out.join("report.json"));
+    let o = &v["objects"][0];
+    sound_volume(o);
+    assert_eq!(o["components_before"], 1);
+    assert!(o["tets"].as_u64().unwrap() > 25789, "{o}");
+    assert!(o["primitives_cut"].as_u64().unwrap() >= 50, "{o}");
+    let s = &v["tools"][0]["stats"];
+    assert!(s["cut_steps"].as_u64().unwrap() > 50, "{s}");
+    // The force a user feels while cutting is the breaking force (0.5 N), smoothed.
+    assert!(s["max_force"].as_f64().unwrap() <= 0.5 + 1e-4, "{s}");
+    assert!(s["max_force"].as_f64().unwrap() >= 0.4, "{s}");
+    for f in ["liver.obj", "liver.vtu", "render.png"] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
+}
+
+#[test]
+fn incise_run_cuts_a_block_through_into_two_components() {
+    let scene = block_scene("block.toml", "semi_implicit_euler", 0.05, &["scalpel"]);
+    let stroke = write_line_stroke(
+        "block_stroke.csv",
+        Vec3::new(-0.1, 0.53, 1.3),
+        Vec3::new(1.1, 0.53, 1.3),
+        0.08,
+        8,
+    );
+    let out = tmp("block");
+    let st = incise()
+        .arg("run")
+        .arg(&scene)
+        .arg("--path")
+        .arg(format!("scalpel={}", stroke.display()))
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success(), "incise run failed: {st}");
+    let v = report(&out.join("report.json"));
+    let o = &v["objects"][0];
+    sound_volume(o);
+    assert_eq!(o["components_before"], 1);
+    assert_eq!(o["components_after"], 2, "{o}");
+    assert!(out.join("block.vtu").is_file());
+}
+
+#[test]
+fn a_sideways_scalpel_pushes_a_volume_and_cuts_nothing() {
+    let scene = block_scene("sideways.toml", "semi_implicit_euler", 0.05, &["scalpel"]);
+    let mut sim = Simulation::new(load_scene(&scene).unwrap(), CutParameters::default()).unwrap();
+    // Cutting direction +x, moved along +y into the y = 0 face.
+    for k in 0..=40 {
+        sim.set_tool_pose(0, pose(Vec3::new(0.47, -0.2 + 0.01 * k as f32, 1.3)))
+            .unwrap();
+        sim.step().unwrap();
+    }
+    let s = sim.tool_stats(0).unwrap().clone();
+    assert_eq!(sim.totals().primitives_cut, 0, "a sideways push cut");
+    assert_eq!(s.cut_steps, 0);
+    assert_eq!(s.cut_hits, 0);
+    assert!(s.push_steps >= 10 && s.displaced > 0, "{s:?}");
+    assert!(
+        s.max_force > 0.0 && s.max_force.is_finite(),
+        "the springs push back: {s:?}"
+    );
+    let o = &sim.scene().objects()[0];
+    o.assert_well_formed();
+    // The blade stopped 0.2 inside the face; the pushed face went along with it.
+    let p = o.nodes().positions();
+    let ahead = (0..p.len()).filter(|&i| p[i].y > 0.15).count();
+    assert!(ahead > 0, "nothing was pushed ahead of the blade");
+}
+
+#[test]
+fn the_force_over_a_volume_cut_is_bounded_and_has_no_jumps() {
+    let breaking = 0.5;
+    let scene = block_scene("force.toml", "semi_implicit_euler", breaking, &["scalpel"]);
+    let mut sim = Simulation::new(load_scene(&scene).unwrap(), CutParameters::default()).unwrap();
+    let (mut prev, mut max_jump, mut max_f, mut max_raw) = (Vec3::ZERO, 0.0f32, 0.0f32, 0.0f32);
+    let (mut remesh_rise, mut remeshes, mut cut_before) = (0.0f32, 0, 0);
+    for k in 0..=120 {
+        sim.set_tool_pose(0, pose(Vec3::new(-0.1 + 0.01 * k as f32, 0.53, 1.3)))
+            .unwrap();
+        sim.step().unwrap();
+        let f = Vec3::from_array(sim.force(0).unwrap().f0);
+        assert!(f.is_finite());
+        max_jump = max_jump.max((f - prev).length());
+        if sim.totals().primitives_cut > cut_before {
+            remeshes += 1;
+            remesh_rise = remesh_rise.max(f.length() - prev.length());
+        }
+        cut_before = sim.totals().primitives_cut;
+        max_f = max_f.max(f.length());
+        max_raw = max_raw.max(sim.contact(0, 0).unwrap().edge_force(0).length());
+        prev = f;
+    }
+    sim.finish();
+    println!(
+        "force: largest |F0| {max_f}, raw {max_raw}, largest jump {max_jump}, largest rise on a re-mesh {remesh_rise}"
+    );
+    let o = &sim.scene().objects()[0];
+    o.assert_well_formed();
+    check_conforming_volume(o).unwrap();
+    assert_eq!(volume_components(o), 2);
+    assert!(remeshes > 10, "{remeshes} re-meshing steps");
+    assert_eq!(sim.tool_stats(0).unwrap().max_force_jump, max_jump);
+    // Bounded by the largest raw contact force (the spring reaction at the push-to-cut
+    // switch, the breaking force while cutting); F0 moves 20 % of the way to its target
+    // per step, so no step changes it by more than 2 · 0.2 of that; and no re-mesh makes
+    // it rise by more than a quarter of the breaking force (no spike when tets are cut).
+    assert!(max_f >= 0.5 * breaking, "the tool felt the tissue: {max_f}");
+    assert!(max_f <= max_raw + 1e-4, "{max_f} vs raw {max_raw}");
+    assert!(
+        max_jump <= 2.0 * 0.2 * max_raw + 1e-4,
+        "jump {max_jump}, raw {max_raw}"
+    );
+    assert!(remesh_rise <= 0.25 * breaking, "rise {remesh_rise} on a re-mesh");
+}
+
+#[test]
+fn two_scalpels_cut_one_volume_into_three() {
+    let scene = block_scene("two.toml", "semi_implicit_euler", 0.05, &["left", "right"]);
+    let mut sim = Simulation::new(load_scene(&scene).unwrap(), CutParameters::default()).unwrap();
+    let ids = sim.tool_ids();
+    for k in 0..=60 {
+        let x = -0.1 + 0.02 * k as f32;
+        // Both blades move along +x at once, in the planes y = 0.31 and y = 0.72.
+        sim.set_tool_pose(ids[0], pose(Vec3::new(x, 0.31, 1.3))).unwrap();
+        sim.set_tool_pose(ids[1], pose(Vec3::new(x, 0.72, 1.3))).unwrap();
+        sim.step().unwrap();
+        let o = &sim.scene().objects()[0];
+        if k % 10 == 0 {
+            o.assert_well_formed();
+            check_conforming_volume(o).unwrap();
+        }
+    }
+    sim.finish();
+    let o = &sim.scene().objects()[0];
+    o.assert_well_formed();
+    check_conforming_volume(o).unwrap();
+    assert_eq!(volume_components(o), 3);
+    for id in ids {
+        let s = sim.tool_stats(id).unwrap();
+        assert!(s.cut_steps > 20 && s.cut_hits > 0, "tool {id}: {s:?}");
+    }
+}
+
+#[test]
+fn ordered_quasi_static_starts_at_the_tets_a_tool_cuts() {
+    let scene = block_scene("oqs.toml", "ordered_quasi_static", 0.0, &["scalpel"]);
+    let mut sim = Simulation::new(load_scene(&scene).unwrap(), CutParameters::default()).unwrap();
+    let n = sim.scene().objects()[0].nodes().len();
+    let mut touched = 0;
+    for k in 0..=30 {
+        sim.set_tool_pose(0, pose(Vec3::new(-0.1 + 0.02 * k as f32, 0.53, 1.3)))
+            .unwrap();
+        sim.step().unwrap();
+        let c = sim.scene().contact_nodes(0);
+        let len = sim.scene().objects()[0].nodes().len();
+        assert!(
+            c.windows(2).all(|w| w[0] < w[1]),
+            "step {k}: not sorted and unique"
+        );
+        assert!(c.iter().all(|&i| (i as usize) < len), "step {k}: out of range");
+        assert!(c.len() < n, "step {k}: every node is a contact node");
+        touched += !c.is_empty() as usize;
+    }
+    assert!(touched >= 15, "contact nodes in only {touched} of 31 steps");
+    assert!(sim.totals().primitives_cut > 0);
+}
+
+/// The tet faces shared by a tet on each side of the plane `y` (by rest centroid): what
+/// holds two halves together that a cut through should have parted.
+fn bridges(o: &incise_core::mesh::DeformableObject, y: f32) -> Vec<[Vec3; 3]> {
+    let tets = o.tets().unwrap();
+    let r = o.nodes().rest_positions();
+    let side = |t: [u32; 4]| t.iter().map(|&i| r[i as usize].y).sum::<f32>() / 4.0 > y;
+    let mut faces: std::collections::HashMap<[u32; 3], Vec<usize>> = Default::default();
+    for (s, t) in tets.iter() {
+        for f in [[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]] {
+            let mut k = f.map(|j| t[j]);
+            k.sort_unstable();
+            faces.entry(k).or_default().push(s);
+        }
+    }
+    faces
+        .iter()
+        .filter(|(_, v)| v.len() == 2 && side(tets.get(v[0])) != side(tets.get(v[1])))
+        .map(|(k, _)| k.map(|i| r[i as usize]))
+        .collect()
+}
+
+#[test]
+fn a_block_pushed_then_cut_through_falls_in_two_whatever_the_threshold_and_speed() {
+    // Breaking force (N), blade advance per step, cut plane: a push of one step (stuck on
+    // the fixed bottom row, it cuts within the step), pushes of several steps, a slow
+    // blade. The dynamics let the pushed nodes relax back behind the blade; the cut must
+    // still part the block (the catch-up sweep from where the push began).
+    for (breaking, advance, y) in [
+        (0.05f32, 0.02f32, 0.31f32),
+        (0.5, 0.01, 0.53),
+        (2.0, 0.01, 0.47),
+        (0.5, 0.005, 0.6),
+    ] {
+        let scene = block_scene("sweep.toml", "semi_implicit_euler", breaking, &["scalpel"]);
+        let mut sim = Simulation::new(load_scene(&scene).unwrap(), CutParameters::default()).unwrap();
+        let n = (1.2 / advance).ceil() as usize;
+        for k in 0..=n {
+            sim.set_tool_pose(0, pose(Vec3::new(-0.1 + advance * k as f32, y, 1.3)))
+                .unwrap();
+            sim.step().unwrap();
+        }
+        sim.finish();
+        let what = format!("breaking {breaking}, advance {advance}, y {y}");
+        let s = sim.tool_stats(0).unwrap();
+        assert!(s.displaced > 0, "{what}: the blade never pushed");
+        let o = &sim.scene().objects()[0];
+        o.assert_well_formed();
+        check_conforming_volume(o).unwrap();
+        assert_eq!(volume_components(o), 2, "{what}: bridges {:?}", bridges(o, y));
+    }
+}
