@@ -333,3 +333,46 @@ fn a_block_pushed_then_cut_through_falls_in_two_whatever_the_threshold_and_speed
         assert_eq!(volume_components(o), 2, "{what}: bridges {:?}", bridges(o, y));
     }
 }
+
+#[test]
+fn incise_stress_cuts_a_volume_and_reports_the_papers_rows() {
+    let json = tmp("stress_block.json");
+    let out = incise()
+        .args(["stress", "--quiet", "--block", "5", "--json"])
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "incise stress --block 5: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = report(&json);
+    assert_eq!(v["kind"], "volume");
+    assert_eq!(v["tets"], 750);
+    let cut = v["primitives_cut"].as_u64().unwrap();
+    assert!(cut >= 25, "{cut} tets cut");
+    assert!(v["primitives_created"].as_u64().unwrap() > cut);
+    assert_eq!(v["failed_remeshes"], 0);
+    let rows = v["rows"].as_array().unwrap();
+    let milestones: Vec<u64> = rows.iter().map(|r| r["milestone"].as_u64().unwrap()).collect();
+    assert_eq!(&milestones[..3], &[0, 1, 25], "{milestones:?}");
+    for r in rows {
+        for k in [
+            "loop_ms",
+            "object_update_ms",
+            "collision_detection_ms",
+            "time_to_cut_ms",
+        ] {
+            assert!(r[k].as_f64().unwrap() >= 0.0, "{k} in {r}");
+        }
+    }
+    // The same through a mesh file (the bundled liver volume) is `--mesh FILE`; a surface
+    // mesh asked to be cut as a volume is still an input error.
+    let st = incise()
+        .args(["stress", "--quiet", "--kind", "volume", "--mesh"])
+        .arg(repo().join("data/sheet_100mm.obj"))
+        .output()
+        .unwrap();
+    assert_eq!(st.status.code(), Some(2));
+}
