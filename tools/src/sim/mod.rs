@@ -121,8 +121,12 @@ impl SimTotals {
 /// Per-stage time totals (seconds).
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct StageSeconds {
-    /// Collision detection (swept active edges against primitives).
+    /// Collision detection (swept active edges against primitives, the pushes, and the
+    /// BVH refits before them).
     pub collision: f64,
+    /// The part of `collision` spent refitting BVHs to the moved nodes before the
+    /// queries (every step with dynamics on).
+    pub refit: f64,
     /// Cutting: records and re-meshing, including the object update.
     pub cut: f64,
     /// Dynamics (force accumulation and integration).
@@ -401,7 +405,10 @@ impl Simulation {
     /// The contact state of tool `id` against object `i` (its edges' modes, held nodes
     /// and raw contact forces).
     pub fn contact(&self, id: u32, i: usize) -> Option<&ToolContact> {
-        self.tools.iter().find(|t| t.spec.id == id).and_then(|t| t.contacts.get(i))
+        self.tools
+            .iter()
+            .find(|t| t.spec.id == id)
+            .and_then(|t| t.contacts.get(i))
     }
 
     /// The current force model of tool `id`.
@@ -467,6 +474,7 @@ impl Simulation {
                 obj.triangles(),
                 Some(self.pipeline.pool()),
             );
+            self.totals.stage_seconds.refit += t.elapsed().as_secs_f64();
         }
         self.cut_hits.clear();
         self.normals.clear();
@@ -541,6 +549,7 @@ impl Simulation {
             let pool = Some(self.pipeline.pool());
             tet_bvh.refit(obj.nodes().positions(), tets, pool);
             boundary.refit(obj.nodes().positions(), obj.triangles(), pool);
+            self.totals.stage_seconds.refit += t.elapsed().as_secs_f64();
         }
         self.tet_hits.clear();
         for tool in &mut self.tools {

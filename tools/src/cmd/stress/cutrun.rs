@@ -21,7 +21,8 @@
 //! Its columns, against the paper's: loop time (the whole [`Simulation::step`]); object
 //! update = the dynamics stage, with the nodes it moved (bit-exact position change, so an
 //! integrator that leaves a node where it was does not count it); collision detection =
-//! the swept BVH queries; collision response = time to cut (records, re-mesh, object
+//! the BVH refit to the moved nodes (also given alone: refit) + the swept BVH queries and
+//! the pushes (a volume: its tet BVH and its boundary BVH); collision response = time to cut (records, re-mesh, object
 //! update of mass/springs/topology/BVH patch) + the force model; ordering = 0, because
 //! no integrator orders nodes in a separate pass (the ordered quasi-static method orders
 //! inside its sweep, counted in the object update).
@@ -54,8 +55,10 @@ pub struct LoopSample {
     pub loop_ms: f64,
     /// Dynamics stage (ms).
     pub dynamics_ms: f64,
-    /// Collision detection (ms).
+    /// Collision detection (ms), including the BVH refit.
     pub collision_ms: f64,
+    /// The BVH refit part of `collision_ms` (ms).
+    pub refit_ms: f64,
     /// Cutting, including the object update after a re-mesh (ms).
     pub cut_ms: f64,
     /// Force model (ms).
@@ -89,8 +92,10 @@ pub struct Row {
     pub object_update_ms: f64,
     /// Nodes the dynamics moved.
     pub nodes_updated: usize,
-    /// Collision detection (ms).
+    /// Collision detection (ms), including the BVH refit.
     pub collision_detection_ms: f64,
+    /// The BVH refit part of `collision_detection_ms` (ms).
+    pub refit_ms: f64,
     /// Collision response = time to cut + force model (ms).
     pub collision_response_ms: f64,
     /// Time to cut (ms).
@@ -114,6 +119,10 @@ pub struct Summary {
     pub rate_while_cutting_hz: f64,
     /// Mean of each stage over all loops (ms): dynamics, collision, cut, force.
     pub mean_stage_ms: [f64; 4],
+    /// Mean BVH refit per loop (ms; part of the collision stage).
+    pub mean_refit_ms: f64,
+    /// Median loop time over the loops that re-meshed (ms; 0 when none did).
+    pub median_remesh_loop_ms: f64,
 }
 
 /// The JSON report.
@@ -337,6 +346,7 @@ pub fn run(args: &Args) -> Result<(), Failure> {
             loop_ms,
             dynamics_ms: (tot.stage_seconds.dynamics - s0.dynamics) * 1e3,
             collision_ms: (tot.stage_seconds.collision - s0.collision) * 1e3,
+            refit_ms: (tot.stage_seconds.refit - s0.refit) * 1e3,
             cut_ms: (tot.stage_seconds.cut - s0.cut) * 1e3,
             force_ms: (tot.stage_seconds.force_model - s0.force_model) * 1e3,
             nodes_updated: moved,
@@ -557,6 +567,7 @@ pub fn rows(loops: &[LoopSample]) -> Vec<Row> {
             object_update_ms: l.dynamics_ms,
             nodes_updated: l.nodes_updated,
             collision_detection_ms: l.collision_ms,
+            refit_ms: l.refit_ms,
             collision_response_ms: l.cut_ms + l.force_ms,
             time_to_cut_ms: l.cut_ms,
             ordering_ms: 0.0,
@@ -592,6 +603,16 @@ fn summary(loops: &[LoopSample]) -> Summary {
             stage(|l| l.cut_ms),
             stage(|l| l.force_ms),
         ],
+        mean_refit_ms: stage(|l| l.refit_ms),
+        median_remesh_loop_ms: {
+            let mut r: Vec<f64> = loops
+                .windows(2)
+                .filter(|w| w[1].primitives_cut > w[0].primitives_cut)
+                .map(|w| w[1].loop_ms)
+                .collect();
+            r.sort_by(f64::total_cmp);
+            r.get(r.len() / 2).copied().unwrap_or(0.0)
+        },
     }
 }
 
@@ -612,7 +633,7 @@ fn print_table(r: &Report) {
         r.setup_ms["simulation"]
     );
     println!(
-        "{:>6} {:>8} {:>9} {:>9} | {:>10} {:>8} | {:>10} | {:>10} {:>10} {:>8}",
+        "{:>6} {:>8} {:>9} {:>9} | {:>10} {:>8} | {:>10} {:>9} | {:>10} {:>10} {:>8}",
         "cut",
         "created",
         "loop ms",
@@ -620,13 +641,14 @@ fn print_table(r: &Report) {
         "object ms",
         "nodes",
         "detect ms",
+        "refit ms",
         "respond ms",
         "cut ms",
         "order ms"
     );
     for row in &r.rows {
         println!(
-            "{:>6} {:>8} {:>9.3} {:>9.3} | {:>10.3} {:>8} | {:>10.4} | {:>10.3} {:>10.3} {:>8.3}",
+            "{:>6} {:>8} {:>9.3} {:>9.3} | {:>10.3} {:>8} | {:>10.4} {:>9.4} | {:>10.3} {:>10.3} {:>8.3}",
             row.primitives_cut,
             row.primitives_created,
             row.loop_ms,
@@ -634,6 +656,7 @@ fn print_table(r: &Report) {
             row.object_update_ms,
             row.nodes_updated,
             row.collision_detection_ms,
+            row.refit_ms,
             row.collision_response_ms,
             row.time_to_cut_ms,
             row.ordering_ms
@@ -642,7 +665,8 @@ fn print_table(r: &Report) {
     let s = &r.summary;
     println!(
         "loops: mean {:.3} ms, median {:.3}, p99 {:.3}, max {:.3}; {:.0} loops/s while cutting; \
-         mean per loop: dynamics {:.3} ms, collision {:.4}, cut {:.3}, force {:.4}",
+         mean per loop: dynamics {:.3} ms, collision {:.4} (refit {:.4}), cut {:.3}, force {:.4}; \
+         median loop when re-meshing {:.3} ms",
         s.mean_loop_ms,
         s.median_loop_ms,
         s.p99_loop_ms,
@@ -650,8 +674,10 @@ fn print_table(r: &Report) {
         s.rate_while_cutting_hz,
         s.mean_stage_ms[0],
         s.mean_stage_ms[1],
+        s.mean_refit_ms,
         s.mean_stage_ms[2],
-        s.mean_stage_ms[3]
+        s.mean_stage_ms[3],
+        s.median_remesh_loop_ms
     );
     println!(
         "cut {} primitives -> {} created, {} nodes created, {} skipped, {} failed; finish {:.2} ms",
