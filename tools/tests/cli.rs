@@ -4,6 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod common;
+use common::scratch_file;
+
 use incise_core::io::{MeshData, read_mesh, write_surface, write_volume};
 use incise_core::mesh::{SurfaceMesh, VolumeMesh};
 use incise_core::scene::procedural::{sheet, tet_block};
@@ -14,9 +17,7 @@ fn data(name: &str) -> PathBuf {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("incise-cli-tests-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    scratch_file("cli", name)
 }
 
 fn incise(args: &[&str]) -> (i32, String, String) {

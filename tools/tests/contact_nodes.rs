@@ -2,19 +2,13 @@
 //! edges hold and the nodes of the primitives they hit become the scene's contact nodes
 //! of that object (where its sweeps start), and the list empties when the tool leaves.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{repo, scratch_dir};
 
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;
 use incise_tools::scene_file::load_scene;
 use incise_tools::sim::{Pose, Simulation};
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
 
 fn pose(x: f32, y: f32, z: f32) -> Pose {
     Pose {
@@ -25,8 +19,7 @@ fn pose(x: f32, y: f32, z: f32) -> Pose {
 
 #[test]
 fn ordered_quasi_static_starts_where_the_tool_touches() {
-    let dir = std::env::temp_dir().join(format!("incise-contact-nodes-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("contact-nodes");
     let p = dir.join("scene.toml");
     std::fs::write(
         &p,

@@ -6,7 +6,8 @@
 //! in any node, no non-positive or non-finite mass, a finite force model within the
 //! material's breaking force; a rejected step says why; the cut mesh stays well-formed.
 
-use std::path::{Path, PathBuf};
+mod common;
+use common::{repo, scratch_dir};
 
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;
@@ -15,17 +16,9 @@ use incise_tools::sim::{Pose, Simulation};
 
 const BREAKING: f32 = 0.5;
 
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
 /// The 100 mm sheet (21 × 21 nodes, 5 mm apart, z = 0) with one scalpel, blade 20 mm.
 fn sheet_sim(test: &str, integrator: &str, stiffness: f32, gravity: f32, epsilon: f32) -> Simulation {
-    let dir = std::env::temp_dir().join(format!("incise-extremes-{}-{test}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir(&format!("extremes-{test}"));
     let p = dir.join("scene.toml");
     std::fs::write(
         &p,

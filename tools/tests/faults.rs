@@ -7,46 +7,20 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{haptic_loop, incise, json, repo, scratch_dir};
+
 use incise_tools::journal::{Journal, ReplayOptions, replay};
 
 const LIMIT: f64 = 0.5;
 const WATCHDOG_MS: f64 = 50.0;
 
-fn incise() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_incise"))
-}
-
-fn haptic_loop() -> Command {
-    let exe = Path::new(env!("CARGO_BIN_EXE_incise")).with_file_name("incise-haptic-loop");
-    assert!(
-        exe.is_file(),
-        "{} is missing: run the workspace tests (cargo test --workspace) so it is built",
-        exe.display()
-    );
-    Command::new(exe)
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
 fn tmp(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("incise-faults-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    scratch_dir(&format!("faults-{test}"))
 }
 
 fn session(test: &str) -> String {
     format!("f{}-{test}", std::process::id())
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap()
 }
 
 fn signal(child: &Child, sig: &str) {

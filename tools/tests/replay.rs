@@ -3,23 +3,14 @@
 //! damaged journal is reported, never a panic.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
+use common::{incise, json, repo, scratch_dir};
 
 use incise_tools::journal::{Journal, JournalError, ReplayOptions, replay};
 
-fn incise() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_incise"))
-}
-
 fn tmp(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("incise-replay-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    scratch_dir(&format!("replay-{test}"))
 }
 
 #[test]
@@ -74,13 +65,6 @@ fn a_recorded_demo_replays_bit_for_bit_with_one_and_two_threads() {
     }
 
     let _ = std::fs::remove_dir_all(&dir);
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
 }
 
 /// Records `incise demo` on the bundled sheet (fast) and returns the journal path.

@@ -3,25 +3,14 @@
 //! mode on tiny blocks, and exit status 2 for what this build cannot do or bad input.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
+use common::{incise, repo, scratch_file};
 
 use serde_json::Value;
 
-fn incise() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_incise"))
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("incise-stress-test-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+    scratch_file("stress", name)
 }
 
 fn stress(extra: &[&str], json: &Path) -> Value {

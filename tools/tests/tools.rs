@@ -4,27 +4,16 @@
 //! texture, no BVH without a tool).
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+mod common;
+use common::{incise, repo, scratch_file};
 
 use incise_core::cut::CutParameters;
 use incise_tools::scene_file::load_scene;
 use incise_tools::sim::Simulation;
 
-fn incise() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_incise"))
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
-
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("incise-tools-test-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+    scratch_file("tools", name)
 }
 
 fn report(path: &Path) -> serde_json::Value {

@@ -1,17 +1,17 @@
 //! `incise tradeoff --quick --json`: the report's shape, and implicit Euler stable where
 //! explicit Euler diverges.
 
-use std::process::Command;
+mod common;
+use common::{incise, scratch_dir};
 
 use serde_json::Value;
 
 #[test]
 fn quick_tradeoff_reports_every_integrator_and_implicit_euler_survives_where_explicit_diverges() {
-    let dir = std::env::temp_dir().join(format!("incise-tradeoff-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = scratch_dir("tradeoff");
     let json = dir.join("tradeoff.json");
     let png = dir.join("tradeoff.png");
-    let out = Command::new(env!("CARGO_BIN_EXE_incise"))
+    let out = incise()
         .args(["tradeoff", "--quick", "--json"])
         .arg(&json)
         .arg("--plot")

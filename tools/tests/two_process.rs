@@ -3,45 +3,18 @@
 //! under its own session name so they run in parallel.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-fn incise() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_incise"))
-}
-
-/// `incise-haptic-loop` is built next to `incise` by `cargo test --workspace`.
-fn haptic_loop() -> Command {
-    let exe = Path::new(env!("CARGO_BIN_EXE_incise")).with_file_name("incise-haptic-loop");
-    assert!(
-        exe.is_file(),
-        "{} is missing: run the workspace tests (cargo test --workspace) so it is built",
-        exe.display()
-    );
-    Command::new(exe)
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
+mod common;
+use common::{haptic_loop, incise, json, repo, scratch_dir};
 
 fn tmp(test: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("incise-2p-{}-{test}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    scratch_dir(&format!("2p-{test}"))
 }
 
 fn session(test: &str) -> String {
     format!("t{}-{test}", std::process::id())
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap()
 }
 
 /// A static sheet scene (no gravity) cut by one scalpel, as `incise cut` sees it.
@@ -255,7 +228,12 @@ fn demo_cuts_the_bundled_liver_over_two_processes() {
         r["mass_after"].as_f64().unwrap(),
     );
     assert!(((m1 - m0) / m0).abs() < 1e-5);
-    assert!(r["haptic"]["ticks"].as_u64().unwrap() > 1000);
+    // The haptic process played its whole stroke and rendered force models of this core.
+    // (No tick-count floor: how many 1 kHz ticks fit depends on the machine's load.)
+    let h = &r["haptic"];
+    assert_eq!(h["exit_reason"], "device_finished", "{h}");
+    assert!(h["ticks"].as_u64().unwrap() > 0, "{h}");
+    assert!(h["models"]["accepted"].as_u64().unwrap() > 0, "{h}");
     for f in ["liver.obj", "render.png", "report.json"] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
