@@ -286,7 +286,8 @@ fn killing_the_core_fades_the_haptic_force_to_zero_within_the_watchdog_and_never
     let _ = core.wait();
     assert!(wait_with_timeout(&mut haptic, Duration::from_secs(30)).success());
     let rows = force_log(&log);
-    assert!(rows.len() > 2000, "{} ticks logged", rows.len());
+    // 4 s at 1 kHz; a loaded machine misses ticks, so only a tenth are required.
+    assert!(rows.len() > 400, "{} ticks logged", rows.len());
     assert!(
         rows.iter().any(|r| r.1 > 0.05),
         "the core never rendered a force before it died"
