@@ -5,33 +5,18 @@
 //! stroke is bounded and has no jumps, two scalpels cut one volume, and ordered
 //! quasi-static gets the nodes of the tets a tool cuts as its contact nodes.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::path::PathBuf;
 
 use glam::{Quat, Vec3};
 use incise_core::cut::{CutParameters, check_conforming_volume, volume_components};
 use incise_tools::scene_file::load_scene;
 use incise_tools::sim::{Pose, Simulation};
 
-fn incise() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_incise"))
-}
-
-fn repo() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .unwrap()
-        .to_path_buf()
-}
+mod common;
+use common::{incise, json as report, repo, scratch_file};
 
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("incise-volume-sim-test-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
-}
-
-fn report(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    scratch_file("volume-sim", name)
 }
 
 fn pose(p: Vec3) -> Pose {
