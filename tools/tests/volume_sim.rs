@@ -2,8 +2,10 @@
 //! block with a scalpel (well formed and conforming after, mass and rest volume
 //! conserved, the block cut through falls into two components); through the
 //! `Simulation` API, a sideways scalpel pushes a volume and cuts nothing, the force over a
-//! stroke is bounded and has no jumps, two scalpels cut one volume, and ordered
-//! quasi-static gets the nodes of the tets a tool cuts as its contact nodes.
+//! stroke is bounded and has no jumps, two scalpels cut one volume, a block pushed then cut
+//! through falls in two whatever the breaking force and speed, a loop drawn tight cuts a
+//! block in two, scissors cut a volume only while closing, and ordered quasi-static gets
+//! the nodes of the tets a tool cuts as its contact nodes; `incise stress` cuts a volume.
 
 use std::path::PathBuf;
 
@@ -360,4 +362,79 @@ fn incise_stress_cuts_a_volume_and_reports_the_papers_rows() {
         .output()
         .unwrap();
     assert_eq!(st.status.code(), Some(2));
+}
+
+#[test]
+fn a_loop_drawn_tight_around_a_block_cuts_it_in_two() {
+    // A 20-edge loop of radius 1 (open) in the plane z = 0.53 around the block's axis,
+    // drawn tight over 150 steps: its edges move inwards (their cutting direction) and cut
+    // from all four sides.
+    let p = tmp("loop.toml");
+    std::fs::write(
+        &p,
+        "[simulation]\ndt = 0.001\ngravity = [0.0, 0.0, 0.0]\n\n\
+         [[objects]]\ngenerator = { kind = \"block\", n = 5, size = 1.0 }\nkind = \"volume\"\n\
+         material = { stiffness = 10.0, damping = 0.01, breaking_force = 0.0 }\n\n\
+         [[tools]]\nname = \"loop\"\nkind = \"loop\"\nloop_radius = 1.0\n",
+    )
+    .unwrap();
+    let mut sim = Simulation::new(load_scene(&p).unwrap(), CutParameters::default()).unwrap();
+    sim.set_dynamics(false);
+    for k in 0..=150 {
+        sim.set_tool_pose(0, pose(Vec3::new(0.5, 0.5, 0.53))).unwrap();
+        sim.set_tool_jaw(0, 1.0 - k as f32 / 150.0).unwrap();
+        sim.step().unwrap();
+    }
+    sim.finish();
+    let o = &sim.scene().objects()[0];
+    o.assert_well_formed();
+    check_conforming_volume(o).unwrap();
+    println!("loop on a block: {:?}", sim.totals());
+    assert!(sim.totals().primitives_cut > 0);
+    assert_eq!(volume_components(o), 2);
+}
+
+#[test]
+fn scissors_cut_a_volume_only_while_closing() {
+    // Pivot 0.3 before the block's x = 0 face at mid height, blades of 1.6 along +x in the
+    // plane y = 0.53, opening in xz: the upper blade sweeps down through the block as the
+    // jaw closes from 0.8 to −0.05 rad, then back up as it opens.
+    let p = tmp("scissors.toml");
+    std::fs::write(
+        &p,
+        "[simulation]\ndt = 0.001\ngravity = [0.0, 0.0, 0.0]\n\n\
+         [[objects]]\ngenerator = { kind = \"block\", n = 5, size = 1.0 }\nkind = \"volume\"\n\
+         material = { stiffness = 10.0, damping = 0.01, breaking_force = 0.0 }\n\n\
+         [[tools]]\nname = \"scissors\"\nkind = \"scissors\"\nblade_length = 1.6\n",
+    )
+    .unwrap();
+    let mut sim = Simulation::new(load_scene(&p).unwrap(), CutParameters::default()).unwrap();
+    sim.set_dynamics(false);
+    let rot = Quat::from_rotation_x(std::f32::consts::FRAC_PI_2); // blades open in xz
+    let at = Pose {
+        position: Vec3::new(-0.3, 0.53, 0.5),
+        orientation: rot,
+    };
+    let jaw = |u: f32| 0.8 + (-0.05 - 0.8) * u;
+    for k in 0..=100 {
+        sim.set_tool_pose(0, at).unwrap();
+        sim.set_tool_jaw(0, jaw(k as f32 / 100.0)).unwrap();
+        sim.step().unwrap();
+    }
+    let closed = sim.totals().primitives_cut;
+    let hits = sim.tool_stats(0).unwrap().cut_hits;
+    // Opening from the closed jaw (k = 0 would repeat the last pose: a paused blade keeps
+    // its records open, which is not opening).
+    for k in 1..=100 {
+        sim.set_tool_pose(0, at).unwrap();
+        sim.set_tool_jaw(0, jaw(1.0 - k as f32 / 100.0)).unwrap();
+        sim.step().unwrap();
+    }
+    sim.finish();
+    println!("scissors on a block: {closed} cut closing, {:?}", sim.totals());
+    assert!(closed > 0, "closing cut nothing");
+    assert_eq!(sim.tool_stats(0).unwrap().cut_hits, hits, "opening cut");
+    let o = &sim.scene().objects()[0];
+    o.assert_well_formed();
+    check_conforming_volume(o).unwrap();
 }
