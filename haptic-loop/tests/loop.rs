@@ -15,7 +15,8 @@ const BIN: &str = env!("CARGO_BIN_EXE_incise-haptic-loop");
 const STROKE: &str = "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n0.5,0.1,0,0,0,0,0,1,0\n";
 
 fn tmp_dir(tag: &str) -> PathBuf {
-    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("loop-{tag}-{}", std::process::id()));
+    let d =
+        std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("loop-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
 }

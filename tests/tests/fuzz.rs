@@ -31,7 +31,8 @@ fn repo() -> PathBuf {
 }
 
 fn scratch(target: &str) -> PathBuf {
-    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("fuzz-{}-{target}", std::process::id()));
+    let d = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("fuzz-{}-{target}", std::process::id()));
     std::fs::create_dir_all(&d).unwrap();
     d
 }
