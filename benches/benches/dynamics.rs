@@ -13,8 +13,8 @@ use incise_benches::naive::NaiveSystem;
 use incise_benches::semi_implicit_step_bytes;
 use incise_benches::triad::Triad;
 use incise_core::dynamics::{
-    DynamicsWorkspace, ForceAccumulation, ForceModel, Integrator, IntegratorParameters, StepInput,
-    accumulate_forces, signed_incidence, step_object,
+    DynamicsWorkspace, ForceAccumulation, ForceModel, Integrator, IntegratorParameters, SpringWindow,
+    StepInput, accumulate_forces, signed_incidence, step_object,
 };
 use incise_core::mesh::{DeformableObject, VolumeBuilder};
 use incise_core::scene::procedural::tet_block;
@@ -72,20 +72,34 @@ fn dynamics(c: &mut Criterion) {
             base.springs().endpoints(),
             &mut signed
         ));
+        let window = SpringWindow::new(base.springs().endpoints(), nodes).expect("sorted springs");
+        println!(
+            "block n={n}: spring window ring {} entries ({} KiB per task)",
+            window.ring_len(),
+            window.ring_len() * 16 / 1024
+        );
         for (threads, p) in &pools {
-            // (label, method, signed incidence, runtime-dispatched SIMD)
+            // (label, method, signed incidence, runtime-dispatched SIMD, windowed pass)
             let variants = [
-                ("forces_NodeGather", ForceAccumulation::NodeGather, false, true),
+                (
+                    "forces_NodeGather",
+                    ForceAccumulation::NodeGather,
+                    false,
+                    true,
+                    false,
+                ),
                 (
                     "forces_SpringScratch_unsigned",
                     ForceAccumulation::SpringScratch,
                     false,
                     true,
+                    false,
                 ),
                 (
                     "forces_SpringScratch_scalar",
                     ForceAccumulation::SpringScratch,
                     true,
+                    false,
                     false,
                 ),
                 (
@@ -93,9 +107,17 @@ fn dynamics(c: &mut Criterion) {
                     ForceAccumulation::SpringScratch,
                     true,
                     true,
+                    false,
+                ),
+                (
+                    "forces_SpringWindow",
+                    ForceAccumulation::SpringScratch,
+                    true,
+                    true,
+                    true,
                 ),
             ];
-            for (name, method, use_signed, simd) in variants {
+            for (name, method, use_signed, simd, windowed) in variants {
                 let obj = base.clone();
                 let mut model = ForceModel::new(
                     obj.springs(),
@@ -107,6 +129,9 @@ fn dynamics(c: &mut Criterion) {
                 .with_simd(simd);
                 if use_signed {
                     model = model.with_signed_incidence(&signed);
+                }
+                if windowed {
+                    model = model.with_spring_window(&window);
                 }
                 let (x, v) = (obj.nodes().positions(), obj.nodes().velocities());
                 let mut out = vec![Vec3::ZERO; nodes];
@@ -195,6 +220,7 @@ fn count_mode(spec: &str) {
         base.springs().endpoints(),
         &mut signed,
     );
+    let window = SpringWindow::new(base.springs().endpoints(), base.nodes().len()).expect("sorted springs");
     let mut obj = base.clone();
     let mut ws = DynamicsWorkspace::new();
     let mut naive = NaiveSystem::from_object(&base, GRAVITY);
@@ -240,6 +266,10 @@ fn count_mode(spec: &str) {
                 "forces_SpringScratch" => (
                     ForceAccumulation::SpringScratch,
                     model.with_signed_incidence(&signed),
+                ),
+                "forces_SpringWindow" => (
+                    ForceAccumulation::SpringScratch,
+                    model.with_signed_incidence(&signed).with_spring_window(&window),
                 ),
                 other => panic!("unknown variant {other}"),
             };

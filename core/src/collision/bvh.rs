@@ -98,6 +98,35 @@ pub(crate) struct Tree<B> {
     pub order_stale: bool,
     /// Nodes whose ancestors' bounds must be tightened by `finish_update`.
     pub dirty: Vec<u32>,
+    /// The flat refit sweep, rebuilt after any change of structure or leaf contents.
+    pub plan: RefitPlan,
+}
+
+/// A subtree's refit as two flat sweeps: every leaf's bound from a list of mesh nodes
+/// (each node of the leaf once, for bounds that are the bound of their points' union),
+/// then the inner nodes in post-order (children before parents), with no branch on a
+/// node's kind. A cache of the tree's structure: it takes no part in equality.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct RefitPlan {
+    /// Whether the plan matches the tree (cleared by every insertion and removal).
+    pub valid: bool,
+    /// Length of the positions the plan was built for (out-of-range nodes are left out).
+    pub positions_len: usize,
+    /// Tree node of each leaf.
+    pub leaf_node: Vec<u32>,
+    /// Where each leaf's points start in `points` (one more entry than leaves).
+    pub point_start: Vec<u32>,
+    /// Mesh nodes of the leaves (see [`BoundingVolume::from_leaf_points`]).
+    pub points: Vec<u32>,
+    /// Inner nodes in post-order: `[node, left, right]`.
+    pub inner: Vec<[u32; 3]>,
+}
+
+impl PartialEq for RefitPlan {
+    /// A cache: two trees with the same nodes are equal whatever their plans.
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl<B: BoundingVolume> Tree<B> {
@@ -113,6 +142,7 @@ impl<B: BoundingVolume> Tree<B> {
             post_order: Vec::new(),
             order_stale: false,
             dirty: Vec::new(),
+            plan: RefitPlan::default(),
         }
     }
 
@@ -328,6 +358,8 @@ impl<B: BoundingVolume> Bvh<B> {
         let tree = |t: &Tree<B>| {
             t.bounds.capacity() * per_node
                 + t.leaves.capacity() * size_of::<Leaf>()
+                + (t.plan.leaf_node.capacity() + t.plan.point_start.capacity() + t.plan.points.capacity()) * 4
+                + t.plan.inner.capacity() * 12
                 + (t.free.capacity() + t.free_leaves.capacity() + t.dirty.capacity()) * 4
         };
         tree(&self.top) + self.subtrees.iter().map(tree).sum::<usize>() + self.leaf_of.capacity() * 8

@@ -32,6 +32,7 @@ impl<B: BoundingVolume> Bvh<B> {
             INVALID
         };
         let t = &mut self.subtrees[s as usize];
+        t.plan.valid = false;
         let mut one = Leaf::EMPTY;
         one.slots[0] = slot;
         let held_by = if t.root == INVALID {

@@ -6,8 +6,8 @@ use rayon::prelude::*;
 
 use super::bounds::BoundingVolume;
 use super::bvh::{Bvh, Tree};
-use super::bvh::{LEAF, LEAF_SIZE, Leaf};
-use super::primitives::{Primitives, bounds_of_nodes};
+use super::bvh::{LEAF, LEAF_SIZE};
+use super::primitives::Primitives;
 use crate::ids::INVALID;
 
 /// What [`Bvh::finish_update`] did.
@@ -20,47 +20,82 @@ pub struct BvhUpdate {
     pub quality_ratio: Option<f64>,
 }
 
-/// The bounds of a leaf's primitives at `positions`, taking the copy of the nodes of slots
-/// inserted since the last refit.
-#[inline]
-fn leaf_bounds<B: BoundingVolume, P: Primitives>(leaf: &mut Leaf, positions: &[Vec3], prims: &P) -> B {
-    let mut b = B::empty();
-    for j in 0..LEAF_SIZE {
-        let slot = leaf.slots[j];
-        if slot == INVALID {
-            break;
-        }
-        if leaf.nodes[j][0] == INVALID {
-            if slot as usize >= prims.slot_count() {
-                continue;
-            }
-            leaf.nodes[j] = prims.leaf_nodes(slot as usize);
-        }
-        b = b.merge(&bounds_of_nodes(leaf.nodes[j], positions));
-    }
-    b
-}
-
 impl<B: BoundingVolume> Tree<B> {
-    /// Recomputes every bound bottom-up: leaves from the primitives, nodes from children.
-    fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
+    /// Rebuilds the flat refit sweep ([`super::bvh::RefitPlan`]) for `positions`' length,
+    /// first copying the nodes of slots inserted since the last refit into their leaves.
+    fn build_plan<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
         self.ensure_order();
         let Tree {
-            bounds,
             children,
             leaves,
             post_order,
-            dirty,
+            plan,
             ..
         } = self;
+        plan.leaf_node.clear();
+        plan.point_start.clear();
+        plan.points.clear();
+        plan.inner.clear();
+        plan.point_start.push(0);
+        let np = positions.len();
         for &n in post_order.iter() {
-            let n = n as usize;
-            let [l, r] = children[n];
-            bounds[n] = if l & LEAF != 0 {
-                leaf_bounds(&mut leaves[(l & !LEAF) as usize], positions, prims)
-            } else {
-                bounds[l as usize].merge(&bounds[r as usize])
-            };
+            let [l, r] = children[n as usize];
+            if l & LEAF == 0 {
+                plan.inner.push([n, l, r]);
+                continue;
+            }
+            let leaf = &mut leaves[(l & !LEAF) as usize];
+            let from = plan.points.len();
+            for j in 0..LEAF_SIZE {
+                let slot = leaf.slots[j];
+                if slot == INVALID {
+                    break;
+                }
+                if leaf.nodes[j][0] == INVALID {
+                    if slot as usize >= prims.slot_count() {
+                        continue;
+                    }
+                    leaf.nodes[j] = prims.leaf_nodes(slot as usize);
+                }
+                // A primitive with a node out of range bounds nothing (as `Primitives::bounds`).
+                if leaf.nodes[j].iter().all(|&k| (k as usize) < np) {
+                    plan.points.extend_from_slice(&leaf.nodes[j]);
+                }
+            }
+            if B::UNION_OF_POINTS {
+                // Each node once: the box of the union is the merge of the primitives' boxes.
+                plan.points[from..].sort_unstable();
+                let mut w = from;
+                for i in from..plan.points.len() {
+                    if w == from || plan.points[i] != plan.points[w - 1] {
+                        plan.points[w] = plan.points[i];
+                        w += 1;
+                    }
+                }
+                plan.points.truncate(w);
+            }
+            plan.leaf_node.push(n);
+            plan.point_start.push(plan.points.len() as u32);
+        }
+        plan.positions_len = np;
+        plan.valid = true;
+    }
+
+    /// Recomputes every bound bottom-up: all leaves from their points in one flat pass,
+    /// then the inner nodes in post-order.
+    fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
+        if !self.plan.valid || self.plan.positions_len != positions.len() || self.order_stale {
+            self.build_plan(positions, prims);
+        }
+        let Tree {
+            bounds, plan, dirty, ..
+        } = self;
+        for (k, &n) in plan.leaf_node.iter().enumerate() {
+            let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
+            bounds[n as usize] = B::from_leaf_points(pts, positions);
+        }
+        for &[n, l, r] in &plan.inner {
+            bounds[n as usize] = bounds[l as usize].merge(&bounds[r as usize]);
         }
         dirty.clear();
     }

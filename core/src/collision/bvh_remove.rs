@@ -18,6 +18,7 @@ impl<B: BoundingVolume> Bvh<B> {
         }
         self.leaf_of[slot as usize] = [INVALID; 2];
         let t = &mut self.subtrees[s as usize];
+        t.plan.valid = false;
         self.mutations += 1;
         // Take the slot out of the leaf record, keeping the held slots packed.
         let id = t.payload(leaf) as usize;

@@ -60,9 +60,10 @@ pub struct NarrowScratch {
 }
 
 impl NarrowScratch {
-    /// Starts a query that may meet up to `max_edges` unique edges.
-    pub(crate) fn begin(&mut self, max_edges: usize) {
-        let want = (2 * max_edges).max(64).next_power_of_two();
+    /// Starts a query expected to meet about `expected` unique edges (the table starts at
+    /// twice that and grows between primitives when needed, see [`Self::reserve`]).
+    pub(crate) fn begin(&mut self, expected: usize) {
+        let want = (2 * expected).max(64).next_power_of_two();
         if self.entries.len() < want {
             self.entries = vec![EdgeEntry::default(); want];
             self.stamp = 0;
@@ -75,6 +76,31 @@ impl NarrowScratch {
         }
         self.unique_edges = 0;
         self.edge_tests = 0;
+    }
+
+    /// Makes room for `more` new edges at a load of at most one half (so a probe always
+    /// ends): doubles the table and re-inserts this query's entries when needed. Call
+    /// between primitives only (it moves entries).
+    #[inline]
+    pub(crate) fn reserve(&mut self, more: usize) {
+        if 2 * (self.unique_edges as usize + more) > self.entries.len() {
+            self.grow(self.unique_edges as usize + more);
+        }
+    }
+
+    #[cold]
+    fn grow(&mut self, need: usize) {
+        let len = (4 * need).next_power_of_two().max(2 * self.entries.len());
+        let old = std::mem::replace(&mut self.entries, vec![EdgeEntry::default(); len]);
+        self.shift = 64 - len.trailing_zeros();
+        let mask = len - 1;
+        for e in old.into_iter().filter(|e| e.stamp == self.stamp) {
+            let mut i = (e.key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
+            while self.entries[i].stamp == self.stamp {
+                i = (i + 1) & mask;
+            }
+            self.entries[i] = e;
+        }
     }
 
     /// The entry of edge `(n0, n1)` with endpoints `p, q` (`lt`: whether `q < p`), created
@@ -174,6 +200,7 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
             None => return,
         }
     }
+    scratch.reserve(E);
     let (a1, b1) = (test.a1, test.b1);
     let sides = c.map(|x| test.sides_fast(x));
     // Early outs on the swept triangles' planes (conservative, with the prefilter's margin):

@@ -149,12 +149,6 @@ pub trait Primitives: Sync {
 const TRI_SHAPE: Shape<3, 3, 1> = Shape::new(TRI_EDGES, [[0, 1, 2]]);
 const TET_SHAPE: Shape<4, 6, 4> = Shape::new(TET_EDGES, TET_FACES);
 
-/// Bounds of the four (padded) leaf nodes; empty if one is out of range of `positions`.
-#[inline]
-pub(crate) fn bounds_of_nodes<B: BoundingVolume>(nodes: [u32; 4], positions: &[Vec3]) -> B {
-    corners(nodes, positions).map_or(B::empty(), |c| B::from_points(&c))
-}
-
 #[inline]
 fn corners<const N: usize>(nodes: [u32; N], positions: &[Vec3]) -> Option<[Vec3; N]> {
     let mut out = [Vec3::ZERO; N];
@@ -221,7 +215,7 @@ impl Primitives for TriangleSet {
         scratch: &mut NarrowScratch,
         out: &mut Vec<SweptHit>,
     ) {
-        scratch.begin(slots.len() * 3);
+        scratch.begin(slots.len());
         let nodes = self.raw_nodes();
         for &s in slots {
             let i = s as usize;
@@ -289,7 +283,7 @@ impl Primitives for TetSet {
         scratch: &mut NarrowScratch,
         out: &mut Vec<SweptHit>,
     ) {
-        scratch.begin(slots.len() * 6);
+        scratch.begin(slots.len());
         let nodes = self.raw_nodes();
         let plain = excluded.is_empty();
         for &s in slots {

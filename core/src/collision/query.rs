@@ -9,7 +9,7 @@
 
 use glam::Vec3;
 
-use super::bounds::BoundingVolume;
+use super::bounds::{BoundingVolume, PreparedTriangle};
 use super::bvh::{Bvh, LEAF};
 use super::excluded::ExcludedFeatures;
 use super::narrow::{EdgeCrossing, FacePierce, SweptEdge};
@@ -204,10 +204,9 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
     ws.counters.warm_tested = ws.warm_sorted.len() as u32;
     ws.warm_sorted.sort_unstable();
     let (min, max) = sweep.aabb();
-    let tris = sweep.triangles();
-    let overlaps = |b: &B| {
-        b.intersects_aabb(min, max) && (b.intersects_triangle(&tris[0]) || b.intersects_triangle(&tris[1]))
-    };
+    let [t0, t1] = sweep.triangles().map(PreparedTriangle::new);
+    let overlaps =
+        |b: &B| b.intersects_aabb(min, max) && (b.intersects_prepared(&t0) || b.intersects_prepared(&t1));
     let SweptQueryWorkspace {
         warm_sorted,
         stack,

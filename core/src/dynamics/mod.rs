@@ -24,7 +24,9 @@ pub mod workspace;
 
 pub use error::DynamicsError;
 pub use explicit::State;
-pub use forces::{ForceModel, accumulate_forces, signed_incidence, spring_energy, total_energy};
+pub use forces::{
+    ForceModel, SpringWindow, accumulate_forces, signed_incidence, spring_energy, total_energy,
+};
 pub use implicit::{ImplicitWorkspace, SolveReport};
 pub use integrator::{ForceAccumulation, Integrator, IntegratorParameters, IntegratorParseError};
 pub use step::{ObjectStepReport, StepInput, step_object};

@@ -96,6 +96,7 @@ pub fn step_object(
     let signed_ok = ws.refresh_signed(key, topology.node_springs(), springs.endpoints());
     // Moved out for the step so the model can borrow it while the kernels borrow `ws`.
     let signed = std::mem::take(&mut ws.signed);
+    let window = ws.window.take();
     let (x, v, f, masses, w) = nodes.dynamics_columns_mut();
     let mut model = ForceModel::new(
         springs,
@@ -106,9 +107,13 @@ pub fn step_object(
     );
     if signed_ok {
         model = model.with_signed_incidence(&signed);
+        if let Some(window) = &window {
+            model = model.with_spring_window(window);
+        }
     }
     let r = step_with(&model, input, state_parts(x, v, f, w), epoch, ws, pool);
     ws.signed = signed;
+    ws.window = window;
     r
 }
 

@@ -626,7 +626,8 @@ fn signed_incidence_names_each_spring_and_which_end() {
 
 #[test]
 fn spring_scratch_variants_give_the_same_bits_and_match_a_brute_force_sum() {
-    let (obj, v) = perturbed(6);
+    // 13³ cubes: 2744 nodes, 11 tiles of the windowed pass, several tasks per thread count.
+    let (obj, v) = perturbed(13);
     let n = obj.nodes().len();
     let x = obj.nodes().positions();
     let g = Vec3::new(0.0, 0.0, -9.81);
@@ -636,10 +637,18 @@ fn spring_scratch_variants_give_the_same_bits_and_match_a_brute_force_sum() {
         obj.springs().endpoints(),
         &mut signed
     ));
+    let window = SpringWindow::new(obj.springs().endpoints(), n).expect("builder springs are sorted");
     let mut results = Vec::new();
-    for threads in [1, 2] {
+    for threads in [1, 2, 3] {
         let p = pool(threads);
-        for (use_signed, simd) in [(false, false), (false, true), (true, false), (true, true)] {
+        for (use_signed, simd, windowed) in [
+            (false, false, false),
+            (false, true, false),
+            (true, false, false),
+            (true, true, false),
+            (true, false, true),
+            (true, true, true),
+        ] {
             let mut model = ForceModel::new(
                 obj.springs(),
                 obj.topology().node_springs(),
@@ -650,6 +659,9 @@ fn spring_scratch_variants_give_the_same_bits_and_match_a_brute_force_sum() {
             .with_simd(simd);
             if use_signed {
                 model = model.with_signed_incidence(&signed);
+            }
+            if windowed {
+                model = model.with_spring_window(&window);
             }
             let mut f = vec![Vec3::ZERO; n];
             accumulate_forces(
@@ -723,4 +735,56 @@ fn the_step_follows_a_spring_change_after_rebuild_topology() {
     step_object(&mut a, &input, &mut ws, &p).unwrap();
     step_object(&mut b, &input, &mut DynamicsWorkspace::new(), &p).unwrap();
     assert_eq!(bits(&a), bits(&b));
+}
+
+#[test]
+fn the_spring_window_needs_springs_sorted_by_lower_endpoint() {
+    let (obj, _) = perturbed(3);
+    let n = obj.nodes().len();
+    let ends = obj.springs().endpoints();
+    let w = SpringWindow::new(ends, n).unwrap();
+    assert!(w.ring_len().is_power_of_two());
+    let mut unsorted = ends.to_vec();
+    unsorted.reverse();
+    assert!(SpringWindow::new(&unsorted, n).is_none());
+    let mut out_of_range = ends.to_vec();
+    out_of_range[0] = [0, n as u32];
+    assert!(SpringWindow::new(&out_of_range, n).is_none());
+    assert!(SpringWindow::new(ends, 0).is_none());
+    // A plan for other springs is ignored (the two-pass path runs), not misused.
+    let model = ForceModel::new(
+        obj.springs(),
+        obj.topology().node_springs(),
+        obj.nodes().masses(),
+        Vec3::ZERO,
+        0.0,
+    );
+    let other = SpringWindow::new(&ends[..ends.len() / 2], n).unwrap();
+    let (mut fa, mut fb) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
+    let p = pool(2);
+    let x = obj.nodes().positions();
+    let v = obj.nodes().velocities();
+    let none = |_: usize, _: Vec3, _: Vec3, _: Vec3| true;
+    accumulate_forces(
+        &model,
+        ForceAccumulation::SpringScratch,
+        x,
+        v,
+        &mut fa,
+        &mut Vec::new(),
+        &p,
+        none,
+    );
+    let with = model.with_spring_window(&other);
+    accumulate_forces(
+        &with,
+        ForceAccumulation::SpringScratch,
+        x,
+        v,
+        &mut fb,
+        &mut Vec::new(),
+        &p,
+        none,
+    );
+    assert_eq!(fa, fb);
 }

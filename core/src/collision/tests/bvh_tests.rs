@@ -719,3 +719,89 @@ fn batched_narrow_phase_equals_the_per_primitive_path_on_grid_aligned_sheet_swee
     }
     assert!(hits > 200, "{hits}");
 }
+
+/// Every node's bounds recomputed from scratch, bottom-up, from the primitives (the
+/// reference the flat refit sweep must reproduce exactly).
+fn reference_bounds<B: BoundingVolume, P: Primitives>(bvh: &Bvh<B>, p: &[Vec3], prims: &P) -> Vec<Vec<B>> {
+    use crate::collision::bvh::LEAF;
+    bvh.subtrees
+        .iter()
+        .map(|t| {
+            fn rec<B: BoundingVolume, P: Primitives>(
+                t: &crate::collision::bvh::Tree<B>,
+                n: u32,
+                p: &[Vec3],
+                prims: &P,
+                out: &mut Vec<B>,
+            ) -> B {
+                let [l, r] = t.children[n as usize];
+                let b = if l & LEAF != 0 {
+                    t.leaves[(l & !LEAF) as usize]
+                        .held()
+                        .iter()
+                        .fold(B::empty(), |b, &s| b.merge(&prims.bounds(s as usize, p)))
+                } else {
+                    rec(t, l, p, prims, out).merge(&rec(t, r, p, prims, out))
+                };
+                out[n as usize] = b;
+                b
+            }
+            let mut out = t.bounds.clone();
+            if t.root != crate::ids::INVALID {
+                rec(t, t.root, p, prims, &mut out);
+            }
+            out
+        })
+        .collect()
+}
+
+#[test]
+fn the_flat_refit_equals_a_recursive_refit_after_mutations_for_both_bounds() {
+    fn run<B: BoundingVolume>() {
+        let m = procedural::tet_block(5, 1.0);
+        let mut tets = TetSet::from_elements(m.tets.clone());
+        let mut p = m.positions.clone();
+        let params = BvhParameters {
+            subtree_size: 64,
+            rebuild_ratio: 1e9,
+        };
+        let mut bvh: Bvh<B> = Bvh::build(&p, &tets, params);
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        for round in 0..8 {
+            for x in p.iter_mut() {
+                *x += rvec(&mut rng, Vec3::splat(-0.05), Vec3::splat(0.05));
+            }
+            for _ in 0..rng.random_range(0..5usize) {
+                let slot = rng.random_range(0..tets.slot_count());
+                if tets.remove(slot) {
+                    assert!(bvh.remove(slot as u32));
+                }
+            }
+            for _ in 0..rng.random_range(0..5usize) {
+                let nodes = m.tets[rng.random_range(0..m.tets.len())];
+                let slot = tets.insert(nodes, ElementFlags::CUT_CREATED);
+                assert!(bvh.insert(slot as u32, tets.bounds(slot, &p)));
+            }
+            bvh.finish_update(&p, &tets);
+            let mut serial = bvh.clone();
+            serial.refit(&p, &tets, None);
+            bvh.refit(&p, &tets, Some(&pool));
+            bvh.assert_well_formed(&p, &tets);
+            let want = reference_bounds(&bvh, &p, &tets);
+            for (s, t) in bvh.subtrees.iter().enumerate() {
+                // Exactly the recursive bounds (up to the sign of zero: compare as values),
+                // and the same bits on 1 and 2 threads.
+                assert_eq!(t.bounds, want[s], "{} round {round} subtree {s}", B::NAME);
+                assert_eq!(
+                    format!("{:?}", t.bounds),
+                    format!("{:?}", serial.subtrees[s].bounds),
+                    "{} round {round}",
+                    B::NAME
+                );
+            }
+        }
+    }
+    run::<Aabb>();
+    run::<Sphere>();
+}
