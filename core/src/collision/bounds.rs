@@ -127,30 +127,7 @@ impl BoundingVolume for Aabb {
         let r = n.abs().dot(h);
         let dist = n.dot(c - tri[0]);
         let slack = SLACK * (r + n.length() * (c - tri[0]).length()) + f32::MIN_POSITIVE;
-        if dist.abs() > r + slack {
-            return false;
-        }
-        // The nine axes box axis × triangle edge (the rest of the separating-axis test),
-        // each with a slack relative to the magnitudes it multiplies.
-        let v = [tri[0] - c, tri[1] - c, tri[2] - c];
-        let vmax = v[0].abs().max(v[1].abs()).max(v[2].abs()).max_element();
-        for e in [v[1] - v[0], v[2] - v[1], v[0] - v[2]] {
-            let ea = e.abs();
-            // axis x × e = (0, −e.z, e.y), y × e = (e.z, 0, −e.x), z × e = (−e.y, e.x, 0).
-            let axes = [
-                (Vec3::new(0.0, -e.z, e.y), h.y * ea.z + h.z * ea.y, ea.y + ea.z),
-                (Vec3::new(e.z, 0.0, -e.x), h.x * ea.z + h.z * ea.x, ea.x + ea.z),
-                (Vec3::new(-e.y, e.x, 0.0), h.x * ea.y + h.y * ea.x, ea.x + ea.y),
-            ];
-            for (a, r, l1) in axes {
-                let (p0, p1, p2) = (a.dot(v[0]), a.dot(v[1]), a.dot(v[2]));
-                let slack = SLACK * (r + l1 * vmax) + f32::MIN_POSITIVE;
-                if p0.min(p1).min(p2) > r + slack || p0.max(p1).max(p2) < -r - slack {
-                    return false;
-                }
-            }
-        }
-        true
+        dist.abs() <= r + slack
     }
     #[inline]
     fn intersects_prepared(&self, t: &PreparedTriangle) -> bool {
@@ -160,20 +137,14 @@ impl BoundingVolume for Aabb {
         let c = self.center();
         let h = (self.max - self.min) * 0.5;
         let ca = c.abs();
-        // The triangle's normal, then the nine box axis × edge axes; each slack bounds
-        // the rounding of the products it compares, far beyond f32's.
+        // The triangle's normal (the box axes were tested above); the slack bounds the
+        // rounding of the products compared, far beyond f32's. The nine box × edge axes
+        // of a full separating-axis test culled no node on the benchmark sweeps (nodes
+        // visited unchanged) and cost more than they saved, so they are not tested.
         let r = t.n_abs.dot(h);
         let dist = t.n.dot(c) - t.n_dot;
         if dist.abs() > r + SLACK * (r + t.n_abs.dot(ca) + t.n_mag) + f32::MIN_POSITIVE {
             return false;
-        }
-        for ax in &t.axes {
-            let r = ax.abs.dot(h);
-            let pc = ax.axis.dot(c);
-            let slack = SLACK * (r + ax.abs.dot(ca) + ax.mag) + f32::MIN_POSITIVE;
-            if ax.lo - pc > r + slack || ax.hi - pc < -r - slack {
-                return false;
-            }
         }
         true
     }
@@ -191,15 +162,22 @@ impl BoundingVolume for Aabb {
     #[inline]
     fn from_leaf_points(points: &[u32], positions: &[Vec3]) -> Self {
         // 16-byte lanes; min/max are exact, so the box is the same for any point order.
-        let (mut lo, mut hi) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY);
-        for &i in points {
-            if let Some(&p) = positions.get(i as usize) {
-                let p = Vec3A::from(p);
-                lo = lo.min(p);
-                hi = hi.max(p);
-            }
+        // Two accumulator pairs halve the min/max dependency chains.
+        let (mut lo, mut hi) = ([Vec3A::INFINITY; 2], [Vec3A::NEG_INFINITY; 2]);
+        let at = |i: u32| positions.get(i as usize).map_or(Vec3A::NAN, |&p| Vec3A::from(p));
+        let pairs = points.chunks_exact(2);
+        let rest = pairs.remainder();
+        for q in pairs {
+            let (p0, p1) = (at(q[0]), at(q[1]));
+            lo = [lo[0].min(p0), lo[1].min(p1)];
+            hi = [hi[0].max(p0), hi[1].max(p1)];
         }
-        Self::new(lo.into(), hi.into())
+        for &i in rest {
+            let p = at(i);
+            lo[0] = lo[0].min(p);
+            hi[0] = hi[0].max(p);
+        }
+        Self::new(lo[0].min(lo[1]).into(), hi[0].max(hi[1]).into())
     }
 }
 
@@ -293,21 +271,9 @@ impl BoundingVolume for Sphere {
     }
 }
 
-/// One separating axis (box axis × triangle edge) of a [`PreparedTriangle`].
-#[derive(Clone, Copy, Debug, Default)]
-struct EdgeAxis {
-    axis: Vec3,
-    abs: Vec3,
-    /// Smallest and largest projection of the corners.
-    lo: f32,
-    hi: f32,
-    /// Largest `|axis|·|corner|` (the magnitude the slack scales with).
-    mag: f32,
-}
-
 /// A triangle prepared for many box tests ([`BoundingVolume::intersects_prepared`]): its
-/// box, its normal and the projections of its corners on the nine axes box axis × edge
-/// of the separating-axis test, computed once per query instead of once per node.
+/// box and its normal, computed once per query instead of once per node (no square root
+/// per node).
 #[derive(Clone, Copy, Debug)]
 pub struct PreparedTriangle {
     /// The triangle.
@@ -318,36 +284,14 @@ pub struct PreparedTriangle {
     n_abs: Vec3,
     n_dot: f32,
     n_mag: f32,
-    axes: [EdgeAxis; 9],
 }
 
 impl PreparedTriangle {
-    /// Prepares `tri` (degenerate triangles allowed: their axes vanish and separate nothing).
+    /// Prepares `tri` (degenerate triangles allowed: their normal vanishes and separates
+    /// nothing).
     pub fn new(tri: [Vec3; 3]) -> Self {
         let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
         let n_abs = n.abs();
-        let [e0, e1, e2] = [tri[1] - tri[0], tri[2] - tri[1], tri[0] - tri[2]];
-        let cross = |e: Vec3| {
-            [
-                Vec3::new(0.0, -e.z, e.y),
-                Vec3::new(e.z, 0.0, -e.x),
-                Vec3::new(-e.y, e.x, 0.0),
-            ]
-        };
-        let [a0, a1, a2] = [cross(e0), cross(e1), cross(e2)];
-        let axes = [a0, a1, a2].concat();
-        let mut out = [EdgeAxis::default(); 9];
-        for (o, &axis) in out.iter_mut().zip(&axes) {
-            let p = tri.map(|v| axis.dot(v));
-            let abs = axis.abs();
-            *o = EdgeAxis {
-                axis,
-                abs,
-                lo: p[0].min(p[1]).min(p[2]),
-                hi: p[0].max(p[1]).max(p[2]),
-                mag: tri.map(|v| abs.dot(v.abs())).into_iter().fold(0.0, f32::max),
-            };
-        }
         Self {
             tri,
             min: tri[0].min(tri[1]).min(tri[2]),
@@ -356,7 +300,6 @@ impl PreparedTriangle {
             n_abs,
             n_dot: n.dot(tri[0]),
             n_mag: n_abs.dot(tri[0].abs()),
-            axes: out,
         }
     }
 }

@@ -204,9 +204,18 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
     ws.counters.warm_tested = ws.warm_sorted.len() as u32;
     ws.warm_sorted.sort_unstable();
     let (min, max) = sweep.aabb();
-    let [t0, t1] = sweep.triangles().map(PreparedTriangle::new);
-    let overlaps =
-        |b: &B| b.intersects_aabb(min, max) && (b.intersects_prepared(&t0) || b.intersects_prepared(&t1));
+    // The separating-axis data of the two swept triangles, only for a sweep that reaches
+    // the hierarchy's bounds (a query far from the object stops at the root).
+    let prepared = bvh
+        .root_bounds()
+        .intersects_aabb(min, max)
+        .then(|| sweep.triangles().map(PreparedTriangle::new));
+    let overlaps = |b: &B| {
+        b.intersects_aabb(min, max)
+            && prepared
+                .as_ref()
+                .is_some_and(|[t0, t1]| b.intersects_prepared(t0) || b.intersects_prepared(t1))
+    };
     let SweptQueryWorkspace {
         warm_sorted,
         stack,

@@ -269,6 +269,11 @@ where
 /// Nodes per tile of the windowed force pass.
 const TILE: usize = 256;
 
+/// Springs from which [`crate::dynamics::step_object`] takes the windowed pass: below
+/// this the two-pass scratch column (16 B per spring) stays in cache anyway, and the
+/// windowed pass measured no faster (see `docs/bench/dynamics.md`).
+pub const WINDOWED_MIN_SPRINGS: usize = 1 << 18;
+
 /// The plan of the windowed force pass, for springs sorted by their lower endpoint
 /// (what the builders make): node `i`'s springs all have their lower endpoint in
 /// `[i − width, i]`, so a pass that computes the springs of each tile of nodes just

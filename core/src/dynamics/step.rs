@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use crate::dynamics::error::DynamicsError;
 use crate::dynamics::explicit::{self, State};
-use crate::dynamics::forces::ForceModel;
+use crate::dynamics::forces::{ForceModel, WINDOWED_MIN_SPRINGS};
 use crate::dynamics::implicit;
 use crate::dynamics::integrator::{Integrator, IntegratorParameters};
 use crate::dynamics::quasi_static;
@@ -107,7 +107,9 @@ pub fn step_object(
     );
     if signed_ok {
         model = model.with_signed_incidence(&signed);
-        if let Some(window) = &window {
+        if let Some(window) = &window
+            && springs.len() >= WINDOWED_MIN_SPRINGS
+        {
             model = model.with_spring_window(window);
         }
     }
