@@ -269,17 +269,14 @@ where
 /// Nodes per tile of the windowed force pass.
 const TILE: usize = 256;
 
-/// Springs from which [`crate::dynamics::step_object`] takes the windowed pass: below
-/// this the two-pass scratch column (16 B per spring) stays in cache anyway, and the
-/// windowed pass measured no faster (see `docs/bench/dynamics.md`).
-pub const WINDOWED_MIN_SPRINGS: usize = 1 << 18;
-
 /// The plan of the windowed force pass, for springs sorted by their lower endpoint
 /// (what the builders make): node `i`'s springs all have their lower endpoint in
 /// `[i − width, i]`, so a pass that computes the springs of each tile of nodes just
 /// before gathering the tile needs only the last `ring` spring forces, a buffer that
-/// stays in cache. Build it once per topology epoch ([`crate::dynamics::step_object`]
-/// caches it in the [`crate::dynamics::DynamicsWorkspace`]).
+/// stays in cache. Build it once per topology epoch. It gives the same bits as the
+/// two-pass path but measured no faster on the development VM (compute-bound there, see
+/// `docs/bench/dynamics.md`), so [`crate::dynamics::step_object`] does not use it; it
+/// is opt-in through [`ForceModel::with_spring_window`].
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct SpringWindow {
     /// `prefix[i]`: springs whose lower endpoint is below node `i` (`nodes + 1` entries).

@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use crate::dynamics::error::DynamicsError;
 use crate::dynamics::explicit::{self, State};
-use crate::dynamics::forces::{ForceModel, WINDOWED_MIN_SPRINGS};
+use crate::dynamics::forces::ForceModel;
 use crate::dynamics::implicit;
 use crate::dynamics::integrator::{Integrator, IntegratorParameters};
 use crate::dynamics::quasi_static;
@@ -96,7 +96,6 @@ pub fn step_object(
     let signed_ok = ws.refresh_signed(key, topology.node_springs(), springs.endpoints());
     // Moved out for the step so the model can borrow it while the kernels borrow `ws`.
     let signed = std::mem::take(&mut ws.signed);
-    let window = ws.window.take();
     let (x, v, f, masses, w) = nodes.dynamics_columns_mut();
     let mut model = ForceModel::new(
         springs,
@@ -107,15 +106,9 @@ pub fn step_object(
     );
     if signed_ok {
         model = model.with_signed_incidence(&signed);
-        if let Some(window) = &window
-            && springs.len() >= WINDOWED_MIN_SPRINGS
-        {
-            model = model.with_spring_window(window);
-        }
     }
     let r = step_with(&model, input, state_parts(x, v, f, w), epoch, ws, pool);
     ws.signed = signed;
-    ws.window = window;
     r
 }
 

@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use crate::dynamics::forces::{SpringWindow, signed_incidence};
+use crate::dynamics::forces::signed_incidence;
 use crate::dynamics::implicit::ImplicitWorkspace;
 
 /// Scratch buffers of one object's dynamics (stage states, accumulators, per-spring
@@ -28,9 +28,6 @@ pub struct DynamicsWorkspace {
     /// the (epoch, nodes, springs, incidences) it was built for.
     pub(crate) signed: Vec<u32>,
     pub(crate) signed_key: Option<(u64, usize, usize, usize)>,
-    /// The windowed force pass's plan (see [`SpringWindow`]), built with `signed`;
-    /// `None` when the springs are not sorted by lower endpoint.
-    pub(crate) window: Option<SpringWindow>,
 }
 
 impl DynamicsWorkspace {
@@ -55,7 +52,6 @@ impl DynamicsWorkspace {
     ) -> bool {
         if self.signed_key != Some(key) {
             self.signed_key = signed_incidence(node_springs, endpoints, &mut self.signed).then_some(key);
-            self.window = SpringWindow::new(endpoints, node_springs.rows());
         }
         self.signed_key.is_some()
     }
