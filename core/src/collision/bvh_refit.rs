@@ -38,6 +38,9 @@ impl<B: BoundingVolume> Tree<B> {
         plan.inner.clear();
         plan.point_start.push(0);
         let np = positions.len();
+        // A slot the element set does not hold yet is left out; the plan is then rebuilt
+        // at every refit until it is there (as the per-leaf refit looked again each time).
+        let mut complete = true;
         for &n in post_order.iter() {
             let [l, r] = children[n as usize];
             if l & LEAF == 0 {
@@ -53,6 +56,7 @@ impl<B: BoundingVolume> Tree<B> {
                 }
                 if leaf.nodes[j][0] == INVALID {
                     if slot as usize >= prims.slot_count() {
+                        complete = false;
                         continue;
                     }
                     leaf.nodes[j] = prims.leaf_nodes(slot as usize);
@@ -78,7 +82,7 @@ impl<B: BoundingVolume> Tree<B> {
             plan.point_start.push(plan.points.len() as u32);
         }
         plan.positions_len = np;
-        plan.valid = true;
+        plan.valid = complete;
     }
 
     /// Recomputes every bound bottom-up: all leaves from their points in one flat pass,

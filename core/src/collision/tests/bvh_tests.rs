@@ -805,3 +805,27 @@ fn the_flat_refit_equals_a_recursive_refit_after_mutations_for_both_bounds() {
     run::<Aabb>();
     run::<Sphere>();
 }
+
+#[test]
+fn a_slot_given_to_the_bvh_before_the_element_set_is_bounded_once_it_exists() {
+    let m = procedural::tet_block(2, 1.0);
+    let mut tets = TetSet::from_elements(m.tets.clone());
+    let p = m.positions.clone();
+    let mut bvh: Bvh = Bvh::build_tets(&p, &tets);
+    let next = tets.slot_count() as u32;
+    let nodes = m.tets[0];
+    // The BVH hears of the slot first; a refit in between must not forget it.
+    let b = Aabb::from_points(&nodes.map(|i| p[i as usize]));
+    assert!(bvh.insert(next, b));
+    bvh.refit(&p, &tets, None);
+    let slot = tets.insert(nodes, ElementFlags::CUT_CREATED);
+    assert_eq!(slot as u32, next);
+    bvh.refit(&p, &tets, None);
+    bvh.assert_well_formed(&p, &tets);
+    let mut moved = p.clone();
+    for x in moved.iter_mut() {
+        *x *= 1.5;
+    }
+    bvh.refit(&moved, &tets, None);
+    bvh.assert_well_formed(&moved, &tets);
+}
