@@ -5,11 +5,11 @@ use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 use crate::ids::NodeId;
-use crate::mesh::elements::{TetSet, TriangleSet};
+use crate::mesh::elements::{ElementFlags, TetSet, TriangleSet};
 use crate::mesh::geometry::{mixed_voronoi_areas, tet_volume_f64, triangle_area_f64};
 use crate::mesh::nodes::{NodeFlags, NodeSet};
 use crate::mesh::springs::{SpringMaterial, SpringSet};
-use crate::mesh::topology::{Topology, TopologyError};
+use crate::mesh::topology::{BoundaryChange, Topology, TopologyError, VolumePatch};
 
 /// What an object is made of.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -225,8 +225,46 @@ impl DeformableObject {
         }
     }
 
+    /// Bumps the epoch and patches a volume's topology and boundary triangles after a
+    /// re-mesh, locally ([`Topology::patch_volume`], [`Topology::patch_boundary`]):
+    /// `patch` lists the removed and inserted tets and the springs removed, moved and
+    /// added; `cut_flags` gives the flags of a boundary face on the cut (others keep
+    /// theirs; new ones have none). Returns the boundary slots removed and inserted, or
+    /// `None` when the boundary had to be re-derived ([`Self::rebuild_boundary`], then
+    /// `cut_flags` applied to every triangle). A surface re-derives its topology.
+    pub fn patch_volume(
+        &mut self,
+        patch: &VolumePatch<'_>,
+        cut_flags: impl Fn([u32; 3]) -> Option<ElementFlags>,
+    ) -> Option<BoundaryChange> {
+        let Some(tets) = &self.tets else {
+            self.rebuild_topology();
+            return None;
+        };
+        self.epoch += 1;
+        self.topology
+            .patch_volume(self.nodes.len(), tets, &self.springs, patch, self.epoch);
+        let touched = patch.touched_faces();
+        if let Some(change) = self
+            .topology
+            .patch_boundary(tets, &mut self.triangles, &touched, &cut_flags)
+        {
+            return Some(change);
+        }
+        self.rebuild_boundary();
+        for s in 0..self.triangles.slot_count() {
+            if self.triangles.is_alive(s)
+                && let Some(f) = cut_flags(sorted(self.triangles.get(s)))
+            {
+                self.triangles.set_flags(s, f);
+            }
+        }
+        None
+    }
+
     /// Replaces the triangles with the boundary faces of the tets (volumes only).
     pub fn rebuild_boundary(&mut self) {
+        self.topology.forget_boundary();
         if let Some(tets) = &self.tets {
             let faces = self.topology.boundary_faces(tets);
             let old = std::mem::take(&mut self.triangles);

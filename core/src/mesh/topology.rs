@@ -3,7 +3,14 @@
 //!
 //! Everything here is derived from the element and spring sets and stamped with the
 //! object's topology epoch; [`Topology::check_well_formed`] recomputes it from scratch
-//! and compares.
+//! and compares (in a canonical order: a patched volume keeps its edges and faces in
+//! patch order, found through per-node indices). A cut patches it locally:
+//! [`Topology::patch_surface`] for surfaces, [`Topology::patch_volume`] and
+//! [`Topology::patch_boundary`] (in `topology/volume_patch.rs`) for volumes.
+
+mod volume_patch;
+
+pub use volume_patch::{BoundaryChange, SpringEdit, VolumePatch};
 
 use thiserror::Error;
 
@@ -158,6 +165,31 @@ impl RowSet {
         row[k] = x;
         self.len[i] += 1;
     }
+    /// Removes row `i` by moving the last row into its place.
+    fn swap_remove_row(&mut self, i: usize) {
+        self.garbage += self.cap[i] as usize;
+        self.start.swap_remove(i);
+        self.len.swap_remove(i);
+        self.cap.swap_remove(i);
+    }
+    /// Rewrites the items without the slack of moved or removed rows (each row keeps
+    /// room for its length).
+    fn compact(&mut self) {
+        let mut items = Vec::with_capacity(self.items.len() - self.garbage);
+        for i in 0..self.rows() {
+            let s = self.start[i] as usize;
+            let l = self.len[i] as usize;
+            self.start[i] = items.len() as u32;
+            self.cap[i] = l as u32;
+            items.extend_from_slice(&self.items[s..s + l]);
+        }
+        self.items = items;
+        self.garbage = 0;
+    }
+    /// Whether moved rows left more slack than live items (time to [`Self::compact`]).
+    fn wants_compaction(&self) -> bool {
+        self.garbage > self.items.len() / 2 + 1024
+    }
     /// Removes `x` from row `i`; returns the row's new length.
     fn remove(&mut self, i: usize, x: u32) -> usize {
         let s = self.start[i] as usize;
@@ -224,6 +256,8 @@ struct Scratch {
     fill: Vec<u32>,
     edge_entries: Vec<(u32, u32)>,
     face_entries: Vec<([u32; 2], u32)>,
+    spare_items: Vec<u32>,
+    spare_offsets: Vec<u32>,
 }
 
 impl PartialEq for Scratch {
@@ -242,7 +276,15 @@ pub struct Topology {
     edge_elements: RowSet,
     faces: Option<Vec<[u32; 3]>>,
     face_tets: Option<Vec<[u32; 2]>>,
+    /// Volumes: node → ids of the edges whose smaller node it is (how [`Self::edge_id`]
+    /// finds an edge once a patch has left the edges unsorted).
+    edge_index: Option<RowSet>,
+    /// Volumes: node → ids of the faces whose smallest node it is.
+    face_index: Option<RowSet>,
+    /// Whether `edges` (and `faces`) are still in lexicographic order (a fresh build).
+    sorted: bool,
     node_springs: Csr,
+    boundary: volume_patch::BoundaryIndex,
 }
 
 fn sorted2(a: u32, b: u32) -> [u32; 2] {
@@ -362,6 +404,27 @@ fn bucket_faces(
     }
 }
 
+/// Fills `rows` with, for every node, the ids of the sorted entries whose first node it
+/// is (`firsts` ascending: each row is a contiguous range of ids).
+fn index_sorted(node_count: usize, firsts: impl Iterator<Item = u32>, rows: &mut RowSet) {
+    rows.clear();
+    let mut row: Vec<u32> = Vec::with_capacity(16);
+    let mut node = 0u32;
+    for (id, a) in firsts.enumerate() {
+        while node < a {
+            rows.push_row(&row);
+            row.clear();
+            node += 1;
+        }
+        row.push(id as u32);
+    }
+    while (node as usize) < node_count {
+        rows.push_row(&row);
+        row.clear();
+        node += 1;
+    }
+}
+
 impl Topology {
     /// Derives the topology of `node_count` nodes with the given elements and springs.
     ///
@@ -419,12 +482,20 @@ impl Topology {
                 let faces = self.faces.get_or_insert_with(Vec::new);
                 let ft = self.face_tets.get_or_insert_with(Vec::new);
                 bucket_faces(node_count, tets, faces, ft, sc);
+                let ei = self.edge_index.get_or_insert_with(RowSet::default);
+                index_sorted(node_count, self.edges.iter().map(|e| e[0]), ei);
+                let fi = self.face_index.get_or_insert_with(RowSet::default);
+                index_sorted(node_count, faces.iter().map(|f| f[0]), fi);
             }
             None => {
                 self.faces = None;
                 self.face_tets = None;
+                self.edge_index = None;
+                self.face_index = None;
             }
         }
+        self.sorted = true;
+        self.boundary.clear();
         let ep = springs.endpoints();
         self.node_springs.refill(
             node_count,
@@ -507,21 +578,36 @@ impl Topology {
     pub fn epoch(&self) -> u64 {
         self.epoch
     }
-    /// Unique edges, each `[a, b]` with `a < b`, sorted.
+    /// Unique edges, each `[a, b]` with `a < b`: sorted after a build; a volume patch
+    /// appends new edges and moves the last edge into a removed one's place.
     #[inline]
     pub fn edges(&self) -> &[[u32; 2]] {
         &self.edges
     }
-    /// The id of edge `{a, b}`, if it exists (binary search).
+    /// The id of edge `{a, b}`, if it exists (binary search while sorted, else the
+    /// node's row of the edge index).
     pub fn edge_id(&self, a: u32, b: u32) -> Option<usize> {
-        self.edges.binary_search(&sorted2(a, b)).ok()
+        let key = sorted2(a, b);
+        match &self.edge_index {
+            Some(ix) if !self.sorted => {
+                if key[0] as usize >= ix.rows() {
+                    return None;
+                }
+                ix.row(key[0] as usize)
+                    .iter()
+                    .map(|&id| id as usize)
+                    .find(|&id| self.edges[id] == key)
+            }
+            _ => self.edges.binary_search(&key).ok(),
+        }
     }
     /// Edge → element slots (triangles of a surface, tets of a volume).
     #[inline]
     pub fn edge_elements(&self) -> &RowSet {
         &self.edge_elements
     }
-    /// Unique faces of a volume (sorted node ids), `None` for a surface.
+    /// Unique faces of a volume (sorted node ids; in lexicographic order after a build,
+    /// patch order after a volume patch), `None` for a surface.
     #[inline]
     pub fn faces(&self) -> Option<&[[u32; 3]]> {
         self.faces.as_deref()
@@ -533,7 +619,20 @@ impl Topology {
     }
     /// The id of face `{a, b, c}` of a volume, if it exists.
     pub fn face_id(&self, f: [u32; 3]) -> Option<usize> {
-        self.faces.as_ref()?.binary_search(&sorted3(f)).ok()
+        let key = sorted3(f);
+        let faces = self.faces.as_ref()?;
+        match &self.face_index {
+            Some(ix) if !self.sorted => {
+                if key[0] as usize >= ix.rows() {
+                    return None;
+                }
+                ix.row(key[0] as usize)
+                    .iter()
+                    .map(|&id| id as usize)
+                    .find(|&id| faces[id] == key)
+            }
+            _ => faces.binary_search(&key).ok(),
+        }
     }
     /// Boundary faces of a volume (faces with one tet), oriented outward.
     pub fn boundary_faces(&self, tets: &TetSet) -> Vec<[u32; 3]> {
@@ -610,24 +709,47 @@ impl Topology {
             }
         }
         let fresh = Topology::build(node_count, triangles, tets, springs, current_epoch);
-        if fresh.edges != self.edges {
+        // Edges with their sorted element rows, in canonical (sorted) order.
+        let canon_edges = |t: &Topology| {
+            let mut v: Vec<([u32; 2], Vec<u32>)> = (0..t.edges.len())
+                .map(|e| {
+                    let mut r = t.edge_elements.row(e).to_vec();
+                    r.sort_unstable();
+                    (t.edges[e], r)
+                })
+                .collect();
+            v.sort_unstable();
+            v
+        };
+        let (a, b) = (canon_edges(&fresh), canon_edges(self));
+        if a.len() != b.len() || a.iter().zip(&b).any(|(x, y)| x.0 != y.0) {
             return Err(TopologyError::Mismatch { table: "edges" });
         }
-        for e in 0..fresh.edges.len() {
-            let mut a = fresh.edge_elements.row(e).to_vec();
-            let mut b = self.edge_elements.row(e).to_vec();
-            a.sort_unstable();
-            b.sort_unstable();
-            if a != b {
-                return Err(TopologyError::Mismatch {
-                    table: "edge_elements",
-                });
-            }
+        if a != b {
+            return Err(TopologyError::Mismatch {
+                table: "edge_elements",
+            });
         }
-        if fresh.faces != self.faces {
+        // Faces with their sorted tet pairs, in canonical order.
+        let canon_faces = |t: &Topology| {
+            let mut v: Vec<([u32; 3], [u32; 2])> = t
+                .faces
+                .iter()
+                .flatten()
+                .zip(t.face_tets.iter().flatten())
+                .map(|(f, p)| (*f, sorted2(p[0], p[1])))
+                .collect();
+            v.sort_unstable();
+            v
+        };
+        let (a, b) = (canon_faces(&fresh), canon_faces(self));
+        if fresh.faces.is_some() != self.faces.is_some()
+            || a.len() != b.len()
+            || a.iter().zip(&b).any(|(x, y)| x.0 != y.0)
+        {
             return Err(TopologyError::Mismatch { table: "faces" });
         }
-        if let (Some(faces), Some(tets)) = (&fresh.faces, tets) {
+        if let Some(tets) = tets {
             // Count tets per face directly (the table keeps at most two).
             let mut fl: Vec<[u32; 3]> = Vec::new();
             for (_, t) in tets.iter() {
@@ -650,24 +772,14 @@ impl Topology {
                 }
                 i = j;
             }
-            let _ = faces;
         }
-        let mut a: Vec<_> = fresh
-            .face_tets
-            .iter()
-            .flatten()
-            .map(|p| sorted2(p[0], p[1]))
-            .collect();
-        let mut b: Vec<_> = self
-            .face_tets
-            .iter()
-            .flatten()
-            .map(|p| sorted2(p[0], p[1]))
-            .collect();
-        a.sort_unstable();
-        b.sort_unstable();
         if a != b {
             return Err(TopologyError::Mismatch { table: "face_tets" });
+        }
+        if !self.indices_consistent() {
+            return Err(TopologyError::Mismatch {
+                table: "edge and face indices",
+            });
         }
         if fresh.node_springs != self.node_springs {
             return Err(TopologyError::Mismatch {
@@ -684,5 +796,10 @@ impl Topology {
             + self.faces.as_ref().map_or(0, |f| f.capacity() * 12)
             + self.face_tets.as_ref().map_or(0, |f| f.capacity() * 8)
             + (self.node_springs.offsets.capacity() + self.node_springs.items.capacity()) * 4
+            + [&self.edge_index, &self.face_index]
+                .into_iter()
+                .flatten()
+                .map(|ix| (ix.start.capacity() * 3 + ix.items.capacity()) * 4)
+                .sum::<usize>()
     }
 }

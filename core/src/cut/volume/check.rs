@@ -59,7 +59,9 @@ fn sorted3(mut t: [u32; 3]) -> [u32; 3] {
 /// Checks every face is used by one or two tets with opposite orientations, the
 /// triangles are the boundary faces, and no node hangs on a boundary face (rest
 /// configuration; a node coinciding with a corner — a duplicate across the cut — is
-/// not hanging).
+/// not hanging, nor is a node not joined by edges to the corners of the face part it
+/// lies on: it is on the other side of an opened cut, whose two sides coincide at
+/// rest). Needs the object's topology to be current.
 pub fn check_conforming_volume(obj: &DeformableObject) -> Result<(), VolumeConformityError> {
     let tets = obj.tets().ok_or(VolumeConformityError::NotAVolume)?;
     let mut uses: HashMap<[u32; 3], Vec<[u32; 3]>> = HashMap::new();
@@ -101,6 +103,7 @@ pub fn check_conforming_volume(obj: &DeformableObject) -> Result<(), VolumeConfo
 
 fn hanging_nodes(obj: &DeformableObject, boundary: &[[u32; 3]]) -> Result<(), VolumeConformityError> {
     let rest = obj.nodes().rest_positions();
+    let topo = obj.topology();
     let tets = obj.tets().ok_or(VolumeConformityError::NotAVolume)?;
     let mut used: Vec<u32> = tets.iter().flat_map(|(_, t)| t).collect();
     used.sort_unstable();
@@ -146,7 +149,17 @@ fn hanging_nodes(obj: &DeformableObject, boundary: &[[u32; 3]]) -> Result<(), Vo
                         let b2 = e1.cross(r).dot(n) / a2;
                         let b0 = 1.0 - b1 - b2;
                         let tol = -1e-5;
-                        if b0 >= tol && b1 >= tol && b2 >= tol {
+                        // A T-junction's node is joined by edges to the corners of
+                        // the face part it splits (both ends of the edge it lies on,
+                        // or all three corners). A node on the other side of an
+                        // opened cut lies on this side's coincident faces without
+                        // being joined to them (the crack is closed at rest): it does
+                        // not hang.
+                        let joined = [(b0, f[0]), (b1, f[1]), (b2, f[2])]
+                            .iter()
+                            .filter(|(b, _)| *b > 1e-4)
+                            .all(|&(_, c)| topo.edge_id(v, c).is_some());
+                        if joined && b0 >= tol && b1 >= tol && b2 >= tol {
                             return Err(VolumeConformityError::HangingNode { node: v, face: *f });
                         }
                     }

@@ -49,6 +49,7 @@ pub struct VolumeCutter {
     counters: CutCounters,
     tet_skips: BTreeMap<TetSkip, usize>,
     last_error: Option<VolumeCutError>,
+    full_rebuild: bool,
     /// Test hook: reject every plan after validation.
     #[cfg(test)]
     pub(crate) inject_failure: bool,
@@ -68,6 +69,7 @@ impl VolumeCutter {
             counters: CutCounters::default(),
             tet_skips: BTreeMap::new(),
             last_error: None,
+            full_rebuild: false,
             #[cfg(test)]
             inject_failure: false,
         }
@@ -97,6 +99,13 @@ impl VolumeCutter {
     pub fn excluded(&self) -> &ExcludedFeatures {
         &self.state.excluded
     }
+    /// Re-derives the whole topology and boundary after every transaction instead of
+    /// patching them locally (default off): the way before the local patch, kept so
+    /// benches and tests can compare the two side by side. The cut itself is the same.
+    pub fn set_full_rebuild(&mut self, on: bool) {
+        self.full_rebuild = on;
+    }
+
     /// The last rejected plan's error, if any.
     pub fn last_error(&self) -> Option<&VolumeCutError> {
         self.last_error.as_ref()
@@ -205,7 +214,7 @@ impl VolumeCutter {
         };
         match ready {
             Ok(ready) => {
-                let (state, o) = ready.apply(obj);
+                let (state, o) = ready.apply(obj, self.full_rebuild);
                 self.state = state;
                 self.transfer(&o);
                 self.count(&o, &mut out, start.elapsed());

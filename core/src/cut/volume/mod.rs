@@ -25,4 +25,6 @@ pub use tet_cases::{PartialKind, TetCase, TetSkip, classify};
 pub use transaction::{MIN_T, VolumeCutError, VolumeRemeshOutcome};
 
 #[cfg(test)]
+mod patch_tests;
+#[cfg(test)]
 mod tests;

@@ -186,7 +186,7 @@ fn tets_sharing_a_face_split_it_by_the_same_diagonal() {
         TetCase::Partial(PartialKind::TwoEdgesOnFace),
         &[(e(1, 2), 0.5), (e(1, 3), 0.5)]
     ));
-    let (state, _) = plan.finish().unwrap().apply(&mut obj);
+    let (state, _) = plan.finish().unwrap().apply(&mut obj, false);
     check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
     // The quad (m12, 2, 3, m13) is split by the diagonal through its smallest id: 2.
     let m12 = state.splits[&[1, 2]].node;
@@ -223,7 +223,7 @@ fn corner_and_cycle_cases_give_a_tet_and_a_prism_or_two_prisms() {
         let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0);
         let e: Vec<(usize, f32)> = edges.iter().map(|&k| (k, 0.4)).collect();
         assert!(plan.remesh(VolumeKey::Tet(0), case, &e));
-        let (state, o) = plan.finish().unwrap().apply(&mut obj);
+        let (state, o) = plan.finish().unwrap().apply(&mut obj, false);
         check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
         assert_eq!(obj.tets().unwrap().len(), tets, "{case:?}");
         assert_eq!(o.tets_created, tets);

@@ -21,11 +21,13 @@ use crate::cut::mass::redistribute;
 use crate::cut::springs::spring_between;
 use crate::cut::volume::record::{EdgeSplit, TetGroup, VolumeCutState, VolumeKey};
 use crate::cut::volume::tet_cases::TetCase;
-use crate::ids::NodeId;
+use crate::ids::{INVALID, NodeId, SpringId};
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES, tet_volume_f64};
 use crate::mesh::nodes::{NodeFlags, NodeInit};
 use crate::mesh::object::DeformableObject;
+use crate::mesh::springs::SpringSet;
+use crate::mesh::topology::{BoundaryChange, SpringEdit, VolumePatch};
 
 /// Why a volume step's re-meshes were not applied; the object is unchanged.
 #[derive(Clone, Debug, thiserror::Error, PartialEq)]
@@ -97,6 +99,9 @@ pub struct VolumeRemeshOutcome {
     pub temporary_created: usize,
     /// Record transfers: a plain tet slot whose record now belongs to a group.
     pub transfers: Vec<(usize, u32)>,
+    /// Boundary triangles removed and inserted by the local patch; `None` when the
+    /// boundary was re-derived whole (every triangle slot may have changed).
+    pub boundary: Option<BoundaryChange>,
 }
 
 /// A group as planned: corners and pieces; `None` once dissolved.
@@ -663,14 +668,24 @@ pub(crate) struct ReadyPlan {
 }
 
 impl ReadyPlan {
-    /// Applies the plan to the object and returns the new state and what changed.
-    pub(crate) fn apply(self, obj: &mut DeformableObject) -> (VolumeCutState, VolumeRemeshOutcome) {
+    /// Applies the plan to the object and returns the new state and what changed. The
+    /// topology and boundary are patched locally, or re-derived whole when
+    /// `full_rebuild` (the way before the local patch, kept for benches and tests).
+    pub(crate) fn apply(
+        self,
+        obj: &mut DeformableObject,
+        full_rebuild: bool,
+    ) -> (VolumeCutState, VolumeRemeshOutcome) {
         let mut state = self.state;
         let material = *obj.material();
         let mut slot_of: Vec<Option<usize>> = vec![None; self.new_tets.len()];
         let mut removed: Vec<usize> = self.removed.clone();
         removed.sort_unstable();
         removed.dedup();
+        let mut removed_nodes: Vec<(usize, [u32; 4])> = Vec::with_capacity(removed.len());
+        let mut inserted_nodes: Vec<(usize, [u32; 4])> = Vec::with_capacity(self.new_tets.len());
+        let mut spring_edits: Vec<SpringEdit> = Vec::new();
+        let first_added: u32;
         {
             let parts = obj.parts_mut();
             let nodes = parts.nodes;
@@ -707,6 +722,7 @@ impl ReadyPlan {
             }
             let tets = parts.tets.expect("a volume");
             for &s in &removed {
+                removed_nodes.push((s, tets.get(s)));
                 tets.remove(s);
                 state.excluded.clear_slot(s as u32);
                 state.piece_group.remove(&s);
@@ -715,18 +731,24 @@ impl ReadyPlan {
                 if t.alive {
                     let slot = tets.insert(t.nodes, t.flags);
                     slot_of[i] = Some(slot);
+                    inserted_nodes.push((slot, t.nodes));
                     state.excluded.clear_slot(slot as u32);
                 }
             }
             let springs = parts.springs;
-            for &(e, l) in &self.springs_add {
-                springs.push(NodeId(e[0]), NodeId(e[1]), l, &material);
-            }
             let mut gone = self.springs_remove.clone();
             gone.sort_unstable();
             gone.dedup();
-            if !gone.is_empty() {
-                springs.retain(|id| gone.binary_search(&id.index()).is_err());
+            if full_rebuild {
+                if !gone.is_empty() {
+                    springs.retain(|id| gone.binary_search(&id.index()).is_err());
+                }
+            } else {
+                spring_edits = swap_remove_springs(springs, &gone);
+            }
+            first_added = springs.len() as u32;
+            for &(e, l) in &self.springs_add {
+                springs.push(NodeId(e[0]), NodeId(e[1]), l, &material);
             }
         }
         // Groups: pieces as slots, excluded internal features.
@@ -778,9 +800,20 @@ impl ReadyPlan {
                 }
             }
         }
-        obj.rebuild_topology();
-        obj.rebuild_boundary();
-        flag_cut_faces(obj, &state);
+        let boundary = if full_rebuild {
+            obj.rebuild_topology();
+            obj.rebuild_boundary();
+            flag_cut_faces(obj, &state);
+            None
+        } else {
+            let patch = VolumePatch {
+                removed_tets: &removed_nodes,
+                inserted_tets: &inserted_nodes,
+                spring_edits: &spring_edits,
+                first_added_spring: first_added,
+            };
+            obj.patch_volume(&patch, |f| state.cut_faces.contains(&f).then_some(CUT_FACE_FLAGS))
+        };
         let inserted: Vec<usize> = slot_of.iter().flatten().copied().collect();
         let outcome = VolumeRemeshOutcome {
             removed_tets: removed,
@@ -791,9 +824,44 @@ impl ReadyPlan {
             tets_created: self.tets_created,
             temporary_created: self.temporary_created,
             transfers: self.transfers,
+            boundary,
         };
         (state, outcome)
     }
+}
+
+/// Flags of a boundary triangle on the cut surface.
+const CUT_FACE_FLAGS: ElementFlags = ElementFlags(ElementFlags::CUT_SURFACE.0 | ElementFlags::CUT_CREATED.0);
+
+/// Removes springs `gone` (ascending, distinct) by swap removal, highest id first, so
+/// only the moved springs change ids; returns every removal and move, by old id.
+fn swap_remove_springs(springs: &mut SpringSet, gone: &[usize]) -> Vec<SpringEdit> {
+    // Position → original id, for positions holding a moved spring.
+    let mut at: HashMap<u32, u32> = HashMap::new();
+    let mut edits = Vec::with_capacity(2 * gone.len());
+    for &i in gone.iter().rev() {
+        let orig = at.remove(&(i as u32)).unwrap_or(i as u32);
+        edits.push(SpringEdit {
+            old: orig,
+            new: INVALID,
+            ends: springs.endpoints()[i],
+        });
+        let last = springs.len() - 1;
+        if i != last {
+            let moved = at.remove(&(last as u32)).unwrap_or(last as u32);
+            at.insert(i as u32, moved);
+        }
+        springs.swap_remove(SpringId::new(i));
+    }
+    for (pos, orig) in at {
+        edits.push(SpringEdit {
+            old: orig,
+            new: pos,
+            ends: springs.endpoints()[pos as usize],
+        });
+    }
+    edits.sort_unstable();
+    edits
 }
 
 /// Flags the boundary triangles lying on the cut surface `CUT_SURFACE | CUT_CREATED`.
@@ -801,10 +869,7 @@ pub(crate) fn flag_cut_faces(obj: &mut DeformableObject, state: &VolumeCutState)
     let tris = obj.parts_mut().triangles;
     for s in 0..tris.slot_count() {
         if tris.is_alive(s) && state.cut_faces.contains(&sorted3(tris.get(s))) {
-            tris.set_flags(
-                s,
-                ElementFlags(ElementFlags::CUT_SURFACE.0 | ElementFlags::CUT_CREATED.0),
-            );
+            tris.set_flags(s, CUT_FACE_FLAGS);
         }
     }
 }
