@@ -350,9 +350,122 @@ fn bench_volume(c: &mut Criterion) {
     g.finish();
 }
 
+/// One deep liver cut (the `incise cut --kind volume` stroke of `docs/bench/volume.md`:
+/// a vertical blade from z = 230 to 110 along y = 110.3, x from 20 to 250, sub-steps of
+/// a third of the mean edge, hits from the BVH, the BVH patched after each step).
+/// Returns the cutter and the BVH patch time.
+fn deep_liver_cut(obj: &mut DeformableObject, full_rebuild: bool) -> (VolumeCutter, Duration) {
+    use incise_core::collision::{Aabb, Bvh, Primitives, SweptEdge, SweptQueryWorkspace, swept_hits};
+    let mut bvh: Bvh<Aabb> = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
+    let mut c = VolumeCutter::new(CutParameters::default());
+    c.set_full_rebuild(full_rebuild);
+    let steps = (230.0 / (0.33 * mean_edge(obj))).ceil() as usize;
+    let edge = |x: f32| (Vec3::new(x, 110.3, 230.0), Vec3::new(x, 110.3, 110.0));
+    let (mut ws, mut hits, mut bvh_time) = (SweptQueryWorkspace::new(), Vec::new(), Duration::ZERO);
+    for i in 0..=steps {
+        let out = if i < steps {
+            let (x0, x1) = (
+                20.0 + 230.0 * i as f32 / steps as f32,
+                20.0 + 230.0 * (i + 1) as f32 / steps as f32,
+            );
+            let (e0, e1) = (edge(x0), edge(x1));
+            let sweep = SweptEdge::new(e0.0, e0.1, e1.0, e1.1);
+            let p = obj.nodes().positions();
+            swept_hits(
+                &bvh,
+                p,
+                obj.tets().unwrap(),
+                c.excluded(),
+                &sweep,
+                &mut ws,
+                &mut hits,
+            );
+            c.step(obj, &hits, Vec3::Y)
+        } else {
+            c.finish(obj)
+        };
+        let t = std::time::Instant::now();
+        let tets = obj.tets().unwrap();
+        let p = obj.nodes().positions();
+        let mut slots: Vec<usize> = out
+            .removed_tets
+            .iter()
+            .chain(&out.inserted_tets)
+            .copied()
+            .collect();
+        slots.sort_unstable();
+        slots.dedup();
+        for &s in &slots {
+            bvh.remove(s as u32);
+        }
+        for &s in &slots {
+            if tets.is_alive(s) {
+                bvh.insert(s as u32, tets.bounds::<Aabb>(s, p));
+            }
+        }
+        if !slots.is_empty() {
+            bvh.finish_update(p, tets);
+        }
+        bvh_time += t.elapsed();
+    }
+    (c, bvh_time)
+}
+
+/// The re-mesh time on both livers, the local patch beside the whole-mesh rebuild it
+/// replaced, in one run (the 445k liver when `/work/shared/data` or `../shared/data`
+/// has it). Only this table: `INCISE_VOLUME_SPEED_ONLY=1 cargo bench --bench cutting`.
+fn liver_volume_speed() {
+    println!("volume re-mesh speed: deep cut into the livers, local patch vs full rebuild (same run)");
+    println!(
+        "mesh              tets     mode     cut    created  temp    transactions  remesh_ms  us/tet_remeshed  us/created  bvh_patch_ms"
+    );
+    for name in ["liver_tet_25k.msh", "liver_tet_500k.msh"] {
+        let Some(path) = ["../data", "../../shared/data", "/work/shared/data"]
+            .iter()
+            .map(|d| PathBuf::from(d).join(name))
+            .find(|p| p.exists())
+        else {
+            println!("{name}: not found, skipped");
+            continue;
+        };
+        let incise_core::io::MeshData::Volume(m) = incise_core::io::read_mesh(&path).unwrap() else {
+            continue;
+        };
+        let base = VolumeBuilder::new(m.positions, m.tets)
+            .fix_orientation(true)
+            .build()
+            .unwrap();
+        for full in [false, true] {
+            let mut obj = base.clone();
+            let (c, bvh) = deep_liver_cut(&mut obj, full);
+            let k = c.counters();
+            let remeshed = k.primitives_created + k.temporary_created;
+            let ms = k.remesh_time.as_secs_f64() * 1e3;
+            println!(
+                "{name:<17} {:<8} {:<8} {:<6} {:<8} {:<7} {:<13} {:<10.1} {:<16.2} {:<11.2} {:.1}",
+                base.tets().unwrap().len(),
+                if full { "rebuild" } else { "patch" },
+                k.primitives_cut,
+                k.primitives_created,
+                k.temporary_created,
+                k.remeshes,
+                ms,
+                ms * 1e3 / remeshed.max(1) as f64,
+                ms * 1e3 / k.primitives_created.max(1) as f64,
+                bvh.as_secs_f64() * 1e3,
+            );
+        }
+    }
+}
+
 criterion_group!(benches, bench_stroke, bench_volume);
 
 fn main() {
+    if std::env::var_os("INCISE_VOLUME_SPEED_ONLY").is_some() {
+        liver_volume_speed();
+        return;
+    }
+    liver_volume_speed();
     sheet_tradeoff();
     liver_tradeoff();
     volume_tradeoff();

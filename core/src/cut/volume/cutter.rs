@@ -50,16 +50,18 @@ pub struct VolumeCutter {
     tet_skips: BTreeMap<TetSkip, usize>,
     last_error: Option<VolumeCutError>,
     full_rebuild: bool,
+    clamp_only: bool,
     /// Test hook: reject every plan after validation.
     #[cfg(test)]
     pub(crate) inject_failure: bool,
 }
 
 impl VolumeCutter {
-    /// A cutter with no records. `params.snap_epsilon` keeps crossings at least that
-    /// fraction of the edge away from its ends (never below
-    /// [`MIN_T`](crate::cut::volume::MIN_T)); `mid_node` and `direction_tolerance` are
-    /// not used by volumes.
+    /// A cutter with no records. A crossing within `params.snap_epsilon` (a fraction of
+    /// the edge) of an edge end snaps to that vertex, so the cut passes through it and no
+    /// sliver is made (0: no snapping; crossings are always kept
+    /// [`MIN_T`](crate::cut::volume::MIN_T) off the ends); `mid_node` and
+    /// `direction_tolerance` are not used by volumes.
     pub fn new(params: CutParameters) -> Self {
         Self {
             params,
@@ -70,6 +72,7 @@ impl VolumeCutter {
             tet_skips: BTreeMap::new(),
             last_error: None,
             full_rebuild: false,
+            clamp_only: false,
             #[cfg(test)]
             inject_failure: false,
         }
@@ -104,6 +107,13 @@ impl VolumeCutter {
     /// benches and tests can compare the two side by side. The cut itself is the same.
     pub fn set_full_rebuild(&mut self, on: bool) {
         self.full_rebuild = on;
+    }
+
+    /// Only clamps crossings `snap_epsilon` away from the edge ends instead of snapping
+    /// them to the vertex (default off): the way before snapping, kept so the ε trade
+    /// can compare the two.
+    pub fn set_clamp_only(&mut self, on: bool) {
+        self.clamp_only = on;
     }
 
     /// The last rejected plan's error, if any.
@@ -173,7 +183,7 @@ impl VolumeCutter {
             return out;
         }
         let start = Instant::now();
-        let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon);
+        let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon, !self.clamp_only);
         let mut planned = 0;
         for key in keys {
             let Some(rec) = self.records.remove(&key) else {

@@ -173,7 +173,7 @@ fn tets_sharing_a_face_split_it_by_the_same_diagonal() {
         .build()
         .unwrap();
     let (v0, m0) = (obj.rest_measure(), obj.total_mass());
-    let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0);
+    let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0, true);
     // Partial re-mesh of tet 0: its edges (1,2) and (1,3) split.
     let corners = obj.tets().unwrap().get(0);
     let e = |a: u32, b: u32| {
@@ -220,7 +220,7 @@ fn corner_and_cycle_cases_give_a_tet_and_a_prism_or_two_prisms() {
     ] {
         let mut obj = VolumeBuilder::new(p.clone(), vec![[0, 1, 2, 3]]).build().unwrap();
         let (v0, m0) = (obj.rest_measure(), obj.total_mass());
-        let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0);
+        let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0, true);
         let e: Vec<(usize, f32)> = edges.iter().map(|&k| (k, 0.4)).collect();
         assert!(plan.remesh(VolumeKey::Tet(0), case, &e));
         let (state, o) = plan.finish().unwrap().apply(&mut obj, false);
@@ -298,12 +298,17 @@ proptest! {
         stop in prop_oneof![Just(1.1f32), 0.3f32..0.9],
     ) {
         let mut obj = block(4);
-        let mut c = VolumeCutter::new(CutParameters::default());
+        // Strokes through vertices need snapping: without it a crossing 1e-3 off a
+        // vertex leaves a sliver flat enough to read as a hanging node.
+        let mut c = VolumeCutter::new(CutParameters {
+            snap_epsilon: 0.02,
+            ..Default::default()
+        });
         let y = move |x: f32| y0 + tilt * (x - 0.5) + bend * (x - 0.5) * (x - 0.5);
         let edge = move |x: f32| (Vec3::new(x, y(x), 1.3), Vec3::new(x, y(x), depth));
         // Sub-steps are short, so the sweep is within a small distance of y(x).
         let surface = move |p: Vec3| p.y - y(p.x);
-        let tol = 0.02 + bend.abs() * 0.01;
+        let tol = 0.02 + bend.abs() * 0.01 + 0.02 * 0.45;
         sweep(&mut obj, &mut c, &edge, &range(-0.1, stop, 30), &surface, tol, 3);
         let (v0, m0) = (obj.rest_measure(), obj.total_mass());
         c.finish(&mut obj);
@@ -407,4 +412,49 @@ fn object_cutter_picks_the_cutter_of_the_object_kind_and_cuts_a_block() {
     check_conforming_volume(&obj).unwrap();
     assert_eq!(volume_components(&obj), 2);
     assert!(c.counters().primitives_cut > 0);
+}
+
+/// A planar cut 0.024 edge lengths off a layer of vertices: with ε = 0.05 the crossings
+/// near the layer snap to it (no new node there), the block still falls in two, every
+/// step keeps every invariant, the cut stays within ε of the plane, and the created tets
+/// are better than with the crossings only clamped ε away from the vertices.
+#[test]
+fn snapping_to_vertices_keeps_the_cut_within_epsilon_and_improves_the_created_tets() {
+    let y = 0.503;
+    let eps = 0.05;
+    let plane = move |p: Vec3| p.y - y;
+    let run = |clamp_only: bool| {
+        let mut obj = block(8);
+        let mut c = VolumeCutter::new(CutParameters {
+            snap_epsilon: eps,
+            ..Default::default()
+        });
+        c.set_clamp_only(clamp_only);
+        let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+        // Edges are at most 0.125·√3 long: a snap moves the cut at most ε × that.
+        sweep(
+            &mut obj,
+            &mut c,
+            &edge,
+            &range(-0.1, 1.1, 30),
+            &plane,
+            eps * 0.22,
+            2,
+        );
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        c.finish(&mut obj);
+        check_step(&obj, v0, m0, &plane, eps * 0.22);
+        assert_eq!(volume_components(&obj), 2, "clamp only: {clamp_only}");
+        (created_tet_quality(&obj), c.counters().nodes_created)
+    };
+    let (snapped, snapped_nodes) = run(false);
+    let (clamped, clamped_nodes) = run(true);
+    assert!(
+        snapped_nodes < clamped_nodes,
+        "{snapped_nodes} vs {clamped_nodes}"
+    );
+    assert!(
+        snapped.min_dihedral_deg > clamped.min_dihedral_deg,
+        "{snapped:?} vs {clamped:?}"
+    );
 }

@@ -125,14 +125,22 @@ pub(crate) struct VolumePlan<'a> {
     tets_created: usize,
     temporary_created: usize,
     snap: f32,
+    snap_to_vertex: bool,
     last_key: VolumeKey,
 }
 
 const TEMP_FLAGS: ElementFlags = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
 
 impl<'a> VolumePlan<'a> {
-    /// An empty plan over `obj` (a volume) with a copy of the cutter state.
-    pub(crate) fn new(obj: &'a DeformableObject, state: &VolumeCutState, snap: f32) -> Self {
+    /// An empty plan over `obj` (a volume) with a copy of the cutter state. A crossing
+    /// within `snap` (a fraction of the edge) of an edge end snaps to that vertex when
+    /// `snap_to_vertex`, else is clamped `snap` away from it (never below [`MIN_T`]).
+    pub(crate) fn new(
+        obj: &'a DeformableObject,
+        state: &VolumeCutState,
+        snap: f32,
+        snap_to_vertex: bool,
+    ) -> Self {
         Self {
             obj,
             state: state.clone(),
@@ -149,6 +157,7 @@ impl<'a> VolumePlan<'a> {
             tets_created: 0,
             temporary_created: 0,
             snap: snap.clamp(MIN_T, 0.45),
+            snap_to_vertex: snap_to_vertex && snap > MIN_T,
             last_key: VolumeKey::Tet(0),
         }
     }
@@ -396,17 +405,25 @@ impl<'a> VolumePlan<'a> {
         order.sort_by_key(|x| std::cmp::Reverse(ekey(x.0)));
         for &(k, t) in &order {
             let (a, b) = (corners[TET_EDGES[k][0]], corners[TET_EDGES[k][1]]);
-            cut_nodes.push(self.split_edge(a, b, t));
+            let node = match self.snapped_vertex(a, b, t) {
+                Some(v) => v,
+                None => self.split_edge(a, b, t),
+            };
+            cut_nodes.push(node);
         }
         if !case.is_complete() {
             return true;
         }
-        // The original is a group now (at least one of its edges is split).
+        // The original is a group now (at least one of its edges is split), or a plain
+        // tet every crossing of which snapped to a vertex: the cut runs along its face.
         let g = match key {
             VolumeKey::Group(g) => g,
             VolumeKey::Tet(s) => match self.transfers.get(&s) {
                 Some(&g) => g,
-                None => return true,
+                None => {
+                    self.cut_along_faces(corners, &cut_nodes);
+                    return true;
+                }
             },
         };
         self.touch_group(g);
@@ -415,12 +432,14 @@ impl<'a> VolumePlan<'a> {
             _ => return true,
         };
         let cut: HashSet<u32> = cut_nodes.iter().copied().collect();
+        let mut found = false;
         for &r in &pieces {
             let n = self.nodes_of(r);
             for f in TET_FACES {
                 let tri = [n[f[0]], n[f[1]], n[f[2]]];
                 if tri.iter().all(|v| cut.contains(v)) {
                     self.state.cut_faces.insert(sorted3(tri));
+                    found = true;
                 }
             }
             // The pieces become permanent tets.
@@ -440,10 +459,45 @@ impl<'a> VolumePlan<'a> {
             }
         }
         self.groups.insert(g, None);
-        self.tets_cut += 1;
+        if found {
+            self.tets_cut += 1;
+        }
         self.tets_created += pieces.len();
         self.candidates.extend(cut_nodes);
         true
+    }
+
+    /// The vertex a crossing at `t` from `a` on original edge `(a, b)` snaps to: none
+    /// when snapping is off or the edge is split already, `a` within ε of it, `b`
+    /// within ε of it.
+    fn snapped_vertex(&self, a: u32, b: u32, t: f32) -> Option<u32> {
+        if !self.snap_to_vertex || self.state.splits.contains_key(&sorted2(a, b)) {
+            return None;
+        }
+        if t <= self.snap {
+            Some(a)
+        } else if t >= 1.0 - self.snap {
+            Some(b)
+        } else {
+            None
+        }
+    }
+
+    /// A complete case none of whose cut edges was split (every crossing snapped): the
+    /// faces of the unchanged tet whose corners are all on the cut become cut faces.
+    fn cut_along_faces(&mut self, corners: [u32; 4], cut_nodes: &[u32]) {
+        let mut found = false;
+        for f in TET_FACES {
+            let tri = [corners[f[0]], corners[f[1]], corners[f[2]]];
+            if tri.iter().all(|v| cut_nodes.contains(v)) {
+                self.state.cut_faces.insert(sorted3(tri));
+                found = true;
+            }
+        }
+        if found {
+            self.tets_cut += 1;
+            self.candidates.extend(cut_nodes.iter().copied());
+        }
     }
 
     /// Duplicates every candidate node whose star the cut faces separate.
