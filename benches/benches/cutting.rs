@@ -355,10 +355,23 @@ fn bench_volume(c: &mut Criterion) {
 /// a third of the mean edge, hits from the BVH, the BVH patched after each step).
 /// Returns the cutter and the BVH patch time.
 fn deep_liver_cut(obj: &mut DeformableObject, full_rebuild: bool) -> (VolumeCutter, Duration) {
+    deep_liver_cut_with(obj, full_rebuild, 0.0, false)
+}
+
+fn deep_liver_cut_with(
+    obj: &mut DeformableObject,
+    full_rebuild: bool,
+    eps: f32,
+    clamp_only: bool,
+) -> (VolumeCutter, Duration) {
     use incise_core::collision::{Aabb, Bvh, Primitives, SweptEdge, SweptQueryWorkspace, swept_hits};
     let mut bvh: Bvh<Aabb> = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
-    let mut c = VolumeCutter::new(CutParameters::default());
+    let mut c = VolumeCutter::new(CutParameters {
+        snap_epsilon: eps,
+        ..Default::default()
+    });
     c.set_full_rebuild(full_rebuild);
+    c.set_clamp_only(clamp_only);
     let steps = (230.0 / (0.33 * mean_edge(obj))).ceil() as usize;
     let edge = |x: f32| (Vec3::new(x, 110.3, 230.0), Vec3::new(x, 110.3, 110.0));
     let (mut ws, mut hits, mut bvh_time) = (SweptQueryWorkspace::new(), Vec::new(), Duration::ZERO);
@@ -409,6 +422,65 @@ fn deep_liver_cut(obj: &mut DeformableObject, full_rebuild: bool) -> (VolumeCutt
         bvh_time += t.elapsed();
     }
     (c, bvh_time)
+}
+
+/// The ε trade on the 25k liver (same deep cut): for each ε, crossings snapped to the
+/// vertex against only clamped ε away from it: min dihedral and radius ratio of the
+/// created tets, the largest distance of a cut-face node from the blade plane (in mean
+/// edge lengths), components. `INCISE_VOLUME_EPS_ONLY=1` runs only this table.
+fn liver_volume_epsilon() {
+    println!("volume ε trade: deep cut into liver_tet_25k (plane y = 110.3)");
+    println!(
+        "eps    mode    min_dihedral  min_radius_ratio  max_dev/edge  cut   created  temp   nodes  components"
+    );
+    let Some(path) = ["../data", "/work/shared/data"]
+        .iter()
+        .map(|d| PathBuf::from(d).join("liver_tet_25k.msh"))
+        .find(|p| p.exists())
+    else {
+        println!("liver_tet_25k.msh: not found, skipped");
+        return;
+    };
+    let incise_core::io::MeshData::Volume(m) = incise_core::io::read_mesh(&path).unwrap() else {
+        return;
+    };
+    let base = VolumeBuilder::new(m.positions, m.tets)
+        .fix_orientation(true)
+        .build()
+        .unwrap();
+    let edge = mean_edge(&base);
+    for eps in [0.0f32, 0.01, 0.05, 0.1, 0.2] {
+        for clamp_only in [false, true] {
+            if eps == 0.0 && clamp_only {
+                continue;
+            }
+            let mut obj = base.clone();
+            let (c, _) = deep_liver_cut_with(&mut obj, false, eps, clamp_only);
+            let q = created_tet_quality(&obj);
+            let r = obj.nodes().rest_positions();
+            let mut dev = 0.0f32;
+            for (s, t) in obj.triangles().iter() {
+                if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
+                    for &i in &t {
+                        dev = dev.max((r[i as usize].y - 110.3).abs());
+                    }
+                }
+            }
+            let k = c.counters();
+            println!(
+                "{eps:<6} {:<7} {:<13.3} {:<17.4} {:<13.4} {:<5} {:<8} {:<6} {:<6} {}",
+                if clamp_only { "clamp" } else { "snap" },
+                q.min_dihedral_deg,
+                q.min_radius_ratio,
+                dev / edge,
+                k.primitives_cut,
+                k.primitives_created,
+                k.temporary_created,
+                k.nodes_created,
+                volume_components(&obj),
+            );
+        }
+    }
 }
 
 /// The re-mesh time on both livers, the local patch beside the whole-mesh rebuild it
@@ -465,7 +537,12 @@ fn main() {
         liver_volume_speed();
         return;
     }
+    if std::env::var_os("INCISE_VOLUME_EPS_ONLY").is_some() {
+        liver_volume_epsilon();
+        return;
+    }
     liver_volume_speed();
+    liver_volume_epsilon();
     sheet_tradeoff();
     liver_tradeoff();
     volume_tradeoff();
