@@ -421,7 +421,7 @@ impl<'a> VolumePlan<'a> {
             VolumeKey::Tet(s) => match self.transfers.get(&s) {
                 Some(&g) => g,
                 None => {
-                    self.cut_along_faces(corners, &cut_nodes);
+                    self.cut_along_face(case, corners, &cut_nodes);
                     return true;
                 }
             },
@@ -437,7 +437,10 @@ impl<'a> VolumePlan<'a> {
             let n = self.nodes_of(r);
             for f in TET_FACES {
                 let tri = [n[f[0]], n[f[1]], n[f[2]]];
-                if tri.iter().all(|v| cut.contains(v)) {
+                // A face on one of the original's own faces is not part of its cut
+                // polygon (it only arises with snapped vertices): marking it would
+                // separate two pieces on the same side.
+                if tri.iter().all(|v| cut.contains(v)) && !self.on_original_face(&corners, tri) {
                     self.state.cut_faces.insert(sorted3(tri));
                     found = true;
                 }
@@ -469,7 +472,8 @@ impl<'a> VolumePlan<'a> {
 
     /// The vertex a crossing at `t` from `a` on original edge `(a, b)` snaps to: none
     /// when snapping is off or the edge is split already, `a` within ε of it, `b`
-    /// within ε of it.
+    /// within ε of it. A function of the crossing only, so every tet of the edge's ring
+    /// decides the same.
     fn snapped_vertex(&self, a: u32, b: u32, t: f32) -> Option<u32> {
         if !self.snap_to_vertex || self.state.splits.contains_key(&sorted2(a, b)) {
             return None;
@@ -483,20 +487,35 @@ impl<'a> VolumePlan<'a> {
         }
     }
 
-    /// A complete case none of whose cut edges was split (every crossing snapped): the
-    /// faces of the unchanged tet whose corners are all on the cut become cut faces.
-    fn cut_along_faces(&mut self, corners: [u32; 4], cut_nodes: &[u32]) {
-        let mut found = false;
-        for f in TET_FACES {
-            let tri = [corners[f[0]], corners[f[1]], corners[f[2]]];
-            if tri.iter().all(|v| cut_nodes.contains(v)) {
-                self.state.cut_faces.insert(sorted3(tri));
-                found = true;
-            }
-        }
-        if found {
+    /// Whether the triangle `tri` (corners or nodes on split edges of the original with
+    /// `corners`) lies on one of the original's faces.
+    fn on_original_face(&self, corners: &[u32; 4], tri: [u32; 3]) -> bool {
+        const TOL: f32 = 1e-6;
+        let Some(b) = tri
+            .iter()
+            .map(|&n| self.state.bary_in(corners, n))
+            .collect::<Option<Vec<_>>>()
+        else {
+            return false;
+        };
+        (0..4).any(|k| b.iter().all(|w| w[k] <= TOL))
+    }
+
+    /// A corner case none of whose cut edges was split: every crossing snapped. When
+    /// they snapped to the three far ends, the cut runs along the face opposite the apex
+    /// (it separates the apex's side); otherwise (the cut passes through the apex or an
+    /// edge only) nothing opens here.
+    fn cut_along_face(&mut self, case: TetCase, corners: [u32; 4], cut_nodes: &[u32]) {
+        let TetCase::Corner { apex } = case else {
+            return;
+        };
+        let f = TET_FACES[apex as usize];
+        let tri = [corners[f[0]], corners[f[1]], corners[f[2]]];
+        debug_assert!(!tri.contains(&corners[apex as usize]));
+        if tri.iter().all(|v| cut_nodes.contains(v)) {
+            self.state.cut_faces.insert(sorted3(tri));
             self.tets_cut += 1;
-            self.candidates.extend(cut_nodes.iter().copied());
+            self.candidates.extend(tri);
         }
     }
 
