@@ -431,7 +431,7 @@ fn deep_liver_cut_with(
 fn liver_volume_epsilon() {
     println!("volume ε trade: deep cut into liver_tet_25k (plane y = 110.3)");
     println!(
-        "eps    mode    min_dihedral  min_radius_ratio  max_dev/edge  cut   created  temp   nodes  components"
+        "eps    mode    min_dihedral  min_radius_ratio  max_dev/edge  cut   created  temp   nodes  components  cut_area"
     );
     let Some(path) = ["../data", "/work/shared/data"]
         .iter()
@@ -449,6 +449,16 @@ fn liver_volume_epsilon() {
         .build()
         .unwrap();
     let edge = mean_edge(&base);
+    let r0 = base.nodes().rest_positions();
+    let original = base
+        .tets()
+        .unwrap()
+        .iter()
+        .map(|(_, t)| incise_core::mesh::quality::tet_quality(t.map(|i| r0[i as usize])).min_dihedral_deg)
+        .fold(180.0f64, f64::min);
+    println!(
+        "(min dihedral of the uncut mesh: {original:.3} deg; cut_area: both sides of the opened cut, mm^2)"
+    );
     for eps in [0.0f32, 0.01, 0.05, 0.1, 0.2] {
         for clamp_only in [false, true] {
             if eps == 0.0 && clamp_only {
@@ -458,17 +468,19 @@ fn liver_volume_epsilon() {
             let (c, _) = deep_liver_cut_with(&mut obj, false, eps, clamp_only);
             let q = created_tet_quality(&obj);
             let r = obj.nodes().rest_positions();
-            let mut dev = 0.0f32;
+            let (mut dev, mut area) = (0.0f32, 0.0f64);
             for (s, t) in obj.triangles().iter() {
                 if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
                     for &i in &t {
                         dev = dev.max((r[i as usize].y - 110.3).abs());
                     }
+                    let p = t.map(|i| r[i as usize]);
+                    area += 0.5 * (p[1] - p[0]).cross(p[2] - p[0]).length() as f64;
                 }
             }
             let k = c.counters();
             println!(
-                "{eps:<6} {:<7} {:<13.3} {:<17.4} {:<13.4} {:<5} {:<8} {:<6} {:<6} {}",
+                "{eps:<6} {:<7} {:<13.3} {:<17.4} {:<13.4} {:<5} {:<8} {:<6} {:<6} {:<11} {:.0}",
                 if clamp_only { "clamp" } else { "snap" },
                 q.min_dihedral_deg,
                 q.min_radius_ratio,
@@ -478,6 +490,7 @@ fn liver_volume_epsilon() {
                 k.temporary_created,
                 k.nodes_created,
                 volume_components(&obj),
+                area,
             );
         }
     }

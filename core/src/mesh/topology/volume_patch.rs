@@ -125,6 +125,10 @@ impl BoundaryIndex {
     }
 }
 
+/// A touched face (sorted), its boundary triangle's slot before, and its outward triangle
+/// after (if it is a boundary face then).
+type FacePlan = ([u32; 3], Option<usize>, Option<[u32; 3]>);
+
 /// The face `f` (sorted) of `tet` in the tet's local orientation (outward).
 fn oriented_face(tet: [u32; 4], f: [u32; 3]) -> Option<[u32; 3]> {
     TET_FACES
@@ -366,7 +370,7 @@ impl Topology {
         cut_flags: impl Fn([u32; 3]) -> Option<ElementFlags>,
     ) -> Option<BoundaryChange> {
         // Plan first, so a stale cache changes nothing.
-        let mut plan: Vec<([u32; 3], Option<usize>, Option<[u32; 3]>)> = Vec::with_capacity(touched.len());
+        let mut plan: Vec<FacePlan> = Vec::with_capacity(touched.len());
         {
             let (Some(ft), true) = (self.face_tets.as_ref(), self.faces.is_some()) else {
                 return None;
