@@ -38,6 +38,7 @@ use crate::cut::volume::record::{TetRecord, VolumeCutState, VolumeKey, add_hit};
 use crate::cut::volume::tet_cases::{TetCase, TetSkip, classify};
 use crate::cut::volume::transaction::{VolumeCutError, VolumePlan, VolumeRemeshOutcome};
 use crate::mesh::object::{DeformableObject, ObjectKind};
+use crate::mesh::topology::BoundaryChange;
 
 /// Cuts tetrahedral volumes from swept hits per step (see the module docs).
 #[derive(Clone, Debug)]
@@ -51,6 +52,7 @@ pub struct VolumeCutter {
     last_error: Option<VolumeCutError>,
     full_rebuild: bool,
     clamp_only: bool,
+    last_boundary: Option<BoundaryChange>,
     /// Test hook: reject every plan after validation.
     #[cfg(test)]
     pub(crate) inject_failure: bool,
@@ -73,6 +75,7 @@ impl VolumeCutter {
             last_error: None,
             full_rebuild: false,
             clamp_only: false,
+            last_boundary: None,
             #[cfg(test)]
             inject_failure: false,
         }
@@ -114,6 +117,13 @@ impl VolumeCutter {
     /// can compare the two.
     pub fn set_clamp_only(&mut self, on: bool) {
         self.clamp_only = on;
+    }
+
+    /// The boundary triangles the last applied transaction removed and inserted (for a
+    /// triangle BVH or renderer to patch); `None` before any, or when that transaction
+    /// re-derived the boundary whole (every triangle slot may have changed).
+    pub fn last_boundary_change(&self) -> Option<&BoundaryChange> {
+        self.last_boundary.as_ref()
     }
 
     /// The last rejected plan's error, if any.
@@ -252,6 +262,7 @@ impl VolumeCutter {
     }
 
     fn count(&mut self, o: &VolumeRemeshOutcome, out: &mut CutOutcome, time: Duration) {
+        self.last_boundary = o.boundary.clone();
         let c = &mut self.counters;
         c.remeshes += 1;
         c.remesh_time += time;

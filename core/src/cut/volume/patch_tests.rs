@@ -118,6 +118,20 @@ fn twin_sweep(
         assert!(ca.last_error().is_none(), "{:?}", ca.last_error());
         assert_eq!(oa.removed_tets, ob.removed_tets);
         assert_eq!(oa.inserted_tets, ob.inserted_tets);
+        if !oa.inserted_tets.is_empty() {
+            // The boundary change names live inserted slots and dead or reused removed ones.
+            let ch = ca.last_boundary_change().expect("patched locally");
+            assert!(ch.inserted.iter().all(|&s| a.triangles().is_alive(s)));
+            assert!(
+                ch.removed
+                    .iter()
+                    .all(|&s| !a.triangles().is_alive(s) || ch.inserted.contains(&s))
+            );
+            assert!(
+                cb.last_boundary_change().is_none(),
+                "the twin re-derives its boundary"
+            );
+        }
         assert_patch_equals_rebuild(a, ca, b, &format!("step {i}"));
     }
     ca.finish(a);
