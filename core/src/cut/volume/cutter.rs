@@ -52,7 +52,8 @@ pub struct VolumeCutter {
     last_error: Option<VolumeCutError>,
     full_rebuild: bool,
     clamp_only: bool,
-    last_boundary: Option<BoundaryChange>,
+    /// Boxed: keeps [`ObjectCutter`]'s variants close in size.
+    last_boundary: Option<Box<BoundaryChange>>,
     /// Test hook: reject every plan after validation.
     #[cfg(test)]
     pub(crate) inject_failure: bool,
@@ -123,7 +124,7 @@ impl VolumeCutter {
     /// triangle BVH or renderer to patch); `None` before any, or when that transaction
     /// re-derived the boundary whole (every triangle slot may have changed).
     pub fn last_boundary_change(&self) -> Option<&BoundaryChange> {
-        self.last_boundary.as_ref()
+        self.last_boundary.as_deref()
     }
 
     /// The last rejected plan's error, if any.
@@ -262,7 +263,7 @@ impl VolumeCutter {
     }
 
     fn count(&mut self, o: &VolumeRemeshOutcome, out: &mut CutOutcome, time: Duration) {
-        self.last_boundary = o.boundary.clone();
+        self.last_boundary = o.boundary.clone().map(Box::new);
         let c = &mut self.counters;
         c.remeshes += 1;
         c.remesh_time += time;
@@ -282,6 +283,9 @@ impl VolumeCutter {
 /// One cutter per object: a surface cutter for surfaces and layered surfaces, a volume
 /// cutter for volumes.
 #[derive(Clone, Debug)]
+// One cutter per object, held for the object's life: the size difference (about 200 bytes)
+// costs nothing, and boxing a variant would change the type callers match on.
+#[allow(clippy::large_enum_variant)]
 pub enum ObjectCutter {
     /// Surfaces and layered surfaces.
     Surface(SurfaceCutter),
