@@ -38,6 +38,7 @@ use crate::cut::volume::record::{TetRecord, VolumeCutState, VolumeKey, add_hit};
 use crate::cut::volume::tet_cases::{TetCase, TetSkip, classify};
 use crate::cut::volume::transaction::{VolumeCutError, VolumePlan, VolumeRemeshOutcome};
 use crate::mesh::object::{DeformableObject, ObjectKind};
+use crate::mesh::topology::BoundaryChange;
 
 /// Cuts tetrahedral volumes from swept hits per step (see the module docs).
 #[derive(Clone, Debug)]
@@ -49,16 +50,21 @@ pub struct VolumeCutter {
     counters: CutCounters,
     tet_skips: BTreeMap<TetSkip, usize>,
     last_error: Option<VolumeCutError>,
+    full_rebuild: bool,
+    clamp_only: bool,
+    /// Boxed: keeps [`ObjectCutter`]'s variants close in size.
+    last_boundary: Option<Box<BoundaryChange>>,
     /// Test hook: reject every plan after validation.
     #[cfg(test)]
     pub(crate) inject_failure: bool,
 }
 
 impl VolumeCutter {
-    /// A cutter with no records. `params.snap_epsilon` keeps crossings at least that
-    /// fraction of the edge away from its ends (never below
-    /// [`MIN_T`](crate::cut::volume::MIN_T)); `mid_node` and `direction_tolerance` are
-    /// not used by volumes.
+    /// A cutter with no records. A crossing within `params.snap_epsilon` (a fraction of
+    /// the edge) of an edge end snaps to that vertex, so the cut passes through it and no
+    /// sliver is made (0: no snapping; crossings are always kept
+    /// [`MIN_T`](crate::cut::volume::MIN_T) off the ends); `mid_node` and
+    /// `direction_tolerance` are not used by volumes.
     pub fn new(params: CutParameters) -> Self {
         Self {
             params,
@@ -68,6 +74,9 @@ impl VolumeCutter {
             counters: CutCounters::default(),
             tet_skips: BTreeMap::new(),
             last_error: None,
+            full_rebuild: false,
+            clamp_only: false,
+            last_boundary: None,
             #[cfg(test)]
             inject_failure: false,
         }
@@ -97,6 +106,27 @@ impl VolumeCutter {
     pub fn excluded(&self) -> &ExcludedFeatures {
         &self.state.excluded
     }
+    /// Re-derives the whole topology and boundary after every transaction instead of
+    /// patching them locally (default off): the way before the local patch, kept so
+    /// benches and tests can compare the two side by side. The cut itself is the same.
+    pub fn set_full_rebuild(&mut self, on: bool) {
+        self.full_rebuild = on;
+    }
+
+    /// Only clamps crossings `snap_epsilon` away from the edge ends instead of snapping
+    /// them to the vertex (default off): the way before snapping, kept so the ε trade
+    /// can compare the two.
+    pub fn set_clamp_only(&mut self, on: bool) {
+        self.clamp_only = on;
+    }
+
+    /// The boundary triangles the last applied transaction removed and inserted (for a
+    /// triangle BVH or renderer to patch); `None` before any, or when that transaction
+    /// re-derived the boundary whole (every triangle slot may have changed).
+    pub fn last_boundary_change(&self) -> Option<&BoundaryChange> {
+        self.last_boundary.as_deref()
+    }
+
     /// The last rejected plan's error, if any.
     pub fn last_error(&self) -> Option<&VolumeCutError> {
         self.last_error.as_ref()
@@ -164,7 +194,7 @@ impl VolumeCutter {
             return out;
         }
         let start = Instant::now();
-        let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon);
+        let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon, !self.clamp_only);
         let mut planned = 0;
         for key in keys {
             let Some(rec) = self.records.remove(&key) else {
@@ -205,7 +235,7 @@ impl VolumeCutter {
         };
         match ready {
             Ok(ready) => {
-                let (state, o) = ready.apply(obj);
+                let (state, o) = ready.apply(obj, self.full_rebuild);
                 self.state = state;
                 self.transfer(&o);
                 self.count(&o, &mut out, start.elapsed());
@@ -233,6 +263,7 @@ impl VolumeCutter {
     }
 
     fn count(&mut self, o: &VolumeRemeshOutcome, out: &mut CutOutcome, time: Duration) {
+        self.last_boundary = o.boundary.clone().map(Box::new);
         let c = &mut self.counters;
         c.remeshes += 1;
         c.remesh_time += time;
@@ -252,6 +283,9 @@ impl VolumeCutter {
 /// One cutter per object: a surface cutter for surfaces and layered surfaces, a volume
 /// cutter for volumes.
 #[derive(Clone, Debug)]
+// One cutter per object, held for the object's life: the size difference (about 200 bytes)
+// costs nothing, and boxing a variant would change the type callers match on.
+#[allow(clippy::large_enum_variant)]
 pub enum ObjectCutter {
     /// Surfaces and layered surfaces.
     Surface(SurfaceCutter),

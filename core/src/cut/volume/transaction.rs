@@ -21,11 +21,13 @@ use crate::cut::mass::redistribute;
 use crate::cut::springs::spring_between;
 use crate::cut::volume::record::{EdgeSplit, TetGroup, VolumeCutState, VolumeKey};
 use crate::cut::volume::tet_cases::TetCase;
-use crate::ids::NodeId;
+use crate::ids::{INVALID, NodeId, SpringId};
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES, tet_volume_f64};
 use crate::mesh::nodes::{NodeFlags, NodeInit};
 use crate::mesh::object::DeformableObject;
+use crate::mesh::springs::SpringSet;
+use crate::mesh::topology::{BoundaryChange, SpringEdit, VolumePatch};
 
 /// Why a volume step's re-meshes were not applied; the object is unchanged.
 #[derive(Clone, Debug, thiserror::Error, PartialEq)]
@@ -97,6 +99,9 @@ pub struct VolumeRemeshOutcome {
     pub temporary_created: usize,
     /// Record transfers: a plain tet slot whose record now belongs to a group.
     pub transfers: Vec<(usize, u32)>,
+    /// Boundary triangles removed and inserted by the local patch; `None` when the
+    /// boundary was re-derived whole (every triangle slot may have changed).
+    pub boundary: Option<BoundaryChange>,
 }
 
 /// A group as planned: corners and pieces; `None` once dissolved.
@@ -120,14 +125,22 @@ pub(crate) struct VolumePlan<'a> {
     tets_created: usize,
     temporary_created: usize,
     snap: f32,
+    snap_to_vertex: bool,
     last_key: VolumeKey,
 }
 
 const TEMP_FLAGS: ElementFlags = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
 
 impl<'a> VolumePlan<'a> {
-    /// An empty plan over `obj` (a volume) with a copy of the cutter state.
-    pub(crate) fn new(obj: &'a DeformableObject, state: &VolumeCutState, snap: f32) -> Self {
+    /// An empty plan over `obj` (a volume) with a copy of the cutter state. A crossing
+    /// within `snap` (a fraction of the edge) of an edge end snaps to that vertex when
+    /// `snap_to_vertex`, else is clamped `snap` away from it (never below [`MIN_T`]).
+    pub(crate) fn new(
+        obj: &'a DeformableObject,
+        state: &VolumeCutState,
+        snap: f32,
+        snap_to_vertex: bool,
+    ) -> Self {
         Self {
             obj,
             state: state.clone(),
@@ -144,6 +157,7 @@ impl<'a> VolumePlan<'a> {
             tets_created: 0,
             temporary_created: 0,
             snap: snap.clamp(MIN_T, 0.45),
+            snap_to_vertex: snap_to_vertex && snap > MIN_T,
             last_key: VolumeKey::Tet(0),
         }
     }
@@ -391,17 +405,25 @@ impl<'a> VolumePlan<'a> {
         order.sort_by_key(|x| std::cmp::Reverse(ekey(x.0)));
         for &(k, t) in &order {
             let (a, b) = (corners[TET_EDGES[k][0]], corners[TET_EDGES[k][1]]);
-            cut_nodes.push(self.split_edge(a, b, t));
+            let node = match self.snapped_vertex(a, b, t) {
+                Some(v) => v,
+                None => self.split_edge(a, b, t),
+            };
+            cut_nodes.push(node);
         }
         if !case.is_complete() {
             return true;
         }
-        // The original is a group now (at least one of its edges is split).
+        // The original is a group now (at least one of its edges is split), or a plain
+        // tet every crossing of which snapped to a vertex: the cut runs along its face.
         let g = match key {
             VolumeKey::Group(g) => g,
             VolumeKey::Tet(s) => match self.transfers.get(&s) {
                 Some(&g) => g,
-                None => return true,
+                None => {
+                    self.cut_along_face(case, corners, &cut_nodes);
+                    return true;
+                }
             },
         };
         self.touch_group(g);
@@ -410,12 +432,17 @@ impl<'a> VolumePlan<'a> {
             _ => return true,
         };
         let cut: HashSet<u32> = cut_nodes.iter().copied().collect();
+        let mut found = false;
         for &r in &pieces {
             let n = self.nodes_of(r);
             for f in TET_FACES {
                 let tri = [n[f[0]], n[f[1]], n[f[2]]];
-                if tri.iter().all(|v| cut.contains(v)) {
+                // A face on one of the original's own faces is not part of its cut
+                // polygon (it only arises with snapped vertices): marking it would
+                // separate two pieces on the same side.
+                if tri.iter().all(|v| cut.contains(v)) && !self.on_original_face(&corners, tri) {
                     self.state.cut_faces.insert(sorted3(tri));
+                    found = true;
                 }
             }
             // The pieces become permanent tets.
@@ -435,10 +462,61 @@ impl<'a> VolumePlan<'a> {
             }
         }
         self.groups.insert(g, None);
-        self.tets_cut += 1;
+        if found {
+            self.tets_cut += 1;
+        }
         self.tets_created += pieces.len();
         self.candidates.extend(cut_nodes);
         true
+    }
+
+    /// The vertex a crossing at `t` from `a` on original edge `(a, b)` snaps to: none
+    /// when snapping is off or the edge is split already, `a` within ε of it, `b`
+    /// within ε of it. A function of the crossing only, so every tet of the edge's ring
+    /// decides the same.
+    fn snapped_vertex(&self, a: u32, b: u32, t: f32) -> Option<u32> {
+        if !self.snap_to_vertex || self.state.splits.contains_key(&sorted2(a, b)) {
+            return None;
+        }
+        if t <= self.snap {
+            Some(a)
+        } else if t >= 1.0 - self.snap {
+            Some(b)
+        } else {
+            None
+        }
+    }
+
+    /// Whether the triangle `tri` (corners or nodes on split edges of the original with
+    /// `corners`) lies on one of the original's faces.
+    fn on_original_face(&self, corners: &[u32; 4], tri: [u32; 3]) -> bool {
+        const TOL: f32 = 1e-6;
+        let Some(b) = tri
+            .iter()
+            .map(|&n| self.state.bary_in(corners, n))
+            .collect::<Option<Vec<_>>>()
+        else {
+            return false;
+        };
+        (0..4).any(|k| b.iter().all(|w| w[k] <= TOL))
+    }
+
+    /// A corner case none of whose cut edges was split: every crossing snapped. When
+    /// they snapped to the three far ends, the cut runs along the face opposite the apex
+    /// (it separates the apex's side); otherwise (the cut passes through the apex or an
+    /// edge only) nothing opens here.
+    fn cut_along_face(&mut self, case: TetCase, corners: [u32; 4], cut_nodes: &[u32]) {
+        let TetCase::Corner { apex } = case else {
+            return;
+        };
+        let f = TET_FACES[apex as usize];
+        let tri = [corners[f[0]], corners[f[1]], corners[f[2]]];
+        debug_assert!(!tri.contains(&corners[apex as usize]));
+        if tri.iter().all(|v| cut_nodes.contains(v)) {
+            self.state.cut_faces.insert(sorted3(tri));
+            self.tets_cut += 1;
+            self.candidates.extend(tri);
+        }
     }
 
     /// Duplicates every candidate node whose star the cut faces separate.
@@ -663,14 +741,24 @@ pub(crate) struct ReadyPlan {
 }
 
 impl ReadyPlan {
-    /// Applies the plan to the object and returns the new state and what changed.
-    pub(crate) fn apply(self, obj: &mut DeformableObject) -> (VolumeCutState, VolumeRemeshOutcome) {
+    /// Applies the plan to the object and returns the new state and what changed. The
+    /// topology and boundary are patched locally, or re-derived whole when
+    /// `full_rebuild` (the way before the local patch, kept for benches and tests).
+    pub(crate) fn apply(
+        self,
+        obj: &mut DeformableObject,
+        full_rebuild: bool,
+    ) -> (VolumeCutState, VolumeRemeshOutcome) {
         let mut state = self.state;
         let material = *obj.material();
         let mut slot_of: Vec<Option<usize>> = vec![None; self.new_tets.len()];
         let mut removed: Vec<usize> = self.removed.clone();
         removed.sort_unstable();
         removed.dedup();
+        let mut removed_nodes: Vec<(usize, [u32; 4])> = Vec::with_capacity(removed.len());
+        let mut inserted_nodes: Vec<(usize, [u32; 4])> = Vec::with_capacity(self.new_tets.len());
+        let mut spring_edits: Vec<SpringEdit> = Vec::new();
+        let first_added: u32;
         {
             let parts = obj.parts_mut();
             let nodes = parts.nodes;
@@ -707,6 +795,7 @@ impl ReadyPlan {
             }
             let tets = parts.tets.expect("a volume");
             for &s in &removed {
+                removed_nodes.push((s, tets.get(s)));
                 tets.remove(s);
                 state.excluded.clear_slot(s as u32);
                 state.piece_group.remove(&s);
@@ -715,18 +804,24 @@ impl ReadyPlan {
                 if t.alive {
                     let slot = tets.insert(t.nodes, t.flags);
                     slot_of[i] = Some(slot);
+                    inserted_nodes.push((slot, t.nodes));
                     state.excluded.clear_slot(slot as u32);
                 }
             }
             let springs = parts.springs;
-            for &(e, l) in &self.springs_add {
-                springs.push(NodeId(e[0]), NodeId(e[1]), l, &material);
-            }
             let mut gone = self.springs_remove.clone();
             gone.sort_unstable();
             gone.dedup();
-            if !gone.is_empty() {
-                springs.retain(|id| gone.binary_search(&id.index()).is_err());
+            if full_rebuild {
+                if !gone.is_empty() {
+                    springs.retain(|id| gone.binary_search(&id.index()).is_err());
+                }
+            } else {
+                spring_edits = swap_remove_springs(springs, &gone);
+            }
+            first_added = springs.len() as u32;
+            for &(e, l) in &self.springs_add {
+                springs.push(NodeId(e[0]), NodeId(e[1]), l, &material);
             }
         }
         // Groups: pieces as slots, excluded internal features.
@@ -778,9 +873,20 @@ impl ReadyPlan {
                 }
             }
         }
-        obj.rebuild_topology();
-        obj.rebuild_boundary();
-        flag_cut_faces(obj, &state);
+        let boundary = if full_rebuild {
+            obj.rebuild_topology();
+            obj.rebuild_boundary();
+            flag_cut_faces(obj, &state);
+            None
+        } else {
+            let patch = VolumePatch {
+                removed_tets: &removed_nodes,
+                inserted_tets: &inserted_nodes,
+                spring_edits: &spring_edits,
+                first_added_spring: first_added,
+            };
+            obj.patch_volume(&patch, |f| state.cut_faces.contains(&f).then_some(CUT_FACE_FLAGS))
+        };
         let inserted: Vec<usize> = slot_of.iter().flatten().copied().collect();
         let outcome = VolumeRemeshOutcome {
             removed_tets: removed,
@@ -791,9 +897,44 @@ impl ReadyPlan {
             tets_created: self.tets_created,
             temporary_created: self.temporary_created,
             transfers: self.transfers,
+            boundary,
         };
         (state, outcome)
     }
+}
+
+/// Flags of a boundary triangle on the cut surface.
+const CUT_FACE_FLAGS: ElementFlags = ElementFlags(ElementFlags::CUT_SURFACE.0 | ElementFlags::CUT_CREATED.0);
+
+/// Removes springs `gone` (ascending, distinct) by swap removal, highest id first, so
+/// only the moved springs change ids; returns every removal and move, by old id.
+fn swap_remove_springs(springs: &mut SpringSet, gone: &[usize]) -> Vec<SpringEdit> {
+    // Position → original id, for positions holding a moved spring.
+    let mut at: HashMap<u32, u32> = HashMap::new();
+    let mut edits = Vec::with_capacity(2 * gone.len());
+    for &i in gone.iter().rev() {
+        let orig = at.remove(&(i as u32)).unwrap_or(i as u32);
+        edits.push(SpringEdit {
+            old: orig,
+            new: INVALID,
+            ends: springs.endpoints()[i],
+        });
+        let last = springs.len() - 1;
+        if i != last {
+            let moved = at.remove(&(last as u32)).unwrap_or(last as u32);
+            at.insert(i as u32, moved);
+        }
+        springs.swap_remove(SpringId::new(i));
+    }
+    for (pos, orig) in at {
+        edits.push(SpringEdit {
+            old: orig,
+            new: pos,
+            ends: springs.endpoints()[pos as usize],
+        });
+    }
+    edits.sort_unstable();
+    edits
 }
 
 /// Flags the boundary triangles lying on the cut surface `CUT_SURFACE | CUT_CREATED`.
@@ -801,10 +942,7 @@ pub(crate) fn flag_cut_faces(obj: &mut DeformableObject, state: &VolumeCutState)
     let tris = obj.parts_mut().triangles;
     for s in 0..tris.slot_count() {
         if tris.is_alive(s) && state.cut_faces.contains(&sorted3(tris.get(s))) {
-            tris.set_flags(
-                s,
-                ElementFlags(ElementFlags::CUT_SURFACE.0 | ElementFlags::CUT_CREATED.0),
-            );
+            tris.set_flags(s, CUT_FACE_FLAGS);
         }
     }
 }
