@@ -103,6 +103,10 @@ pub struct CutOutcome {
     pub removed_tets: Vec<usize>,
     /// Tet slots inserted, in order (volumes; a slot may be removed then reused).
     pub inserted_tets: Vec<usize>,
+    /// Volumes: the step patched the boundary locally, and `removed_triangles` /
+    /// `inserted_triangles` name every boundary triangle it changed (possibly none);
+    /// false when it re-derived the boundary whole (every triangle slot may be new).
+    pub boundary_patched: bool,
     /// Nodes created.
     pub nodes_created: usize,
     /// Primitives re-meshed permanently.

@@ -692,9 +692,8 @@ fn patch_bvh(bvh: &mut Bvh<Aabb>, obj: &incise_core::mesh::DeformableObject, out
 }
 
 /// Patches a volume's BVHs after a re-mesh: the tet BVH leaf by leaf from the removed
-/// and inserted tets; the boundary BVH from the triangle slots the outcome names, or
-/// rebuilt when the tets changed and it names none (the volume cutter rebuilds the
-/// boundary, so its triangle slots are all new).
+/// and inserted tets; the boundary BVH from the triangle slots the outcome names when
+/// the cutter patched the boundary locally, else rebuilt (its slots may all be new).
 fn patch_volume_bvhs(
     tets_bvh: &mut Bvh<Aabb>,
     boundary: &mut Bvh<Aabb>,
@@ -723,9 +722,9 @@ fn patch_volume_bvhs(
         }
     }
     tets_bvh.finish_update(p, tets);
-    if out.removed_triangles.is_empty() && out.inserted_triangles.is_empty() {
-        *boundary = Bvh::build_triangles(p, obj.triangles());
-    } else {
+    if out.boundary_patched {
         patch_bvh(boundary, obj, out);
+    } else {
+        *boundary = Bvh::build_triangles(p, obj.triangles());
     }
 }

@@ -277,6 +277,11 @@ impl VolumeCutter {
         out.nodes_created = o.nodes_created;
         out.removed_tets = o.removed_tets.clone();
         out.inserted_tets = o.inserted_tets.clone();
+        if let Some(b) = &o.boundary {
+            out.boundary_patched = true;
+            out.removed_triangles = b.removed.clone();
+            out.inserted_triangles = b.inserted.clone();
+        }
     }
 }
 

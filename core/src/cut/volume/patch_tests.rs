@@ -121,6 +121,10 @@ fn twin_sweep(
         if !oa.inserted_tets.is_empty() {
             // The boundary change names live inserted slots and dead or reused removed ones.
             let ch = ca.last_boundary_change().expect("patched locally");
+            // The outcome carries the same change, for the BVH patch.
+            assert!(oa.boundary_patched && !ob.boundary_patched);
+            assert_eq!(oa.removed_triangles, ch.removed);
+            assert_eq!(oa.inserted_triangles, ch.inserted);
             assert!(ch.inserted.iter().all(|&s| a.triangles().is_alive(s)));
             assert!(
                 ch.removed
