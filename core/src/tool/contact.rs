@@ -12,8 +12,8 @@
 //!   motion until they lie `margin` ahead of it (re-queried up to `push_iterations`
 //!   times, until it is out of collision); displaced nodes stay held while they are
 //!   within `reach` of the edge, and the edge's contact force is the sum of the spring
-//!   forces on its held nodes (the reaction of the springs), its stiffness their
-//!   tangent stiffness.
+//!   forces on its held nodes (the reaction of the springs), capped at the breaking
+//!   force (the tissue yields there), its stiffness their tangent stiffness.
 //!
 //! Fixed nodes are never displaced.
 
@@ -88,6 +88,8 @@ struct EdgeState {
     held: Vec<u32>,
     push_dir: Vec3,
     force: Vec3,
+    /// Magnitude of the spring reaction before the cap at the breaking force.
+    reaction: f32,
     stiffness: Mat3,
     query: SweptQueryWorkspace,
 }
@@ -205,7 +207,7 @@ impl ToolContact {
             let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
             let gate =
                 e1.behaviour.cuts() && e1.may_cut && along && cut_gate(tool, i, obj, &self.hits, state);
-            let strong = state.mode == EdgeMode::Cut || state.force.length() >= breaking;
+            let strong = state.mode == EdgeMode::Cut || state.reaction >= breaking;
             let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
             if (gate && strong || paused) && !self.hits.is_empty() {
                 state.mode = EdgeMode::Cut;
@@ -224,7 +226,7 @@ impl ToolContact {
             if gate && strong && !state.held.is_empty() {
                 // Ready to cut but the held tissue lies just ahead: stop pushing it so
                 // the edge reaches it (and cuts it) next step.
-                spring_reaction(state, obj);
+                spring_reaction(state, obj, breaking);
                 state.mode = EdgeMode::Push;
                 out.pushing_edges += 1;
                 continue;
@@ -245,7 +247,7 @@ impl ToolContact {
             );
             out.displaced += displaced;
             out.unresolved += unresolved as usize;
-            spring_reaction(state, obj);
+            spring_reaction(state, obj, breaking);
             state.mode = if state.held.is_empty() {
                 EdgeMode::Free
             } else {
@@ -423,8 +425,9 @@ fn push_edge(
     (displaced, unresolved)
 }
 
-/// Sum of the spring forces on the held nodes and their tangent stiffness.
-fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
+/// Sum of the spring forces on the held nodes and their tangent stiffness; the force is
+/// capped at `breaking` (the tissue yields there: it never transmits more).
+fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject, breaking: f32) {
     let x = obj.nodes().positions();
     let springs = obj.springs();
     let csr = obj.topology().node_springs();
@@ -452,6 +455,11 @@ fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
             k -= Mat3::from_cols(u * u.x, u * u.y, u * u.z) * law.tangent(kk, l0, l - l0);
         }
     }
-    state.force = f;
+    state.reaction = f.length();
+    state.force = if state.reaction > breaking && state.reaction > 0.0 {
+        f * (breaking / state.reaction)
+    } else {
+        f
+    };
     state.stiffness = k;
 }

@@ -154,8 +154,12 @@ fn scalpel_moved_sideways_pushes_and_does_not_cut() {
     assert!(!c.held(0).is_empty());
     assert_eq!(rig.cutter.counters().primitives_cut, 0);
     assert!(rig.cutter.records().is_empty());
-    // The force exceeded the breaking threshold: only the direction kept it from cutting.
-    assert!(max_force > 1.0, "max force {max_force}");
+    // The force reached the breaking threshold (where it is capped): only the direction
+    // kept the blade from cutting.
+    assert!(
+        max_force >= 0.999 && max_force <= 1.0 + 1e-5,
+        "max force {max_force}"
+    );
     // The pushed nodes lie ahead of the blade (+y), none behind it.
     let x = rig.obj.nodes().positions();
     for &n in c.held(0) {
