@@ -157,7 +157,7 @@ fn scalpel_moved_sideways_pushes_and_does_not_cut() {
     // The force reached the breaking threshold (where it is capped): only the direction
     // kept the blade from cutting.
     assert!(
-        max_force >= 0.999 && max_force <= 1.0 + 1e-5,
+        (0.999..=1.0 + 1e-5).contains(&max_force),
         "max force {max_force}"
     );
     // The pushed nodes lie ahead of the blade (+y), none behind it.
