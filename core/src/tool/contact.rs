@@ -136,6 +136,11 @@ impl ToolContact {
     pub fn edge_force(&self, i: usize) -> Vec3 {
         self.edges.get(i).map_or(Vec3::ZERO, |e| e.force)
     }
+    /// Contact stiffness of active edge `i` (d force / d edge displacement; zero while
+    /// cutting or free).
+    pub fn edge_stiffness(&self, i: usize) -> Mat3 {
+        self.edges.get(i).map_or(Mat3::ZERO, |e| e.stiffness)
+    }
 
     /// The sum of the contact forces and stiffnesses of the edges in contact, how many
     /// edges are in contact, and whether any cuts (to average over several objects).
@@ -166,6 +171,7 @@ impl ToolContact {
             e.mode = EdgeMode::Free;
             e.held.clear();
             e.force = Vec3::ZERO;
+            e.reaction = 0.0;
             e.stiffness = Mat3::ZERO;
         }
     }
@@ -456,10 +462,13 @@ fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject, breaking: f32)
         }
     }
     state.reaction = f.length();
-    state.force = if state.reaction > breaking && state.reaction > 0.0 {
-        f * (breaking / state.reaction)
+    // Yielding tissue: the force and its stiffness scale down together, so the haptic
+    // model F0 + K·dx does not predict more than the cap right away.
+    let scale = if state.reaction > breaking && state.reaction > 0.0 {
+        breaking / state.reaction
     } else {
-        f
+        1.0
     };
-    state.stiffness = k;
+    state.force = f * scale;
+    state.stiffness = k * scale;
 }

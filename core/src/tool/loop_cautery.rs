@@ -9,10 +9,20 @@
 //! direction points inwards (towards the loop's axis, in its plane). The wire follows
 //! its target with natural frequency `frequency` (Hz), critically damped, integrated by
 //! semi-implicit Euler in sub-steps of at most a quarter of its period over 2π.
+//!
+//! The tissue pushes back: each wire node has the mass `stiffness / (2π·frequency)²`, so
+//! that `stiffness` is the force per mesh unit with which the jaw pulls a node towards
+//! its target, and feels half the contact force of each of its two edges ([`WireLoad`],
+//! what the tissue exerts on them in the last contact step: the spring reaction of
+//! the nodes they push, or the cutting resistance while they cut), linearised about the
+//! wire at that step with the edges' contact stiffness. A stalk whose springs resist
+//! with more than the jaw can pull holds the wire open; a wire cuts only once its push
+//! has reached the breaking force. The sub-steps and the damping follow the stiffer of
+//! the wire and the wire plus tissue, so a stiff stalk does not make the wire unstable.
 
 use std::f32::consts::TAU;
 
-use glam::Vec3;
+use glam::{Mat3, Vec3};
 
 use crate::tool::model::{Behaviour, ToolPose, WorldEdge};
 
@@ -29,6 +39,41 @@ pub struct LoopCautery {
     pub min_fraction: f32,
     /// Natural frequency of the wire's anchoring and segment springs (Hz); default 50.
     pub frequency: f32,
+    /// Force per mesh unit with which the jaw pulls a wire node towards its target (sets
+    /// the node mass with `frequency`); default 1 (N/mm in millimetre scenes).
+    pub stiffness: f32,
+}
+
+/// What the tissue exerts on the wire, per active edge, measured in the last contact
+/// step (see [`crate::tool::Tool::feel_contacts`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct WireLoad {
+    /// Force on edge `k` (what the tissue exerts on it).
+    pub forces: Vec<Vec3>,
+    /// Its contact stiffness (d force / d edge displacement).
+    pub stiffnesses: Vec<Mat3>,
+    /// The wire node positions the load was measured at.
+    pub at: Vec<Vec3>,
+}
+
+impl WireLoad {
+    /// No load.
+    pub fn is_empty(&self) -> bool {
+        self.forces.iter().all(|f| *f == Vec3::ZERO)
+    }
+
+    /// The force and stiffness node `i` of `n` feels: half of each neighbouring edge's.
+    fn node(&self, i: usize, n: usize) -> (Vec3, Mat3) {
+        let j = (i + n - 1) % n;
+        let f = |k: usize| self.forces.get(k).copied().unwrap_or(Vec3::ZERO);
+        let s = |k: usize| self.stiffnesses.get(k).copied().unwrap_or(Mat3::ZERO);
+        let (f, s) = (0.5 * (f(i) + f(j)), (s(i) + s(j)) * 0.5);
+        if f.is_finite() && s.is_finite() {
+            (f, s)
+        } else {
+            (Vec3::ZERO, Mat3::ZERO)
+        }
+    }
 }
 
 /// The wire's own state: node positions and velocities (world).
@@ -49,6 +94,7 @@ impl LoopCautery {
             jaw_max: 1.0,
             min_fraction: 0.02,
             frequency: 50.0,
+            stiffness: 1.0,
         }
     }
 
@@ -81,8 +127,13 @@ impl LoopCautery {
         }
     }
 
-    /// Advances the wire by `dt` towards the loop of `pose`.
+    /// Advances the wire by `dt` towards the loop of `pose`, with no tissue load.
     pub fn step_wire(&self, wire: &mut LoopState, pose: &ToolPose, dt: f32) {
+        self.step_wire_loaded(wire, pose, dt, &WireLoad::default());
+    }
+
+    /// Advances the wire by `dt` towards the loop of `pose` under the tissue's `load`.
+    pub fn step_wire_loaded(&self, wire: &mut LoopState, pose: &ToolPose, dt: f32, load: &WireLoad) {
         let n = self.n();
         if wire.positions.len() != n {
             *wire = self.initial_state(pose);
@@ -91,8 +142,34 @@ impl LoopCautery {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let omega = TAU * self.frequency.max(1e-3);
         let k = omega * omega;
-        let c = 2.0 * omega;
-        let sub = ((dt * omega / 0.25).ceil() as usize).clamp(1, 1000);
+        let stiffness = if self.stiffness.is_finite() && self.stiffness > 0.0 {
+            self.stiffness
+        } else {
+            1.0
+        };
+        // Per node: the tissue's force and stiffness (per unit mass), and where measured.
+        let loaded = load.at.len() == n && !load.is_empty();
+        let per_mass = k / stiffness;
+        let tissue: Vec<(Vec3, Mat3)> = if loaded {
+            (0..n)
+                .map(|i| {
+                    let (f, s) = load.node(i, n);
+                    (f * per_mass, s * per_mass)
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        // The stiffest node sets the sub-step and the damping.
+        let k_tissue = tissue
+            .iter()
+            .map(|(_, s)| {
+                (s.x_axis.length_squared() + s.y_axis.length_squared() + s.z_axis.length_squared()).sqrt()
+            })
+            .fold(0.0f32, f32::max);
+        let omega_eff = (k + k_tissue).sqrt();
+        let c = 2.0 * omega_eff;
+        let sub = ((dt * omega_eff / 0.25).ceil() as usize).clamp(1, 4000);
         let h = dt / sub as f32;
         let r = self.radius_at(pose.jaw);
         let chord = 2.0 * r * (std::f32::consts::PI / n as f32).sin();
@@ -109,12 +186,29 @@ impl LoopCautery {
                         a += 0.5 * k * (l - chord) * d / l;
                     }
                 }
+                if let Some(&(f0, s)) = tissue.get(i) {
+                    // The tissue only pushes: a linearised force that would pull (the
+                    // wire backed off further than the indentation) is none.
+                    let f = f0 + s * (x - load.at[i]);
+                    if f.dot(f0) > 0.0 {
+                        a += f;
+                    }
+                }
                 acc[i] = a;
             }
             for i in 0..n {
                 wire.velocities[i] += h * acc[i];
                 wire.positions[i] += h * wire.velocities[i];
             }
+        }
+        // A wire at absurd coordinates restarts on its target rather than going non-finite.
+        if wire
+            .positions
+            .iter()
+            .chain(&wire.velocities)
+            .any(|p| !p.is_finite())
+        {
+            *wire = self.initial_state(pose);
         }
     }
 

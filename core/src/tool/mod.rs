@@ -21,7 +21,7 @@ pub mod scissors;
 pub use crate::cut::Scalpel;
 pub use contact::{ContactParameters, ContactStep, EdgeMode, ToolContact};
 pub use force::{ForceParameters, ToolForceModel};
-pub use loop_cautery::{LoopCautery, LoopState};
+pub use loop_cautery::{LoopCautery, LoopState, WireLoad};
 pub use mesh_file::{ToolMeshError, parse_tool_obj, read_tool_mesh};
 pub use model::{ActiveEdge, Behaviour, Tool, ToolKind, ToolPose, WorldEdge};
 pub use polyp::polyp;

@@ -5,7 +5,8 @@ use glam::{Quat, Vec3};
 
 use crate::cut::Scalpel;
 use crate::mesh::SurfaceMesh;
-use crate::tool::loop_cautery::{LoopCautery, LoopState};
+use crate::tool::contact::{EdgeMode, ToolContact};
+use crate::tool::loop_cautery::{LoopCautery, LoopState, WireLoad};
 use crate::tool::scissors::Scissors;
 
 /// What an active primitive does to tissue it meets.
@@ -113,6 +114,7 @@ pub struct Tool {
     pose: Option<ToolPose>,
     previous_jaw: f32,
     wire: Option<LoopState>,
+    load: WireLoad,
     previous: Vec<WorldEdge>,
     current: Vec<WorldEdge>,
 }
@@ -126,6 +128,7 @@ impl Tool {
             pose: None,
             previous_jaw: 0.0,
             wire: None,
+            load: WireLoad::default(),
             previous: Vec::new(),
             current: Vec::new(),
         }
@@ -190,6 +193,35 @@ impl Tool {
         self.previous.clear();
         self.current.clear();
         self.wire = None;
+        self.load = WireLoad::default();
+    }
+
+    /// The tissue pushes back on a loop's wire: sums what the tissue exerts on each
+    /// active edge over `contacts` (this tool's contact with each object, after the
+    /// step), which the wire feels in its next [`Self::set_pose`]. Rigid tools ignore it
+    /// (their pose is imposed).
+    pub fn feel_contacts<'a>(&mut self, contacts: impl IntoIterator<Item = &'a ToolContact>) {
+        let Some(wire) = &self.wire else { return };
+        let n = self.current.len();
+        let load = &mut self.load;
+        load.forces.clear();
+        load.forces.resize(n, Vec3::ZERO);
+        load.stiffnesses.clear();
+        load.stiffnesses.resize(n, glam::Mat3::ZERO);
+        load.at.clone_from(&wire.positions);
+        for c in contacts {
+            for i in 0..n {
+                if c.mode(i) != EdgeMode::Free {
+                    load.forces[i] += c.edge_force(i);
+                    load.stiffnesses[i] += c.edge_stiffness(i);
+                }
+            }
+        }
+    }
+
+    /// The tissue load the wire will feel at its next step.
+    pub fn wire_load(&self) -> &WireLoad {
+        &self.load
     }
 
     /// Moves the tool to `pose` over `dt` seconds: the edges at the old pose become the
@@ -215,7 +247,8 @@ impl Tool {
             ToolKind::Scissors(s) => s.world_edges(&pose, prev_jaw, &mut self.current),
             ToolKind::Loop(l) => {
                 let wire = self.wire.get_or_insert_with(|| l.initial_state(&pose));
-                l.step_wire(wire, &pose, dt);
+                l.step_wire_loaded(wire, &pose, dt, &self.load);
+                self.load = WireLoad::default();
                 l.world_edges(wire, &pose, &mut self.current);
             }
             ToolKind::Mesh(edges) => {

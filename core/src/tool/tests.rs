@@ -1,6 +1,6 @@
 //! Tool tests: push versus cut for a scalpel (sideways, along +x, below threshold, the
-//! switch), force continuity, scissors closing and opening, a loop detaching a polyp,
-//! two tools at once, tool mesh files. Every cut step is checked well-formed and
+//! switch), force continuity, scissors closing and opening, a loop detaching a polyp and
+//! held open by a stiff stalk, two tools at once, tool mesh files. Every cut step is checked well-formed and
 //! conforming.
 
 use glam::{Quat, Vec3};
@@ -62,6 +62,8 @@ impl Rig {
                 &mut self.cut_hits,
                 &mut self.normals,
             ));
+            // The tissue pushes back on a loop's wire at its next step.
+            tool.feel_contacts([&**contact]);
         }
         let out = self
             .cutter
@@ -156,10 +158,7 @@ fn scalpel_moved_sideways_pushes_and_does_not_cut() {
     assert!(rig.cutter.records().is_empty());
     // The force reached the breaking threshold (where it is capped): only the direction
     // kept the blade from cutting.
-    assert!(
-        (0.999..=1.0 + 1e-5).contains(&max_force),
-        "max force {max_force}"
-    );
+    assert!((0.999..=1.0 + 1e-5).contains(&max_force), "max force {max_force}");
     // The pushed nodes lie ahead of the blade (+y), none behind it.
     let x = rig.obj.nodes().positions();
     for &n in c.held(0) {
@@ -401,13 +400,17 @@ fn scissors_cut_only_while_closing_and_the_surface_relaxes_when_they_open() {
 }
 
 fn polyp_object() -> DeformableObject {
+    polyp_with(SpringMaterial {
+        breaking_force: 0.02,
+        ..SpringMaterial::default()
+    })
+}
+
+fn polyp_with(material: SpringMaterial) -> DeformableObject {
     let m: SurfaceMesh = polyp(1.0, 0.15, 0.5, 40);
     assert!((4000..6000).contains(&m.triangles.len()));
     let mut obj = SurfaceBuilder::new(m.positions, m.triangles)
-        .material(SpringMaterial {
-            breaking_force: 0.02,
-            ..SpringMaterial::default()
-        })
+        .material(material)
         .build()
         .unwrap();
     obj.fix_nodes_where(|x| x.truncate().length() > 0.95);
@@ -437,6 +440,105 @@ fn a_loop_closing_around_a_polyp_detaches_it() {
     );
     assert_eq!(components(&rig.obj), 2, "{:?}", rig.cutter.counters());
     assert_eq!(tool.current_edges().len(), 20);
+}
+
+/// Closes a 0.3-radius loop round the polyp's stalk (radius 0.15) at z = 0.261 over
+/// 300 steps, then holds it shut for 100; returns the wire's mean distance from the
+/// axis at the end, the most edges cutting at once, and the primitives cut.
+fn close_loop_on(obj: DeformableObject) -> (f32, usize, usize, Rig) {
+    let mut rig = Rig::new(obj);
+    let mut tool = Tool::loop_cautery(LoopCautery::new(0.3));
+    let (mut c, mut f) = (ToolContact::new(), ToolForceModel::default());
+    let mut cut_edges = 0;
+    for i in 0..=400 {
+        let pose = ToolPose {
+            position: Vec3::new(0.0, 0.0, 0.261),
+            orientation: Quat::IDENTITY,
+            jaw: (1.0 - i as f32 / 300.0).max(0.0),
+        };
+        let (s, _) = rig.step(&mut [(&mut tool, &mut c, &mut f)], &[pose]);
+        cut_edges = cut_edges.max(s[0].cutting_edges);
+        let w = tool.wire().unwrap();
+        assert!(w.positions.iter().chain(&w.velocities).all(|p| p.is_finite()));
+    }
+    let w = &tool.wire().unwrap().positions;
+    let r = w.iter().map(|p| p.truncate().length()).sum::<f32>() / w.len() as f32;
+    let cut = rig.cutter.counters().primitives_cut;
+    (r, cut_edges, cut, rig)
+}
+
+#[test]
+fn a_stiff_stalk_holds_the_loop_open_and_a_soft_one_lets_it_close() {
+    let unbreakable = |stiffness| SpringMaterial {
+        stiffness,
+        breaking_force: 1e6,
+        ..SpringMaterial::default()
+    };
+    let (r_stiff, cut_edges, cut, mut rig) = close_loop_on(polyp_with(unbreakable(1e4)));
+    assert_eq!((cut_edges, cut), (0, 0), "an unbreakable stalk is never cut");
+    rig.finish();
+    assert_eq!(components(&rig.obj), 1);
+    let (r_soft, soft_cut_edges, _, _) = close_loop_on(polyp_with(unbreakable(0.01)));
+    assert_eq!(soft_cut_edges, 0);
+    // The jaw drives the wire to 2 % of 0.3 = 0.006. The stiff stalk (radius 0.15)
+    // holds it near its surface; the soft one lets it in much further.
+    eprintln!("wire radius: stiff stalk {r_stiff}, soft stalk {r_soft}");
+    assert!(r_stiff > 0.12, "stiff stalk: wire at r = {r_stiff}");
+    assert!(r_stiff > 1.5 * r_soft, "stiff {r_stiff} against soft {r_soft}");
+}
+
+#[test]
+fn a_loop_wire_under_absurd_loads_stays_finite() {
+    let l = LoopCautery::new(1.0);
+    let pose = ToolPose {
+        jaw: 0.5,
+        ..ToolPose::default()
+    };
+    let mut wire = l.initial_state(&pose);
+    let n = wire.positions.len();
+    for (f, k) in [
+        (1e30, 0.0),
+        (1.0, -1e30),
+        (f32::MAX, f32::MAX),
+        (f32::NAN, 0.0),
+        (1.0, f32::INFINITY),
+    ] {
+        let load = WireLoad {
+            forces: vec![Vec3::splat(f); n],
+            stiffnesses: vec![glam::Mat3::from_diagonal(Vec3::splat(k)); n],
+            at: wire.positions.clone(),
+        };
+        l.step_wire_loaded(&mut wire, &pose, 1e-3, &load);
+        assert!(
+            wire.positions
+                .iter()
+                .chain(&wire.velocities)
+                .all(|p| p.is_finite()),
+            "load {f} / {k}"
+        );
+    }
+}
+
+#[test]
+fn a_released_edge_pushes_again_before_it_cuts() {
+    // Sideways push up to the (capped) breaking force, then release: the uncapped
+    // reaction it had reached must not let the next stroke cut at first touch.
+    let mut rig = Rig::new(sheet_object(30, material(1.0)));
+    let mut tool = Tool::scalpel(0.4);
+    let (mut c, mut f) = (ToolContact::new(), ToolForceModel::default());
+    for p in &line(Vec3::new(0.5, 0.3, 0.2), Vec3::new(0.5, 0.5, 0.2), 40) {
+        rig.step(&mut [(&mut tool, &mut c, &mut f)], &[*p]);
+    }
+    assert_eq!(c.mode(0), EdgeMode::Push);
+    c.release();
+    tool.reacquire();
+    let mut modes = Vec::new();
+    for p in &line(Vec3::new(0.1, 0.23, 0.2), Vec3::new(0.4, 0.23, 0.2), 30) {
+        rig.step(&mut [(&mut tool, &mut c, &mut f)], &[*p]);
+        modes.push(c.mode(0));
+    }
+    let first = modes.iter().position(|&m| m != EdgeMode::Free).unwrap();
+    assert_eq!(modes[first], EdgeMode::Push, "{modes:?}");
 }
 
 #[test]

@@ -385,6 +385,8 @@ impl Simulation {
                     orientation: p.orientation,
                     jaw: t.jaw,
                 };
+                // A loop's wire feels what the tissue exerted on it in the last step.
+                t.tool.feel_contacts(&t.contacts);
                 t.tool.set_pose(pose, dt);
             }
         }
