@@ -1,0 +1,139 @@
+//! Scissors and loop on the bundled patient liver surface (`data/liver_cgal_surface.obj`,
+//! 112k triangles, mm), through the real `incise run` binary: the cut happened, the mesh
+//! is well formed and conforming after it, the mass is conserved to 1e-5 and the force a
+//! user feels stays within the material's breaking force (and moves smoothly).
+//!
+//! The runs use `--no-dynamics` (the tissue is moved only by the tools' pushes), which
+//! keeps each under a few seconds in a debug build; the pictures in `docs/img/` come
+//! from the same scenes with dynamics.
+//!
+//! Also here, ignored: the loop detaching the polyp when its plane is tilted by 3° (it
+//! does not yet; see `docs/tools.md`, "Not done").
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The breaking force of both liver scenes (N).
+const BREAKING: f64 = 0.1;
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn out_dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("incise-patient-tools-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs `incise run data/scenes/SCENE --path TOOL=STROKE --no-dynamics`; returns the
+/// report.
+fn run(scene: &str, path: &str, stroke: &Path, name: &str) -> serde_json::Value {
+    let out = out_dir(name);
+    let st = Command::new(env!("CARGO_BIN_EXE_incise"))
+        .arg("run")
+        .arg(repo().join("data/scenes").join(scene))
+        .arg("--path")
+        .arg(format!("{path}={}", stroke.display()))
+        .arg("--no-dynamics")
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success(), "incise run {scene} failed: {st}");
+    assert!(out.join("liver.obj").is_file() || out.join("polyp.obj").is_file());
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let _ = std::fs::remove_dir_all(&out);
+    v
+}
+
+/// The checks every liver run must pass; returns the primitives cut.
+fn check_liver_run(v: &serde_json::Value, active_edges: u64) -> u64 {
+    let o = &v["objects"][0];
+    assert_eq!(o["name"], "liver");
+    assert_eq!(o["triangles"].as_u64().map(|t| t > 100_000), Some(true), "{o}");
+    assert_eq!(o["well_formed"], true, "{o}");
+    assert_eq!(o["conforming"], true, "{o}");
+    let (a, b) = (
+        o["mass_before"].as_f64().unwrap(),
+        o["mass_after"].as_f64().unwrap(),
+    );
+    assert!(((a - b) / a).abs() < 1e-5, "mass {a} -> {b}");
+    let t = &v["tools"][0];
+    assert_eq!(t["active_edges"], active_edges);
+    let s = &t["stats"];
+    // Every edge's contact force is capped at the breaking force (pushing) or equals it
+    // (cutting); their average, smoothed, cannot exceed it, and moves at most 20 % of
+    // the way to a new value per step.
+    let (f, jump) = (
+        s["max_force"].as_f64().unwrap(),
+        s["max_force_jump"].as_f64().unwrap(),
+    );
+    assert!(f > 0.0 && f <= BREAKING * (1.0 + 1e-4), "max force {f}");
+    assert!(jump <= 0.2 * 2.0 * BREAKING + 1e-6, "max force jump {jump}");
+    assert!(s["cut_steps"].as_u64().unwrap() > 0, "{s}");
+    assert_eq!(v["totals"]["failed_remeshes"], 0);
+    o["primitives_cut"].as_u64().unwrap()
+}
+
+#[test]
+fn scissors_snip_into_the_edge_of_the_liver() {
+    let v = run(
+        "liver_scissors.toml",
+        "scissors",
+        &repo().join("data/strokes/liver_scissors_edge.csv"),
+        "scissors",
+    );
+    let cut = check_liver_run(&v, 2);
+    assert!(cut >= 40, "the snip cut {cut} primitives");
+    let s = &v["tools"][0]["stats"];
+    // The blades first push the lobe's rim, then cut only while closing.
+    assert!(s["push_steps"].as_u64().unwrap() > 0, "{s}");
+    assert!(s["cut_steps"].as_u64().unwrap() < s["contact_steps"].as_u64().unwrap());
+}
+
+#[test]
+fn a_loop_drawn_tight_round_the_right_lobes_tip_cuts_round_it() {
+    let v = run(
+        "liver_loop.toml",
+        "loop",
+        &repo().join("data/strokes/liver_loop_tip.csv"),
+        "loop",
+    );
+    let cut = check_liver_run(&v, 20);
+    // The section the loop closes on crosses about 260 triangles; most are cut.
+    assert!(cut >= 150, "the loop cut {cut} primitives");
+    let o = &v["objects"][0];
+    eprintln!(
+        "liver loop: {cut} primitives cut, {} components after",
+        o["components_after"]
+    );
+}
+
+/// The polyp scene with the loop's plane tilted 3° about x (the stroke of
+/// `data/strokes/loop_close.csv`, orientation replaced).
+#[test]
+#[ignore = "known gap: an oblique loop leaves an uncut triangle at each wire node, so the polyp stays attached"]
+fn a_loop_tilted_by_three_degrees_still_detaches_the_polyp() {
+    let text = std::fs::read_to_string(repo().join("data/strokes/loop_close.csv")).unwrap();
+    let (s, c) = (1.5f64.to_radians().sin(), 1.5f64.to_radians().cos());
+    let mut rows = text.lines();
+    let mut out = format!("{}\n", rows.next().unwrap());
+    for r in rows {
+        let mut f: Vec<String> = r.split(',').map(str::to_owned).collect();
+        f[4] = format!("{s:.6}");
+        f[5] = "0".into();
+        f[6] = "0".into();
+        f[7] = format!("{c:.6}");
+        out.push_str(&f.join(","));
+        out.push('\n');
+    }
+    let stroke = out_dir("tilted-stroke").join("loop_tilted.csv");
+    std::fs::write(&stroke, out).unwrap();
+    let v = run("loop.toml", "loop", &stroke, "tilted");
+    assert_eq!(v["objects"][0]["components_after"], 2, "{}", v["objects"][0]);
+}
