@@ -82,12 +82,22 @@ fn check_liver_run(v: &serde_json::Value, active_edges: u64) -> u64 {
 
 #[test]
 fn scissors_snip_into_the_edge_of_the_liver() {
-    let v = run(
-        "liver_scissors.toml",
-        "scissors",
-        &repo().join("data/strokes/liver_scissors_edge.csv"),
-        "scissors",
-    );
+    // The scene's stroke up to the end of the closing (t ≤ 1 s): the opening only pushes,
+    // and takes a third of the run.
+    let text = std::fs::read_to_string(repo().join("data/strokes/liver_scissors_edge.csv")).unwrap();
+    let closing: Vec<&str> = text
+        .lines()
+        .take_while(|l| {
+            l.split(',')
+                .next()
+                .and_then(|t| t.parse::<f32>().ok())
+                .is_none_or(|t| t <= 1.0)
+        })
+        .collect();
+    assert!(closing.len() > 100, "{} rows", closing.len());
+    let stroke = out_dir("scissors-stroke").join("closing.csv");
+    std::fs::write(&stroke, closing.join("\n") + "\n").unwrap();
+    let v = run("liver_scissors.toml", "scissors", &stroke, "scissors");
     let cut = check_liver_run(&v, 2);
     assert!(cut >= 40, "the snip cut {cut} primitives");
     let s = &v["tools"][0]["stats"];
