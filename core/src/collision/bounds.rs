@@ -5,7 +5,7 @@
 
 use std::fmt::Debug;
 
-use glam::Vec3;
+use glam::{Vec3, Vec3A};
 
 use super::proximity::closest_point_on_triangle;
 
@@ -30,10 +30,31 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
     fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool;
     /// Whether this may overlap triangle `tri` (conservative; degenerate triangles allowed).
     fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool;
+    /// [`Self::intersects_triangle`] of a triangle prepared for many tests (the same
+    /// answer, or a more conservative one).
+    #[inline]
+    fn intersects_prepared(&self, tri: &PreparedTriangle) -> bool {
+        self.intersects_triangle(&tri.tri)
+    }
     /// Surface area, the measure of the SAH cost.
     fn surface_area(&self) -> f32;
     /// Axis-aligned box around this.
     fn to_aabb(&self) -> Aabb;
+    /// Whether the bound of several primitives is the bound of the union of their nodes
+    /// (so a leaf may list each of its nodes once); false: merged per primitive.
+    const UNION_OF_POINTS: bool = false;
+    /// The bound of a BVH leaf from its points, indices into `positions` (all in range):
+    /// for [`Self::UNION_OF_POINTS`], one bound of them all; else groups of four, one per
+    /// primitive (as [`Self::from_points`] of its nodes), merged. Empty for no point.
+    #[inline]
+    fn from_leaf_points(points: &[u32], positions: &[Vec3]) -> Self {
+        let mut b = Self::empty();
+        for q in points.chunks_exact(4) {
+            let c = [q[0], q[1], q[2], q[3]].map(|i| positions.get(i as usize).copied().unwrap_or(Vec3::NAN));
+            b = b.merge(&Self::from_points(&c));
+        }
+        b
+    }
 }
 
 /// An axis-aligned box `[min, max]`; empty when `min > max` on some axis.
@@ -108,6 +129,25 @@ impl BoundingVolume for Aabb {
         let slack = SLACK * (r + n.length() * (c - tri[0]).length()) + f32::MIN_POSITIVE;
         dist.abs() <= r + slack
     }
+    #[inline]
+    fn intersects_prepared(&self, t: &PreparedTriangle) -> bool {
+        if !self.intersects_aabb(t.min, t.max) {
+            return false;
+        }
+        let c = self.center();
+        let h = (self.max - self.min) * 0.5;
+        let ca = c.abs();
+        // The triangle's normal (the box axes were tested above); the slack bounds the
+        // rounding of the products compared, far beyond f32's. The nine box × edge axes
+        // of a full separating-axis test culled no node on the benchmark sweeps (nodes
+        // visited unchanged) and cost more than they saved, so they are not tested.
+        let r = t.n_abs.dot(h);
+        let dist = t.n.dot(c) - t.n_dot;
+        if dist.abs() > r + SLACK * (r + t.n_abs.dot(ca) + t.n_mag) + f32::MIN_POSITIVE {
+            return false;
+        }
+        true
+    }
     fn surface_area(&self) -> f32 {
         if self.is_empty() {
             return 0.0;
@@ -117,6 +157,27 @@ impl BoundingVolume for Aabb {
     }
     fn to_aabb(&self) -> Aabb {
         *self
+    }
+    const UNION_OF_POINTS: bool = true;
+    #[inline]
+    fn from_leaf_points(points: &[u32], positions: &[Vec3]) -> Self {
+        // 16-byte lanes; min/max are exact, so the box is the same for any point order.
+        // Two accumulator pairs halve the min/max dependency chains.
+        let (mut lo, mut hi) = ([Vec3A::INFINITY; 2], [Vec3A::NEG_INFINITY; 2]);
+        let at = |i: u32| positions.get(i as usize).map_or(Vec3A::NAN, |&p| Vec3A::from(p));
+        let pairs = points.chunks_exact(2);
+        let rest = pairs.remainder();
+        for q in pairs {
+            let (p0, p1) = (at(q[0]), at(q[1]));
+            lo = [lo[0].min(p0), lo[1].min(p1)];
+            hi = [hi[0].max(p0), hi[1].max(p1)];
+        }
+        for &i in rest {
+            let p = at(i);
+            lo[0] = lo[0].min(p);
+            hi[0] = hi[0].max(p);
+        }
+        Self::new(lo[0].min(lo[1]).into(), hi[0].max(hi[1]).into())
     }
 }
 
@@ -207,5 +268,38 @@ impl BoundingVolume for Sphere {
     }
     fn to_aabb(&self) -> Aabb {
         Aabb::new(self.center - self.radius, self.center + self.radius)
+    }
+}
+
+/// A triangle prepared for many box tests ([`BoundingVolume::intersects_prepared`]): its
+/// box and its normal, computed once per query instead of once per node (no square root
+/// per node).
+#[derive(Clone, Copy, Debug)]
+pub struct PreparedTriangle {
+    /// The triangle.
+    pub tri: [Vec3; 3],
+    min: Vec3,
+    max: Vec3,
+    n: Vec3,
+    n_abs: Vec3,
+    n_dot: f32,
+    n_mag: f32,
+}
+
+impl PreparedTriangle {
+    /// Prepares `tri` (degenerate triangles allowed: their normal vanishes and separates
+    /// nothing).
+    pub fn new(tri: [Vec3; 3]) -> Self {
+        let n = (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+        let n_abs = n.abs();
+        Self {
+            tri,
+            min: tri[0].min(tri[1]).min(tri[2]),
+            max: tri[0].max(tri[1]).max(tri[2]),
+            n,
+            n_abs,
+            n_dot: n.dot(tri[0]),
+            n_mag: n_abs.dot(tri[0].abs()),
+        }
     }
 }

@@ -1,0 +1,403 @@
+//! Contact response against a tetrahedral volume: the cut query runs over the tets, the
+//! push over the boundary triangles.
+//!
+//! Per active edge and step, [`ToolContact::step_volume`] sweeps the edge against the
+//! tet BVH (skipping the volume cutter's excluded features). Tet hits decide contact the
+//! way triangle hits do for a surface: an edge allowed to cut (direction, breaking force,
+//! the tool's own gate) with tet hits hands them to the volume cutter; any other edge
+//! pushes the boundary triangles it sweeps (`obj.triangles()` holds a volume's boundary)
+//! with the surface's push ([`super::push_edge`]), and its contact force and stiffness
+//! are the spring reaction on the nodes it holds. A boundary triangle edge is a tet edge,
+//! so an edge that touches the boundary always has tet hits.
+//!
+//! A push that cannot get the edge out of collision (a fixed node in the way) while the
+//! edge may cut and its reaction has reached the breaking force cuts in the same step
+//! what it is still in collision with: the edge has swept those tet edges, and no later
+//! sweep would cross them again (their crossings would be lost, and the cut would leave
+//! a bridge of uncut tets at the entry). And from the step an edge turns from pushing to
+//! cutting until it has moved `reach` further, its tet query sweeps from where the push
+//! began, so that the tet edges it crossed while pushing, and the pushed nodes that slip
+//! back behind it as they relax, are cut too.
+
+use glam::{Mat3, Vec3};
+
+use super::{ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, push_edge, spring_reaction};
+use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
+use crate::mesh::DeformableObject;
+use crate::tool::model::{Tool, ToolKind, WorldEdge};
+
+/// Scratch of the tet queries: one workspace per active edge, the hits, and where each
+/// edge's push began (for the catch-up sweep when it turns to cutting).
+#[derive(Clone, Debug, Default)]
+pub(super) struct VolumeScratch {
+    queries: Vec<SweptQueryWorkspace>,
+    hits: Vec<SweptHit>,
+    none: ExcludedFeatures,
+    /// The edge at the start of its current push (none while free, and once caught up).
+    push_from: Vec<Option<WorldEdge>>,
+    /// Distance from `push_from` (midpoints) up to which cutting steps sweep from there.
+    catch_up_to: Vec<f32>,
+}
+
+impl VolumeScratch {
+    /// The tet hits of edge `i` swept by `sweep`.
+    fn query(
+        &mut self,
+        i: usize,
+        tets: &Bvh<Aabb>,
+        obj: &DeformableObject,
+        excluded: &ExcludedFeatures,
+        sweep: &SweptEdge,
+    ) {
+        match obj.tets() {
+            Some(set) => swept_hits(
+                tets,
+                obj.nodes().positions(),
+                set,
+                excluded,
+                sweep,
+                &mut self.queries[i],
+                &mut self.hits,
+            ),
+            None => self.hits.clear(),
+        }
+    }
+
+    /// Edge `i` cuts this step, ending at `e1`, after being in `mode_before`: the sweep
+    /// to re-query from where its push began, while it is catching up. It catches up
+    /// from the step it turns from pushing to cutting until it has moved `reach` past
+    /// that point: the nodes it pushed, let go, relax over several steps and may slip
+    /// back behind it meanwhile (no step's own sweep would cross their edges then).
+    fn catch_up_sweep(
+        &mut self,
+        i: usize,
+        mode_before: EdgeMode,
+        e1: &WorldEdge,
+        reach: f32,
+    ) -> Option<SweptEdge> {
+        let from = self.push_from[i]?;
+        let d = (e1.midpoint() - from.midpoint()).length();
+        if mode_before == EdgeMode::Push {
+            self.catch_up_to[i] = d + reach;
+        }
+        if d > self.catch_up_to[i] {
+            self.push_from[i] = None;
+            return None;
+        }
+        Some(SweptEdge::new(from.a, from.b, e1.a, e1.b))
+    }
+}
+
+impl ToolContact {
+    /// One step of `tool` (its edges at t−1 and t) against the volume `obj`: pushes its
+    /// boundary, and appends the tet hits to cut to `cut_hits` (for the object's
+    /// [`crate::cut::VolumeCutter`]). `boundary` holds `obj`'s boundary triangles and
+    /// `tets` its tets; both are refitted after pushes. `tet_excluded` is the volume
+    /// cutter's [`crate::cut::VolumeCutter::excluded`]. Nothing happens for a surface.
+    ///
+    /// From the step an edge turns from pushing to cutting until it has moved
+    /// `params.reach` further, its tet query sweeps from where the push began: the tet
+    /// edges it crossed while pushing were not cut then, and the pushed nodes, let go,
+    /// may slip back behind it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn step_volume(
+        &mut self,
+        tool: &Tool,
+        obj: &mut DeformableObject,
+        boundary: &mut Bvh<Aabb>,
+        tets: &mut Bvh<Aabb>,
+        tet_excluded: &ExcludedFeatures,
+        params: &ContactParameters,
+        cut_hits: &mut Vec<SweptHit>,
+    ) -> ContactStep {
+        let (prev, cur) = (tool.previous_edges(), tool.current_edges());
+        let n = cur.len();
+        self.edges.resize_with(n, EdgeState::default);
+        let v = &mut self.volume;
+        v.queries.resize_with(n, SweptQueryWorkspace::default);
+        v.push_from.resize(n, None);
+        v.catch_up_to.resize(n, 0.0);
+        let mut out = ContactStep::default();
+        if obj.tets().is_none() {
+            return out;
+        }
+        let breaking = obj.material().breaking_force;
+        let cos_allowed = params.allowed_angle.cos();
+        for i in 0..n {
+            let (e0, e1) = (prev[i], cur[i]);
+            let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
+            self.volume.query(i, tets, obj, tet_excluded, &sweep);
+            let state = &mut self.edges[i];
+            let motion = e1.midpoint() - e0.midpoint();
+            let dir = motion.normalize_or_zero();
+            let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
+            let gate = e1.behaviour.cuts()
+                && e1.may_cut
+                && along
+                && volume_cut_gate(tool, i, obj, &self.volume.hits, state);
+            let strong = state.mode == EdgeMode::Cut || state.force.length() >= breaking;
+            let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
+            if (gate && strong || paused) && !self.volume.hits.is_empty() {
+                if let Some(long) = self.volume.catch_up_sweep(i, state.mode, &e1, params.reach) {
+                    self.volume.query(i, tets, obj, tet_excluded, &long);
+                }
+                enter_cut(state, dir, breaking, &self.volume.hits, cut_hits, &mut out);
+                continue;
+            }
+            if gate && strong && !state.held.is_empty() {
+                // Ready to cut but the held boundary lies just ahead: stop pushing it so
+                // the edge enters the tets (and cuts them) next step.
+                spring_reaction(state, obj);
+                state.mode = EdgeMode::Push;
+                out.pushing_edges += 1;
+                continue;
+            }
+            if dir != Vec3::ZERO {
+                state.push_dir = dir;
+            }
+            swept_hits(
+                boundary,
+                obj.nodes().positions(),
+                obj.triangles(),
+                &self.volume.none,
+                &sweep,
+                &mut state.query,
+                &mut self.hits,
+            );
+            let (displaced, unresolved) = push_edge(
+                state,
+                &e0,
+                &e1,
+                obj,
+                boundary,
+                &self.volume.none,
+                params,
+                &mut self.hits,
+                &mut self.moved,
+            );
+            out.displaced += displaced;
+            out.unresolved += unresolved as usize;
+            if displaced > 0
+                && let Some(tet_set) = obj.tets()
+            {
+                tets.refit(obj.nodes().positions(), tet_set, None);
+            }
+            spring_reaction(state, obj);
+            if displaced > 0 || !state.held.is_empty() {
+                self.volume.push_from[i].get_or_insert(e0);
+            }
+            if unresolved && gate && state.force.length() >= breaking {
+                // Stuck on what it cannot push (a fixed node), hard enough to cut: cut
+                // what it is still in collision with now (no later sweep crosses it
+                // again), and catch up next step on what the push left just ahead.
+                if let Some(long) = self.volume.catch_up_sweep(i, EdgeMode::Push, &e1, params.reach) {
+                    self.volume.query(i, tets, obj, tet_excluded, &long);
+                }
+                if !self.volume.hits.is_empty() {
+                    enter_cut(state, dir, breaking, &self.volume.hits, cut_hits, &mut out);
+                    continue;
+                }
+            }
+            state.mode = if state.held.is_empty() {
+                self.volume.push_from[i] = None;
+                EdgeMode::Free
+            } else {
+                out.pushing_edges += 1;
+                EdgeMode::Push
+            };
+        }
+        out
+    }
+}
+
+/// The edge cuts: lets go of what it held; its contact force is the breaking force
+/// against its motion (kept while it pauses); its hits go to the cutter.
+fn enter_cut(
+    state: &mut EdgeState,
+    dir: Vec3,
+    breaking: f32,
+    hits: &[SweptHit],
+    cut_hits: &mut Vec<SweptHit>,
+    out: &mut ContactStep,
+) {
+    state.mode = EdgeMode::Cut;
+    state.held.clear();
+    if dir != Vec3::ZERO {
+        state.force = -dir * breaking;
+    }
+    state.stiffness = Mat3::ZERO;
+    cut_hits.extend_from_slice(hits);
+    out.cutting_edges += 1;
+    out.cut_hits += hits.len();
+}
+
+/// [`super::cut_gate`] for tet hits: scissors cut only tissue between the blades (a held
+/// node or a node of a hit tet), or once the blades meet; other tools always may.
+fn volume_cut_gate(
+    tool: &Tool,
+    edge: usize,
+    obj: &DeformableObject,
+    hits: &[SweptHit],
+    state: &EdgeState,
+) -> bool {
+    let ToolKind::Scissors(s) = tool.kind() else {
+        return true;
+    };
+    let Some(pose) = tool.pose() else { return false };
+    if edge != 0 {
+        return false;
+    }
+    if pose.jaw <= s.jaw_meet {
+        return true;
+    }
+    let Some(tets) = obj.tets() else { return false };
+    let inv = pose.orientation.inverse();
+    let x = obj.nodes().positions();
+    let between = |n: u32| s.local_between(inv * (x[n as usize] - pose.position), pose.jaw);
+    state.held.iter().any(|&n| between(n))
+        || hits
+            .iter()
+            .any(|h| tets.get(h.primitive() as usize).iter().any(|&n| between(n)))
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::{Quat, Vec3};
+
+    use super::*;
+    use crate::cut::volume::{VolumeCutter, check_conforming_volume, volume_components};
+    use crate::cut::{CutOutcome, CutParameters};
+    use crate::mesh::{SpringMaterial, VolumeBuilder};
+    use crate::scene::procedural::tet_block;
+    use crate::tool::{ToolContact, ToolPose};
+
+    fn block(breaking_force: f32) -> DeformableObject {
+        let m = tet_block(5, 1.0);
+        VolumeBuilder::new(m.positions, m.tets)
+            .material(SpringMaterial {
+                breaking_force,
+                ..SpringMaterial::default()
+            })
+            .build()
+            .unwrap()
+    }
+
+    fn patch(bvh: &mut Bvh<Aabb>, boundary: &mut Bvh<Aabb>, obj: &DeformableObject, out: &CutOutcome) {
+        if out.removed_tets.is_empty() && out.inserted_tets.is_empty() {
+            return;
+        }
+        *bvh = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
+        *boundary = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+    }
+
+    /// Plays a scalpel (blade from z = 1.3 down to z = −0.3) from `from` to `to` in
+    /// `steps` steps; returns (steps that pushed, steps that cut, displaced, cutter).
+    fn play(
+        obj: &mut DeformableObject,
+        from: Vec3,
+        to: Vec3,
+        steps: usize,
+    ) -> (usize, usize, usize, VolumeCutter) {
+        let mut tool = Tool::scalpel(1.6);
+        let mut contact = ToolContact::new();
+        let mut cutter = VolumeCutter::new(CutParameters::default());
+        let mut bvh = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
+        let mut boundary = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+        let params = ContactParameters::for_object(obj);
+        let (mut pushed, mut cut, mut displaced) = (0, 0, 0);
+        let mut hits = Vec::new();
+        for i in 0..=steps {
+            let pose = ToolPose {
+                position: from.lerp(to, i as f32 / steps as f32),
+                orientation: Quat::IDENTITY,
+                jaw: 0.0,
+            };
+            tool.set_pose(pose, 1e-3);
+            hits.clear();
+            let s = contact.step_volume(
+                &tool,
+                obj,
+                &mut boundary,
+                &mut bvh,
+                cutter.excluded(),
+                &params,
+                &mut hits,
+            );
+            pushed += (s.pushing_edges > 0) as usize;
+            cut += (s.cutting_edges > 0) as usize;
+            displaced += s.displaced;
+            assert_eq!(s.cut_hits, hits.len());
+            let out = cutter.step(obj, &hits, Vec3::ZERO);
+            patch(&mut bvh, &mut boundary, obj, &out);
+        }
+        let out = cutter.finish(obj);
+        patch(&mut bvh, &mut boundary, obj, &out);
+        (pushed, cut, displaced, cutter)
+    }
+
+    #[test]
+    fn a_scalpel_along_its_cutting_direction_cuts_a_block_in_two() {
+        let mut obj = block(0.0);
+        let (m0, v0) = (obj.total_mass(), obj.rest_measure());
+        let (_, cut, _, cutter) = play(
+            &mut obj,
+            Vec3::new(-0.1, 0.53, 1.3),
+            Vec3::new(1.1, 0.53, 1.3),
+            60,
+        );
+        assert!(cut > 10, "cut steps {cut}");
+        assert!(cutter.counters().primitives_cut > 0);
+        obj.assert_well_formed();
+        check_conforming_volume(&obj).unwrap();
+        assert_eq!(volume_components(&obj), 2);
+        assert!(((obj.total_mass() - m0) / m0).abs() < 1e-5);
+        assert!(((obj.rest_measure() - v0) / v0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn a_sideways_scalpel_pushes_the_boundary_and_cuts_nothing() {
+        let mut obj = block(0.0);
+        // Cutting direction +x, moved along +y into the y = 0 face.
+        let (pushed, cut, displaced, cutter) = play(
+            &mut obj,
+            Vec3::new(0.47, -0.2, 1.3),
+            Vec3::new(0.47, 0.15, 1.3),
+            30,
+        );
+        assert_eq!(cut, 0);
+        assert_eq!(cutter.counters().primitives_cut, 0);
+        assert!(
+            pushed > 5 && displaced > 0,
+            "pushed {pushed}, displaced {displaced}"
+        );
+        obj.assert_well_formed();
+        // Pushed along the motion only: moved nodes went +y, x and z stayed (to rounding).
+        let p = obj.nodes().positions();
+        let r = obj.nodes().rest_positions();
+        let moved: Vec<usize> = (0..p.len()).filter(|&i| p[i] != r[i]).collect();
+        assert!(!moved.is_empty());
+        for &i in &moved {
+            assert!(
+                p[i].y > r[i].y && (p[i].x - r[i].x).abs() < 1e-5 && (p[i].z - r[i].z).abs() < 1e-5,
+                "node {i}: {} from {}",
+                p[i],
+                r[i]
+            );
+        }
+    }
+
+    #[test]
+    fn below_the_breaking_force_the_blade_pushes_first_then_cuts() {
+        let mut obj = block(0.5);
+        let (pushed, cut, displaced, _) = play(
+            &mut obj,
+            Vec3::new(-0.1, 0.53, 1.3),
+            Vec3::new(1.1, 0.53, 1.3),
+            60,
+        );
+        assert!(pushed > 0 && displaced > 0, "pushed {pushed}");
+        assert!(cut > 0, "cut {cut}");
+        obj.assert_well_formed();
+        check_conforming_volume(&obj).unwrap();
+    }
+}
