@@ -237,7 +237,7 @@ impl ToolContact {
             if gate && strong && !state.held.is_empty() {
                 // Ready to cut but the held tissue lies just ahead: stop pushing it so
                 // the edge reaches it (and cuts it) next step.
-                spring_reaction(state, obj, breaking);
+                spring_reaction(state, obj);
                 state.mode = EdgeMode::Push;
                 out.pushing_edges += 1;
                 continue;
@@ -258,7 +258,7 @@ impl ToolContact {
             );
             out.displaced += displaced;
             out.unresolved += unresolved as usize;
-            spring_reaction(state, obj, breaking);
+            spring_reaction(state, obj);
             state.mode = if state.held.is_empty() {
                 EdgeMode::Free
             } else {
@@ -437,8 +437,10 @@ fn push_edge(
 }
 
 /// Sum of the spring forces on the held nodes and their tangent stiffness; the force is
-/// capped at `breaking` (the tissue yields there: it never transmits more).
-fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject, breaking: f32) {
+/// capped at the material's breaking force (the tissue yields there: it never transmits
+/// more), the uncapped magnitude kept in `state.reaction` for the cut decision.
+fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
+    let breaking = obj.material().breaking_force;
     let x = obj.nodes().positions();
     let springs = obj.springs();
     let csr = obj.topology().node_springs();

@@ -135,7 +135,7 @@ impl ToolContact {
                 && e1.may_cut
                 && along
                 && volume_cut_gate(tool, i, obj, &self.volume.hits, state);
-            let strong = state.mode == EdgeMode::Cut || state.force.length() >= breaking;
+            let strong = state.mode == EdgeMode::Cut || state.reaction >= breaking;
             let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
             if (gate && strong || paused) && !self.volume.hits.is_empty() {
                 if let Some(long) = self.volume.catch_up_sweep(i, state.mode, &e1, params.reach) {
@@ -186,7 +186,7 @@ impl ToolContact {
             if displaced > 0 || !state.held.is_empty() {
                 self.volume.push_from[i].get_or_insert(e0);
             }
-            if unresolved && gate && state.force.length() >= breaking {
+            if unresolved && gate && state.reaction >= breaking {
                 // Stuck on what it cannot push (a fixed node), hard enough to cut: cut
                 // what it is still in collision with now (no later sweep crosses it
                 // again), and catch up next step on what the push left just ahead.
