@@ -12,8 +12,8 @@
 //!   motion until they lie `margin` ahead of it (re-queried up to `push_iterations`
 //!   times, until it is out of collision); displaced nodes stay held while they are
 //!   within `reach` of the edge, and the edge's contact force is the sum of the spring
-//!   forces on its held nodes (the reaction of the springs), its stiffness their
-//!   tangent stiffness.
+//!   forces on its held nodes (the reaction of the springs), capped at the breaking
+//!   force (the tissue yields there), its stiffness their tangent stiffness.
 //!
 //! Fixed nodes are never displaced. Volumes go through [`ToolContact::step_volume`]
 //! (`contact/volume.rs`): the cut query over the tets, the push over the boundary.
@@ -92,6 +92,8 @@ struct EdgeState {
     held: Vec<u32>,
     push_dir: Vec3,
     force: Vec3,
+    /// Magnitude of the spring reaction before the cap at the breaking force.
+    reaction: f32,
     stiffness: Mat3,
     query: SweptQueryWorkspace,
 }
@@ -139,6 +141,11 @@ impl ToolContact {
     pub fn edge_force(&self, i: usize) -> Vec3 {
         self.edges.get(i).map_or(Vec3::ZERO, |e| e.force)
     }
+    /// Contact stiffness of active edge `i` (d force / d edge displacement; zero while
+    /// cutting or free).
+    pub fn edge_stiffness(&self, i: usize) -> Mat3 {
+        self.edges.get(i).map_or(Mat3::ZERO, |e| e.stiffness)
+    }
 
     /// The sum of the contact forces and stiffnesses of the edges in contact, how many
     /// edges are in contact, and whether any cuts (to average over several objects).
@@ -169,6 +176,7 @@ impl ToolContact {
             e.mode = EdgeMode::Free;
             e.held.clear();
             e.force = Vec3::ZERO;
+            e.reaction = 0.0;
             e.stiffness = Mat3::ZERO;
         }
     }
@@ -210,7 +218,7 @@ impl ToolContact {
             let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
             let gate =
                 e1.behaviour.cuts() && e1.may_cut && along && cut_gate(tool, i, obj, &self.hits, state);
-            let strong = state.mode == EdgeMode::Cut || state.force.length() >= breaking;
+            let strong = state.mode == EdgeMode::Cut || state.reaction >= breaking;
             let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
             if (gate && strong || paused) && !self.hits.is_empty() {
                 state.mode = EdgeMode::Cut;
@@ -428,8 +436,11 @@ fn push_edge(
     (displaced, unresolved)
 }
 
-/// Sum of the spring forces on the held nodes and their tangent stiffness.
+/// Sum of the spring forces on the held nodes and their tangent stiffness; the force is
+/// capped at the material's breaking force (the tissue yields there: it never transmits
+/// more), the uncapped magnitude kept in `state.reaction` for the cut decision.
 fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
+    let breaking = obj.material().breaking_force;
     let x = obj.nodes().positions();
     let springs = obj.springs();
     let csr = obj.topology().node_springs();
@@ -457,6 +468,14 @@ fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
             k -= Mat3::from_cols(u * u.x, u * u.y, u * u.z) * law.tangent(kk, l0, l - l0);
         }
     }
-    state.force = f;
-    state.stiffness = k;
+    state.reaction = f.length();
+    // Yielding tissue: the force and its stiffness scale down together, so the haptic
+    // model F0 + K·dx does not predict more than the cap right away.
+    let scale = if state.reaction > breaking && state.reaction > 0.0 {
+        breaking / state.reaction
+    } else {
+        1.0
+    };
+    state.force = f * scale;
+    state.stiffness = k * scale;
 }
