@@ -112,6 +112,9 @@ pub(crate) struct RefitPlan {
     pub valid: bool,
     /// Length of the positions the plan was built for (out-of-range nodes are left out).
     pub positions_len: usize,
+    /// Some primitive was left out for a node out of range: more positions may bring it
+    /// in, so a longer positions array needs a new plan (a shorter one always does).
+    pub left_out: bool,
     /// Tree node of each leaf.
     pub leaf_node: Vec<u32>,
     /// Where each leaf's points start in `points` (one more entry than leaves).

@@ -41,6 +41,7 @@ impl<B: BoundingVolume> Tree<B> {
         // A slot the element set does not hold yet is left out; the plan is then rebuilt
         // at every refit until it is there (as the per-leaf refit looked again each time).
         let mut complete = true;
+        let mut left_out = false;
         for &n in post_order.iter() {
             let [l, r] = children[n as usize];
             if l & LEAF == 0 {
@@ -64,6 +65,8 @@ impl<B: BoundingVolume> Tree<B> {
                 // A primitive with a node out of range bounds nothing (as `Primitives::bounds`).
                 if leaf.nodes[j].iter().all(|&k| (k as usize) < np) {
                     plan.points.extend_from_slice(&leaf.nodes[j]);
+                } else {
+                    left_out = true;
                 }
             }
             if B::UNION_OF_POINTS {
@@ -82,13 +85,19 @@ impl<B: BoundingVolume> Tree<B> {
             plan.point_start.push(plan.points.len() as u32);
         }
         plan.positions_len = np;
+        plan.left_out = left_out;
         plan.valid = complete;
     }
 
     /// Recomputes every bound bottom-up: all leaves from their points in one flat pass,
     /// then the inner nodes in post-order.
     fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
-        if !self.plan.valid || self.plan.positions_len != positions.len() || self.order_stale {
+        // A cut appends nodes every step it re-meshes: a longer positions array keeps the
+        // plan unless it left a primitive out for a node then out of range (every point
+        // it holds is still in range, so a new plan would be the same).
+        let np = positions.len();
+        let stale_len = np < self.plan.positions_len || (np > self.plan.positions_len && self.plan.left_out);
+        if !self.plan.valid || stale_len || self.order_stale {
             self.build_plan(positions, prims);
         }
         let Tree {

@@ -829,3 +829,38 @@ fn a_slot_given_to_the_bvh_before_the_element_set_is_bounded_once_it_exists() {
     bvh.refit(&moved, &tets, None);
     bvh.assert_well_formed(&moved, &tets);
 }
+
+#[test]
+fn the_refit_plan_survives_appended_nodes_and_takes_in_a_primitive_they_bring_in_range() {
+    let m = procedural::tet_block(3, 1.0);
+    let mut tets = TetSet::from_elements(m.tets.clone());
+    let mut p = m.positions.clone();
+    let mut bvh: Bvh = Bvh::build_tets(&p, &tets);
+    bvh.refit(&p, &tets, None);
+    // Nodes appended (as a cut does), the old ones moved: the kept plan gives exactly the
+    // bounds of a recursive refit.
+    p.extend([Vec3::splat(9.0), Vec3::splat(-9.0)]);
+    for x in p.iter_mut().take(m.positions.len()) {
+        *x *= 1.25;
+    }
+    bvh.refit(&p, &tets, None);
+    bvh.assert_well_formed(&p, &tets);
+    let want = reference_bounds(&bvh, &p, &tets);
+    for (s, t) in bvh.subtrees.iter().enumerate() {
+        assert_eq!(t.bounds, want[s], "subtree {s}");
+    }
+    // A tet on a node past the end bounds nothing until the node exists; then it counts.
+    let far = p.len() as u32;
+    let slot = tets.insert([0, 1, 3, far], ElementFlags::CUT_CREATED);
+    assert!(bvh.insert(slot as u32, Aabb::empty()));
+    bvh.finish_update(&p, &tets);
+    bvh.refit(&p, &tets, None);
+    p.push(Vec3::new(50.0, 0.0, 0.0));
+    bvh.refit(&p, &tets, None);
+    let root = bvh.root_bounds();
+    assert!(root.max.x >= 50.0, "the new node is bounded: {root:?}");
+    let want = reference_bounds(&bvh, &p, &tets);
+    for (s, t) in bvh.subtrees.iter().enumerate() {
+        assert_eq!(t.bounds, want[s], "subtree {s} after the node came in range");
+    }
+}
