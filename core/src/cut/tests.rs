@@ -6,7 +6,7 @@ use glam::{Quat, Vec2, Vec3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::cut::{CutError, CutParameters, Scalpel, SurfaceCutter, check_conforming, components};
+use crate::cut::{CutError, CutParameters, Scalpel, SurfaceCutter, check_conforming, components, sweep_hits};
 use crate::mesh::nodes::NodeFlags;
 use crate::mesh::{DeformableObject, SpringMaterial, SurfaceBuilder};
 use crate::scene::procedural::sheet;
@@ -479,4 +479,140 @@ fn stroke_on_the_real_liver_surface_keeps_every_invariant() {
     cutter.finish(&mut obj);
     check_step(&obj, &c, &|p| (p.y - y).abs());
     assert!(cutter.counters().primitives_cut >= 20, "{:?}", cutter.counters());
+}
+
+/// Drives a closed wire polygon (`wire(step)`: its nodes at each step, every edge one
+/// active edge) through `obj`, checking every invariant after every step. Returns the
+/// cutter after `finish`.
+fn drive_wire(obj: &mut DeformableObject, steps: usize, wire: &dyn Fn(usize) -> Vec<Vec3>) -> SurfaceCutter {
+    let c0 = Checks {
+        mass: obj.total_mass(),
+        area: obj.rest_measure(),
+        path_tol: f32::INFINITY,
+    };
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    for i in 0..steps {
+        let (w0, w1) = (wire(i), wire(i + 1));
+        let n = w0.len();
+        let (mut hits, mut normals) = (Vec::new(), Vec::new());
+        for k in 0..n {
+            let j = (k + 1) % n;
+            let h = sweep_hits(obj, (w0[k], w0[j]), (w1[k], w1[j]));
+            let nrm = (w1[j] - w1[k]).cross(w1[k] - w0[k]).normalize_or_zero();
+            normals.extend(std::iter::repeat_n(nrm, h.len()));
+            hits.extend(h);
+        }
+        let out = cutter.step_multi(obj, &hits, &normals);
+        assert!(out.failures.is_empty(), "step {i}: {:?}", out.failures);
+        check_step(obj, &c0, &|_| 0.0);
+    }
+    let out = cutter.finish(obj);
+    assert!(out.failures.is_empty(), "finish: {:?}", out.failures);
+    check_step(obj, &c0, &|_| 0.0);
+    cutter
+}
+
+/// A regular `n`-gon of radius `r` about `centre`, its plane tilted by `tilt_deg` about x.
+fn polygon(n: usize, centre: Vec3, r: f32, tilt_deg: f32) -> Vec<Vec3> {
+    let rot = Quat::from_rotation_x(tilt_deg.to_radians());
+    (0..n)
+        .map(|k| {
+            let a = std::f32::consts::TAU * k as f32 / n as f32;
+            centre + rot * Vec3::new(r * a.cos(), r * a.sin(), 0.0)
+        })
+        .collect()
+}
+
+#[test]
+fn a_tilted_wire_polygon_pushed_through_a_sheet_cuts_out_a_disc() {
+    // A cookie cutter: the crossing point runs along each edge and passes from one edge
+    // to the next at the shared wire nodes.
+    for tilt in [1.5, 3.0, 10.0] {
+        let mut obj = sheet_object(20);
+        let z = |i: usize| 0.0613 - 0.12 * i as f32 / 60.0;
+        let cutter = drive_wire(&mut obj, 60, &|i| {
+            polygon(8, Vec3::new(0.5, 0.5, z(i)), 0.3, tilt)
+        });
+        assert_eq!(components(&obj), 2, "tilt {tilt}°: {:?}", cutter.counters());
+    }
+}
+
+#[test]
+fn a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off() {
+    // The loop cautery without its dynamics: 20 wire edges closing from radius 0.3 to
+    // 0.03 round the polyp's stalk (radius 0.15), the loop's plane tilted. Each edge is a
+    // chord that crosses the stalk twice; the two crossings of neighbouring edges meet
+    // at their shared node.
+    for tilt in [3.0] {
+        let m = crate::tool::polyp(1.0, 0.15, 0.5, 40);
+        let mut obj = SurfaceBuilder::new(m.positions, m.triangles).build().unwrap();
+        let r = |i: usize| 0.3 - 0.27 * i as f32 / 150.0;
+        let cutter = drive_wire(&mut obj, 150, &|i| {
+            polygon(20, Vec3::new(0.0, 0.0, 0.261), r(i), tilt)
+        });
+        assert_eq!(components(&obj), 2, "tilt {tilt}°: {:?}", cutter.counters());
+    }
+}
+
+/// Issue #7, reproduced in core: the loop cautery (push first, then cut once an edge's
+/// push reaches the breaking force) closing round the polyp's stalk with its plane
+/// tilted 3° leaves the polyp attached (22 lone crossings, 2 rejected crack-tip
+/// re-meshes at step 173, 16 groups open after `finish`; the wire stalls at radius 0.06).
+/// The same loop untilted, or tilted with breaking force 0 (every edge cuts from its
+/// first contact, no pushing), and the kinematic wire of
+/// `a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off`, all detach it.
+#[test]
+#[ignore = "issue #7: with push-then-cut the wire edges start cutting one by one; lone crossings at the wire nodes"]
+fn a_tilted_loop_cautery_cuts_off_the_polyp() {
+    use crate::collision::{Aabb, Bvh, ExcludedFeatures};
+    use crate::tool::{ContactParameters, LoopCautery, Tool, ToolContact, ToolPose};
+    let m = crate::tool::polyp(1.0, 0.15, 0.5, 40);
+    let mut obj = SurfaceBuilder::new(m.positions, m.triangles)
+        .material(SpringMaterial {
+            breaking_force: 0.02,
+            ..SpringMaterial::default()
+        })
+        .build()
+        .unwrap();
+    obj.fix_nodes_where(|x| x.truncate().length() > 0.95);
+    let mut bvh = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+    let params = ContactParameters::for_object(&obj);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    let mut tool = Tool::loop_cautery(LoopCautery::new(0.3));
+    let mut contact = ToolContact::new();
+    let (mut hits, mut normals) = (Vec::new(), Vec::new());
+    for i in 0..=300 {
+        let pose = ToolPose {
+            position: Vec3::new(0.0, 0.0, 0.261),
+            orientation: Quat::from_rotation_x(3f32.to_radians()),
+            jaw: 1.0 - i as f32 / 300.0,
+        };
+        tool.set_pose(pose, 1e-3);
+        hits.clear();
+        normals.clear();
+        contact.step(
+            &tool,
+            &mut obj,
+            &mut bvh,
+            &ExcludedFeatures::new(),
+            &params,
+            &mut hits,
+            &mut normals,
+        );
+        tool.feel_contacts([&contact]);
+        let out = cutter.step_multi(&mut obj, &hits, &normals);
+        assert!(out.failures.is_empty(), "step {i}: {:?}", out.failures);
+        obj.assert_well_formed();
+        bvh = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+    }
+    cutter.finish(&mut obj);
+    obj.assert_well_formed();
+    check_conforming(&obj).unwrap();
+    assert_eq!(
+        components(&obj),
+        2,
+        "{:?}, {} groups open",
+        cutter.counters(),
+        cutter.state().groups.len()
+    );
 }
