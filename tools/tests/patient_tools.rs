@@ -8,7 +8,7 @@
 //! from the same scenes with dynamics.
 //!
 //! Also here, ignored: the loop detaching the polyp when its plane is tilted by 3° (it
-//! does not yet; see `docs/tools.md`, "Not done").
+//! does not yet; see `docs/tools.md`, "Not done": its wire edges start cutting one by one).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -127,7 +127,7 @@ fn a_loop_drawn_tight_round_the_right_lobes_tip_cuts_round_it() {
 /// The polyp scene with the loop's plane tilted 3° about x (the stroke of
 /// `data/strokes/loop_close.csv`, orientation replaced).
 #[test]
-#[ignore = "known gap: an oblique loop leaves an uncut triangle at each wire node, so the polyp stays attached"]
+#[ignore = "issue #7: tilted, the wire edges switch from push to cut one by one; a cutting edge next to a pushing one leaves a lone crossing at the shared node, so the polyp stays attached"]
 fn a_loop_tilted_by_three_degrees_still_detaches_the_polyp() {
     let text = std::fs::read_to_string(repo().join("data/strokes/loop_close.csv")).unwrap();
     let (s, c) = (1.5f64.to_radians().sin(), 1.5f64.to_radians().cos());

@@ -543,15 +543,14 @@ fn a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off() {
     // 0.03 round the polyp's stalk (radius 0.15), the loop's plane tilted. Each edge is a
     // chord that crosses the stalk twice; the two crossings of neighbouring edges meet
     // at their shared node.
-    for tilt in [3.0] {
-        let m = crate::tool::polyp(1.0, 0.15, 0.5, 40);
-        let mut obj = SurfaceBuilder::new(m.positions, m.triangles).build().unwrap();
-        let r = |i: usize| 0.3 - 0.27 * i as f32 / 150.0;
-        let cutter = drive_wire(&mut obj, 150, &|i| {
-            polygon(20, Vec3::new(0.0, 0.0, 0.261), r(i), tilt)
-        });
-        assert_eq!(components(&obj), 2, "tilt {tilt}°: {:?}", cutter.counters());
-    }
+    let tilt = 3.0;
+    let m = crate::tool::polyp(1.0, 0.15, 0.5, 40);
+    let mut obj = SurfaceBuilder::new(m.positions, m.triangles).build().unwrap();
+    let r = |i: usize| 0.3 - 0.27 * i as f32 / 150.0;
+    let cutter = drive_wire(&mut obj, 150, &|i| {
+        polygon(20, Vec3::new(0.0, 0.0, 0.261), r(i), tilt)
+    });
+    assert_eq!(components(&obj), 2, "tilt {tilt}°: {:?}", cutter.counters());
 }
 
 /// Issue #7, reproduced in core: the loop cautery (push first, then cut once an edge's
@@ -564,7 +563,7 @@ fn a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off() {
 #[test]
 #[ignore = "issue #7: with push-then-cut the wire edges start cutting one by one; lone crossings at the wire nodes"]
 fn a_tilted_loop_cautery_cuts_off_the_polyp() {
-    use crate::collision::{Aabb, Bvh, ExcludedFeatures};
+    use crate::collision::{Bvh, ExcludedFeatures};
     use crate::tool::{ContactParameters, LoopCautery, Tool, ToolContact, ToolPose};
     let m = crate::tool::polyp(1.0, 0.15, 0.5, 40);
     let mut obj = SurfaceBuilder::new(m.positions, m.triangles)
