@@ -120,6 +120,10 @@ pub(crate) struct RefitPlan {
     pub points: Vec<u32>,
     /// Inner nodes in post-order: `[node, left, right]`.
     pub inner: Vec<[u32; 3]>,
+    /// `[mesh node, leaf index]` for every point of every leaf, sorted (built on demand by
+    /// [`Bvh::refit_nodes`]; `by_node_valid` is cleared whenever the plan is rebuilt).
+    pub by_node: Vec<[u32; 2]>,
+    pub by_node_valid: bool,
 }
 
 impl PartialEq for RefitPlan {

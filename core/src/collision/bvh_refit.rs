@@ -83,6 +83,79 @@ impl<B: BoundingVolume> Tree<B> {
         }
         plan.positions_len = np;
         plan.valid = complete;
+        plan.by_node_valid = false;
+    }
+
+    /// Whether the plan matches the tree for `np` positions and no path awaits tightening:
+    /// then the bounds of the leaves whose points did not move are those a full refit gives.
+    fn plan_current(&self, np: usize) -> bool {
+        self.plan.valid && self.plan.positions_len == np && !self.order_stale && self.dirty.is_empty()
+    }
+
+    /// Refits the leaves holding any of `nodes` and their ancestors (see
+    /// [`Bvh::refit_nodes`]); the whole subtree when its plan is not current.
+    fn refit_nodes_subtree<P: Primitives>(
+        &mut self,
+        nodes: &[u32],
+        positions: &[Vec3],
+        prims: &P,
+        leaves: &mut Vec<u32>,
+    ) {
+        if !self.plan_current(positions.len()) {
+            self.refit_subtree(positions, prims);
+            return;
+        }
+        let Tree {
+            bounds,
+            children,
+            parents,
+            plan,
+            ..
+        } = self;
+        if !plan.by_node_valid {
+            plan.by_node.clear();
+            for k in 0..plan.leaf_node.len() {
+                let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
+                plan.by_node.extend(pts.iter().map(|&p| [p, k as u32]));
+            }
+            plan.by_node.sort_unstable();
+            plan.by_node.dedup();
+            plan.by_node_valid = true;
+        }
+        let by_node = &plan.by_node;
+        let (Some(first), Some(last)) = (by_node.first(), by_node.last()) else {
+            return;
+        };
+        leaves.clear();
+        for &n in nodes {
+            if n < first[0] || n > last[0] {
+                continue;
+            }
+            let from = by_node.partition_point(|e| e[0] < n);
+            leaves.extend(by_node[from..].iter().take_while(|e| e[0] == n).map(|e| e[1]));
+        }
+        if leaves.is_empty() {
+            return;
+        }
+        leaves.sort_unstable();
+        leaves.dedup();
+        // Every moved leaf first, from the same points as the full sweep (same bits) ...
+        for &k in leaves.iter() {
+            let k = k as usize;
+            let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
+            bounds[plan.leaf_node[k] as usize] = B::from_leaf_points(pts, positions);
+        }
+        // ... then each one's path to the root. A node is last recomputed by the last path
+        // through it; a later change of either child would come from a path through it
+        // too, so both children are final then: the merges are the full sweep's.
+        for &k in leaves.iter() {
+            let mut n = parents[plan.leaf_node[k as usize] as usize];
+            while n != INVALID {
+                let [l, r] = children[n as usize];
+                bounds[n as usize] = bounds[l as usize].merge(&bounds[r as usize]);
+                n = parents[n as usize];
+            }
+        }
     }
 
     /// Recomputes every bound bottom-up: all leaves from their points in one flat pass,
@@ -140,6 +213,26 @@ impl<B: BoundingVolume> Bvh<B> {
                 .subtrees
                 .iter_mut()
                 .for_each(|t| t.refit_subtree(positions, prims)),
+        }
+        self.refit_top();
+    }
+
+    /// Refits the bounds to `positions` after only `nodes` moved (in any order, repeats
+    /// allowed): the leaves holding one of them and their ancestors, so the cost follows
+    /// the nodes, not the mesh. A subtree changed by insertions or removals since its last
+    /// refit (or with paths awaiting [`Self::finish_update`]) is refitted whole.
+    ///
+    /// The bounds are then bit for bit those of [`Self::refit`], provided every other node
+    /// of `prims` is where it was at the last refit (a [`Self::refit`] or `refit_nodes`
+    /// for the same positions' length): this is the refit of a push, which moves a few
+    /// nodes between queries.
+    pub fn refit_nodes<P: Primitives>(&mut self, nodes: &[u32], positions: &[Vec3], prims: &P) {
+        if nodes.is_empty() && self.subtrees.iter().all(|t| t.plan_current(positions.len())) {
+            return;
+        }
+        let mut leaves = Vec::new();
+        for t in &mut self.subtrees {
+            t.refit_nodes_subtree(nodes, positions, prims, &mut leaves);
         }
         self.refit_top();
     }

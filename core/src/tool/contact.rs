@@ -121,12 +121,25 @@ pub struct ToolContact {
     hits: Vec<SweptHit>,
     moved: Vec<u32>,
     volume: VolumeScratch,
+    /// Refit the whole BVH at every push iteration (the behaviour before
+    /// [`Bvh::refit_nodes`]; kept for the tests that compare the two).
+    full_refit: bool,
 }
 
 impl ToolContact {
     /// No contact yet.
     pub fn new() -> Self {
         Self::default()
+    }
+
+    /// A contact that refits the whole BVH at every push iteration, the reference that
+    /// the per-node refit must reproduce bit for bit.
+    #[cfg(test)]
+    pub(crate) fn with_full_refit() -> Self {
+        Self {
+            full_refit: true,
+            ..Self::default()
+        }
     }
 
     /// Mode of active edge `i` after the last step.
@@ -183,7 +196,9 @@ impl ToolContact {
 
     /// One step of `tool` (its edges at t−1 and t) against `obj`: pushes, and appends
     /// the hits to cut (with the swept-surface normal of each) to `cut_hits` and
-    /// `normals`. `bvh` holds `obj`'s triangles and is refitted after pushes.
+    /// `normals`. `bvh` holds `obj`'s triangles, fitted to `obj`'s current positions
+    /// (a refit after anything else moved its nodes), and is refitted after pushes to the
+    /// nodes they moved ([`Bvh::refit_nodes`]).
     #[allow(clippy::too_many_arguments)]
     pub fn step(
         &mut self,
@@ -255,6 +270,7 @@ impl ToolContact {
                 params,
                 &mut self.hits,
                 &mut self.moved,
+                self.full_refit,
             );
             out.displaced += displaced;
             out.unresolved += unresolved as usize;
@@ -358,7 +374,13 @@ fn push_node(
 
 /// The push of one edge: re-projects held nodes, displaces the nodes of hit primitives
 /// until out of collision, lets go of nodes out of reach. Returns (displacements,
-/// still in collision).
+/// still in collision); `moved` ends with every node displaced (once per displacement).
+///
+/// Before each re-query the BVH is refitted to the nodes displaced since the last refit
+/// ([`Bvh::refit_nodes`]): only they moved since the BVH was fitted (the caller's
+/// precondition, kept by every earlier push), so the boxes are bit for bit a full
+/// refit's and the re-query sees every primitive where it is. `full_refit` refits the
+/// whole BVH instead (the reference).
 #[allow(clippy::too_many_arguments)]
 fn push_edge(
     state: &mut EdgeState,
@@ -370,20 +392,31 @@ fn push_edge(
     params: &ContactParameters,
     hits: &mut Vec<SweptHit>,
     moved: &mut Vec<u32>,
+    full_refit: bool,
 ) -> (usize, bool) {
     let m = state.push_dir;
     let mut displaced = 0;
+    moved.clear();
     if m == Vec3::ZERO {
         state.held.clear();
         return (0, !hits.is_empty());
     }
-    moved.clear();
     for &n in &state.held {
         if push_node(obj, n, None, e1, m, params.margin) {
             moved.push(n);
         }
     }
     let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
+    // `moved[fitted..]` were displaced since the last refit.
+    let mut fitted = 0;
+    let refit = |bvh: &mut Bvh<Aabb>, obj: &DeformableObject, moved: &[u32], fitted: &mut usize| {
+        if full_refit {
+            bvh.refit(obj.nodes().positions(), obj.triangles(), None);
+        } else {
+            bvh.refit_nodes(&moved[*fitted..], obj.nodes().positions(), obj.triangles());
+        }
+        *fitted = moved.len();
+    };
     let mut unresolved = false;
     let mut iter = 0;
     while !hits.is_empty() {
@@ -405,10 +438,8 @@ fn push_edge(
                 }
             }
         }
-        if !moved.is_empty() {
-            bvh.refit(obj.nodes().positions(), obj.triangles(), None);
-            displaced += moved.len();
-            moved.clear();
+        if moved.len() > fitted {
+            refit(bvh, obj, moved, &mut fitted);
         }
         if !any {
             unresolved = true;
@@ -424,11 +455,10 @@ fn push_edge(
             hits,
         );
     }
-    if !moved.is_empty() {
-        bvh.refit(obj.nodes().positions(), obj.triangles(), None);
-        displaced += moved.len();
-        moved.clear();
+    if moved.len() > fitted {
+        refit(bvh, obj, moved, &mut fitted);
     }
+    displaced += moved.len();
     let x = obj.nodes().positions();
     state.held.retain(|&n| {
         (n as usize) < x.len() && distance_to_segment(e1.a, e1.b, x[n as usize]) <= params.reach
@@ -478,4 +508,199 @@ fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
     };
     state.force = f * scale;
     state.stiffness = k * scale;
+}
+
+#[cfg(test)]
+mod refit_tests {
+    //! The per-node refit of a push against the full refit it replaced: the same node
+    //! positions, bit for bit, the same contact results, over strokes that push and cut.
+
+    use glam::{Quat, Vec3};
+
+    use super::*;
+    use crate::collision::Primitives;
+    use crate::cut::{CutParameters, SurfaceCutter};
+    use crate::mesh::{SpringMaterial, SurfaceBuilder, VolumeBuilder};
+    use crate::scene::procedural;
+    use crate::tool::{Scissors, Tool, ToolPose};
+
+    fn pose(position: Vec3, jaw: f32) -> ToolPose {
+        ToolPose {
+            position,
+            orientation: Quat::IDENTITY,
+            jaw,
+        }
+    }
+
+    fn bits(obj: &DeformableObject) -> Vec<[u32; 3]> {
+        obj.nodes()
+            .positions()
+            .iter()
+            .map(|p| p.to_array().map(f32::to_bits))
+            .collect()
+    }
+
+    fn material(breaking_force: f32) -> SpringMaterial {
+        SpringMaterial {
+            breaking_force,
+            ..SpringMaterial::default()
+        }
+    }
+
+    /// One surface run: the sheet, its BVH patched after each cut as the simulation does.
+    struct SurfaceRun {
+        obj: DeformableObject,
+        bvh: Bvh<Aabb>,
+        cutter: SurfaceCutter,
+        contact: ToolContact,
+        tool: Tool,
+    }
+
+    impl SurfaceRun {
+        fn new(tool: Tool, contact: ToolContact, breaking: f32) -> Self {
+            let m = procedural::sheet(24, 24, 1.0, 1.0);
+            let mut obj = SurfaceBuilder::new(m.positions, m.triangles)
+                .material(material(breaking))
+                .build()
+                .unwrap();
+            obj.fix_nodes_where(|x| x.y < 1e-3 || x.y > 1.0 - 1e-3);
+            let bvh = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+            Self {
+                obj,
+                bvh,
+                cutter: SurfaceCutter::new(CutParameters::default()),
+                contact,
+                tool,
+            }
+        }
+
+        fn step(&mut self, p: ToolPose) -> (ContactStep, usize) {
+            self.tool.set_pose(p, 1e-3);
+            let params = ContactParameters::for_object(&self.obj);
+            let (mut hits, mut normals) = (Vec::new(), Vec::new());
+            let s = self.contact.step(
+                &self.tool,
+                &mut self.obj,
+                &mut self.bvh,
+                &ExcludedFeatures::new(),
+                &params,
+                &mut hits,
+                &mut normals,
+            );
+            let out = self.cutter.step_multi(&mut self.obj, &hits, &normals);
+            let mut slots: Vec<usize> = out
+                .removed_triangles
+                .iter()
+                .chain(&out.inserted_triangles)
+                .chain(&out.modified_triangles)
+                .copied()
+                .collect();
+            slots.sort_unstable();
+            slots.dedup();
+            for &s in &slots {
+                self.bvh.remove(s as u32);
+            }
+            let (tris, x) = (self.obj.triangles(), self.obj.nodes().positions());
+            for &s in &slots {
+                if tris.is_alive(s) {
+                    self.bvh.insert(s as u32, tris.bounds::<Aabb>(s, x));
+                }
+            }
+            self.bvh.finish_update(x, tris);
+            (s, slots.len())
+        }
+    }
+
+    fn compare_surface(tool: impl Fn() -> Tool, breaking: f32, poses: &[ToolPose]) -> (usize, usize) {
+        let mut a = SurfaceRun::new(tool(), ToolContact::new(), breaking);
+        let mut b = SurfaceRun::new(tool(), ToolContact::with_full_refit(), breaking);
+        let (mut displaced, mut patched) = (0, 0);
+        for (i, &p) in poses.iter().enumerate() {
+            let (sa, pa) = a.step(p);
+            let (sb, pb) = b.step(p);
+            assert_eq!(sa, sb, "step {i}");
+            assert_eq!(pa, pb, "step {i}");
+            assert!(bits(&a.obj) == bits(&b.obj), "step {i}: positions differ");
+            for e in 0..a.tool.current_edges().len() {
+                assert_eq!(a.contact.held(e), b.contact.held(e), "step {i}");
+                assert_eq!(a.contact.edge_force(e).to_array(), b.contact.edge_force(e).to_array());
+            }
+            displaced += sa.displaced;
+            patched += pa;
+        }
+        (displaced, patched)
+    }
+
+    #[test]
+    fn a_scalpel_push_gives_the_positions_of_a_full_refit_bit_for_bit() {
+        // Sideways (pushes only, held nodes re-projected), then along +x (cuts).
+        let mut poses: Vec<_> = (0..=30)
+            .map(|i| pose(Vec3::new(0.5, 0.3 + 0.2 * i as f32 / 30.0, 0.0), 0.0))
+            .collect();
+        poses.extend((0..=30).map(|i| pose(Vec3::new(0.5 + 0.3 * i as f32 / 30.0, 0.5, 0.0), 0.0)));
+        let (displaced, patched) = compare_surface(|| Tool::scalpel(0.4), 0.5, &poses);
+        assert!(displaced > 100, "{displaced}");
+        assert!(patched > 0, "the stroke cuts");
+    }
+
+    #[test]
+    fn scissors_closing_give_the_positions_of_a_full_refit_bit_for_bit() {
+        let sweep = |from: f32, to: f32, n: usize| {
+            (0..=n).map(move |i| pose(Vec3::new(0.2, 0.53, -0.03), from + (to - from) * i as f32 / n as f32))
+        };
+        let poses: Vec<_> = sweep(-0.05, 0.8, 40).chain(sweep(0.8, -0.05, 60)).collect();
+        let (displaced, patched) = compare_surface(|| Tool::scissors(Scissors::new(0.5)), 0.5, &poses);
+        assert!(displaced > 20, "{displaced}");
+        assert!(patched > 0, "the scissors cut");
+    }
+
+    #[test]
+    fn a_volume_push_gives_the_positions_of_a_full_refit_bit_for_bit() {
+        let run = |contact: ToolContact| {
+            let m = procedural::tet_block(5, 1.0);
+            let mut obj = VolumeBuilder::new(m.positions, m.tets)
+                .material(material(1e6))
+                .build()
+                .unwrap();
+            let (lo, hi) = obj
+                .nodes()
+                .positions()
+                .iter()
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &p| (l.min(p), h.max(p)));
+            obj.fix_nodes_where(|x| x.y > hi.y - 1e-3);
+            let mut boundary = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+            let mut tets = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
+            let params = ContactParameters::for_object(&obj);
+            let (mut tool, mut contact) = (Tool::scalpel(0.4), contact);
+            let c = (lo + hi) * 0.5;
+            let mut out = Vec::new();
+            for i in 0..=30 {
+                let y = lo.y - 0.1 + 0.4 * (hi.y - lo.y) * i as f32 / 30.0;
+                tool.set_pose(pose(Vec3::new(c.x, y, hi.z + 0.05), 0.0), 1e-3);
+                let mut hits = Vec::new();
+                let s = contact.step_volume(
+                    &tool,
+                    &mut obj,
+                    &mut boundary,
+                    &mut tets,
+                    &ExcludedFeatures::new(),
+                    &params,
+                    &mut hits,
+                );
+                out.push((s, bits(&obj), hits.len()));
+            }
+            // The BVHs end as a full refit leaves them.
+            let (mut b2, mut t2) = (boundary.clone(), tets.clone());
+            b2.refit(obj.nodes().positions(), obj.triangles(), None);
+            t2.refit(obj.nodes().positions(), obj.tets().unwrap(), None);
+            assert!(b2 == boundary && t2 == tets);
+            out
+        };
+        let (a, b) = (run(ToolContact::new()), run(ToolContact::with_full_refit()));
+        let displaced: usize = a.iter().map(|s| s.0.displaced).sum();
+        assert!(displaced > 20, "{displaced}");
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!(x == y, "step {i}");
+        }
+    }
 }

@@ -829,3 +829,73 @@ fn a_slot_given_to_the_bvh_before_the_element_set_is_bounded_once_it_exists() {
     bvh.refit(&moved, &tets, None);
     bvh.assert_well_formed(&moved, &tets);
 }
+
+#[test]
+fn refit_nodes_gives_the_bits_of_a_full_refit_after_moves_and_mutations_for_both_bounds() {
+    fn run<B: BoundingVolume>() {
+        let m = procedural::tet_block(5, 1.0);
+        let mut tets = TetSet::from_elements(m.tets.clone());
+        let mut p = m.positions.clone();
+        let params = BvhParameters {
+            subtree_size: 64,
+            rebuild_ratio: 1e9,
+        };
+        let mut full: Bvh<B> = Bvh::build(&p, &tets, params);
+        full.refit(&p, &tets, None);
+        let mut part = full.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let mut rounds_with_moves = 0;
+        for round in 0..40 {
+            // A few nodes move (some twice), as in a push.
+            let mut moved = Vec::new();
+            for _ in 0..rng.random_range(0..12usize) {
+                let n = rng.random_range(0..p.len());
+                p[n] += rvec(&mut rng, Vec3::splat(-0.2), Vec3::splat(0.2));
+                moved.push(n as u32);
+                if rng.random_range(0..4u32) == 0 {
+                    moved.push(n as u32);
+                }
+            }
+            rounds_with_moves += !moved.is_empty() as usize;
+            // Now and then a cut's mutations, then its update.
+            if round % 7 == 3 {
+                for _ in 0..3 {
+                    let slot = rng.random_range(0..tets.slot_count());
+                    if tets.remove(slot) {
+                        assert!(full.remove(slot as u32));
+                        assert!(part.remove(slot as u32));
+                    }
+                }
+                let nodes = m.tets[rng.random_range(0..m.tets.len())];
+                let slot = tets.insert(nodes, ElementFlags::CUT_CREATED);
+                assert!(full.insert(slot as u32, tets.bounds(slot, &p)));
+                assert!(part.insert(slot as u32, tets.bounds(slot, &p)));
+                full.finish_update(&p, &tets);
+                part.finish_update(&p, &tets);
+            }
+            full.refit(&p, &tets, None);
+            part.refit_nodes(&moved, &p, &tets);
+            part.assert_well_formed(&p, &tets);
+            for (s, (a, b)) in part.subtrees.iter().zip(&full.subtrees).enumerate() {
+                assert_eq!(
+                    format!("{:?}", a.bounds),
+                    format!("{:?}", b.bounds),
+                    "{} round {round} subtree {s}",
+                    B::NAME
+                );
+            }
+            assert_eq!(
+                format!("{:?}", part.top.bounds),
+                format!("{:?}", full.top.bounds),
+                "{} round {round}",
+                B::NAME
+            );
+            assert!(part == full, "{} round {round}", B::NAME);
+        }
+        assert!(rounds_with_moves > 30);
+        // The partial refit really is partial: a moved node far from a subtree leaves it.
+        assert!(part.subtree_count() > 4);
+    }
+    run::<Aabb>();
+    run::<Sphere>();
+}

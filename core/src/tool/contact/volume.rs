@@ -92,7 +92,8 @@ impl ToolContact {
     /// One step of `tool` (its edges at t−1 and t) against the volume `obj`: pushes its
     /// boundary, and appends the tet hits to cut to `cut_hits` (for the object's
     /// [`crate::cut::VolumeCutter`]). `boundary` holds `obj`'s boundary triangles and
-    /// `tets` its tets; both are refitted after pushes. `tet_excluded` is the volume
+    /// `tets` its tets, both fitted to `obj`'s current positions; both are refitted after
+    /// pushes to the nodes they moved ([`Bvh::refit_nodes`]). `tet_excluded` is the volume
     /// cutter's [`crate::cut::VolumeCutter::excluded`]. Nothing happens for a surface.
     ///
     /// From the step an edge turns from pushing to cutting until it has moved
@@ -174,13 +175,20 @@ impl ToolContact {
                 params,
                 &mut self.hits,
                 &mut self.moved,
+                self.full_refit,
             );
             out.displaced += displaced;
             out.unresolved += unresolved as usize;
             if displaced > 0
                 && let Some(tet_set) = obj.tets()
             {
-                tets.refit(obj.nodes().positions(), tet_set, None);
+                // Only the pushed nodes moved since the tets were fitted (the boundary's
+                // nodes are tet nodes): the same boxes as a full refit.
+                if self.full_refit {
+                    tets.refit(obj.nodes().positions(), tet_set, None);
+                } else {
+                    tets.refit_nodes(&self.moved, obj.nodes().positions(), tet_set);
+                }
             }
             spring_reaction(state, obj);
             if displaced > 0 || !state.held.is_empty() {
