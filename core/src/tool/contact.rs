@@ -623,7 +623,10 @@ mod refit_tests {
             assert!(bits(&a.obj) == bits(&b.obj), "step {i}: positions differ");
             for e in 0..a.tool.current_edges().len() {
                 assert_eq!(a.contact.held(e), b.contact.held(e), "step {i}");
-                assert_eq!(a.contact.edge_force(e).to_array(), b.contact.edge_force(e).to_array());
+                assert_eq!(
+                    a.contact.edge_force(e).to_array(),
+                    b.contact.edge_force(e).to_array()
+                );
             }
             displaced += sa.displaced;
             patched += pa;
@@ -646,7 +649,12 @@ mod refit_tests {
     #[test]
     fn scissors_closing_give_the_positions_of_a_full_refit_bit_for_bit() {
         let sweep = |from: f32, to: f32, n: usize| {
-            (0..=n).map(move |i| pose(Vec3::new(0.2, 0.53, -0.03), from + (to - from) * i as f32 / n as f32))
+            (0..=n).map(move |i| {
+                pose(
+                    Vec3::new(0.2, 0.53, -0.03),
+                    from + (to - from) * i as f32 / n as f32,
+                )
+            })
         };
         let poses: Vec<_> = sweep(-0.05, 0.8, 40).chain(sweep(0.8, -0.05, 60)).collect();
         let (displaced, patched) = compare_surface(|| Tool::scissors(Scissors::new(0.5)), 0.5, &poses);
@@ -666,7 +674,9 @@ mod refit_tests {
                 .nodes()
                 .positions()
                 .iter()
-                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &p| (l.min(p), h.max(p)));
+                .fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(l, h), &p| {
+                    (l.min(p), h.max(p))
+                });
             obj.fix_nodes_where(|x| x.y > hi.y - 1e-3);
             let mut boundary = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
             let mut tets = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
