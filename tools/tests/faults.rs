@@ -136,6 +136,20 @@ fn assert_force_safe(rows: &[(f64, f64, f64)]) {
     }
 }
 
+/// Waits until `journal` holds `n` tool-state lines, or `limit` has passed.
+fn wait_for_poses(journal: &Path, n: usize, limit: Duration) {
+    let end = Instant::now() + limit;
+    while Instant::now() < end {
+        let poses = std::fs::read_to_string(journal)
+            .map(|t| t.lines().filter(|l| l.starts_with("{\"k\":\"pose\"")).count())
+            .unwrap_or(0);
+        if poses >= n {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
 /// The journal replays bit for bit (to its end, or to its last mark after a crash).
 fn assert_replays(journal: &Path) -> Journal {
     let j = Journal::read(journal).unwrap();
@@ -153,7 +167,10 @@ fn core_frozen_and_resumed_fades_the_force_and_recovers() {
     let mut core = serve(&dir, &s, "7", &journal);
     let log = dir.join("force.csv");
     let mut h = haptic(&s, &slow_stroke(&dir), "5", &log);
-    std::thread::sleep(Duration::from_millis(1800));
+    // Freeze the core only once it serves the haptic process (its journal, flushed every
+    // 0.1 s, holds tool states): on a loaded machine a fixed delay could freeze it before
+    // its first force model, and then no model could go stale.
+    wait_for_poses(&journal, 1000, Duration::from_secs(20));
     signal(&core, "STOP");
     std::thread::sleep(Duration::from_millis(800));
     signal(&core, "CONT");
