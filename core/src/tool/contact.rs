@@ -16,7 +16,8 @@
 //!   force (the tissue yields there), its stiffness their tangent stiffness.
 //!
 //! Fixed nodes are never displaced. Volumes go through [`ToolContact::step_volume`]
-//! (`contact/volume.rs`): the cut query over the tets, the push over the boundary.
+//! (`contact/volume.rs`): the cut query over the tets, the push over the boundary and
+//! the tets an embedded edge sweeps.
 
 use glam::{Mat3, Vec3};
 

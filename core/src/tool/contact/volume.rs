@@ -1,14 +1,20 @@
 //! Contact response against a tetrahedral volume: the cut query runs over the tets, the
-//! push over the boundary triangles.
+//! push over the boundary triangles and, for an edge inside the tissue, over the tets.
 //!
 //! Per active edge and step, [`ToolContact::step_volume`] sweeps the edge against the
 //! tet BVH (skipping the volume cutter's excluded features). Tet hits decide contact the
 //! way triangle hits do for a surface: an edge allowed to cut (direction, breaking force,
 //! the tool's own gate) with tet hits hands them to the volume cutter; any other edge
 //! pushes the boundary triangles it sweeps (`obj.triangles()` holds a volume's boundary)
-//! with the surface's push ([`super::push_edge`]), and its contact force and stiffness
-//! are the spring reaction on the nodes it holds. A boundary triangle edge is a tet edge,
-//! so an edge that touches the boundary always has tet hits.
+//! with the surface's push ([`super::push_edge`]), then the tet edges its sweep crosses
+//! (the hits the cutter would get): an edge embedded in the tissue (it has cut in, or was
+//! pushed in) meets no boundary as it moves sideways, and would otherwise pass through
+//! the tets without cutting and without force. Each crossed tet edge is translated along
+//! the motion until its crossing lies `margin` ahead of the edge, re-queried until out
+//! of collision; the moved nodes ahead of the edge are held. Its contact force and
+//! stiffness are the spring reaction on the nodes it holds, capped at the breaking force
+//! as for a surface. A boundary triangle edge is a tet edge, so an edge that touches the
+//! boundary always has tet hits.
 //!
 //! A push that cannot get the edge out of collision (a fixed node in the way) while the
 //! edge may cut and its reaction has reached the breaking force cuts in the same step
@@ -21,9 +27,13 @@
 
 use glam::{Mat3, Vec3};
 
-use super::{ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, push_edge, spring_reaction};
+use super::{
+    ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, distance_to_segment, push_edge,
+    shadow_point, spring_reaction,
+};
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
 use crate::mesh::DeformableObject;
+use crate::mesh::geometry::TET_EDGES;
 use crate::tool::model::{Tool, ToolKind, WorldEdge};
 
 /// Scratch of the tet queries: one workspace per active edge, the hits, and where each
@@ -37,6 +47,8 @@ pub(super) struct VolumeScratch {
     push_from: Vec<Option<WorldEdge>>,
     /// Distance from `push_from` (midpoints) up to which cutting steps sweep from there.
     catch_up_to: Vec<f32>,
+    /// Per node to displace by an embedded push, how far along the motion.
+    shift: Vec<(u32, f32)>,
 }
 
 impl VolumeScratch {
@@ -61,6 +73,109 @@ impl VolumeScratch {
             ),
             None => self.hits.clear(),
         }
+    }
+
+    /// The push of edge `i` inside the tissue: the tet edges its sweep crosses (the
+    /// cutter's hits, skipping `excluded`) are moved along the push direction until
+    /// their crossing lies `margin` ahead of the edge at t (both ends translated by the
+    /// same distance, the largest any crossed edge asks of a node), re-queried up to
+    /// `push_iterations` times until out of collision. Fixed nodes stay. The moved nodes
+    /// ahead of the edge and within `reach` of it are held. Returns (displacements,
+    /// still in collision); `moved` ends with every node displaced. Both BVHs are
+    /// refitted to the moved nodes before each re-query and at the end.
+    #[allow(clippy::too_many_arguments)]
+    fn push_embedded(
+        &mut self,
+        i: usize,
+        state: &mut EdgeState,
+        (e0, e1): (&WorldEdge, &WorldEdge),
+        obj: &mut DeformableObject,
+        (boundary, tets): (&mut Bvh<Aabb>, &mut Bvh<Aabb>),
+        excluded: &ExcludedFeatures,
+        params: &ContactParameters,
+        moved: &mut Vec<u32>,
+        full_refit: bool,
+    ) -> (usize, bool) {
+        moved.clear();
+        let m = state.push_dir;
+        if m == Vec3::ZERO || obj.tets().is_none() {
+            return (0, false);
+        }
+        let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
+        let behind_start = |x: Vec3| (x - shadow_point(e0.a, e0.b, m, x)).dot(m) < -params.margin;
+        let mut unresolved = false;
+        for iter in 0..=params.push_iterations {
+            // The first pass takes the step's own hits (found before any push moved a
+            // node: each is an edge the blade would pass); a re-query also finds the
+            // edges of the tets the blade sits in, stretched from a node left behind
+            // its start to a node pushed ahead: those it does not pass.
+            if iter > 0 {
+                self.query(i, tets, obj, excluded, &sweep);
+            }
+            let Some(set) = obj.tets() else { break };
+            let x = obj.nodes().positions();
+            self.shift.clear();
+            for h in &self.hits {
+                let SweptHit::Edge {
+                    primitive,
+                    local_edge,
+                    crossing,
+                } = *h
+                else {
+                    continue;
+                };
+                let t = set.get(primitive as usize);
+                let [a, b] = TET_EDGES[local_edge as usize].map(|k| t[k]);
+                let (pa, pb) = (x[a as usize], x[b as usize]);
+                if iter > 0 && (behind_start(pa) || behind_start(pb)) {
+                    continue;
+                }
+                let c = pa.lerp(pb, crossing.t);
+                let d = (shadow_point(e1.a, e1.b, m, c) - c).dot(m) + params.margin;
+                if d.is_nan() || d <= 0.0 {
+                    continue;
+                }
+                self.shift.push((a, d));
+                self.shift.push((b, d));
+            }
+            if self.shift.is_empty() {
+                break;
+            }
+            if iter == params.push_iterations {
+                unresolved = true;
+                break;
+            }
+            // The largest shift per node.
+            self.shift
+                .sort_unstable_by(|p, q| p.0.cmp(&q.0).then(q.1.total_cmp(&p.1)));
+            self.shift.dedup_by_key(|s| s.0);
+            let fitted = moved.len();
+            for &(n, d) in &self.shift {
+                if obj.nodes().inv_masses()[n as usize] == 0.0 {
+                    continue;
+                }
+                let to = obj.nodes().positions()[n as usize] + m * d;
+                // A tool at absurd (finite) coordinates must not push a node to inf/NaN.
+                if to.is_finite() {
+                    obj.nodes_mut().positions_mut()[n as usize] = to;
+                    moved.push(n);
+                }
+            }
+            if moved.len() == fitted {
+                unresolved = true;
+                break;
+            }
+            refit_moved(obj, (boundary, tets), &moved[fitted..], full_refit);
+        }
+        let x = obj.nodes().positions();
+        for &n in moved.iter() {
+            let p = x[n as usize];
+            let ahead = (p - shadow_point(e1.a, e1.b, m, p)).dot(m) >= 0.0;
+            if ahead && distance_to_segment(e1.a, e1.b, p) <= params.reach && !state.held.contains(&n) {
+                state.held.push(n);
+            }
+        }
+        (moved.len(), unresolved)
     }
 
     /// Edge `i` cuts this step, ending at `e1`, after being in `mode_before`: the sweep
@@ -99,7 +214,8 @@ impl ToolContact {
     /// From the step an edge turns from pushing to cutting until it has moved
     /// `params.reach` further, its tet query sweeps from where the push began: the tet
     /// edges it crossed while pushing were not cut then, and the pushed nodes, let go,
-    /// may slip back behind it.
+    /// may slip back behind it. A pushing edge inside the tissue pushes the tet edges
+    /// it sweeps (see the module docs), so it never passes a tet unresisted.
     #[allow(clippy::too_many_arguments)]
     pub fn step_volume(
         &mut self,
@@ -190,6 +306,22 @@ impl ToolContact {
                     tets.refit_nodes(&self.moved, obj.nodes().positions(), tet_set);
                 }
             }
+            // An edge embedded in the tissue meets no boundary: push the tet edges its
+            // sweep crosses (the hits the cutter would get) out of the sweep.
+            let (embedded, stuck) = self.volume.push_embedded(
+                i,
+                state,
+                (&e0, &e1),
+                obj,
+                (boundary, tets),
+                tet_excluded,
+                params,
+                &mut self.moved,
+                self.full_refit,
+            );
+            out.displaced += embedded;
+            out.unresolved += (stuck && !unresolved) as usize;
+            let (displaced, unresolved) = (displaced + embedded, unresolved || stuck);
             spring_reaction(state, obj);
             if displaced > 0 || !state.held.is_empty() {
                 self.volume.push_from[i].get_or_insert(e0);
@@ -215,6 +347,25 @@ impl ToolContact {
             };
         }
         out
+    }
+}
+
+/// Refits both BVHs of a volume after only `nodes` moved (every node of a boundary
+/// triangle is a tet node), or whole under `full_refit` (the reference).
+fn refit_moved(
+    obj: &DeformableObject,
+    (boundary, tets): (&mut Bvh<Aabb>, &mut Bvh<Aabb>),
+    nodes: &[u32],
+    full_refit: bool,
+) {
+    let Some(set) = obj.tets() else { return };
+    let x = obj.nodes().positions();
+    if full_refit {
+        tets.refit(x, set, None);
+        boundary.refit(x, obj.triangles(), None);
+    } else {
+        tets.refit_nodes(nodes, x, set);
+        boundary.refit_nodes(nodes, x, obj.triangles());
     }
 }
 
@@ -407,5 +558,158 @@ mod tests {
         assert!(cut > 0, "cut {cut}");
         obj.assert_well_formed();
         check_conforming_volume(&obj).unwrap();
+    }
+
+    /// A scalpel against a block, stepped pose by pose, as the simulation does without
+    /// dynamics (the BVHs rebuilt after every re-mesh).
+    struct Run {
+        obj: DeformableObject,
+        tool: Tool,
+        contact: ToolContact,
+        cutter: VolumeCutter,
+        tets: Bvh<Aabb>,
+        boundary: Bvh<Aabb>,
+        params: ContactParameters,
+    }
+
+    impl Run {
+        fn new(obj: DeformableObject) -> Self {
+            let tets = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
+            let boundary = Bvh::build_triangles(obj.nodes().positions(), obj.triangles());
+            Self {
+                params: ContactParameters::for_object(&obj),
+                obj,
+                tool: Tool::scalpel(1.6),
+                contact: ToolContact::new(),
+                cutter: VolumeCutter::new(CutParameters::default()),
+                tets,
+                boundary,
+            }
+        }
+
+        fn step(&mut self, position: Vec3, orientation: Quat) -> ContactStep {
+            let pose = ToolPose {
+                position,
+                orientation,
+                jaw: 0.0,
+            };
+            self.tool.set_pose(pose, 1e-3);
+            let mut hits = Vec::new();
+            let s = self.contact.step_volume(
+                &self.tool,
+                &mut self.obj,
+                &mut self.boundary,
+                &mut self.tets,
+                self.cutter.excluded(),
+                &self.params,
+                &mut hits,
+            );
+            assert_eq!(s.cut_hits, hits.len());
+            let out = self.cutter.step(&mut self.obj, &hits, Vec3::ZERO);
+            patch(&mut self.tets, &mut self.boundary, &self.obj, &out);
+            s
+        }
+
+        /// Moves the blade (tip at z = −0.3, through the whole block) from `from` to `to`.
+        fn stroke(&mut self, from: Vec3, to: Vec3, steps: usize, orientation: Quat) -> Vec<ContactStep> {
+            (1..=steps)
+                .map(|i| self.step(from.lerp(to, i as f32 / steps as f32), orientation))
+                .collect()
+        }
+
+        fn finish(&mut self) {
+            let out = self.cutter.finish(&mut self.obj);
+            patch(&mut self.tets, &mut self.boundary, &self.obj, &out);
+        }
+    }
+
+    const BREAKING: f32 = 0.5;
+    const ENTRY: Vec3 = Vec3::new(-0.1, 0.53, 1.3);
+    const INSIDE: Vec3 = Vec3::new(0.47, 0.53, 1.3);
+
+    /// A block cut along +x from outside to its middle: the blade is embedded.
+    fn embedded() -> Run {
+        let mut run = Run::new(block(BREAKING));
+        let steps = run.stroke(ENTRY, INSIDE, 30, Quat::IDENTITY);
+        assert!(steps.iter().any(|s| s.cutting_edges > 0), "the blade cuts in");
+        assert_eq!(run.contact.mode(0), EdgeMode::Cut);
+        run
+    }
+
+    #[test]
+    fn an_embedded_scalpel_moved_sideways_pushes_the_tets_ahead_and_cuts_nothing() {
+        // The reference: withdrawn right after cutting in.
+        let mut reference = embedded();
+        reference.finish();
+        let cut_in = reference.cutter.counters().primitives_cut;
+
+        let mut run = embedded();
+        let (m0, v0) = (run.obj.total_mass(), run.obj.rest_measure());
+        let before = run.obj.nodes().positions().to_vec();
+        // Sideways (+y) by one and a half tet edges; the cutting direction stays +x.
+        let to = INSIDE + Vec3::new(0.0, 0.3, 0.0);
+        let steps = run.stroke(INSIDE, to, 30, Quat::IDENTITY);
+        for (i, s) in steps.iter().enumerate() {
+            assert_eq!((s.cutting_edges, s.cut_hits), (0, 0), "step {i} cuts");
+        }
+        let pushing = steps.iter().filter(|s| s.pushing_edges > 0).count();
+        assert!(pushing >= 25, "pushing steps {pushing}");
+        // The force opposes the motion, never above the breaking force.
+        let f = run.contact.edge_force(0);
+        assert!(f.y < 0.0 && f.length() <= BREAKING * (1.0 + 1e-5), "force {f}");
+        assert!(f.y.abs() > 0.5 * f.length(), "force {f}");
+        // The tissue ahead went along: every node the blade now touches or passed was
+        // moved +y (and x, z stayed).
+        let p = run.obj.nodes().positions();
+        let ahead = (0..before.len())
+            .filter(|&n| p[n] != before[n])
+            .inspect(|&n| {
+                let d = p[n] - before[n];
+                assert!(
+                    d.y > 0.0 && d.x.abs() < 1e-5 && d.z.abs() < 1e-5,
+                    "node {n} moved {d}"
+                );
+            })
+            .count();
+        assert!(ahead > 10, "moved nodes {ahead}");
+        // Nothing was passed: every node that lay in the blade's path (rest y between
+        // the start and the end, within a grid spacing of its plane) is now ahead of it.
+        let r = run.obj.nodes().rest_positions();
+        let in_path: Vec<usize> = (0..before.len())
+            .filter(|&n| (r[n].x - INSIDE.x).abs() < 0.15 && r[n].y > INSIDE.y && r[n].y < to.y)
+            .collect();
+        assert!(in_path.len() >= 10, "{}", in_path.len());
+        for &n in &in_path {
+            assert!(p[n].y > to.y, "node {n} at {} passed (rest {})", p[n], r[n]);
+        }
+        // Withdrawn: only what the blade had cut into is re-meshed.
+        run.finish();
+        assert_eq!(run.cutter.counters().primitives_cut, cut_in);
+        run.obj.assert_well_formed();
+        check_conforming_volume(&run.obj).unwrap();
+        assert!(((run.obj.total_mass() - m0) / m0).abs() < 1e-5);
+        assert!(((run.obj.rest_measure() - v0) / v0).abs() < 1e-5);
+    }
+
+    #[test]
+    fn an_embedded_scalpel_moved_along_its_cutting_direction_still_cuts() {
+        let mut reference = embedded();
+        reference.finish();
+        let cut_in = reference.cutter.counters().primitives_cut;
+        let mut run = embedded();
+        let m0 = run.obj.total_mass();
+        // The same sideways stroke with the blade turned about its own axis (the edge
+        // does not move) so that it cuts along +y.
+        let turned = Quat::from_rotation_z(std::f32::consts::FRAC_PI_2);
+        let to = INSIDE + Vec3::new(0.0, 0.3, 0.0);
+        let steps = run.stroke(INSIDE, to, 30, turned);
+        let cutting = steps.iter().filter(|s| s.cutting_edges > 0).count();
+        assert!(cutting >= 25, "cutting steps {cutting}");
+        assert!(steps.iter().all(|s| s.displaced == 0));
+        run.finish();
+        assert!(run.cutter.counters().primitives_cut > cut_in);
+        run.obj.assert_well_formed();
+        check_conforming_volume(&run.obj).unwrap();
+        assert!(((run.obj.total_mass() - m0) / m0).abs() < 1e-5);
     }
 }
