@@ -1,7 +1,12 @@
-//! `incise cut`: cut a surface offline with a scripted scalpel stroke.
+//! `incise cut`: cut a mesh offline with a scripted tool stroke.
 //!
-//! `incise cut --mesh FILE --tool scalpel --path STROKE.csv [--kind surface|layered]
-//! [--out FILE] [--json FILE] [--epsilon E] [--blade-length L] [--layer-thickness H]`
+//! `incise cut --mesh FILE --tool scalpel|scissors|loop --path STROKE.csv
+//! [--kind surface|layered|volume] [--out FILE] [--json FILE] [--epsilon E]
+//! [--blade-length L] [--layer-thickness H]`
+//!
+//! A scalpel is played here ([`run_volume`] for a volume); scissors and a loop, for
+//! every kind, go through the simulation (`incise_tools::sim::Simulation`, as in
+//! `incise run`) with `run::cut_with_tool`.
 //!
 //! The stroke CSV has the header `t,px,py,pz,qx,qy,qz,qw,jaw` (seconds; mesh units; unit
 //! quaternion x, y, z, w; jaw in radians, ignored by a scalpel). The scalpel's active
@@ -39,7 +44,8 @@ pub enum Kind {
 /// Arguments of `incise cut`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Surface mesh to cut (OBJ).
+    /// Mesh to cut: a surface (OBJ, …) or, with `--kind volume`, tetrahedra (`.msh`,
+    /// `.node`/`.ele`, `.vtu`).
     #[arg(long)]
     pub mesh: PathBuf,
     /// Tool: `scalpel`, `scissors` (jaw from the stroke's `jaw` column) or `loop` (a
@@ -49,7 +55,7 @@ pub struct Args {
     /// Stroke CSV: `t,px,py,pz,qx,qy,qz,qw,jaw`.
     #[arg(long)]
     pub path: PathBuf,
-    /// Cut as a single surface or a layered surface.
+    /// Cut as a single surface, a layered surface or a tetrahedral volume.
     #[arg(long, value_enum, default_value_t = Kind::Surface)]
     pub kind: Kind,
     /// Write the cut mesh here (OBJ).
@@ -193,12 +199,20 @@ fn ms(t: Instant) -> f64 {
 pub fn run(args: Args) -> Result<(), Failure> {
     let total = Instant::now();
     if args.tool != "scalpel" {
-        // Scissors and loop: multi-edge tools, through the simulation (`incise run`).
+        // Scissors and loop: multi-edge tools, through the simulation (`incise run`), for
+        // every kind (a volume's tet hits go to its volume cutter there).
         return super::run::cut_with_tool(
             &args.mesh,
             &args.tool,
             &args.path,
-            (args.kind == Kind::Layered, args.layer_thickness),
+            (
+                match args.kind {
+                    Kind::Surface => "surface",
+                    Kind::Layered => "layered",
+                    Kind::Volume => "volume",
+                },
+                args.layer_thickness,
+            ),
             args.blade_length,
             args.epsilon,
             args.out.as_deref(),

@@ -287,15 +287,17 @@ fn finish_outputs(
     Ok(())
 }
 
-/// `incise cut --tool scissors|loop`: the mesh as a one-object scene (no dynamics, a
-/// material that parts on contact), the tool of that kind following the stroke; writes the mesh (`--out`), the render
+/// `incise cut --tool scissors|loop`: the mesh as a one-object scene of `kind`
+/// (`surface`, `layered` or `volume`; no dynamics, a material that parts on contact),
+/// the tool of that kind following the stroke, through [`Simulation`] as `incise run`
+/// (a volume: tet hits to its volume cutter); writes the mesh (`--out`), the render
 /// (`--render`) and the JSON report (`--json`, the keys of `incise run`'s report).
 #[allow(clippy::too_many_arguments)]
 pub fn cut_with_tool(
     mesh: &Path,
     tool: &str,
     stroke: &Path,
-    (layered, layer_thickness): (bool, Option<f32>),
+    (kind, layer_thickness): (&str, Option<f32>),
     blade_length: Option<f32>,
     epsilon: f32,
     out: Option<&Path>,
@@ -309,11 +311,20 @@ pub fn cut_with_tool(
         )));
     }
     let data = incise_core::io::read_mesh(mesh).map_err(Failure::input)?;
-    if matches!(data, MeshData::Volume(_)) {
-        return Err(Failure::input(anyhow!(
-            "{}: a volume mesh; --tool {tool} cuts surfaces",
-            mesh.display()
-        )));
+    match (&data, kind == "volume") {
+        (MeshData::Volume(_), false) => {
+            return Err(Failure::input(anyhow!(
+                "{}: a volume mesh; cut it with --kind volume",
+                mesh.display()
+            )));
+        }
+        (MeshData::Surface(_), true) => {
+            return Err(Failure::input(anyhow!(
+                "{}: a surface mesh; --kind volume needs tetrahedra (.msh, .node/.ele, .vtu)",
+                mesh.display()
+            )));
+        }
+        _ => {}
     }
     let p = data.positions();
     let (lo, hi) = p
@@ -328,7 +339,6 @@ pub fn cut_with_tool(
             "--blade-length must be > 0, got {length}"
         )));
     }
-    let kind = if layered { "layered" } else { "surface" };
     let thickness = Some(layer_thickness.unwrap_or(0.01 * diag));
     // Like the scalpel branch of `incise cut`, a geometric cut: the tissue parts on
     // contact (breaking force 0); scissors still cut only while closing.
@@ -337,7 +347,7 @@ pub fn cut_with_tool(
         ..SpringMaterial::default()
     };
     let obj = build_object(data, kind, 1.0, material, thickness, true)
-        .with_context(|| format!("{}: not a valid surface", mesh.display()))
+        .with_context(|| format!("{}: not a valid {kind}", mesh.display()))
         .map_err(Failure::input)?;
     let mut scene = Scene::new(
         Default::default(),
@@ -386,7 +396,7 @@ pub fn cut_with_tool(
         c.primitives_created,
         c.skipped_cases(),
         before[0].1,
-        components(&sim.scene().objects()[0])
+        object_components(&sim.scene().objects()[0])
     );
     if !sound {
         return Err(Failure::property(anyhow!("the cut object is not well formed")));
