@@ -682,6 +682,22 @@ mod tests {
         for &n in &in_path {
             assert!(p[n].y > to.y, "node {n} at {} passed (rest {})", p[n], r[n]);
         }
+        let inverted = run
+            .obj
+            .tets()
+            .unwrap()
+            .iter()
+            .filter(|(_, t)| {
+                let [a, b, c, d] = t.map(|n| p[n as usize]);
+                (b - a).dot((c - a).cross(d - a)) <= 0.0
+            })
+            .count();
+        // Without dynamics between the steps the tets the blade compresses ahead of it
+        // flatten: 50 of 995 end inverted here (none before the sideways stroke).
+        assert!(
+            inverted * 10 < run.obj.tets().unwrap().len(),
+            "{inverted} inverted"
+        );
         // Withdrawn: only what the blade had cut into is re-meshed.
         run.finish();
         assert_eq!(run.cutter.counters().primitives_cut, cut_in);
