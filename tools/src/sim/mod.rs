@@ -12,8 +12,9 @@
 //! Every kind of object is cut and pushed. A surface or layered surface has one BVH over
 //! its triangles (cut and push queries) and a [`incise_core::cut::SurfaceCutter`]; a
 //! volume has a BVH over its tets (the cut query, skipping the volume cutter's excluded
-//! features), a second BVH over its boundary triangles (the push query; rebuilt when a
-//! cut changes the boundary) and a [`incise_core::cut::VolumeCutter`], both cutters
+//! features; an edge embedded in the tissue also pushes the tet edges it sweeps), a
+//! second BVH over its boundary triangles (the push query; rebuilt when a cut changes
+//! the boundary) and a [`incise_core::cut::VolumeCutter`], both cutters
 //! behind [`ObjectCutter`]. `incise cut`, `incise run`,
 //! `incise serve` and `incise demo` all drive this one type. Tools come from the scene's
 //! `[[tools]]` ([`build_tool`]); see `docs/tools.md`.
