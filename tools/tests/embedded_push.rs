@@ -1,7 +1,7 @@
 //! A blade embedded in a volume, in the simulation with dynamics: a scalpel cut into a
-//! tet block and then moved sideways pushes the tissue ahead of it (the force opposes
-//! the motion, at most the breaking force) and cuts nothing; the block stays well
-//! formed and conforming, mass conserved.
+//! tet block and then moved sideways pushes the tissue ahead of it (the interior nodes
+//! in its path are carried along, the force opposes the motion, at most the breaking
+//! force) and cuts nothing; the block stays well formed and conforming, mass conserved.
 
 use std::path::PathBuf;
 
@@ -68,8 +68,13 @@ fn an_embedded_scalpel_moved_sideways_pushes_and_cuts_nothing_under_dynamics() {
     let hits_in = sim.tool_stats(id).unwrap().cut_hits;
     assert!(hits_in > 0);
     // Then sideways (+y) by almost two tet edges in 0.3 s.
-    let side = stroke(&mut sim, id, inside, inside + Vec3::new(0.0, 0.3, 0.0), 300);
-    assert_eq!(sim.tool_stats(id).unwrap().cut_hits, hits_in, "the sideways stroke cut");
+    let to = inside + Vec3::new(0.0, 0.3, 0.0);
+    let side = stroke(&mut sim, id, inside, to, 300);
+    assert_eq!(
+        sim.tool_stats(id).unwrap().cut_hits,
+        hits_in,
+        "the sideways stroke cut"
+    );
     assert!(side.iter().all(|s| s.1 != EdgeMode::Cut));
     let pushing = side.iter().filter(|s| s.1 == EdgeMode::Push).count();
     assert!(pushing >= 270, "pushing in {pushing} of 300 steps");
@@ -83,6 +88,20 @@ fn an_embedded_scalpel_moved_sideways_pushes_and_cuts_nothing_under_dynamics() {
     }
     let o = &sim.scene().objects()[0];
     let x = o.nodes().positions();
+    // The interior nodes near the blade's path (under the top face, above its tip: the
+    // boundary push alone never sees them) were carried along: the dynamics pulls the
+    // held nodes back between the steps, but they follow the blade. Measured: a mean
+    // 0.089 along +y, against 0.033 when only the boundary is pushed.
+    let r = o.nodes().rest_positions();
+    let in_path: Vec<usize> = (0..r.len())
+        .filter(|&n| {
+            let p = r[n];
+            (p.x - inside.x).abs() < 0.15 && p.y > inside.y && p.y < to.y - 0.05 && p.z > 0.55 && p.z < 0.95
+        })
+        .collect();
+    assert!(in_path.len() >= 4, "{}", in_path.len());
+    let dy = in_path.iter().map(|&n| x[n].y - r[n].y).sum::<f32>() / in_path.len() as f32;
+    assert!(dy > 0.06, "the tissue in the path moved {dy} on average");
     let inverted = o
         .tets()
         .unwrap()
@@ -92,7 +111,10 @@ fn an_embedded_scalpel_moved_sideways_pushes_and_cuts_nothing_under_dynamics() {
             (b - a).dot((c - a).cross(d - a)) <= 0.0
         })
         .count();
-    println!("inverted tets after the sideways stroke: {inverted} of {}", o.tets().unwrap().len());
+    println!(
+        "inverted tets after the sideways stroke: {inverted} of {}",
+        o.tets().unwrap().len()
+    );
     sim.finish();
     let o = &sim.scene().objects()[0];
     o.assert_well_formed();
