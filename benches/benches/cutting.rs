@@ -364,7 +364,7 @@ fn deep_liver_cut_with(
     eps: f32,
     clamp_only: bool,
 ) -> (VolumeCutter, Duration) {
-    use incise_core::collision::{Aabb, Bvh, Primitives, SweptEdge, SweptQueryWorkspace, swept_hits};
+    use incise_core::collision::{Aabb, Bvh, SweptEdge, SweptQueryWorkspace, swept_hits};
     let mut bvh: Bvh<Aabb> = Bvh::build_tets(obj.nodes().positions(), obj.tets().unwrap());
     let mut c = VolumeCutter::new(CutParameters {
         snap_epsilon: eps,
@@ -398,27 +398,8 @@ fn deep_liver_cut_with(
             c.finish(obj)
         };
         let t = std::time::Instant::now();
-        let tets = obj.tets().unwrap();
-        let p = obj.nodes().positions();
-        let mut slots: Vec<usize> = out
-            .removed_tets
-            .iter()
-            .chain(&out.inserted_tets)
-            .copied()
-            .collect();
-        slots.sort_unstable();
-        slots.dedup();
-        for &s in &slots {
-            bvh.remove(s as u32);
-        }
-        for &s in &slots {
-            if tets.is_alive(s) {
-                bvh.insert(s as u32, tets.bounds::<Aabb>(s, p));
-            }
-        }
-        if !slots.is_empty() {
-            bvh.finish_update(p, tets);
-        }
+        let slots = out.removed_tets.iter().chain(&out.inserted_tets).copied();
+        bvh.replace_leaves(slots, obj.nodes().positions(), obj.tets().unwrap());
         bvh_time += t.elapsed();
     }
     (c, bvh_time)

@@ -271,6 +271,52 @@ impl<B: BoundingVolume> Bvh<B> {
         top.dirty.clear();
     }
 
+    /// Replaces the leaves of re-meshed primitives and ends the update (what a cut step
+    /// does to its BVH): every slot in `slots` (any order, repeats allowed) loses its leaf,
+    /// each one `prims` holds alive gets a new leaf bounded at `positions` (removals first,
+    /// so the insertions start where they left the tree), then [`Self::finish_update`].
+    /// Nothing is done when `slots` is empty (`rebuilt: false`, no quality measured).
+    ///
+    /// # Examples
+    /// ```
+    /// use incise_core::collision::Bvh;
+    /// use incise_core::mesh::{ElementFlags, TetSet};
+    /// use incise_core::scene::procedural;
+    /// let m = procedural::tet_block(2, 1.0);
+    /// let mut tets = TetSet::from_elements(m.tets.clone());
+    /// let mut bvh: Bvh = Bvh::build_tets(&m.positions, &tets);
+    /// tets.remove(3);
+    /// let new = tets.insert(m.tets[3], ElementFlags::CUT_CREATED);
+    /// bvh.replace_leaves([3, new], &m.positions, &tets);
+    /// bvh.assert_well_formed(&m.positions, &tets);
+    /// ```
+    pub fn replace_leaves<P: Primitives>(
+        &mut self,
+        slots: impl IntoIterator<Item = usize>,
+        positions: &[Vec3],
+        prims: &P,
+    ) -> BvhUpdate {
+        // Slots past u32 cannot have a leaf (`insert` refuses them too).
+        let mut slots: Vec<u32> = slots.into_iter().filter_map(|s| u32::try_from(s).ok()).collect();
+        if slots.is_empty() {
+            return BvhUpdate {
+                rebuilt: false,
+                quality_ratio: None,
+            };
+        }
+        slots.sort_unstable();
+        slots.dedup();
+        for &s in &slots {
+            self.remove(s);
+        }
+        for &s in &slots {
+            if prims.is_alive(s as usize) {
+                self.insert(s, prims.bounds::<B>(s as usize, positions));
+            }
+        }
+        self.finish_update(positions, prims)
+    }
+
     /// Ends a batch of [`Self::remove`] / [`Self::insert`] calls (the end of a cut): tightens
     /// the bounds along the touched paths, and, when enough mutations accumulated since the
     /// last check (`max(32, leaves / 64)`), measures the SAH cost and rebuilds if it exceeds

@@ -518,7 +518,6 @@ mod refit_tests {
     use glam::{Quat, Vec3};
 
     use super::*;
-    use crate::collision::Primitives;
     use crate::cut::{CutParameters, SurfaceCutter};
     use crate::mesh::{SpringMaterial, SurfaceBuilder, VolumeBuilder};
     use crate::scene::procedural;
@@ -597,16 +596,8 @@ mod refit_tests {
                 .collect();
             slots.sort_unstable();
             slots.dedup();
-            for &s in &slots {
-                self.bvh.remove(s as u32);
-            }
             let (tris, x) = (self.obj.triangles(), self.obj.nodes().positions());
-            for &s in &slots {
-                if tris.is_alive(s) {
-                    self.bvh.insert(s as u32, tris.bounds::<Aabb>(s, x));
-                }
-            }
-            self.bvh.finish_update(x, tris);
+            self.bvh.replace_leaves(slots.iter().copied(), x, tris);
             (s, slots.len())
         }
     }

@@ -437,7 +437,7 @@ pub struct VolumeReport {
 /// every re-mesh), checks every invariant and writes the object (VTU flags the created
 /// tets and the cut faces).
 pub fn run_volume(args: &Args) -> Result<(), Failure> {
-    use incise_core::collision::{Aabb, Bvh, Primitives, SweptEdge, SweptQueryWorkspace, swept_hits};
+    use incise_core::collision::{Aabb, Bvh, SweptEdge, SweptQueryWorkspace, swept_hits};
     use incise_core::cut::volume::{
         VolumeCutter, check_conforming_volume, created_tet_quality, volume_components,
     };
@@ -492,24 +492,8 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
             return;
         }
         let tets = obj.tets().expect("a volume");
-        let p = obj.nodes().positions();
-        let mut slots: Vec<usize> = out
-            .removed_tets
-            .iter()
-            .chain(&out.inserted_tets)
-            .copied()
-            .collect();
-        slots.sort_unstable();
-        slots.dedup();
-        for &s in &slots {
-            bvh.remove(s as u32);
-        }
-        for &s in &slots {
-            if tets.is_alive(s) {
-                bvh.insert(s as u32, tets.bounds::<Aabb>(s, p));
-            }
-        }
-        bvh.finish_update(p, tets);
+        let slots = out.removed_tets.iter().chain(&out.inserted_tets).copied();
+        bvh.replace_leaves(slots, obj.nodes().positions(), tets);
     };
     for w in stroke.windows(2) {
         let (a, b) = (w[0], w[1]);

@@ -25,7 +25,7 @@ use std::time::Instant;
 
 use anyhow::{Context, bail};
 use glam::{Mat3, Quat, Vec3};
-use incise_core::collision::{Aabb, Bvh, ExcludedFeatures, Primitives, SweptHit};
+use incise_core::collision::{Aabb, Bvh, ExcludedFeatures, SweptHit};
 use incise_core::cut::{CutCounters, CutHit, CutOutcome, CutParameters, ObjectCutter};
 use incise_core::dynamics::Integrator;
 use incise_core::mesh::ObjectKind;
@@ -671,26 +671,13 @@ fn patch_bvh(bvh: &mut Bvh<Aabb>, obj: &incise_core::mesh::DeformableObject, out
     {
         return;
     }
-    let tris = obj.triangles();
-    let p = obj.nodes().positions();
-    let mut slots: Vec<usize> = out
+    let slots = out
         .removed_triangles
         .iter()
         .chain(&out.inserted_triangles)
         .chain(&out.modified_triangles)
-        .copied()
-        .collect();
-    slots.sort_unstable();
-    slots.dedup();
-    for &s in &slots {
-        bvh.remove(s as u32);
-    }
-    for &s in &slots {
-        if tris.is_alive(s) {
-            bvh.insert(s as u32, tris.bounds::<Aabb>(s, p));
-        }
-    }
-    bvh.finish_update(p, tris);
+        .copied();
+    bvh.replace_leaves(slots, obj.nodes().positions(), obj.triangles());
 }
 
 /// Patches a volume's BVHs after a re-mesh: the tet BVH leaf by leaf from the removed
@@ -707,23 +694,8 @@ fn patch_volume_bvhs(
     }
     let Some(tets) = obj.tets() else { return };
     let p = obj.nodes().positions();
-    let mut slots: Vec<usize> = out
-        .removed_tets
-        .iter()
-        .chain(&out.inserted_tets)
-        .copied()
-        .collect();
-    slots.sort_unstable();
-    slots.dedup();
-    for &s in &slots {
-        tets_bvh.remove(s as u32);
-    }
-    for &s in &slots {
-        if tets.is_alive(s) {
-            tets_bvh.insert(s as u32, tets.bounds::<Aabb>(s, p));
-        }
-    }
-    tets_bvh.finish_update(p, tets);
+    let slots = out.removed_tets.iter().chain(&out.inserted_tets).copied();
+    tets_bvh.replace_leaves(slots, p, tets);
     if out.boundary_patched {
         patch_bvh(boundary, obj, out);
     } else {

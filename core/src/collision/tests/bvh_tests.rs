@@ -934,3 +934,84 @@ fn the_refit_plan_survives_appended_nodes_and_takes_in_a_primitive_they_bring_in
         assert_eq!(t.bounds, want[s], "subtree {s} after the node came in range");
     }
 }
+
+#[test]
+fn replace_leaves_equals_removing_and_inserting_by_hand_and_answers_as_a_fresh_build() {
+    let m = procedural::tet_block(5, 1.0);
+    let mut tets = TetSet::from_elements(m.tets.clone());
+    let mut p = m.positions.clone();
+    let params = BvhParameters {
+        subtree_size: 100,
+        rebuild_ratio: 1.5,
+    };
+    let mut bvh: Bvh = Bvh::build(&p, &tets, params);
+    let mut by_hand = bvh.clone();
+    let mut rng = ChaCha8Rng::seed_from_u64(404);
+    let mut rebuilt = 0;
+    for cut in 0..30 {
+        // A re-mesh: some tets removed, some inserted (into freed slots or appended), the
+        // slots named with repeats and in any order, plus a slot no set holds.
+        let mut named = Vec::new();
+        for _ in 0..rng.random_range(0..8usize) {
+            let slot = rng.random_range(0..tets.slot_count());
+            if tets.remove(slot) {
+                named.push(slot);
+            }
+        }
+        for _ in 0..rng.random_range(0..8usize) {
+            let nodes = m.tets[rng.random_range(0..m.tets.len())];
+            named.push(tets.insert(nodes, ElementFlags::CUT_CREATED));
+        }
+        if let Some(&s) = named.first() {
+            named.push(s);
+        }
+        named.push(tets.slot_count() + 5);
+        named.reverse();
+        let up = bvh.replace_leaves(named.iter().copied(), &p, &tets);
+        // The same by hand (the five copies this replaced).
+        let mut slots = named.clone();
+        slots.sort_unstable();
+        slots.dedup();
+        for &s in &slots {
+            by_hand.remove(s as u32);
+        }
+        for &s in &slots {
+            if tets.is_alive(s) {
+                by_hand.insert(s as u32, tets.bounds(s, &p));
+            }
+        }
+        let want = by_hand.finish_update(&p, &tets);
+        assert_eq!(up, want, "cut {cut}");
+        assert!(bvh == by_hand, "cut {cut}");
+        rebuilt += up.rebuilt as usize;
+        bvh.assert_well_formed(&p, &tets);
+        // The dynamics step between two cuts.
+        for x in p.iter_mut() {
+            *x += rvec(&mut rng, Vec3::splat(-0.01), Vec3::splat(0.01));
+        }
+        bvh.refit(&p, &tets, None);
+        by_hand.refit(&p, &tets, None);
+        bvh.assert_well_formed(&p, &tets);
+        // Every query answers as a fresh build over the same tets does (and brute force).
+        let fresh: Bvh = Bvh::build(&p, &tets, params);
+        assert_eq!(bvh.leaf_count(), fresh.leaf_count());
+        let (mut ws, mut a, mut b) = (SweptQueryWorkspace::new(), Vec::new(), Vec::new());
+        let (lo, hi) = (Vec3::splat(-0.1), Vec3::splat(1.1));
+        for k in 0..20 {
+            let sweep = random_sweep(&mut rng, lo, hi, k);
+            let ex = ExcludedFeatures::new();
+            swept_hits(&bvh, &p, &tets, &ex, &sweep, &mut ws, &mut a);
+            swept_hits(&fresh, &p, &tets, &ex, &sweep, &mut ws, &mut b);
+            assert_eq!(sorted(a.clone()), sorted(b.clone()), "cut {cut} sweep {k}");
+        }
+        if cut % 10 == 0 {
+            check_against_brute_force(&bvh, &p, &tets, &ExcludedFeatures::new(), 500 + cut, 20);
+        }
+    }
+    assert!(rebuilt <= 30);
+    // No slots: nothing done, nothing measured.
+    let before = bvh.clone();
+    let up = bvh.replace_leaves(std::iter::empty(), &p, &tets);
+    assert!(!up.rebuilt && up.quality_ratio.is_none());
+    assert!(bvh == before);
+}
