@@ -78,7 +78,7 @@ impl Default for BvhParameters {
 }
 
 /// One binary tree: node columns indexed by node id.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default)]
 pub(crate) struct Tree<B> {
     pub bounds: Vec<B>,
     /// `[left, right]`, or `[LEAF | payload, INVALID]` for a leaf.
@@ -106,10 +106,30 @@ pub(crate) struct Tree<B> {
 /// (each node of the leaf once, for bounds that are the bound of their points' union),
 /// then the inner nodes in post-order (children before parents), with no branch on a
 /// node's kind. A cache of the tree's structure: it takes no part in equality.
+///
+/// Insertions and removals patch the plan instead of invalidating it: an entry of a freed
+/// node is disabled (its node set to `INVALID`), and the nodes whose bounds the sweeps may
+/// now get wrong are listed in `touched` (a leaf whose contents changed, the lowest node
+/// whose children changed). A refit runs the sweeps, then recomputes each touched leaf
+/// from its record and every touched node's path to the root, which gives the bits of a
+/// fresh plan (see `Tree::refit_subtree`). The plan is rebuilt once the subtree has been
+/// left alone for [`QUIET_REFITS`] refits, or when the patches grow past a share of it.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct RefitPlan {
-    /// Whether the plan matches the tree (cleared by every insertion and removal).
+    /// Whether the plan was built for the tree (cleared only when a slot it met was not
+    /// in the element set yet; insertions and removals patch it).
     pub valid: bool,
+    /// Some entry was disabled or some node touched since the plan was built.
+    pub patched: bool,
+    /// Refits since the last insertion or removal while patched.
+    pub quiet: u32,
+    /// Nodes to recompute after the sweeps (see the type's description); may repeat.
+    pub touched: Vec<u32>,
+    /// Per tree node: its entry, `LEAF | k` for `leaf_node[k]`, `i` for `inner[i]`, or
+    /// `INVALID` (nodes allocated since the plan was built).
+    pub entry_of: Vec<u32>,
+    /// Scratch points of a touched leaf.
+    pub points_scratch: Vec<u32>,
     /// Length of the positions the plan was built for (out-of-range nodes are left out).
     pub positions_len: usize,
     /// Some primitive was left out for a node out of range: more positions may bring it
@@ -129,10 +149,60 @@ pub(crate) struct RefitPlan {
     pub by_node_valid: bool,
 }
 
+/// Refits a patched plan waits without insertions or removals before it is rebuilt.
+pub(crate) const QUIET_REFITS: u32 = 8;
+
+impl RefitPlan {
+    /// `node`'s bounds (a leaf's from its record, an inner node's from its children) and
+    /// its ancestors' must be recomputed after the sweeps.
+    #[inline]
+    pub fn touch(&mut self, node: u32) {
+        if self.valid {
+            self.touched.push(node);
+            self.patched = true;
+            self.quiet = 0;
+        }
+    }
+
+    /// Disables `node`'s entry (it is being freed).
+    #[inline]
+    fn forget(&mut self, node: u32) {
+        let Some(e) = self.entry_of.get_mut(node as usize) else {
+            return;
+        };
+        let e = std::mem::replace(e, INVALID);
+        if e == INVALID {
+            return;
+        }
+        if e & LEAF != 0 {
+            self.leaf_node[(e & !LEAF) as usize] = INVALID;
+        } else {
+            self.inner[e as usize][0] = INVALID;
+        }
+        self.patched = true;
+        self.quiet = 0;
+    }
+}
+
 impl PartialEq for RefitPlan {
     /// A cache: two trees with the same nodes are equal whatever their plans.
     fn eq(&self, _: &Self) -> bool {
         true
+    }
+}
+
+impl<B: PartialEq> PartialEq for Tree<B> {
+    /// The nodes and their records; the post-order and the refit plan are caches of them
+    /// (a patched plan keeps an old post-order until it is rebuilt).
+    fn eq(&self, o: &Self) -> bool {
+        self.bounds == o.bounds
+            && self.children == o.children
+            && self.parents == o.parents
+            && self.leaves == o.leaves
+            && self.free_leaves == o.free_leaves
+            && self.free == o.free
+            && self.root == o.root
+            && self.dirty == o.dirty
     }
 }
 
@@ -193,6 +263,7 @@ impl<B: BoundingVolume> Tree<B> {
 
     /// Frees `node` (and its leaf record when `leaf` and it is a leaf).
     pub fn release(&mut self, node: u32, leaf: bool) {
+        self.plan.forget(node);
         let i = node as usize;
         if leaf && self.children[i][0] != INVALID && self.children[i][0] & LEAF != 0 {
             let id = self.children[i][0] & !LEAF;
@@ -367,6 +438,7 @@ impl<B: BoundingVolume> Bvh<B> {
                 + t.leaves.capacity() * size_of::<Leaf>()
                 + (t.plan.leaf_node.capacity() + t.plan.point_start.capacity() + t.plan.points.capacity()) * 4
                 + t.plan.inner.capacity() * 12
+                + (t.plan.entry_of.capacity() + t.plan.touched.capacity()) * 4
                 + (t.free.capacity() + t.free_leaves.capacity() + t.dirty.capacity()) * 4
         };
         tree(&self.top) + self.subtrees.iter().map(tree).sum::<usize>() + self.leaf_of.capacity() * 8

@@ -32,7 +32,6 @@ impl<B: BoundingVolume> Bvh<B> {
             INVALID
         };
         let t = &mut self.subtrees[s as usize];
-        t.plan.valid = false;
         let mut one = Leaf::EMPTY;
         one.slots[0] = slot;
         let held_by = if t.root == INVALID {
@@ -85,6 +84,8 @@ impl<B: BoundingVolume> Bvh<B> {
             }
             held_by
         };
+        // The leaf that took the slot (new or grown): its path holds every node changed.
+        t.plan.touch(held_by);
         self.leaf_of[slot as usize] = [s, held_by];
         // Grow the top tree's path to this subtree.
         let mut a = self.top_leaf[s as usize];

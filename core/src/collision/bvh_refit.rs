@@ -5,7 +5,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::bounds::BoundingVolume;
-use super::bvh::{Bvh, Tree};
+use super::bvh::{Bvh, Leaf, QUIET_REFITS, Tree};
 use super::bvh::{LEAF, LEAF_SIZE};
 use super::primitives::Primitives;
 use crate::ids::INVALID;
@@ -20,12 +20,62 @@ pub struct BvhUpdate {
     pub quality_ratio: Option<f64>,
 }
 
+/// Appends the points of leaf record `leaf` for `np` positions to `points`, first copying
+/// the nodes of slots inserted since the last refit: each node once, sorted, for bounds
+/// that are the bound of their points' union, else four per primitive. Returns whether
+/// every slot was in `prims` (`complete`) and whether a primitive was left out for a node
+/// out of range.
+fn gather_leaf<B: BoundingVolume, P: Primitives>(
+    leaf: &mut Leaf,
+    prims: &P,
+    np: usize,
+    points: &mut Vec<u32>,
+) -> (bool, bool) {
+    let (mut complete, mut left_out) = (true, false);
+    let from = points.len();
+    for j in 0..LEAF_SIZE {
+        let slot = leaf.slots[j];
+        if slot == INVALID {
+            break;
+        }
+        if leaf.nodes[j][0] == INVALID {
+            // A slot the element set does not hold yet is left out; the plan is then
+            // rebuilt at every refit until it is there.
+            if slot as usize >= prims.slot_count() {
+                complete = false;
+                continue;
+            }
+            leaf.nodes[j] = prims.leaf_nodes(slot as usize);
+        }
+        // A primitive with a node out of range bounds nothing (as `Primitives::bounds`).
+        if leaf.nodes[j].iter().all(|&k| (k as usize) < np) {
+            points.extend_from_slice(&leaf.nodes[j]);
+        } else {
+            left_out = true;
+        }
+    }
+    if B::UNION_OF_POINTS {
+        // Each node once: the box of the union is the merge of the primitives' boxes.
+        points[from..].sort_unstable();
+        let mut w = from;
+        for i in from..points.len() {
+            if w == from || points[i] != points[w - 1] {
+                points[w] = points[i];
+                w += 1;
+            }
+        }
+        points.truncate(w);
+    }
+    (complete, left_out)
+}
+
 impl<B: BoundingVolume> Tree<B> {
     /// Rebuilds the flat refit sweep ([`super::bvh::RefitPlan`]) for `positions`' length,
     /// first copying the nodes of slots inserted since the last refit into their leaves.
     fn build_plan<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
         self.ensure_order();
         let Tree {
+            bounds,
             children,
             leaves,
             post_order,
@@ -36,51 +86,23 @@ impl<B: BoundingVolume> Tree<B> {
         plan.point_start.clear();
         plan.points.clear();
         plan.inner.clear();
+        plan.entry_of.clear();
+        plan.entry_of.resize(bounds.len(), INVALID);
         plan.point_start.push(0);
         let np = positions.len();
-        // A slot the element set does not hold yet is left out; the plan is then rebuilt
-        // at every refit until it is there (as the per-leaf refit looked again each time).
         let mut complete = true;
         let mut left_out = false;
         for &n in post_order.iter() {
             let [l, r] = children[n as usize];
             if l & LEAF == 0 {
+                plan.entry_of[n as usize] = plan.inner.len() as u32;
                 plan.inner.push([n, l, r]);
                 continue;
             }
-            let leaf = &mut leaves[(l & !LEAF) as usize];
-            let from = plan.points.len();
-            for j in 0..LEAF_SIZE {
-                let slot = leaf.slots[j];
-                if slot == INVALID {
-                    break;
-                }
-                if leaf.nodes[j][0] == INVALID {
-                    if slot as usize >= prims.slot_count() {
-                        complete = false;
-                        continue;
-                    }
-                    leaf.nodes[j] = prims.leaf_nodes(slot as usize);
-                }
-                // A primitive with a node out of range bounds nothing (as `Primitives::bounds`).
-                if leaf.nodes[j].iter().all(|&k| (k as usize) < np) {
-                    plan.points.extend_from_slice(&leaf.nodes[j]);
-                } else {
-                    left_out = true;
-                }
-            }
-            if B::UNION_OF_POINTS {
-                // Each node once: the box of the union is the merge of the primitives' boxes.
-                plan.points[from..].sort_unstable();
-                let mut w = from;
-                for i in from..plan.points.len() {
-                    if w == from || plan.points[i] != plan.points[w - 1] {
-                        plan.points[w] = plan.points[i];
-                        w += 1;
-                    }
-                }
-                plan.points.truncate(w);
-            }
+            let (c, o) = gather_leaf::<B, P>(&mut leaves[(l & !LEAF) as usize], prims, np, &mut plan.points);
+            complete &= c;
+            left_out |= o;
+            plan.entry_of[n as usize] = LEAF | plan.leaf_node.len() as u32;
             plan.leaf_node.push(n);
             plan.point_start.push(plan.points.len() as u32);
         }
@@ -88,12 +110,15 @@ impl<B: BoundingVolume> Tree<B> {
         plan.left_out = left_out;
         plan.valid = complete;
         plan.by_node_valid = false;
+        plan.patched = false;
+        plan.quiet = 0;
+        plan.touched.clear();
     }
 
     /// Whether the plan matches the tree for `np` positions and no path awaits tightening:
     /// then the bounds of the leaves whose points did not move are those a full refit gives.
     fn plan_current(&self, np: usize) -> bool {
-        self.plan.valid && !self.plan_stale_len(np) && !self.order_stale && self.dirty.is_empty()
+        self.plan.valid && !self.plan.patched && !self.plan_stale_len(np) && self.dirty.is_empty()
     }
 
     /// Whether `np` positions need a new plan: fewer than it was built for, or more when
@@ -113,6 +138,10 @@ impl<B: BoundingVolume> Tree<B> {
         leaves: &mut Vec<u32>,
     ) {
         if !self.plan_current(positions.len()) {
+            // A push moves a few nodes between queries: a fresh plan pays at once.
+            if self.plan.patched {
+                self.plan.valid = false;
+            }
             self.refit_subtree(positions, prims);
             return;
         }
@@ -170,25 +199,88 @@ impl<B: BoundingVolume> Tree<B> {
     }
 
     /// Recomputes every bound bottom-up: all leaves from their points in one flat pass,
-    /// then the inner nodes in post-order.
+    /// then the inner nodes in post-order; then, when insertions or removals patched the
+    /// plan, every touched leaf from its record and every touched node's path.
+    ///
+    /// The same bits as a fresh plan: a node on no touched path has the children it had
+    /// when the plan was built and none of its leaves changed, so the sweeps compute it
+    /// from the same values in the same way; every other node is recomputed by the paths
+    /// after all leaves are final, and the last path through a node recomputes it after
+    /// both its children are final (a later change of a child would come from a path
+    /// through the node too). Disabled entries are skipped.
     fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
+        let np = positions.len();
+        if self.plan.patched {
+            let t = &mut self.plan.touched;
+            t.sort_unstable();
+            t.dedup();
+        }
+        let limit = (self.plan.leaf_node.len() / 8).max(16);
         // A cut appends nodes every step it re-meshes: a longer positions array keeps the
         // plan unless it left a primitive out for a node then out of range (every point
         // it holds is still in range, so a new plan would be the same).
-        if !self.plan.valid || self.plan_stale_len(positions.len()) || self.order_stale {
+        if !self.plan.valid
+            || self.plan_stale_len(np)
+            || (self.plan.patched && (self.plan.quiet >= QUIET_REFITS || self.plan.touched.len() > limit))
+        {
             self.build_plan(positions, prims);
         }
         let Tree {
-            bounds, plan, dirty, ..
+            bounds,
+            children,
+            parents,
+            leaves,
+            plan,
+            dirty,
+            ..
         } = self;
         for (k, &n) in plan.leaf_node.iter().enumerate() {
+            if n == INVALID {
+                continue;
+            }
             let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
             bounds[n as usize] = B::from_leaf_points(pts, positions);
         }
         for &[n, l, r] in &plan.inner {
+            if n == INVALID {
+                continue;
+            }
             bounds[n as usize] = bounds[l as usize].merge(&bounds[r as usize]);
         }
         dirty.clear();
+        if !plan.patched {
+            return;
+        }
+        plan.quiet += 1;
+        // Freed since touched (the removal that freed it touched a live node above).
+        plan.touched
+            .retain(|&n| (n as usize) < children.len() && children[n as usize][0] != INVALID);
+        let mut complete = true;
+        let scratch = &mut plan.points_scratch;
+        for &n in &plan.touched {
+            let [l, _] = children[n as usize];
+            if l & LEAF != 0 {
+                scratch.clear();
+                complete &= gather_leaf::<B, P>(&mut leaves[(l & !LEAF) as usize], prims, np, scratch).0;
+                bounds[n as usize] = B::from_leaf_points(scratch, positions);
+            }
+        }
+        for &n in &plan.touched {
+            let mut a = if children[n as usize][0] & LEAF != 0 {
+                parents[n as usize]
+            } else {
+                n
+            };
+            while a != INVALID {
+                let [l, r] = children[a as usize];
+                bounds[a as usize] = bounds[l as usize].merge(&bounds[r as usize]);
+                a = parents[a as usize];
+            }
+        }
+        if !complete {
+            // A slot not in the element set yet: look again next time with a fresh plan.
+            plan.valid = false;
+        }
     }
 
     /// Recomputes the bounds of the ancestors of every dirty node.

@@ -18,7 +18,6 @@ impl<B: BoundingVolume> Bvh<B> {
         }
         self.leaf_of[slot as usize] = [INVALID; 2];
         let t = &mut self.subtrees[s as usize];
-        t.plan.valid = false;
         self.mutations += 1;
         // Take the slot out of the leaf record, keeping the held slots packed.
         let id = t.payload(leaf) as usize;
@@ -32,6 +31,7 @@ impl<B: BoundingVolume> Bvh<B> {
         }
         if rec.len() > 0 {
             // The leaf's bounds stay conservative until the next refit.
+            t.plan.touch(leaf);
             self.insert_hint = [s, leaf];
             return true;
         }
@@ -50,6 +50,8 @@ impl<B: BoundingVolume> Bvh<B> {
             if grand != INVALID {
                 t.dirty.push(grand);
             }
+            // The lowest node whose children changed (the sibling, when it became the root).
+            t.plan.touch(if grand != INVALID { grand } else { sibling });
             self.insert_hint = [s, sibling];
         }
         t.order_stale = true;

@@ -1015,3 +1015,84 @@ fn replace_leaves_equals_removing_and_inserting_by_hand_and_answers_as_a_fresh_b
     assert!(!up.rebuilt && up.quality_ratio.is_none());
     assert!(bvh == before);
 }
+
+#[test]
+fn a_patched_refit_plan_gives_the_bits_of_a_fresh_plan_through_cuts_and_quiet_spells() {
+    fn run<B: BoundingVolume>() {
+        let m = procedural::tet_block(6, 1.0);
+        let mut tets = TetSet::from_elements(m.tets.clone());
+        let mut p = m.positions.clone();
+        let params = BvhParameters {
+            subtree_size: 256,
+            rebuild_ratio: 1e9,
+        };
+        let mut bvh: Bvh<B> = Bvh::build(&p, &tets, params);
+        bvh.refit(&p, &tets, None);
+        let mut rng = ChaCha8Rng::seed_from_u64(4711);
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(2).build().unwrap();
+        let (mut patched_refits, mut rebuilt_plans) = (0, 0);
+        for round in 0..60 {
+            // A cut step now and then (removals emptying leaves, insertions splitting them,
+            // nodes appended), then 0 to 3 dynamics steps; long quiet spells sometimes.
+            if round % 13 < 9 {
+                let centre = rng.random_range(0..tets.slot_count());
+                let mut named = Vec::new();
+                for k in 0..rng.random_range(0..10usize) {
+                    let slot = (centre + k * 5) % tets.slot_count();
+                    if tets.remove(slot) {
+                        named.push(slot);
+                    }
+                }
+                if round % 4 == 1 {
+                    p.push(p[rng.random_range(0..p.len())] + Vec3::splat(0.01));
+                }
+                for _ in 0..rng.random_range(0..10usize) {
+                    let mut nodes = m.tets[rng.random_range(0..m.tets.len())];
+                    if round % 4 == 1 {
+                        nodes[3] = (p.len() - 1) as u32;
+                    }
+                    named.push(tets.insert(nodes, ElementFlags::CUT_CREATED));
+                }
+                bvh.replace_leaves(named, &p, &tets);
+            }
+            for _ in 0..rng.random_range(0..4usize) {
+                for x in p.iter_mut() {
+                    *x += rvec(&mut rng, Vec3::splat(-0.02), Vec3::splat(0.02));
+                }
+                let was_patched = bvh.subtrees.iter().filter(|t| t.plan.patched).count();
+                let mut fresh = bvh.clone();
+                for t in &mut fresh.subtrees {
+                    t.plan.valid = false; // the clone rebuilds every plan
+                }
+                fresh.refit(&p, &tets, None);
+                if round % 2 == 0 {
+                    bvh.refit(&p, &tets, Some(&pool));
+                } else {
+                    bvh.refit(&p, &tets, None);
+                }
+                let still = bvh.subtrees.iter().filter(|t| t.plan.patched).count();
+                patched_refits += still;
+                rebuilt_plans += was_patched - still.min(was_patched);
+                bvh.assert_well_formed(&p, &tets);
+                let want = reference_bounds(&bvh, &p, &tets);
+                for (s, t) in bvh.subtrees.iter().enumerate() {
+                    let live: Vec<_> = (0..t.bounds.len())
+                        .filter(|&n| t.children[n][0] != u32::MAX)
+                        .collect();
+                    let got: Vec<_> = live.iter().map(|&n| t.bounds[n]).collect();
+                    let w: Vec<_> = live.iter().map(|&n| want[s][n]).collect();
+                    let f: Vec<_> = live.iter().map(|&n| fresh.subtrees[s].bounds[n]).collect();
+                    assert_eq!(got, w, "{} round {round} subtree {s}", B::NAME);
+                    assert_eq!(format!("{got:?}"), format!("{f:?}"), "{} round {round}", B::NAME);
+                }
+                assert_eq!(format!("{:?}", bvh.top.bounds), format!("{:?}", fresh.top.bounds));
+            }
+        }
+        // Both paths ran: refits over patched plans, and plans rebuilt after quiet spells.
+        assert!(patched_refits > 20, "{patched_refits}");
+        assert!(rebuilt_plans > 2, "{rebuilt_plans}");
+        check_against_brute_force(&bvh, &p, &tets, &ExcludedFeatures::new(), 4711, 40);
+    }
+    run::<Aabb>();
+    run::<Sphere>();
+}
