@@ -22,8 +22,6 @@
 //!   (`ElementSet::replace`) must be given to [`Bvh::insert`] again, or
 //!   `check_well_formed` reports [`super::BvhError::StaleLeafNodes`].
 
-use glam::Vec3;
-
 use super::bounds::{Aabb, BoundingVolume};
 use crate::ids::INVALID;
 
@@ -141,15 +139,8 @@ pub(crate) struct RefitPlan {
     pub leaf_node: Vec<u32>,
     /// Where each leaf's points start in `points` (one more entry than leaves).
     pub point_start: Vec<u32>,
-    /// The leaves' points as indices into `local_nodes` (see
-    /// [`BoundingVolume::from_leaf_points`]).
+    /// Mesh nodes of the leaves (see [`BoundingVolume::from_leaf_points`]).
     pub points: Vec<u32>,
-    /// Every mesh node of the leaves once, ascending: a refit gathers their positions into
-    /// `local_pos` in one forward pass (each node once per subtree instead of once per
-    /// leaf holding it), and the leaf sweep reads that small, cache-resident copy.
-    pub local_nodes: Vec<u32>,
-    /// Positions of `local_nodes` at the last refit.
-    pub local_pos: Vec<Vec3>,
     /// Inner nodes in post-order: `[node, left, right]`.
     pub inner: Vec<[u32; 3]>,
     /// `[mesh node, leaf index]` for every point of every leaf, sorted (built on demand by
@@ -447,8 +438,7 @@ impl<B: BoundingVolume> Bvh<B> {
                 + t.leaves.capacity() * size_of::<Leaf>()
                 + (t.plan.leaf_node.capacity() + t.plan.point_start.capacity() + t.plan.points.capacity()) * 4
                 + t.plan.inner.capacity() * 12
-                + (t.plan.entry_of.capacity() + t.plan.touched.capacity() + t.plan.local_nodes.capacity()) * 4
-                + t.plan.local_pos.capacity() * 12
+                + (t.plan.entry_of.capacity() + t.plan.touched.capacity()) * 4
                 + (t.free.capacity() + t.free_leaves.capacity() + t.dirty.capacity()) * 4
         };
         tree(&self.top) + self.subtrees.iter().map(tree).sum::<usize>() + self.leaf_of.capacity() * 8

@@ -106,15 +106,6 @@ impl<B: BoundingVolume> Tree<B> {
             plan.leaf_node.push(n);
             plan.point_start.push(plan.points.len() as u32);
         }
-        // Mesh nodes to local indices (order kept: the same values reach the same merges).
-        plan.local_nodes.clear();
-        plan.local_nodes.extend_from_slice(&plan.points);
-        plan.local_nodes.sort_unstable();
-        plan.local_nodes.dedup();
-        for p in plan.points.iter_mut() {
-            *p = plan.local_nodes.partition_point(|&n| n < *p) as u32;
-        }
-        plan.local_pos.clear();
         plan.positions_len = np;
         plan.left_out = left_out;
         plan.valid = complete;
@@ -146,7 +137,7 @@ impl<B: BoundingVolume> Tree<B> {
         prims: &P,
         leaves: &mut Vec<u32>,
     ) {
-        if !self.plan_current(positions.len()) || self.plan.local_pos.len() != self.plan.local_nodes.len() {
+        if !self.plan_current(positions.len()) {
             // A push moves a few nodes between queries: a fresh plan pays at once.
             if self.plan.patched {
                 self.plan.valid = false;
@@ -165,9 +156,7 @@ impl<B: BoundingVolume> Tree<B> {
             plan.by_node.clear();
             for k in 0..plan.leaf_node.len() {
                 let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
-                let local = &plan.local_nodes;
-                plan.by_node
-                    .extend(pts.iter().map(|&p| [local[p as usize], k as u32]));
+                plan.by_node.extend(pts.iter().map(|&p| [p, k as u32]));
             }
             plan.by_node.sort_unstable();
             plan.by_node.dedup();
@@ -190,17 +179,11 @@ impl<B: BoundingVolume> Tree<B> {
         }
         leaves.sort_unstable();
         leaves.dedup();
-        // The moved nodes' local copies (the others are where the last refit left them).
-        for &n in nodes {
-            if let Ok(i) = plan.local_nodes.binary_search(&n) {
-                plan.local_pos[i] = positions[n as usize];
-            }
-        }
         // Every moved leaf first, from the same points as the full sweep (same bits) ...
         for &k in leaves.iter() {
             let k = k as usize;
             let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
-            bounds[plan.leaf_node[k] as usize] = B::from_leaf_points(pts, &plan.local_pos);
+            bounds[plan.leaf_node[k] as usize] = B::from_leaf_points(pts, positions);
         }
         // ... then each one's path to the root. A node is last recomputed by the last path
         // through it; a later change of either child would come from a path through it
@@ -251,17 +234,12 @@ impl<B: BoundingVolume> Tree<B> {
             dirty,
             ..
         } = self;
-        // Every node the leaves hold, once, in ascending order (in range: the plan was
-        // built for at most this many positions).
-        plan.local_pos.clear();
-        plan.local_pos
-            .extend(plan.local_nodes.iter().map(|&n| positions[n as usize]));
         for (k, &n) in plan.leaf_node.iter().enumerate() {
             if n == INVALID {
                 continue;
             }
             let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
-            bounds[n as usize] = B::from_leaf_points(pts, &plan.local_pos);
+            bounds[n as usize] = B::from_leaf_points(pts, positions);
         }
         for &[n, l, r] in &plan.inner {
             if n == INVALID {
