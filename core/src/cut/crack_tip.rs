@@ -21,9 +21,10 @@ use glam::Vec2;
 
 use crate::cut::planner::{Planner, PolyVert, boundary_loop, excluded_flags, on_edges, resolve, sorted2};
 use crate::cut::record::{CutHit, RecordKey};
-use crate::cut::transaction::{CutError, PlannedGroup};
+use crate::cut::transaction::{CutError, NewSource, PlannedGroup};
 use crate::cut::triangulate::{TriangleFrame, ear_clip};
 use crate::mesh::elements::{ElementFlags, TriangleSet};
+use crate::mesh::nodes::NodeFlags;
 
 /// One piece of a temporarily re-meshed original triangle.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -147,6 +148,52 @@ pub enum MappedHit {
     Face(Vec3),
 }
 
+/// The other lip of an opened cut at boundary edge `a–b`: a live triangle (not removed
+/// by the plan) with a boundary edge `a'–b'` whose ends coincide with `a` and `b` at rest
+/// (copies of them, or `a` or `b` itself where the cut ends at a crack tip), returned as
+/// (slot, `a'`, `b'`). Scans the nodes for coincident rest positions: it runs only when a
+/// cut crosses a boundary edge.
+fn twin_lip(pl: &Planner<'_>, a: u32, b: u32) -> Option<(usize, u32, u32)> {
+    let obj = pl.obj;
+    let n = obj.nodes().len() as u32;
+    if a >= n || b >= n {
+        return None;
+    }
+    let rest = obj.nodes().rest_positions();
+    let (ra, rb) = (rest[a as usize], rest[b as usize]);
+    let tol2 = 1e-10 * (ra - rb).length_squared();
+    let at = |x: u32, r: Vec3| (rest[x as usize] - r).length_squared() <= tol2;
+    let topo = obj.topology();
+    for c in (0..n).filter(|&c| at(c, ra)) {
+        for s in pl.current_fan(c) {
+            if pl.is_removed(s) {
+                continue;
+            }
+            let t = obj.triangles().get(s);
+            for k in 0..3 {
+                let (x, y) = (t[k], t[(k + 1) % 3]);
+                let (eu, ev) = if x == c && at(y, rb) {
+                    (x, y)
+                } else if y == c && at(x, rb) {
+                    (y, x)
+                } else {
+                    continue;
+                };
+                if sorted2(eu, ev) == sorted2(a, b) {
+                    continue;
+                }
+                let boundary = topo
+                    .edge_id(eu, ev)
+                    .is_some_and(|id| topo.edge_elements().row(id).len() == 1);
+                if boundary {
+                    return Some((s, eu, ev));
+                }
+            }
+        }
+    }
+    None
+}
+
 /// Plans the temporary re-mesh of the triangles across the new edge points of a re-mesh.
 pub(crate) fn plan_neighbours(
     pl: &mut Planner<'_>,
@@ -184,9 +231,27 @@ pub(crate) fn plan_neighbours(
             .map(|&s| s as usize)
             .filter(|s| !pl.is_removed(*s))
             .collect();
-        let s = match others.as_slice() {
-            [] => continue,
-            [s] => *s,
+        // The triangle across, its edge (`eu` at `u`, `ev` at `v`) and the node the new
+        // point is there.
+        let (s, eu, ev, node) = match others.as_slice() {
+            [] => {
+                // A boundary edge. If it is one lip of an opened cut, the other lip lies
+                // on it at rest: that lip gets a copy of the point too (its own node, the
+                // cut stays open), or the point would hang inside the other lip's edge
+                // (a T-junction). Dynamics move the lips apart, so a tool may cross one
+                // and not the other.
+                let Some((s, eu, ev)) = twin_lip(pl, u.node, v.node) else {
+                    continue;
+                };
+                let c = pl.new_node(NewSource::Copy(np.node), NodeFlags::CUT_CREATED);
+                if pl.cut_edges.remove(&sorted2(eu, ev)) {
+                    pl.plan.cut_remove.push(sorted2(eu, ev));
+                    pl.add_cut_edge(eu, c);
+                    pl.add_cut_edge(c, ev);
+                }
+                (s, eu, ev, c)
+            }
+            [s] => (*s, u.node, v.node, np.node),
             _ => {
                 return Err(CutError::Topology {
                     key,
@@ -199,13 +264,13 @@ pub(crate) fn plan_neighbours(
         let tip = match nk {
             RecordKey::Triangle(_) => {
                 let j = (0..3)
-                    .find(|&j| sorted2(nodes[j], nodes[(j + 1) % 3]) == sorted2(u.node, v.node))
+                    .find(|&j| sorted2(nodes[j], nodes[(j + 1) % 3]) == sorted2(eu, ev))
                     .unwrap();
-                let t = if nodes[j] == u.node { f } else { 1.0 - f };
+                let t = if nodes[j] == eu { f } else { 1.0 - f };
                 Tip {
                     edge: j as u8,
                     t,
-                    node: np.node,
+                    node,
                 }
             }
             RecordKey::Group(g) => {
@@ -213,18 +278,14 @@ pub(crate) fn plan_neighbours(
                     key,
                     why: "a piece is not in its group",
                 })?;
-                let lu = nodes.iter().position(|&x| x == u.node).unwrap();
-                let lv = nodes.iter().position(|&x| x == v.node).unwrap();
+                let lu = nodes.iter().position(|&x| x == eu).unwrap();
+                let lv = nodes.iter().position(|&x| x == ev).unwrap();
                 let b = piece.bary[lu].lerp(piece.bary[lv], f);
                 let (edge, t) = edge_of_bary(b).ok_or(CutError::Topology {
                     key,
                     why: "a neighbour's edge is internal to its group",
                 })?;
-                Tip {
-                    edge,
-                    t,
-                    node: np.node,
-                }
+                Tip { edge, t, node }
             }
         };
         work.entry(nk).or_default().push(tip);

@@ -303,6 +303,43 @@ fn stroke_crossing_an_earlier_cut_splits_the_sheet_into_four() {
     assert_eq!(components(&obj), 4, "{:?}", cutter.counters());
 }
 
+/// Issue #7 (the scissors T-junction on the liver): dynamics opened a cut, one lip moved
+/// away, and a later stroke crossed only the other lip. The node it put on that lip lay
+/// inside the far lip's edge at rest (a T-junction) unless the far lip gets it too.
+#[test]
+fn a_stroke_crossing_one_lip_of_an_opened_cut_keeps_the_mesh_conforming() {
+    let mut obj = sheet_object(10);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    let y = 0.537;
+    straight_across(&mut obj, &mut cutter, y, 1e-4);
+    assert_eq!(components(&obj), 2);
+    // The far side slides away (as dynamics would move it): the stroke below never
+    // reaches its lip.
+    let rest = obj.nodes().rest_positions().to_vec();
+    let far: Vec<bool> = {
+        let mut far = vec![false; rest.len()];
+        for (_, t) in obj.triangles().iter() {
+            if t.iter().map(|&n| rest[n as usize].y).sum::<f32>() / 3.0 > y {
+                for n in t {
+                    far[n as usize] = true;
+                }
+            }
+        }
+        far
+    };
+    for (i, p) in obj.parts_mut().nodes.positions_mut().iter_mut().enumerate() {
+        if far[i] {
+            p.y += 0.3;
+        }
+    }
+    let x = 0.43;
+    let pts = line(Vec3::new(x, -0.1, 0.2), Vec3::new(x, 0.62, 0.2), 60);
+    let path = |p: Vec3| (p.y - y).abs().min((p.x - x).abs());
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
+    // The near side is cut from its border to its lip; the far side is untouched.
+    assert_eq!(components(&obj), 3, "{:?}", cutter.counters());
+}
+
 #[test]
 fn stroke_crossing_an_unfinished_cut_keeps_every_invariant() {
     let mut obj = sheet_object(10);
