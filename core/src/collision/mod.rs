@@ -17,6 +17,7 @@ mod bvh_remove;
 pub mod bvh_validation;
 pub mod excluded;
 pub mod narrow;
+pub mod node_path;
 mod narrow_batch;
 pub mod primitives;
 pub mod proximity;

@@ -129,6 +129,10 @@ pub fn map_piece_hit(piece: &Piece, hit: &CutHit) -> Option<MappedHit> {
             let b = piece.bary[0] * bary[0] + piece.bary[1] * bary[1] + piece.bary[2] * bary[2];
             Some(MappedHit::Face(b))
         }
+        CutHit::FaceAt { bary, s, .. } => {
+            let b = piece.bary[0] * bary[0] + piece.bary[1] * bary[1] + piece.bary[2] * bary[2];
+            Some(MappedHit::FaceAt { bary: b, s })
+        }
     }
 }
 
@@ -146,6 +150,13 @@ pub enum MappedHit {
     },
     /// Face point (barycentric in the original).
     Face(Vec3),
+    /// Face point where the sweep began or ended, at time `s` of the step.
+    FaceAt {
+        /// Barycentric in the original.
+        bary: Vec3,
+        /// Time within the step.
+        s: f32,
+    },
 }
 
 /// The other lip of an opened cut at boundary edge `a–b`: a live triangle (not removed

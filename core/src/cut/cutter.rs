@@ -31,7 +31,7 @@ use glam::Vec3;
 
 use crate::cut::crack_tip::{MappedHit, map_piece_hit};
 use crate::cut::record::{CutHit, CutRecord, RecordKey};
-use crate::cut::transaction::{CutError, CutState, RemeshOutcome, apply, plan_remesh};
+use crate::cut::transaction::{CutError, CutState, RemeshOutcome, apply, plan_remesh, snapped_vertex};
 use crate::cut::triangle_cases::{CaseParameters, SkipReason, TriangleCase, classify};
 use crate::mesh::object::DeformableObject;
 
@@ -245,6 +245,10 @@ impl SurfaceCutter {
                     s,
                 },
                 CutHit::Face { bary, .. } => MappedHit::Face(Vec3::from_array(bary)),
+                CutHit::FaceAt { bary, s, .. } => MappedHit::FaceAt {
+                    bary: Vec3::from_array(bary),
+                    s,
+                },
             },
             RecordKey::Group(g) => {
                 let Some(piece) = self.state.groups.get(&g).and_then(|grp| grp.piece(slot)) else {
@@ -264,6 +268,7 @@ impl SurfaceCutter {
         let opened = match mapped {
             MappedHit::Edge { s, .. } => t0 + s as f64,
             MappedHit::Face(_) => t0 + 1.0,
+            MappedHit::FaceAt { s, .. } => t0 + s as f64,
         };
         let pending = self.pending_tip;
         let rec = self.records.entry(key).or_insert_with(|| {
@@ -275,6 +280,7 @@ impl SurfaceCutter {
         });
         match mapped {
             MappedHit::Edge { edge, t, s } => rec.add_edge(edge as usize, t, t0 + s as f64),
+            MappedHit::FaceAt { bary, s } => rec.add_face_at(bary, t0 + s as f64),
             MappedHit::Face(b) => {
                 rec.add_face(b, t0 + 1.0);
                 let x = obj.nodes().positions();
@@ -334,7 +340,14 @@ impl SurfaceCutter {
             let Some(rec) = self.records.remove(&key) else {
                 continue;
             };
-            let case = classify(&rec, &self.case_parameters());
+            let mut case = classify(&rec, &self.case_parameters());
+            // A cut clipping a corner within the vertex snap passes through the vertex.
+            if let TriangleCase::Complete { entry, exit, .. } = case
+                && snapped_vertex(entry).is_some()
+                && snapped_vertex(entry) == snapped_vertex(exit)
+            {
+                case = TriangleCase::NoChange;
+            }
             match case {
                 TriangleCase::NoChange => {
                     self.counters.no_change += 1;

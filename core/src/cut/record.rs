@@ -33,6 +33,31 @@ pub enum CutHit {
         /// Barycentric coordinates of the pierce point (sum 1).
         bary: [f32; 3],
     },
+    /// The swept surface began or ended inside the face of `triangle` at `bary`, at time
+    /// `s` of the step, where the active edge at t does not pierce it: where an end node's
+    /// path pierced it, or where the active edge at t−1 of an edge that starts cutting
+    /// this step pierced it (`s = 0`). A face point at that time that, unlike
+    /// [`CutHit::Face`], does not hold the record open (see
+    /// [`crate::collision::node_path`]).
+    FaceAt {
+        /// Triangle slot.
+        triangle: usize,
+        /// Barycentric coordinates of the point (sum 1).
+        bary: [f32; 3],
+        /// Time within the step (0 at t−1, 1 at t).
+        s: f32,
+    },
+}
+
+impl From<&crate::collision::node_path::SweepEndPierce> for CutHit {
+    /// Where a sweep began or ended inside a triangle, as a cut hit.
+    fn from(h: &crate::collision::node_path::SweepEndPierce) -> Self {
+        CutHit::FaceAt {
+            triangle: h.triangle as usize,
+            bary: h.bary,
+            s: h.s,
+        }
+    }
 }
 
 impl From<&crate::collision::SweptHit> for CutHit {
@@ -63,7 +88,9 @@ impl CutHit {
     /// The triangle slot the hit concerns.
     pub fn triangle(&self) -> usize {
         match *self {
-            CutHit::Edge { triangle, .. } | CutHit::Face { triangle, .. } => triangle,
+            CutHit::Edge { triangle, .. }
+            | CutHit::Face { triangle, .. }
+            | CutHit::FaceAt { triangle, .. } => triangle,
         }
     }
 }
@@ -154,5 +181,18 @@ impl CutRecord {
         self.latest_face = Some(f);
         self.touched = true;
         self.pierced = true;
+    }
+
+    /// Records a face point at global `time` where the swept surface began or ended
+    /// ([`CutHit::FaceAt`]): first and latest by time, the record not held open.
+    pub fn add_face_at(&mut self, bary: Vec3, time: f64) {
+        let f = FacePoint { bary, time };
+        if self.first_face.is_none_or(|g| time < g.time) {
+            self.first_face = Some(f);
+        }
+        if self.latest_face.is_none_or(|g| time > g.time) {
+            self.latest_face = Some(f);
+        }
+        self.touched = true;
     }
 }

@@ -184,6 +184,21 @@ pub struct RemeshOutcome {
     pub tip_node: Option<u32>,
 }
 
+/// Edge parameter within which a new edge point is the edge's end vertex: a point closer
+/// would leave a sliver in the triangle across, which the crack-tip re-mesh cannot
+/// triangulate (the oblique loop on the polyp, issue #7).
+const VERTEX_SNAP: f32 = 0.01;
+
+/// The vertex a path point is, after [`VERTEX_SNAP`].
+pub(crate) fn snapped_vertex(p: PathPoint) -> Option<u8> {
+    match p {
+        PathPoint::Vertex(v) => Some(v),
+        PathPoint::Edge { edge, t } if t < VERTEX_SNAP => Some(edge),
+        PathPoint::Edge { edge, t } if t > 1.0 - VERTEX_SNAP => Some((edge + 1) % 3),
+        PathPoint::Edge { .. } => None,
+    }
+}
+
 /// Plans the re-mesh of `key` for `case`, without touching anything.
 pub(crate) fn plan_remesh(
     obj: &DeformableObject,
@@ -233,6 +248,7 @@ pub(crate) fn plan_remesh(
     let mut boundary_node = |pl: &mut Planner<'_>, p: PathPoint| -> u32 {
         match p {
             PathPoint::Vertex(v) => orig.corners[v as usize],
+            PathPoint::Edge { .. } if let Some(v) = snapped_vertex(p) => orig.corners[v as usize],
             PathPoint::Edge { edge, t } => {
                 let near = tips
                     .iter()

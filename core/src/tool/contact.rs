@@ -215,6 +215,14 @@ impl ToolContact {
         let mut out = ContactStep::default();
         let breaking = obj.material().breaking_force;
         let cos_allowed = params.allowed_angle.cos();
+        // A loop's wire is one cutting wire: once one edge may cut, every edge does, or
+        // the edges still pushing pass through the tissue at the wire nodes (a pushed
+        // node behind an edge's earlier position is not pushed) and leave it uncut.
+        let together = matches!(tool.kind(), ToolKind::Loop(_))
+            && self
+                .edges
+                .iter()
+                .any(|e| e.mode == EdgeMode::Cut || e.reaction >= breaking);
         for i in 0..cur.len() {
             let (e0, e1) = (prev[i], cur[i]);
             let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
@@ -233,9 +241,10 @@ impl ToolContact {
             let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
             let gate =
                 e1.behaviour.cuts() && e1.may_cut && along && cut_gate(tool, i, obj, &self.hits, state);
-            let strong = state.mode == EdgeMode::Cut || state.reaction >= breaking;
+            let strong = together || state.mode == EdgeMode::Cut || state.reaction >= breaking;
             let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
             if (gate && strong || paused) && !self.hits.is_empty() {
+                let starts = state.mode != EdgeMode::Cut;
                 state.mode = EdgeMode::Cut;
                 state.held.clear();
                 if dir != Vec3::ZERO {
@@ -245,6 +254,28 @@ impl ToolContact {
                 let n = sweep_normal(&e0, &e1);
                 cut_hits.extend(self.hits.iter().map(CutHit::from));
                 normals.extend(std::iter::repeat_n(n, self.hits.len()));
+                // Where the cut curve begins or ends inside a face the edge does not
+                // pierce at t (issue #7): its end nodes' paths, and its position at t−1
+                // if it starts cutting now.
+                let mut ends = Vec::new();
+                crate::collision::node_path::sweep_end_pierces(
+                    bvh,
+                    obj.nodes().positions(),
+                    obj.triangles(),
+                    (e0.a, e0.b),
+                    (e1.a, e1.b),
+                    starts,
+                    &mut Vec::new(),
+                    &mut ends,
+                );
+                ends.retain(|p| {
+                    !self
+                        .hits
+                        .iter()
+                        .any(|h| matches!(h, SweptHit::Face { primitive, .. } if *primitive == p.triangle))
+                });
+                cut_hits.extend(ends.iter().map(CutHit::from));
+                normals.extend(std::iter::repeat_n(Vec3::ZERO, ends.len()));
                 out.cutting_edges += 1;
                 out.cut_hits += self.hits.len();
                 continue;
