@@ -50,6 +50,7 @@ pub struct VolumeCutter {
     counters: CutCounters,
     tet_skips: BTreeMap<TetSkip, usize>,
     last_error: Option<VolumeCutError>,
+    cone_fallbacks: usize,
     full_rebuild: bool,
     clamp_only: bool,
     /// Boxed: keeps [`ObjectCutter`]'s variants close in size.
@@ -74,6 +75,7 @@ impl VolumeCutter {
             counters: CutCounters::default(),
             tet_skips: BTreeMap::new(),
             last_error: None,
+            cone_fallbacks: 0,
             full_rebuild: false,
             clamp_only: false,
             last_boundary: None,
@@ -93,6 +95,12 @@ impl VolumeCutter {
     /// Skipped tet patterns by reason.
     pub fn tet_skips(&self) -> &BTreeMap<TetSkip, usize> {
         &self.tet_skips
+    }
+    /// Re-meshes that were to open the cut up to the blade (a partial tet with two face
+    /// points) or through face nodes, but fell back to edge splits only: the cut loop
+    /// did not run along existing face edges, or a cone tet would have been flat.
+    pub fn cone_fallbacks(&self) -> usize {
+        self.cone_fallbacks
     }
     /// Records of the tets in contact.
     pub fn records(&self) -> &BTreeMap<VolumeKey, TetRecord> {
@@ -219,10 +227,19 @@ impl VolumeCutter {
                 .enumerate()
                 .filter_map(|(k, e)| e.map(|e| (k, e.t)))
                 .collect();
-            if plan.remesh(key, case, &edges) {
+            // The latest face points only (the blade's last position in the tet).
+            let latest = rec.faces.iter().flatten().map(|f| f.time).fold(f64::MIN, f64::max);
+            let faces: Vec<(usize, Vec3)> = rec
+                .faces
+                .iter()
+                .enumerate()
+                .filter_map(|(k, f)| f.filter(|f| f.time >= latest).map(|f| (k, f.bary)))
+                .collect();
+            if plan.remesh_with_faces(key, case, &edges, &faces) {
                 planned += 1;
             }
         }
+        self.cone_fallbacks += plan.cone_fallbacks;
         if planned == 0 {
             return out;
         }

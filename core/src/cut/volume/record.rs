@@ -87,6 +87,16 @@ pub struct VolumeCutState {
     pub excluded: ExcludedFeatures,
     /// Next group id.
     pub next_group: u32,
+    /// Split original faces (sorted node triple) → the face node on them (where an
+    /// active edge pierced the face of a partial tet).
+    pub face_nodes: HashMap<[u32; 3], u32>,
+    /// Node on a split face → (sorted face, barycentric in that order); copies included.
+    pub face_of: HashMap<u32, ([u32; 3], Vec3)>,
+    /// Group id → its cone centre: the interior node a partial (or re-cut) original is
+    /// coned from, on the crack front.
+    pub centers: HashMap<u32, u32>,
+    /// Cone centre node → barycentric coordinates in its group's corners (in their order).
+    pub interior_of: HashMap<u32, Vec4>,
 }
 
 /// A hit mapped to an original tet's local numbering.
@@ -105,13 +115,23 @@ impl VolumeCutState {
         }
     }
 
-    /// Barycentric coordinates of `node` in the original with `corners` (a corner, or a
-    /// node on one of its split edges).
+    /// Barycentric coordinates of `node` in the original with `corners` (a corner, a
+    /// node on one of its split edges or faces, or its cone centre).
     pub fn bary_in(&self, corners: &[u32; 4], node: u32) -> Option<Vec4> {
         if let Some(i) = corners.iter().position(|&c| c == node) {
             let mut b = [0.0; 4];
             b[i] = 1.0;
             return Some(Vec4::from_array(b));
+        }
+        if let Some(&(f, w)) = self.face_of.get(&node) {
+            let mut b = [0.0; 4];
+            for k in 0..3 {
+                b[corners.iter().position(|&c| c == f[k])?] = w[k];
+            }
+            return Some(Vec4::from_array(b));
+        }
+        if let Some(&b) = self.interior_of.get(&node) {
+            return Some(b);
         }
         let &(e, t) = self.split_of.get(&node)?;
         let i = corners.iter().position(|&c| c == e[0])?;

@@ -458,3 +458,40 @@ fn snapping_to_vertices_keeps_the_cut_within_epsilon_and_improves_the_created_te
         "{snapped:?} vs {clamped:?}"
     );
 }
+
+/// Area of the boundary triangles flagged cut surface (both sides), and the largest x
+/// of their nodes (how far the opening reaches along a stroke in +x).
+fn opened_cut(obj: &DeformableObject) -> (f64, f32) {
+    let r = obj.nodes().rest_positions();
+    let mut area = 0.0;
+    let mut deepest = f32::MIN;
+    for (s, t) in obj.triangles().iter() {
+        if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
+            let p = t.map(|i| r[i as usize]);
+            area += crate::mesh::geometry::triangle_area_f64(p[0], p[1], p[2]);
+            deepest = deepest.max(p[0].x).max(p[1].x).max(p[2].x);
+        }
+    }
+    (area, deepest)
+}
+
+#[test]
+fn a_stroke_ending_inside_opens_up_to_the_blade() {
+    let mut obj = block(5);
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let y = 0.47;
+    let x_end = 0.63;
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    let plane = move |p: Vec3| p.y - y;
+    sweep(&mut obj, &mut c, &edge, &range(-0.1, x_end, 20), &plane, 1e-4, 1);
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    let before = opened_cut(&obj);
+    c.finish(&mut obj);
+    check_step(&obj, v0, m0, &plane, 1e-4);
+    assert_eq!(volume_components(&obj), 1);
+    let (area, deepest) = opened_cut(&obj);
+    eprintln!("before finish {before:?}, after {area} {deepest}, fallbacks {}", c.cone_fallbacks());
+    assert_eq!(c.cone_fallbacks(), 0);
+    assert!((x_end - deepest).abs() <= 1e-3, "the opening reaches x = {deepest}, the blade {x_end}");
+    assert!((area - 2.0 * x_end as f64).abs() <= 1e-3, "opened area {area}");
+}

@@ -20,7 +20,7 @@ use glam::Vec3;
 use crate::cut::mass::redistribute;
 use crate::cut::springs::spring_between;
 use crate::cut::volume::record::{EdgeSplit, TetGroup, VolumeCutState, VolumeKey};
-use crate::cut::volume::tet_cases::TetCase;
+use crate::cut::volume::tet_cases::{TetCase, edge_index};
 use crate::ids::{INVALID, NodeId, SpringId};
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES, tet_volume_f64};
@@ -64,6 +64,9 @@ pub(crate) enum TetRef {
 enum Source {
     Lerp { a: u32, b: u32, t: f32 },
     Copy(u32),
+    /// A weighted combination of up to four nodes (weights summing to 1; unused ones 0):
+    /// face nodes (of the sub-triangle they split) and cone centres (of the corners).
+    Combo { n: [u32; 4], w: [f32; 4] },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -127,6 +130,8 @@ pub(crate) struct VolumePlan<'a> {
     snap: f32,
     snap_to_vertex: bool,
     last_key: VolumeKey,
+    /// Cone re-meshes that fell back (loop not on the faces, or a sliver).
+    pub(crate) cone_fallbacks: usize,
 }
 
 const TEMP_FLAGS: ElementFlags = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
@@ -159,6 +164,7 @@ impl<'a> VolumePlan<'a> {
             snap: snap.clamp(MIN_T, 0.45),
             snap_to_vertex: snap_to_vertex && snap > MIN_T,
             last_key: VolumeKey::Tet(0),
+            cone_fallbacks: 0,
         }
     }
 
@@ -319,6 +325,7 @@ impl<'a> VolumePlan<'a> {
         let rest = match source {
             Source::Lerp { a, b, t } => self.rest(a).lerp(self.rest(b), t),
             Source::Copy(p) => self.rest(p),
+            Source::Combo { n, w } => (0..4).map(|k| self.rest(n[k]) * w[k]).sum(),
         };
         self.new_nodes.push(NewNode { source, rest });
         self.base + self.new_nodes.len() as u32 - 1
@@ -342,23 +349,7 @@ impl<'a> VolumePlan<'a> {
         self.state.split_of.insert(m, (e, te));
         for r in self.tets_with_edge(a, b) {
             let n = self.nodes_of(r);
-            let group = match self.group_of(r) {
-                Some(g) => g,
-                None => {
-                    // A plain tet becomes the original of a new group.
-                    let g = self.state.next_group;
-                    self.state.next_group += 1;
-                    self.groups.insert(g, Some((n, vec![r])));
-                    match r {
-                        TetRef::Slot(s) => {
-                            self.state.piece_group.insert(s, g);
-                            self.transfers.insert(s, g);
-                        }
-                        TetRef::New(i) => self.new_tets[i].group = Some(g),
-                    }
-                    g
-                }
-            };
+            let group = self.ensure_group(r);
             self.remove(r);
             for x in [e[0], e[1]] {
                 let child = n.map(|v| if v == x { m } else { v });
@@ -367,6 +358,25 @@ impl<'a> VolumePlan<'a> {
             }
         }
         m
+    }
+
+    /// The group of `r`; a plain tet becomes the original of a new group.
+    fn ensure_group(&mut self, r: TetRef) -> u32 {
+        if let Some(g) = self.group_of(r) {
+            return g;
+        }
+        let n = self.nodes_of(r);
+        let g = self.state.next_group;
+        self.state.next_group += 1;
+        self.groups.insert(g, Some((n, vec![r])));
+        match r {
+            TetRef::Slot(s) => {
+                self.state.piece_group.insert(s, g);
+                self.transfers.insert(s, g);
+            }
+            TetRef::New(i) => self.new_tets[i].group = Some(g),
+        }
+        g
     }
 
     /// The corners of a record's original, following transfers within this plan.
@@ -391,11 +401,27 @@ impl<'a> VolumePlan<'a> {
     /// cut faces are marked, the original becomes permanent and its cut nodes are
     /// candidates for duplication. `false` when the original no longer exists.
     pub(crate) fn remesh(&mut self, key: VolumeKey, case: TetCase, edges: &[(usize, f32)]) -> bool {
+        self.remesh_with_faces(key, case, edges, &[])
+    }
+
+    /// [`Self::remesh`] with the points where the active edge last pierced the
+    /// original's faces (local face, barycentric in `TET_FACES` order). A partial case
+    /// with two of them, or any case of an original already holding face nodes or a
+    /// cone centre, is re-meshed as a cone (see [`Self::cone_cut`]): the face points
+    /// become nodes on their faces and the cut opens up to the blade.
+    pub(crate) fn remesh_with_faces(
+        &mut self,
+        key: VolumeKey,
+        case: TetCase,
+        edges: &[(usize, f32)],
+        faces: &[(usize, Vec3)],
+    ) -> bool {
         let Some((key, corners)) = self.resolve(key) else {
             return false;
         };
         self.last_key = key;
         let mut cut_nodes = Vec::new();
+        let mut edge_nodes: [Option<u32>; 6] = [None; 6];
         // Decreasing (max, min) id order: the quad diagonal through the smallest id.
         let mut order: Vec<(usize, f32)> = edges.to_vec();
         let ekey = |k: usize| {
@@ -410,6 +436,30 @@ impl<'a> VolumePlan<'a> {
                 None => self.split_edge(a, b, t),
             };
             cut_nodes.push(node);
+            edge_nodes[k] = Some(node);
+        }
+        let (key, corners) = self.resolve(key).unwrap_or((key, corners));
+        let group = match key {
+            VolumeKey::Group(g) => Some(g),
+            VolumeKey::Tet(s) => self.transfers.get(&s).copied(),
+        };
+        let has_face_nodes = TET_FACES
+            .iter()
+            .any(|f| self.state.face_nodes.contains_key(&sorted3(f.map(|i| corners[i]))));
+        let has_center = group.is_some_and(|g| self.state.centers.contains_key(&g));
+        let partial_with_faces = !case.is_complete() && faces.len() == 2;
+        if partial_with_faces || (case.is_complete() && (has_face_nodes || has_center)) {
+            let r = match group {
+                Some(g) => g,
+                None => match key {
+                    VolumeKey::Tet(s) => self.ensure_group(TetRef::Slot(s)),
+                    VolumeKey::Group(g) => g,
+                },
+            };
+            if self.cone_cut(r, corners, case.is_complete(), &edge_nodes, faces) {
+                return true;
+            }
+            self.cone_fallbacks += 1;
         }
         if !case.is_complete() {
             return true;
@@ -519,6 +569,342 @@ impl<'a> VolumePlan<'a> {
         }
     }
 
+    /// Re-meshes the original of group `g` as a cone from a centre node over its
+    /// boundary triangulation, so the cut loop on its faces (cut edge nodes joined
+    /// through face nodes) spans cut faces `(centre, u, v)`. A partial case (the blade
+    /// still in the tet, `faces` its two pierce points) puts the centre on the blade
+    /// between them: the face points become nodes on their faces (the neighbour across
+    /// each re-meshed to contain it), the crack front runs face point → centre → face
+    /// point, and the cut opens up to it. A complete case (an original coned or with face
+    /// nodes before) closes the loop and dissolves the group. `false` (nothing opened,
+    /// splits kept) when the loop is not a path or cycle along existing face edges, or a
+    /// cone tet would be flat.
+    fn cone_cut(
+        &mut self,
+        g: u32,
+        corners: [u32; 4],
+        complete: bool,
+        edge_nodes: &[Option<u32>; 6],
+        faces: &[(usize, Vec3)],
+    ) -> bool {
+        const FP: u32 = u32::MAX - 8;
+        let mut current: [Option<Vec3>; 4] = [None; 4];
+        if !complete {
+            for &(k, b) in faces {
+                current[k] = Some(b);
+            }
+            if current.iter().flatten().count() != 2 {
+                return false;
+            }
+        }
+        // The loop's segments, face by face.
+        let mut segs: Vec<(u32, u32)> = Vec::new();
+        for k in 0..4 {
+            let f = TET_FACES[k];
+            let mut items: Vec<u32> = Vec::new();
+            for (i, j) in [(0, 1), (1, 2), (2, 0)] {
+                if let Some(n) = edge_nodes[edge_index(f[i], f[j])]
+                    && !items.contains(&n)
+                {
+                    items.push(n);
+                }
+            }
+            let old = self.state.face_nodes.get(&sorted3(f.map(|i| corners[i]))).copied();
+            match (items.len(), current[k].is_some()) {
+                (0, false) => {}
+                (1, false) if corners.contains(&items[0]) => {}
+                (1, true) => segs.push((items[0], FP + k as u32)),
+                (2, false) => match old {
+                    Some(o) => {
+                        segs.push((items[0], o));
+                        segs.push((o, items[1]));
+                    }
+                    None => segs.push((items[0], items[1])),
+                },
+                _ => return false,
+            }
+        }
+        let mut deg: HashMap<u32, usize> = HashMap::new();
+        for &(u, v) in &segs {
+            *deg.entry(u).or_default() += 1;
+            *deg.entry(v).or_default() += 1;
+        }
+        let ends = deg.iter().filter(|(n, _)| **n >= FP).count();
+        if segs.len() < if complete { 3 } else { 2 }
+            || !deg.iter().all(|(&n, &d)| d == if n >= FP { 1 } else { 2 })
+            || ends != if complete { 0 } else { 2 }
+        {
+            return false;
+        }
+        // Face nodes (new ones split the face and the tet across it).
+        let mut fpn = [INVALID; 4];
+        for k in 0..4 {
+            if let Some(b) = current[k] {
+                match self.split_face(g, corners, k, b) {
+                    Some(n) => fpn[k] = n,
+                    None => return false,
+                }
+            }
+        }
+        let res = |x: u32| if x >= FP { fpn[(x - FP) as usize] } else { x };
+        let segs: Vec<(u32, u32)> = segs.into_iter().map(|(u, v)| (res(u), res(v))).collect();
+        self.touch_group(g);
+        let pieces = match self.groups.get(&g) {
+            Some(Some((_, p))) => p.clone(),
+            _ => return false,
+        };
+        // The group's boundary triangles (faces of pieces on the original's faces).
+        const TOL: f32 = 1e-6;
+        let mut boundary: Vec<(TetRef, usize, [u32; 3], [glam::Vec4; 3])> = Vec::new();
+        for &r in &pieces {
+            let n = self.nodes_of(r);
+            for (k, f) in TET_FACES.iter().enumerate() {
+                let tri = f.map(|i| n[i]);
+                let mut b = [glam::Vec4::ZERO; 3];
+                for i in 0..3 {
+                    match self.state.bary_in(&corners, tri[i]) {
+                        Some(x) => b[i] = x,
+                        None => return false,
+                    }
+                }
+                if (0..4).any(|v| b.iter().all(|w| w[v] <= TOL)) {
+                    boundary.push((r, k, tri, b));
+                }
+            }
+        }
+        // Each segment must be an edge of the boundary triangulation (or of copies of
+        // its nodes, made where an earlier step opened the cut).
+        let close = |a: glam::Vec4, b: glam::Vec4| (a - b).abs().max_element() <= 1e-5;
+        let mut cut_edges: BTreeSet<[u32; 2]> = BTreeSet::new();
+        for &(u, v) in &segs {
+            let (Some(bu), Some(bv)) = (self.state.bary_in(&corners, u), self.state.bary_in(&corners, v)) else {
+                return false;
+            };
+            let mut any = false;
+            for (_, _, tri, b) in &boundary {
+                for (i, j) in [(0, 1), (1, 2), (2, 0)] {
+                    if (close(b[i], bu) && close(b[j], bv)) || (close(b[i], bv) && close(b[j], bu)) {
+                        cut_edges.insert(sorted2(tri[i], tri[j]));
+                        any = true;
+                    }
+                }
+            }
+            if !any {
+                return false;
+            }
+        }
+        // The centre: kept from an earlier cone, else on the blade (partial) or at the
+        // loop's mean (complete).
+        let existing = self.state.centers.get(&g).copied();
+        let (center_rest, center_bary) = match existing {
+            Some(c) => (self.rest(c), None),
+            None => {
+                let pts: Vec<u32> = if complete {
+                    let mut v: Vec<u32> = segs.iter().flat_map(|&(u, v)| [u, v]).collect();
+                    v.sort_unstable();
+                    v.dedup();
+                    v
+                } else {
+                    fpn.iter().copied().filter(|&n| n != INVALID).collect()
+                };
+                let mut w = glam::Vec4::ZERO;
+                for &p in &pts {
+                    w += self.state.bary_in(&corners, p).unwrap_or(glam::Vec4::ZERO);
+                }
+                w /= pts.len() as f32;
+                if w.min_element() < 1e-3 {
+                    return false;
+                }
+                let rest: Vec3 = (0..4).map(|k| self.rest(corners[k]) * w[k]).sum();
+                (rest, Some(w))
+            }
+        };
+        // Cone tets: each boundary triangle with the centre in place of the piece's
+        // opposite vertex (same side of the face, so the same orientation).
+        let mut cone: Vec<(TetRef, [Option<u32>; 4])> = Vec::new();
+        for &(r, k, _, _) in &boundary {
+            let n = self.nodes_of(r);
+            if existing.is_some_and(|c| n.contains(&c)) {
+                continue;
+            }
+            let mut p = n.map(|v| self.rest(v));
+            p[k] = center_rest;
+            let vol = tet_volume_f64(p[0], p[1], p[2], p[3]);
+            let l = TET_EDGES
+                .iter()
+                .map(|e| (p[e[0]] - p[e[1]]).length() as f64)
+                .fold(0.0, f64::max);
+            if vol.is_nan() || vol <= 1e-9 * l * l * l {
+                return false;
+            }
+            let mut child = n.map(Some);
+            child[k] = None;
+            cone.push((r, child));
+        }
+        let c = match (existing, center_bary) {
+            (Some(c), _) => c,
+            (None, Some(w)) => {
+                let c = self.new_node(Source::Combo {
+                    n: corners,
+                    w: w.to_array(),
+                });
+                self.state.interior_of.insert(c, w);
+                c
+            }
+            (None, None) => return false,
+        };
+        self.state.centers.insert(g, c);
+        // Every piece not already a cone of the centre goes (one wholly inside has no
+        // boundary triangle: the cone covers it too).
+        let gone: Vec<TetRef> = pieces
+            .iter()
+            .copied()
+            .filter(|&r| !existing.is_some_and(|c| self.nodes_of(r).contains(&c)))
+            .collect();
+        for &r in &gone {
+            self.remove(r);
+        }
+        for (_, child) in cone {
+            self.insert(child.map(|v| v.unwrap_or(c)), TEMP_FLAGS, Some(g));
+            self.temporary_created += 1;
+        }
+        for e in &cut_edges {
+            self.state.cut_faces.insert(sorted3([c, e[0], e[1]]));
+            self.candidates.extend(*e);
+        }
+        self.candidates.insert(c);
+        if complete {
+            let pieces = match self.groups.get(&g) {
+                Some(Some((_, p))) => p.clone(),
+                _ => Vec::new(),
+            };
+            self.make_permanent(&pieces);
+            self.groups.insert(g, None);
+            self.tets_cut += 1;
+            self.tets_created += pieces.len();
+        }
+        true
+    }
+
+    /// The pieces become permanent plain tets (pieces from earlier steps re-inserted).
+    fn make_permanent(&mut self, pieces: &[TetRef]) {
+        for &r in pieces {
+            let n = self.nodes_of(r);
+            let flags =
+                ElementFlags(self.flags_of(r).0 & !ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
+            match r {
+                TetRef::New(i) => {
+                    self.new_tets[i].flags = flags;
+                    self.new_tets[i].group = None;
+                }
+                TetRef::Slot(s) => {
+                    if self.removed.insert(s) {
+                        self.removed_order.push(s);
+                    }
+                    self.insert(n, flags, None);
+                }
+            }
+        }
+    }
+
+    /// The node where an active edge pierced local face `k` of group `g`'s original
+    /// (`bary` in `TET_FACES[k]` order): the face's node if it has one, else a new node
+    /// splitting the sub-triangle holding the point into three, in both tets sharing it.
+    /// `None` when no boundary triangle of the group's pieces holds the point.
+    fn split_face(&mut self, g: u32, corners: [u32; 4], k: usize, bary: Vec3) -> Option<u32> {
+        const TOL: f32 = 1e-6;
+        let fc = TET_FACES[k].map(|i| corners[i]);
+        let key = sorted3(fc);
+        if let Some(&n) = self.state.face_nodes.get(&key) {
+            return Some(n);
+        }
+        let mut sb = Vec3::ZERO;
+        for i in 0..3 {
+            let j = key.iter().position(|&v| v == fc[i])?;
+            sb[j] = bary[i].max(0.0);
+        }
+        let sum = sb.element_sum();
+        if !(sum > 0.0) {
+            return None;
+        }
+        sb /= sum;
+        let target: Vec3 = (0..3).map(|i| self.rest(key[i]) * sb[i]).sum();
+        self.touch_group(g);
+        let pieces = match self.groups.get(&g) {
+            Some(Some((_, p))) => p.clone(),
+            _ => return None,
+        };
+        let mut found: Option<([u32; 3], Vec3)> = None;
+        'search: for &r in &pieces {
+            let n = self.nodes_of(r);
+            for f in TET_FACES {
+                let tri = f.map(|i| n[i]);
+                let on_face = tri.iter().all(|&v| {
+                    self.state
+                        .bary_in(&corners, v)
+                        .is_some_and(|b| b[k] <= TOL)
+                });
+                if !on_face {
+                    continue;
+                }
+                let [a, b, c] = tri.map(|v| self.rest(v));
+                let nrm = (b - a).cross(c - a);
+                let nn = nrm.length_squared();
+                if !(nn > 0.0) {
+                    continue;
+                }
+                let wa = (b - target).cross(c - target).dot(nrm) / nn;
+                let wb = (c - target).cross(a - target).dot(nrm) / nn;
+                let w = Vec3::new(wa, wb, 1.0 - wa - wb);
+                if w.min_element() >= -1e-4 {
+                    found = Some((tri, w));
+                    break 'search;
+                }
+            }
+        }
+        let (tri, w) = found?;
+        // Kept off the sub-triangle's edges, so no split tet is flat.
+        let w = w.max(Vec3::splat(1e-3));
+        let w = w / w.element_sum();
+        let mut fb = Vec3::ZERO;
+        for i in 0..3 {
+            let b = self.state.bary_in(&corners, tri[i])?;
+            let bf = Vec3::new(
+                b[TET_FACES[k][0]],
+                b[TET_FACES[k][1]],
+                b[TET_FACES[k][2]],
+            );
+            fb += bf * w[i];
+        }
+        // fb is in TET_FACES[k] order; store it in sorted order.
+        let mut fbs = Vec3::ZERO;
+        for i in 0..3 {
+            let j = key.iter().position(|&v| v == fc[i])?;
+            fbs[j] = fb[i];
+        }
+        let p = self.new_node(Source::Combo {
+            n: [tri[0], tri[1], tri[2], tri[0]],
+            w: [w[0], w[1], w[2], 0.0],
+        });
+        self.state.face_nodes.insert(key, p);
+        self.state.face_of.insert(p, (key, fbs));
+        let sharing: Vec<TetRef> = self
+            .tets_with_edge(tri[0], tri[1])
+            .into_iter()
+            .filter(|&r| self.nodes_of(r).contains(&tri[2]))
+            .collect();
+        for r in sharing {
+            let n = self.nodes_of(r);
+            let group = self.ensure_group(r);
+            self.remove(r);
+            for &x in &tri {
+                self.insert(n.map(|v| if v == x { p } else { v }), TEMP_FLAGS, Some(group));
+                self.temporary_created += 1;
+            }
+        }
+        Some(p)
+    }
+
     /// Duplicates every candidate node whose star the cut faces separate.
     fn duplicate(&mut self) -> usize {
         let mut duplicated = 0;
@@ -570,6 +956,12 @@ impl<'a> VolumePlan<'a> {
                 duplicated += 1;
                 if let Some(&s) = self.state.split_of.get(&p) {
                     self.state.split_of.insert(c, s);
+                }
+                if let Some(&f) = self.state.face_of.get(&p) {
+                    self.state.face_of.insert(c, f);
+                }
+                if let Some(&b) = self.state.interior_of.get(&p) {
+                    self.state.interior_of.insert(c, b);
                 }
                 for (i, &r) in star.iter().enumerate() {
                     if roots[i] != root {
@@ -776,6 +1168,19 @@ impl ReadyPlan {
                             flags: NodeFlags::CUT_CREATED,
                         }
                     }
+                    Source::Combo { n, w } => {
+                        let mix = |col: &[Vec3]| (0..4).map(|k| col[n[k] as usize] * w[k]).sum::<Vec3>();
+                        NodeInit {
+                            position: mix(nodes.positions()),
+                            velocity: mix(nodes.velocities()),
+                            rest: nn.rest,
+                            mass: 0.0,
+                            uv: nodes
+                                .uvs()
+                                .map(|uv| (0..4).map(|k| uv[n[k] as usize] * w[k]).sum()),
+                            flags: NodeFlags::CUT_CREATED,
+                        }
+                    }
                     Source::Copy(p) => {
                         let i = p as usize;
                         NodeInit {
@@ -835,7 +1240,10 @@ impl ReadyPlan {
                     }
                 }
             }
-            let Some((corners, pieces)) = entry else { continue };
+            let Some((corners, pieces)) = entry else {
+                state.centers.remove(&g);
+                continue;
+            };
             let slots: Vec<usize> = pieces
                 .iter()
                 .filter_map(|&r| match r {
@@ -844,6 +1252,7 @@ impl ReadyPlan {
                 })
                 .collect();
             if slots.is_empty() {
+                state.centers.remove(&g);
                 continue;
             }
             for &s in &slots {
