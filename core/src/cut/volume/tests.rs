@@ -495,3 +495,38 @@ fn a_stroke_ending_inside_opens_up_to_the_blade() {
     assert!((x_end - deepest).abs() <= 1e-3, "the opening reaches x = {deepest}, the blade {x_end}");
     assert!((area - 2.0 * x_end as f64).abs() <= 1e-3, "opened area {area}");
 }
+
+/// The same through-cut as one stroke and as four, the tool withdrawn (`finish`) at
+/// three stops inside the block and put back there: at every stop the opening reaches
+/// the blade, and both end with two components, the whole cross-section open, and the
+/// volume and mass conserved.
+#[test]
+fn the_front_advancing_over_several_strokes_ends_like_one_stroke() {
+    let y = 0.47;
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    let plane = move |p: Vec3| p.y - y;
+    let run = |stops: &[f32]| {
+        let mut obj = block(5);
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        let mut c = VolumeCutter::new(CutParameters::default());
+        for w in stops.windows(2) {
+            sweep(&mut obj, &mut c, &edge, &range(w[0], w[1], 8), &plane, 1e-4, 2);
+            c.finish(&mut obj);
+            check_step(&obj, v0, m0, &plane, 1e-4);
+            let (area, deepest) = opened_cut(&obj);
+            if w[1] < 1.0 {
+                assert_eq!(volume_components(&obj), 1);
+                assert!((w[1] - deepest).abs() <= 1e-3, "stop {}: opening at {deepest}", w[1]);
+                assert!((area - 2.0 * w[1] as f64).abs() <= 1e-3, "stop {}: area {area}", w[1]);
+            }
+        }
+        assert_eq!(c.cone_fallbacks(), 0);
+        (volume_components(&obj), opened_cut(&obj).0, obj.rest_measure(), obj.total_mass(), v0, m0)
+    };
+    for stops in [vec![-0.1, 1.1], vec![-0.1, 0.3, 0.55, 0.71, 1.1]] {
+        let (comps, area, v, m, v0, m0) = run(&stops);
+        assert_eq!(comps, 2, "{stops:?}");
+        assert!((area - 2.0).abs() <= 1e-3, "{stops:?}: area {area}");
+        assert!((v - v0).abs() <= 1e-5 * v0 && (m - m0).abs() <= 1e-5 * m0);
+    }
+}

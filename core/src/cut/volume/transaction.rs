@@ -864,7 +864,7 @@ impl<'a> VolumePlan<'a> {
         }
         let (tri, w) = found?;
         // Kept off the sub-triangle's edges, so no split tet is flat.
-        let w = w.max(Vec3::splat(1e-3));
+        let w = w.max(Vec3::splat(1e-4));
         let w = w / w.element_sum();
         let mut fb = Vec3::ZERO;
         for i in 0..3 {
