@@ -208,7 +208,22 @@ impl VolumeCutter {
             let Some(rec) = self.records.remove(&key) else {
                 continue;
             };
-            let case = classify(rec.mask());
+            let edges: Vec<(usize, f32)> = rec
+                .edges
+                .iter()
+                .enumerate()
+                .filter_map(|(k, e)| e.map(|e| (k, e.t)))
+                .collect();
+            let mut case = classify(rec.mask());
+            let mut edges = edges;
+            // A pattern the table skips may be a stroke through vertices, along edges or
+            // within faces: read with its snapped crossings as vertices on the cut.
+            if let TetCase::Skipped(_) = case
+                && let Some((c, e)) = plan.canonical(key, &edges)
+            {
+                case = c;
+                edges = e;
+            }
             match case {
                 TetCase::NoChange => {
                     self.counters.no_change += 1;
@@ -221,12 +236,6 @@ impl VolumeCutter {
                 }
                 _ => {}
             }
-            let edges: Vec<(usize, f32)> = rec
-                .edges
-                .iter()
-                .enumerate()
-                .filter_map(|(k, e)| e.map(|e| (k, e.t)))
-                .collect();
             // The latest face points only (the blade's last position in the tet).
             let latest = rec.faces.iter().flatten().map(|f| f.time).fold(f64::MIN, f64::max);
             let faces: Vec<(usize, Vec3)> = rec

@@ -530,3 +530,45 @@ fn the_front_advancing_over_several_strokes_ends_like_one_stroke() {
         assert!((v - v0).abs() <= 1e-5 * v0 && (m - m0).abs() <= 1e-5 * m0);
     }
 }
+
+/// Strokes within faces (the grid plane y = 0.4), along edges (the face diagonals x = y)
+/// and through vertices (y = x + 0.2) of a block, with vertex snapping: every invariant
+/// after every few steps; the through-cuts within faces and along edges open exactly the
+/// swept area (both sides) and give two components. Through vertices the opened area is
+/// at least 90 % of the swept area (measured 93 %): see `docs/cutting.md`.
+#[test]
+fn strokes_within_faces_along_edges_and_through_vertices_open_the_swept_area() {
+    let diag = Vec3::new(1.0, 1.0, 0.0).normalize();
+    let strokes: [(&str, Vec3, Vec3, f64, bool); 3] = [
+        ("within faces", Vec3::new(-0.1, 0.4, 0.0), Vec3::X, 1.0, true),
+        ("along edges", Vec3::new(-0.1, -0.1, 0.0), diag, 2f64.sqrt(), true),
+        ("through vertices", Vec3::new(-0.3, -0.1, 0.0), diag, 0.8 * 2f64.sqrt(), false),
+    ];
+    for eps in [0.05f32, 0.2] {
+        for (name, o, d, swept, exact) in strokes {
+            let mut obj = block(5);
+            let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+            let mut c = VolumeCutter::new(CutParameters {
+                snap_epsilon: eps,
+                ..Default::default()
+            });
+            let edge = |s: f32| {
+                let p = o + d * s;
+                (Vec3::new(p.x, p.y, 1.3), Vec3::new(p.x, p.y, -0.3))
+            };
+            let n = Vec3::new(-d.y, d.x, 0.0);
+            let surface = move |p: Vec3| (p - o).dot(n);
+            let tol = eps * 0.35;
+            sweep(&mut obj, &mut c, &edge, &range(0.0, 1.8, 40), &surface, tol, 5);
+            c.finish(&mut obj);
+            check_step(&obj, v0, m0, &surface, tol);
+            let (area, _) = opened_cut(&obj);
+            if exact {
+                assert!((area / 2.0 - swept).abs() <= 1e-3, "ε {eps} {name}: opened {area}, swept {swept}");
+                assert_eq!(volume_components(&obj), 2, "ε {eps} {name}");
+            } else {
+                assert!(area / 2.0 >= 0.9 * swept, "ε {eps} {name}: opened {area}, swept {swept}");
+            }
+        }
+    }
+}

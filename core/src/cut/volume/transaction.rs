@@ -482,11 +482,30 @@ impl<'a> VolumePlan<'a> {
             _ => return true,
         };
         let cut: HashSet<u32> = cut_nodes.iter().copied().collect();
+        // Every crossing of a corner snapped to the far ends: the cut runs along the
+        // face opposite the apex, whatever the pieces split it into.
+        let along = match case {
+            TetCase::Corner { apex } => {
+                let k = apex as usize;
+                TET_FACES[k].iter().all(|&i| cut.contains(&corners[i])).then_some(k)
+            }
+            _ => None,
+        };
         let mut found = false;
         for &r in &pieces {
             let n = self.nodes_of(r);
             for f in TET_FACES {
                 let tri = [n[f[0]], n[f[1]], n[f[2]]];
+                if let Some(k) = along
+                    && tri
+                        .iter()
+                        .all(|&v| self.state.bary_in(&corners, v).is_some_and(|b| b[k] <= 1e-6))
+                {
+                    self.state.cut_faces.insert(sorted3(tri));
+                    self.candidates.extend(tri);
+                    found = true;
+                    continue;
+                }
                 // A face on one of the original's own faces is not part of its cut
                 // polygon (it only arises with snapped vertices): marking it would
                 // separate two pieces on the same side.
@@ -512,12 +531,93 @@ impl<'a> VolumePlan<'a> {
             }
         }
         self.groups.insert(g, None);
+        if !found {
+            // Snapping put the whole cut polygon on one of the original's faces: the cut
+            // runs along that face's triangles whose corners are all cut nodes.
+            let on: Vec<glam::Vec4> = cut.iter().filter_map(|&v| self.state.bary_in(&corners, v)).collect();
+            let face = (0..4).find(|&k| on.len() == cut.len() && on.iter().all(|b| b[k] <= 1e-6));
+            if let Some(k) = face {
+                for &r in &pieces {
+                    let n = self.nodes_of(r);
+                    for f in TET_FACES {
+                        let tri = [n[f[0]], n[f[1]], n[f[2]]];
+                        let on_k = tri
+                            .iter()
+                            .all(|&v| self.state.bary_in(&corners, v).is_some_and(|b| b[k] <= 1e-6));
+                        if on_k && tri.iter().all(|v| cut.contains(v)) {
+                            self.state.cut_faces.insert(sorted3(tri));
+                            found = true;
+                        }
+                    }
+                }
+            }
+        }
         if found {
             self.tets_cut += 1;
         }
         self.tets_created += pieces.len();
         self.candidates.extend(cut_nodes);
         true
+    }
+
+    /// The effective case of a record some of whose crossings snap to vertices (the
+    /// stroke runs through vertices, along edges or within faces: a crossing exactly at a
+    /// vertex is reported on every edge there). Vertices a crossing snaps to lie on the
+    /// cut; the other crossings must join the remaining vertices, which then fall on two
+    /// sides: no side split (the tet touches the cut: [`TetCase::NoChange`]), or one
+    /// vertex against the rest, a corner whose edges to on-cut vertices are snapped to
+    /// them (three on the cut: the cut runs along the face opposite it). `None` when no
+    /// crossing snaps or the pattern is not of this form (the table decides).
+    pub(crate) fn canonical(&self, key: VolumeKey, edges: &[(usize, f32)]) -> Option<(TetCase, Vec<(usize, f32)>)> {
+        let (_, corners) = self.resolve(key)?;
+        let mut on = [false; 4];
+        let mut snapped = [false; 6];
+        for &(k, t) in edges {
+            let [i, j] = TET_EDGES[k];
+            if let Some(x) = self.snapped_vertex(corners[i], corners[j], t) {
+                on[if x == corners[i] { i } else { j }] = true;
+                snapped[k] = true;
+            }
+        }
+        if !on.iter().any(|&b| b) {
+            return None;
+        }
+        let mut rest: Vec<(usize, f32)> = Vec::new();
+        for &(k, t) in edges {
+            let [i, j] = TET_EDGES[k];
+            if snapped[k] {
+                continue;
+            }
+            if on[i] || on[j] {
+                return None;
+            }
+            rest.push((k, t));
+        }
+        let off: Vec<usize> = (0..4).filter(|&v| !on[v]).collect();
+        let apex = match (off.len(), rest.len()) {
+            (1, 0) => off[0],
+            (2 | 3, 0) => return Some((TetCase::NoChange, Vec::new())),
+            (2, 1) => off[0],
+            (3, 2) => {
+                let (e, f) = (TET_EDGES[rest[0].0], TET_EDGES[rest[1].0]);
+                *e.iter().find(|v| f.contains(v))?
+            }
+            _ => return None,
+        };
+        let mut out = Vec::with_capacity(3);
+        for v in (0..4).filter(|&v| v != apex) {
+            let k = edge_index(apex, v);
+            if on[v] {
+                // Exactly at the vertex; never an edge split already (it would not snap).
+                if self.state.splits.contains_key(&sorted2(corners[apex], corners[v])) {
+                    return None;
+                }
+                out.push((k, if TET_EDGES[k][0] == v { 0.0 } else { 1.0 }));
+            } else {
+                out.push(*rest.iter().find(|e| e.0 == k)?);
+            }
+        }
+        Some((TetCase::Corner { apex: apex as u8 }, out))
     }
 
     /// The vertex a crossing at `t` from `a` on original edge `(a, b)` snaps to: none
