@@ -458,3 +458,117 @@ fn snapping_to_vertices_keeps_the_cut_within_epsilon_and_improves_the_created_te
         "{snapped:?} vs {clamped:?}"
     );
 }
+
+/// Area of the boundary triangles flagged cut surface (both sides), and the largest x
+/// of their nodes (how far the opening reaches along a stroke in +x).
+fn opened_cut(obj: &DeformableObject) -> (f64, f32) {
+    let r = obj.nodes().rest_positions();
+    let mut area = 0.0;
+    let mut deepest = f32::MIN;
+    for (s, t) in obj.triangles().iter() {
+        if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
+            let p = t.map(|i| r[i as usize]);
+            area += crate::mesh::geometry::triangle_area_f64(p[0], p[1], p[2]);
+            deepest = deepest.max(p[0].x).max(p[1].x).max(p[2].x);
+        }
+    }
+    (area, deepest)
+}
+
+#[test]
+fn a_stroke_ending_inside_opens_up_to_the_blade() {
+    let mut obj = block(5);
+    let mut c = VolumeCutter::new(CutParameters::default());
+    let y = 0.47;
+    let x_end = 0.63;
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    let plane = move |p: Vec3| p.y - y;
+    sweep(&mut obj, &mut c, &edge, &range(-0.1, x_end, 20), &plane, 1e-4, 1);
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    let before = opened_cut(&obj);
+    c.finish(&mut obj);
+    check_step(&obj, v0, m0, &plane, 1e-4);
+    assert_eq!(volume_components(&obj), 1);
+    let (area, deepest) = opened_cut(&obj);
+    eprintln!("before finish {before:?}, after {area} {deepest}, fallbacks {}", c.cone_fallbacks());
+    assert_eq!(c.cone_fallbacks(), 0);
+    assert!((x_end - deepest).abs() <= 1e-3, "the opening reaches x = {deepest}, the blade {x_end}");
+    assert!((area - 2.0 * x_end as f64).abs() <= 1e-3, "opened area {area}");
+}
+
+/// The same through-cut as one stroke and as four, the tool withdrawn (`finish`) at
+/// three stops inside the block and put back there: at every stop the opening reaches
+/// the blade, and both end with two components, the whole cross-section open, and the
+/// volume and mass conserved.
+#[test]
+fn the_front_advancing_over_several_strokes_ends_like_one_stroke() {
+    let y = 0.47;
+    let edge = |x: f32| (Vec3::new(x, y, 1.3), Vec3::new(x, y, -0.3));
+    let plane = move |p: Vec3| p.y - y;
+    let run = |stops: &[f32]| {
+        let mut obj = block(5);
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        let mut c = VolumeCutter::new(CutParameters::default());
+        for w in stops.windows(2) {
+            sweep(&mut obj, &mut c, &edge, &range(w[0], w[1], 8), &plane, 1e-4, 2);
+            c.finish(&mut obj);
+            check_step(&obj, v0, m0, &plane, 1e-4);
+            let (area, deepest) = opened_cut(&obj);
+            if w[1] < 1.0 {
+                assert_eq!(volume_components(&obj), 1);
+                assert!((w[1] - deepest).abs() <= 1e-3, "stop {}: opening at {deepest}", w[1]);
+                assert!((area - 2.0 * w[1] as f64).abs() <= 1e-3, "stop {}: area {area}", w[1]);
+            }
+        }
+        assert_eq!(c.cone_fallbacks(), 0);
+        (volume_components(&obj), opened_cut(&obj).0, obj.rest_measure(), obj.total_mass(), v0, m0)
+    };
+    for stops in [vec![-0.1, 1.1], vec![-0.1, 0.3, 0.55, 0.71, 1.1]] {
+        let (comps, area, v, m, v0, m0) = run(&stops);
+        assert_eq!(comps, 2, "{stops:?}");
+        assert!((area - 2.0).abs() <= 1e-3, "{stops:?}: area {area}");
+        assert!((v - v0).abs() <= 1e-5 * v0 && (m - m0).abs() <= 1e-5 * m0);
+    }
+}
+
+/// Strokes within faces (the grid plane y = 0.4), along edges (the face diagonals x = y)
+/// and through vertices (y = x + 0.2) of a block, with vertex snapping: every invariant
+/// after every few steps; the through-cuts within faces and along edges open exactly the
+/// swept area (both sides) and give two components. Through vertices the opened area is
+/// at least 90 % of the swept area (measured 93 %): see `docs/cutting.md`.
+#[test]
+fn strokes_within_faces_along_edges_and_through_vertices_open_the_swept_area() {
+    let diag = Vec3::new(1.0, 1.0, 0.0).normalize();
+    let strokes: [(&str, Vec3, Vec3, f64, bool); 3] = [
+        ("within faces", Vec3::new(-0.1, 0.4, 0.0), Vec3::X, 1.0, true),
+        ("along edges", Vec3::new(-0.1, -0.1, 0.0), diag, 2f64.sqrt(), true),
+        ("through vertices", Vec3::new(-0.3, -0.1, 0.0), diag, 0.8 * 2f64.sqrt(), false),
+    ];
+    for eps in [0.05f32, 0.2] {
+        for (name, o, d, swept, exact) in strokes {
+            let mut obj = block(5);
+            let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+            let mut c = VolumeCutter::new(CutParameters {
+                snap_epsilon: eps,
+                ..Default::default()
+            });
+            let edge = |s: f32| {
+                let p = o + d * s;
+                (Vec3::new(p.x, p.y, 1.3), Vec3::new(p.x, p.y, -0.3))
+            };
+            let n = Vec3::new(-d.y, d.x, 0.0);
+            let surface = move |p: Vec3| (p - o).dot(n);
+            let tol = eps * 0.35;
+            sweep(&mut obj, &mut c, &edge, &range(0.0, 1.8, 40), &surface, tol, 5);
+            c.finish(&mut obj);
+            check_step(&obj, v0, m0, &surface, tol);
+            let (area, _) = opened_cut(&obj);
+            if exact {
+                assert!((area / 2.0 - swept).abs() <= 1e-3, "ε {eps} {name}: opened {area}, swept {swept}");
+                assert_eq!(volume_components(&obj), 2, "ε {eps} {name}");
+            } else {
+                assert!(area / 2.0 >= 0.9 * swept, "ε {eps} {name}: opened {area}, swept {swept}");
+            }
+        }
+    }
+}
