@@ -399,7 +399,9 @@ impl<'a> VolumePlan<'a> {
 
     /// Plans the re-mesh of one record: its cut edges split; for a complete case the
     /// cut faces are marked, the original becomes permanent and its cut nodes are
-    /// candidates for duplication. `false` when the original no longer exists.
+    /// candidates for duplication. `false` when the original no longer exists. (The cutter
+    /// calls [`Self::remesh_with_faces`]; the case tests call this.)
+    #[cfg(test)]
     pub(crate) fn remesh(&mut self, key: VolumeKey, case: TetCase, edges: &[(usize, f32)]) -> bool {
         self.remesh_with_faces(key, case, edges, &[])
     }
