@@ -237,7 +237,12 @@ impl VolumeCutter {
                 _ => {}
             }
             // The latest face points only (the blade's last position in the tet).
-            let latest = rec.faces.iter().flatten().map(|f| f.time).fold(f64::MIN, f64::max);
+            let latest = rec
+                .faces
+                .iter()
+                .flatten()
+                .map(|f| f.time)
+                .fold(f64::MIN, f64::max);
             let faces: Vec<(usize, Vec3)> = rec
                 .faces
                 .iter()

@@ -490,9 +490,15 @@ fn a_stroke_ending_inside_opens_up_to_the_blade() {
     check_step(&obj, v0, m0, &plane, 1e-4);
     assert_eq!(volume_components(&obj), 1);
     let (area, deepest) = opened_cut(&obj);
-    eprintln!("before finish {before:?}, after {area} {deepest}, fallbacks {}", c.cone_fallbacks());
+    eprintln!(
+        "before finish {before:?}, after {area} {deepest}, fallbacks {}",
+        c.cone_fallbacks()
+    );
     assert_eq!(c.cone_fallbacks(), 0);
-    assert!((x_end - deepest).abs() <= 1e-3, "the opening reaches x = {deepest}, the blade {x_end}");
+    assert!(
+        (x_end - deepest).abs() <= 1e-3,
+        "the opening reaches x = {deepest}, the blade {x_end}"
+    );
     assert!((area - 2.0 * x_end as f64).abs() <= 1e-3, "opened area {area}");
 }
 
@@ -516,12 +522,27 @@ fn the_front_advancing_over_several_strokes_ends_like_one_stroke() {
             let (area, deepest) = opened_cut(&obj);
             if w[1] < 1.0 {
                 assert_eq!(volume_components(&obj), 1);
-                assert!((w[1] - deepest).abs() <= 1e-3, "stop {}: opening at {deepest}", w[1]);
-                assert!((area - 2.0 * w[1] as f64).abs() <= 1e-3, "stop {}: area {area}", w[1]);
+                assert!(
+                    (w[1] - deepest).abs() <= 1e-3,
+                    "stop {}: opening at {deepest}",
+                    w[1]
+                );
+                assert!(
+                    (area - 2.0 * w[1] as f64).abs() <= 1e-3,
+                    "stop {}: area {area}",
+                    w[1]
+                );
             }
         }
         assert_eq!(c.cone_fallbacks(), 0);
-        (volume_components(&obj), opened_cut(&obj).0, obj.rest_measure(), obj.total_mass(), v0, m0)
+        (
+            volume_components(&obj),
+            opened_cut(&obj).0,
+            obj.rest_measure(),
+            obj.total_mass(),
+            v0,
+            m0,
+        )
     };
     for stops in [vec![-0.1, 1.1], vec![-0.1, 0.3, 0.55, 0.71, 1.1]] {
         let (comps, area, v, m, v0, m0) = run(&stops);
@@ -542,7 +563,13 @@ fn strokes_within_faces_along_edges_and_through_vertices_open_the_swept_area() {
     let strokes: [(&str, Vec3, Vec3, f64, bool); 3] = [
         ("within faces", Vec3::new(-0.1, 0.4, 0.0), Vec3::X, 1.0, true),
         ("along edges", Vec3::new(-0.1, -0.1, 0.0), diag, 2f64.sqrt(), true),
-        ("through vertices", Vec3::new(-0.3, -0.1, 0.0), diag, 0.8 * 2f64.sqrt(), false),
+        (
+            "through vertices",
+            Vec3::new(-0.3, -0.1, 0.0),
+            diag,
+            0.8 * 2f64.sqrt(),
+            false,
+        ),
     ];
     for eps in [0.05f32, 0.2] {
         for (name, o, d, swept, exact) in strokes {
@@ -564,10 +591,16 @@ fn strokes_within_faces_along_edges_and_through_vertices_open_the_swept_area() {
             check_step(&obj, v0, m0, &surface, tol);
             let (area, _) = opened_cut(&obj);
             if exact {
-                assert!((area / 2.0 - swept).abs() <= 1e-3, "ε {eps} {name}: opened {area}, swept {swept}");
+                assert!(
+                    (area / 2.0 - swept).abs() <= 1e-3,
+                    "ε {eps} {name}: opened {area}, swept {swept}"
+                );
                 assert_eq!(volume_components(&obj), 2, "ε {eps} {name}");
             } else {
-                assert!(area / 2.0 >= 0.9 * swept, "ε {eps} {name}: opened {area}, swept {swept}");
+                assert!(
+                    area / 2.0 >= 0.9 * swept,
+                    "ε {eps} {name}: opened {area}, swept {swept}"
+                );
             }
         }
     }

@@ -62,11 +62,18 @@ pub(crate) enum TetRef {
 
 #[derive(Clone, Copy, Debug)]
 enum Source {
-    Lerp { a: u32, b: u32, t: f32 },
+    Lerp {
+        a: u32,
+        b: u32,
+        t: f32,
+    },
     Copy(u32),
     /// A weighted combination of up to four nodes (weights summing to 1; unused ones 0):
     /// face nodes (of the sub-triangle they split) and cone centres (of the corners).
-    Combo { n: [u32; 4], w: [f32; 4] },
+    Combo {
+        n: [u32; 4],
+        w: [f32; 4],
+    },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -445,9 +452,11 @@ impl<'a> VolumePlan<'a> {
             VolumeKey::Group(g) => Some(g),
             VolumeKey::Tet(s) => self.transfers.get(&s).copied(),
         };
-        let has_face_nodes = TET_FACES
-            .iter()
-            .any(|f| self.state.face_nodes.contains_key(&sorted3(f.map(|i| corners[i]))));
+        let has_face_nodes = TET_FACES.iter().any(|f| {
+            self.state
+                .face_nodes
+                .contains_key(&sorted3(f.map(|i| corners[i])))
+        });
         let has_center = group.is_some_and(|g| self.state.centers.contains_key(&g));
         let partial_with_faces = !case.is_complete() && faces.len() == 2;
         if partial_with_faces || (case.is_complete() && (has_face_nodes || has_center)) {
@@ -489,7 +498,10 @@ impl<'a> VolumePlan<'a> {
         let along = match case {
             TetCase::Corner { apex } => {
                 let k = apex as usize;
-                TET_FACES[k].iter().all(|&i| cut.contains(&corners[i])).then_some(k)
+                TET_FACES[k]
+                    .iter()
+                    .all(|&i| cut.contains(&corners[i]))
+                    .then_some(k)
             }
             _ => None,
         };
@@ -536,7 +548,10 @@ impl<'a> VolumePlan<'a> {
         if !found {
             // Snapping put the whole cut polygon on one of the original's faces: the cut
             // runs along that face's triangles whose corners are all cut nodes.
-            let on: Vec<glam::Vec4> = cut.iter().filter_map(|&v| self.state.bary_in(&corners, v)).collect();
+            let on: Vec<glam::Vec4> = cut
+                .iter()
+                .filter_map(|&v| self.state.bary_in(&corners, v))
+                .collect();
             let face = (0..4).find(|&k| on.len() == cut.len() && on.iter().all(|b| b[k] <= 1e-6));
             if let Some(k) = face {
                 for &r in &pieces {
@@ -570,7 +585,11 @@ impl<'a> VolumePlan<'a> {
     /// vertex against the rest, a corner whose edges to on-cut vertices are snapped to
     /// them (three on the cut: the cut runs along the face opposite it). `None` when no
     /// crossing snaps or the pattern is not of this form (the table decides).
-    pub(crate) fn canonical(&self, key: VolumeKey, edges: &[(usize, f32)]) -> Option<(TetCase, Vec<(usize, f32)>)> {
+    pub(crate) fn canonical(
+        &self,
+        key: VolumeKey,
+        edges: &[(usize, f32)],
+    ) -> Option<(TetCase, Vec<(usize, f32)>)> {
         let (_, corners) = self.resolve(key)?;
         let mut on = [false; 4];
         let mut snapped = [false; 6];
@@ -611,7 +630,11 @@ impl<'a> VolumePlan<'a> {
             let k = edge_index(apex, v);
             if on[v] {
                 // Exactly at the vertex; never an edge split already (it would not snap).
-                if self.state.splits.contains_key(&sorted2(corners[apex], corners[v])) {
+                if self
+                    .state
+                    .splits
+                    .contains_key(&sorted2(corners[apex], corners[v]))
+                {
                     return None;
                 }
                 out.push((k, if TET_EDGES[k][0] == v { 0.0 } else { 1.0 }));
@@ -711,7 +734,11 @@ impl<'a> VolumePlan<'a> {
                     items.push(n);
                 }
             }
-            let old = self.state.face_nodes.get(&sorted3(f.map(|i| corners[i]))).copied();
+            let old = self
+                .state
+                .face_nodes
+                .get(&sorted3(f.map(|i| corners[i])))
+                .copied();
             match (items.len(), current[k].is_some()) {
                 (0, false) => {}
                 (1, false) if corners.contains(&items[0]) => {}
@@ -779,7 +806,8 @@ impl<'a> VolumePlan<'a> {
         let close = |a: glam::Vec4, b: glam::Vec4| (a - b).abs().max_element() <= 1e-5;
         let mut cut_edges: BTreeSet<[u32; 2]> = BTreeSet::new();
         for &(u, v) in &segs {
-            let (Some(bu), Some(bv)) = (self.state.bary_in(&corners, u), self.state.bary_in(&corners, v)) else {
+            let (Some(bu), Some(bv)) = (self.state.bary_in(&corners, u), self.state.bary_in(&corners, v))
+            else {
                 return false;
             };
             let mut any = false;
@@ -941,11 +969,9 @@ impl<'a> VolumePlan<'a> {
             let n = self.nodes_of(r);
             for f in TET_FACES {
                 let tri = f.map(|i| n[i]);
-                let on_face = tri.iter().all(|&v| {
-                    self.state
-                        .bary_in(&corners, v)
-                        .is_some_and(|b| b[k] <= TOL)
-                });
+                let on_face = tri
+                    .iter()
+                    .all(|&v| self.state.bary_in(&corners, v).is_some_and(|b| b[k] <= TOL));
                 if !on_face {
                     continue;
                 }
@@ -971,11 +997,7 @@ impl<'a> VolumePlan<'a> {
         let mut fb = Vec3::ZERO;
         for i in 0..3 {
             let b = self.state.bary_in(&corners, tri[i])?;
-            let bf = Vec3::new(
-                b[TET_FACES[k][0]],
-                b[TET_FACES[k][1]],
-                b[TET_FACES[k][2]],
-            );
+            let bf = Vec3::new(b[TET_FACES[k][0]], b[TET_FACES[k][1]], b[TET_FACES[k][2]]);
             fb += bf * w[i];
         }
         // fb is in TET_FACES[k] order; store it in sorted order.
