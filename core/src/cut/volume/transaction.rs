@@ -954,7 +954,7 @@ impl<'a> VolumePlan<'a> {
             sb[j] = bary[i].max(0.0);
         }
         let sum = sb.element_sum();
-        if !(sum > 0.0) {
+        if sum.is_nan() || sum <= 0.0 {
             return None;
         }
         sb /= sum;
@@ -978,7 +978,7 @@ impl<'a> VolumePlan<'a> {
                 let [a, b, c] = tri.map(|v| self.rest(v));
                 let nrm = (b - a).cross(c - a);
                 let nn = nrm.length_squared();
-                if !(nn > 0.0) {
+                if nn.is_nan() || nn <= 0.0 {
                     continue;
                 }
                 let wa = (b - target).cross(c - target).dot(nrm) / nn;
