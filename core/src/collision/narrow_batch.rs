@@ -4,7 +4,8 @@
 //! A mesh edge is shared by several primitives (about 5 tets, 2 triangles). Per query, each
 //! unique edge (keyed by its `(min, max)` node pair) gets one entry in a small open-addressing
 //! table ([`NarrowScratch`], reused across queries: no allocation once warm):
-//! - its orientation against the active line at t, computed once and shared by every face
+//! - its orientation against the active line at t, computed once (when a primitive near the
+//!   active edge first tests its faces) and shared by every face
 //!   holding the edge (a face's three edge orientations are the face test's barycentrics);
 //! - its crossing of the swept surface, computed at most once, only when some primitive
 //!   needs it (the plane prefilter of [`SweepTest`] let it through).
@@ -14,7 +15,7 @@
 //! bit for bit those of the per-primitive path ([`super::Primitives::swept_hits`], what
 //! [`super::swept_hits_brute_force`] runs), in the same order, each reported per primitive.
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
@@ -37,6 +38,8 @@ struct EdgeEntry {
     /// The query that wrote this entry (entries of older queries count as empty).
     stamp: u32,
     state: u8,
+    /// Whether `face_orient` is computed (only once some primitive tests its faces).
+    oriented: bool,
     /// `orient(a1, b1, P, Q)` on the canonically ordered endpoints `P, Q`.
     face_orient: f64,
     /// Crossing parameter along `P→Q` (f64, as [`super::edge_vs_swept`] mirrors it).
@@ -103,22 +106,20 @@ impl NarrowScratch {
         }
     }
 
-    /// The entry of edge `(n0, n1)` with endpoints `p, q` (`lt`: whether `q < p`), created
-    /// with its face orientation if this query has not met it.
+    /// The entry of edge `(n0, n1)`, created (crossing and face orientation unknown) if
+    /// this query has not met it.
     #[inline]
-    fn entry(&mut self, n0: u32, n1: u32, p: Vec3, q: Vec3, lt: bool, a1: DVec3, b1: DVec3) -> usize {
+    fn entry(&mut self, n0: u32, n1: u32) -> usize {
         let key = ((n0.min(n1) as u64) << 32) | n0.max(n1) as u64;
         let mask = self.entries.len() - 1;
         let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
         loop {
             let e = &mut self.entries[i];
             if e.stamp != self.stamp {
-                let (cp, cq) = if lt { (q, p) } else { (p, q) };
                 *e = EdgeEntry {
                     key,
                     stamp: self.stamp,
                     state: UNKNOWN,
-                    face_orient: orient(a1, b1, d(cp), d(cq)),
                     ..EdgeEntry::default()
                 };
                 self.unique_edges += 1;
@@ -211,8 +212,10 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         may_cross[k] =
             mask & ExcludedFeatures::edge_bit(k) == 0 && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]]);
     }
+    // The active edge's faces are tested only near it: a primitive apart from T1's plane,
+    // from a plane through the active line, or beyond an end of the active edge is skipped.
     let s1 = sides[0][1];
-    let faces_apart = s1 != 0 && sides.iter().all(|x| x[1] == s1);
+    let faces_apart = (s1 != 0 && sides.iter().all(|x| x[1] == s1)) || test.misses_active_edge(&c);
     if faces_apart && !may_cross.iter().any(|&m| m) {
         return;
     }
@@ -227,7 +230,7 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         let (p, q) = (c[e[0]], c[e[1]]);
         lt[k] = less(q, p);
         gt[k] = less(p, q);
-        entry[k] = scratch.entry(nodes[e[0]], nodes[e[1]], p, q, lt[k], a1, b1);
+        entry[k] = scratch.entry(nodes[e[0]], nodes[e[1]]);
     }
     for (k, e) in shape.edges.iter().enumerate() {
         if !may_cross[k] {
@@ -267,6 +270,16 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     }
     if faces_apart {
         return;
+    }
+    // The face orientation of each edge, computed once per query (every edge has an entry here).
+    for (k, e) in shape.edges.iter().enumerate() {
+        let en = &mut scratch.entries[entry[k]];
+        if !en.oriented {
+            let (p, q) = (c[e[0]], c[e[1]]);
+            let (cp, cq) = if lt[k] { (q, p) } else { (p, q) };
+            en.face_orient = orient(a1, b1, d(cp), d(cq));
+            en.oriented = true;
+        }
     }
     for (k, f) in shape.faces.iter().enumerate() {
         if mask & ExcludedFeatures::face_bit(k) != 0 {

@@ -27,6 +27,13 @@ pub struct SweepTest {
     /// The active edge at t, in f64.
     pub(crate) a1: DVec3,
     pub(crate) b1: DVec3,
+    /// Planes bounding the active edge at t (see [`Self::misses_active_edge`]): one
+    /// through its line (normal `w × e_k`, `w = b1 − a1`, `e_k` the axis most along T1's
+    /// normal, so the plane stands across T1's), and the end caps (normal `w`, at `a1` and
+    /// at `b1`).
+    segment_normal: [Vec3; 2],
+    /// The prefilter margin of each of `segment_normal` (at least `MARGIN·|normal|`).
+    segment_scale: [f32; 2],
 }
 
 impl SweepTest {
@@ -39,6 +46,12 @@ impl SweepTest {
         };
         let (o0, n0, s0) = plane(t0);
         let (o1, n1, s1) = plane(t1);
+        // `w × e_k` is computed exactly (its components are ± those of `w`, or 0), so the
+        // plane holds the line `a1 + t·w` exactly, whatever `e_k` is (a degenerate T1 only
+        // makes it a weaker filter). A zero `w` gives zero normals: nothing is filtered.
+        let w = sweep.b1 - sweep.a1;
+        let m = w.cross(Vec3::AXES[n1.abs().max_position()]);
+        let lw = w.length();
         Self {
             sweep: *sweep,
             origin: [o0, o1],
@@ -47,6 +60,8 @@ impl SweepTest {
             pairs: SweepPairs::new(sweep),
             a1: d(sweep.a1),
             b1: d(sweep.b1),
+            segment_normal: [m, w],
+            segment_scale: [MARGIN * lw, MARGIN * lw],
         }
     }
 
@@ -83,6 +98,27 @@ impl SweepTest {
             out[k] = (d > m) as i8 - (d < -m) as i8;
         }
         out
+    }
+
+    /// Whether the active edge at t surely meets none of the convex hull of `points`: all of
+    /// them lie strictly on one side (beyond the margin, as [`Self::sides_fast`]) of a plane
+    /// through its line, before `a1` or beyond `b1`. Conservative: `false` whenever the
+    /// exact face tests could report a pierce.
+    #[inline]
+    pub(crate) fn misses_active_edge(&self, points: &[Vec3]) -> bool {
+        let (a1, b1) = (self.sweep.a1, self.sweep.b1);
+        let ([n, w], [sn, sw]) = (self.segment_normal, self.segment_scale);
+        let (mut pos, mut neg, mut before, mut beyond) = (true, true, true, true);
+        for &x in points {
+            let (r, rb) = (x - a1, x - b1);
+            let (l, lb) = (r.abs().element_sum(), rb.abs().element_sum());
+            let (dn, mn) = (n.dot(r), sn * l + f32::MIN_POSITIVE);
+            pos &= dn > mn;
+            neg &= dn < -mn;
+            before &= w.dot(r) < -(sw * l + f32::MIN_POSITIVE);
+            beyond &= w.dot(rb) > sw * lb + f32::MIN_POSITIVE;
+        }
+        pos || neg || before || beyond
     }
 
     /// Whether an edge with endpoint sides `a`, `b` may cross the swept surface.

@@ -690,6 +690,47 @@ fn batched_narrow_phase_equals_the_per_primitive_path_with_duplicated_nodes_and_
 }
 
 #[test]
+fn the_active_edge_filter_skips_only_tets_whose_faces_the_active_edge_cannot_pierce() {
+    // Grid-aligned sweeps (the active edge through nodes, along edges, in face planes) and
+    // random ones, plus short active edges ending inside the block (the end caps): whenever
+    // the filter says the active edge misses a tet, the unfiltered exact test pierces none
+    // of its faces; and it does skip tets, pierced ones being found beside them.
+    use crate::collision::{SweepTest, segment_vs_triangle};
+    use crate::mesh::geometry::TET_FACES;
+    let m = procedural::tet_block(5, 1.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let (mut skipped, mut pierced, mut kept) = (0, 0, 0);
+    for k in 0..240 {
+        let mut sweep = block_sweep(&mut rng, k, 5);
+        if k % 4 == 1 {
+            // Shorten the active edge at t to a random part of itself.
+            let (a, b) = (sweep.a1, sweep.b1);
+            sweep.a1 = a.lerp(b, rng.random_range(0.0..0.5));
+            sweep.b1 = a.lerp(b, rng.random_range(0.5..1.0));
+        }
+        let test = SweepTest::new(&sweep);
+        for t in &m.tets {
+            let c = t.map(|n| m.positions[n as usize]);
+            let hit = TET_FACES
+                .iter()
+                .any(|f| segment_vs_triangle(sweep.a1, sweep.b1, [c[f[0]], c[f[1]], c[f[2]]]).is_some());
+            if test.misses_active_edge(&c) {
+                assert!(!hit, "sweep {k} {sweep:?}: tet {t:?} skipped but pierced");
+                skipped += 1;
+            } else if hit {
+                pierced += 1;
+            } else {
+                kept += 1;
+            }
+        }
+    }
+    assert!(
+        skipped > 4 * (pierced + kept) && pierced > 1000,
+        "{skipped} {pierced} {kept}"
+    );
+}
+
+#[test]
 fn batched_narrow_phase_equals_the_per_primitive_path_on_grid_aligned_sheet_sweeps() {
     let s = procedural::sheet(5, 5, 1.0, 1.0);
     let tris = tri_set(&s);
