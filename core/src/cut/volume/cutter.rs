@@ -35,8 +35,8 @@ use crate::cut::cutter::{CutCounters, CutOutcome, CutParameters, SurfaceCutter};
 use crate::cut::record::CutHit;
 use crate::cut::triangle_cases::SkipReason;
 use crate::cut::volume::record::{TetRecord, VolumeCutState, VolumeKey, add_hit};
-use crate::cut::volume::tet_cases::{TetCase, TetSkip, classify};
-use crate::cut::volume::transaction::{VolumeCutError, VolumePlan, VolumeRemeshOutcome};
+use crate::cut::volume::tet_cases::{PartialKind, TetCase, TetSkip, classify};
+use crate::cut::volume::transaction::{PartialOpening, VolumeCutError, VolumePlan, VolumeRemeshOutcome};
 use crate::mesh::object::{DeformableObject, ObjectKind};
 use crate::mesh::topology::BoundaryChange;
 
@@ -51,6 +51,7 @@ pub struct VolumeCutter {
     tet_skips: BTreeMap<TetSkip, usize>,
     last_error: Option<VolumeCutError>,
     cone_fallbacks: usize,
+    partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
     full_rebuild: bool,
     clamp_only: bool,
     /// Boxed: keeps [`ObjectCutter`]'s variants close in size.
@@ -58,6 +59,9 @@ pub struct VolumeCutter {
     /// Test hook: reject every plan after validation.
     #[cfg(test)]
     pub(crate) inject_failure: bool,
+    /// Test hook: cone only partial tets with two face points (the rule before).
+    #[cfg(test)]
+    pub(crate) two_face_points_only: bool,
 }
 
 impl VolumeCutter {
@@ -76,11 +80,14 @@ impl VolumeCutter {
             tet_skips: BTreeMap::new(),
             last_error: None,
             cone_fallbacks: 0,
+            partial_outcomes: BTreeMap::new(),
             full_rebuild: false,
             clamp_only: false,
             last_boundary: None,
             #[cfg(test)]
             inject_failure: false,
+            #[cfg(test)]
+            two_face_points_only: false,
         }
     }
 
@@ -96,11 +103,18 @@ impl VolumeCutter {
     pub fn tet_skips(&self) -> &BTreeMap<TetSkip, usize> {
         &self.tet_skips
     }
-    /// Re-meshes that were to open the cut up to the blade (a partial tet with two face
-    /// points) or through face nodes, but fell back to edge splits only: the cut loop
-    /// did not run along existing face edges, or a cone tet would have been flat.
+    /// Re-meshes that were to open the cut up to the front (a partial tet) or through
+    /// face nodes, but fell back to edge splits only: the cut's points on the faces did
+    /// not form one path (partial) or cycle (complete) along existing face edges, or a
+    /// cone tet would have been flat.
     pub fn cone_fallbacks(&self) -> usize {
         self.cone_fallbacks
+    }
+    /// Partial re-meshes (the front ends inside the tet) by family, number of face
+    /// points (where the blade's last position pierced the tet's faces: 0, 1 or 2) and
+    /// what they did.
+    pub fn partial_outcomes(&self) -> &BTreeMap<(PartialKind, u8, PartialOpening), usize> {
+        &self.partial_outcomes
     }
     /// Records of the tets in contact.
     pub fn records(&self) -> &BTreeMap<VolumeKey, TetRecord> {
@@ -203,6 +217,10 @@ impl VolumeCutter {
         }
         let start = Instant::now();
         let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon, !self.clamp_only);
+        #[cfg(test)]
+        {
+            plan.two_face_points_only = self.two_face_points_only;
+        }
         let mut planned = 0;
         for key in keys {
             let Some(rec) = self.records.remove(&key) else {
@@ -237,7 +255,12 @@ impl VolumeCutter {
                 _ => {}
             }
             // The latest face points only (the blade's last position in the tet).
-            let latest = rec.faces.iter().flatten().map(|f| f.time).fold(f64::MIN, f64::max);
+            let latest = rec
+                .faces
+                .iter()
+                .flatten()
+                .map(|f| f.time)
+                .fold(f64::MIN, f64::max);
             let faces: Vec<(usize, Vec3)> = rec
                 .faces
                 .iter()
@@ -249,6 +272,9 @@ impl VolumeCutter {
             }
         }
         self.cone_fallbacks += plan.cone_fallbacks;
+        for (&k, &n) in &plan.partial_outcomes {
+            *self.partial_outcomes.entry(k).or_default() += n;
+        }
         if planned == 0 {
             return out;
         }

@@ -22,7 +22,7 @@ pub use cutter::{ObjectCutter, VolumeCutter};
 pub use hits::sweep_hits_volume;
 pub use record::{EdgeSplit, TetGroup, TetRecord, VolumeCutState, VolumeKey};
 pub use tet_cases::{PartialKind, TetCase, TetSkip, classify};
-pub use transaction::{MIN_T, VolumeCutError, VolumeRemeshOutcome};
+pub use transaction::{MIN_T, PartialOpening, VolumeCutError, VolumeRemeshOutcome};
 
 #[cfg(test)]
 mod patch_tests;

@@ -490,9 +490,15 @@ fn a_stroke_ending_inside_opens_up_to_the_blade() {
     check_step(&obj, v0, m0, &plane, 1e-4);
     assert_eq!(volume_components(&obj), 1);
     let (area, deepest) = opened_cut(&obj);
-    eprintln!("before finish {before:?}, after {area} {deepest}, fallbacks {}", c.cone_fallbacks());
+    eprintln!(
+        "before finish {before:?}, after {area} {deepest}, fallbacks {}",
+        c.cone_fallbacks()
+    );
     assert_eq!(c.cone_fallbacks(), 0);
-    assert!((x_end - deepest).abs() <= 1e-3, "the opening reaches x = {deepest}, the blade {x_end}");
+    assert!(
+        (x_end - deepest).abs() <= 1e-3,
+        "the opening reaches x = {deepest}, the blade {x_end}"
+    );
     assert!((area - 2.0 * x_end as f64).abs() <= 1e-3, "opened area {area}");
 }
 
@@ -516,12 +522,27 @@ fn the_front_advancing_over_several_strokes_ends_like_one_stroke() {
             let (area, deepest) = opened_cut(&obj);
             if w[1] < 1.0 {
                 assert_eq!(volume_components(&obj), 1);
-                assert!((w[1] - deepest).abs() <= 1e-3, "stop {}: opening at {deepest}", w[1]);
-                assert!((area - 2.0 * w[1] as f64).abs() <= 1e-3, "stop {}: area {area}", w[1]);
+                assert!(
+                    (w[1] - deepest).abs() <= 1e-3,
+                    "stop {}: opening at {deepest}",
+                    w[1]
+                );
+                assert!(
+                    (area - 2.0 * w[1] as f64).abs() <= 1e-3,
+                    "stop {}: area {area}",
+                    w[1]
+                );
             }
         }
         assert_eq!(c.cone_fallbacks(), 0);
-        (volume_components(&obj), opened_cut(&obj).0, obj.rest_measure(), obj.total_mass(), v0, m0)
+        (
+            volume_components(&obj),
+            opened_cut(&obj).0,
+            obj.rest_measure(),
+            obj.total_mass(),
+            v0,
+            m0,
+        )
     };
     for stops in [vec![-0.1, 1.1], vec![-0.1, 0.3, 0.55, 0.71, 1.1]] {
         let (comps, area, v, m, v0, m0) = run(&stops);
@@ -542,7 +563,13 @@ fn strokes_within_faces_along_edges_and_through_vertices_open_the_swept_area() {
     let strokes: [(&str, Vec3, Vec3, f64, bool); 3] = [
         ("within faces", Vec3::new(-0.1, 0.4, 0.0), Vec3::X, 1.0, true),
         ("along edges", Vec3::new(-0.1, -0.1, 0.0), diag, 2f64.sqrt(), true),
-        ("through vertices", Vec3::new(-0.3, -0.1, 0.0), diag, 0.8 * 2f64.sqrt(), false),
+        (
+            "through vertices",
+            Vec3::new(-0.3, -0.1, 0.0),
+            diag,
+            0.8 * 2f64.sqrt(),
+            false,
+        ),
     ];
     for eps in [0.05f32, 0.2] {
         for (name, o, d, swept, exact) in strokes {
@@ -564,11 +591,244 @@ fn strokes_within_faces_along_edges_and_through_vertices_open_the_swept_area() {
             check_step(&obj, v0, m0, &surface, tol);
             let (area, _) = opened_cut(&obj);
             if exact {
-                assert!((area / 2.0 - swept).abs() <= 1e-3, "ε {eps} {name}: opened {area}, swept {swept}");
+                assert!(
+                    (area / 2.0 - swept).abs() <= 1e-3,
+                    "ε {eps} {name}: opened {area}, swept {swept}"
+                );
                 assert_eq!(volume_components(&obj), 2, "ε {eps} {name}");
             } else {
-                assert!(area / 2.0 >= 0.9 * swept, "ε {eps} {name}: opened {area}, swept {swept}");
+                assert!(
+                    area / 2.0 >= 0.9 * swept,
+                    "ε {eps} {name}: opened {area}, swept {swept}"
+                );
             }
         }
     }
+}
+
+/// The lowest z of the opened cut's nodes (how deep the opening reaches under a blade
+/// from above).
+fn lowest_cut(obj: &DeformableObject) -> f32 {
+    let r = obj.nodes().rest_positions();
+    let mut z = f32::MAX;
+    for (s, t) in obj.triangles().iter() {
+        if obj.triangles().flags(s).contains(ElementFlags::CUT_SURFACE) {
+            for &i in &t {
+                z = z.min(r[i as usize].z);
+            }
+        }
+    }
+    z
+}
+
+/// The partial cases on one tet, planned directly: which patterns of cut edges and face
+/// points open a fan of cut faces from a centre inside the tet (through every recorded
+/// point) and which cannot (their points all lie on one face).
+#[test]
+fn partial_cases_open_a_fan_from_a_centre_or_report_nothing_to_open() {
+    let p = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    use PartialKind::*;
+    // (family, cut edges (TET_EDGES index), face points (TET_FACES index, bary), cut faces).
+    let fp = |k: usize| (k, Vec3::new(0.4, 0.3, 0.3));
+    type Case = (PartialKind, Vec<usize>, Vec<(usize, Vec3)>, Option<usize>);
+    let cases: [Case; 7] = [
+        // (c) 3 edges on a path (02, 01, 13) + the face point on face 0 (123, holds 13).
+        (ThreeEdgePath, vec![1, 0, 4], vec![fp(0)], Some(3)),
+        // The same path, the blade pierced no face: the fan over the path's two segments.
+        (ThreeEdgePath, vec![1, 0, 4], vec![], Some(2)),
+        // (b) 2 edges on face 3 (01, 02) + a face point on face 2 (013, holds 01).
+        (TwoEdgesOnFace, vec![0, 1], vec![fp(2)], Some(2)),
+        // (b) with both face points: the blade through the tet.
+        (TwoEdgesOnFace, vec![0, 1], vec![fp(2), fp(1)], Some(3)),
+        // (a) 1 edge (01) + 2 face points (faces 2 and 3 hold it).
+        (OneEdge, vec![0], vec![fp(2), fp(3)], Some(2)),
+        // 2 edges on face 3, no face point: both nodes on face 3, nothing inside.
+        (TwoEdgesOnFace, vec![0, 1], vec![], None),
+        // 1 edge + 1 face point: both on face 2.
+        (OneEdge, vec![0], vec![fp(2)], None),
+    ];
+    for (kind, edges, faces, expect) in cases {
+        let mut obj = VolumeBuilder::new(p.clone(), vec![[0, 1, 2, 3]]).build().unwrap();
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0, true);
+        let e: Vec<(usize, f32)> = edges.iter().map(|&k| (k, 0.5)).collect();
+        assert!(plan.remesh_with_faces(VolumeKey::Tet(0), TetCase::Partial(kind), &e, &faces));
+        let outcomes = plan.partial_outcomes.clone();
+        let (state, o) = plan.finish().unwrap().apply(&mut obj, false);
+        let label = format!("{kind:?} {edges:?} {} face points", faces.len());
+        check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
+        // The lone tet's faces are all boundary: path nodes inside a face may open
+        // there, the centre (the front inside) never.
+        let _ = o;
+        let opened = outcomes
+            .get(&(kind, faces.len() as u8, PartialOpening::Opened))
+            .copied();
+        let nothing = outcomes
+            .get(&(kind, faces.len() as u8, PartialOpening::NothingToOpen))
+            .copied();
+        match expect {
+            Some(n) => {
+                assert_eq!(opened, Some(1), "{label}: {outcomes:?}");
+                // Distinct in the rest configuration (opened faces are held on both sides).
+                let r = obj.nodes().rest_positions();
+                let mut geo: Vec<[[u32; 3]; 3]> = state
+                    .cut_faces
+                    .iter()
+                    .map(|f| {
+                        let mut g = f.map(|i| r[i as usize].to_array().map(f32::to_bits));
+                        g.sort_unstable();
+                        g
+                    })
+                    .collect();
+                geo.sort_unstable();
+                geo.dedup();
+                assert_eq!(geo.len(), n, "{label}");
+                let (&_, &c) = state.centers.iter().next().expect("a centre");
+                let b = state.interior_of[&c];
+                assert!(b.min_element() >= 1e-3, "{label}: centre {b} inside the tet");
+                let flags = obj.nodes().flags()[c as usize];
+                assert!(
+                    flags.contains(crate::mesh::NodeFlags::CRACK_TIP),
+                    "{label}: the centre is the front"
+                );
+                // Every cut face holds the centre (or a copy) and is two tets' faces: one
+                // face of two tets where closed, two coincident faces where it opened.
+                let cr = r[c as usize].to_array().map(f32::to_bits);
+                for g in &geo {
+                    assert!(g.contains(&cr), "{label}");
+                    let n = obj
+                        .tets()
+                        .unwrap()
+                        .iter()
+                        .flat_map(|(_, t)| crate::mesh::geometry::TET_FACES.map(|f| f.map(|i| t[i])))
+                        .filter(|f| {
+                            let mut h = f.map(|i| r[i as usize].to_array().map(f32::to_bits));
+                            h.sort_unstable();
+                            h == *g
+                        })
+                        .count();
+                    assert_eq!(n, 2, "{label}: cut face {g:?}");
+                }
+                assert_eq!(
+                    state.face_nodes.len(),
+                    faces.len(),
+                    "{label}: face points become nodes"
+                );
+            }
+            None => {
+                assert_eq!(nothing, Some(1), "{label}: {outcomes:?}");
+                assert!(state.cut_faces.is_empty() && state.centers.is_empty(), "{label}");
+                assert_eq!(obj.tets().unwrap().len(), 1 + edges.len(), "{label}: splits only");
+            }
+        }
+    }
+}
+
+/// Deterministic parameters in `[0, 1)` (a 64-bit LCG), for seeded stroke families
+/// whose every member is checked.
+fn seeded(seed: u64) -> impl FnMut() -> f32 {
+    let mut s = seed;
+    move || {
+        s = s
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((s >> 40) as f32) / (1u64 << 24) as f32
+    }
+}
+
+/// Seeded tilted and curved strokes whose blade ends inside a block (its lower end at
+/// `depth`) and that stop inside: every invariant after every step; one component; the
+/// opening never runs ahead of the blade or below it, reaches the blade's depth to
+/// within one cell and its stop to within one cell, and opens at least what the rule
+/// before (a cone only with two face points) opened.
+#[test]
+fn seeded_strokes_ending_inside_a_block_open_up_to_the_blade() {
+    let mut next = seeded(6);
+    let h = 0.25;
+    let mut gained = 0.0;
+    for _ in 0..8 {
+        let (y0, tilt, bend) = (0.1 + 0.8 * next(), 0.6 * next() - 0.3, next() - 0.5);
+        let (depth, stop) = (0.2 + 0.6 * next(), 0.3 + 0.6 * next());
+        let y = move |x: f32| y0 + tilt * (x - 0.5) + bend * (x - 0.5) * (x - 0.5);
+        let edge = move |x: f32| (Vec3::new(x, y(x), 1.3), Vec3::new(x, y(x), depth));
+        let surface = move |p: Vec3| p.y - y(p.x);
+        let tol = 0.02 + bend.abs() * 0.01 + 0.02 * 0.45;
+        let run = |before: bool| {
+            let mut obj = block(4);
+            let mut c = VolumeCutter::new(CutParameters {
+                snap_epsilon: 0.02,
+                ..Default::default()
+            });
+            c.two_face_points_only = before;
+            sweep(&mut obj, &mut c, &edge, &range(-0.1, stop, 30), &surface, tol, 1);
+            let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+            c.finish(&mut obj);
+            check_step(&obj, v0, m0, &surface, tol);
+            assert_eq!(volume_components(&obj), 1);
+            let (area, deepest) = opened_cut(&obj);
+            (area, deepest, lowest_cut(&obj))
+        };
+        let label = format!("y0 {y0} tilt {tilt} bend {bend} depth {depth} stop {stop}");
+        let (area, deepest, lowest) = run(false);
+        let (area_before, _, _) = run(true);
+        assert!(
+            deepest <= stop + 1e-4 && deepest >= stop - h,
+            "{label}: opening at x = {deepest}"
+        );
+        assert!(
+            lowest >= depth - 1e-4 && lowest <= depth + h,
+            "{label}: opening down to z = {lowest}"
+        );
+        assert!(area >= area_before - 1e-9, "{label}: {area} < {area_before}");
+        gained += area - area_before;
+    }
+    assert!(
+        gained > 0.0,
+        "one face point or none opened nothing more in any stroke"
+    );
+}
+
+/// Seeded strokes ending inside the bundled 25k liver (the blade's lower end inside the
+/// organ, stopping inside): every invariant after every step; one component; the
+/// opening never below the blade or ahead of it; partial tets with one face point (case
+/// (c), 3 edges on a path, and case (b)) open.
+#[test]
+fn seeded_strokes_ending_inside_the_bundled_liver_open_up_to_the_blade() {
+    let mut next = seeded(25);
+    let mut one_face_point_opened = 0;
+    for _ in 0..2 {
+        let Some(mut obj) = liver("liver_tet_25k.msh") else {
+            return;
+        };
+        let (y0, tilt) = (90.0 + 40.0 * next(), 0.2 * next() - 0.1);
+        let (tip, stop) = (140.0 + 30.0 * next(), 130.0 + 60.0 * next());
+        let y = move |x: f32| y0 + tilt * (x - 100.0);
+        let edge = move |x: f32| (Vec3::new(x, y(x), 230.0), Vec3::new(x, y(x), tip));
+        let surface = move |p: Vec3| (p.y - y(p.x)) / (1.0 + tilt * tilt).sqrt();
+        let mut c = VolumeCutter::new(CutParameters::default());
+        sweep(&mut obj, &mut c, &edge, &range(20.0, stop, 60), &surface, 1e-2, 1);
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        c.finish(&mut obj);
+        check_step(&obj, v0, m0, &surface, 1e-2);
+        let label = format!("y0 {y0} tilt {tilt} tip {tip} stop {stop}");
+        assert_eq!(volume_components(&obj), 1, "{label}");
+        let (area, deepest) = opened_cut(&obj);
+        assert!(
+            area > 0.0 && deepest <= stop + 1e-2,
+            "{label}: opening at x = {deepest}"
+        );
+        assert!(lowest_cut(&obj) >= tip - 1e-2, "{label}");
+        one_face_point_opened += c
+            .partial_outcomes()
+            .iter()
+            .filter(|((_, f, o), _)| *f == 1 && *o == PartialOpening::Opened)
+            .map(|(_, n)| n)
+            .sum::<usize>();
+    }
+    assert!(one_face_point_opened > 0);
 }

@@ -13,14 +13,14 @@
 //! diagonal through its smallest-id corner (Dompierre et al.'s rule), from global ids
 //! only, so both tets sharing the face agree.
 
-use std::collections::{BTreeSet, HashMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 
 use glam::Vec3;
 
 use crate::cut::mass::redistribute;
 use crate::cut::springs::spring_between;
 use crate::cut::volume::record::{EdgeSplit, TetGroup, VolumeCutState, VolumeKey};
-use crate::cut::volume::tet_cases::{TetCase, edge_index};
+use crate::cut::volume::tet_cases::{PartialKind, TetCase, edge_index};
 use crate::ids::{INVALID, NodeId, SpringId};
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES, tet_volume_f64};
@@ -62,11 +62,18 @@ pub(crate) enum TetRef {
 
 #[derive(Clone, Copy, Debug)]
 enum Source {
-    Lerp { a: u32, b: u32, t: f32 },
+    Lerp {
+        a: u32,
+        b: u32,
+        t: f32,
+    },
     Copy(u32),
     /// A weighted combination of up to four nodes (weights summing to 1; unused ones 0):
     /// face nodes (of the sub-triangle they split) and cone centres (of the corners).
-    Combo { n: [u32; 4], w: [f32; 4] },
+    Combo {
+        n: [u32; 4],
+        w: [f32; 4],
+    },
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -132,6 +139,25 @@ pub(crate) struct VolumePlan<'a> {
     last_key: VolumeKey,
     /// Cone re-meshes that fell back (loop not on the faces, or a sliver).
     pub(crate) cone_fallbacks: usize,
+    /// Partial re-meshes by family, number of face points and outcome.
+    pub(crate) partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
+    /// Test hook: cone only partial tets with two face points (the rule before).
+    #[cfg(test)]
+    pub(crate) two_face_points_only: bool,
+}
+
+/// What the re-mesh of a partial tet (the crack front ends inside it) did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum PartialOpening {
+    /// Re-meshed as a cone: the cut opens up to the front inside the tet.
+    Opened,
+    /// The recorded points span no part of the cut inside the tet (one edge node and at
+    /// most one face point, or two edge nodes and no face point: all on one face): the
+    /// cut edges are split, nothing opens.
+    NothingToOpen,
+    /// A cone was possible in principle but fell back to the edge splits (the points do
+    /// not form one path along the faces, or a cone tet would be flat).
+    FellBack,
 }
 
 const TEMP_FLAGS: ElementFlags = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
@@ -165,6 +191,9 @@ impl<'a> VolumePlan<'a> {
             snap_to_vertex: snap_to_vertex && snap > MIN_T,
             last_key: VolumeKey::Tet(0),
             cone_fallbacks: 0,
+            partial_outcomes: BTreeMap::new(),
+            #[cfg(test)]
+            two_face_points_only: false,
         }
     }
 
@@ -445,23 +474,52 @@ impl<'a> VolumePlan<'a> {
             VolumeKey::Group(g) => Some(g),
             VolumeKey::Tet(s) => self.transfers.get(&s).copied(),
         };
-        let has_face_nodes = TET_FACES
-            .iter()
-            .any(|f| self.state.face_nodes.contains_key(&sorted3(f.map(|i| corners[i]))));
+        let has_face_nodes = TET_FACES.iter().any(|f| {
+            self.state
+                .face_nodes
+                .contains_key(&sorted3(f.map(|i| corners[i])))
+        });
         let has_center = group.is_some_and(|g| self.state.centers.contains_key(&g));
-        let partial_with_faces = !case.is_complete() && faces.len() == 2;
-        if partial_with_faces || (case.is_complete() && (has_face_nodes || has_center)) {
-            let r = match group {
-                Some(g) => g,
-                None => match key {
-                    VolumeKey::Tet(s) => self.ensure_group(TetRef::Slot(s)),
-                    VolumeKey::Group(g) => g,
-                },
+        let partial = match case {
+            TetCase::Partial(kind) => Some(kind),
+            _ => None,
+        };
+        if partial.is_some() || has_face_nodes || has_center {
+            let planned = self.cone_loop(corners, partial.is_none(), &edge_nodes, faces);
+            #[cfg(test)]
+            let planned = if self.two_face_points_only && partial.is_some() && faces.len() != 2 {
+                Err(PartialOpening::NothingToOpen)
+            } else {
+                planned
             };
-            if self.cone_cut(r, corners, case.is_complete(), &edge_nodes, faces) {
-                return true;
+            let outcome = match planned {
+                Ok(lp) => {
+                    let r = match group {
+                        Some(g) => g,
+                        None => match key {
+                            VolumeKey::Tet(s) => self.ensure_group(TetRef::Slot(s)),
+                            VolumeKey::Group(g) => g,
+                        },
+                    };
+                    if self.cone_cut(r, corners, partial.is_none(), lp) {
+                        PartialOpening::Opened
+                    } else {
+                        PartialOpening::FellBack
+                    }
+                }
+                Err(o) => o,
+            };
+            if let Some(kind) = partial {
+                *self
+                    .partial_outcomes
+                    .entry((kind, faces.len() as u8, outcome))
+                    .or_default() += 1;
             }
-            self.cone_fallbacks += 1;
+            match outcome {
+                PartialOpening::Opened => return true,
+                PartialOpening::FellBack => self.cone_fallbacks += 1,
+                PartialOpening::NothingToOpen => {}
+            }
         }
         if !case.is_complete() {
             return true;
@@ -489,7 +547,10 @@ impl<'a> VolumePlan<'a> {
         let along = match case {
             TetCase::Corner { apex } => {
                 let k = apex as usize;
-                TET_FACES[k].iter().all(|&i| cut.contains(&corners[i])).then_some(k)
+                TET_FACES[k]
+                    .iter()
+                    .all(|&i| cut.contains(&corners[i]))
+                    .then_some(k)
             }
             _ => None,
         };
@@ -536,7 +597,10 @@ impl<'a> VolumePlan<'a> {
         if !found {
             // Snapping put the whole cut polygon on one of the original's faces: the cut
             // runs along that face's triangles whose corners are all cut nodes.
-            let on: Vec<glam::Vec4> = cut.iter().filter_map(|&v| self.state.bary_in(&corners, v)).collect();
+            let on: Vec<glam::Vec4> = cut
+                .iter()
+                .filter_map(|&v| self.state.bary_in(&corners, v))
+                .collect();
             let face = (0..4).find(|&k| on.len() == cut.len() && on.iter().all(|b| b[k] <= 1e-6));
             if let Some(k) = face {
                 for &r in &pieces {
@@ -570,7 +634,11 @@ impl<'a> VolumePlan<'a> {
     /// vertex against the rest, a corner whose edges to on-cut vertices are snapped to
     /// them (three on the cut: the cut runs along the face opposite it). `None` when no
     /// crossing snaps or the pattern is not of this form (the table decides).
-    pub(crate) fn canonical(&self, key: VolumeKey, edges: &[(usize, f32)]) -> Option<(TetCase, Vec<(usize, f32)>)> {
+    pub(crate) fn canonical(
+        &self,
+        key: VolumeKey,
+        edges: &[(usize, f32)],
+    ) -> Option<(TetCase, Vec<(usize, f32)>)> {
         let (_, corners) = self.resolve(key)?;
         let mut on = [false; 4];
         let mut snapped = [false; 6];
@@ -611,7 +679,11 @@ impl<'a> VolumePlan<'a> {
             let k = edge_index(apex, v);
             if on[v] {
                 // Exactly at the vertex; never an edge split already (it would not snap).
-                if self.state.splits.contains_key(&sorted2(corners[apex], corners[v])) {
+                if self
+                    .state
+                    .splits
+                    .contains_key(&sorted2(corners[apex], corners[v]))
+                {
                     return None;
                 }
                 out.push((k, if TET_EDGES[k][0] == v { 0.0 } else { 1.0 }));
@@ -671,32 +743,28 @@ impl<'a> VolumePlan<'a> {
         }
     }
 
-    /// Re-meshes the original of group `g` as a cone from a centre node over its
-    /// boundary triangulation, so the cut loop on its faces (cut edge nodes joined
-    /// through face nodes) spans cut faces `(centre, u, v)`. A partial case (the blade
-    /// still in the tet, `faces` its two pierce points) puts the centre on the blade
-    /// between them: the face points become nodes on their faces (the neighbour across
-    /// each re-meshed to contain it), the crack front runs face point → centre → face
-    /// point, and the cut opens up to it. A complete case (an original coned or with face
-    /// nodes before) closes the loop and dissolves the group. `false` (nothing opened,
-    /// splits kept) when the loop is not a path or cycle along existing face edges, or a
-    /// cone tet would be flat.
-    fn cone_cut(
-        &mut self,
-        g: u32,
+    /// The cut loop of an original on its faces, before any change: the segments (cut
+    /// edge nodes joined along each face, through an existing face node, or to the
+    /// point where the active edge pierced the face), with the pierced faces. A complete
+    /// case must give one cycle; a partial one a single path, whose ends are face points
+    /// or edge nodes whose other face the cut leaves at an unrecorded point (the path of
+    /// the blade's end inside the tet). `NothingToOpen` when a partial path spans no
+    /// triangle inside the original (all its points on one face), `FellBack` when the
+    /// segments are not one path or cycle.
+    fn cone_loop(
+        &self,
         corners: [u32; 4],
         complete: bool,
         edge_nodes: &[Option<u32>; 6],
         faces: &[(usize, Vec3)],
-    ) -> bool {
-        const FP: u32 = u32::MAX - 8;
+    ) -> Result<ConeLoop, PartialOpening> {
         let mut current: [Option<Vec3>; 4] = [None; 4];
         if !complete {
             for &(k, b) in faces {
                 current[k] = Some(b);
             }
-            if current.iter().flatten().count() != 2 {
-                return false;
+            if current.iter().flatten().count() > 2 {
+                return Err(PartialOpening::FellBack);
             }
         }
         // The loop's segments, face by face.
@@ -711,11 +779,22 @@ impl<'a> VolumePlan<'a> {
                     items.push(n);
                 }
             }
-            let old = self.state.face_nodes.get(&sorted3(f.map(|i| corners[i]))).copied();
+            let old = self
+                .state
+                .face_nodes
+                .get(&sorted3(f.map(|i| corners[i])))
+                .copied();
+            // A face whose two edges are cut holds the segment between them; a point
+            // the blade pierced it at (an earlier position) is not a front there.
+            if items.len() == 2 {
+                current[k] = None;
+            }
             match (items.len(), current[k].is_some()) {
                 (0, false) => {}
                 (1, false) if corners.contains(&items[0]) => {}
-                (1, true) => segs.push((items[0], FP + k as u32)),
+                // The cut leaves the tet through this face at a point not recorded.
+                (1, false) if !complete => {}
+                (1, true) => segs.push((items[0], CONE_FP + k as u32)),
                 (2, false) => match old {
                     Some(o) => {
                         segs.push((items[0], o));
@@ -723,21 +802,67 @@ impl<'a> VolumePlan<'a> {
                     }
                     None => segs.push((items[0], items[1])),
                 },
-                _ => return false,
+                _ => return Err(PartialOpening::FellBack),
             }
         }
-        let mut deg: HashMap<u32, usize> = HashMap::new();
+        if segs.is_empty() && !complete {
+            return Err(PartialOpening::NothingToOpen);
+        }
+        // One path (partial) or one cycle (complete): degrees and connectivity.
+        let mut deg: BTreeMap<u32, usize> = BTreeMap::new();
         for &(u, v) in &segs {
             *deg.entry(u).or_default() += 1;
             *deg.entry(v).or_default() += 1;
         }
-        let ends = deg.iter().filter(|(n, _)| **n >= FP).count();
-        if segs.len() < if complete { 3 } else { 2 }
-            || !deg.iter().all(|(&n, &d)| d == if n >= FP { 1 } else { 2 })
-            || ends != if complete { 0 } else { 2 }
-        {
-            return false;
+        let ends = deg.values().filter(|&&d| d == 1).count();
+        let fp_ok = deg.iter().all(|(&n, &d)| n < CONE_FP || d == 1);
+        let shape_ok = if complete { ends == 0 } else { ends == 2 };
+        if !fp_ok || !shape_ok || deg.values().any(|&d| d > 2) || !connected(&segs) {
+            return Err(PartialOpening::FellBack);
         }
+        if segs.len() < if complete { 3 } else { 2 } {
+            return Err(if complete {
+                PartialOpening::FellBack
+            } else {
+                PartialOpening::NothingToOpen
+            });
+        }
+        // A partial path must reach inside: the mean of its points (face points as
+        // recorded) off the original's faces, or the points all lie on one face.
+        if !complete {
+            let mut sum = glam::Vec4::ZERO;
+            for &n in deg.keys() {
+                if n >= CONE_FP {
+                    let k = (n - CONE_FP) as usize;
+                    let fb = current[k].unwrap_or(Vec3::ZERO);
+                    for i in 0..3 {
+                        sum[TET_FACES[k][i]] += fb[i];
+                    }
+                } else {
+                    sum += self.state.bary_in(&corners, n).ok_or(PartialOpening::FellBack)?;
+                }
+            }
+            if (sum / deg.len() as f32).min_element() < 1e-3 {
+                return Err(PartialOpening::NothingToOpen);
+            }
+        }
+        Ok(ConeLoop { segs, current })
+    }
+
+    /// Re-meshes the original of group `g` as a cone from a centre node over its
+    /// boundary triangulation, so the cut loop `lp` on its faces (see [`Self::cone_loop`])
+    /// spans cut faces `(centre, u, v)`. A partial case (the blade still in the tet, or
+    /// its end's path through it) puts the centre on the blade between its two pierce
+    /// points, or at the mean of the path's points when the blade pierced one face or
+    /// none: the face points become nodes on their faces (the neighbour across each
+    /// re-meshed to contain it), the crack front runs from one end of the path through
+    /// the centre to the other, and the cut opens up to it. A complete case (an original
+    /// coned or with face nodes before) closes the loop and dissolves the group. `false`
+    /// (nothing opened; splits, and face nodes made, kept) when a segment is not an edge
+    /// of the group's boundary triangulation, or a cone tet would be flat.
+    fn cone_cut(&mut self, g: u32, corners: [u32; 4], complete: bool, lp: ConeLoop) -> bool {
+        const FP: u32 = CONE_FP;
+        let ConeLoop { segs, current } = lp;
         // Face nodes (new ones split the face and the tet across it).
         let mut fpn = [INVALID; 4];
         for k in 0..4 {
@@ -779,7 +904,8 @@ impl<'a> VolumePlan<'a> {
         let close = |a: glam::Vec4, b: glam::Vec4| (a - b).abs().max_element() <= 1e-5;
         let mut cut_edges: BTreeSet<[u32; 2]> = BTreeSet::new();
         for &(u, v) in &segs {
-            let (Some(bu), Some(bv)) = (self.state.bary_in(&corners, u), self.state.bary_in(&corners, v)) else {
+            let (Some(bu), Some(bv)) = (self.state.bary_in(&corners, u), self.state.bary_in(&corners, v))
+            else {
                 return false;
             };
             let mut any = false;
@@ -801,13 +927,14 @@ impl<'a> VolumePlan<'a> {
         let (center_rest, center_bary) = match existing {
             Some(c) => (self.rest(c), None),
             None => {
-                let pts: Vec<u32> = if complete {
+                let fps: Vec<u32> = fpn.iter().copied().filter(|&n| n != INVALID).collect();
+                let pts: Vec<u32> = if complete || fps.len() < 2 {
                     let mut v: Vec<u32> = segs.iter().flat_map(|&(u, v)| [u, v]).collect();
                     v.sort_unstable();
                     v.dedup();
                     v
                 } else {
-                    fpn.iter().copied().filter(|&n| n != INVALID).collect()
+                    fps
                 };
                 let mut w = glam::Vec4::ZERO;
                 for &p in &pts {
@@ -926,7 +1053,7 @@ impl<'a> VolumePlan<'a> {
             sb[j] = bary[i].max(0.0);
         }
         let sum = sb.element_sum();
-        if !(sum > 0.0) {
+        if sum.is_nan() || sum <= 0.0 {
             return None;
         }
         sb /= sum;
@@ -941,18 +1068,16 @@ impl<'a> VolumePlan<'a> {
             let n = self.nodes_of(r);
             for f in TET_FACES {
                 let tri = f.map(|i| n[i]);
-                let on_face = tri.iter().all(|&v| {
-                    self.state
-                        .bary_in(&corners, v)
-                        .is_some_and(|b| b[k] <= TOL)
-                });
+                let on_face = tri
+                    .iter()
+                    .all(|&v| self.state.bary_in(&corners, v).is_some_and(|b| b[k] <= TOL));
                 if !on_face {
                     continue;
                 }
                 let [a, b, c] = tri.map(|v| self.rest(v));
                 let nrm = (b - a).cross(c - a);
                 let nn = nrm.length_squared();
-                if !(nn > 0.0) {
+                if nn.is_nan() || nn <= 0.0 {
                     continue;
                 }
                 let wa = (b - target).cross(c - target).dot(nrm) / nn;
@@ -971,11 +1096,7 @@ impl<'a> VolumePlan<'a> {
         let mut fb = Vec3::ZERO;
         for i in 0..3 {
             let b = self.state.bary_in(&corners, tri[i])?;
-            let bf = Vec3::new(
-                b[TET_FACES[k][0]],
-                b[TET_FACES[k][1]],
-                b[TET_FACES[k][2]],
-            );
+            let bf = Vec3::new(b[TET_FACES[k][0]], b[TET_FACES[k][1]], b[TET_FACES[k][2]]);
             fb += bf * w[i];
         }
         // fb is in TET_FACES[k] order; store it in sorted order.
@@ -1209,6 +1330,36 @@ impl<'a> VolumePlan<'a> {
             transfers: self.transfers.into_iter().collect(),
         })
     }
+}
+
+/// Placeholder ids of face points in a planned cone loop: `CONE_FP + local face`.
+const CONE_FP: u32 = u32::MAX - 8;
+
+/// A cone loop planned by `VolumePlan::cone_loop`: segments (face points as
+/// placeholders) and the face points kept, per local face.
+struct ConeLoop {
+    segs: Vec<(u32, u32)>,
+    current: [Option<Vec3>; 4],
+}
+
+/// Whether the segments form one connected graph.
+fn connected(segs: &[(u32, u32)]) -> bool {
+    let Some(&(start, _)) = segs.first() else {
+        return true;
+    };
+    let mut seen: BTreeSet<u32> = BTreeSet::from([start]);
+    let mut grew = true;
+    while grew {
+        grew = false;
+        for &(u, v) in segs {
+            if seen.contains(&u) != seen.contains(&v) {
+                seen.insert(u);
+                seen.insert(v);
+                grew = true;
+            }
+        }
+    }
+    segs.iter().all(|(u, _)| seen.contains(u))
 }
 
 /// Smallest crossing parameter kept off a vertex, so no split makes a sliver that f32
