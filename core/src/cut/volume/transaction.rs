@@ -13,14 +13,14 @@
 //! diagonal through its smallest-id corner (Dompierre et al.'s rule), from global ids
 //! only, so both tets sharing the face agree.
 
-use std::collections::{BTreeSet, HashMap, HashSet};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 
 use glam::Vec3;
 
 use crate::cut::mass::redistribute;
 use crate::cut::springs::spring_between;
 use crate::cut::volume::record::{EdgeSplit, TetGroup, VolumeCutState, VolumeKey};
-use crate::cut::volume::tet_cases::{TetCase, edge_index};
+use crate::cut::volume::tet_cases::{PartialKind, TetCase, edge_index};
 use crate::ids::{INVALID, NodeId, SpringId};
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES, tet_volume_f64};
@@ -139,6 +139,25 @@ pub(crate) struct VolumePlan<'a> {
     last_key: VolumeKey,
     /// Cone re-meshes that fell back (loop not on the faces, or a sliver).
     pub(crate) cone_fallbacks: usize,
+    /// Partial re-meshes by family, number of face points and outcome.
+    pub(crate) partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
+    /// Test hook: cone only partial tets with two face points (the rule before).
+    #[cfg(test)]
+    pub(crate) two_face_points_only: bool,
+}
+
+/// What the re-mesh of a partial tet (the crack front ends inside it) did.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum PartialOpening {
+    /// Re-meshed as a cone: the cut opens up to the front inside the tet.
+    Opened,
+    /// The recorded points span no part of the cut inside the tet (one edge node and at
+    /// most one face point, or two edge nodes and no face point: all on one face): the
+    /// cut edges are split, nothing opens.
+    NothingToOpen,
+    /// A cone was possible in principle but fell back to the edge splits (the points do
+    /// not form one path along the faces, or a cone tet would be flat).
+    FellBack,
 }
 
 const TEMP_FLAGS: ElementFlags = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
@@ -172,6 +191,9 @@ impl<'a> VolumePlan<'a> {
             snap_to_vertex: snap_to_vertex && snap > MIN_T,
             last_key: VolumeKey::Tet(0),
             cone_fallbacks: 0,
+            partial_outcomes: BTreeMap::new(),
+            #[cfg(test)]
+            two_face_points_only: false,
         }
     }
 
@@ -458,19 +480,46 @@ impl<'a> VolumePlan<'a> {
                 .contains_key(&sorted3(f.map(|i| corners[i])))
         });
         let has_center = group.is_some_and(|g| self.state.centers.contains_key(&g));
-        let partial_with_faces = !case.is_complete() && faces.len() == 2;
-        if partial_with_faces || (case.is_complete() && (has_face_nodes || has_center)) {
-            let r = match group {
-                Some(g) => g,
-                None => match key {
-                    VolumeKey::Tet(s) => self.ensure_group(TetRef::Slot(s)),
-                    VolumeKey::Group(g) => g,
-                },
+        let partial = match case {
+            TetCase::Partial(kind) => Some(kind),
+            _ => None,
+        };
+        if partial.is_some() || has_face_nodes || has_center {
+            let planned = self.cone_loop(corners, partial.is_none(), &edge_nodes, faces);
+            #[cfg(test)]
+            let planned = if self.two_face_points_only && partial.is_some() && faces.len() != 2 {
+                Err(PartialOpening::NothingToOpen)
+            } else {
+                planned
             };
-            if self.cone_cut(r, corners, case.is_complete(), &edge_nodes, faces) {
-                return true;
+            let outcome = match planned {
+                Ok(lp) => {
+                    let r = match group {
+                        Some(g) => g,
+                        None => match key {
+                            VolumeKey::Tet(s) => self.ensure_group(TetRef::Slot(s)),
+                            VolumeKey::Group(g) => g,
+                        },
+                    };
+                    if self.cone_cut(r, corners, partial.is_none(), lp) {
+                        PartialOpening::Opened
+                    } else {
+                        PartialOpening::FellBack
+                    }
+                }
+                Err(o) => o,
+            };
+            if let Some(kind) = partial {
+                *self
+                    .partial_outcomes
+                    .entry((kind, faces.len() as u8, outcome))
+                    .or_default() += 1;
             }
-            self.cone_fallbacks += 1;
+            match outcome {
+                PartialOpening::Opened => return true,
+                PartialOpening::FellBack => self.cone_fallbacks += 1,
+                PartialOpening::NothingToOpen => {}
+            }
         }
         if !case.is_complete() {
             return true;
@@ -694,32 +743,28 @@ impl<'a> VolumePlan<'a> {
         }
     }
 
-    /// Re-meshes the original of group `g` as a cone from a centre node over its
-    /// boundary triangulation, so the cut loop on its faces (cut edge nodes joined
-    /// through face nodes) spans cut faces `(centre, u, v)`. A partial case (the blade
-    /// still in the tet, `faces` its two pierce points) puts the centre on the blade
-    /// between them: the face points become nodes on their faces (the neighbour across
-    /// each re-meshed to contain it), the crack front runs face point → centre → face
-    /// point, and the cut opens up to it. A complete case (an original coned or with face
-    /// nodes before) closes the loop and dissolves the group. `false` (nothing opened,
-    /// splits kept) when the loop is not a path or cycle along existing face edges, or a
-    /// cone tet would be flat.
-    fn cone_cut(
-        &mut self,
-        g: u32,
+    /// The cut loop of an original on its faces, before any change: the segments (cut
+    /// edge nodes joined along each face, through an existing face node, or to the
+    /// point where the active edge pierced the face), with the pierced faces. A complete
+    /// case must give one cycle; a partial one a single path, whose ends are face points
+    /// or edge nodes whose other face the cut leaves at an unrecorded point (the path of
+    /// the blade's end inside the tet). `NothingToOpen` when a partial path spans no
+    /// triangle inside the original (all its points on one face), `FellBack` when the
+    /// segments are not one path or cycle.
+    fn cone_loop(
+        &self,
         corners: [u32; 4],
         complete: bool,
         edge_nodes: &[Option<u32>; 6],
         faces: &[(usize, Vec3)],
-    ) -> bool {
-        const FP: u32 = u32::MAX - 8;
+    ) -> Result<ConeLoop, PartialOpening> {
         let mut current: [Option<Vec3>; 4] = [None; 4];
         if !complete {
             for &(k, b) in faces {
                 current[k] = Some(b);
             }
-            if current.iter().flatten().count() != 2 {
-                return false;
+            if current.iter().flatten().count() > 2 {
+                return Err(PartialOpening::FellBack);
             }
         }
         // The loop's segments, face by face.
@@ -739,10 +784,17 @@ impl<'a> VolumePlan<'a> {
                 .face_nodes
                 .get(&sorted3(f.map(|i| corners[i])))
                 .copied();
+            // A face whose two edges are cut holds the segment between them; a point
+            // the blade pierced it at (an earlier position) is not a front there.
+            if items.len() == 2 {
+                current[k] = None;
+            }
             match (items.len(), current[k].is_some()) {
                 (0, false) => {}
                 (1, false) if corners.contains(&items[0]) => {}
-                (1, true) => segs.push((items[0], FP + k as u32)),
+                // The cut leaves the tet through this face at a point not recorded.
+                (1, false) if !complete => {}
+                (1, true) => segs.push((items[0], CONE_FP + k as u32)),
                 (2, false) => match old {
                     Some(o) => {
                         segs.push((items[0], o));
@@ -750,21 +802,67 @@ impl<'a> VolumePlan<'a> {
                     }
                     None => segs.push((items[0], items[1])),
                 },
-                _ => return false,
+                _ => return Err(PartialOpening::FellBack),
             }
         }
-        let mut deg: HashMap<u32, usize> = HashMap::new();
+        if segs.is_empty() && !complete {
+            return Err(PartialOpening::NothingToOpen);
+        }
+        // One path (partial) or one cycle (complete): degrees and connectivity.
+        let mut deg: BTreeMap<u32, usize> = BTreeMap::new();
         for &(u, v) in &segs {
             *deg.entry(u).or_default() += 1;
             *deg.entry(v).or_default() += 1;
         }
-        let ends = deg.iter().filter(|(n, _)| **n >= FP).count();
-        if segs.len() < if complete { 3 } else { 2 }
-            || !deg.iter().all(|(&n, &d)| d == if n >= FP { 1 } else { 2 })
-            || ends != if complete { 0 } else { 2 }
-        {
-            return false;
+        let ends = deg.values().filter(|&&d| d == 1).count();
+        let fp_ok = deg.iter().all(|(&n, &d)| n < CONE_FP || d == 1);
+        let shape_ok = if complete { ends == 0 } else { ends == 2 };
+        if !fp_ok || !shape_ok || deg.values().any(|&d| d > 2) || !connected(&segs) {
+            return Err(PartialOpening::FellBack);
         }
+        if segs.len() < if complete { 3 } else { 2 } {
+            return Err(if complete {
+                PartialOpening::FellBack
+            } else {
+                PartialOpening::NothingToOpen
+            });
+        }
+        // A partial path must reach inside: the mean of its points (face points as
+        // recorded) off the original's faces, or the points all lie on one face.
+        if !complete {
+            let mut sum = glam::Vec4::ZERO;
+            for &n in deg.keys() {
+                if n >= CONE_FP {
+                    let k = (n - CONE_FP) as usize;
+                    let fb = current[k].unwrap_or(Vec3::ZERO);
+                    for i in 0..3 {
+                        sum[TET_FACES[k][i]] += fb[i];
+                    }
+                } else {
+                    sum += self.state.bary_in(&corners, n).ok_or(PartialOpening::FellBack)?;
+                }
+            }
+            if (sum / deg.len() as f32).min_element() < 1e-3 {
+                return Err(PartialOpening::NothingToOpen);
+            }
+        }
+        Ok(ConeLoop { segs, current })
+    }
+
+    /// Re-meshes the original of group `g` as a cone from a centre node over its
+    /// boundary triangulation, so the cut loop `lp` on its faces (see [`Self::cone_loop`])
+    /// spans cut faces `(centre, u, v)`. A partial case (the blade still in the tet, or
+    /// its end's path through it) puts the centre on the blade between its two pierce
+    /// points, or at the mean of the path's points when the blade pierced one face or
+    /// none: the face points become nodes on their faces (the neighbour across each
+    /// re-meshed to contain it), the crack front runs from one end of the path through
+    /// the centre to the other, and the cut opens up to it. A complete case (an original
+    /// coned or with face nodes before) closes the loop and dissolves the group. `false`
+    /// (nothing opened; splits, and face nodes made, kept) when a segment is not an edge
+    /// of the group's boundary triangulation, or a cone tet would be flat.
+    fn cone_cut(&mut self, g: u32, corners: [u32; 4], complete: bool, lp: ConeLoop) -> bool {
+        const FP: u32 = CONE_FP;
+        let ConeLoop { segs, current } = lp;
         // Face nodes (new ones split the face and the tet across it).
         let mut fpn = [INVALID; 4];
         for k in 0..4 {
@@ -829,13 +927,14 @@ impl<'a> VolumePlan<'a> {
         let (center_rest, center_bary) = match existing {
             Some(c) => (self.rest(c), None),
             None => {
-                let pts: Vec<u32> = if complete {
+                let fps: Vec<u32> = fpn.iter().copied().filter(|&n| n != INVALID).collect();
+                let pts: Vec<u32> = if complete || fps.len() < 2 {
                     let mut v: Vec<u32> = segs.iter().flat_map(|&(u, v)| [u, v]).collect();
                     v.sort_unstable();
                     v.dedup();
                     v
                 } else {
-                    fpn.iter().copied().filter(|&n| n != INVALID).collect()
+                    fps
                 };
                 let mut w = glam::Vec4::ZERO;
                 for &p in &pts {
@@ -1231,6 +1330,36 @@ impl<'a> VolumePlan<'a> {
             transfers: self.transfers.into_iter().collect(),
         })
     }
+}
+
+/// Placeholder ids of face points in a planned cone loop: `CONE_FP + local face`.
+const CONE_FP: u32 = u32::MAX - 8;
+
+/// A cone loop planned by `VolumePlan::cone_loop`: segments (face points as
+/// placeholders) and the face points kept, per local face.
+struct ConeLoop {
+    segs: Vec<(u32, u32)>,
+    current: [Option<Vec3>; 4],
+}
+
+/// Whether the segments form one connected graph.
+fn connected(segs: &[(u32, u32)]) -> bool {
+    let Some(&(start, _)) = segs.first() else {
+        return true;
+    };
+    let mut seen: BTreeSet<u32> = BTreeSet::from([start]);
+    let mut grew = true;
+    while grew {
+        grew = false;
+        for &(u, v) in segs {
+            if seen.contains(&u) != seen.contains(&v) {
+                seen.insert(u);
+                seen.insert(v);
+                grew = true;
+            }
+        }
+    }
+    segs.iter().all(|(u, _)| seen.contains(u))
 }
 
 /// Smallest crossing parameter kept off a vertex, so no split makes a sliver that f32
