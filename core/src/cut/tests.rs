@@ -598,7 +598,6 @@ fn a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off() {
 /// first contact, no pushing), and the kinematic wire of
 /// `a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off`, all detach it.
 #[test]
-#[ignore = "issue #7: with push-then-cut the wire edges start cutting one by one; lone crossings at the wire nodes"]
 fn a_tilted_loop_cautery_cuts_off_the_polyp() {
     use crate::collision::{Bvh, ExcludedFeatures};
     use crate::tool::{ContactParameters, LoopCautery, Tool, ToolContact, ToolPose};

@@ -224,6 +224,20 @@ impl ToolContact {
                 .edges
                 .iter()
                 .any(|e| e.mode == EdgeMode::Cut || e.reaction >= breaking);
+        // The wire closes as a whole (the sum over its edges of their motion along their
+        // cutting directions is positive): its edges' own motions are not each within
+        // `allowed_angle` of inwards. Under the tissue's load a wire edge drifts
+        // sideways, or backs off by a hair, while its neighbours advance (issue #7, the
+        // loop tilted 3°: midpoint motions 2e-5–3e-4 at 50°–130° from inwards); judged
+        // alone it would drop back to pushing, and a pushing edge passes through the
+        // tissue behind its earlier position uncut (`push_node`), leaving a bridge.
+        let closing = together
+            && cur
+                .iter()
+                .zip(prev)
+                .map(|(e1, e0)| (e1.midpoint() - e0.midpoint()).dot(e1.cut_direction))
+                .sum::<f32>()
+                > 0.0;
         for i in 0..cur.len() {
             let (e0, e1) = (prev[i], cur[i]);
             let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
@@ -240,6 +254,9 @@ impl ToolContact {
             let motion = e1.midpoint() - e0.midpoint();
             let dir = motion.normalize_or_zero();
             let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
+            // Once a closing loop cuts, each of its edges cuts whichever way the wire's
+            // dynamics move it (see `closing`).
+            let along = along || (closing && dir != Vec3::ZERO);
             let gate =
                 e1.behaviour.cuts() && e1.may_cut && along && cut_gate(tool, i, obj, &self.hits, state);
             let strong = together || state.mode == EdgeMode::Cut || state.reaction >= breaking;
