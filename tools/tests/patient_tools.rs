@@ -7,9 +7,7 @@
 //! keeps each under a few seconds in a debug build; the pictures in `docs/img/` come
 //! from the same scenes with dynamics.
 //!
-//! Also here, ignored: the loop detaching the polyp when its plane is tilted by 3° (it
-//! does not yet; see `docs/tools.md`, "Not done": the cut is left in slits, bridged at
-//! the middle of most wire edges).
+//! Also here: the loop detaching the polyp when its plane is tilted by 3°.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -128,7 +126,6 @@ fn a_loop_drawn_tight_round_the_right_lobes_tip_cuts_round_it() {
 /// The polyp scene with the loop's plane tilted 3° about x (the stroke of
 /// `data/strokes/loop_close.csv`, orientation replaced).
 #[test]
-#[ignore = "issue #7: through `incise run` (mm scene, no dynamics) every wire edge cuts together, yet the cut is 16 slits with a gap of 2-5 degrees at the midpoint of each edge except the four nearest the tilt axis (where the chord first touched the stalk while pushing)"]
 fn a_loop_tilted_by_three_degrees_still_detaches_the_polyp() {
     let text = std::fs::read_to_string(repo().join("data/strokes/loop_close.csv")).unwrap();
     let (s, c) = (1.5f64.to_radians().sin(), 1.5f64.to_radians().cos());

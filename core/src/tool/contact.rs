@@ -294,6 +294,11 @@ impl ToolContact {
                 });
                 cut_hits.extend(ends.iter().map(CutHit::from));
                 normals.extend(std::iter::repeat_n(Vec3::ZERO, ends.len()));
+                if starts {
+                    let before = cut_hits.len();
+                    start_bridges(bvh, obj, e0.a, e0.b, cut_hits);
+                    normals.extend(std::iter::repeat_n(Vec3::ZERO, cut_hits.len() - before));
+                }
                 out.cutting_edges += 1;
                 out.cut_hits += self.hits.len();
                 continue;
@@ -333,6 +338,72 @@ impl ToolContact {
         }
         out
     }
+}
+
+/// Where an edge that starts cutting this step already passes through the tissue at t−1
+/// (it was pushing and the tissue bulged past it): consecutive pierce points of the edge
+/// at t−1 in two triangles that share an edge are joined across that edge, at its point
+/// closest to the active edge (an edge crossing at s = 0). Without it the tissue between
+/// them stays uncut: the sweep from t−1 on begins at those pierce points (issue #7, the
+/// loop tilted 3° through `incise run`: a bridge at the middle of most wire edges).
+fn start_bridges(bvh: &Bvh<Aabb>, obj: &DeformableObject, a0: Vec3, b0: Vec3, out: &mut Vec<CutHit>) {
+    let (x, tris) = (obj.nodes().positions(), obj.triangles());
+    if !(a0.is_finite() && b0.is_finite()) || a0 == b0 {
+        return;
+    }
+    let mut candidates = Vec::new();
+    bvh.query_aabb(a0.min(b0), a0.max(b0), &mut candidates);
+    let mut pierced: Vec<(f32, usize)> = candidates
+        .iter()
+        .map(|&s| s as usize)
+        .filter(|&s| tris.is_alive(s))
+        .filter_map(|s| {
+            let t = tris.get(s).map(|n| x[n as usize]);
+            crate::collision::segment_vs_triangle(a0, b0, t).map(|h| (h.u, s))
+        })
+        .collect();
+    pierced.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
+    for w in pierced.windows(2) {
+        let (s, r) = (w[0].1, w[1].1);
+        let (ns, nr) = (tris.get(s), tris.get(r));
+        for k in 0..3 {
+            let (p, q) = (ns[k], ns[(k + 1) % 3]);
+            let Some(j) = (0..3).find(|&j| {
+                let (u, v) = (nr[j], nr[(j + 1) % 3]);
+                (u == p && v == q) || (u == q && v == p)
+            }) else {
+                continue;
+            };
+            let t = closest_parameter(x[p as usize], x[q as usize], a0, b0);
+            if !(t > 0.0 && t < 1.0) {
+                continue;
+            }
+            out.push(CutHit::Edge {
+                triangle: s,
+                local_edge: k as u8,
+                t,
+                s: 0.0,
+            });
+            out.push(CutHit::Edge {
+                triangle: r,
+                local_edge: j as u8,
+                t: if nr[j] == p { t } else { 1.0 - t },
+                s: 0.0,
+            });
+        }
+    }
+}
+
+/// Parameter along `p→q` of its point closest to the line through `a` and `b` (NaN when
+/// they are parallel).
+fn closest_parameter(p: Vec3, q: Vec3, a: Vec3, b: Vec3) -> f32 {
+    let (d1, d2, r) = (q - p, b - a, p - a);
+    let (aa, bb, cc, ee, ff) = (d1.dot(d1), d1.dot(d2), d1.dot(r), d2.dot(d2), d2.dot(r));
+    let den = aa * ee - bb * bb;
+    if den <= 1e-12 * aa * ee {
+        return f32::NAN;
+    }
+    (bb * ff - cc * ee) / den
 }
 
 /// Normal of the surface an edge swept between two instants.
