@@ -15,7 +15,7 @@
 
 use glam::Vec3;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 
 use glam::Vec2;
 
@@ -159,11 +159,46 @@ pub enum MappedHit {
     },
 }
 
+/// Nodes by rest position (its bit pattern), to find an opened cut's other lip: that
+/// lip's nodes are copies of this lip's (`NewSource::Copy`, the same rest position bit
+/// for bit) or the same node. Kept by the cutter and brought up to date before each
+/// re-mesh; nodes are only ever appended and material coordinates never change, so
+/// each update indexes only the nodes added since the last one.
+#[derive(Clone, Debug, Default)]
+pub struct RestIndex {
+    covered: usize,
+    nodes: HashMap<[u32; 3], Vec<u32>>,
+}
+
+impl RestIndex {
+    /// Indexes the nodes of `rest` not indexed yet (all of them if `rest` is shorter
+    /// than what is indexed: another object).
+    pub(crate) fn update(&mut self, rest: &[Vec3]) {
+        if rest.len() < self.covered {
+            *self = Self::default();
+        }
+        for (i, r) in rest.iter().enumerate().skip(self.covered) {
+            self.nodes
+                .entry(r.to_array().map(f32::to_bits))
+                .or_default()
+                .push(i as u32);
+        }
+        self.covered = rest.len();
+    }
+
+    /// The nodes at rest position `r`, ascending.
+    pub(crate) fn at(&self, r: Vec3) -> &[u32] {
+        self.nodes
+            .get(&r.to_array().map(f32::to_bits))
+            .map_or(&[], Vec::as_slice)
+    }
+}
+
 /// The other lip of an opened cut at boundary edge `a–b`: a live triangle (not removed
 /// by the plan) with a boundary edge `a'–b'` whose ends coincide with `a` and `b` at rest
 /// (copies of them, or `a` or `b` itself where the cut ends at a crack tip), returned as
-/// (slot, `a'`, `b'`). Scans the nodes for coincident rest positions: it runs only when a
-/// cut crosses a boundary edge.
+/// (slot, `a'`, `b'`). The candidates for `a'` come from the cutter's [`RestIndex`]
+/// (local: the copies of `a`), not from a scan of every node.
 fn twin_lip(pl: &Planner<'_>, a: u32, b: u32) -> Option<(usize, u32, u32)> {
     let obj = pl.obj;
     let n = obj.nodes().len() as u32;
@@ -175,7 +210,7 @@ fn twin_lip(pl: &Planner<'_>, a: u32, b: u32) -> Option<(usize, u32, u32)> {
     let tol2 = 1e-10 * (ra - rb).length_squared();
     let at = |x: u32, r: Vec3| (rest[x as usize] - r).length_squared() <= tol2;
     let topo = obj.topology();
-    for c in (0..n).filter(|&c| at(c, ra)) {
+    for c in pl.state.rest_index.at(ra).iter().copied().filter(|&c| c < n) {
         for s in pl.current_fan(c) {
             if pl.is_removed(s) {
                 continue;

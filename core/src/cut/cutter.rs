@@ -412,6 +412,7 @@ impl SurfaceCutter {
         key: RecordKey,
         case: TriangleCase,
     ) -> Result<(RemeshOutcome, Vec<(usize, u32)>), CutError> {
+        self.state.rest_index.update(obj.nodes().rest_positions());
         let plan = plan_remesh(obj, &self.state, key, case)?;
         #[cfg(test)]
         if self.inject_failure {

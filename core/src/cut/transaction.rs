@@ -92,6 +92,8 @@ pub struct CutState {
     pub cut_edges: HashSet<[u32; 2]>,
     /// Next group id.
     pub next_group: u32,
+    /// Nodes by rest position (the other lip of an opened cut, `crack_tip::twin_lip`).
+    pub rest_index: crate::cut::crack_tip::RestIndex,
 }
 
 impl CutState {
