@@ -155,7 +155,9 @@ fn cut_liver_volume_conserves_volume_and_mass_and_flags_the_cut_in_the_vtu() {
     assert!(v["nodes_duplicated"].as_u64().unwrap() > 0);
     assert!(v["cut_faces"].as_u64().unwrap() > 0);
     assert_eq!(v["rejected"], 0);
-    assert!(v["min_dihedral_deg"].as_f64().unwrap() > 0.0);
+    // 0.484° measured; 0.0156° before face nodes kept off sub-triangle edges.
+    let dihedral = v["min_dihedral_deg"].as_f64().unwrap();
+    assert!(dihedral > 0.25, "created tets min dihedral {dihedral}°");
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.contains("created_by_cut") && text.contains("cut_surface"));
 }

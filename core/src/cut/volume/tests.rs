@@ -372,6 +372,14 @@ fn deep_cut_into_the_bundled_liver_keeps_every_invariant() {
     let (v0, m0) = (obj.rest_measure(), obj.total_mass());
     let c = deep_liver_cut(&mut obj, 200, 25);
     assert!(c.counters().primitives_cut >= 100, "{:?}", c.counters());
+    let q = created_tet_quality(&obj);
+    // 0.484° measured (the mesh's own worst is 9.14°); 0.0156° when a face node could
+    // sit 1e-4 off a sub-triangle's edge (FACE_NODE_MIN_BARY).
+    assert!(
+        q.min_dihedral_deg > 0.25,
+        "created tets min dihedral {}°",
+        q.min_dihedral_deg
+    );
     assert!((obj.rest_measure() - v0).abs() <= 1e-5 * v0);
     assert!((obj.total_mass() - m0).abs() <= 1e-5 * m0);
 }

@@ -1039,7 +1039,8 @@ impl<'a> VolumePlan<'a> {
     /// The node where an active edge pierced local face `k` of group `g`'s original
     /// (`bary` in `TET_FACES[k]` order): the face's node if it has one, else a new node
     /// splitting the sub-triangle holding the point into three, in both tets sharing it.
-    /// `None` when no boundary triangle of the group's pieces holds the point.
+    /// `None` when no boundary triangle of the group's pieces holds the point, or when it
+    /// lies within [`FACE_NODE_MIN_BARY`] of that triangle's edges.
     fn split_face(&mut self, g: u32, corners: [u32; 4], k: usize, bary: Vec3) -> Option<u32> {
         const TOL: f32 = 1e-6;
         let fc = TET_FACES[k].map(|i| corners[i]);
@@ -1090,6 +1091,10 @@ impl<'a> VolumePlan<'a> {
             }
         }
         let (tri, w) = found?;
+        // Too close to an edge of the sub-triangle: no face node (see FACE_NODE_MIN_BARY).
+        if w.min_element() < FACE_NODE_MIN_BARY {
+            return None;
+        }
         // Kept off the sub-triangle's edges, so no split tet is flat.
         let w = w.max(Vec3::splat(1e-4));
         let w = w / w.element_sum();
@@ -1361,6 +1366,15 @@ fn connected(segs: &[(u32, u32)]) -> bool {
     }
     segs.iter().all(|(u, _)| seen.contains(u))
 }
+
+/// A face point whose barycentric coordinate in the sub-triangle holding it is below this
+/// (it lies close to one of the sub-triangle's edges) makes no face node: splitting there
+/// would make a sliver triangle and flat tets on both sides of the face (0.0156° on the
+/// 25k liver's deep cut with a 1e−4 margin; 0.484° with this rule, measured in
+/// `docs/bench/volume.md`). The cone re-mesh falls back to edge splits in that tet, so the
+/// opening stops at the tet before it until the blade moves on. Clamping the point off the
+/// edge instead was measured and rejected: it moves the cut off the blade. 0.05.
+pub const FACE_NODE_MIN_BARY: f32 = 0.05;
 
 /// Smallest crossing parameter kept off a vertex, so no split makes a sliver that f32
 /// rest positions cannot hold: 1e-3.
