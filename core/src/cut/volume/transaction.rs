@@ -577,22 +577,9 @@ impl<'a> VolumePlan<'a> {
                     found = true;
                 }
             }
-            // The pieces become permanent tets.
-            let flags =
-                ElementFlags(self.flags_of(r).0 & !ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
-            match r {
-                TetRef::New(i) => {
-                    self.new_tets[i].flags = flags;
-                    self.new_tets[i].group = None;
-                }
-                TetRef::Slot(s) => {
-                    // A piece from an earlier step: re-insert it as a plain tet.
-                    self.removed.insert(s);
-                    self.removed_order.push(s);
-                    self.insert(n, flags, None);
-                }
-            }
         }
+        // The pieces become permanent tets (pieces from earlier steps re-inserted).
+        self.make_permanent(&pieces);
         self.groups.insert(g, None);
         if !found {
             // Snapping put the whole cut polygon on one of the original's faces: the cut
