@@ -121,6 +121,9 @@ fn a_loop_drawn_tight_round_the_right_lobes_tip_cuts_round_it() {
         "liver loop: {cut} primitives cut, {} components after",
         o["components_after"]
     );
+    // The tip comes off: the slit closes round the section (the first cutting edge's two
+    // t−1 pierce points, 1.4 mm apart in triangles that share no edge, are joined by a walk).
+    assert_eq!(o["components_after"], 2, "{o}");
 }
 
 /// The polyp scene with the loop's plane tilted 3° about x (the stroke of

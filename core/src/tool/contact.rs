@@ -296,7 +296,7 @@ impl ToolContact {
                 normals.extend(std::iter::repeat_n(Vec3::ZERO, ends.len()));
                 if starts {
                     let before = cut_hits.len();
-                    start_bridges(bvh, obj, e0.a, e0.b, cut_hits);
+                    start_bridges(bvh, obj, excluded, e0.a, e0.b, cut_hits);
                     normals.extend(std::iter::repeat_n(Vec3::ZERO, cut_hits.len() - before));
                 }
                 out.cutting_edges += 1;
@@ -346,7 +346,18 @@ impl ToolContact {
 /// closest to the active edge (an edge crossing at s = 0). Without it the tissue between
 /// them stays uncut: the sweep from t−1 on begins at those pierce points (issue #7, the
 /// loop tilted 3° through `incise run`: a bridge at the middle of most wire edges).
-fn start_bridges(bvh: &Bvh<Aabb>, obj: &DeformableObject, a0: Vec3, b0: Vec3, out: &mut Vec<CutHit>) {
+/// Consecutive pierce points in triangles that do not share an edge are joined by a walk
+/// over the surface between them ([`bridge_walk`]; the loop round the liver's lobe tip:
+/// its first cutting edge pierced two triangles 1.4 mm apart at t−1, and the slit kept a
+/// bridge there).
+fn start_bridges(
+    bvh: &Bvh<Aabb>,
+    obj: &DeformableObject,
+    excluded: &ExcludedFeatures,
+    a0: Vec3,
+    b0: Vec3,
+    out: &mut Vec<CutHit>,
+) {
     let (x, tris) = (obj.nodes().positions(), obj.triangles());
     if !(a0.is_finite() && b0.is_finite()) || a0 == b0 {
         return;
@@ -366,6 +377,18 @@ fn start_bridges(bvh: &Bvh<Aabb>, obj: &DeformableObject, a0: Vec3, b0: Vec3, ou
     for w in pierced.windows(2) {
         let (s, r) = (w[0].1, w[1].1);
         let (ns, nr) = (tris.get(s), tris.get(r));
+        let adjacent = (0..3).any(|k| {
+            let (p, q) = (ns[k], ns[(k + 1) % 3]);
+            (0..3).any(|j| {
+                let (u, v) = (nr[j], nr[(j + 1) % 3]);
+                (u == p && v == q) || (u == q && v == p)
+            })
+        });
+        if !adjacent && s != r {
+            let at = |u: f32| a0 + (b0 - a0) * u;
+            bridge_walk(obj, excluded, (s, at(w[0].0)), (r, at(w[1].0)), out);
+            continue;
+        }
         for k in 0..3 {
             let (p, q) = (ns[k], ns[(k + 1) % 3]);
             let Some(j) = (0..3).find(|&j| {
@@ -391,6 +414,99 @@ fn start_bridges(bvh: &Bvh<Aabb>, obj: &DeformableObject, a0: Vec3, b0: Vec3, ou
                 s: 0.0,
             });
         }
+    }
+}
+
+/// Most triangles [`bridge_walk`] crosses before it gives up.
+const BRIDGE_WALK_STEPS: usize = 16;
+
+/// Joins the point `ps` in triangle `s` to the point `pr` in triangle `r` (not adjacent)
+/// across the mesh edges between them: the walk follows the plane through both points that
+/// holds the mean normal of the two triangles, from triangle to triangle across the edge
+/// that plane leaves each one by, towards `pr`, and pushes a crossing (at s = 0) of every
+/// edge it crosses, on both of that edge's triangles. It pushes nothing when it does not
+/// reach `r` within [`BRIDGE_WALK_STEPS`] triangles, meets a boundary or non-manifold edge
+/// or an excluded one (inside a temporary group), or turns back.
+fn bridge_walk(
+    obj: &DeformableObject,
+    excluded: &ExcludedFeatures,
+    (s, ps): (usize, Vec3),
+    (r, pr): (usize, Vec3),
+    out: &mut Vec<CutHit>,
+) {
+    let (x, tris, topo) = (obj.nodes().positions(), obj.triangles(), obj.topology());
+    let normal = |t: usize| {
+        let n = tris.get(t).map(|i| x[i as usize]);
+        (n[1] - n[0]).cross(n[2] - n[0]).normalize_or_zero()
+    };
+    let d = pr - ps;
+    let m = d.cross(normal(s) + normal(r)).normalize_or_zero();
+    if m == Vec3::ZERO || d.length_squared() == 0.0 {
+        return;
+    }
+    let side = |i: u32| m.dot(x[i as usize] - ps);
+    let mut crossings = Vec::new();
+    let (mut cur, mut entry, mut progress) = (s, None::<[u32; 2]>, 0.0f32);
+    for _ in 0..BRIDGE_WALK_STEPS {
+        if cur == r {
+            out.extend(crossings);
+            return;
+        }
+        let n = tris.get(cur);
+        // The edge the plane leaves `cur` by: its ends on opposite sides, not the one it
+        // came in by, the crossing furthest along `ps→pr`.
+        let exit = (0..3)
+            .filter_map(|k| {
+                let (p, q) = (n[k], n[(k + 1) % 3]);
+                if entry.is_some_and(|e| e == [p.min(q), p.max(q)]) {
+                    return None;
+                }
+                let (fp, fq) = (side(p), side(q));
+                if (fp >= 0.0) == (fq >= 0.0) {
+                    return None;
+                }
+                let t = (fp / (fp - fq)).clamp(1e-3, 1.0 - 1e-3);
+                let c = x[p as usize] + (x[q as usize] - x[p as usize]) * t;
+                Some((k, t, d.dot(c - ps)))
+            })
+            .max_by(|a, b| a.2.total_cmp(&b.2));
+        let Some((k, t, along)) = exit else { return };
+        if along < progress || excluded.mask(cur as u32) & ExcludedFeatures::edge_bit(k) != 0 {
+            return;
+        }
+        progress = along;
+        let (p, q) = (n[k], n[(k + 1) % 3]);
+        let Some(e) = topo.edge_id(p, q) else { return };
+        let row = topo.edge_elements().row(e);
+        let [a, b] = row else { return };
+        let next = if *a as usize == cur { *b } else { *a } as usize;
+        if !tris.is_alive(next) {
+            return;
+        }
+        let nn = tris.get(next);
+        let Some(j) = (0..3).find(|&j| {
+            let (u, v) = (nn[j], nn[(j + 1) % 3]);
+            (u == p && v == q) || (u == q && v == p)
+        }) else {
+            return;
+        };
+        if excluded.mask(next as u32) & ExcludedFeatures::edge_bit(j) != 0 {
+            return;
+        }
+        crossings.push(CutHit::Edge {
+            triangle: cur,
+            local_edge: k as u8,
+            t,
+            s: 0.0,
+        });
+        crossings.push(CutHit::Edge {
+            triangle: next,
+            local_edge: j as u8,
+            t: if nn[j] == p { t } else { 1.0 - t },
+            s: 0.0,
+        });
+        entry = Some([p.min(q), p.max(q)]);
+        cur = next;
     }
 }
 
@@ -823,5 +939,120 @@ mod refit_tests {
         for (i, (x, y)) in a.iter().zip(&b).enumerate() {
             assert!(x == y, "step {i}");
         }
+    }
+}
+
+#[cfg(test)]
+mod bridge_tests {
+    //! [`bridge_walk`] on a flat sheet: the crossings it pushes lie on the line between the
+    //! two points, pair up on both triangles of each edge, and cover every mesh edge that
+    //! line crosses; nothing is pushed past an excluded edge or out of reach.
+
+    use glam::{Vec2, Vec3};
+
+    use super::*;
+    use crate::mesh::SurfaceBuilder;
+    use crate::scene::procedural;
+
+    fn sheet() -> DeformableObject {
+        let m = procedural::sheet(12, 12, 1.0, 1.0);
+        SurfaceBuilder::new(m.positions, m.triangles).build().unwrap()
+    }
+
+    /// The live triangle holding `p` (xy).
+    fn holding(obj: &DeformableObject, p: Vec3) -> usize {
+        let (x, tris) = (obj.nodes().positions(), obj.triangles());
+        (0..tris.len())
+            .find(|&t| {
+                let [a, b, c] = tris.get(t).map(|i| x[i as usize].truncate());
+                let q = p.truncate();
+                let cross = |u: Vec2, v: Vec2| u.perp_dot(v);
+                let s = [cross(b - a, q - a), cross(c - b, q - b), cross(a - c, q - c)];
+                s.iter().all(|&v| v > 0.0) || s.iter().all(|&v| v < 0.0)
+            })
+            .unwrap()
+    }
+
+    fn point(obj: &DeformableObject, h: &CutHit) -> Vec3 {
+        let CutHit::Edge {
+            triangle,
+            local_edge,
+            t,
+            ..
+        } = *h
+        else {
+            panic!("not an edge crossing: {h:?}")
+        };
+        let n = obj.triangles().get(triangle);
+        let x = obj.nodes().positions();
+        let (p, q) = (
+            x[n[local_edge as usize] as usize],
+            x[n[(local_edge as usize + 1) % 3] as usize],
+        );
+        p + (q - p) * t
+    }
+
+    #[test]
+    fn the_walk_crosses_every_edge_between_the_two_points_on_both_sides() {
+        let obj = sheet();
+        let (ps, pr) = (Vec3::new(0.11, 0.53, 0.0), Vec3::new(0.62, 0.53, 0.0));
+        let (s, r) = (holding(&obj, ps), holding(&obj, pr));
+        let mut out = Vec::new();
+        bridge_walk(&obj, &ExcludedFeatures::new(), (s, ps), (r, pr), &mut out);
+        // Brute force: the unique mesh edges crossing y = 0.53 between the two points.
+        let x = obj.nodes().positions();
+        let expected = obj
+            .topology()
+            .edges()
+            .iter()
+            .filter(|e| {
+                let (p, q) = (x[e[0] as usize], x[e[1] as usize]);
+                if (p.y - 0.53) * (q.y - 0.53) >= 0.0 {
+                    return false;
+                }
+                let c = p + (q - p) * ((0.53 - p.y) / (q.y - p.y));
+                c.x > ps.x && c.x < pr.x
+            })
+            .count();
+        assert!(expected >= 6, "{expected}");
+        assert_eq!(out.len(), 2 * expected, "{out:?}");
+        for pair in out.chunks(2) {
+            let (a, b) = (point(&obj, &pair[0]), point(&obj, &pair[1]));
+            assert!(a.distance(b) < 1e-6, "{a} vs {b}");
+            assert!((a.y - 0.53).abs() < 1e-5 && a.x > ps.x && a.x < pr.x, "{a}");
+        }
+        // In order from `ps` to `pr`.
+        let xs: Vec<f32> = out.iter().step_by(2).map(|h| point(&obj, h).x).collect();
+        assert!(xs.windows(2).all(|w| w[0] < w[1]), "{xs:?}");
+    }
+
+    #[test]
+    fn the_walk_pushes_nothing_past_an_excluded_edge_or_out_of_reach() {
+        let obj = sheet();
+        let (ps, pr) = (Vec3::new(0.11, 0.53, 0.0), Vec3::new(0.62, 0.53, 0.0));
+        let (s, r) = (holding(&obj, ps), holding(&obj, pr));
+        let mut clear = Vec::new();
+        bridge_walk(&obj, &ExcludedFeatures::new(), (s, ps), (r, pr), &mut clear);
+        let CutHit::Edge {
+            triangle, local_edge, ..
+        } = clear[4]
+        else {
+            unreachable!()
+        };
+        let mut excluded = ExcludedFeatures::new();
+        excluded.exclude_edge(triangle as u32, local_edge as usize);
+        let mut out = Vec::new();
+        bridge_walk(&obj, &excluded, (s, ps), (r, pr), &mut out);
+        assert!(out.is_empty(), "{out:?}");
+        // Corner to corner of a 12 × 12 sheet: more than BRIDGE_WALK_STEPS triangles.
+        let (pa, pb) = (Vec3::new(0.02, 0.03, 0.0), Vec3::new(0.97, 0.98, 0.0));
+        bridge_walk(
+            &obj,
+            &ExcludedFeatures::new(),
+            (holding(&obj, pa), pa),
+            (holding(&obj, pb), pb),
+            &mut out,
+        );
+        assert!(out.is_empty(), "{out:?}");
     }
 }
