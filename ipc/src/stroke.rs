@@ -41,12 +41,8 @@ pub struct StrokeSample {
 #[derive(Debug, thiserror::Error)]
 pub enum StrokeError {
     /// The file could not be read.
-    #[error("cannot read stroke file {path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("cannot read stroke file {path}: {cause}")]
+    Io { path: PathBuf, cause: std::io::Error },
     /// The file holds no header line.
     #[error("stroke file is empty (expected header `{STROKE_HEADER}`)")]
     Empty,
@@ -93,9 +89,9 @@ pub enum StrokeError {
 /// ```
 pub fn read_stroke(path: impl AsRef<Path>) -> Result<Vec<StrokeSample>, StrokeError> {
     let path = path.as_ref();
-    let text = std::fs::read_to_string(path).map_err(|source| StrokeError::Io {
+    let text = std::fs::read_to_string(path).map_err(|cause| StrokeError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     parse_stroke(&text)
 }

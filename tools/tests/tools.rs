@@ -231,6 +231,16 @@ fn run_rejects_unknown_tools_and_missing_strokes_with_status_2() {
     assert_eq!(code(&["--path".into(), format!("nobody={stroke}")]), Some(2));
     assert_eq!(code(&["--path".into(), "left=/nonexistent.csv".into()]), Some(2));
     assert_eq!(code(&["--path".into(), format!("left{stroke}")]), Some(2));
+    // The reason is said once, with the file it concerns.
+    let out = incise()
+        .arg("run")
+        .arg(&scene)
+        .args(["--path", "left=/nonexistent.csv"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent.csv"), "{err}");
+    assert_eq!(err.matches("No such file").count(), 1, "{err}");
 }
 
 #[test]

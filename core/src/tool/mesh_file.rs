@@ -24,12 +24,12 @@ use crate::tool::model::{ActiveEdge, Behaviour};
 #[derive(Debug, thiserror::Error)]
 pub enum ToolMeshError {
     /// The file could not be read.
-    #[error("cannot read tool mesh {path}: {source}")]
+    #[error("cannot read tool mesh {path}: {cause}")]
     Io {
         /// File.
         path: String,
         /// Cause.
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     /// A line could not be parsed.
     #[error("tool mesh line {line}: {what}")]
@@ -46,9 +46,9 @@ pub enum ToolMeshError {
 
 /// Reads a tool mesh file (see the module docs).
 pub fn read_tool_mesh(path: &Path) -> Result<(SurfaceMesh, Vec<ActiveEdge>), ToolMeshError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ToolMeshError::Io {
+    let text = std::fs::read_to_string(path).map_err(|cause| ToolMeshError::Io {
         path: path.display().to_string(),
-        source,
+        cause,
     })?;
     parse_tool_obj(&text)
 }

@@ -9,12 +9,8 @@ use super::{DeviceLimits, DeviceSample, HapticDevice};
 /// Why a recording could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum ReplayError {
-    #[error("cannot access recording {path}: {source}")]
-    Io {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("cannot access recording {path}: {cause}")]
+    Io { path: PathBuf, cause: std::io::Error },
     #[error("recording {path}: size {size} bytes is not a multiple of {record} (ToolState)")]
     BadSize {
         path: PathBuf,
@@ -34,17 +30,17 @@ pub enum ReplayError {
 /// Writes tool states as a recording: the raw 72-byte `ToolState` records, back to back
 /// (little-endian, as on the wire).
 pub fn write_record(path: &Path, states: &[ToolState]) -> Result<(), ReplayError> {
-    std::fs::write(path, bytemuck::cast_slice::<ToolState, u8>(states)).map_err(|source| ReplayError::Io {
+    std::fs::write(path, bytemuck::cast_slice::<ToolState, u8>(states)).map_err(|cause| ReplayError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })
 }
 
 /// Reads a recording written by [`write_record`], checking every record's header.
 pub fn read_record(path: &Path) -> Result<Vec<ToolState>, ReplayError> {
-    let bytes = std::fs::read(path).map_err(|source| ReplayError::Io {
+    let bytes = std::fs::read(path).map_err(|cause| ReplayError::Io {
         path: path.to_path_buf(),
-        source,
+        cause,
     })?;
     let record = size_of::<ToolState>();
     if bytes.len() % record != 0 {
