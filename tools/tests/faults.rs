@@ -199,7 +199,8 @@ fn haptic_frozen_and_resumed_keeps_the_core_serving_and_the_force_safe() {
     let mut core = serve(&dir, &s, "7", &journal);
     let log = dir.join("force.csv");
     let mut h = haptic(&s, &slow_stroke(&dir), "5", &log);
-    std::thread::sleep(Duration::from_millis(1800));
+    // Freeze the haptic process once the core serves it (not after a fixed delay).
+    wait_for_poses(&journal, 800, Duration::from_secs(20));
     signal(&h, "STOP");
     std::thread::sleep(Duration::from_millis(800));
     assert!(
@@ -222,7 +223,7 @@ fn haptic_killed_then_a_wrong_version_is_refused_then_the_right_one_reconnects()
     let mut core = serve(&dir, &s, "6", &journal);
     let stroke = slow_stroke(&dir);
     let mut first = haptic(&s, &stroke, "4", &dir.join("f1.csv"));
-    std::thread::sleep(Duration::from_millis(1200));
+    wait_for_poses(&journal, 500, Duration::from_secs(20));
     first.kill().unwrap();
     let _ = first.wait();
     let out = haptic_loop()
@@ -375,8 +376,10 @@ fn a_killed_core_loses_at_most_a_tenth_of_a_second_and_its_stale_segments_go_at_
     let mut core = serve(&dir, &s, "30", &journal);
     let log = dir.join("force.csv");
     let stroke = slow_stroke(&dir);
-    let mut h = haptic(&s, &stroke, "3", &log);
-    std::thread::sleep(Duration::from_millis(2000));
+    let mut h = haptic(&s, &stroke, "5", &log);
+    // Kill it once it has served the haptic process for a while (a second of poses in its
+    // journal): a fixed delay, on a loaded machine, could kill it before its first step.
+    wait_for_poses(&journal, 1000, Duration::from_secs(30));
     core.kill().unwrap(); // SIGKILL: no cleanup, no end record
     let _ = core.wait();
     assert!(wait_with_timeout(&mut h, Duration::from_secs(30)).success());
