@@ -196,6 +196,27 @@ mod tests {
     }
 
     #[test]
+    fn a_stale_model_extrapolated_along_the_tool_stays_within_its_bound() {
+        // 2 N/mm pushing back, the tool moving 0.1 mm per tick past x0 with no new model:
+        // the linear model alone would give 0.5 + 2 * 2.4 = 5.3 N after 24 ticks.
+        let mut f = ForceFilter::new(fast());
+        let mut m = model([-0.5, 0.0, 0.0], -2.0, [0.0; 3]);
+        m.max_force = 0.8;
+        f.set_model(m, Duration::ZERO);
+        let mut worst = 0.0f32;
+        for i in 1..=24 {
+            let out = f.update([0.1 * i as f32, 0.0, 0.0], MS * i, 0.001);
+            worst = worst.max(norm(out));
+        }
+        assert!((worst - 0.8).abs() < 1e-5, "{worst}");
+        // Without a bound of its own the device limit is what holds it.
+        let mut f = ForceFilter::new(fast());
+        f.set_model(model([-0.5, 0.0, 0.0], -2.0, [0.0; 3]), Duration::ZERO);
+        let out = f.update([2.4, 0.0, 0.0], MS, 0.001);
+        assert!((norm(out) - 5.0).abs() < 1e-5, "{out:?}");
+    }
+
+    #[test]
     fn limits_the_rate_of_change() {
         let p = SafetyParameters {
             max_force_rate: 500.0,

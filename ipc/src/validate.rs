@@ -84,6 +84,12 @@ pub enum ForceModelError {
         sequence: u64,
         field: &'static str,
     },
+    #[error("force model (tool {tool_id}, seq {sequence}): max_force {max_force} is negative")]
+    NegativeBound {
+        tool_id: u32,
+        sequence: u64,
+        max_force: f32,
+    },
 }
 
 fn all_finite(v: &[f32]) -> bool {
@@ -156,7 +162,7 @@ impl ToolState {
 }
 
 impl ForceModel {
-    /// Checks header and finiteness of `f0`, `k`, `x0`.
+    /// Checks header, finiteness of `f0`, `k`, `x0`, `max_force`, and `max_force >= 0`.
     pub fn validate(&self) -> Result<(), ForceModelError> {
         let (tool_id, sequence) = (self.tool_id, self.sequence);
         check_header(&self.header, MessageKind::ForceModel, size_of::<Self>()).map_err(|error| {
@@ -166,7 +172,13 @@ impl ForceModel {
                 error,
             }
         })?;
-        for (field, v) in [("f0", &self.f0[..]), ("k", &self.k[..]), ("x0", &self.x0[..])] {
+        let bound = [self.max_force];
+        for (field, v) in [
+            ("f0", &self.f0[..]),
+            ("k", &self.k[..]),
+            ("x0", &self.x0[..]),
+            ("max_force", &bound[..]),
+        ] {
             if !all_finite(v) {
                 return Err(ForceModelError::NonFinite {
                     tool_id,
@@ -174,6 +186,13 @@ impl ForceModel {
                     field,
                 });
             }
+        }
+        if self.max_force < 0.0 {
+            return Err(ForceModelError::NegativeBound {
+                tool_id,
+                sequence,
+                max_force: self.max_force,
+            });
         }
         Ok(())
     }
@@ -191,6 +210,25 @@ mod tests {
     fn good_state_and_model_pass() {
         assert_eq!(good().validate(), Ok(()));
         assert_eq!(ForceModel::zero(3, 7).validate(), Ok(()));
+    }
+
+    #[test]
+    fn a_force_bound_that_is_not_finite_or_negative_is_rejected() {
+        let mut m = ForceModel::zero(3, 7);
+        m.max_force = 0.8;
+        assert_eq!(m.validate(), Ok(()));
+        m.max_force = f32::NAN;
+        assert_eq!(
+            m.validate(),
+            Err(ForceModelError::NonFinite {
+                tool_id: 3,
+                sequence: 7,
+                field: "max_force"
+            })
+        );
+        m.max_force = -1.0;
+        let e = m.validate().unwrap_err();
+        assert!(e.to_string().contains("max_force -1 is negative"), "{e}");
     }
 
     #[test]

@@ -9,7 +9,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Version of the data messages ([`ToolState`], [`ForceModel`], [`Status`]). Bump on any layout
 /// or meaning change; the [`Hello`] layout never changes.
-pub const PROTOCOL_VERSION: u32 = 1;
+pub const PROTOCOL_VERSION: u32 = 2;
 
 /// Most tools one session carries (sizes [`Hello::tool_ids`] and the subscriber buffers).
 pub const MAX_TOOLS: usize = 8;
@@ -113,6 +113,15 @@ pub struct ForceModel {
     /// `CoreEndpoint::publish_force`: the haptic loop renders only models of the core it
     /// is connected to (not a second or a previous core on the same session).
     pub core_tag: u32,
+    /// Largest |F| the model gives anywhere, N ([`ForceModel::evaluate`] clamps to it); 0 =
+    /// no bound of the model's own (the haptic loop's device limit still applies). The core
+    /// sends the largest force the tissue can exert: no contact force exceeds the breaking
+    /// force of its material (it cuts first), so extrapolating `F0 + K (x − x0)` past it
+    /// while a model is stale (tens of ms under load) would render a force the tissue
+    /// cannot produce. Added in protocol version 2.
+    pub max_force: f32,
+    /// Always zero.
+    pub _pad: u32,
 }
 
 /// Who sends a [`Status`] or [`Hello`].
@@ -180,7 +189,7 @@ pub struct Hello {
 
 const _: () = assert!(size_of::<MessageHeader>() == 16);
 const _: () = assert!(size_of::<ToolState>() == 72);
-const _: () = assert!(size_of::<ForceModel>() == 104);
+const _: () = assert!(size_of::<ForceModel>() == 112);
 const _: () = assert!(size_of::<Status>() == 72);
 const _: () = assert!(size_of::<Hello>() == 128);
 const _: () = assert!(align_of::<ToolState>() == 8 && align_of::<ForceModel>() == 8);
@@ -214,6 +223,8 @@ impl ForceModel {
             k: [0.0; 9],
             x0: [0.0; 3],
             core_tag: 0,
+            max_force: 0.0,
+            _pad: 0,
         }
     }
 
@@ -236,7 +247,8 @@ impl ForceModel {
         }
     }
 
-    /// `F0 + K (x - x0)`.
+    /// `F0 + K (x - x0)`, scaled down to magnitude [`ForceModel::max_force`] when that is
+    /// positive and the force longer.
     ///
     /// # Examples
     ///
@@ -245,16 +257,26 @@ impl ForceModel {
     /// m.f0 = [0.0, 1.0, 0.0];
     /// m.k = [-100.0, 0.0, 0.0, 0.0, -100.0, 0.0, 0.0, 0.0, -100.0];
     /// assert_eq!(m.evaluate([0.0, 0.01, 0.0]), [0.0, 0.0, 0.0]);
+    /// // Far from x0 the linear model would give 10 N; the bound holds it at 1.5 N.
+    /// m.max_force = 1.5;
+    /// assert_eq!(m.evaluate([0.0, -0.09, 0.0]), [0.0, 1.5, 0.0]);
     /// ```
     #[inline]
     pub fn evaluate(&self, x: [f32; 3]) -> [f32; 3] {
         let d = [x[0] - self.x0[0], x[1] - self.x0[1], x[2] - self.x0[2]];
         let k = &self.k;
-        [
+        let f = [
             self.f0[0] + k[0] * d[0] + k[1] * d[1] + k[2] * d[2],
             self.f0[1] + k[3] * d[0] + k[4] * d[1] + k[5] * d[2],
             self.f0[2] + k[6] * d[0] + k[7] * d[1] + k[8] * d[2],
-        ]
+        ];
+        let n = (f[0] * f[0] + f[1] * f[1] + f[2] * f[2]).sqrt();
+        if self.max_force > 0.0 && n > self.max_force {
+            let s = self.max_force / n;
+            [f[0] * s, f[1] * s, f[2] * s]
+        } else {
+            f
+        }
     }
 }
 

@@ -202,13 +202,14 @@ fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_na
         .unwrap();
     assert_eq!(out.status.code(), Some(3), "haptic loop should be refused");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("v1") && err.contains("v42"), "{err}");
+    let ours = format!("v{}", incise_ipc::PROTOCOL_VERSION);
+    assert!(err.contains(&ours) && err.contains("v42"), "{err}");
     let rest: Vec<String> = lines.map(|l| l.unwrap()).collect();
     let st = wait_with_timeout(&mut core, Duration::from_secs(30));
     assert!(st.success(), "the core keeps serving after refusing a peer");
     let text = rest.join("\n");
     assert!(
-        text.contains("refused") && text.contains("v1") && text.contains("v42"),
+        text.contains("refused") && text.contains(&ours) && text.contains("v42"),
         "{text}"
     );
     assert_eq!(json(&served)["serve"]["peers_refused"], 1);
@@ -234,6 +235,11 @@ fn demo_cuts_the_bundled_liver_over_two_processes() {
     assert_eq!(h["exit_reason"], "device_finished", "{h}");
     assert!(h["ticks"].as_u64().unwrap() > 0, "{h}");
     assert!(h["models"]["accepted"].as_u64().unwrap() > 0, "{h}");
+    // The force felt never exceeds what the tissue can resist: the demo liver's breaking
+    // force (0.8 N, data/scenes/demo.toml), however stale a model gets under load (without
+    // the model's bound, 2.1–4.7 N were measured while the core took 25 ms for a step).
+    let max = h["force"]["max_n"].as_f64().unwrap();
+    assert!(max <= 0.8 * 1.001, "max |F| {max} N: {h}");
     for f in ["liver.obj", "render.png", "report.json"] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }

@@ -85,6 +85,11 @@ pub struct ToolForce {
     pub touching: bool,
     /// The tool is cutting.
     pub cutting: bool,
+    /// Largest |F| the model may give anywhere (N): the larger of the scene's largest
+    /// breaking force (no contact force exceeds its material's: the tissue cuts first) and
+    /// |F0|. The haptic loop clamps `F0 + K (x − x0)` to it, so a stale model extrapolated
+    /// along the tool's motion never renders more than the tissue can resist.
+    pub max_force: f32,
 }
 
 /// Running totals of a simulation, as the reports print them.
@@ -609,6 +614,12 @@ impl Simulation {
 
     /// Per tool: the average of its contact forces over every object, and K.
     fn update_forces(&mut self) {
+        let breaking = self
+            .scene
+            .objects()
+            .iter()
+            .map(|o| o.material().breaking_force)
+            .fold(0.0f32, f32::max);
         for tool in &mut self.tools {
             let Some(pose) = tool.tool.pose() else { continue };
             let (mut f, mut k, mut n, mut cutting) = (Vec3::ZERO, Mat3::ZERO, 0, false);
@@ -629,6 +640,7 @@ impl Simulation {
                 x0: m.x0.to_array(),
                 touching: m.touching,
                 cutting: m.cutting,
+                max_force: breaking.max(m.f0.length()),
             };
             let s = &mut tool.stats;
             s.contact_steps += m.touching as u64;

@@ -244,6 +244,7 @@ pub fn serve_journaled(
             m.f0 = f.f0;
             m.k = f.k;
             m.x0 = f.x0;
+            m.max_force = f.max_force;
             m.contact_flags =
                 if f.touching { contact::TOUCHING } else { 0 } | if f.cutting { contact::CUTTING } else { 0 };
             endpoint.publish_force(&m).context("publishing a force model")?;
