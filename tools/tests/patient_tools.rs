@@ -31,18 +31,23 @@ fn out_dir(name: &str) -> PathBuf {
 /// Runs `incise run data/scenes/SCENE --path TOOL=STROKE --no-dynamics`; returns the
 /// report.
 fn run(scene: &str, path: &str, stroke: &Path, name: &str) -> serde_json::Value {
+    run_scene(&repo().join("data/scenes").join(scene), path, stroke, name, false)
+}
+
+/// Runs `incise run SCENE --path TOOL=STROKE` (with `--no-dynamics` unless `dynamics`);
+/// returns the report.
+fn run_scene(scene: &Path, path: &str, stroke: &Path, name: &str, dynamics: bool) -> serde_json::Value {
     let out = out_dir(name);
-    let st = Command::new(env!("CARGO_BIN_EXE_incise"))
-        .arg("run")
-        .arg(repo().join("data/scenes").join(scene))
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_incise"));
+    cmd.arg("run")
+        .arg(scene)
         .arg("--path")
-        .arg(format!("{path}={}", stroke.display()))
-        .arg("--no-dynamics")
-        .arg("--out")
-        .arg(&out)
-        .status()
-        .unwrap();
-    assert!(st.success(), "incise run {scene} failed: {st}");
+        .arg(format!("{path}={}", stroke.display()));
+    if !dynamics {
+        cmd.arg("--no-dynamics");
+    }
+    let st = cmd.arg("--out").arg(&out).status().unwrap();
+    assert!(st.success(), "incise run {} failed: {st}", scene.display());
     assert!(out.join("liver.obj").is_file() || out.join("polyp.obj").is_file());
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
@@ -124,6 +129,39 @@ fn a_loop_drawn_tight_round_the_right_lobes_tip_cuts_round_it() {
     // The tip comes off: the slit closes round the section (the first cutting edge's two
     // t−1 pierce points, 1.4 mm apart in triangles that share no edge, are joined by a walk).
     assert_eq!(o["components_after"], 2, "{o}");
+}
+
+/// The liver loop with dynamics by semi-implicit Euler (explicit): the cascade of cuts
+/// through cut-created triangles round the tip once made nodes of 4e-8 kg (mean 1.5e-4)
+/// and the step diverged at step 339 ("non-finite velocity"); the re-mesh's absolute mass
+/// floor (`cut::mass::MIN_NODE_MASS_FRACTION`) keeps every step finite.
+#[test]
+fn the_liver_loop_with_an_explicit_integrator_stays_finite_and_detaches_the_tip() {
+    let dir = out_dir("liver-loop-explicit");
+    let text = std::fs::read_to_string(repo().join("data/scenes/liver_loop.toml")).unwrap();
+    assert!(text.contains("integrator = \"implicit_euler_cg\""));
+    let mesh = repo().join("data/liver_cgal_surface.obj");
+    let text = text
+        .replace(
+            "integrator = \"implicit_euler_cg\"",
+            "integrator = \"semi_implicit_euler\"",
+        )
+        .replace(
+            "\"../liver_cgal_surface.obj\"",
+            &format!("{:?}", mesh.display().to_string()),
+        );
+    let scene = dir.join("liver_loop_explicit.toml");
+    std::fs::write(&scene, text).unwrap();
+    let v = run_scene(
+        &scene,
+        "loop",
+        &repo().join("data/strokes/liver_loop_tip.csv"),
+        "liver-loop-explicit-run",
+        true,
+    );
+    let cut = check_liver_run(&v, 20);
+    assert!(cut >= 150, "the loop cut {cut} primitives");
+    assert_eq!(v["objects"][0]["components_after"], 2, "{}", v["objects"][0]);
 }
 
 /// The polyp scene with the loop's plane tilted 3° about x (the stroke of

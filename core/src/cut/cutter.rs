@@ -413,6 +413,10 @@ impl SurfaceCutter {
         case: TriangleCase,
     ) -> Result<(RemeshOutcome, Vec<(usize, u32)>), CutError> {
         self.state.rest_index.update(obj.nodes().rest_positions());
+        if self.state.mass_floor.is_none() && !obj.nodes().is_empty() {
+            let mean = obj.total_mass() / obj.nodes().len() as f64;
+            self.state.mass_floor = Some(crate::cut::mass::MIN_NODE_MASS_FRACTION * mean);
+        }
         let plan = plan_remesh(obj, &self.state, key, case)?;
         #[cfg(test)]
         if self.inject_failure {

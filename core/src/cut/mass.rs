@@ -4,8 +4,10 @@
 //! relabelled triangle) is spread over the affected nodes, new ones included, in
 //! proportion to their new rest-configuration mixed Voronoi area. Unaffected triangles
 //! contribute the same area before and after, and the changed triangles cover the same
-//! area, so for a uniform density every node keeps `density × area`; the total is
-//! conserved to rounding for any density.
+//! area, so for a uniform density every node keeps `density × area` — except a node of a
+//! sliver, raised to a floor ([`MIN_MASS_SHARE`] of the re-mesh's mean share and
+//! [`MIN_NODE_MASS_FRACTION`] of the object's mean node mass) so that explicit integrators
+//! keep their stable step; the total is conserved to rounding for any density.
 
 use glam::Vec3;
 
@@ -53,6 +55,34 @@ pub fn redistribute(total: f64, areas: &[f64]) -> Option<Vec<f32>> {
     Some(shares.iter().map(|&a| (total * a / ssum) as f32).collect())
 }
 
+/// Smallest node mass a surface re-mesh aims at, as a fraction of the object's mean node
+/// mass (at its first re-mesh): 0.1.
+///
+/// [`MIN_MASS_SHARE`] is relative to the nodes of one re-mesh, so a cascade of cuts
+/// through ever smaller cut-created triangles still drives masses down: the loop round the
+/// liver's lobe tip (`data/scenes/liver_loop.toml` with semi-implicit Euler) made nodes of
+/// 4·10⁻⁸ kg (the mean is 1.5·10⁻⁴) joined by springs of rest length 2·10⁻⁵ mm, and the
+/// explicit step diverged at step 339. With this floor (an absolute one, the same for every
+/// re-mesh of the object) that run completes its 1,501 steps (tested in
+/// `tools/tests/patient_tools.rs`). Total mass stays conserved exactly; a floored node takes
+/// mass from its neighbours in the same re-mesh.
+pub const MIN_NODE_MASS_FRACTION: f64 = 0.1;
+
+/// [`redistribute`] with every share also raised to at least `floor` (a mass) where the
+/// total allows it (at most half the mean share), renormalised so the total is conserved.
+pub fn redistribute_with_floor(total: f64, areas: &[f64], floor: f64) -> Option<Vec<f32>> {
+    let sum: f64 = areas.iter().sum();
+    if !(sum > 0.0 && sum.is_finite() && total.is_finite() && total > 0.0) {
+        return redistribute(total, areas);
+    }
+    let n = areas.len() as f64;
+    let floor_mass = floor.min(0.5 * total / n).max(0.0);
+    let floor_area = (MIN_MASS_SHARE * sum / n).max(floor_mass * sum / total);
+    let shares: Vec<f64> = areas.iter().map(|&a| a.max(floor_area)).collect();
+    let ssum: f64 = shares.iter().sum();
+    Some(shares.iter().map(|&a| (total * a / ssum) as f32).collect())
+}
+
 /// Plans the new masses of every node a re-mesh touches.
 pub(crate) fn plan_masses(pl: &mut Planner<'_>, key: RecordKey) -> Result<(), CutError> {
     let obj = pl.obj;
@@ -94,7 +124,8 @@ pub(crate) fn plan_masses(pl: &mut Planner<'_>, key: RecordKey) -> Result<(), Cu
             voronoi_area(n, &fan, |i| pl.rest(i))
         })
         .collect();
-    let m = redistribute(total, &areas).ok_or(CutError::Mass { key })?;
+    let floor = pl.state.mass_floor.unwrap_or(0.0);
+    let m = redistribute_with_floor(total, &areas, floor).ok_or(CutError::Mass { key })?;
     pl.plan.masses = affected.into_iter().zip(m).collect();
     Ok(())
 }
@@ -102,6 +133,24 @@ pub(crate) fn plan_masses(pl: &mut Planner<'_>, key: RecordKey) -> Result<(), Cu
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_absolute_floor_lifts_a_sliver_node_and_conserves_the_total() {
+        let areas = [1.0, 1.0, 1e-6, 1.0];
+        let plain = redistribute(3.0, &areas).unwrap();
+        let floored = redistribute_with_floor(3.0, &areas, 0.3).unwrap();
+        // Relative floor only: 0.1 of the mean share, ~0.074 after renormalising.
+        assert!(plain[2] < 0.08, "{plain:?}");
+        assert!(floored[2] > 0.25, "{floored:?}");
+        for m in [&plain, &floored] {
+            let s: f64 = m.iter().map(|&x| x as f64).sum();
+            assert!((s - 3.0).abs() < 1e-6, "{s}");
+        }
+        // A floor the total cannot give every node is held to half the mean share.
+        let tiny = redistribute_with_floor(0.4, &areas, 10.0).unwrap();
+        assert!(tiny[2] < 0.06 && tiny[2] > 0.04, "{tiny:?}");
+        assert!(redistribute_with_floor(1.0, &[0.0, 0.0], 0.1).is_none());
+    }
 
     #[test]
     fn redistribute_conserves_total() {

@@ -94,6 +94,10 @@ pub struct CutState {
     pub next_group: u32,
     /// Nodes by rest position (the other lip of an opened cut, `crack_tip::twin_lip`).
     pub rest_index: crate::cut::crack_tip::RestIndex,
+    /// Smallest mass a re-mesh gives a node where its total allows
+    /// ([`crate::cut::mass::MIN_NODE_MASS_FRACTION`] of the object's mean node mass at its
+    /// first re-mesh); `None` before it.
+    pub mass_floor: Option<f64>,
 }
 
 impl CutState {
