@@ -128,6 +128,19 @@ pub(crate) fn less(a: Vec3, b: Vec3) -> bool {
         .is_lt()
 }
 
+/// A key whose integer order is [`less`]'s: each coordinate mapped as `f32::total_cmp`
+/// maps it (to a signed integer, made unsigned by flipping its sign bit), the three packed
+/// x-major. `less(a, b) == (order_key(a) < order_key(b))` for every pair of points.
+#[inline]
+pub(crate) fn order_key(v: Vec3) -> u128 {
+    let k = |f: f32| {
+        let b = f.to_bits() as i32;
+        let b = b ^ ((((b >> 31) as u32) >> 1) as i32);
+        (b as u32 ^ 0x8000_0000) as u128
+    };
+    (k(v.x) << 64) | (k(v.y) << 32) | k(v.z)
+}
+
 /// Signed volume `((x − p) × (y − p)) · (q − p)`: the side of line p→q that edge x→y passes.
 #[inline]
 pub(crate) fn orient(p: DVec3, q: DVec3, x: DVec3, y: DVec3) -> f64 {

@@ -19,7 +19,7 @@ use glam::Vec3;
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
-    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, less, line_bary, orient, segment_plane,
+    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, line_bary, order_key, orient, segment_plane,
 };
 use super::primitives::SweepTest;
 use super::query::SweptHit;
@@ -31,12 +31,19 @@ const MISS: u8 = 1;
 /// Crossing state of an entry: computed, crossing in `t, u, s, point`.
 const HIT: u8 = 2;
 
-/// One unique edge of a query.
+/// The probed part of a table slot (kept apart from its [`EdgeEntry`] so that a probe
+/// reads 16 bytes a slot).
+#[derive(Clone, Copy, Debug, Default)]
+struct EdgeKey {
+    /// `(min node << 32) | max node`.
+    key: u64,
+    /// The query that wrote this slot (slots of older queries count as empty).
+    stamp: u32,
+}
+
+/// One unique edge of a query (the values of a table slot).
 #[derive(Clone, Copy, Debug, Default)]
 struct EdgeEntry {
-    key: u64,
-    /// The query that wrote this entry (entries of older queries count as empty).
-    stamp: u32,
     state: u8,
     /// Whether `face_orient` is computed (only once some primitive tests its faces).
     oriented: bool,
@@ -49,13 +56,24 @@ struct EdgeEntry {
     point: Vec3,
 }
 
+/// Bits of a [`NarrowScratch::nodes`] word below the query stamp (the node's code).
+const CODE_BITS: u32 = 8;
+
 /// Scratch of the batched narrow phase, held by [`super::SweptQueryWorkspace`]: the
-/// per-query edge table. It only grows, so steady-state queries do not allocate.
+/// per-query edge table and the per-node filter codes. It only grows (the node cache to
+/// the mesh's node count, 4 bytes a node), so steady-state queries do not allocate.
 #[derive(Clone, Debug, Default)]
 pub struct NarrowScratch {
+    /// The table's probed keys; `entries[i]` holds the values of `keys[i]`.
+    keys: Vec<EdgeKey>,
     entries: Vec<EdgeEntry>,
     stamp: u32,
     shift: u32,
+    /// Per mesh node: `(query stamp << CODE_BITS) | SweepTest::node_code` of the query that
+    /// last computed it (an older stamp counts as not computed).
+    nodes: Vec<u32>,
+    /// This query's stamp of `nodes` (below `1 << (32 − CODE_BITS)`).
+    node_stamp: u32,
     /// Unique edges met by the last query.
     pub(crate) unique_edges: u32,
     /// Exact edge-vs-sweep tests run by the last query.
@@ -64,21 +82,50 @@ pub struct NarrowScratch {
 
 impl NarrowScratch {
     /// Starts a query expected to meet about `expected` unique edges (the table starts at
-    /// twice that and grows between primitives when needed, see [`Self::reserve`]).
-    pub(crate) fn begin(&mut self, expected: usize) {
+    /// twice that and grows between primitives when needed, see [`Self::reserve`]) over a
+    /// mesh of `node_count` nodes.
+    pub(crate) fn begin(&mut self, expected: usize, node_count: usize) {
+        self.begin_nodes(node_count);
         let want = (2 * expected).max(64).next_power_of_two();
-        if self.entries.len() < want {
+        if self.keys.len() < want {
+            self.keys = vec![EdgeKey::default(); want];
             self.entries = vec![EdgeEntry::default(); want];
             self.stamp = 0;
         }
-        self.shift = 64 - self.entries.len().trailing_zeros();
+        self.shift = 64 - self.keys.len().trailing_zeros();
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
-            self.entries.iter_mut().for_each(|e| e.stamp = 0);
+            self.keys.iter_mut().for_each(|e| e.stamp = 0);
             self.stamp = 1;
         }
         self.unique_edges = 0;
         self.edge_tests = 0;
+    }
+
+    /// Starts the node-code cache of a query over a mesh of `node_count` nodes (the cache
+    /// grows to it, never shrinks; codes of earlier queries go stale with the stamp).
+    fn begin_nodes(&mut self, node_count: usize) {
+        if self.nodes.len() < node_count {
+            self.nodes.resize(node_count, 0);
+        }
+        self.node_stamp += 1;
+        if self.node_stamp >= 1 << (32 - CODE_BITS) {
+            self.nodes.iter_mut().for_each(|n| *n = 0);
+            self.node_stamp = 1;
+        }
+    }
+
+    /// [`SweepTest::node_code`] of mesh node `n` at `p` (its position), computed once per
+    /// query. Call after [`Self::begin`] with at least `n + 1` nodes.
+    #[inline(always)]
+    fn node_code(&mut self, n: usize, p: Vec3, test: &SweepTest) -> u8 {
+        let word = &mut self.nodes[n];
+        if *word >> CODE_BITS == self.node_stamp {
+            return *word as u8;
+        }
+        let code = test.node_code(p);
+        *word = (self.node_stamp << CODE_BITS) | code as u32;
+        code
     }
 
     /// Makes room for `more` new edges at a load of at most one half (so a probe always
@@ -86,22 +133,28 @@ impl NarrowScratch {
     /// between primitives only (it moves entries).
     #[inline]
     pub(crate) fn reserve(&mut self, more: usize) {
-        if 2 * (self.unique_edges as usize + more) > self.entries.len() {
+        if 2 * (self.unique_edges as usize + more) > self.keys.len() {
             self.grow(self.unique_edges as usize + more);
         }
     }
 
     #[cold]
     fn grow(&mut self, need: usize) {
-        let len = (4 * need).next_power_of_two().max(2 * self.entries.len());
+        let len = (4 * need).next_power_of_two().max(2 * self.keys.len());
+        let old_keys = std::mem::replace(&mut self.keys, vec![EdgeKey::default(); len]);
         let old = std::mem::replace(&mut self.entries, vec![EdgeEntry::default(); len]);
         self.shift = 64 - len.trailing_zeros();
         let mask = len - 1;
-        for e in old.into_iter().filter(|e| e.stamp == self.stamp) {
-            let mut i = (e.key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
-            while self.entries[i].stamp == self.stamp {
+        for (k, e) in old_keys
+            .into_iter()
+            .zip(old)
+            .filter(|(k, _)| k.stamp == self.stamp)
+        {
+            let mut i = (k.key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
+            while self.keys[i].stamp == self.stamp {
                 i = (i + 1) & mask;
             }
+            self.keys[i] = k;
             self.entries[i] = e;
         }
     }
@@ -111,17 +164,16 @@ impl NarrowScratch {
     #[inline]
     fn entry(&mut self, n0: u32, n1: u32) -> usize {
         let key = ((n0.min(n1) as u64) << 32) | n0.max(n1) as u64;
-        let mask = self.entries.len() - 1;
+        let mask = self.keys.len() - 1;
         let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
         loop {
-            let e = &mut self.entries[i];
+            let e = &mut self.keys[i];
             if e.stamp != self.stamp {
-                *e = EdgeEntry {
+                *e = EdgeKey {
                     key,
                     stamp: self.stamp,
-                    state: UNKNOWN,
-                    ..EdgeEntry::default()
                 };
+                self.entries[i] = EdgeEntry::default();
                 self.unique_edges += 1;
                 return i;
             }
@@ -181,7 +233,8 @@ impl<const V: usize, const E: usize, const F: usize> Shape<V, E, F> {
 }
 
 /// Appends the hits of `test` against the primitive `slot` with nodes `nodes` (as the
-/// per-primitive path would), skipping the features in `mask`.
+/// per-primitive path would), skipping the features in `mask`. `scratch` must have begun
+/// this query with [`NarrowScratch::begin`] over `positions.len()` nodes.
 #[inline]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
@@ -194,42 +247,50 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     scratch: &mut NarrowScratch,
     out: &mut Vec<SweptHit>,
 ) {
+    // The corners and their filter codes (each node's computed once per query).
     let mut c = [Vec3::ZERO; V];
+    let mut codes = [0u8; V];
     for k in 0..V {
-        match positions.get(nodes[k] as usize) {
-            Some(&p) => c[k] = p,
+        let n = nodes[k] as usize;
+        match positions.get(n) {
+            Some(&p) => {
+                c[k] = p;
+                codes[k] = scratch.node_code(n, p, test);
+            }
             None => return,
         }
     }
-    scratch.reserve(E);
     let (a1, b1) = (test.a1, test.b1);
-    let sides = c.map(|x| test.sides_fast(x));
     // Early outs on the swept triangles' planes (conservative, with the prefilter's margin):
     // an edge with both ends strictly on one side of both planes cannot cross; a primitive
     // strictly on one side of T1's plane cannot meet the active edge a1→b1, which lies in it.
     let mut may_cross = [false; E];
     for (k, e) in shape.edges.iter().enumerate() {
         may_cross[k] =
-            mask & ExcludedFeatures::edge_bit(k) == 0 && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]]);
+            mask & ExcludedFeatures::edge_bit(k) == 0 && SweepTest::codes_may_cross(codes[e[0]], codes[e[1]]);
     }
     // The active edge's faces are tested only near it: a primitive apart from T1's plane,
     // from a plane through the active line, or beyond an end of the active edge is skipped.
-    let s1 = sides[0][1];
-    let faces_apart = (s1 != 0 && sides.iter().all(|x| x[1] == s1)) || test.misses_active_edge(&c);
+    let faces_apart = SweepTest::codes_apart(codes.iter().fold(u8::MAX, |all, &x| all & x));
     if faces_apart && !may_cross.iter().any(|&m| m) {
         return;
     }
-    // Per local edge: its table entry and the order of its endpoints (`lt`: q < p, `gt`: p < q).
-    let mut entry = [0usize; E];
+    scratch.reserve(E);
+    // Per local edge: the order of its endpoints (`lt`: q < p, `gt`: p < q; a short loop of
+    // its own, unrolled) and its table entry.
+    let keys = c.map(order_key);
     let mut lt = [false; E];
     let mut gt = [false; E];
+    for k in 0..E {
+        let [i, j] = shape.edges[k];
+        lt[k] = keys[j] < keys[i];
+        gt[k] = keys[i] < keys[j];
+    }
+    let mut entry = [0usize; E];
     for (k, e) in shape.edges.iter().enumerate() {
         if faces_apart && !may_cross[k] {
             continue;
         }
-        let (p, q) = (c[e[0]], c[e[1]]);
-        lt[k] = less(q, p);
-        gt[k] = less(p, q);
         entry[k] = scratch.entry(nodes[e[0]], nodes[e[1]]);
     }
     for (k, e) in shape.edges.iter().enumerate() {

@@ -12,6 +12,28 @@ use super::query::SweptHit;
 /// Relative margin of the f32 prefilter: far above f32 rounding of the plane tests.
 const MARGIN: f32 = 1e-4;
 
+/// The bits of [`SweepTest::node_code`].
+pub(crate) mod code {
+    /// Strictly on the positive side of T0's plane ([`super::SweepTest::sides_fast`] +1).
+    pub(crate) const T0_POS: u8 = 1;
+    /// Strictly on the negative side of T0's plane.
+    pub(crate) const T0_NEG: u8 = 2;
+    /// Strictly on the positive side of T1's plane.
+    pub(crate) const T1_POS: u8 = 4;
+    /// Strictly on the negative side of T1's plane.
+    pub(crate) const T1_NEG: u8 = 8;
+    /// Strictly on the positive side of the plane through the active line.
+    pub(crate) const LINE_POS: u8 = 16;
+    /// Strictly on the negative side of the plane through the active line.
+    pub(crate) const LINE_NEG: u8 = 32;
+    /// Strictly before `a1` along the active edge.
+    pub(crate) const BEFORE: u8 = 64;
+    /// Strictly beyond `b1` along the active edge.
+    pub(crate) const BEYOND: u8 = 128;
+    /// The bits of [`super::SweepTest::misses_active_edge`].
+    pub(crate) const ACTIVE_EDGE: u8 = LINE_POS | LINE_NEG | BEFORE | BEYOND;
+}
+
 /// A sweep prepared for many primitives: the planes of its two triangles, used to skip
 /// the exact tests of features that lie strictly on one side (with a margin), so the
 /// prefilter never drops a hit the exact test would report.
@@ -100,25 +122,65 @@ impl SweepTest {
         out
     }
 
+    /// The bits of [`Self::misses_active_edge`] for one point: [`code::LINE_POS`] /
+    /// [`code::LINE_NEG`] when strictly on one side (beyond the margin, as
+    /// [`Self::sides_fast`]) of the plane through the active edge's line, [`code::BEFORE`]
+    /// when strictly before `a1` along `w`, [`code::BEYOND`] when strictly beyond `b1`.
+    #[inline]
+    fn active_edge_code(&self, x: Vec3) -> u8 {
+        let (a1, b1) = (self.sweep.a1, self.sweep.b1);
+        let ([n, w], [sn, sw]) = (self.segment_normal, self.segment_scale);
+        let (r, rb) = (x - a1, x - b1);
+        let (l, lb) = (r.abs().element_sum(), rb.abs().element_sum());
+        let (dn, mn) = (n.dot(r), sn * l + f32::MIN_POSITIVE);
+        let pos = dn > mn;
+        let neg = dn < -mn;
+        let before = w.dot(r) < -(sw * l + f32::MIN_POSITIVE);
+        let beyond = w.dot(rb) > sw * lb + f32::MIN_POSITIVE;
+        (pos as u8 * code::LINE_POS)
+            | (neg as u8 * code::LINE_NEG)
+            | (before as u8 * code::BEFORE)
+            | (beyond as u8 * code::BEYOND)
+    }
+
+    /// Everything the batched narrow phase's filters need to know of one point, in one byte
+    /// (see [`code`]): its sides against both triangle planes ([`Self::sides_fast`]) and the
+    /// bits of [`Self::misses_active_edge`]. A function of the point alone, so a mesh node's
+    /// code is computed once per query and shared by every primitive around it.
+    #[inline]
+    pub(crate) fn node_code(&self, x: Vec3) -> u8 {
+        let [s0, s1] = self.sides_fast(x);
+        let side = |s: i8, pos: u8, neg: u8| ((s > 0) as u8 * pos) | ((s < 0) as u8 * neg);
+        side(s0, code::T0_POS, code::T0_NEG) | side(s1, code::T1_POS, code::T1_NEG) | self.active_edge_code(x)
+    }
+
     /// Whether the active edge at t surely meets none of the convex hull of `points`: all of
     /// them lie strictly on one side (beyond the margin, as [`Self::sides_fast`]) of a plane
     /// through its line, before `a1` or beyond `b1`. Conservative: `false` whenever the
-    /// exact face tests could report a pierce.
-    #[inline]
+    /// exact face tests could report a pierce. (The batched narrow phase reads the same
+    /// bits from the corners' [`Self::node_code`]s, see [`Self::codes_apart`].)
+    #[cfg(test)]
     pub(crate) fn misses_active_edge(&self, points: &[Vec3]) -> bool {
-        let (a1, b1) = (self.sweep.a1, self.sweep.b1);
-        let ([n, w], [sn, sw]) = (self.segment_normal, self.segment_scale);
-        let (mut pos, mut neg, mut before, mut beyond) = (true, true, true, true);
-        for &x in points {
-            let (r, rb) = (x - a1, x - b1);
-            let (l, lb) = (r.abs().element_sum(), rb.abs().element_sum());
-            let (dn, mn) = (n.dot(r), sn * l + f32::MIN_POSITIVE);
-            pos &= dn > mn;
-            neg &= dn < -mn;
-            before &= w.dot(r) < -(sw * l + f32::MIN_POSITIVE);
-            beyond &= w.dot(rb) > sw * lb + f32::MIN_POSITIVE;
-        }
-        pos || neg || before || beyond
+        points
+            .iter()
+            .fold(code::ACTIVE_EDGE, |all, &x| all & self.active_edge_code(x))
+            != 0
+    }
+
+    /// [`Self::edge_may_cross`] on two [`Self::node_code`]s: false only when both ends lie
+    /// strictly on one side of both triangle planes.
+    #[inline]
+    pub(crate) fn codes_may_cross(a: u8, b: u8) -> bool {
+        let both = a & b;
+        both & (code::T0_POS | code::T0_NEG) == 0 || both & (code::T1_POS | code::T1_NEG) == 0
+    }
+
+    /// Whether a primitive whose corners have the [`Self::node_code`]s ANDed into `all`
+    /// surely keeps apart from the active edge at t: all corners strictly on one side of
+    /// T1's plane (which holds the active edge), or [`Self::misses_active_edge`].
+    #[inline]
+    pub(crate) fn codes_apart(all: u8) -> bool {
+        all & (code::T1_POS | code::T1_NEG | code::ACTIVE_EDGE) != 0
     }
 
     /// Whether an edge with endpoint sides `a`, `b` may cross the swept surface.
@@ -174,7 +236,7 @@ pub trait Primitives: Sync {
         scratch: &mut NarrowScratch,
         out: &mut Vec<SweptHit>,
     ) {
-        scratch.begin(0);
+        scratch.begin(0, 0);
         for &s in slots {
             let i = s as usize;
             self.swept_hits(i, positions, self.excluded_mask(i, excluded), test, out);
@@ -251,7 +313,7 @@ impl Primitives for TriangleSet {
         scratch: &mut NarrowScratch,
         out: &mut Vec<SweptHit>,
     ) {
-        scratch.begin(slots.len());
+        scratch.begin(slots.len(), positions.len());
         let nodes = self.raw_nodes();
         for &s in slots {
             let i = s as usize;
@@ -319,7 +381,7 @@ impl Primitives for TetSet {
         scratch: &mut NarrowScratch,
         out: &mut Vec<SweptHit>,
     ) {
-        scratch.begin(slots.len());
+        scratch.begin(slots.len(), positions.len());
         let nodes = self.raw_nodes();
         let plain = excluded.is_empty();
         for &s in slots {

@@ -73,7 +73,8 @@ pub struct SweptQueryCounters {
 #[derive(Clone, Debug, Default)]
 pub struct SweptQueryWorkspace {
     last_hit: Vec<u32>,
-    warm_sorted: Vec<u32>,
+    /// The warm slots as an open-addressing set (`INVALID` marks a free place).
+    warm_set: WarmSet,
     stack: Vec<[u32; 2]>,
     /// Primitives to test, warm ones first.
     candidates: Vec<u32>,
@@ -94,6 +95,53 @@ impl SweptQueryWorkspace {
     /// Forgets the last hits (e.g. after the object was rebuilt).
     pub fn clear(&mut self) {
         self.last_hit.clear();
+    }
+}
+
+/// A small set of primitive slots (the warm ones of a query), open addressing at a load of
+/// at most one half; rebuilt per query in time proportional to its size.
+#[derive(Clone, Debug, Default)]
+struct WarmSet {
+    places: Vec<u32>,
+    shift: u32,
+}
+
+impl WarmSet {
+    /// Empties the set, sized for up to `n` slots.
+    fn begin(&mut self, n: usize) {
+        let len = (2 * n).max(16).next_power_of_two();
+        self.places.clear();
+        self.places.resize(len, INVALID);
+        self.shift = 32 - len.trailing_zeros();
+    }
+
+    #[inline]
+    fn home(&self, slot: u32) -> usize {
+        (slot.wrapping_mul(0x9E37_79B9) >> self.shift) as usize
+    }
+
+    /// Adds `slot` (not `INVALID`; at most the `n` of [`Self::begin`] in all).
+    fn insert(&mut self, slot: u32) {
+        let mask = self.places.len() - 1;
+        let mut i = self.home(slot);
+        while self.places[i] != INVALID && self.places[i] != slot {
+            i = (i + 1) & mask;
+        }
+        self.places[i] = slot;
+    }
+
+    /// Whether `slot` was added.
+    #[inline]
+    fn contains(&self, slot: u32) -> bool {
+        let mask = self.places.len() - 1;
+        let mut i = self.home(slot);
+        loop {
+            match self.places[i] {
+                INVALID => return false,
+                s if s == slot => return true,
+                _ => i = (i + 1) & mask,
+            }
+        }
     }
 }
 
@@ -193,16 +241,15 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
         return;
     }
     // Warm start: the primitives hit last time come first.
-    ws.warm_sorted.clear();
     ws.candidates.clear();
+    ws.warm_set.begin(ws.last_hit.len());
     for &slot in &ws.last_hit {
         if bvh.contains(slot) && prims.is_alive(slot as usize) {
-            ws.warm_sorted.push(slot);
+            ws.warm_set.insert(slot);
             ws.candidates.push(slot);
         }
     }
-    ws.counters.warm_tested = ws.warm_sorted.len() as u32;
-    ws.warm_sorted.sort_unstable();
+    ws.counters.warm_tested = ws.candidates.len() as u32;
     let (min, max) = sweep.aabb();
     // The separating-axis data of the two swept triangles, only for a sweep that reaches
     // the hierarchy's bounds (a query far from the object stops at the root).
@@ -217,7 +264,7 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
                 .is_some_and(|[t0, t1]| b.intersects_prepared(t0) || b.intersects_prepared(t1))
     };
     let SweptQueryWorkspace {
-        warm_sorted,
+        warm_set,
         stack,
         candidates,
         narrow,
@@ -225,7 +272,7 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
         ..
     } = ws;
     let visited = bvh.traverse(stack, overlaps, |slot| {
-        if warm_sorted.binary_search(&slot).is_err() && prims.is_alive(slot as usize) {
+        if !warm_set.contains(slot) && prims.is_alive(slot as usize) {
             candidates.push(slot);
         }
     });

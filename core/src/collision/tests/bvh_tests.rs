@@ -731,6 +731,55 @@ fn the_active_edge_filter_skips_only_tets_whose_faces_the_active_edge_cannot_pie
 }
 
 #[test]
+fn the_node_codes_give_the_per_point_filters_decisions() {
+    // The batched narrow phase decides from each node's one-byte code (computed once per
+    // query): whether an edge may cross the swept surface and whether a tet keeps apart from
+    // the active edge must be exactly the decisions of the per-point filters, on grid-aligned
+    // sweeps (nodes on the planes, inside the margins) and random ones.
+    use crate::collision::SweepTest;
+    use crate::mesh::geometry::TET_EDGES;
+    let m = procedural::tet_block(5, 1.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(43);
+    let (mut crossing, mut apart, mut tets) = (0, 0, 0);
+    for k in 0..120 {
+        let mut sweep = block_sweep(&mut rng, k, 5);
+        if k % 4 == 1 {
+            let (a, b) = (sweep.a1, sweep.b1);
+            sweep.a1 = a.lerp(b, rng.random_range(0.0..0.5));
+            sweep.b1 = a.lerp(b, rng.random_range(0.5..1.0));
+        }
+        let test = SweepTest::new(&sweep);
+        for t in &m.tets {
+            let c = t.map(|n| m.positions[n as usize]);
+            let sides = c.map(|x| test.sides_fast(x));
+            let codes = c.map(|x| test.node_code(x));
+            for e in TET_EDGES {
+                let want = SweepTest::edge_may_cross(sides[e[0]], sides[e[1]]);
+                assert_eq!(
+                    SweepTest::codes_may_cross(codes[e[0]], codes[e[1]]),
+                    want,
+                    "sweep {k}: {t:?}"
+                );
+                crossing += want as usize;
+            }
+            let s1 = sides[0][1];
+            let want = (s1 != 0 && sides.iter().all(|x| x[1] == s1)) || test.misses_active_edge(&c);
+            let all = codes.iter().fold(u8::MAX, |a, &x| a & x);
+            assert_eq!(SweepTest::codes_apart(all), want, "sweep {k}: {t:?}");
+            apart += want as usize;
+            tets += 1;
+        }
+    }
+    // Both answers occur often.
+    assert!(
+        crossing > 1000 && crossing < 6 * tets - 1000,
+        "{crossing} of {}",
+        6 * tets
+    );
+    assert!(apart > 1000 && apart < tets - 1000, "{apart} of {tets}");
+}
+
+#[test]
 fn batched_narrow_phase_equals_the_per_primitive_path_on_grid_aligned_sheet_sweeps() {
     let s = procedural::sheet(5, 5, 1.0, 1.0);
     let tris = tri_set(&s);

@@ -305,3 +305,53 @@ fn degenerate_triangles_and_non_finite_input_give_no_hit() {
     let sweep = SweptEdge::new(Vec3::splat(f32::NAN), Vec3::X, Vec3::Y, Vec3::ONE);
     assert!(edge_vs_swept(Vec3::new(0.5, 0.5, -1.0), Vec3::new(0.5, 0.5, 1.0), &sweep).is_none());
 }
+
+#[test]
+fn the_order_key_orders_points_as_less_does() {
+    // Signed zeros, infinities, NaNs of both signs, subnormals, equal and near coordinates.
+    use crate::collision::narrow::{less, order_key};
+    let specials = [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        f32::MIN_POSITIVE,
+        -f32::MIN_POSITIVE,
+        1e-45,
+        -1e-45,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+        -f32::NAN,
+        f32::MAX,
+        0.5,
+        0.500_000_06,
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(17);
+    let pick = |rng: &mut ChaCha8Rng| {
+        if rng.random_range(0..3) == 0 {
+            rng.random_range(-2.0..2.0)
+        } else {
+            specials[rng.random_range(0..specials.len())]
+        }
+    };
+    let (mut lt, mut eq) = (0, 0);
+    for _ in 0..20_000 {
+        let a = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
+        let mut b = Vec3::new(pick(&mut rng), pick(&mut rng), pick(&mut rng));
+        if rng.random_range(0..4) == 0 {
+            b.x = a.x;
+            if rng.random_range(0..2) == 0 {
+                b.y = a.y;
+                if rng.random_range(0..2) == 0 {
+                    b.z = a.z;
+                }
+            }
+        }
+        assert_eq!(order_key(a) < order_key(b), less(a, b), "{a:?} {b:?}");
+        assert_eq!(order_key(b) < order_key(a), less(b, a), "{a:?} {b:?}");
+        lt += less(a, b) as usize;
+        eq += (order_key(a) == order_key(b)) as usize;
+    }
+    assert!(lt > 5000 && eq > 100, "{lt} {eq}");
+}
