@@ -373,3 +373,48 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+
+    use super::{CODE_BITS, NarrowScratch};
+    use crate::collision::{SweepTest, SweptEdge};
+
+    #[test]
+    fn node_codes_are_recomputed_for_each_query_through_the_stamp_wrap() {
+        // Two sweeps that put the same points on different sides: a code cached by one
+        // query must never be returned to the next, also when the stamp wraps around.
+        let up = SweepTest::new(&SweptEdge::new(
+            Vec3::X,
+            -Vec3::X,
+            Vec3::X + Vec3::Y,
+            Vec3::Y - Vec3::X,
+        ));
+        let down = SweepTest::new(&SweptEdge::new(
+            Vec3::X,
+            -Vec3::X,
+            Vec3::X - Vec3::Y,
+            -Vec3::Y - Vec3::X,
+        ));
+        let points = [
+            Vec3::new(0.1, 0.5, 2.0),
+            Vec3::new(-0.3, 0.2, -1.0),
+            Vec3::new(0.0, 0.9, 0.5),
+        ];
+        assert!(points.iter().any(|&p| up.node_code(p) != down.node_code(p)));
+        let mut s = NarrowScratch::default();
+        s.begin(0, points.len());
+        s.node_stamp = (1 << (32 - CODE_BITS)) - 3;
+        for k in 0..6 {
+            s.begin(0, points.len());
+            let test = if k % 2 == 0 { &up } else { &down };
+            for _ in 0..2 {
+                for (n, &p) in points.iter().enumerate() {
+                    assert_eq!(s.node_code(n, p, test), test.node_code(p), "query {k}, node {n}");
+                }
+            }
+        }
+        assert!(s.node_stamp < 8, "the stamp wrapped: {}", s.node_stamp);
+    }
+}
