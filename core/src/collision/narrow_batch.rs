@@ -276,8 +276,8 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         return;
     }
     scratch.reserve(E);
-    // Per local edge: the order of its endpoints (`lt`: q < p, `gt`: p < q; a short loop of
-    // its own, unrolled) and its table entry.
+    // Per local edge: the order of its endpoints (`lt`: q < p, `gt`: p < q) and its table
+    // entry.
     let keys = c.map(order_key);
     let mut lt = [false; E];
     let mut gt = [false; E];

@@ -30,7 +30,7 @@ pub(crate) mod code {
     pub(crate) const BEFORE: u8 = 64;
     /// Strictly beyond `b1` along the active edge.
     pub(crate) const BEYOND: u8 = 128;
-    /// The bits of [`super::SweepTest::misses_active_edge`].
+    /// The bits of the active-edge filter (see [`super::SweepTest::codes_apart`]).
     pub(crate) const ACTIVE_EDGE: u8 = LINE_POS | LINE_NEG | BEFORE | BEYOND;
 }
 
@@ -49,7 +49,7 @@ pub struct SweepTest {
     /// The active edge at t, in f64.
     pub(crate) a1: DVec3,
     pub(crate) b1: DVec3,
-    /// Planes bounding the active edge at t (see [`Self::misses_active_edge`]): one
+    /// Planes bounding the active edge at t (see [`Self::codes_apart`]): one
     /// through its line (normal `w × e_k`, `w = b1 − a1`, `e_k` the axis most along T1's
     /// normal, so the plane stands across T1's), and the end caps (normal `w`, at `a1` and
     /// at `b1`).
@@ -122,7 +122,7 @@ impl SweepTest {
         out
     }
 
-    /// The bits of [`Self::misses_active_edge`] for one point: [`code::LINE_POS`] /
+    /// The active-edge filter's bits of one point: [`code::LINE_POS`] /
     /// [`code::LINE_NEG`] when strictly on one side (beyond the margin, as
     /// [`Self::sides_fast`]) of the plane through the active edge's line, [`code::BEFORE`]
     /// when strictly before `a1` along `w`, [`code::BEYOND`] when strictly beyond `b1`.
@@ -145,7 +145,7 @@ impl SweepTest {
 
     /// Everything the batched narrow phase's filters need to know of one point, in one byte
     /// (see [`code`]): its sides against both triangle planes ([`Self::sides_fast`]) and the
-    /// bits of [`Self::misses_active_edge`]. A function of the point alone, so a mesh node's
+    /// bits of [`Self::active_edge_code`]. A function of the point alone, so a mesh node's
     /// code is computed once per query and shared by every primitive around it.
     #[inline]
     pub(crate) fn node_code(&self, x: Vec3) -> u8 {
@@ -177,7 +177,8 @@ impl SweepTest {
 
     /// Whether a primitive whose corners have the [`Self::node_code`]s ANDed into `all`
     /// surely keeps apart from the active edge at t: all corners strictly on one side of
-    /// T1's plane (which holds the active edge), or [`Self::misses_active_edge`].
+    /// T1's plane (which holds the active edge), all strictly on one side of the plane through
+    /// the active line, all before `a1` or all beyond `b1` (see [`Self::active_edge_code`]).
     #[inline]
     pub(crate) fn codes_apart(all: u8) -> bool {
         all & (code::T1_POS | code::T1_NEG | code::ACTIVE_EDGE) != 0
