@@ -158,6 +158,32 @@ fn cut_liver_volume_conserves_volume_and_mass_and_flags_the_cut_in_the_vtu() {
     // 0.484° measured; 0.0156° before face nodes kept off sub-triangle edges.
     let dihedral = v["min_dihedral_deg"].as_f64().unwrap();
     assert!(dihedral > 0.25, "created tets min dihedral {dihedral}°");
+    // Partial re-meshes by family/face points/outcome, and the cone fallbacks.
+    assert!(v["cone_fallbacks"].is_u64(), "{v}");
+    let outcomes = v["partial_outcomes"].as_object().expect("partial_outcomes");
+    assert!(!outcomes.is_empty(), "{v}");
+    let mut fell_back = 0;
+    for (key, n) in outcomes {
+        let parts: Vec<&str> = key.split('/').collect();
+        assert_eq!(parts.len(), 3, "{key}");
+        assert!(
+            ["OneEdge", "TwoEdgesOnFace", "ThreeEdgePath"].contains(&parts[0]),
+            "{key}"
+        );
+        assert!(parts[1].parse::<u8>().unwrap() <= 4, "{key}");
+        assert!(
+            ["Opened", "NothingToOpen", "FellBack"].contains(&parts[2]),
+            "{key}"
+        );
+        assert!(n.as_u64().unwrap() > 0, "{key}");
+        if parts[2] == "FellBack" {
+            fell_back += n.as_u64().unwrap();
+        }
+    }
+    assert!(outcomes.keys().any(|k| k.ends_with("/Opened")), "{v}");
+    // Every partial fallback is a cone fallback (complete cases of coned tets may add).
+    assert!(v["cone_fallbacks"].as_u64().unwrap() >= fell_back, "{v}");
+    assert!(v["end_openings"].as_u64().unwrap() > 0, "{v}");
     let text = std::fs::read_to_string(&out).unwrap();
     assert!(text.contains("created_by_cut") && text.contains("cut_surface"));
 }

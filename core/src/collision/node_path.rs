@@ -64,3 +64,124 @@ pub fn sweep_end_pierces(
         }
     }
 }
+
+/// A tet face a sweep begins or ends in (the volume form of [`SweepEndPierce`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TetEndPierce {
+    /// Tet slot.
+    pub tet: u32,
+    /// Local face ([`crate::mesh::geometry::TET_FACES`] numbering).
+    pub local_face: u8,
+    /// Barycentric coordinates of the point in the face's local corner order (sum 1).
+    pub bary: [f32; 3],
+    /// Time within the step (0 at t−1, 1 at t).
+    pub s: f32,
+}
+
+impl TetEndPierce {
+    /// As a face hit of the swept query (`pierce.u` holds the time), so the cutter maps it
+    /// like an active-edge pierce.
+    pub fn as_face_hit(&self, point: Vec3) -> crate::collision::SweptHit {
+        crate::collision::SweptHit::Face {
+            primitive: self.tet,
+            local_face: self.local_face,
+            pierce: crate::collision::FacePierce {
+                u: self.s,
+                bary: self.bary,
+                point,
+            },
+        }
+    }
+}
+
+/// The volume form of [`sweep_end_pierces`]: appends to `out` where the node paths
+/// `a0→a1` and `b0→b1` (and, when `start_edge`, the active edge at t−1 `a0→b0`, time 0)
+/// cross the faces of the live tets of `bvh` (built over `tets`), skipping `excluded`
+/// faces. A face shared by two tets is one crossing: each face is tested with its
+/// corners in increasing node id order, so both tets get bitwise the same point (each
+/// in its own local order). `candidates` is scratch.
+#[allow(clippy::too_many_arguments)]
+pub fn sweep_end_pierces_tets(
+    bvh: &Bvh<Aabb>,
+    positions: &[Vec3],
+    tets: &crate::mesh::TetSet,
+    excluded: &crate::collision::ExcludedFeatures,
+    (a0, b0): (Vec3, Vec3),
+    (a1, b1): (Vec3, Vec3),
+    start_edge: bool,
+    candidates: &mut Vec<u32>,
+    out: &mut Vec<TetEndPierce>,
+) {
+    for (p, q, path) in end_segments((a0, b0), (a1, b1), start_edge) {
+        bvh.query_aabb(p.min(q), p.max(q), candidates);
+        candidates.sort_unstable();
+        for &slot in candidates.iter() {
+            tet_faces_vs_segment(positions, tets, excluded, slot, (p, q, path), out);
+        }
+    }
+}
+
+/// [`sweep_end_pierces_tets`] over every live tet (the brute-force reference).
+pub fn sweep_end_pierces_tets_brute_force(
+    positions: &[Vec3],
+    tets: &crate::mesh::TetSet,
+    excluded: &crate::collision::ExcludedFeatures,
+    e0: (Vec3, Vec3),
+    e1: (Vec3, Vec3),
+    start_edge: bool,
+    out: &mut Vec<TetEndPierce>,
+) {
+    for seg in end_segments(e0, e1, start_edge) {
+        for slot in 0..tets.slot_count() as u32 {
+            tet_faces_vs_segment(positions, tets, excluded, slot, seg, out);
+        }
+    }
+}
+
+/// The segments a sweep's boundary adds: the two end paths, and the edge at t−1.
+fn end_segments((a0, b0): (Vec3, Vec3), (a1, b1): (Vec3, Vec3), start_edge: bool) -> Vec<(Vec3, Vec3, bool)> {
+    let mut segments = vec![(a0, a1, true), (b0, b1, true)];
+    if start_edge {
+        segments.push((a0, b0, false));
+    }
+    segments.retain(|&(p, q, _)| p.is_finite() && q.is_finite() && p != q);
+    segments
+}
+
+fn tet_faces_vs_segment(
+    positions: &[Vec3],
+    tets: &crate::mesh::TetSet,
+    excluded: &crate::collision::ExcludedFeatures,
+    slot: u32,
+    (p, q, path): (Vec3, Vec3, bool),
+    out: &mut Vec<TetEndPierce>,
+) {
+    use crate::collision::ExcludedFeatures;
+    use crate::mesh::geometry::TET_FACES;
+    if !tets.is_alive(slot as usize) {
+        return;
+    }
+    let nodes = tets.get(slot as usize);
+    let mask = excluded.mask(slot);
+    for (k, f) in TET_FACES.iter().enumerate() {
+        if mask & ExcludedFeatures::face_bit(k) != 0 {
+            continue;
+        }
+        // Corners in increasing id order: the same arithmetic from both sides.
+        let mut order = [0usize, 1, 2];
+        order.sort_by_key(|&i| nodes[f[i]]);
+        let tri = order.map(|i| positions[nodes[f[i]] as usize]);
+        if let Some(h) = segment_vs_triangle(p, q, tri) {
+            let mut bary = [0.0; 3];
+            for (j, &i) in order.iter().enumerate() {
+                bary[i] = h.bary[j];
+            }
+            out.push(TetEndPierce {
+                tet: slot,
+                local_face: k as u8,
+                bary,
+                s: if path { h.u } else { 0.0 },
+            });
+        }
+    }
+}

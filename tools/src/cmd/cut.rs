@@ -434,6 +434,15 @@ pub struct VolumeReport {
     pub min_radius_ratio: f64,
     /// Boundary triangles on the cut surface.
     pub cut_faces: usize,
+    /// Partial re-meshes that could have opened up to the front but fell back to edge
+    /// splits (`VolumeCutter::cone_fallbacks`).
+    pub cone_fallbacks: usize,
+    /// Partial re-meshes by `family/face points/outcome` (`VolumeCutter::partial_outcomes`;
+    /// e.g. `OneEdge/2/Opened`).
+    pub partial_outcomes: BTreeMap<String, usize>,
+    /// Partial re-meshes opened by the points where the blade's end paths crossed the tets'
+    /// faces (`VolumeCutter::end_openings`).
+    pub end_openings: usize,
     /// Steps and applied re-mesh transactions.
     pub steps: usize,
     /// Applied re-mesh transactions (at most one per step).
@@ -451,6 +460,7 @@ pub struct VolumeReport {
 /// every re-mesh), checks every invariant and writes the object (VTU flags the created
 /// tets and the cut faces).
 pub fn run_volume(args: &Args) -> Result<(), Failure> {
+    use incise_core::collision::node_path::sweep_end_pierces_tets;
     use incise_core::collision::{Aabb, Bvh, SweptEdge, SweptQueryWorkspace, swept_hits};
     use incise_core::cut::volume::{
         VolumeCutter, check_conforming_volume, created_tet_quality, volume_components,
@@ -501,6 +511,7 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
     let (mut coll, mut cut, mut steps) = (0.0, 0.0, 0usize);
     let mut ws = SweptQueryWorkspace::new();
     let mut hits = Vec::new();
+    let (mut ends, mut candidates) = (Vec::new(), Vec::new());
     let patch = |bvh: &mut Bvh<Aabb>, obj: &DeformableObject, out: &incise_core::cut::CutOutcome| {
         if out.removed_tets.is_empty() && out.inserted_tets.is_empty() {
             return;
@@ -535,9 +546,22 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
                 &mut ws,
                 &mut hits,
             );
+            // Where the blade's end paths (and its first position) cross the tets' faces.
+            ends.clear();
+            sweep_end_pierces_tets(
+                &bvh,
+                obj.nodes().positions(),
+                tets,
+                cutter.excluded(),
+                e0,
+                e1,
+                steps == 0,
+                &mut candidates,
+                &mut ends,
+            );
             coll += ms(t);
             let t = Instant::now();
-            let out = cutter.step(&mut obj, &hits, blade.sweep_normal(p0, p1));
+            let out = cutter.step_with_ends(&mut obj, &hits, &ends, blade.sweep_normal(p0, p1));
             patch(&mut bvh, &obj, &out);
             cut += ms(t);
             steps += 1;
@@ -593,6 +617,13 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
             .iter()
             .filter(|(s, _)| obj.triangles().flags(*s).contains(ElementFlags::CUT_SURFACE))
             .count(),
+        cone_fallbacks: cutter.cone_fallbacks(),
+        partial_outcomes: cutter
+            .partial_outcomes()
+            .iter()
+            .map(|((kind, faces, outcome), n)| (format!("{kind:?}/{faces}/{outcome:?}"), *n))
+            .collect(),
+        end_openings: cutter.end_openings(),
         steps,
         remeshes: c.remeshes,
         remesh_ms,

@@ -30,11 +30,12 @@ use std::time::{Duration, Instant};
 
 use glam::Vec3;
 
+use crate::collision::node_path::TetEndPierce;
 use crate::collision::{ExcludedFeatures, SweptHit};
 use crate::cut::cutter::{CutCounters, CutOutcome, CutParameters, SurfaceCutter};
 use crate::cut::record::CutHit;
 use crate::cut::triangle_cases::SkipReason;
-use crate::cut::volume::record::{TetRecord, VolumeCutState, VolumeKey, add_hit};
+use crate::cut::volume::record::{TetRecord, VolumeCutState, VolumeKey, add_end, add_hit};
 use crate::cut::volume::tet_cases::{PartialKind, TetCase, TetSkip, classify};
 use crate::cut::volume::transaction::{PartialOpening, VolumeCutError, VolumePlan, VolumeRemeshOutcome};
 use crate::mesh::object::{DeformableObject, ObjectKind};
@@ -51,6 +52,7 @@ pub struct VolumeCutter {
     tet_skips: BTreeMap<TetSkip, usize>,
     last_error: Option<VolumeCutError>,
     cone_fallbacks: usize,
+    end_openings: usize,
     partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
     full_rebuild: bool,
     clamp_only: bool,
@@ -80,6 +82,7 @@ impl VolumeCutter {
             tet_skips: BTreeMap::new(),
             last_error: None,
             cone_fallbacks: 0,
+            end_openings: 0,
             partial_outcomes: BTreeMap::new(),
             full_rebuild: false,
             clamp_only: false,
@@ -110,9 +113,16 @@ impl VolumeCutter {
     pub fn cone_fallbacks(&self) -> usize {
         self.cone_fallbacks
     }
+    /// Partial re-meshes opened by the points where the blade's boundary crossed the
+    /// faces ([`TetRecord::ends`]): the blade's last position alone spanned nothing
+    /// inside the tet (its points all on one face).
+    pub fn end_openings(&self) -> usize {
+        self.end_openings
+    }
     /// Partial re-meshes (the front ends inside the tet) by family, number of face
-    /// points (where the blade's last position pierced the tet's faces: 0, 1 or 2) and
-    /// what they did.
+    /// points (where the blade's last position pierced the tet's faces, with the points
+    /// where its boundary crossed them when those alone span nothing: 0, 1 or 2; more
+    /// fall back) and what they did.
     pub fn partial_outcomes(&self) -> &BTreeMap<(PartialKind, u8, PartialOpening), usize> {
         &self.partial_outcomes
     }
@@ -158,6 +168,22 @@ impl VolumeCutter {
     /// [`super::sweep_hits_volume`]); re-meshes every record the tool has left.
     /// `sweep_normal` is accepted for the surface cutter's shape and not used.
     pub fn step(&mut self, obj: &mut DeformableObject, hits: &[SweptHit], sweep_normal: Vec3) -> CutOutcome {
+        self.step_with_ends(obj, hits, &[], sweep_normal)
+    }
+
+    /// [`Self::step`] with where the blade's boundary crossed the tets' faces this step
+    /// (the end nodes' paths and, for an edge starting to cut, its position at t−1: from
+    /// [`crate::collision::node_path::sweep_end_pierces_tets`] over the same tets, passing
+    /// [`Self::excluded`]). They are recorded for tets already in contact (see
+    /// [`TetRecord::ends`]) and let a partial tet whose other points lie on one of its faces
+    /// open up to the front.
+    pub fn step_with_ends(
+        &mut self,
+        obj: &mut DeformableObject,
+        hits: &[SweptHit],
+        ends: &[TetEndPierce],
+        sweep_normal: Vec3,
+    ) -> CutOutcome {
         let _ = sweep_normal;
         let t0 = self.step as f64;
         self.step += 1;
@@ -166,6 +192,9 @@ impl VolumeCutter {
         }
         for hit in hits {
             self.record_hit(obj, hit, t0);
+        }
+        for end in ends {
+            self.record_end(obj, end, t0);
         }
         let mut todo: Vec<(f64, VolumeKey)> = self
             .records
@@ -182,6 +211,37 @@ impl VolumeCutter {
         let mut todo: Vec<(f64, VolumeKey)> = self.records.iter().map(|(&k, r)| (r.opened, k)).collect();
         todo.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         self.remesh_keys(obj, todo.into_iter().map(|(_, k)| k).collect())
+    }
+
+    /// Maps a hit on a live tet slot to its original's key and local numbering.
+    fn map(
+        &self,
+        obj: &DeformableObject,
+        hit: &SweptHit,
+    ) -> Option<(VolumeKey, super::record::MappedTetHit)> {
+        let tets = obj.tets()?;
+        let slot = hit.primitive() as usize;
+        if !tets.is_alive(slot) {
+            return None;
+        }
+        let key = self.state.key_of_slot(slot);
+        let nodes = tets.get(slot);
+        let corners = match key {
+            VolumeKey::Tet(_) => nodes,
+            VolumeKey::Group(g) => self.state.groups.get(&g)?.corners,
+        };
+        Some((key, self.state.map_hit(&corners, &nodes, hit)?))
+    }
+
+    fn record_end(&mut self, obj: &DeformableObject, end: &TetEndPierce, t0: f64) {
+        let Some((key, mapped)) = self.map(obj, &end.as_face_hit(Vec3::ZERO)) else {
+            return;
+        };
+        // Only tets in contact: a tet the blade's boundary crosses is also crossed by the
+        // swept surface or pierced by the active edge (its record exists).
+        if let Some(rec) = self.records.get_mut(&key) {
+            add_end(rec, mapped, t0, end.s);
+        }
     }
 
     fn record_hit(&mut self, obj: &DeformableObject, hit: &SweptHit, t0: f64) {
@@ -267,11 +327,20 @@ impl VolumeCutter {
                 .enumerate()
                 .filter_map(|(k, f)| f.filter(|f| f.time >= latest).map(|f| (k, f.bary)))
                 .collect();
-            if plan.remesh_with_faces(key, case, &edges, &faces) {
+            // Where the blade's boundary crossed faces holding no such point.
+            let ends: Vec<(usize, Vec3)> = rec
+                .ends
+                .iter()
+                .enumerate()
+                .filter(|&(k, e)| e.is_some() && !faces.iter().any(|f| f.0 == k))
+                .filter_map(|(k, e)| e.map(|e| (k, e.bary)))
+                .collect();
+            if plan.remesh_with_ends(key, case, &edges, &faces, &ends) {
                 planned += 1;
             }
         }
         self.cone_fallbacks += plan.cone_fallbacks;
+        self.end_openings += plan.end_openings;
         for (&k, &n) in &plan.partial_outcomes {
             *self.partial_outcomes.entry(k).or_default() += n;
         }

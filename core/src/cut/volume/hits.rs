@@ -4,6 +4,7 @@
 
 use glam::Vec3;
 
+use crate::collision::node_path::{TetEndPierce, sweep_end_pierces_tets_brute_force};
 use crate::collision::{ExcludedFeatures, SweptEdge, SweptHit, swept_hits_brute_force};
 use crate::mesh::object::DeformableObject;
 
@@ -22,4 +23,30 @@ pub fn sweep_hits_volume(
         swept_hits_brute_force(obj.nodes().positions(), tets, excluded, &sweep, &mut hits);
     }
     hits
+}
+
+/// Where the blade's boundary crossed the faces of `obj`'s live tets in the step `e0 → e1`
+/// (the end nodes' paths, and `e0` itself when `start_edge`), skipping `excluded` faces:
+/// the brute-force form of [`crate::collision::node_path::sweep_end_pierces_tets`], for
+/// [`super::VolumeCutter::step_with_ends`]. Empty for a surface.
+pub fn sweep_end_pierces_volume(
+    obj: &DeformableObject,
+    excluded: &ExcludedFeatures,
+    e0: (Vec3, Vec3),
+    e1: (Vec3, Vec3),
+    start_edge: bool,
+) -> Vec<TetEndPierce> {
+    let mut out = Vec::new();
+    if let Some(tets) = obj.tets() {
+        sweep_end_pierces_tets_brute_force(
+            obj.nodes().positions(),
+            tets,
+            excluded,
+            e0,
+            e1,
+            start_edge,
+            &mut out,
+        );
+    }
+    out
 }

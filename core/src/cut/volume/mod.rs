@@ -19,7 +19,7 @@ pub use check::{
     CreatedTetQuality, VolumeConformityError, check_conforming_volume, created_tet_quality, volume_components,
 };
 pub use cutter::{ObjectCutter, VolumeCutter};
-pub use hits::sweep_hits_volume;
+pub use hits::{sweep_end_pierces_volume, sweep_hits_volume};
 pub use record::{EdgeSplit, TetGroup, TetRecord, VolumeCutState, VolumeKey};
 pub use tet_cases::{PartialKind, TetCase, TetSkip, classify};
 pub use transaction::{MIN_T, PartialOpening, VolumeCutError, VolumeRemeshOutcome};

@@ -27,6 +27,13 @@ pub struct TetRecord {
     pub edges: [Option<EdgeCrossing>; 6],
     /// Latest pierce point of each local face (`TET_FACES`; barycentric in the face).
     pub faces: [Option<FacePoint>; 4],
+    /// Latest point where the blade's boundary crossed each local face without the active
+    /// edge at t piercing it: an end node's path from t−1 to t (the swept quad's sides),
+    /// or the active edge at t−1 of an edge that started cutting in that step
+    /// ([`crate::collision::node_path::sweep_end_pierces_tets`]). The cut's boundary
+    /// inside the tet runs through these points, so they are face points of the crack
+    /// front; unlike `faces` they do not keep the record open.
+    pub ends: [Option<FacePoint>; 4],
     /// Whether an active edge touched the tet during the current step.
     pub touched: bool,
     /// Global time the record was opened (orders re-meshes within a step).
@@ -213,6 +220,17 @@ impl VolumeCutState {
             }
         }
         mask
+    }
+}
+
+/// Records where the blade's boundary crossed a face (mapped; time `t0 + s`) as an end
+/// point of `rec` (see [`TetRecord::ends`]).
+pub(crate) fn add_end(rec: &mut TetRecord, hit: MappedTetHit, t0: f64, s: f32) {
+    if let MappedTetHit::Face { face, bary } = hit {
+        rec.ends[face as usize] = Some(FacePoint {
+            bary,
+            time: t0 + s as f64,
+        });
     }
 }
 

@@ -57,7 +57,8 @@ fn sweep(
     let (v0, m0) = (obj.rest_measure(), obj.total_mass());
     for (i, w) in xs.windows(2).enumerate() {
         let hits = sweep_hits_volume(obj, cutter.excluded(), edge(w[0]), edge(w[1]));
-        let out = cutter.step(obj, &hits, Vec3::ZERO);
+        let ends = sweep_end_pierces_volume(obj, cutter.excluded(), edge(w[0]), edge(w[1]), i == 0);
+        let out = cutter.step_with_ends(obj, &hits, &ends, Vec3::ZERO);
         assert!(cutter.last_error().is_none(), "{:?}", cutter.last_error());
         assert_eq!(out.removed_tets.is_empty(), out.inserted_tets.is_empty());
         if i % check_every == 0 {
@@ -759,6 +760,7 @@ fn seeded_strokes_ending_inside_a_block_open_up_to_the_blade() {
     let mut next = seeded(6);
     let h = 0.25;
     let mut gained = 0.0;
+    let mut end_openings = 0;
     for _ in 0..8 {
         let (y0, tilt, bend) = (0.1 + 0.8 * next(), 0.6 * next() - 0.3, next() - 0.5);
         let (depth, stop) = (0.2 + 0.6 * next(), 0.3 + 0.6 * next());
@@ -779,11 +781,12 @@ fn seeded_strokes_ending_inside_a_block_open_up_to_the_blade() {
             check_step(&obj, v0, m0, &surface, tol);
             assert_eq!(volume_components(&obj), 1);
             let (area, deepest) = opened_cut(&obj);
-            (area, deepest, lowest_cut(&obj))
+            (area, deepest, lowest_cut(&obj), c.end_openings())
         };
         let label = format!("y0 {y0} tilt {tilt} bend {bend} depth {depth} stop {stop}");
-        let (area, deepest, lowest) = run(false);
-        let (area_before, _, _) = run(true);
+        let (area, deepest, lowest, ends) = run(false);
+        let (area_before, _, _, _) = run(true);
+        end_openings += ends;
         assert!(
             deepest <= stop + 1e-4 && deepest >= stop - h,
             "{label}: opening at x = {deepest}"
@@ -799,6 +802,7 @@ fn seeded_strokes_ending_inside_a_block_open_up_to_the_blade() {
         gained > 0.0,
         "one face point or none opened nothing more in any stroke"
     );
+    assert!(end_openings > 0, "no tet opened by the blade end's path");
 }
 
 /// Seeded strokes ending inside the bundled 25k liver (the blade's lower end inside the
@@ -809,6 +813,7 @@ fn seeded_strokes_ending_inside_a_block_open_up_to_the_blade() {
 fn seeded_strokes_ending_inside_the_bundled_liver_open_up_to_the_blade() {
     let mut next = seeded(25);
     let mut one_face_point_opened = 0;
+    let mut end_openings = 0;
     for _ in 0..2 {
         let Some(mut obj) = liver("liver_tet_25k.msh") else {
             return;
@@ -837,6 +842,190 @@ fn seeded_strokes_ending_inside_the_bundled_liver_open_up_to_the_blade() {
             .filter(|((_, f, o), _)| *f == 1 && *o == PartialOpening::Opened)
             .map(|(_, n)| n)
             .sum::<usize>();
+        end_openings += c.end_openings();
     }
     assert!(one_face_point_opened > 0);
+    assert!(end_openings > 0, "no tet opened by the blade end's path");
+}
+
+/// The partial patterns whose blade points all lie on one face (1 edge + a face point on a
+/// face holding it, or none; 2 edges on a face with no face point or with the point on that
+/// face) open once the points where the blade's boundary crossed the other faces are
+/// given (`TetRecord::ends`), planned on one tet: a fan from an inside centre, face points
+/// made nodes, every invariant; without them nothing opens (as before).
+#[test]
+fn one_face_partial_cases_open_with_the_blade_boundary_points() {
+    let p = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    use PartialKind::*;
+    let fp = |k: usize| (k, Vec3::new(0.4, 0.3, 0.3));
+    // (family, cut edges, blade face points, boundary points, distinct cut faces).
+    type Case = (
+        PartialKind,
+        Vec<usize>,
+        Vec<(usize, Vec3)>,
+        Vec<(usize, Vec3)>,
+        usize,
+    );
+    let cases: [Case; 5] = [
+        // 1 edge (01, on faces 2 and 3) + the blade on face 2, its end's path through face 3.
+        (OneEdge, vec![0], vec![fp(2)], vec![fp(3)], 2),
+        // 1 edge, the blade pierced nothing: its end's path through faces 2 and 3.
+        (OneEdge, vec![0], vec![], vec![fp(2), fp(3)], 2),
+        // 2 edges on face 3 (01, 02), no face point; the path through face 2 (holds 01).
+        (TwoEdgesOnFace, vec![0, 1], vec![], vec![fp(2)], 2),
+        // The same with the blade's point on face 3 (the face holding both edges).
+        (TwoEdgesOnFace, vec![0, 1], vec![fp(3)], vec![fp(2)], 2),
+        // 2 edges on face 3, the path through faces 2 and 1 (the blade end passed through).
+        (TwoEdgesOnFace, vec![0, 1], vec![], vec![fp(2), fp(1)], 3),
+    ];
+    for (kind, edges, faces, ends, expect) in cases {
+        let label = format!(
+            "{kind:?} {edges:?} {} face points {} ends",
+            faces.len(),
+            ends.len()
+        );
+        let e: Vec<(usize, f32)> = edges.iter().map(|&k| (k, 0.5)).collect();
+        // Without the boundary points: nothing to open.
+        let obj = VolumeBuilder::new(p.clone(), vec![[0, 1, 2, 3]]).build().unwrap();
+        let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0, true);
+        assert!(plan.remesh_with_faces(VolumeKey::Tet(0), TetCase::Partial(kind), &e, &faces));
+        assert_eq!(
+            plan.partial_outcomes
+                .get(&(kind, faces.len() as u8, PartialOpening::NothingToOpen)),
+            Some(&1),
+            "{label}: {:?}",
+            plan.partial_outcomes
+        );
+        // With them: a cone.
+        let mut obj = VolumeBuilder::new(p.clone(), vec![[0, 1, 2, 3]]).build().unwrap();
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0, true);
+        assert!(plan.remesh_with_ends(VolumeKey::Tet(0), TetCase::Partial(kind), &e, &faces, &ends));
+        let n = (faces.len() + ends.len()) as u8;
+        assert_eq!(
+            plan.partial_outcomes.get(&(kind, n, PartialOpening::Opened)),
+            Some(&1),
+            "{label}: {:?}",
+            plan.partial_outcomes
+        );
+        assert_eq!(plan.end_openings, 1, "{label}");
+        let (state, _) = plan.finish().unwrap().apply(&mut obj, false);
+        check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
+        let r = obj.nodes().rest_positions();
+        let mut geo: Vec<[[u32; 3]; 3]> = state
+            .cut_faces
+            .iter()
+            .map(|f| {
+                let mut g = f.map(|i| r[i as usize].to_array().map(f32::to_bits));
+                g.sort_unstable();
+                g
+            })
+            .collect();
+        geo.sort_unstable();
+        geo.dedup();
+        assert_eq!(geo.len(), expect, "{label}");
+        let (&_, &c) = state.centers.iter().next().expect("a centre");
+        assert!(
+            state.interior_of[&c].min_element() >= 1e-3,
+            "{label}: centre inside"
+        );
+        assert!(
+            obj.nodes().flags()[c as usize].contains(crate::mesh::NodeFlags::CRACK_TIP),
+            "{label}: the centre is the front"
+        );
+        // Points on faces not holding two cut edges become face nodes.
+        assert!(!state.face_nodes.is_empty(), "{label}");
+        assert!(
+            obj.tets().unwrap().len() > 1 + edges.len(),
+            "{label}: more than the splits"
+        );
+    }
+}
+
+/// One tet, real sweeps whose blade points lie on one face: (a) a vertical blade ending
+/// inside, one cut edge (23) and the blade on face 123 (holding it), its lower end's path
+/// through face 023; (b) a horizontal blade moving down through the tet past its bottom in
+/// one step,
+/// two cut edges on face 023 (02, 23) and no blade point, its end's path through faces 123
+/// and 012. Both opened nothing before; now the cut opens (cut faces, the edge node where
+/// the cut reaches the boundary duplicated), every invariant after every step.
+#[test]
+fn a_blade_whose_points_lie_on_one_face_opens_the_tet() {
+    let p = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    type Edge = Box<dyn Fn(f32) -> (Vec3, Vec3)>;
+    // (label, blade at stroke parameter, parameters, family, blade points before).
+    type Stroke = (&'static str, Edge, Vec<f32>, PartialKind, Option<u8>);
+    let strokes: [Stroke; 2] = [
+        (
+            "vertical blade ending inside",
+            Box::new(|x| (Vec3::new(x, 0.3, 2.0), Vec3::new(x, 0.3, 0.2))),
+            range(-0.5, 0.3, 8),
+            PartialKind::OneEdge,
+            Some(1),
+        ),
+        (
+            "horizontal blade passing down",
+            Box::new(|z| (Vec3::new(-1.0, 0.3, z), Vec3::new(0.6, 0.3, z))),
+            // One step: the blade is never inside at a step's end (no blade point).
+            range(2.0, -0.3, 1),
+            PartialKind::TwoEdgesOnFace,
+            None,
+        ),
+    ];
+    for (label, edge, xs, kind, blade_points) in strokes {
+        for with_ends in [false, true] {
+            let mut obj = VolumeBuilder::new(p.clone(), vec![[0, 1, 2, 3]]).build().unwrap();
+            let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+            let mut c = VolumeCutter::new(CutParameters::default());
+            for (i, w) in xs.windows(2).enumerate() {
+                let hits = sweep_hits_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]));
+                let ends = if with_ends {
+                    sweep_end_pierces_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]), i == 0)
+                } else {
+                    Vec::new()
+                };
+                c.step_with_ends(&mut obj, &hits, &ends, Vec3::ZERO);
+                assert!(c.last_error().is_none(), "{label}");
+                check_step(&obj, v0, m0, &|p| p.y - 0.3, 1e-4);
+            }
+            c.finish(&mut obj);
+            check_step(&obj, v0, m0, &|p| p.y - 0.3, 1e-4);
+            assert_eq!(volume_components(&obj), 1, "{label}");
+            let cut = obj
+                .triangles()
+                .iter()
+                .filter(|(s, _)| obj.triangles().flags(*s).contains(ElementFlags::CUT_SURFACE))
+                .count();
+            let outcomes = c.partial_outcomes();
+            if !with_ends {
+                let n = blade_points.unwrap_or(0);
+                assert_eq!(
+                    outcomes.get(&(kind, n, PartialOpening::NothingToOpen)),
+                    Some(&1),
+                    "{label}: {outcomes:?}"
+                );
+                assert_eq!(cut, 0, "{label}: nothing opened before");
+                continue;
+            }
+            let opened: usize = outcomes
+                .iter()
+                .filter(|((k, _, o), _)| *k == kind && *o == PartialOpening::Opened)
+                .map(|(_, n)| n)
+                .sum();
+            assert_eq!(opened, 1, "{label}: {outcomes:?}");
+            assert_eq!(c.end_openings(), 1, "{label}");
+            assert!(cut >= 2, "{label}: {cut} cut-surface triangles (both sides)");
+            assert!(c.counters().nodes_duplicated >= 1, "{label}: the star separates");
+        }
+    }
 }

@@ -139,6 +139,8 @@ pub(crate) struct VolumePlan<'a> {
     last_key: VolumeKey,
     /// Cone re-meshes that fell back (loop not on the faces, or a sliver).
     pub(crate) cone_fallbacks: usize,
+    /// Partial cones opened by the blade boundary's face points (`remesh_with_ends`).
+    pub(crate) end_openings: usize,
     /// Partial re-meshes by family, number of face points and outcome.
     pub(crate) partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
     /// Test hook: cone only partial tets with two face points (the rule before).
@@ -191,6 +193,7 @@ impl<'a> VolumePlan<'a> {
             snap_to_vertex: snap_to_vertex && snap > MIN_T,
             last_key: VolumeKey::Tet(0),
             cone_fallbacks: 0,
+            end_openings: 0,
             partial_outcomes: BTreeMap::new(),
             #[cfg(test)]
             two_face_points_only: false,
@@ -440,12 +443,30 @@ impl<'a> VolumePlan<'a> {
     /// with two of them, or any case of an original already holding face nodes or a
     /// cone centre, is re-meshed as a cone (see [`Self::cone_cut`]): the face points
     /// become nodes on their faces and the cut opens up to the blade.
+    #[cfg(test)]
     pub(crate) fn remesh_with_faces(
         &mut self,
         key: VolumeKey,
         case: TetCase,
         edges: &[(usize, f32)],
         faces: &[(usize, Vec3)],
+    ) -> bool {
+        self.remesh_with_ends(key, case, edges, faces, &[])
+    }
+
+    /// [`Self::remesh_with_faces`] with the points where the blade's boundary (its end
+    /// nodes' paths, or its position at t−1 when it started cutting) crossed faces that
+    /// hold no point in `faces` (`TetRecord::ends`). A partial case whose `faces` span
+    /// nothing inside the original (all its points on one face) is coned with them added:
+    /// the cut surface there is the swept quad clipped to the tet, bounded by the blade
+    /// end's path, so those points close the front inside.
+    pub(crate) fn remesh_with_ends(
+        &mut self,
+        key: VolumeKey,
+        case: TetCase,
+        edges: &[(usize, f32)],
+        faces: &[(usize, Vec3)],
+        ends: &[(usize, Vec3)],
     ) -> bool {
         let Some((key, corners)) = self.resolve(key) else {
             return false;
@@ -485,9 +506,37 @@ impl<'a> VolumePlan<'a> {
             _ => None,
         };
         if partial.is_some() || has_face_nodes || has_center {
-            let planned = self.cone_loop(corners, partial.is_none(), &edge_nodes, faces);
+            let mut planned = self.cone_loop(corners, partial.is_none(), &edge_nodes, faces);
+            let mut n_faces = faces.len();
+            let mut by_ends = false;
+            if partial.is_some()
+                && !ends.is_empty()
+                && planned.as_ref().err() == Some(&PartialOpening::NothingToOpen)
+            {
+                // All of them, else each alone (in face order): the first that spans a
+                // path wins; a fallback only when none opens.
+                let mut tries: Vec<Vec<(usize, Vec3)>> = vec![faces.iter().chain(ends).copied().collect()];
+                if ends.len() > 1 {
+                    tries.extend(ends.iter().map(|&e| faces.iter().copied().chain([e]).collect()));
+                }
+                for all in tries {
+                    let with_ends = self.cone_loop(corners, false, &edge_nodes, &all);
+                    if with_ends.as_ref().err() == Some(&PartialOpening::NothingToOpen) {
+                        continue;
+                    }
+                    let ok = with_ends.is_ok();
+                    if !by_ends || ok {
+                        planned = with_ends;
+                        n_faces = all.len();
+                        by_ends = true;
+                    }
+                    if ok {
+                        break;
+                    }
+                }
+            }
             #[cfg(test)]
-            let planned = if self.two_face_points_only && partial.is_some() && faces.len() != 2 {
+            let planned = if self.two_face_points_only && partial.is_some() && (n_faces != 2 || by_ends) {
                 Err(PartialOpening::NothingToOpen)
             } else {
                 planned
@@ -512,8 +561,11 @@ impl<'a> VolumePlan<'a> {
             if let Some(kind) = partial {
                 *self
                     .partial_outcomes
-                    .entry((kind, faces.len() as u8, outcome))
+                    .entry((kind, n_faces as u8, outcome))
                     .or_default() += 1;
+            }
+            if by_ends && outcome == PartialOpening::Opened {
+                self.end_openings += 1;
             }
             match outcome {
                 PartialOpening::Opened => return true,
@@ -749,6 +801,17 @@ impl<'a> VolumePlan<'a> {
         if !complete {
             for &(k, b) in faces {
                 current[k] = Some(b);
+            }
+            // A face whose two edges are cut holds the segment between them (its point is
+            // dropped below): it does not count.
+            for (k, f) in TET_FACES.iter().enumerate() {
+                let cut = [(0, 1), (1, 2), (2, 0)]
+                    .iter()
+                    .filter(|&&(i, j)| edge_nodes[edge_index(f[i], f[j])].is_some())
+                    .count();
+                if cut == 2 {
+                    current[k] = None;
+                }
             }
             if current.iter().flatten().count() > 2 {
                 return Err(PartialOpening::FellBack);
