@@ -67,6 +67,10 @@ pub struct Args {
     /// Snapping distance as a fraction of the edge (0 disables).
     #[arg(long, default_value_t = 0.0)]
     pub epsilon: f32,
+    /// `--kind volume`: snap face points near a sub-triangle edge onto it instead of
+    /// making no face node there (`VolumeCutter::set_snap_face_points`; off by default).
+    #[arg(long)]
+    pub snap_face_points: bool,
     /// Blade length (default: a quarter of the mesh's bounding-box diagonal).
     #[arg(long)]
     pub blade_length: Option<f32>,
@@ -443,6 +447,8 @@ pub struct VolumeReport {
     /// Partial re-meshes opened by the points where the blade's end paths crossed the tets'
     /// faces (`VolumeCutter::end_openings`).
     pub end_openings: usize,
+    /// Face points near a sub-triangle edge snapped onto it (`VolumeCutter::snapped_face_points`).
+    pub snapped_face_points: usize,
     /// Steps and applied re-mesh transactions.
     pub steps: usize,
     /// Applied re-mesh transactions (at most one per step).
@@ -508,6 +514,7 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
         snap_epsilon: args.epsilon,
         ..Default::default()
     });
+    cutter.set_snap_face_points(args.snap_face_points);
     let (mut coll, mut cut, mut steps) = (0.0, 0.0, 0usize);
     let mut ws = SweptQueryWorkspace::new();
     let mut hits = Vec::new();
@@ -624,6 +631,7 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
             .map(|((kind, faces, outcome), n)| (format!("{kind:?}/{faces}/{outcome:?}"), *n))
             .collect(),
         end_openings: cutter.end_openings(),
+        snapped_face_points: cutter.snapped_face_points(),
         steps,
         remeshes: c.remeshes,
         remesh_ms,

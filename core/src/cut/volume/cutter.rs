@@ -53,6 +53,8 @@ pub struct VolumeCutter {
     last_error: Option<VolumeCutError>,
     cone_fallbacks: usize,
     end_openings: usize,
+    snapped_face_points: usize,
+    snap_face_points: bool,
     partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
     full_rebuild: bool,
     clamp_only: bool,
@@ -83,6 +85,8 @@ impl VolumeCutter {
             last_error: None,
             cone_fallbacks: 0,
             end_openings: 0,
+            snapped_face_points: 0,
+            snap_face_points: false,
             partial_outcomes: BTreeMap::new(),
             full_rebuild: false,
             clamp_only: false,
@@ -112,6 +116,21 @@ impl VolumeCutter {
     /// cone tet would have been flat.
     pub fn cone_fallbacks(&self) -> usize {
         self.cone_fallbacks
+    }
+    /// Face points that lay within [`FACE_NODE_MIN_BARY`](crate::cut::volume::transaction::FACE_NODE_MIN_BARY)
+    /// of an edge of the sub-triangle holding them and were snapped onto it (a face node
+    /// on that edge, or the node there) instead of making no face node.
+    pub fn snapped_face_points(&self) -> usize {
+        self.snapped_face_points
+    }
+    /// Snaps face points near a sub-triangle edge onto it (default off: no face node
+    /// there, the tet falls back to edge splits and opens when the blade moves on). On,
+    /// the 25k liver's deep cut has 23 fallbacks instead of 32 with the same worst tet
+    /// (0.484°), but a snapped point moves the cut off the blade: up to 0.038 mm off the
+    /// swept surface on the liver and 0.006 below the blade in a block
+    /// (`docs/bench/volume.md`), so the opening can run ahead of the blade.
+    pub fn set_snap_face_points(&mut self, on: bool) {
+        self.snap_face_points = on;
     }
     /// Partial re-meshes opened by the points where the blade's boundary crossed the
     /// faces ([`TetRecord::ends`]): the blade's last position alone spanned nothing
@@ -277,6 +296,7 @@ impl VolumeCutter {
         }
         let start = Instant::now();
         let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon, !self.clamp_only);
+        plan.snap_face_points = self.snap_face_points;
         #[cfg(test)]
         {
             plan.two_face_points_only = self.two_face_points_only;
@@ -341,6 +361,7 @@ impl VolumeCutter {
         }
         self.cone_fallbacks += plan.cone_fallbacks;
         self.end_openings += plan.end_openings;
+        self.snapped_face_points += plan.snapped_face_points;
         for (&k, &n) in &plan.partial_outcomes {
             *self.partial_outcomes.entry(k).or_default() += n;
         }

@@ -1029,3 +1029,110 @@ fn a_blade_whose_points_lie_on_one_face_opens_the_tet() {
         }
     }
 }
+
+/// A face point within `FACE_NODE_MIN_BARY` of an edge inside the face (here the segment
+/// from the split edge's node to the opposite corner) is snapped onto that edge: a face
+/// node on it, the tets holding it bisected, and the tet opens now; with the snap off it
+/// falls back to the splits (the rule before) and opens nothing.
+#[test]
+fn a_face_point_near_an_inner_edge_snaps_onto_it_and_the_tet_opens() {
+    let p = vec![
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(0.0, 0.0, 1.0),
+    ];
+    // Edge 01 cut at 0.5 (node m); on face 3 (0, 2, 1) the point 0.03 off the segment m-2.
+    let e = [(0usize, 0.5f32)];
+    let faces = [(3usize, Vec3::new(0.2425, 0.485, 0.2725))];
+    let ends = [(2usize, Vec3::new(0.4, 0.3, 0.3))];
+    let kind = PartialKind::OneEdge;
+    for snap in [false, true] {
+        let mut obj = VolumeBuilder::new(p.clone(), vec![[0, 1, 2, 3]]).build().unwrap();
+        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+        let mut plan = transaction::VolumePlan::new(&obj, &VolumeCutState::default(), 0.0, true);
+        plan.snap_face_points = snap;
+        assert!(plan.remesh_with_ends(VolumeKey::Tet(0), TetCase::Partial(kind), &e, &faces, &ends));
+        let opened = plan
+            .partial_outcomes
+            .get(&(kind, 2, PartialOpening::Opened))
+            .copied();
+        let fell_back = plan
+            .partial_outcomes
+            .get(&(kind, 2, PartialOpening::FellBack))
+            .copied();
+        let snapped = plan.snapped_face_points;
+        let (state, _) = plan.finish().unwrap().apply(&mut obj, false);
+        check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
+        if !snap {
+            assert_eq!(fell_back, Some(1), "no snap: the fallback");
+            assert!(state.cut_faces.is_empty());
+            continue;
+        }
+        assert_eq!(opened, Some(1), "snapped: opens");
+        assert_eq!(snapped, 1);
+        assert_eq!(state.face_nodes.len(), 2, "the snapped and the plain face node");
+        // The snapped node lies on the segment m-2 (y = 1 - 2x, z = 0 at rest).
+        let key = crate::cut::volume::transaction::sorted3([0, 1, 2]);
+        let n = state.face_nodes[&key];
+        let r = obj.nodes().rest_positions()[n as usize];
+        assert!(r.z.abs() < 1e-6 && (r.y - (1.0 - 2.0 * r.x)).abs() < 1e-5, "{r}");
+        assert!(!state.cut_faces.is_empty());
+        let q = created_tet_quality(&obj);
+        assert!(q.min_dihedral_deg > 1.0, "{q:?}");
+    }
+}
+
+/// The BVH query of where the blade's boundary crosses tet faces gives the brute-force
+/// answer, and a face shared by two tets is one crossing: both tets get bitwise the same
+/// point and time.
+#[test]
+fn end_pierces_from_the_bvh_match_brute_force_and_shared_faces_agree() {
+    use crate::collision::node_path::{TetEndPierce, sweep_end_pierces_tets};
+    use crate::collision::{Aabb, Bvh};
+    use crate::mesh::geometry::TET_FACES;
+    let obj = block(3);
+    let tets = obj.tets().unwrap();
+    let pos = obj.nodes().positions();
+    let bvh: Bvh<Aabb> = Bvh::build_tets(pos, tets);
+    let mut next = seeded(7);
+    let mut shared = 0;
+    for _ in 0..20 {
+        let mut pt = || Vec3::new(next(), next(), next()) * 1.2 - Vec3::splat(0.1);
+        let (e0, e1) = ((pt(), pt()), (pt(), pt()));
+        let none = crate::collision::ExcludedFeatures::new();
+        let mut fast = Vec::new();
+        sweep_end_pierces_tets(&bvh, pos, tets, &none, e0, e1, true, &mut Vec::new(), &mut fast);
+        let mut slow = sweep_end_pierces_volume(&obj, &none, e0, e1, true);
+        let key = |p: &TetEndPierce| (p.tet, p.local_face, p.s.to_bits(), p.bary.map(f32::to_bits));
+        fast.sort_by_key(key);
+        slow.sort_by_key(key);
+        assert_eq!(fast, slow);
+        // Each crossing as (sorted face, time) → the point in sorted corner order.
+        let mut by_face: std::collections::HashMap<([u32; 3], u32), Vec<[u32; 3]>> = Default::default();
+        for p in &slow {
+            let n = tets.get(p.tet as usize);
+            let f = TET_FACES[p.local_face as usize].map(|i| n[i]);
+            let mut order = [0usize, 1, 2];
+            order.sort_by_key(|&i| f[i]);
+            let sorted = order.map(|i| f[i]);
+            by_face
+                .entry((sorted, p.s.to_bits()))
+                .or_default()
+                .push(order.map(|i| p.bary[i].to_bits()));
+        }
+        for ((f, _), pts) in by_face {
+            let interior = tets
+                .iter()
+                .filter(|(_, t)| f.iter().all(|v| t.contains(v)))
+                .count()
+                == 2;
+            if interior {
+                assert!(pts.len() >= 2, "an interior face's crossing reaches both tets");
+                assert!(pts.iter().all(|b| *b == pts[0]), "the same point from both sides");
+                shared += 1;
+            }
+        }
+    }
+    assert!(shared > 0);
+}

@@ -141,6 +141,10 @@ pub(crate) struct VolumePlan<'a> {
     pub(crate) cone_fallbacks: usize,
     /// Partial cones opened by the blade boundary's face points (`remesh_with_ends`).
     pub(crate) end_openings: usize,
+    /// Face points snapped onto a sub-triangle edge or node (`snap_face_point`).
+    pub(crate) snapped_face_points: usize,
+    /// Whether face points near a sub-triangle edge snap onto it (else: no face node).
+    pub(crate) snap_face_points: bool,
     /// Partial re-meshes by family, number of face points and outcome.
     pub(crate) partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
     /// Test hook: cone only partial tets with two face points (the rule before).
@@ -194,6 +198,8 @@ impl<'a> VolumePlan<'a> {
             last_key: VolumeKey::Tet(0),
             cone_fallbacks: 0,
             end_openings: 0,
+            snapped_face_points: 0,
+            snap_face_points: false,
             partial_outcomes: BTreeMap::new(),
             #[cfg(test)]
             two_face_points_only: false,
@@ -1141,9 +1147,13 @@ impl<'a> VolumePlan<'a> {
             }
         }
         let (tri, w) = found?;
-        // Too close to an edge of the sub-triangle: no face node (see FACE_NODE_MIN_BARY).
+        // Too close to an edge of the sub-triangle: snapped onto that edge, or no face node
+        // (see FACE_NODE_MIN_BARY).
         if w.min_element() < FACE_NODE_MIN_BARY {
-            return None;
+            if !self.snap_face_points {
+                return None;
+            }
+            return self.snap_face_point(corners, k, key, tri, w);
         }
         // Kept off the sub-triangle's edges, so no split tet is flat.
         let w = w.max(Vec3::splat(1e-4));
@@ -1180,6 +1190,55 @@ impl<'a> VolumePlan<'a> {
                 self.temporary_created += 1;
             }
         }
+        Some(p)
+    }
+
+    /// A face point within [`FACE_NODE_MIN_BARY`] of an edge `(u, v)` of the sub-triangle
+    /// `tri` holding it (barycentric `w`) on local face `k` (sorted corners `key`) of the
+    /// original `corners`: near a vertex of `tri` that is not a corner, that node; near an
+    /// edge inside the face, a face node on it, with every tet holding the edge bisected
+    /// there (both sides of the face), so the cut passes through it with no sliver.
+    /// `None` (the fallback: no face node) near a corner or an edge on the face's boundary.
+    fn snap_face_point(
+        &mut self,
+        corners: [u32; 4],
+        k: usize,
+        key: [u32; 3],
+        tri: [u32; 3],
+        w: Vec3,
+    ) -> Option<u32> {
+        const TOL: f32 = 1e-6;
+        let i = (0..3).min_by(|&a, &b| w[a].total_cmp(&w[b]))?;
+        let (j, l) = ((i + 1) % 3, (i + 2) % 3);
+        let (u, v) = (tri[j], tri[l]);
+        if w[j].min(w[l]) < FACE_NODE_MIN_BARY {
+            let m = if w[j] >= w[l] { u } else { v };
+            return (!corners.contains(&m)).then_some(m);
+        }
+        let (bu, bv) = (self.state.bary_in(&corners, u)?, self.state.bary_in(&corners, v)?);
+        if (0..4).filter(|&c| bu[c] > TOL || bv[c] > TOL).count() <= 2 {
+            return None;
+        }
+        let t = w[l] / (w[j] + w[l]);
+        let b = bu * (1.0 - t) + bv * t;
+        let mut fbs = Vec3::ZERO;
+        for (x, &c) in key.iter().enumerate() {
+            fbs[x] = b[corners.iter().position(|&q| q == c)?];
+        }
+        let p = self.new_node(Source::Lerp { a: u, b: v, t });
+        self.state.face_nodes.insert(key, p);
+        self.state.face_of.insert(p, (key, fbs));
+        let _ = k;
+        for r in self.tets_with_edge(u, v) {
+            let n = self.nodes_of(r);
+            let group = self.ensure_group(r);
+            self.remove(r);
+            for x in [u, v] {
+                self.insert(n.map(|q| if q == x { p } else { q }), TEMP_FLAGS, Some(group));
+                self.temporary_created += 1;
+            }
+        }
+        self.snapped_face_points += 1;
         Some(p)
     }
 
