@@ -193,6 +193,8 @@ pub struct Simulation {
     cut_hits: Vec<CutHit>,
     normals: Vec<Vec3>,
     tet_hits: Vec<SweptHit>,
+    /// Where the cutting edges' boundaries crossed tet faces this step.
+    tet_ends: Vec<incise_core::collision::node_path::TetEndPierce>,
     totals: SimTotals,
     dynamics_enabled: bool,
 }
@@ -288,6 +290,7 @@ impl Simulation {
             cut_hits: Vec::new(),
             normals: Vec::new(),
             tet_hits: Vec::new(),
+            tet_ends: Vec::new(),
             totals: SimTotals::default(),
             dynamics_enabled: true,
         })
@@ -555,6 +558,7 @@ impl Simulation {
             self.totals.stage_seconds.refit += t.elapsed().as_secs_f64();
         }
         self.tet_hits.clear();
+        self.tet_ends.clear();
         for tool in &mut self.tools {
             if tool.tool.pose().is_none() {
                 continue;
@@ -572,6 +576,8 @@ impl Simulation {
                 &params,
                 &mut self.tet_hits,
             );
+            self.tet_ends
+                .extend_from_slice(tool.contacts[oi].volume_end_pierces());
             tool.stats.cut_hits += s.cut_hits as u64;
             tool.stats.displaced += s.displaced as u64;
         }
@@ -598,7 +604,7 @@ impl Simulation {
         self.totals.stage_seconds.collision += t.elapsed().as_secs_f64();
         let t = Instant::now();
         let before = cutter.counters().clone();
-        let out = cutter.step(obj, &self.tet_hits, Vec3::ZERO);
+        let out = cutter.step_with_ends(obj, &self.tet_hits, &self.tet_ends, Vec3::ZERO);
         patch_volume_bvhs(tet_bvh, boundary, obj, &out);
         self.totals.add_cut(&before, cutter.counters(), &out);
         self.totals.stage_seconds.cut += t.elapsed().as_secs_f64();

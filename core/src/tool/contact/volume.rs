@@ -31,6 +31,7 @@ use super::{
     ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, distance_to_segment, push_edge,
     shadow_point, spring_reaction,
 };
+use crate::collision::node_path::{TetEndPierce, sweep_end_pierces_tets};
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
 use crate::mesh::DeformableObject;
 use crate::mesh::geometry::TET_EDGES;
@@ -49,6 +50,10 @@ pub(super) struct VolumeScratch {
     catch_up_to: Vec<f32>,
     /// Per node to displace by an embedded push, how far along the motion.
     shift: Vec<(u32, f32)>,
+    /// Where the cutting edges' boundaries crossed tet faces this step (see
+    /// [`ToolContact::volume_end_pierces`]), and query scratch.
+    ends: Vec<TetEndPierce>,
+    candidates: Vec<u32>,
 }
 
 impl VolumeScratch {
@@ -204,6 +209,13 @@ impl VolumeScratch {
 }
 
 impl ToolContact {
+    /// Where the boundaries of the edges that cut in the last [`Self::step_volume`]
+    /// crossed tet faces (their end nodes' paths, and their start for an edge that began
+    /// cutting), for [`crate::cut::VolumeCutter::step_with_ends`].
+    pub fn volume_end_pierces(&self) -> &[TetEndPierce] {
+        &self.volume.ends
+    }
+
     /// One step of `tool` (its edges at t−1 and t) against the volume `obj`: pushes its
     /// boundary, and appends the tet hits to cut to `cut_hits` (for the object's
     /// [`crate::cut::VolumeCutter`]). `boundary` holds `obj`'s boundary triangles and
@@ -235,6 +247,7 @@ impl ToolContact {
         v.push_from.resize(n, None);
         v.catch_up_to.resize(n, 0.0);
         let mut out = ContactStep::default();
+        self.volume.ends.clear();
         if obj.tets().is_none() {
             return out;
         }
@@ -255,8 +268,27 @@ impl ToolContact {
             let strong = state.mode == EdgeMode::Cut || state.reaction >= breaking;
             let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
             if (gate && strong || paused) && !self.volume.hits.is_empty() {
+                let starts = state.mode != EdgeMode::Cut;
+                let mut from = (e0.a, e0.b);
                 if let Some(long) = self.volume.catch_up_sweep(i, state.mode, &e1, params.reach) {
                     self.volume.query(i, tets, obj, tet_excluded, &long);
+                    from = (long.a0, long.b0);
+                }
+                // Where the sweep's boundary (its end nodes' paths, and its start when
+                // the edge starts cutting) crosses tet faces: the cutter's end points.
+                if let Some(tet_set) = obj.tets() {
+                    let v = &mut self.volume;
+                    sweep_end_pierces_tets(
+                        tets,
+                        obj.nodes().positions(),
+                        tet_set,
+                        tet_excluded,
+                        from,
+                        (e1.a, e1.b),
+                        starts,
+                        &mut v.candidates,
+                        &mut v.ends,
+                    );
                 }
                 enter_cut(state, dir, breaking, &self.volume.hits, cut_hits, &mut out);
                 continue;
