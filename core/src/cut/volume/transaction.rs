@@ -1153,7 +1153,7 @@ impl<'a> VolumePlan<'a> {
             if !self.snap_face_points {
                 return None;
             }
-            return self.snap_face_point(corners, k, key, tri, w);
+            return self.snap_face_point(corners, key, tri, w);
         }
         // Kept off the sub-triangle's edges, so no split tet is flat.
         let w = w.max(Vec3::splat(1e-4));
@@ -1194,19 +1194,12 @@ impl<'a> VolumePlan<'a> {
     }
 
     /// A face point within [`FACE_NODE_MIN_BARY`] of an edge `(u, v)` of the sub-triangle
-    /// `tri` holding it (barycentric `w`) on local face `k` (sorted corners `key`) of the
+    /// `tri` holding it (barycentric `w`) on the face with sorted corners `key` of the
     /// original `corners`: near a vertex of `tri` that is not a corner, that node; near an
     /// edge inside the face, a face node on it, with every tet holding the edge bisected
     /// there (both sides of the face), so the cut passes through it with no sliver.
     /// `None` (the fallback: no face node) near a corner or an edge on the face's boundary.
-    fn snap_face_point(
-        &mut self,
-        corners: [u32; 4],
-        k: usize,
-        key: [u32; 3],
-        tri: [u32; 3],
-        w: Vec3,
-    ) -> Option<u32> {
+    fn snap_face_point(&mut self, corners: [u32; 4], key: [u32; 3], tri: [u32; 3], w: Vec3) -> Option<u32> {
         const TOL: f32 = 1e-6;
         let i = (0..3).min_by(|&a, &b| w[a].total_cmp(&w[b]))?;
         let (j, l) = ((i + 1) % 3, (i + 2) % 3);
@@ -1228,7 +1221,6 @@ impl<'a> VolumePlan<'a> {
         let p = self.new_node(Source::Lerp { a: u, b: v, t });
         self.state.face_nodes.insert(key, p);
         self.state.face_of.insert(p, (key, fbs));
-        let _ = k;
         for r in self.tets_with_edge(u, v) {
             let n = self.nodes_of(r);
             let group = self.ensure_group(r);
