@@ -139,6 +139,12 @@ pub(crate) struct VolumePlan<'a> {
     last_key: VolumeKey,
     /// Cone re-meshes that fell back (loop not on the faces, or a sliver).
     pub(crate) cone_fallbacks: usize,
+    /// Partial cones opened by the blade boundary's face points (`remesh_with_ends`).
+    pub(crate) end_openings: usize,
+    /// Face points snapped onto a sub-triangle edge or node (`snap_face_point`).
+    pub(crate) snapped_face_points: usize,
+    /// Whether face points near a sub-triangle edge snap onto it (else: no face node).
+    pub(crate) snap_face_points: bool,
     /// Partial re-meshes by family, number of face points and outcome.
     pub(crate) partial_outcomes: BTreeMap<(PartialKind, u8, PartialOpening), usize>,
     /// Test hook: cone only partial tets with two face points (the rule before).
@@ -191,6 +197,9 @@ impl<'a> VolumePlan<'a> {
             snap_to_vertex: snap_to_vertex && snap > MIN_T,
             last_key: VolumeKey::Tet(0),
             cone_fallbacks: 0,
+            end_openings: 0,
+            snapped_face_points: 0,
+            snap_face_points: false,
             partial_outcomes: BTreeMap::new(),
             #[cfg(test)]
             two_face_points_only: false,
@@ -440,12 +449,30 @@ impl<'a> VolumePlan<'a> {
     /// with two of them, or any case of an original already holding face nodes or a
     /// cone centre, is re-meshed as a cone (see [`Self::cone_cut`]): the face points
     /// become nodes on their faces and the cut opens up to the blade.
+    #[cfg(test)]
     pub(crate) fn remesh_with_faces(
         &mut self,
         key: VolumeKey,
         case: TetCase,
         edges: &[(usize, f32)],
         faces: &[(usize, Vec3)],
+    ) -> bool {
+        self.remesh_with_ends(key, case, edges, faces, &[])
+    }
+
+    /// [`Self::remesh_with_faces`] with the points where the blade's boundary (its end
+    /// nodes' paths, or its position at t−1 when it started cutting) crossed faces that
+    /// hold no point in `faces` (`TetRecord::ends`). A partial case whose `faces` span
+    /// nothing inside the original (all its points on one face) is coned with them added:
+    /// the cut surface there is the swept quad clipped to the tet, bounded by the blade
+    /// end's path, so those points close the front inside.
+    pub(crate) fn remesh_with_ends(
+        &mut self,
+        key: VolumeKey,
+        case: TetCase,
+        edges: &[(usize, f32)],
+        faces: &[(usize, Vec3)],
+        ends: &[(usize, Vec3)],
     ) -> bool {
         let Some((key, corners)) = self.resolve(key) else {
             return false;
@@ -485,9 +512,37 @@ impl<'a> VolumePlan<'a> {
             _ => None,
         };
         if partial.is_some() || has_face_nodes || has_center {
-            let planned = self.cone_loop(corners, partial.is_none(), &edge_nodes, faces);
+            let mut planned = self.cone_loop(corners, partial.is_none(), &edge_nodes, faces);
+            let mut n_faces = faces.len();
+            let mut by_ends = false;
+            if partial.is_some()
+                && !ends.is_empty()
+                && planned.as_ref().err() == Some(&PartialOpening::NothingToOpen)
+            {
+                // All of them, else each alone (in face order): the first that spans a
+                // path wins; a fallback only when none opens.
+                let mut tries: Vec<Vec<(usize, Vec3)>> = vec![faces.iter().chain(ends).copied().collect()];
+                if ends.len() > 1 {
+                    tries.extend(ends.iter().map(|&e| faces.iter().copied().chain([e]).collect()));
+                }
+                for all in tries {
+                    let with_ends = self.cone_loop(corners, false, &edge_nodes, &all);
+                    if with_ends.as_ref().err() == Some(&PartialOpening::NothingToOpen) {
+                        continue;
+                    }
+                    let ok = with_ends.is_ok();
+                    if !by_ends || ok {
+                        planned = with_ends;
+                        n_faces = all.len();
+                        by_ends = true;
+                    }
+                    if ok {
+                        break;
+                    }
+                }
+            }
             #[cfg(test)]
-            let planned = if self.two_face_points_only && partial.is_some() && faces.len() != 2 {
+            let planned = if self.two_face_points_only && partial.is_some() && (n_faces != 2 || by_ends) {
                 Err(PartialOpening::NothingToOpen)
             } else {
                 planned
@@ -512,8 +567,11 @@ impl<'a> VolumePlan<'a> {
             if let Some(kind) = partial {
                 *self
                     .partial_outcomes
-                    .entry((kind, faces.len() as u8, outcome))
+                    .entry((kind, n_faces as u8, outcome))
                     .or_default() += 1;
+            }
+            if by_ends && outcome == PartialOpening::Opened {
+                self.end_openings += 1;
             }
             match outcome {
                 PartialOpening::Opened => return true,
@@ -749,6 +807,17 @@ impl<'a> VolumePlan<'a> {
         if !complete {
             for &(k, b) in faces {
                 current[k] = Some(b);
+            }
+            // A face whose two edges are cut holds the segment between them (its point is
+            // dropped below): it does not count.
+            for (k, f) in TET_FACES.iter().enumerate() {
+                let cut = [(0, 1), (1, 2), (2, 0)]
+                    .iter()
+                    .filter(|&&(i, j)| edge_nodes[edge_index(f[i], f[j])].is_some())
+                    .count();
+                if cut == 2 {
+                    current[k] = None;
+                }
             }
             if current.iter().flatten().count() > 2 {
                 return Err(PartialOpening::FellBack);
@@ -1078,9 +1147,13 @@ impl<'a> VolumePlan<'a> {
             }
         }
         let (tri, w) = found?;
-        // Too close to an edge of the sub-triangle: no face node (see FACE_NODE_MIN_BARY).
+        // Too close to an edge of the sub-triangle: snapped onto that edge, or no face node
+        // (see FACE_NODE_MIN_BARY).
         if w.min_element() < FACE_NODE_MIN_BARY {
-            return None;
+            if !self.snap_face_points {
+                return None;
+            }
+            return self.snap_face_point(corners, key, tri, w);
         }
         // Kept off the sub-triangle's edges, so no split tet is flat.
         let w = w.max(Vec3::splat(1e-4));
@@ -1117,6 +1190,47 @@ impl<'a> VolumePlan<'a> {
                 self.temporary_created += 1;
             }
         }
+        Some(p)
+    }
+
+    /// A face point within [`FACE_NODE_MIN_BARY`] of an edge `(u, v)` of the sub-triangle
+    /// `tri` holding it (barycentric `w`) on the face with sorted corners `key` of the
+    /// original `corners`: near a vertex of `tri` that is not a corner, that node; near an
+    /// edge inside the face, a face node on it, with every tet holding the edge bisected
+    /// there (both sides of the face), so the cut passes through it with no sliver.
+    /// `None` (the fallback: no face node) near a corner or an edge on the face's boundary.
+    fn snap_face_point(&mut self, corners: [u32; 4], key: [u32; 3], tri: [u32; 3], w: Vec3) -> Option<u32> {
+        const TOL: f32 = 1e-6;
+        let i = (0..3).min_by(|&a, &b| w[a].total_cmp(&w[b]))?;
+        let (j, l) = ((i + 1) % 3, (i + 2) % 3);
+        let (u, v) = (tri[j], tri[l]);
+        if w[j].min(w[l]) < FACE_NODE_MIN_BARY {
+            let m = if w[j] >= w[l] { u } else { v };
+            return (!corners.contains(&m)).then_some(m);
+        }
+        let (bu, bv) = (self.state.bary_in(&corners, u)?, self.state.bary_in(&corners, v)?);
+        if (0..4).filter(|&c| bu[c] > TOL || bv[c] > TOL).count() <= 2 {
+            return None;
+        }
+        let t = w[l] / (w[j] + w[l]);
+        let b = bu * (1.0 - t) + bv * t;
+        let mut fbs = Vec3::ZERO;
+        for (x, &c) in key.iter().enumerate() {
+            fbs[x] = b[corners.iter().position(|&q| q == c)?];
+        }
+        let p = self.new_node(Source::Lerp { a: u, b: v, t });
+        self.state.face_nodes.insert(key, p);
+        self.state.face_of.insert(p, (key, fbs));
+        for r in self.tets_with_edge(u, v) {
+            let n = self.nodes_of(r);
+            let group = self.ensure_group(r);
+            self.remove(r);
+            for x in [u, v] {
+                self.insert(n.map(|q| if q == x { p } else { q }), TEMP_FLAGS, Some(group));
+                self.temporary_created += 1;
+            }
+        }
+        self.snapped_face_points += 1;
         Some(p)
     }
 
