@@ -285,6 +285,38 @@ fn crossing_cuts_keep_every_invariant_and_give_four_pieces() {
     assert_eq!(volume_components(&obj), 4);
 }
 
+/// The input a random draw of `seeded_strokes_keep_every_invariant` found: a curved,
+/// tilted stroke through the grid face y = 0.25 whose blade ends inside and which leaves
+/// the block. A sliver whose four nodes all lie on the cut used to get four cut faces and
+/// float free at x = 0.58 (2 components); it stays attached to one side now.
+#[test]
+fn a_sliver_with_all_four_nodes_on_the_cut_stays_attached() {
+    let (y0, tilt, bend, depth) = (0.25f32, 0.06416344f32, 0.3756283f32, 0.5693795f32);
+    let mut obj = block(4);
+    let mut c = VolumeCutter::new(CutParameters {
+        snap_epsilon: 0.02,
+        ..Default::default()
+    });
+    let y = move |x: f32| y0 + tilt * (x - 0.5) + bend * (x - 0.5) * (x - 0.5);
+    let edge = move |x: f32| (Vec3::new(x, y(x), 1.3), Vec3::new(x, y(x), depth));
+    let surface = move |p: Vec3| p.y - y(p.x);
+    let tol = 0.02 + bend.abs() * 0.01 + 0.02 * 0.45;
+    let (v0, m0) = (obj.rest_measure(), obj.total_mass());
+    let xs = range(-0.1, 1.1, 30);
+    for (i, w) in xs.windows(2).enumerate() {
+        let hits = sweep_hits_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]));
+        let ends = sweep_end_pierces_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]), i == 0);
+        c.step_with_ends(&mut obj, &hits, &ends, Vec3::ZERO);
+        assert!(c.last_error().is_none(), "{:?}", c.last_error());
+        check_step(&obj, v0, m0, &surface, tol);
+        assert_eq!(volume_components(&obj), 1, "step {i}, x = {}", w[1]);
+    }
+    c.finish(&mut obj);
+    check_step(&obj, v0, m0, &surface, tol);
+    assert_eq!(volume_components(&obj), 1);
+    assert!(c.counters().primitives_cut > 0 && c.counters().nodes_duplicated > 0);
+}
+
 proptest! {
     // Seeded (the same cases every run, as the issue asks, so CI cannot turn red on a
     // draw): a random draw found one failing input (docs/cutting.md, known limits).

@@ -1234,8 +1234,51 @@ impl<'a> VolumePlan<'a> {
         Some(p)
     }
 
+    /// Keeps every tet round a candidate node joined to one side: a tet all four of whose
+    /// faces are cut faces would float free as a component of its own. That happens to a
+    /// sliver whose four nodes all lie on the cut (snapped crossings on a face of the
+    /// grid, the fourth node on the swept surface just off it): its own original marks
+    /// the faces whose nodes are all cut nodes and the neighbouring original marks the one
+    /// on their shared face (the seeded block stroke y0 = 0.25, tilt 0.064, bend 0.376,
+    /// depth 0.569 detached one such tet at x = 0.58). Its largest face shared with
+    /// another live tet stops being a cut face, so it stays with the tet across that face.
+    fn keep_slivers_attached(&mut self) {
+        let mut seen: BTreeSet<TetRef> = BTreeSet::new();
+        let candidates: Vec<u32> = self.candidates.iter().copied().collect();
+        for p in candidates {
+            for r in self.tets_with_node(p) {
+                if !seen.insert(r) {
+                    continue;
+                }
+                let n = self.nodes_of(r);
+                let faces = TET_FACES.map(|f| sorted3([n[f[0]], n[f[1]], n[f[2]]]));
+                if !faces.iter().all(|t| self.state.cut_faces.contains(t)) {
+                    continue;
+                }
+                let shared = |t: &[u32; 3]| {
+                    self.tets_with_node(t[0])
+                        .into_iter()
+                        .any(|o| o != r && t.iter().all(|v| self.nodes_of(o).contains(v)))
+                };
+                let area = |t: &[u32; 3]| {
+                    let [a, b, c] = t.map(|v| self.rest(v));
+                    crate::mesh::geometry::triangle_area_f64(a, b, c)
+                };
+                let best = faces
+                    .iter()
+                    .filter(|t| shared(t))
+                    .max_by(|a, b| area(a).total_cmp(&area(b)).then(b.cmp(a)))
+                    .copied();
+                if let Some(t) = best {
+                    self.state.cut_faces.remove(&t);
+                }
+            }
+        }
+    }
+
     /// Duplicates every candidate node whose star the cut faces separate.
     fn duplicate(&mut self) -> usize {
+        self.keep_slivers_attached();
         let mut duplicated = 0;
         let candidates: Vec<u32> = self.candidates.iter().copied().collect();
         for p in candidates {
