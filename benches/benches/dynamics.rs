@@ -13,8 +13,8 @@ use incise_benches::naive::NaiveSystem;
 use incise_benches::semi_implicit_step_bytes;
 use incise_benches::triad::Triad;
 use incise_core::dynamics::{
-    DynamicsWorkspace, ForceAccumulation, ForceModel, Integrator, IntegratorParameters, SpringWindow,
-    StepInput, accumulate_forces, signed_incidence, step_object,
+    DynamicsWorkspace, ForceAccumulation, ForceModel, ForceScratch, Integrator, IntegratorParameters,
+    SpringWindow, StepInput, accumulate_forces, signed_incidence, step_object,
 };
 use incise_core::mesh::{DeformableObject, VolumeBuilder};
 use incise_core::scene::procedural::tet_block;
@@ -135,7 +135,7 @@ fn dynamics(c: &mut Criterion) {
                 }
                 let (x, v) = (obj.nodes().positions(), obj.nodes().velocities());
                 let mut out = vec![Vec3::ZERO; nodes];
-                let mut scratch = Vec::new();
+                let mut scratch = ForceScratch::new();
                 let id = BenchmarkId::new(name, format!("{threads}t"));
                 g.bench_function(id, |b| {
                     b.iter_custom(|iters| {
@@ -225,7 +225,7 @@ fn count_mode(spec: &str) {
     let mut ws = DynamicsWorkspace::new();
     let mut naive = NaiveSystem::from_object(&base, GRAVITY);
     let mut out = vec![Vec3::ZERO; base.nodes().len()];
-    let mut scratch = Vec::new();
+    let mut scratch = ForceScratch::new();
     let model = ForceModel::new(
         base.springs(),
         base.topology().node_springs(),

@@ -6,7 +6,7 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::dynamics::forces::{ForceModel, NODE_CHUNK, accumulate_forces};
+use crate::dynamics::forces::{ForceModel, ForceScratch, NODE_CHUNK, accumulate_forces, semi_implicit_fused};
 use crate::dynamics::integrator::ForceAccumulation;
 use crate::dynamics::workspace::DynamicsWorkspace;
 
@@ -75,17 +75,23 @@ pub fn explicit_euler(
 
 /// One semi-implicit (symplectic) Euler step: `v += dt w f(x, v); x += dt v`.
 ///
-/// This is the hot path the benches measure: one force pass (which also checks the
-/// candidate state) and one streaming update pass.
+/// This is the hot path the benches measure. With linear springs, the spring-scratch
+/// method and a signed incidence, the update is fused into the force gather
+/// (`semi_implicit_fused`: each node's state is read and written once); otherwise one
+/// force pass (which also checks the candidate state) and one streaming update pass.
+/// Both give the same bits.
 pub fn semi_implicit_euler(
     model: &ForceModel<'_>,
     method: ForceAccumulation,
     s: State<'_>,
     dt: f32,
-    spring_scratch: &mut Vec<glam::Vec3A>,
+    spring_scratch: &mut ForceScratch,
     pool: &rayon::ThreadPool,
 ) -> Result<(), (usize, &'static str)> {
     let w = s.w;
+    if let Some(r) = semi_implicit_fused(model, method, s.x, s.v, s.f, w, dt, spring_scratch, pool) {
+        return r.map_err(|i| (i, "velocity"));
+    }
     let bad = accumulate_forces(
         model,
         method,
@@ -127,7 +133,7 @@ fn stage(
     x: &[Vec3],
     v: &[Vec3],
     f: &mut [Vec3],
-    scratch: &mut Vec<glam::Vec3A>,
+    scratch: &mut ForceScratch,
     pool: &rayon::ThreadPool,
 ) -> Result<(), Rejection> {
     match accumulate_forces(model, method, x, v, f, scratch, pool, |_, f, _, _| f.is_finite()) {

@@ -10,9 +10,10 @@
 //! ([`signed_incidence`], cached per topology epoch by [`crate::dynamics::step_object`])
 //! the gather streams one column instead of re-reading each spring's endpoints.
 
-use glam::{Vec3, Vec3A};
+use glam::{Mat4, Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
+use crate::dynamics::explicit::mobile;
 use crate::dynamics::integrator::ForceAccumulation;
 use crate::mesh::springs::{SpringLaw, SpringSet};
 use crate::mesh::topology::Csr;
@@ -21,6 +22,24 @@ use crate::mesh::topology::Csr;
 pub(crate) const NODE_CHUNK: usize = 2048;
 /// Springs per parallel task of the spring pass.
 pub(crate) const SPRING_CHUNK: usize = 4096;
+
+/// Scratch memory of the force pass, reused across calls (grown, never shrunk).
+#[derive(Clone, Debug, Default)]
+pub struct ForceScratch {
+    /// Per-spring forces on each spring's first endpoint (or the windowed pass's rings).
+    springs: Vec<Vec3A>,
+    /// The state packed for the linear spring kernel: per node `[x, 0]` and `[v, 0]` as
+    /// two 16-byte lanes (one 32-byte load pair per endpoint instead of four unaligned
+    /// 12-byte ones). The fused semi-implicit step also restores a rejected step from it.
+    state: Vec<[Vec4; 2]>,
+}
+
+impl ForceScratch {
+    /// Empty scratch (grows on first use).
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
 
 /// A read-only view of everything the force pass needs besides the state.
 #[derive(Clone, Copy, Debug)]
@@ -204,15 +223,15 @@ impl<'a> ForceModel<'a> {
 /// Computes the total force (springs, damping along springs, gravity, drag) on every
 /// node of state `(x, v)` into `out`, in parallel on `pool`, and returns the first node
 /// for which `accept(node, force, x, v)` is false (used to reject a step before any
-/// state is written). `scratch` holds per-spring forces for
-/// [`ForceAccumulation::SpringScratch`] (resized only when the spring count grows).
+/// state is written). `scratch` holds per-spring forces and the packed state for
+/// [`ForceAccumulation::SpringScratch`] (resized only when the object grows).
 pub fn accumulate_forces<C>(
     model: &ForceModel<'_>,
     method: ForceAccumulation,
     x: &[Vec3],
     v: &[Vec3],
     out: &mut [Vec3],
-    scratch: &mut Vec<Vec3A>,
+    scratch: &mut ForceScratch,
     pool: &rayon::ThreadPool,
     accept: C,
 ) -> Option<usize>
@@ -231,15 +250,17 @@ where
             }
         }
         ForceAccumulation::SpringScratch => {
+            let ForceScratch { springs, state } = scratch;
+            let state = pack_state(model, x, v, state);
             if let (Some(signed), Some(window)) = (model.signed, model.window) {
-                return windowed_pass(model, window, signed, x, v, out, scratch, &accept);
+                return windowed_pass(model, window, signed, x, v, state, out, springs, &accept);
             }
             let m = model.endpoints.len();
-            if scratch.len() < m {
-                scratch.resize(m, Vec3A::ZERO);
+            if springs.len() < m {
+                springs.resize(m, Vec3A::ZERO);
             }
-            let sf = &mut scratch[..m];
-            spring_pass(model, x, v, sf);
+            let sf = &mut springs[..m];
+            spring_pass(model, x, v, state, sf);
             let sf = &*sf;
             match model.signed {
                 Some(signed) => gather_pass(model, x, v, out, &accept, |i| {
@@ -264,6 +285,89 @@ where
             }
         }
     })
+}
+
+/// One semi-implicit Euler step (`v += dt w f(x, v); x += dt v`) with the update fused
+/// into the force gather: each node's new state is written right after its force sum,
+/// so node data is read and written once per step. The spring pass has read every
+/// position before the gather starts and the gather reads only its own node, so the
+/// update is done in place; a rejected step (some node's candidate state not finite)
+/// is undone from the packed copy of the state the spring kernel reads, so on `Err` the
+/// state is exactly what it was (the force column holds the forces at the old state).
+/// The same bits as [`accumulate_forces`] followed by the update pass, for any number
+/// of threads. Returns `None` (nothing done) where this path does not apply: another
+/// accumulation method, springs that are not all linear, no signed incidence, a
+/// windowed model, or columns of the wrong length; the caller takes the two passes.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn semi_implicit_fused(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    x: &mut [Vec3],
+    v: &mut [Vec3],
+    f: &mut [Vec3],
+    w: &[f32],
+    dt: f32,
+    scratch: &mut ForceScratch,
+    pool: &rayon::ThreadPool,
+) -> Option<Result<(), usize>> {
+    let n = model.node_count();
+    if method != ForceAccumulation::SpringScratch
+        || !model.linear
+        || model.window.is_some()
+        || [x.len(), v.len(), f.len(), w.len()] != [n; 4]
+    {
+        return None;
+    }
+    let signed = model.signed?;
+    let offsets = model.offsets;
+    Some(pool.install(|| {
+        let ForceScratch { springs, state } = scratch;
+        let state = pack_state(model, x, v, state);
+        let m = model.endpoints.len();
+        if springs.len() < m {
+            springs.resize(m, Vec3A::ZERO);
+        }
+        spring_pass(model, x, v, state, &mut springs[..m]);
+        let sf = &springs[..m];
+        let bad = f
+            .par_chunks_mut(NODE_CHUNK)
+            .zip(x.par_chunks_mut(NODE_CHUNK).zip(v.par_chunks_mut(NODE_CHUNK)))
+            .enumerate()
+            .filter_map(|(c, (fc, (xc, vc)))| {
+                let base = c * NODE_CHUNK;
+                let wc = &w[base..base + fc.len()];
+                let mut bad: Option<usize> = None;
+                for (k, (((fo, xo), vo), &wi)) in fc.iter_mut().zip(xc).zip(vc).zip(wc).enumerate() {
+                    let i = base + k;
+                    let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
+                    let mut fa = Vec3A::from(model.external(i, *vo));
+                    for &e in row {
+                        // ×(±1) is exact: the same bits as a branch, without one.
+                        fa += sf[(e >> 1) as usize] * SIGN[(e & 1) as usize];
+                    }
+                    let fi = Vec3::from(fa);
+                    *fo = fi;
+                    let vn = *vo + fi * (dt * wi);
+                    let xn = *xo + vn * (dt * mobile(wi));
+                    if vn.is_finite() && xn.is_finite() {
+                        (*vo, *xo) = (vn, xn);
+                    } else if bad.is_none() {
+                        bad = Some(i);
+                    }
+                }
+                bad
+            })
+            .min();
+        match bad {
+            None => Ok(()),
+            Some(i) => {
+                for ((xo, vo), p) in x.iter_mut().zip(v.iter_mut()).zip(state) {
+                    (*xo, *vo) = (p[0].truncate(), p[1].truncate());
+                }
+                Err(i)
+            }
+        }
+    }))
 }
 
 /// Nodes per tile of the windowed force pass.
@@ -332,7 +436,15 @@ impl SpringWindow {
 
 /// Computes springs `s0..s1` (global ids) into `ring` at `s & (len − 1)`, as
 /// [`spring_pass`] would (same kernels, so the same bits).
-fn ring_springs(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], ring: &mut [Vec3A], s0: usize, s1: usize) {
+fn ring_springs(
+    model: &ForceModel<'_>,
+    x: &[Vec3],
+    v: &[Vec3],
+    state: &[[Vec4; 2]],
+    ring: &mut [Vec3A],
+    s0: usize,
+    s1: usize,
+) {
     let mask = ring.len() - 1;
     let mut s = s0;
     while s < s1 {
@@ -346,8 +458,7 @@ fn ring_springs(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], ring: &mut [Vec3
                 rest: &model.rest[r.clone()],
                 stiffness: &model.stiffness[r.clone()],
                 damping: &model.damping[r],
-                x,
-                v,
+                state,
                 out,
             };
             if model.simd {
@@ -379,6 +490,7 @@ fn windowed_pass<C>(
     signed: &[u32],
     x: &[Vec3],
     v: &[Vec3],
+    state: &[[Vec4; 2]],
     out: &mut [Vec3],
     scratch: &mut Vec<Vec3A>,
     accept: &C,
@@ -408,11 +520,11 @@ where
             let a = c * task;
             let b = a + chunk.len();
             let warm = prefix[a.saturating_sub(window.width)] as usize;
-            ring_springs(model, x, v, ring, warm, prefix[a] as usize);
+            ring_springs(model, x, v, state, ring, warm, prefix[a] as usize);
             let mut bad: Option<usize> = None;
             for t in (a..b).step_by(TILE) {
                 let te = (t + TILE).min(b);
-                ring_springs(model, x, v, ring, prefix[t] as usize, prefix[te] as usize);
+                ring_springs(model, x, v, state, ring, prefix[t] as usize, prefix[te] as usize);
                 for i in t..te {
                     let row = &signed[model.offsets[i] as usize..model.offsets[i + 1] as usize];
                     let mut f = Vec3A::from(model.external(i, v[i]));
@@ -460,13 +572,41 @@ pub fn signed_incidence(node_springs: &Csr, endpoints: &[[u32; 2]], out: &mut Ve
 /// The sign of a spring's scratch force on its first and second endpoint.
 const SIGN: [f32; 2] = [1.0, -1.0];
 
-/// Springs per SIMD block of the linear kernel.
-const LANES: usize = 64;
+/// Springs per block of the linear kernel: one 4×4 transpose of the end-to-end
+/// differences turns four springs into four SIMD lanes.
+const LANES: usize = 4;
+
+/// Packs `(x, v)` into `state` for the linear spring kernel (in parallel; call inside
+/// the pool) when the springs are all linear, and returns the packed state (empty
+/// otherwise: the law-dispatch path reads `x` and `v`).
+fn pack_state<'s>(
+    model: &ForceModel<'_>,
+    x: &[Vec3],
+    v: &[Vec3],
+    state: &'s mut Vec<[Vec4; 2]>,
+) -> &'s [[Vec4; 2]] {
+    if !model.linear {
+        return &[];
+    }
+    let n = x.len().min(v.len());
+    if state.len() != n {
+        state.resize(n, [Vec4::ZERO; 2]);
+    }
+    state
+        .par_chunks_mut(NODE_CHUNK)
+        .zip(x[..n].par_chunks(NODE_CHUNK).zip(v[..n].par_chunks(NODE_CHUNK)))
+        .for_each(|(s, (xc, vc))| {
+            for ((s, xi), vi) in s.iter_mut().zip(xc).zip(vc) {
+                *s = [xi.extend(0.0), vi.extend(0.0)];
+            }
+        });
+    state
+}
 
 /// Per-spring forces (on each spring's first endpoint) into `sf`, in parallel over
 /// spring chunks: a specialised loop for all-linear springs (runtime-dispatched to the
 /// widest SIMD level `pulp` detects, unless switched off), the law dispatch otherwise.
-fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], sf: &mut [Vec3A]) {
+fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], state: &[[Vec4; 2]], sf: &mut [Vec3A]) {
     let arch = pulp::Arch::new();
     let simd = model.simd;
     sf.par_chunks_mut(SPRING_CHUNK)
@@ -480,8 +620,7 @@ fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], sf: &mut [Vec3A])
                     rest: &model.rest[r.clone()],
                     stiffness: &model.stiffness[r.clone()],
                     damping: &model.damping[r],
-                    x,
-                    v,
+                    state,
                     out: chunk,
                 };
                 if simd { arch.dispatch(k) } else { k.run() }
@@ -496,14 +635,13 @@ fn spring_pass(model: &ForceModel<'_>, x: &[Vec3], v: &[Vec3], sf: &mut [Vec3A])
         });
 }
 
-/// One chunk of linear springs: the columns of the chunk and the state.
+/// One chunk of linear springs: the columns of the chunk and the packed state.
 struct LinearSprings<'a, 'b> {
     ends: &'a [[u32; 2]],
     rest: &'a [f32],
     stiffness: &'a [f32],
     damping: &'a [f32],
-    x: &'a [Vec3],
-    v: &'a [Vec3],
+    state: &'a [[Vec4; 2]],
     out: &'b mut [Vec3A],
 }
 
@@ -516,18 +654,20 @@ impl pulp::WithSimd for LinearSprings<'_, '_> {
 }
 
 impl LinearSprings<'_, '_> {
-    /// Blocks of [`LANES`] springs: gather both ends' differences into lane arrays, then
-    /// the arithmetic lane-wise (vectorised), then store. The same operations in the
-    /// same order as [`ForceModel::spring_on`] for a linear law.
+    /// Blocks of [`LANES`] springs: one 16-byte load per endpoint position and
+    /// velocity from the packed state, a 4×4 transpose of the differences into
+    /// x/y/z lanes, the arithmetic four springs at a time, a transpose back and one
+    /// 16-byte store per spring. The same operations in the same order as
+    /// [`ForceModel::spring_on`] for a linear law (no FMA: the same bits).
     #[inline(always)]
     fn run(self) {
         let m = self.out.len();
-        let n = self.x.len().min(self.v.len());
+        let n = self.state.len();
         if m == 0 || n == 0 {
             return;
         }
         let hi = n - 1;
-        let (x, v) = (&self.x[..n], &self.v[..n]);
+        let st = self.state;
         let full = m - m % LANES;
         let (ends, rest, k, c) = (
             &self.ends[..m],
@@ -535,44 +675,46 @@ impl LinearSprings<'_, '_> {
             &self.stiffness[..m],
             &self.damping[..m],
         );
-        for (bi, o) in self.out[..full].chunks_exact_mut(LANES).enumerate() {
-            let b0 = bi * LANES;
-            let e: &[[u32; 2]; LANES] = ends[b0..b0 + LANES].try_into().unwrap();
-            let r: &[f32; LANES] = rest[b0..b0 + LANES].try_into().unwrap();
-            let kk: &[f32; LANES] = k[b0..b0 + LANES].try_into().unwrap();
-            let cc: &[f32; LANES] = c[b0..b0 + LANES].try_into().unwrap();
-            let (mut dx, mut dy, mut dz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
-            let (mut ux, mut uy, mut uz) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
-            for l in 0..LANES {
-                // Clamping keeps the index provably in bounds (no panic path in the
-                // loop); a well-formed object never needs it.
-                let a = (e[l][0] as usize).min(hi);
-                let b = (e[l][1] as usize).min(hi);
-                let d = x[b] - x[a];
-                let dv = v[b] - v[a];
-                (dx[l], dy[l], dz[l]) = (d.x, d.y, d.z);
-                (ux[l], uy[l], uz[l]) = (dv.x, dv.y, dv.z);
-            }
-            // Lane-wise arithmetic over plain arrays: the loop vectoriser's case.
-            for l in 0..LANES {
-                let l2 = dx[l] * dx[l] + dy[l] * dy[l] + dz[l] * dz[l];
-                let len = l2.sqrt();
-                let inv_l = if l2 > 0.0 { 1.0 / len } else { 0.0 };
-                let (nx, ny, nz) = (dx[l] * inv_l, dy[l] * inv_l, dz[l] * inv_l);
-                let t = kk[l] * (len - r[l]);
-                let s = t + cc[l] * (ux[l] * nx + uy[l] * ny + uz[l] * nz);
-                (dx[l], dy[l], dz[l]) = (nx * s, ny * s, nz * s);
-            }
-            for l in 0..LANES {
-                o[l] = Vec3A::new(dx[l], dy[l], dz[l]);
-            }
+        let blocks = ends[..full]
+            .chunks_exact(LANES)
+            .zip(rest[..full].chunks_exact(LANES))
+            .zip(k[..full].chunks_exact(LANES).zip(c[..full].chunks_exact(LANES)));
+        for (o, ((e, r), (kk, cc))) in self.out[..full].chunks_exact_mut(LANES).zip(blocks) {
+            // Clamping keeps the index provably in bounds (no panic path in the loop);
+            // a well-formed object never needs it.
+            let end = |l: usize| {
+                let pa = &st[(e[l][0] as usize).min(hi)];
+                let pb = &st[(e[l][1] as usize).min(hi)];
+                (pb[0] - pa[0], pb[1] - pa[1])
+            };
+            let ((d0, u0), (d1, u1), (d2, u2), (d3, u3)) = (end(0), end(1), end(2), end(3));
+            let d = Mat4::from_cols(d0, d1, d2, d3).transpose();
+            let u = Mat4::from_cols(u0, u1, u2, u3).transpose();
+            let (dx, dy, dz) = (d.x_axis, d.y_axis, d.z_axis);
+            let l2 = dx * dx + dy * dy + dz * dz;
+            let len = l2.sqrt();
+            // Zero-length spring: no direction, no force (and no NaN).
+            let inv_l = Vec4::select(l2.cmpgt(Vec4::ZERO), Vec4::ONE / len, Vec4::ZERO);
+            let (nx, ny, nz) = (dx * inv_l, dy * inv_l, dz * inv_l);
+            let t = Vec4::from_slice(kk) * (len - Vec4::from_slice(r));
+            let s = t + Vec4::from_slice(cc) * (u.x_axis * nx + u.y_axis * ny + u.z_axis * nz);
+            let f = Mat4::from_cols(nx * s, ny * s, nz * s, Vec4::ZERO).transpose();
+            o[0] = Vec3A::from_vec4(f.x_axis);
+            o[1] = Vec3A::from_vec4(f.y_axis);
+            o[2] = Vec3A::from_vec4(f.z_axis);
+            o[3] = Vec3A::from_vec4(f.w_axis);
         }
         for s in full..m {
-            let a = (ends[s][0] as usize).min(hi);
-            let b = (ends[s][1] as usize).min(hi);
-            let dx = x[b] - x[a];
-            let dv = v[b] - v[a];
-            let (fx, fy, fz) = linear_force(dx.to_array(), dv.to_array(), rest[s], k[s], c[s]);
+            let pa = &st[(ends[s][0] as usize).min(hi)];
+            let pb = &st[(ends[s][1] as usize).min(hi)];
+            let (d, dv) = (pb[0] - pa[0], pb[1] - pa[1]);
+            let (fx, fy, fz) = linear_force(
+                d.truncate().to_array(),
+                dv.truncate().to_array(),
+                rest[s],
+                k[s],
+                c[s],
+            );
             self.out[s] = Vec3A::new(fx, fy, fz);
         }
     }

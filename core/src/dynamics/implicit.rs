@@ -176,7 +176,7 @@ pub fn solve_cg(
     s: State<'_>,
     p: &IntegratorParameters,
     iw: &mut ImplicitWorkspace,
-    scratch: &mut Vec<glam::Vec3A>,
+    scratch: &mut crate::dynamics::forces::ForceScratch,
     pool: &rayon::ThreadPool,
 ) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
     let dt = p.dt;
@@ -393,7 +393,7 @@ pub fn solve_cholesky(
     p: &IntegratorParameters,
     epoch: u64,
     iw: &mut ImplicitWorkspace,
-    scratch: &mut Vec<glam::Vec3A>,
+    scratch: &mut crate::dynamics::forces::ForceScratch,
     pool: &rayon::ThreadPool,
 ) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
     let dt = p.dt;

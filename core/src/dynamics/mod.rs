@@ -25,7 +25,7 @@ pub mod workspace;
 pub use error::DynamicsError;
 pub use explicit::State;
 pub use forces::{
-    ForceModel, SpringWindow, accumulate_forces, signed_incidence, spring_energy, total_energy,
+    ForceModel, ForceScratch, SpringWindow, accumulate_forces, signed_incidence, spring_energy, total_energy,
 };
 pub use implicit::{ImplicitWorkspace, SolveReport};
 pub use integrator::{ForceAccumulation, Integrator, IntegratorParameters, IntegratorParseError};

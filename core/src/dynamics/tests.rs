@@ -104,7 +104,7 @@ fn node_gather_and_spring_scratch_agree() {
     let p = pool(2);
     let mut fa = vec![Vec3::ZERO; n];
     let mut fb = vec![Vec3::ZERO; n];
-    let mut scratch = Vec::new();
+    let mut scratch = ForceScratch::new();
     let x = obj.nodes().positions();
     accumulate_forces(
         &model,
@@ -161,7 +161,7 @@ fn spring_forces_conserve_momentum() {
         obj.nodes().positions(),
         &v,
         &mut f,
-        &mut Vec::new(),
+        &mut ForceScratch::new(),
         &pool(1),
         |_, _, _, _| true,
     );
@@ -483,7 +483,7 @@ fn quasi_static_methods_reach_the_static_equilibrium() {
             o.nodes().positions(),
             &vec![Vec3::ZERO; n],
             &mut f,
-            &mut Vec::new(),
+            &mut ForceScratch::new(),
             &pool(1),
             |_, _, _, _| true,
         );
@@ -670,7 +670,7 @@ fn spring_scratch_variants_give_the_same_bits_and_match_a_brute_force_sum() {
                 x,
                 &v,
                 &mut f,
-                &mut Vec::new(),
+                &mut ForceScratch::new(),
                 &p,
                 |_, _, _, _| true,
             );
@@ -771,7 +771,7 @@ fn the_spring_window_needs_springs_sorted_by_lower_endpoint() {
         x,
         v,
         &mut fa,
-        &mut Vec::new(),
+        &mut ForceScratch::new(),
         &p,
         none,
     );
@@ -782,9 +782,120 @@ fn the_spring_window_needs_springs_sorted_by_lower_endpoint() {
         x,
         v,
         &mut fb,
-        &mut Vec::new(),
+        &mut ForceScratch::new(),
         &p,
         none,
     );
     assert_eq!(fa, fb);
+}
+
+/// Bits of a column of vectors.
+fn column_bits(c: &[Vec3]) -> Vec<[u32; 3]> {
+    c.iter().map(|p| p.to_array().map(f32::to_bits)).collect()
+}
+
+/// One semi-implicit step of `(x, v)` of `obj` through `explicit::semi_implicit_euler`,
+/// with or without the signed incidence (with it, the update is fused into the gather).
+fn semi_implicit_once(
+    obj: &DeformableObject,
+    x: &mut [Vec3],
+    v: &mut [Vec3],
+    signed: Option<&[u32]>,
+    threads: usize,
+) -> Result<Vec<Vec3>, (usize, &'static str)> {
+    let n = obj.nodes().len();
+    let mut model = ForceModel::new(
+        obj.springs(),
+        obj.topology().node_springs(),
+        obj.nodes().masses(),
+        Vec3::new(0.0, 0.0, -9.81),
+        0.1,
+    );
+    if let Some(s) = signed {
+        model = model.with_signed_incidence(s);
+    }
+    let mut f = vec![Vec3::ZERO; n];
+    let state = State {
+        x,
+        v,
+        f: &mut f,
+        w: obj.nodes().inv_masses(),
+    };
+    explicit::semi_implicit_euler(
+        &model,
+        ForceAccumulation::SpringScratch,
+        state,
+        1e-3,
+        &mut ForceScratch::new(),
+        &pool(threads),
+    )?;
+    Ok(f)
+}
+
+#[test]
+fn fused_semi_implicit_step_gives_the_bits_of_the_two_pass_step_for_any_thread_count() {
+    // 13³ cubes: 2744 nodes, two node chunks, with fixed (inverse mass 0) nodes.
+    let (mut obj, v0) = perturbed(13);
+    obj.fix_nodes_where(|p| p.z < 1e-6);
+    let mut signed = Vec::new();
+    assert!(signed_incidence(
+        obj.topology().node_springs(),
+        obj.springs().endpoints(),
+        &mut signed
+    ));
+    let x0 = obj.nodes().positions().to_vec();
+    let mut runs = Vec::new();
+    for threads in [1, 2, 3] {
+        for fused in [false, true] {
+            let (mut x, mut v) = (x0.clone(), v0.clone());
+            let mut f = Vec::new();
+            // Three steps, so the second and third start from a state the first moved.
+            for _ in 0..3 {
+                f = semi_implicit_once(&obj, &mut x, &mut v, fused.then_some(&signed[..]), threads).unwrap();
+            }
+            runs.push((column_bits(&x), column_bits(&v), column_bits(&f)));
+        }
+    }
+    assert!(runs.windows(2).all(|w| w[0] == w[1]));
+    // The step moved the free nodes and left the fixed ones where they were.
+    let w = obj.nodes().inv_masses();
+    let (x1, _, _) = &runs[0];
+    for i in 0..x0.len() {
+        let moved = column_bits(&x0[i..i + 1])[0] != x1[i];
+        assert_eq!(moved, w[i] > 0.0, "node {i}");
+    }
+}
+
+#[test]
+fn fused_semi_implicit_step_rejects_a_non_finite_node_and_leaves_the_state_untouched() {
+    let (obj, v0) = perturbed(13);
+    let mut signed = Vec::new();
+    assert!(signed_incidence(
+        obj.topology().node_springs(),
+        obj.springs().endpoints(),
+        &mut signed
+    ));
+    let mut x = obj.nodes().positions().to_vec();
+    let mut v = v0.clone();
+    // A NaN velocity: its node and, through the damping, every neighbour go non-finite;
+    // the first of them (lowest index) is named, whichever thread found it.
+    let bad = 2000;
+    v[bad] = Vec3::new(f32::NAN, 0.0, 0.0);
+    let first = obj
+        .springs()
+        .endpoints()
+        .iter()
+        .filter(|e| e.contains(&(bad as u32)))
+        .flatten()
+        .map(|&i| i as usize)
+        .min()
+        .unwrap();
+    assert!(first < bad);
+    let (xb, vb) = (column_bits(&x), column_bits(&v));
+    for threads in [1, 2, 3] {
+        let e = semi_implicit_once(&obj, &mut x, &mut v, Some(&signed), threads).unwrap_err();
+        assert_eq!(e.0, first);
+        assert_eq!(column_bits(&x), xb);
+        assert_eq!(column_bits(&v), vb);
+    }
 }

@@ -16,7 +16,7 @@ pub struct DynamicsWorkspace {
     pub(crate) dx: Vec<Vec3>,
     pub(crate) dv: Vec<Vec3>,
     pub(crate) f: Vec<Vec3>,
-    pub(crate) spring_forces: Vec<glam::Vec3A>,
+    pub(crate) spring_forces: crate::dynamics::forces::ForceScratch,
     pub(crate) diag: Vec<f32>,
     pub(crate) queue: Vec<u32>,
     pub(crate) mark: Vec<u32>,

@@ -32,6 +32,12 @@ pub enum SpringLaw {
 }
 
 impl SpringLaw {
+    /// Whether this is [`SpringLaw::Linear`].
+    #[inline]
+    pub fn is_linear(self) -> bool {
+        matches!(self, SpringLaw::Linear)
+    }
+
     /// Tension for extension `d` of a spring with stiffness `k` and rest length `l0`.
     #[inline]
     pub fn tension(self, k: f32, l0: f32, d: f32) -> f32 {
@@ -110,6 +116,9 @@ pub struct SpringSet {
     stiffness: Vec<f32>,
     damping: Vec<f32>,
     law: Vec<SpringLaw>,
+    /// Springs whose law is not [`SpringLaw::Linear`] (kept by every mutation, so
+    /// [`SpringSet::all_linear`] is O(1) and not a scan of the law column per step).
+    nonlinear: usize,
 }
 
 impl SpringSet {
@@ -136,6 +145,7 @@ impl SpringSet {
         self.stiffness.push(material.stiffness);
         self.damping.push(material.damping);
         self.law.push(material.law);
+        self.nonlinear += usize::from(!material.law.is_linear());
         id
     }
 
@@ -143,6 +153,7 @@ impl SpringSet {
     /// spring change: callers rebuild the node→spring incidence).
     pub fn swap_remove(&mut self, id: SpringId) {
         let i = id.index();
+        self.nonlinear -= usize::from(!self.law[i].is_linear());
         self.endpoints.swap_remove(i);
         self.rest_length.swap_remove(i);
         self.stiffness.swap_remove(i);
@@ -168,10 +179,14 @@ impl SpringSet {
             }
         }
         self.truncate(w);
+        // Dropped laws were overwritten in place: count the kept ones afresh.
+        self.nonlinear = self.law.iter().filter(|l| !l.is_linear()).count();
     }
 
     /// Removes the springs at index `len` and above.
     pub fn truncate(&mut self, len: usize) {
+        let cut = self.law.get(len..).unwrap_or(&[]);
+        self.nonlinear -= cut.iter().filter(|l| !l.is_linear()).count();
         self.endpoints.truncate(len);
         self.rest_length.truncate(len);
         self.stiffness.truncate(len);
@@ -224,14 +239,18 @@ impl SpringSet {
     pub fn laws(&self) -> &[SpringLaw] {
         &self.law
     }
-    /// Laws, mutable.
-    #[inline]
-    pub fn laws_mut(&mut self) -> &mut [SpringLaw] {
-        &mut self.law
+    /// Sets the law of spring `id` (ignored when `id` is out of range).
+    pub fn set_law(&mut self, id: SpringId, law: SpringLaw) {
+        if let Some(l) = self.law.get_mut(id.index()) {
+            self.nonlinear = self.nonlinear - usize::from(!l.is_linear()) + usize::from(!law.is_linear());
+            *l = law;
+        }
     }
-    /// Whether every spring uses the linear law (lets kernels take a fast path).
+    /// Whether every spring uses the linear law (lets kernels take a fast path). O(1):
+    /// the count of non-linear springs is kept by every mutation.
+    #[inline]
     pub fn all_linear(&self) -> bool {
-        self.law.iter().all(|l| matches!(l, SpringLaw::Linear))
+        self.nonlinear == 0
     }
 
     /// Approximate heap bytes held by the columns.

@@ -341,3 +341,41 @@ fn patched_surface_topology_equals_a_rebuild() {
         assert_eq!(obj.topology(), &fresh, "round {round}");
     }
 }
+
+#[test]
+fn all_linear_follows_every_mutation_of_the_law_column() {
+    let mut s = SpringSet::new();
+    let lin = SpringMaterial::default();
+    let stiff = SpringMaterial {
+        law: SpringLaw::Nonlinear { c: 2.0 },
+        ..Default::default()
+    };
+    assert!(s.all_linear());
+    for k in 0..6u32 {
+        let m = if k == 2 || k == 4 { &stiff } else { &lin };
+        s.push(crate::ids::NodeId(k), crate::ids::NodeId(k + 1), 1.0, m);
+    }
+    assert!(!s.all_linear());
+    s.set_law(crate::ids::SpringId::new(2), SpringLaw::Linear);
+    assert!(!s.all_linear());
+    // Drops spring 4 (non-linear) and keeps the rest.
+    s.retain(|id| id.index() != 4);
+    assert!(s.all_linear());
+    s.set_law(
+        crate::ids::SpringId::new(0),
+        SpringLaw::PiecewiseLinear {
+            knee: 0.1,
+            ratio: 3.0,
+        },
+    );
+    assert!(!s.all_linear());
+    s.swap_remove(crate::ids::SpringId::new(0));
+    assert!(s.all_linear());
+    s.set_law(crate::ids::SpringId::new(3), SpringLaw::Nonlinear { c: 1.0 });
+    assert!(!s.all_linear());
+    // Out of range: ignored.
+    s.set_law(crate::ids::SpringId::new(9), SpringLaw::Nonlinear { c: 1.0 });
+    s.truncate(3);
+    assert!(s.all_linear());
+    assert!(s.laws().iter().all(|l| l.is_linear()));
+}
