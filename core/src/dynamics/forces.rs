@@ -265,22 +265,16 @@ where
             match model.signed {
                 Some(signed) => gather_pass(model, x, v, out, &accept, |i| {
                     let row = &signed[model.offsets[i] as usize..model.offsets[i + 1] as usize];
-                    // 16-byte lanes: one load, one multiply, one add per incidence.
-                    let mut f = Vec3A::from(model.external(i, v[i]));
-                    for &e in row {
-                        // ×(±1) is exact: the same bits as a branch, without one.
-                        f += sf[(e >> 1) as usize] * SIGN[(e & 1) as usize];
-                    }
-                    Vec3::from(f)
+                    let ext = Vec3A::from(model.external(i, v[i]));
+                    Vec3::from(row_sum(ext, row, |e| signed_term(sf, e)))
                 }),
                 None => gather_pass(model, x, v, out, &accept, |i| {
-                    let mut f = Vec3A::from(model.external(i, v[i]));
+                    let ext = Vec3A::from(model.external(i, v[i]));
                     let iu = i as u32;
-                    for &s in model.row(i) {
+                    Vec3::from(row_sum(ext, model.row(i), |s| {
                         let s = s as usize;
-                        f += sf[s] * SIGN[(model.endpoints[s][0] != iu) as usize];
-                    }
-                    Vec3::from(f)
+                        sf[s] * SIGN[(model.endpoints[s][0] != iu) as usize]
+                    }))
                 }),
             }
         }
@@ -340,12 +334,8 @@ pub(crate) fn semi_implicit_fused(
                 for (k, (((fo, xo), vo), &wi)) in fc.iter_mut().zip(xc).zip(vc).zip(wc).enumerate() {
                     let i = base + k;
                     let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
-                    let mut fa = Vec3A::from(model.external(i, *vo));
-                    for &e in row {
-                        // ×(±1) is exact: the same bits as a branch, without one.
-                        fa += sf[(e >> 1) as usize] * SIGN[(e & 1) as usize];
-                    }
-                    let fi = Vec3::from(fa);
+                    let ext = Vec3A::from(model.external(i, *vo));
+                    let fi = Vec3::from(row_sum(ext, row, |e| signed_term(sf, e)));
                     *fo = fi;
                     let vn = *vo + fi * (dt * wi);
                     let xn = *xo + vn * (dt * mobile(wi));
@@ -527,11 +517,10 @@ where
                 ring_springs(model, x, v, state, ring, prefix[t] as usize, prefix[te] as usize);
                 for i in t..te {
                     let row = &signed[model.offsets[i] as usize..model.offsets[i + 1] as usize];
-                    let mut f = Vec3A::from(model.external(i, v[i]));
-                    for &e in row {
-                        f += ring[((e >> 1) & mask) as usize] * SIGN[(e & 1) as usize];
-                    }
-                    let f = Vec3::from(f);
+                    let ext = Vec3A::from(model.external(i, v[i]));
+                    let f = Vec3::from(row_sum(ext, row, |e| {
+                        ring[((e >> 1) & mask) as usize] * SIGN[(e & 1) as usize]
+                    }));
                     chunk[i - a] = f;
                     if bad.is_none() && !accept(i, f, x[i], v[i]) {
                         bad = Some(i);
@@ -571,6 +560,33 @@ pub fn signed_incidence(node_springs: &Csr, endpoints: &[[u32; 2]], out: &mut Ve
 
 /// The sign of a spring's scratch force on its first and second endpoint.
 const SIGN: [f32; 2] = [1.0, -1.0];
+
+/// The term of signed incidence entry `e` (see [`signed_incidence`]): the scratch force
+/// of its spring, negated on the spring's second endpoint (×(±1) is exact: the same
+/// bits as a branch, without one).
+#[inline(always)]
+fn signed_term(sf: &[Vec3A], e: u32) -> Vec3A {
+    sf[(e >> 1) as usize] * SIGN[(e & 1) as usize]
+}
+
+/// A node's total force: `ext` plus the terms of its row, summed in one fixed order
+/// that depends only on the row: even and odd positions in two accumulators (two
+/// independent chains of additions instead of one, which halves the latency the sum
+/// waits on), then `ext + (even + odd)`. Every force path that gathers a scratch
+/// column uses it, so they all give the same bits, for any number of threads.
+#[inline(always)]
+fn row_sum<T: Copy>(ext: Vec3A, row: &[T], term: impl Fn(T) -> Vec3A) -> Vec3A {
+    let (mut even, mut odd) = (Vec3A::ZERO, Vec3A::ZERO);
+    let mut pairs = row.chunks_exact(2);
+    for p in &mut pairs {
+        even += term(p[0]);
+        odd += term(p[1]);
+    }
+    if let [last] = pairs.remainder() {
+        even += term(*last);
+    }
+    ext + (even + odd)
+}
 
 /// Springs per block of the linear kernel: one 4×4 transpose of the end-to-end
 /// differences turns four springs into four SIMD lanes.
