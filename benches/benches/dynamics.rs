@@ -161,23 +161,38 @@ fn dynamics(c: &mut Criterion) {
                     force_accumulation: method,
                     ..Default::default()
                 };
-                let mut ws = DynamicsWorkspace::new();
-                let id = BenchmarkId::new(format!("semi_implicit_step_{method:?}"), format!("{threads}t"));
-                g.bench_function(id, |b| {
-                    b.iter_custom(|iters| {
-                        timed(p, iters, || {
-                            let input = StepInput {
-                                integrator: Integrator::SemiImplicitEuler,
-                                parameters: &params,
-                                gravity: GRAVITY,
-                                contacts: &[],
-                                step: 0,
-                                object: 0,
-                            };
-                            step_object(&mut obj, &input, &mut ws, p).unwrap();
+                // The default step (window chosen by size), then, for the spring-scratch
+                // method, the windowed pass forced off and on.
+                let policies: &[(&str, Option<bool>)] = match method {
+                    ForceAccumulation::SpringScratch => &[
+                        ("", None),
+                        ("_window_off", Some(false)),
+                        ("_window_on", Some(true)),
+                    ],
+                    _ => &[("", None)],
+                };
+                for &(suffix, policy) in policies {
+                    let mut ws = DynamicsWorkspace::new().with_spring_window(policy);
+                    let id = BenchmarkId::new(
+                        format!("semi_implicit_step_{method:?}{suffix}"),
+                        format!("{threads}t"),
+                    );
+                    g.bench_function(id, |b| {
+                        b.iter_custom(|iters| {
+                            timed(p, iters, || {
+                                let input = StepInput {
+                                    integrator: Integrator::SemiImplicitEuler,
+                                    parameters: &params,
+                                    gravity: GRAVITY,
+                                    contacts: &[],
+                                    step: 0,
+                                    object: 0,
+                                };
+                                step_object(&mut obj, &input, &mut ws, p).unwrap();
+                            })
                         })
-                    })
-                });
+                    });
+                }
             }
         }
         let mut naive = NaiveSystem::from_object(&base, GRAVITY);
@@ -204,7 +219,8 @@ fn dynamics(c: &mut Criterion) {
 /// `INCISE_DYN_COUNT=n:variant:steps` runs `steps` calls of one variant on
 /// `block(n)` on one thread and exits, for instruction counts that are stable under
 /// load: `valgrind --tool=callgrind --toggle-collect='*run_counted*' <bench binary>`.
-/// Variants: `naive`, `step_NodeGather`, `step_SpringScratch`, and `forces_<label>`
+/// Variants: `naive`, `step_NodeGather`, `step_SpringScratch` (window off),
+/// `step_SpringWindow` (window on), and `forces_<label>`
 /// for the force variants above.
 fn count_mode(spec: &str) {
     let parts: Vec<&str> = spec.split(':').collect();
@@ -235,7 +251,7 @@ fn count_mode(spec: &str) {
     );
     let mut run = || match variant {
         "naive" => naive.step(DT),
-        "step_NodeGather" | "step_SpringScratch" => {
+        "step_NodeGather" | "step_SpringScratch" | "step_SpringWindow" => {
             let params = IntegratorParameters {
                 dt: DT,
                 force_accumulation: if variant == "step_NodeGather" {
@@ -253,6 +269,10 @@ fn count_mode(spec: &str) {
                 step: 0,
                 object: 0,
             };
+            let policy = Some(variant == "step_SpringWindow");
+            if variant != "step_NodeGather" {
+                ws = std::mem::take(&mut ws).with_spring_window(policy);
+            }
             step_object(&mut obj, &input, &mut ws, &p).unwrap();
         }
         _ => {

@@ -289,9 +289,13 @@ where
 /// is undone from the packed copy of the state the spring kernel reads, so on `Err` the
 /// state is exactly what it was (the force column holds the forces at the old state).
 /// The same bits as [`accumulate_forces`] followed by the update pass, for any number
-/// of threads. Returns `None` (nothing done) where this path does not apply: another
-/// accumulation method, springs that are not all linear, no signed incidence, a
-/// windowed model, or columns of the wrong length; the caller takes the two passes.
+/// of threads. With a spring window ([`ForceModel::with_spring_window`]) the springs
+/// are computed tile by tile into a small ring just before each tile of nodes is
+/// gathered and updated (one parallel region after the packing, and no per-spring
+/// column through memory); the same bits again. Returns `None` (nothing done) where
+/// this path does not apply: another accumulation method, springs that are not all
+/// linear, no signed incidence, an empty object, or columns of the wrong length; the
+/// caller takes the two passes.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn semi_implicit_fused(
     model: &ForceModel<'_>,
@@ -307,7 +311,7 @@ pub(crate) fn semi_implicit_fused(
     let n = model.node_count();
     if method != ForceAccumulation::SpringScratch
         || !model.linear
-        || model.window.is_some()
+        || n == 0
         || [x.len(), v.len(), f.len(), w.len()] != [n; 4]
     {
         return None;
@@ -317,37 +321,85 @@ pub(crate) fn semi_implicit_fused(
     Some(pool.install(|| {
         let ForceScratch { springs, state } = scratch;
         let state = pack_state(model, x, v, state);
-        let m = model.endpoints.len();
-        if springs.len() < m {
-            springs.resize(m, Vec3A::ZERO);
-        }
-        spring_pass(model, x, v, state, &mut springs[..m]);
-        let sf = &springs[..m];
-        let bad = f
-            .par_chunks_mut(NODE_CHUNK)
-            .zip(x.par_chunks_mut(NODE_CHUNK).zip(v.par_chunks_mut(NODE_CHUNK)))
-            .enumerate()
-            .filter_map(|(c, (fc, (xc, vc)))| {
-                let base = c * NODE_CHUNK;
-                let wc = &w[base..base + fc.len()];
-                let mut bad: Option<usize> = None;
-                for (k, (((fo, xo), vo), &wi)) in fc.iter_mut().zip(xc).zip(vc).zip(wc).enumerate() {
-                    let i = base + k;
-                    let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
-                    let ext = Vec3A::from(model.external(i, *vo));
-                    let fi = Vec3::from(row_sum(ext, row, |e| signed_term(sf, e)));
-                    *fo = fi;
-                    let vn = *vo + fi * (dt * wi);
-                    let xn = *xo + vn * (dt * mobile(wi));
-                    if vn.is_finite() && xn.is_finite() {
-                        (*vo, *xo) = (vn, xn);
-                    } else if bad.is_none() {
-                        bad = Some(i);
+        let bad = if let Some(window) = model.window {
+            // Tasks of whole tiles, two per thread, as in `windowed_pass`.
+            let threads = rayon::current_num_threads().max(1);
+            let task = n.div_ceil(TILE).div_ceil(2 * threads).max(1) * TILE;
+            let tasks = n.div_ceil(task);
+            let r = window.ring;
+            if springs.len() < tasks * r {
+                springs.resize(tasks * r, Vec3A::ZERO);
+            }
+            let (prefix, mask) = (&window.prefix, (r - 1) as u32);
+            f.par_chunks_mut(task)
+                .zip(x.par_chunks_mut(task).zip(v.par_chunks_mut(task)))
+                .zip(springs[..tasks * r].par_chunks_mut(r))
+                .enumerate()
+                .filter_map(|(c, ((fc, (xc, vc)), ring))| {
+                    let a = c * task;
+                    let b = a + fc.len();
+                    // Linear springs only (checked above): the kernel reads the packed state.
+                    let warm = prefix[a.saturating_sub(window.width)] as usize;
+                    ring_springs(model, &[], &[], state, ring, warm, prefix[a] as usize);
+                    let mut bad: Option<usize> = None;
+                    for t in (a..b).step_by(TILE) {
+                        let te = (t + TILE).min(b);
+                        ring_springs(
+                            model,
+                            &[],
+                            &[],
+                            state,
+                            ring,
+                            prefix[t] as usize,
+                            prefix[te] as usize,
+                        );
+                        let ring = &*ring;
+                        for i in t..te {
+                            let k = i - a;
+                            let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
+                            let ok = update_node(
+                                model,
+                                i,
+                                row,
+                                |e| ring[((e >> 1) & mask) as usize] * SIGN[(e & 1) as usize],
+                                (&mut fc[k], &mut xc[k], &mut vc[k]),
+                                w[i],
+                                dt,
+                            );
+                            if !ok && bad.is_none() {
+                                bad = Some(i);
+                            }
+                        }
                     }
-                }
-                bad
-            })
-            .min();
+                    bad
+                })
+                .min()
+        } else {
+            let m = model.endpoints.len();
+            if springs.len() < m {
+                springs.resize(m, Vec3A::ZERO);
+            }
+            spring_pass(model, x, v, state, &mut springs[..m]);
+            let sf = &springs[..m];
+            f.par_chunks_mut(NODE_CHUNK)
+                .zip(x.par_chunks_mut(NODE_CHUNK).zip(v.par_chunks_mut(NODE_CHUNK)))
+                .enumerate()
+                .filter_map(|(c, (fc, (xc, vc)))| {
+                    let base = c * NODE_CHUNK;
+                    let wc = &w[base..base + fc.len()];
+                    let mut bad: Option<usize> = None;
+                    for (k, (((fo, xo), vo), &wi)) in fc.iter_mut().zip(xc).zip(vc).zip(wc).enumerate() {
+                        let i = base + k;
+                        let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
+                        let ok = update_node(model, i, row, |e| signed_term(sf, e), (fo, xo, vo), wi, dt);
+                        if !ok && bad.is_none() {
+                            bad = Some(i);
+                        }
+                    }
+                    bad
+                })
+                .min()
+        };
         match bad {
             None => Ok(()),
             Some(i) => {
@@ -358,6 +410,31 @@ pub(crate) fn semi_implicit_fused(
             }
         }
     }))
+}
+
+/// Node `i` of the fused semi-implicit step: its force (external plus the terms of its
+/// signed `row`, by [`row_sum`]) into `fo`, then, when the candidate state is finite,
+/// `v += dt w f; x += dt v` in place. Returns whether it was finite.
+#[inline(always)]
+fn update_node(
+    model: &ForceModel<'_>,
+    i: usize,
+    row: &[u32],
+    term: impl Fn(u32) -> Vec3A,
+    (fo, xo, vo): (&mut Vec3, &mut Vec3, &mut Vec3),
+    wi: f32,
+    dt: f32,
+) -> bool {
+    let ext = Vec3A::from(model.external(i, *vo));
+    let fi = Vec3::from(row_sum(ext, row, term));
+    *fo = fi;
+    let vn = *vo + fi * (dt * wi);
+    let xn = *xo + vn * (dt * mobile(wi));
+    let ok = vn.is_finite() && xn.is_finite();
+    if ok {
+        (*vo, *xo) = (vn, xn);
+    }
+    ok
 }
 
 /// Nodes per tile of the windowed force pass.

@@ -30,7 +30,7 @@ pub use forces::{
 pub use implicit::{ImplicitWorkspace, SolveReport};
 pub use integrator::{ForceAccumulation, Integrator, IntegratorParameters, IntegratorParseError};
 pub use step::{ObjectStepReport, StepInput, step_object};
-pub use workspace::DynamicsWorkspace;
+pub use workspace::{DynamicsWorkspace, WINDOW_MIN_SPRINGS};
 
 #[cfg(test)]
 mod tests;

@@ -107,8 +107,19 @@ pub fn step_object(
     if signed_ok {
         model = model.with_signed_incidence(&signed);
     }
+    // The windowed pass is used by the fused semi-implicit step only (the other
+    // integrators keep the two-pass force accumulation).
+    let window = ws.window.take();
+    if let Some(win) = &window
+        && input.integrator == Integrator::SemiImplicitEuler
+        && signed_ok
+        && ws.use_window(springs.len())
+    {
+        model = model.with_spring_window(win);
+    }
     let r = step_with(&model, input, state_parts(x, v, f, w), epoch, ws, pool);
     ws.signed = signed;
+    ws.window = window;
     r
 }
 

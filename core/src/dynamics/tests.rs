@@ -801,6 +801,7 @@ fn semi_implicit_once(
     x: &mut [Vec3],
     v: &mut [Vec3],
     signed: Option<&[u32]>,
+    window: Option<&SpringWindow>,
     threads: usize,
 ) -> Result<Vec<Vec3>, (usize, &'static str)> {
     let n = obj.nodes().len();
@@ -813,6 +814,9 @@ fn semi_implicit_once(
     );
     if let Some(s) = signed {
         model = model.with_signed_incidence(s);
+    }
+    if let Some(w) = window {
+        model = model.with_spring_window(w);
     }
     let mut f = vec![Vec3::ZERO; n];
     let state = State {
@@ -843,15 +847,18 @@ fn fused_semi_implicit_step_gives_the_bits_of_the_two_pass_step_for_any_thread_c
         obj.springs().endpoints(),
         &mut signed
     ));
+    let window = SpringWindow::new(obj.springs().endpoints(), obj.nodes().len()).expect("sorted springs");
     let x0 = obj.nodes().positions().to_vec();
     let mut runs = Vec::new();
     for threads in [1, 2, 3] {
-        for fused in [false, true] {
+        // Two passes (no signed incidence), fused, fused and windowed.
+        for (fused, windowed) in [(false, false), (true, false), (true, true)] {
             let (mut x, mut v) = (x0.clone(), v0.clone());
             let mut f = Vec::new();
+            let (s, w) = (fused.then_some(&signed[..]), windowed.then_some(&window));
             // Three steps, so the second and third start from a state the first moved.
             for _ in 0..3 {
-                f = semi_implicit_once(&obj, &mut x, &mut v, fused.then_some(&signed[..]), threads).unwrap();
+                f = semi_implicit_once(&obj, &mut x, &mut v, s, w, threads).unwrap();
             }
             runs.push((column_bits(&x), column_bits(&v), column_bits(&f)));
         }
@@ -892,10 +899,45 @@ fn fused_semi_implicit_step_rejects_a_non_finite_node_and_leaves_the_state_untou
         .unwrap();
     assert!(first < bad);
     let (xb, vb) = (column_bits(&x), column_bits(&v));
+    let window = SpringWindow::new(obj.springs().endpoints(), obj.nodes().len()).expect("sorted springs");
     for threads in [1, 2, 3] {
-        let e = semi_implicit_once(&obj, &mut x, &mut v, Some(&signed), threads).unwrap_err();
-        assert_eq!(e.0, first);
-        assert_eq!(column_bits(&x), xb);
-        assert_eq!(column_bits(&v), vb);
+        for w in [None, Some(&window)] {
+            let e = semi_implicit_once(&obj, &mut x, &mut v, Some(&signed), w, threads).unwrap_err();
+            assert_eq!(e.0, first);
+            assert_eq!(column_bits(&x), xb);
+            assert_eq!(column_bits(&v), vb);
+        }
     }
+}
+
+#[test]
+fn step_object_gives_the_same_bits_with_and_without_the_spring_window() {
+    let (mut base, v0) = perturbed(9);
+    base.fix_nodes_where(|p| p.z < 1e-6);
+    base.nodes_mut().velocities_mut().copy_from_slice(&v0);
+    let params = IntegratorParameters::with_dt(1e-3);
+    let mut runs = Vec::new();
+    for threads in [1, 2, 3] {
+        for policy in [Some(false), Some(true), None] {
+            let mut obj = base.clone();
+            let mut ws = DynamicsWorkspace::new().with_spring_window(policy);
+            for step in 0..3 {
+                let input = StepInput {
+                    integrator: Integrator::SemiImplicitEuler,
+                    parameters: &params,
+                    gravity: Vec3::new(0.0, 0.0, -9.81),
+                    contacts: &[],
+                    step,
+                    object: 0,
+                };
+                step_object(&mut obj, &input, &mut ws, &pool(threads)).unwrap();
+            }
+            runs.push((
+                column_bits(obj.nodes().positions()),
+                column_bits(obj.nodes().velocities()),
+            ));
+        }
+    }
+    assert!(runs.windows(2).all(|w| w[0] == w[1]));
+    assert_ne!(runs[0].0, column_bits(base.nodes().positions()));
 }

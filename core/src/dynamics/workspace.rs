@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use crate::dynamics::forces::signed_incidence;
+use crate::dynamics::forces::{SpringWindow, signed_incidence};
 use crate::dynamics::implicit::ImplicitWorkspace;
 
 /// Scratch buffers of one object's dynamics (stage states, accumulators, per-spring
@@ -28,7 +28,19 @@ pub struct DynamicsWorkspace {
     /// the (epoch, nodes, springs, incidences) it was built for.
     pub(crate) signed: Vec<u32>,
     pub(crate) signed_key: Option<(u64, usize, usize, usize)>,
+    /// The windowed force pass's plan, built with the signed incidence (None when the
+    /// springs are not sorted by lower endpoint), and whether to use it: `None` lets
+    /// [`crate::dynamics::step_object`] decide by size ([`WINDOW_MIN_SPRINGS`]).
+    pub(crate) window: Option<SpringWindow>,
+    pub(crate) window_policy: Option<bool>,
 }
+
+/// Spring count from which [`crate::dynamics::step_object`] takes the windowed force
+/// pass for the semi-implicit step when the workspace leaves it to it: there the
+/// per-spring force column (16 B a spring) no longer fits the caches, and computing the
+/// springs tile by tile into a ring that stays in cache saves its trip through memory
+/// (measured in `docs/bench/dynamics.md`, round 5).
+pub const WINDOW_MIN_SPRINGS: usize = 1 << 19;
 
 impl DynamicsWorkspace {
     /// An empty workspace (buffers grow on first use).
@@ -42,8 +54,24 @@ impl DynamicsWorkspace {
         self.implicit.symbolic_builds
     }
 
-    /// Rebuilds the cached signed incidence when `key` (topology epoch and sizes)
-    /// differs from the one it was built for; returns whether it is usable.
+    /// The same workspace, with the windowed force pass of the semi-implicit step
+    /// forced on (`Some(true)`, where the springs allow it), off (`Some(false)`), or
+    /// chosen by size (`None`, the default: on from [`WINDOW_MIN_SPRINGS`] springs).
+    /// Every choice gives the same bits.
+    pub fn with_spring_window(mut self, policy: Option<bool>) -> Self {
+        self.window_policy = policy;
+        self
+    }
+
+    /// Whether the semi-implicit step of an object with `springs` springs takes the
+    /// windowed pass (where its plan exists).
+    pub(crate) fn use_window(&self, springs: usize) -> bool {
+        self.window_policy.unwrap_or(springs >= WINDOW_MIN_SPRINGS)
+    }
+
+    /// Rebuilds the cached signed incidence (and the spring window's plan) when `key`
+    /// (topology epoch and sizes) differs from the one it was built for; returns
+    /// whether the incidence is usable.
     pub(crate) fn refresh_signed(
         &mut self,
         key: (u64, usize, usize, usize),
@@ -52,6 +80,7 @@ impl DynamicsWorkspace {
     ) -> bool {
         if self.signed_key != Some(key) {
             self.signed_key = signed_incidence(node_springs, endpoints, &mut self.signed).then_some(key);
+            self.window = SpringWindow::new(endpoints, node_springs.rows());
         }
         self.signed_key.is_some()
     }
