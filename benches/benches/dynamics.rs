@@ -161,15 +161,11 @@ fn dynamics(c: &mut Criterion) {
                     force_accumulation: method,
                     ..Default::default()
                 };
-                // The default step (window chosen by size), then, for the spring-scratch
-                // method, the windowed pass forced off and on.
-                let policies: &[(&str, Option<bool>)] = match method {
-                    ForceAccumulation::SpringScratch => &[
-                        ("", None),
-                        ("_window_off", Some(false)),
-                        ("_window_on", Some(true)),
-                    ],
-                    _ => &[("", None)],
+                // The default step, then, for the spring-scratch method, with the
+                // windowed pass on.
+                let policies: &[(&str, bool)] = match method {
+                    ForceAccumulation::SpringScratch => &[("", false), ("_window_on", true)],
+                    _ => &[("", false)],
                 };
                 for &(suffix, policy) in policies {
                     let mut ws = DynamicsWorkspace::new().with_spring_window(policy);
@@ -269,7 +265,7 @@ fn count_mode(spec: &str) {
                 step: 0,
                 object: 0,
             };
-            let policy = Some(variant == "step_SpringWindow");
+            let policy = variant == "step_SpringWindow";
             if variant != "step_NodeGather" {
                 ws = std::mem::take(&mut ws).with_spring_window(policy);
             }

@@ -30,7 +30,7 @@ pub use forces::{
 pub use implicit::{ImplicitWorkspace, SolveReport};
 pub use integrator::{ForceAccumulation, Integrator, IntegratorParameters, IntegratorParseError};
 pub use step::{ObjectStepReport, StepInput, step_object};
-pub use workspace::{DynamicsWorkspace, WINDOW_MIN_SPRINGS};
+pub use workspace::DynamicsWorkspace;
 
 #[cfg(test)]
 mod tests;

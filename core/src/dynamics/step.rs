@@ -113,7 +113,7 @@ pub fn step_object(
     if let Some(win) = &window
         && input.integrator == Integrator::SemiImplicitEuler
         && signed_ok
-        && ws.use_window(springs.len())
+        && ws.window_on
     {
         model = model.with_spring_window(win);
     }

@@ -918,7 +918,7 @@ fn step_object_gives_the_same_bits_with_and_without_the_spring_window() {
     let params = IntegratorParameters::with_dt(1e-3);
     let mut runs = Vec::new();
     for threads in [1, 2, 3] {
-        for policy in [Some(false), Some(true), None] {
+        for policy in [false, true] {
             let mut obj = base.clone();
             let mut ws = DynamicsWorkspace::new().with_spring_window(policy);
             for step in 0..3 {

@@ -29,18 +29,11 @@ pub struct DynamicsWorkspace {
     pub(crate) signed: Vec<u32>,
     pub(crate) signed_key: Option<(u64, usize, usize, usize)>,
     /// The windowed force pass's plan, built with the signed incidence (None when the
-    /// springs are not sorted by lower endpoint), and whether to use it: `None` lets
-    /// [`crate::dynamics::step_object`] decide by size ([`WINDOW_MIN_SPRINGS`]).
+    /// springs are not sorted by lower endpoint), and whether the semi-implicit step
+    /// uses it (off by default: measured no faster on the development VM).
     pub(crate) window: Option<SpringWindow>,
-    pub(crate) window_policy: Option<bool>,
+    pub(crate) window_on: bool,
 }
-
-/// Spring count from which [`crate::dynamics::step_object`] takes the windowed force
-/// pass for the semi-implicit step when the workspace leaves it to it: there the
-/// per-spring force column (16 B a spring) no longer fits the caches, and computing the
-/// springs tile by tile into a ring that stays in cache saves its trip through memory
-/// (measured in `docs/bench/dynamics.md`, round 5).
-pub const WINDOW_MIN_SPRINGS: usize = 1 << 19;
 
 impl DynamicsWorkspace {
     /// An empty workspace (buffers grow on first use).
@@ -54,19 +47,12 @@ impl DynamicsWorkspace {
         self.implicit.symbolic_builds
     }
 
-    /// The same workspace, with the windowed force pass of the semi-implicit step
-    /// forced on (`Some(true)`, where the springs allow it), off (`Some(false)`), or
-    /// chosen by size (`None`, the default: on from [`WINDOW_MIN_SPRINGS`] springs).
-    /// Every choice gives the same bits.
-    pub fn with_spring_window(mut self, policy: Option<bool>) -> Self {
-        self.window_policy = policy;
+    /// The same workspace, with the windowed force pass of the semi-implicit step on
+    /// (where the springs are sorted by lower endpoint) or off (the default). Both give
+    /// the same bits; see `docs/bench/dynamics.md` (rounds 3 and 5) for when it pays.
+    pub fn with_spring_window(mut self, on: bool) -> Self {
+        self.window_on = on;
         self
-    }
-
-    /// Whether the semi-implicit step of an object with `springs` springs takes the
-    /// windowed pass (where its plan exists).
-    pub(crate) fn use_window(&self, springs: usize) -> bool {
-        self.window_policy.unwrap_or(springs >= WINDOW_MIN_SPRINGS)
     }
 
     /// Rebuilds the cached signed incidence (and the spring window's plan) when `key`
