@@ -391,8 +391,16 @@ pub(crate) fn semi_implicit_fused(
                     for (k, (((fo, xo), vo), &wi)) in fc.iter_mut().zip(xc).zip(vc).zip(wc).enumerate() {
                         let i = base + k;
                         let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
-                        let ok = update_node(model, i, row, |e| signed_term(sf, e), (fo, xo, vo), wi, dt);
-                        if !ok && bad.is_none() {
+                        // `update_node`, written out: the helper measured 5 % more
+                        // instructions here (callgrind, round 5).
+                        let ext = Vec3A::from(model.external(i, *vo));
+                        let fi = Vec3::from(row_sum(ext, row, |e| signed_term(sf, e)));
+                        *fo = fi;
+                        let vn = *vo + fi * (dt * wi);
+                        let xn = *xo + vn * (dt * mobile(wi));
+                        if vn.is_finite() && xn.is_finite() {
+                            (*vo, *xo) = (vn, xn);
+                        } else if bad.is_none() {
                             bad = Some(i);
                         }
                     }
