@@ -13,8 +13,8 @@ use incise_benches::naive::NaiveSystem;
 use incise_benches::semi_implicit_step_bytes;
 use incise_benches::triad::Triad;
 use incise_core::dynamics::{
-    DynamicsWorkspace, ForceAccumulation, ForceModel, Integrator, IntegratorParameters, SpringWindow,
-    StepInput, accumulate_forces, signed_incidence, step_object,
+    DynamicsWorkspace, ForceAccumulation, ForceModel, ForceScratch, Integrator, IntegratorParameters,
+    SpringWindow, StepInput, accumulate_forces, signed_incidence, step_object,
 };
 use incise_core::mesh::{DeformableObject, VolumeBuilder};
 use incise_core::scene::procedural::tet_block;
@@ -135,7 +135,7 @@ fn dynamics(c: &mut Criterion) {
                 }
                 let (x, v) = (obj.nodes().positions(), obj.nodes().velocities());
                 let mut out = vec![Vec3::ZERO; nodes];
-                let mut scratch = Vec::new();
+                let mut scratch = ForceScratch::new();
                 let id = BenchmarkId::new(name, format!("{threads}t"));
                 g.bench_function(id, |b| {
                     b.iter_custom(|iters| {
@@ -161,23 +161,34 @@ fn dynamics(c: &mut Criterion) {
                     force_accumulation: method,
                     ..Default::default()
                 };
-                let mut ws = DynamicsWorkspace::new();
-                let id = BenchmarkId::new(format!("semi_implicit_step_{method:?}"), format!("{threads}t"));
-                g.bench_function(id, |b| {
-                    b.iter_custom(|iters| {
-                        timed(p, iters, || {
-                            let input = StepInput {
-                                integrator: Integrator::SemiImplicitEuler,
-                                parameters: &params,
-                                gravity: GRAVITY,
-                                contacts: &[],
-                                step: 0,
-                                object: 0,
-                            };
-                            step_object(&mut obj, &input, &mut ws, p).unwrap();
+                // The default step, then, for the spring-scratch method, with the
+                // windowed pass on.
+                let policies: &[(&str, bool)] = match method {
+                    ForceAccumulation::SpringScratch => &[("", false), ("_window_on", true)],
+                    _ => &[("", false)],
+                };
+                for &(suffix, policy) in policies {
+                    let mut ws = DynamicsWorkspace::new().with_spring_window(policy);
+                    let id = BenchmarkId::new(
+                        format!("semi_implicit_step_{method:?}{suffix}"),
+                        format!("{threads}t"),
+                    );
+                    g.bench_function(id, |b| {
+                        b.iter_custom(|iters| {
+                            timed(p, iters, || {
+                                let input = StepInput {
+                                    integrator: Integrator::SemiImplicitEuler,
+                                    parameters: &params,
+                                    gravity: GRAVITY,
+                                    contacts: &[],
+                                    step: 0,
+                                    object: 0,
+                                };
+                                step_object(&mut obj, &input, &mut ws, p).unwrap();
+                            })
                         })
-                    })
-                });
+                    });
+                }
             }
         }
         let mut naive = NaiveSystem::from_object(&base, GRAVITY);
@@ -204,7 +215,8 @@ fn dynamics(c: &mut Criterion) {
 /// `INCISE_DYN_COUNT=n:variant:steps` runs `steps` calls of one variant on
 /// `block(n)` on one thread and exits, for instruction counts that are stable under
 /// load: `valgrind --tool=callgrind --toggle-collect='*run_counted*' <bench binary>`.
-/// Variants: `naive`, `step_NodeGather`, `step_SpringScratch`, and `forces_<label>`
+/// Variants: `naive`, `step_NodeGather`, `step_SpringScratch` (window off),
+/// `step_SpringWindow` (window on), and `forces_<label>`
 /// for the force variants above.
 fn count_mode(spec: &str) {
     let parts: Vec<&str> = spec.split(':').collect();
@@ -225,7 +237,7 @@ fn count_mode(spec: &str) {
     let mut ws = DynamicsWorkspace::new();
     let mut naive = NaiveSystem::from_object(&base, GRAVITY);
     let mut out = vec![Vec3::ZERO; base.nodes().len()];
-    let mut scratch = Vec::new();
+    let mut scratch = ForceScratch::new();
     let model = ForceModel::new(
         base.springs(),
         base.topology().node_springs(),
@@ -235,7 +247,7 @@ fn count_mode(spec: &str) {
     );
     let mut run = || match variant {
         "naive" => naive.step(DT),
-        "step_NodeGather" | "step_SpringScratch" => {
+        "step_NodeGather" | "step_SpringScratch" | "step_SpringWindow" => {
             let params = IntegratorParameters {
                 dt: DT,
                 force_accumulation: if variant == "step_NodeGather" {
@@ -253,6 +265,10 @@ fn count_mode(spec: &str) {
                 step: 0,
                 object: 0,
             };
+            let policy = variant == "step_SpringWindow";
+            if variant != "step_NodeGather" {
+                ws = std::mem::take(&mut ws).with_spring_window(policy);
+            }
             step_object(&mut obj, &input, &mut ws, &p).unwrap();
         }
         _ => {

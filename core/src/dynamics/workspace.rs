@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use crate::dynamics::forces::signed_incidence;
+use crate::dynamics::forces::{SpringWindow, signed_incidence};
 use crate::dynamics::implicit::ImplicitWorkspace;
 
 /// Scratch buffers of one object's dynamics (stage states, accumulators, per-spring
@@ -16,7 +16,7 @@ pub struct DynamicsWorkspace {
     pub(crate) dx: Vec<Vec3>,
     pub(crate) dv: Vec<Vec3>,
     pub(crate) f: Vec<Vec3>,
-    pub(crate) spring_forces: Vec<glam::Vec3A>,
+    pub(crate) spring_forces: crate::dynamics::forces::ForceScratch,
     pub(crate) diag: Vec<f32>,
     pub(crate) queue: Vec<u32>,
     pub(crate) mark: Vec<u32>,
@@ -28,6 +28,11 @@ pub struct DynamicsWorkspace {
     /// the (epoch, nodes, springs, incidences) it was built for.
     pub(crate) signed: Vec<u32>,
     pub(crate) signed_key: Option<(u64, usize, usize, usize)>,
+    /// The windowed force pass's plan, built with the signed incidence (None when the
+    /// springs are not sorted by lower endpoint), and whether the semi-implicit step
+    /// uses it (off by default: measured no faster on the development VM).
+    pub(crate) window: Option<SpringWindow>,
+    pub(crate) window_on: bool,
 }
 
 impl DynamicsWorkspace {
@@ -42,8 +47,17 @@ impl DynamicsWorkspace {
         self.implicit.symbolic_builds
     }
 
-    /// Rebuilds the cached signed incidence when `key` (topology epoch and sizes)
-    /// differs from the one it was built for; returns whether it is usable.
+    /// The same workspace, with the windowed force pass of the semi-implicit step on
+    /// (where the springs are sorted by lower endpoint) or off (the default). Both give
+    /// the same bits; see `docs/bench/dynamics.md` (rounds 3 and 5) for when it pays.
+    pub fn with_spring_window(mut self, on: bool) -> Self {
+        self.window_on = on;
+        self
+    }
+
+    /// Rebuilds the cached signed incidence (and the spring window's plan) when `key`
+    /// (topology epoch and sizes) differs from the one it was built for; returns
+    /// whether the incidence is usable.
     pub(crate) fn refresh_signed(
         &mut self,
         key: (u64, usize, usize, usize),
@@ -52,6 +66,7 @@ impl DynamicsWorkspace {
     ) -> bool {
         if self.signed_key != Some(key) {
             self.signed_key = signed_incidence(node_springs, endpoints, &mut self.signed).then_some(key);
+            self.window = SpringWindow::new(endpoints, node_springs.rows());
         }
         self.signed_key.is_some()
     }
