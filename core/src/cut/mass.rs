@@ -45,14 +45,7 @@ pub const MIN_MASS_SHARE: f64 = 0.1;
 /// New masses for `areas` sharing `total` in proportion (each share at least
 /// [`MIN_MASS_SHARE`] of the mean); `None` when the areas sum to zero or are not finite.
 pub fn redistribute(total: f64, areas: &[f64]) -> Option<Vec<f32>> {
-    let sum: f64 = areas.iter().sum();
-    if !(sum > 0.0 && sum.is_finite() && total.is_finite()) {
-        return None;
-    }
-    let floor = MIN_MASS_SHARE * sum / areas.len() as f64;
-    let shares: Vec<f64> = areas.iter().map(|&a| a.max(floor)).collect();
-    let ssum: f64 = shares.iter().sum();
-    Some(shares.iter().map(|&a| (total * a / ssum) as f32).collect())
+    redistribute_with_floor(total, areas, 0.0)
 }
 
 /// Smallest node mass a surface re-mesh aims at, as a fraction of the object's mean node
@@ -72,12 +65,18 @@ pub const MIN_NODE_MASS_FRACTION: f64 = 0.1;
 /// total allows it (at most half the mean share), renormalised so the total is conserved.
 pub fn redistribute_with_floor(total: f64, areas: &[f64], floor: f64) -> Option<Vec<f32>> {
     let sum: f64 = areas.iter().sum();
-    if !(sum > 0.0 && sum.is_finite() && total.is_finite() && total > 0.0) {
-        return redistribute(total, areas);
+    if !(sum > 0.0 && sum.is_finite() && total.is_finite()) {
+        return None;
     }
     let n = areas.len() as f64;
+    // The absolute floor in area units (none for a non-positive total).
     let floor_mass = floor.min(0.5 * total / n).max(0.0);
-    let floor_area = (MIN_MASS_SHARE * sum / n).max(floor_mass * sum / total);
+    let floor_area = if total > 0.0 {
+        floor_mass * sum / total
+    } else {
+        0.0
+    };
+    let floor_area = floor_area.max(MIN_MASS_SHARE * sum / n);
     let shares: Vec<f64> = areas.iter().map(|&a| a.max(floor_area)).collect();
     let ssum: f64 = shares.iter().sum();
     Some(shares.iter().map(|&a| (total * a / ssum) as f32).collect())

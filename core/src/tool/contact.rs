@@ -377,44 +377,53 @@ fn start_bridges(
     for w in pierced.windows(2) {
         let (s, r) = (w[0].1, w[1].1);
         let (ns, nr) = (tris.get(s), tris.get(r));
-        let adjacent = (0..3).any(|k| {
-            let (p, q) = (ns[k], ns[(k + 1) % 3]);
-            (0..3).any(|j| {
-                let (u, v) = (nr[j], nr[(j + 1) % 3]);
-                (u == p && v == q) || (u == q && v == p)
-            })
-        });
-        if !adjacent && s != r {
+        // The edges the two triangles share: (local edge in `s`, local edge in `r`).
+        let shared: Vec<(usize, usize)> = (0..3)
+            .filter_map(|k| local_edge(nr, ns[k], ns[(k + 1) % 3]).map(|j| (k, j)))
+            .collect();
+        if shared.is_empty() {
             let at = |u: f32| a0 + (b0 - a0) * u;
             bridge_walk(obj, excluded, (s, at(w[0].0)), (r, at(w[1].0)), out);
             continue;
         }
-        for k in 0..3 {
+        for (k, j) in shared {
             let (p, q) = (ns[k], ns[(k + 1) % 3]);
-            let Some(j) = (0..3).find(|&j| {
-                let (u, v) = (nr[j], nr[(j + 1) % 3]);
-                (u == p && v == q) || (u == q && v == p)
-            }) else {
-                continue;
-            };
             let t = closest_parameter(x[p as usize], x[q as usize], a0, b0);
-            if !(t > 0.0 && t < 1.0) {
-                continue;
+            if t > 0.0 && t < 1.0 {
+                push_crossing_pair(out, (s, k, ns), (r, j, nr), t);
             }
-            out.push(CutHit::Edge {
-                triangle: s,
-                local_edge: k as u8,
-                t,
-                s: 0.0,
-            });
-            out.push(CutHit::Edge {
-                triangle: r,
-                local_edge: j as u8,
-                t: if nr[j] == p { t } else { 1.0 - t },
-                s: 0.0,
-            });
         }
     }
+}
+
+/// The local edge of triangle `tri` joining nodes `p` and `q` (either direction).
+fn local_edge(tri: [u32; 3], p: u32, q: u32) -> Option<usize> {
+    (0..3).find(|&j| {
+        let (u, v) = (tri[j], tri[(j + 1) % 3]);
+        (u == p && v == q) || (u == q && v == p)
+    })
+}
+
+/// Pushes the crossing at parameter `t` of local edge `k` of triangle `s` (nodes `ns`),
+/// at s = 0, and the same point on local edge `j` of the triangle `r` across it.
+fn push_crossing_pair(
+    out: &mut Vec<CutHit>,
+    (s, k, ns): (usize, usize, [u32; 3]),
+    (r, j, nr): (usize, usize, [u32; 3]),
+    t: f32,
+) {
+    out.push(CutHit::Edge {
+        triangle: s,
+        local_edge: k as u8,
+        t,
+        s: 0.0,
+    });
+    out.push(CutHit::Edge {
+        triangle: r,
+        local_edge: j as u8,
+        t: if nr[j] == ns[k] { t } else { 1.0 - t },
+        s: 0.0,
+    });
 }
 
 /// Most triangles [`bridge_walk`] crosses before it gives up.
@@ -484,27 +493,11 @@ fn bridge_walk(
             return;
         }
         let nn = tris.get(next);
-        let Some(j) = (0..3).find(|&j| {
-            let (u, v) = (nn[j], nn[(j + 1) % 3]);
-            (u == p && v == q) || (u == q && v == p)
-        }) else {
-            return;
-        };
+        let Some(j) = local_edge(nn, p, q) else { return };
         if excluded.mask(next as u32) & ExcludedFeatures::edge_bit(j) != 0 {
             return;
         }
-        crossings.push(CutHit::Edge {
-            triangle: cur,
-            local_edge: k as u8,
-            t,
-            s: 0.0,
-        });
-        crossings.push(CutHit::Edge {
-            triangle: next,
-            local_edge: j as u8,
-            t: if nn[j] == p { t } else { 1.0 - t },
-            s: 0.0,
-        });
+        push_crossing_pair(&mut crossings, (cur, k, n), (next, j, nn), t);
         entry = Some([p.min(q), p.max(q)]);
         cur = next;
     }

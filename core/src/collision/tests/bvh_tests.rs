@@ -606,6 +606,18 @@ fn an_element_replaced_in_place_is_reported_until_reinserted() {
 
 /// Grid-aligned sweeps over the unit block (through nodes, along edges, in face planes) and
 /// random ones, as in `the_prefilter_never_drops_an_exact_hit`.
+/// [`block_sweep`] over `tet_block(5)`, with the active edge at t shortened to a random
+/// part of itself every fourth sweep (its ends then lie inside the block: the end caps).
+fn capped_block_sweep(rng: &mut ChaCha8Rng, k: usize) -> SweptEdge {
+    let mut sweep = block_sweep(rng, k, 5);
+    if k % 4 == 1 {
+        let (a, b) = (sweep.a1, sweep.b1);
+        sweep.a1 = a.lerp(b, rng.random_range(0.0..0.5));
+        sweep.b1 = a.lerp(b, rng.random_range(0.5..1.0));
+    }
+    sweep
+}
+
 fn block_sweep(rng: &mut ChaCha8Rng, k: usize, cells: usize) -> SweptEdge {
     let g = cells as f32;
     if k.is_multiple_of(3) {
@@ -701,13 +713,7 @@ fn the_active_edge_filter_skips_only_tets_whose_faces_the_active_edge_cannot_pie
     let mut rng = ChaCha8Rng::seed_from_u64(41);
     let (mut skipped, mut pierced, mut kept) = (0, 0, 0);
     for k in 0..240 {
-        let mut sweep = block_sweep(&mut rng, k, 5);
-        if k % 4 == 1 {
-            // Shorten the active edge at t to a random part of itself.
-            let (a, b) = (sweep.a1, sweep.b1);
-            sweep.a1 = a.lerp(b, rng.random_range(0.0..0.5));
-            sweep.b1 = a.lerp(b, rng.random_range(0.5..1.0));
-        }
+        let sweep = capped_block_sweep(&mut rng, k);
         let test = SweepTest::new(&sweep);
         for t in &m.tets {
             let c = t.map(|n| m.positions[n as usize]);
@@ -742,12 +748,7 @@ fn the_node_codes_give_the_per_point_filters_decisions() {
     let mut rng = ChaCha8Rng::seed_from_u64(43);
     let (mut crossing, mut apart, mut tets) = (0, 0, 0);
     for k in 0..120 {
-        let mut sweep = block_sweep(&mut rng, k, 5);
-        if k % 4 == 1 {
-            let (a, b) = (sweep.a1, sweep.b1);
-            sweep.a1 = a.lerp(b, rng.random_range(0.0..0.5));
-            sweep.b1 = a.lerp(b, rng.random_range(0.5..1.0));
-        }
+        let sweep = capped_block_sweep(&mut rng, k);
         let test = SweepTest::new(&sweep);
         for t in &m.tets {
             let c = t.map(|n| m.positions[n as usize]);

@@ -285,35 +285,54 @@ fn crossing_cuts_keep_every_invariant_and_give_four_pieces() {
     assert_eq!(volume_components(&obj), 4);
 }
 
-/// The input a random draw of `seeded_strokes_keep_every_invariant` found: a curved,
-/// tilted stroke through the grid face y = 0.25 whose blade ends inside and which leaves
-/// the block. A sliver whose four nodes all lie on the cut used to get four cut faces and
-/// float free at x = 0.58 (2 components); it stays attached to one side now.
-#[test]
-fn a_sliver_with_all_four_nodes_on_the_cut_stays_attached() {
-    let (y0, tilt, bend, depth) = (0.25f32, 0.06416344f32, 0.3756283f32, 0.5693795f32);
+/// The faces of `faces` distinct in the rest configuration `r` (an opened cut face is
+/// held by both sides, once per copy of its nodes).
+fn distinct_rest_faces(faces: &std::collections::HashSet<[u32; 3]>, r: &[Vec3]) -> Vec<[[u32; 3]; 3]> {
+    let mut geo: Vec<[[u32; 3]; 3]> = faces
+        .iter()
+        .map(|f| {
+            let mut g = f.map(|i| r[i as usize].to_array().map(f32::to_bits));
+            g.sort_unstable();
+            g
+        })
+        .collect();
+    geo.sort_unstable();
+    geo.dedup();
+    geo
+}
+
+/// A tilted, curved stroke `y(x) = y0 + tilt (x − ½) + bend (x − ½)²` with its blade's
+/// lower end at `depth`, from x = −0.1 to `stop` through `block(4)`, every invariant
+/// checked every third step and after `finish`; returns the cutter and the components.
+fn curved_block_stroke(y0: f32, tilt: f32, bend: f32, depth: f32, stop: f32) -> (VolumeCutter, usize) {
     let mut obj = block(4);
+    // Strokes through vertices need snapping: without it a crossing 1e-3 off a vertex
+    // leaves a sliver flat enough to read as a hanging node.
     let mut c = VolumeCutter::new(CutParameters {
         snap_epsilon: 0.02,
         ..Default::default()
     });
     let y = move |x: f32| y0 + tilt * (x - 0.5) + bend * (x - 0.5) * (x - 0.5);
     let edge = move |x: f32| (Vec3::new(x, y(x), 1.3), Vec3::new(x, y(x), depth));
+    // Sub-steps are short, so the sweep is within a small distance of y(x).
     let surface = move |p: Vec3| p.y - y(p.x);
     let tol = 0.02 + bend.abs() * 0.01 + 0.02 * 0.45;
+    sweep(&mut obj, &mut c, &edge, &range(-0.1, stop, 30), &surface, tol, 3);
     let (v0, m0) = (obj.rest_measure(), obj.total_mass());
-    let xs = range(-0.1, 1.1, 30);
-    for (i, w) in xs.windows(2).enumerate() {
-        let hits = sweep_hits_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]));
-        let ends = sweep_end_pierces_volume(&obj, c.excluded(), edge(w[0]), edge(w[1]), i == 0);
-        c.step_with_ends(&mut obj, &hits, &ends, Vec3::ZERO);
-        assert!(c.last_error().is_none(), "{:?}", c.last_error());
-        check_step(&obj, v0, m0, &surface, tol);
-        assert_eq!(volume_components(&obj), 1, "step {i}, x = {}", w[1]);
-    }
     c.finish(&mut obj);
     check_step(&obj, v0, m0, &surface, tol);
-    assert_eq!(volume_components(&obj), 1);
+    let comps = volume_components(&obj);
+    (c, comps)
+}
+
+/// The input a random draw of `seeded_strokes_keep_every_invariant` found: a curved,
+/// tilted stroke through the grid face y = 0.25 whose blade ends inside and which leaves
+/// the block. A sliver whose four nodes all lie on the cut used to get four cut faces and
+/// float free at x = 0.58 (2 components); it stays attached to one side now.
+#[test]
+fn a_sliver_with_all_four_nodes_on_the_cut_stays_attached() {
+    let (c, comps) = curved_block_stroke(0.25, 0.06416344, 0.3756283, 0.5693795, 1.1);
+    assert_eq!(comps, 1);
     assert!(c.counters().primitives_cut > 0 && c.counters().nodes_duplicated > 0);
 }
 
@@ -336,23 +355,7 @@ proptest! {
         depth in prop_oneof![Just(-0.3f32), 0.2f32..0.8],
         stop in prop_oneof![Just(1.1f32), 0.3f32..0.9],
     ) {
-        let mut obj = block(4);
-        // Strokes through vertices need snapping: without it a crossing 1e-3 off a
-        // vertex leaves a sliver flat enough to read as a hanging node.
-        let mut c = VolumeCutter::new(CutParameters {
-            snap_epsilon: 0.02,
-            ..Default::default()
-        });
-        let y = move |x: f32| y0 + tilt * (x - 0.5) + bend * (x - 0.5) * (x - 0.5);
-        let edge = move |x: f32| (Vec3::new(x, y(x), 1.3), Vec3::new(x, y(x), depth));
-        // Sub-steps are short, so the sweep is within a small distance of y(x).
-        let surface = move |p: Vec3| p.y - y(p.x);
-        let tol = 0.02 + bend.abs() * 0.01 + 0.02 * 0.45;
-        sweep(&mut obj, &mut c, &edge, &range(-0.1, stop, 30), &surface, tol, 3);
-        let (v0, m0) = (obj.rest_measure(), obj.total_mass());
-        c.finish(&mut obj);
-        check_step(&obj, v0, m0, &surface, tol);
-        let comps = volume_components(&obj);
+        let (_, comps) = curved_block_stroke(y0, tilt, bend, depth, stop);
         prop_assert!(comps == 1 || comps == 2);
         if stop < 1.0 || depth > 0.0 {
             prop_assert_eq!(comps, 1);
@@ -723,17 +726,7 @@ fn partial_cases_open_a_fan_from_a_centre_or_report_nothing_to_open() {
                 assert_eq!(opened, Some(1), "{label}: {outcomes:?}");
                 // Distinct in the rest configuration (opened faces are held on both sides).
                 let r = obj.nodes().rest_positions();
-                let mut geo: Vec<[[u32; 3]; 3]> = state
-                    .cut_faces
-                    .iter()
-                    .map(|f| {
-                        let mut g = f.map(|i| r[i as usize].to_array().map(f32::to_bits));
-                        g.sort_unstable();
-                        g
-                    })
-                    .collect();
-                geo.sort_unstable();
-                geo.dedup();
+                let geo = distinct_rest_faces(&state.cut_faces, r);
                 assert_eq!(geo.len(), n, "{label}");
                 let (&_, &c) = state.centers.iter().next().expect("a centre");
                 let b = state.interior_of[&c];
@@ -955,17 +948,7 @@ fn one_face_partial_cases_open_with_the_blade_boundary_points() {
         let (state, _) = plan.finish().unwrap().apply(&mut obj, false);
         check_step(&obj, v0, m0, &|_| 0.0, f32::MAX);
         let r = obj.nodes().rest_positions();
-        let mut geo: Vec<[[u32; 3]; 3]> = state
-            .cut_faces
-            .iter()
-            .map(|f| {
-                let mut g = f.map(|i| r[i as usize].to_array().map(f32::to_bits));
-                g.sort_unstable();
-                g
-            })
-            .collect();
-        geo.sort_unstable();
-        geo.dedup();
+        let geo = distinct_rest_faces(&state.cut_faces, r);
         assert_eq!(geo.len(), expect, "{label}");
         let (&_, &c) = state.centers.iter().next().expect("a centre");
         assert!(
