@@ -5,7 +5,7 @@
 
 use std::fmt::Debug;
 
-use glam::{Vec3, Vec3A};
+use glam::{Vec3, Vec3A, Vec4};
 
 use super::proximity::closest_point_on_triangle;
 
@@ -24,6 +24,12 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
     fn from_points(points: &[Vec3]) -> Self;
     /// A volume bounding both.
     fn merge(&self, other: &Self) -> Self;
+    /// `column[n] = column[l].merge(&column[r])` (the refit's inner step; the same value,
+    /// a type may compute it on the column's raw floats).
+    #[inline(always)]
+    fn merge_children(column: &mut [Self], n: usize, l: usize, r: usize) {
+        column[n] = column[l].merge(&column[r]);
+    }
     /// Whether `other` lies inside this, up to an absolute tolerance `tol`.
     fn contains(&self, other: &Self, tol: f32) -> bool;
     /// Whether this may overlap the box `[min, max]` (conservative).
@@ -58,7 +64,8 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
 }
 
 /// An axis-aligned box `[min, max]`; empty when `min > max` on some axis.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, bytemuck::Pod, bytemuck::Zeroable)]
+#[repr(C)]
 pub struct Aabb {
     /// Lower corner.
     pub min: Vec3,
@@ -105,6 +112,19 @@ impl BoundingVolume for Aabb {
     #[inline]
     fn merge(&self, other: &Self) -> Self {
         Self::new(self.min.min(other.min), self.max.max(other.max))
+    }
+    /// On the column as floats (`[min, max]`, six a box): two overlapping 16-byte loads
+    /// a child, one `minps` and one `maxps`, where the `Vec3` fields cost a load and a
+    /// shuffle each. `minps`/`maxps` pick as `Vec3::min`/`max` do lane by lane (`a < b ? a
+    /// : b`, NaN included), so the bits are those of [`Self::merge`].
+    #[inline(always)]
+    fn merge_children(column: &mut [Self], n: usize, l: usize, r: usize) {
+        let c: &mut [[f32; 6]] = bytemuck::cast_slice_mut(column);
+        let (a, b) = (c[l], c[r]);
+        // `lo`: min x, y, z (and a max x not used); `hi`: max x, y, z in lanes 1..4.
+        let lo = Vec4::new(a[0], a[1], a[2], a[3]).min(Vec4::new(b[0], b[1], b[2], b[3]));
+        let hi = Vec4::new(a[2], a[3], a[4], a[5]).max(Vec4::new(b[2], b[3], b[4], b[5]));
+        c[n] = [lo.x, lo.y, lo.z, hi.y, hi.z, hi.w];
     }
     fn contains(&self, other: &Self, tol: f32) -> bool {
         other.is_empty() || (other.min.cmpge(self.min - tol).all() && other.max.cmple(self.max + tol).all())
@@ -161,24 +181,42 @@ impl BoundingVolume for Aabb {
     const UNION_OF_POINTS: bool = true;
     #[inline]
     fn from_leaf_points(points: &[u32], positions: &[Vec3]) -> Self {
-        // 16-byte lanes; min/max are exact, so the box is the same for any point order.
-        // Two accumulator pairs halve the min/max dependency chains.
-        let (mut lo, mut hi) = ([Vec3A::INFINITY; 2], [Vec3A::NEG_INFINITY; 2]);
-        let at = |i: u32| positions.get(i as usize).map_or(Vec3A::NAN, |&p| Vec3A::from(p));
-        let pairs = points.chunks_exact(2);
-        let rest = pairs.remainder();
-        for q in pairs {
-            let (p0, p1) = (at(q[0]), at(q[1]));
-            lo = [lo[0].min(p0), lo[1].min(p1)];
-            hi = [hi[0].max(p0), hi[1].max(p1)];
-        }
-        for &i in rest {
-            let p = at(i);
-            lo[0] = lo[0].min(p);
-            hi[0] = hi[0].max(p);
-        }
-        Self::new(lo[0].min(lo[1]).into(), hi[0].max(hi[1]).into())
+        let (lo, hi) = leaf_lanes(points, positions);
+        Self::new(lo.into(), hi.into())
     }
+}
+
+/// The lower and upper corners of the box of `points` (indices into `positions`; an index
+/// out of range gives NaN corners), in 16-byte lanes whose fourth lane is not used.
+#[inline(always)]
+fn leaf_lanes(points: &[u32], positions: &[Vec3]) -> (Vec3A, Vec3A) {
+    // Min/max are exact, so the box is the same for any point order. Two accumulator
+    // pairs halve the min/max dependency chains.
+    let (mut lo, mut hi) = ([Vec3A::INFINITY; 2], [Vec3A::NEG_INFINITY; 2]);
+    // One 16-byte load per point where a fourth float follows it (its lane is ignored:
+    // `Vec3A` arithmetic never lets it reach x, y or z), the 12-byte load for the last
+    // position.
+    let flat: &[f32] = bytemuck::cast_slice(positions);
+    let at = |i: u32| {
+        let i = i as usize;
+        match flat.get(3 * i..3 * i + 4) {
+            Some(q) => Vec3A::from_vec4(Vec4::from_slice(q)),
+            None => positions.get(i).map_or(Vec3A::NAN, |&p| Vec3A::from(p)),
+        }
+    };
+    let pairs = points.chunks_exact(2);
+    let rest = pairs.remainder();
+    for q in pairs {
+        let (p0, p1) = (at(q[0]), at(q[1]));
+        lo = [lo[0].min(p0), lo[1].min(p1)];
+        hi = [hi[0].max(p0), hi[1].max(p1)];
+    }
+    for &i in rest {
+        let p = at(i);
+        lo[0] = lo[0].min(p);
+        hi[0] = hi[0].max(p);
+    }
+    (lo[0].min(lo[1]), hi[0].max(hi[1]))
 }
 
 /// A ball of centre `center` and radius `radius`; empty when the radius is negative.

@@ -234,18 +234,17 @@ impl<B: BoundingVolume> Tree<B> {
             dirty,
             ..
         } = self;
-        for (k, &n) in plan.leaf_node.iter().enumerate() {
+        for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
             if n == INVALID {
                 continue;
             }
-            let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
-            bounds[n as usize] = B::from_leaf_points(pts, positions);
+            bounds[n as usize] = B::from_leaf_points(&plan.points[s[0] as usize..s[1] as usize], positions);
         }
         for &[n, l, r] in &plan.inner {
             if n == INVALID {
                 continue;
             }
-            bounds[n as usize] = bounds[l as usize].merge(&bounds[r as usize]);
+            B::merge_children(bounds, n as usize, l as usize, r as usize);
         }
         dirty.clear();
         if !plan.patched {

@@ -2,7 +2,7 @@
 //! (mshio reads 4.1 only), 4.1 ASCII and binary written by hand (no crate writes MSH).
 //!
 //! Element policy: when the file holds 3-D cells, they must all be 4-node tetrahedra
-//! (others are [`MeshReadErrorKind::MixedElementTypes`]) and lower-dimensional elements
+//! (others are [`MeshReadErrorKind::MixedElementTypes`](super::MeshReadErrorKind::MixedElementTypes)) and lower-dimensional elements
 //! (points, lines, boundary triangles of physical groups) are ignored; otherwise the
 //! 3-node triangles form a surface.
 

@@ -1187,3 +1187,77 @@ fn a_patched_refit_plan_gives_the_bits_of_a_fresh_plan_through_cuts_and_quiet_sp
     run::<Aabb>();
     run::<Sphere>();
 }
+
+#[test]
+fn the_refit_merge_on_raw_floats_gives_the_bits_of_merge() {
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let special = [
+        f32::NAN,
+        -f32::NAN,
+        0.0,
+        -0.0,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        1e-40,
+        -3.5,
+    ];
+    let coord = |rng: &mut ChaCha8Rng| {
+        if rng.random_range(0..4) == 0 {
+            special[rng.random_range(0..special.len())]
+        } else {
+            rng.random_range(-10.0f32..10.0)
+        }
+    };
+    let bits = |b: &Aabb| {
+        [b.min.to_array(), b.max.to_array()]
+            .concat()
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    };
+    let mut checked = 0;
+    for _ in 0..5000 {
+        let mut v = || Vec3::new(coord(&mut rng), coord(&mut rng), coord(&mut rng));
+        let (a, b) = (Aabb::new(v(), v()), Aabb::new(v(), v()));
+        let mut column = [Aabb::empty(), a, b, Aabb::empty()];
+        for (n, l, r) in [(0, 1, 2), (3, 2, 1), (1, 1, 2)] {
+            let want = column[l].merge(&column[r]);
+            Aabb::merge_children(&mut column, n, l, r);
+            assert_eq!(bits(&column[n]), bits(&want), "merge of {l} and {r} into {n}");
+            checked += 1;
+        }
+        // The other entries are untouched by a merge into `n`.
+        assert_eq!(bits(&column[2]), bits(&b));
+    }
+    assert_eq!(checked, 15000);
+}
+
+#[test]
+fn leaf_boxes_from_wide_loads_equal_the_boxes_of_the_points() {
+    let mut rng = ChaCha8Rng::seed_from_u64(42);
+    let positions: Vec<Vec3> = (0..50)
+        .map(|_| rvec(&mut rng, Vec3::splat(-5.0), Vec3::splat(5.0)))
+        .collect();
+    let bits = |b: &Aabb| {
+        [b.min.to_array(), b.max.to_array()]
+            .concat()
+            .iter()
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    };
+    for k in 1..12 {
+        // Every draw holds the last position, whose 16-byte load would run past the end.
+        let mut points: Vec<u32> = (0..k).map(|_| rng.random_range(0..50)).collect();
+        points.push(49);
+        let gathered: Vec<Vec3> = points.iter().map(|&i| positions[i as usize]).collect();
+        let want = Aabb::from_points(&gathered);
+        assert_eq!(
+            bits(&Aabb::from_leaf_points(&points, &positions)),
+            bits(&want),
+            "{points:?}"
+        );
+    }
+    // A point out of range gives a box that bounds nothing finite (NaN corners).
+    let b = Aabb::from_leaf_points(&[3, 50], &positions);
+    assert!(b.min.is_nan() && b.max.is_nan(), "{b:?}");
+}

@@ -1,7 +1,7 @@
 //! The tetrahedron case table: what to do with a tet from the set of its cut edges.
 //!
 //! A case is a 6-bit edge mask (bit `k` = local edge `k` of
-//! [`TET_EDGES`](crate::mesh::geometry::TET_EDGES) is cut). The table is generated from
+//! [`crate::mesh::geometry::TET_EDGES`] is cut). The table is generated from
 //! five canonical masks mapped through the 24 permutations of the tet's vertices; every
 //! other mask is a named skip. [`classify`] reads the table.
 //!
