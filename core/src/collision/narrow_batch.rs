@@ -23,12 +23,13 @@ use super::narrow::{
 };
 use super::primitives::SweepTest;
 use super::query::SweptHit;
+use crate::mesh::geometry::{TET_EDGES, TET_FACES};
 
 /// Crossing state of an entry: not computed yet.
 const UNKNOWN: u8 = 0;
 /// Crossing state of an entry: computed, no crossing.
 const MISS: u8 = 1;
-/// Crossing state of an entry: computed, crossing in `t, u, s, point`.
+/// Crossing state of an entry: computed, crossing in `crossing` / `t_back`.
 const HIT: u8 = 2;
 
 /// The probed part of a table slot (kept apart from its [`EdgeEntry`] so that a probe
@@ -41,19 +42,84 @@ struct EdgeKey {
     stamp: u32,
 }
 
-/// One unique edge of a query (the values of a table slot).
-#[derive(Clone, Copy, Debug, Default)]
+/// One unique edge of a query (the values of a table slot). Its two directions are the
+/// *forward* one (from its lower node id to its higher one) and the *backward* one; each
+/// value a primitive reads is kept for both, already as that direction needs it (the
+/// canonical value, or its mirror when the direction runs against the canonical order of
+/// the endpoints' positions), so that a primitive only picks one by comparing node ids.
+#[derive(Clone, Copy, Debug)]
 struct EdgeEntry {
     state: u8,
-    /// Whether `face_orient` is computed (only once some primitive tests its faces).
+    /// Whether `orient` is computed (only once some primitive tests its faces).
     oriented: bool,
-    /// `orient(a1, b1, P, Q)` on the canonically ordered endpoints `P, Q`.
-    face_orient: f64,
-    /// Crossing parameter along `P→Q` (f64, as [`super::edge_vs_swept`] mirrors it).
-    t: f64,
-    u: f32,
-    s: f32,
-    point: Vec3,
+    /// The position of the higher node orders before the lower one's ([`order_key`]):
+    /// the canonical order runs backward.
+    back_canonical: bool,
+    /// The position of the lower node orders before the higher one's: the canonical
+    /// order runs forward. (Neither for equal positions: then no value is mirrored.)
+    fwd_canonical: bool,
+    /// The crossing with `t` along the forward direction.
+    crossing: EdgeCrossing,
+    /// `t` along the backward direction.
+    t_back: f32,
+    /// `orient(a1, b1, P, Q)` on the canonically ordered endpoints `P, Q`, as the
+    /// forward and the backward direction see it (negated when it runs against `P→Q`).
+    orient: [f64; 2],
+}
+
+impl EdgeEntry {
+    const EMPTY: Self = Self {
+        state: UNKNOWN,
+        oriented: false,
+        back_canonical: false,
+        fwd_canonical: false,
+        crossing: EdgeCrossing {
+            t: 0.0,
+            u: 0.0,
+            s: 0.0,
+            point: Vec3::ZERO,
+        },
+        t_back: 0.0,
+        orient: [0.0; 2],
+    };
+}
+
+impl EdgeEntry {
+    /// Records the exact crossing test's answer on the canonically ordered endpoints
+    /// `cp, cq` (`t` mirrored for the direction that runs against them).
+    #[inline]
+    fn set_crossing(&mut self, hit: Option<(f64, f64, f64)>, cp: Vec3, cq: Vec3) {
+        match hit {
+            Some((t, u, s)) => {
+                self.state = HIT;
+                let mirror = |m: bool| if m { 1.0 - t } else { t } as f32;
+                self.crossing = EdgeCrossing {
+                    t: mirror(self.back_canonical),
+                    u: u as f32,
+                    s: s as f32,
+                    point: d(cp).lerp(d(cq), t).as_vec3(),
+                };
+                self.t_back = mirror(self.fwd_canonical);
+            }
+            None => self.state = MISS,
+        }
+    }
+
+    /// Records the canonical face orientation `o` for both directions.
+    #[inline]
+    fn set_orient(&mut self, o: f64) {
+        self.orient = [
+            if self.back_canonical { -o } else { o },
+            if self.fwd_canonical { -o } else { o },
+        ];
+        self.oriented = true;
+    }
+}
+
+impl Default for EdgeEntry {
+    fn default() -> Self {
+        Self::EMPTY
+    }
 }
 
 /// Bits of a [`NarrowScratch::nodes`] word below the query stamp (the node's code).
@@ -159,10 +225,18 @@ impl NarrowScratch {
         }
     }
 
-    /// The entry of edge `(n0, n1)`, created (crossing and face orientation unknown) if
-    /// this query has not met it.
-    #[inline]
-    fn entry(&mut self, n0: u32, n1: u32) -> usize {
+    /// The entry of edge `(n0, n1)` with node positions `p0, p1`, created (crossing and
+    /// face orientation unknown, the canonical order of its endpoints set) if this query
+    /// has not met it.
+    #[inline(always)]
+    fn entry_mut(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> &mut EdgeEntry {
+        let i = self.entry(n0, n1, p0, p1);
+        &mut self.entries[i]
+    }
+
+    /// [`Self::entry_mut`]'s index in the table.
+    #[inline(always)]
+    fn entry(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> usize {
         let key = ((n0.min(n1) as u64) << 32) | n0.max(n1) as u64;
         let mask = self.keys.len() - 1;
         let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
@@ -173,7 +247,13 @@ impl NarrowScratch {
                     key,
                     stamp: self.stamp,
                 };
-                self.entries[i] = EdgeEntry::default();
+                let (lo, hi) = if n0 <= n1 { (p0, p1) } else { (p1, p0) };
+                let (klo, khi) = (order_key(lo), order_key(hi));
+                self.entries[i] = EdgeEntry {
+                    back_canonical: khi < klo,
+                    fwd_canonical: klo < khi,
+                    ..EdgeEntry::EMPTY
+                };
                 self.unique_edges += 1;
                 return i;
             }
@@ -235,7 +315,11 @@ impl<const V: usize, const E: usize, const F: usize> Shape<V, E, F> {
 /// Appends the hits of `test` against the primitive `slot` with nodes `nodes` (as the
 /// per-primitive path would), skipping the features in `mask`. `scratch` must have begun
 /// this query with [`NarrowScratch::begin`] over `positions.len()` nodes.
-#[inline]
+///
+/// The edges' values come from the table in the direction each local edge runs (forward
+/// when its first node id is the lower one, see [`EdgeEntry`]), so nothing is ordered or
+/// mirrored per primitive.
+#[inline(always)]
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     shape: &Shape<V, E, F>,
@@ -250,111 +334,96 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     // The corners and their filter codes (each node's computed once per query).
     let mut c = [Vec3::ZERO; V];
     let mut codes = [0u8; V];
+    let mut all = u8::MAX;
     for k in 0..V {
         let n = nodes[k] as usize;
-        match positions.get(n) {
-            Some(&p) => {
-                c[k] = p;
-                codes[k] = scratch.node_code(n, p, test);
-            }
-            None => return,
-        }
+        let Some(&p) = positions.get(n) else {
+            return;
+        };
+        c[k] = p;
+        codes[k] = scratch.node_code(n, p, test);
+        all &= codes[k];
     }
-    let (a1, b1) = (test.a1, test.b1);
     // Early outs on the swept triangles' planes (conservative, with the prefilter's margin):
-    // an edge with both ends strictly on one side of both planes cannot cross; a primitive
-    // strictly on one side of T1's plane cannot meet the active edge a1→b1, which lies in it.
-    let mut may_cross = [false; E];
-    for (k, e) in shape.edges.iter().enumerate() {
-        may_cross[k] =
-            mask & ExcludedFeatures::edge_bit(k) == 0 && SweepTest::codes_may_cross(codes[e[0]], codes[e[1]]);
+    // an edge with both ends strictly on one side of both planes cannot cross (bit `k` of
+    // `cross` clear); a primitive strictly on one side of T1's plane cannot meet the active
+    // edge a1→b1, which lies in it. The active edge's faces are tested only near it: a
+    // primitive apart from T1's plane, from a plane through the active line, or beyond an
+    // end of the active edge is skipped.
+    let mut cross = 0u32;
+    for (k, &[i, j]) in shape.edges.iter().enumerate() {
+        cross |= (SweepTest::codes_may_cross(codes[i], codes[j]) as u32) << k;
     }
-    // The active edge's faces are tested only near it: a primitive apart from T1's plane,
-    // from a plane through the active line, or beyond an end of the active edge is skipped.
-    let faces_apart = SweepTest::codes_apart(codes.iter().fold(u8::MAX, |all, &x| all & x));
-    if faces_apart && !may_cross.iter().any(|&m| m) {
+    cross &= !(mask as u32) & ((1 << E) - 1);
+    let faces_apart = SweepTest::codes_apart(all);
+    if faces_apart && cross == 0 {
         return;
     }
     scratch.reserve(E);
-    // Per local edge: the order of its endpoints (`lt`: q < p, `gt`: p < q) and its table
-    // entry.
-    let keys = c.map(order_key);
-    let mut lt = [false; E];
-    let mut gt = [false; E];
-    for k in 0..E {
-        let [i, j] = shape.edges[k];
-        lt[k] = keys[j] < keys[i];
-        gt[k] = keys[i] < keys[j];
-    }
+    // Per local edge: whether it runs forward (from its lower node id), and its entry
+    // (every edge's when faces are tested, else only those that may cross).
+    let need = if faces_apart { cross } else { (1 << E) - 1 };
+    let mut fwd = [false; E];
     let mut entry = [0usize; E];
-    for (k, e) in shape.edges.iter().enumerate() {
-        if faces_apart && !may_cross[k] {
-            continue;
+    for (k, &[i, j]) in shape.edges.iter().enumerate() {
+        fwd[k] = nodes[i] <= nodes[j];
+        if need & (1 << k) != 0 {
+            entry[k] = scratch.entry(nodes[i], nodes[j], c[i], c[j]);
         }
-        entry[k] = scratch.entry(nodes[e[0]], nodes[e[1]]);
     }
-    for (k, e) in shape.edges.iter().enumerate() {
-        if !may_cross[k] {
+    // The canonically ordered endpoints of local edge `k` (its entry's order).
+    let canonical = |en: &EdgeEntry, k: usize| {
+        let [i, j] = shape.edges[k];
+        let (lo, hi) = if fwd[k] { (c[i], c[j]) } else { (c[j], c[i]) };
+        if en.back_canonical { (hi, lo) } else { (lo, hi) }
+    };
+    for k in 0..E {
+        if cross & (1 << k) == 0 {
             continue;
         }
-        let i = entry[k];
-        if scratch.entries[i].state == UNKNOWN {
-            let (p, q) = (c[e[0]], c[e[1]]);
-            let (cp, cq) = if lt[k] { (q, p) } else { (p, q) };
+        let en = &mut scratch.entries[entry[k]];
+        if en.state == UNKNOWN {
+            let (cp, cq) = canonical(en, k);
             scratch.edge_tests += 1;
-            let en = &mut scratch.entries[i];
-            match edge_vs_sweep_pairs(d(cp), d(cq), &test.pairs) {
-                Some((t, u, s)) => {
-                    en.state = HIT;
-                    en.t = t;
-                    en.u = u as f32;
-                    en.s = s as f32;
-                    en.point = d(cp).lerp(d(cq), t).as_vec3();
-                }
-                None => en.state = MISS,
-            }
+            en.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), &test.pairs), cp, cq);
         }
-        let en = &scratch.entries[i];
         if en.state == HIT {
-            let t = if lt[k] { 1.0 - en.t } else { en.t };
+            let mut crossing = en.crossing;
+            if !fwd[k] {
+                crossing.t = en.t_back;
+            }
             out.push(SweptHit::Edge {
                 primitive: slot,
                 local_edge: k as u8,
-                crossing: EdgeCrossing {
-                    t: t as f32,
-                    u: en.u,
-                    s: en.s,
-                    point: en.point,
-                },
+                crossing,
             });
         }
     }
     if faces_apart {
         return;
     }
-    // The face orientation of each edge, computed once per query (every edge has an entry here).
-    for (k, e) in shape.edges.iter().enumerate() {
+    // The face orientation of each edge in both directions, computed once per query
+    // (every edge has an entry here).
+    let (a1, b1) = (test.a1, test.b1);
+    let mut orient_of = [[0.0f64; 2]; E];
+    for k in 0..E {
         let en = &mut scratch.entries[entry[k]];
         if !en.oriented {
-            let (p, q) = (c[e[0]], c[e[1]]);
-            let (cp, cq) = if lt[k] { (q, p) } else { (p, q) };
-            en.face_orient = orient(a1, b1, d(cp), d(cq));
-            en.oriented = true;
+            let (cp, cq) = canonical(en, k);
+            en.set_orient(orient(a1, b1, d(cp), d(cq)));
         }
+        orient_of[k] = en.orient;
     }
     for (k, f) in shape.faces.iter().enumerate() {
         if mask & ExcludedFeatures::face_bit(k) != 0 {
             continue;
         }
-        // Orientation of directed side (x, y) of edge j: the canonical value, negated when
-        // y < x (`lt` along the edge's direction, `gt` against it).
-        let side = |s: usize| {
-            let (j, rev) = shape.face_edges[k][s];
-            let o = scratch.entries[entry[j]].face_orient;
-            let flip = if rev { gt[j] } else { lt[j] };
-            if flip { -o } else { o }
+        // Orientation of directed side (x, y) on edge j: the value of its direction.
+        let side = |s: usize, x: usize, y: usize| {
+            let (j, _) = shape.face_edges[k][s];
+            orient_of[j][(nodes[x] > nodes[y]) as usize]
         };
-        let w = [side(0), side(1), side(2)];
+        let w = [side(0, f[1], f[2]), side(1, f[2], f[0]), side(2, f[0], f[1])];
         let Some(w) = line_bary(w) else {
             continue;
         };
@@ -372,6 +441,132 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
             },
         });
     }
+}
+
+/// Runs `$body` once for each listed value of `$k` (a `usize` constant in each copy), so
+/// that the per-edge and per-face steps of [`tet_hits`] are straight-line code whose table
+/// lookups fold to constants.
+macro_rules! unrolled {
+    ($k:ident in [$($n:literal),*] $body:block) => {
+        $({
+            const $k: usize = $n;
+            $body
+        })*
+    };
+}
+
+/// For each tet face, the local edge of each of its directed sides and whether the side
+/// runs against the edge's local direction (see [`face_edges`]).
+const TET_FACE_EDGES: [[(usize, bool); 3]; 4] = face_edges(TET_EDGES, TET_FACES);
+
+/// [`primitive_hits`] for a tetrahedron, written out per edge and per face: the same hits,
+/// bit for bit and in the same order. Each local edge is handled once, in order: its
+/// entry, its crossing (when it may cross) and, when the tet's faces are tested, its
+/// orientation against the active line.
+#[inline(always)]
+pub(crate) fn tet_hits(
+    slot: u32,
+    nodes: [u32; 4],
+    positions: &[Vec3],
+    mask: u16,
+    test: &SweepTest,
+    scratch: &mut NarrowScratch,
+    out: &mut Vec<SweptHit>,
+) {
+    let [Some(&p0), Some(&p1), Some(&p2), Some(&p3)] = nodes.map(|n| positions.get(n as usize)) else {
+        return;
+    };
+    let c = [p0, p1, p2, p3];
+    let codes = [
+        scratch.node_code(nodes[0] as usize, p0, test),
+        scratch.node_code(nodes[1] as usize, p1, test),
+        scratch.node_code(nodes[2] as usize, p2, test),
+        scratch.node_code(nodes[3] as usize, p3, test),
+    ];
+    // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
+    // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
+    // active edge surely misses.
+    let mut cross = 0u32;
+    unrolled!(K in [0, 1, 2, 3, 4, 5] {
+        let [i, j] = TET_EDGES[K];
+        cross |= (SweepTest::codes_may_cross(codes[i], codes[j]) as u32) << K;
+    });
+    cross &= !(mask as u32) & 0x3f;
+    let faces_apart = SweepTest::codes_apart(codes[0] & codes[1] & codes[2] & codes[3]);
+    if faces_apart && cross == 0 {
+        return;
+    }
+    scratch.reserve(6);
+    let (a1, b1) = (test.a1, test.b1);
+    let mut tests = 0;
+    // Per local edge, the orientation of its local direction `i→j` and of `j→i`.
+    let mut orient_of = [[0.0f64; 2]; 6];
+    unrolled!(K in [0, 1, 2, 3, 4, 5] {
+        let [i, j] = TET_EDGES[K];
+        let may_cross = cross & (1 << K) != 0;
+        if may_cross || !faces_apart {
+            let (ni, nj) = (nodes[i], nodes[j]);
+            let fwd = ni <= nj;
+            let en = scratch.entry_mut(ni, nj, c[i], c[j]);
+            // The canonically ordered endpoints (only for the rare exact tests).
+            let canonical = |en: &EdgeEntry| {
+                let (lo, hi) = if fwd { (c[i], c[j]) } else { (c[j], c[i]) };
+                if en.back_canonical { (hi, lo) } else { (lo, hi) }
+            };
+            if may_cross {
+                if en.state == UNKNOWN {
+                    tests += 1;
+                    let (cp, cq) = canonical(en);
+                    en.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), &test.pairs), cp, cq);
+                }
+                if en.state == HIT {
+                    let mut crossing = en.crossing;
+                    if !fwd {
+                        crossing.t = en.t_back;
+                    }
+                    out.push(SweptHit::Edge {
+                        primitive: slot,
+                        local_edge: K as u8,
+                        crossing,
+                    });
+                }
+            }
+            if !faces_apart {
+                if !en.oriented {
+                    let (cp, cq) = canonical(en);
+                    en.set_orient(orient(a1, b1, d(cp), d(cq)));
+                }
+                orient_of[K] = if fwd { en.orient } else { [en.orient[1], en.orient[0]] };
+            }
+        }
+    });
+    scratch.edge_tests += tests;
+    if faces_apart {
+        return;
+    }
+    unrolled!(K in [0, 1, 2, 3] {
+        if mask & ExcludedFeatures::face_bit(K) == 0 {
+            let f = TET_FACES[K];
+            let side = |s: usize| {
+                let (j, rev) = TET_FACE_EDGES[K][s];
+                orient_of[j][rev as usize]
+            };
+            if let Some(w) = line_bary([side(0), side(1), side(2)]) {
+                let dt = [d(c[f[0]]), d(c[f[1]]), d(c[f[2]])];
+                if let Some(u) = segment_plane(a1, b1, dt) {
+                    out.push(SweptHit::Face {
+                        primitive: slot,
+                        local_face: K as u8,
+                        pierce: FacePierce {
+                            u: u as f32,
+                            bary: [w[0] as f32, w[1] as f32, w[2] as f32],
+                            point: (dt[0] * w[0] + dt[1] * w[1] + dt[2] * w[2]).as_vec3(),
+                        },
+                    });
+                }
+            }
+        }
+    });
 }
 
 #[cfg(test)]

@@ -6,7 +6,7 @@ use glam::{DVec3, Vec3};
 use super::bounds::BoundingVolume;
 use super::excluded::{ExcludedFeatures, triangle_flag_mask};
 use super::narrow::{SweepPairs, SweptEdge, d, edge_vs_swept, segment_vs_triangle};
-use super::narrow_batch::{NarrowScratch, Shape, primitive_hits};
+use super::narrow_batch::{NarrowScratch, Shape, primitive_hits, tet_hits};
 use super::query::SweptHit;
 
 /// Relative margin of the f32 prefilter: far above f32 rounding of the plane tests.
@@ -246,7 +246,6 @@ pub trait Primitives: Sync {
 }
 
 const TRI_SHAPE: Shape<3, 3, 1> = Shape::new(TRI_EDGES, [[0, 1, 2]]);
-const TET_SHAPE: Shape<4, 6, 4> = Shape::new(TET_EDGES, TET_FACES);
 
 #[inline]
 fn corners<const N: usize>(nodes: [u32; N], positions: &[Vec3]) -> Option<[Vec3; N]> {
@@ -388,7 +387,7 @@ impl Primitives for TetSet {
         for &s in slots {
             let i = s as usize;
             let mask = if plain { 0 } else { excluded.mask(s) };
-            primitive_hits(&TET_SHAPE, s, nodes[i], positions, mask, test, scratch, out);
+            tet_hits(s, nodes[i], positions, mask, test, scratch, out);
         }
     }
 }

@@ -147,6 +147,11 @@ impl WarmSet {
 
 impl<B: BoundingVolume> Bvh<B> {
     /// Visits every primitive whose leaf bounds pass `overlaps`; returns the nodes tested.
+    ///
+    /// Depth first, left child first (the order of the visits is the order of the leaves).
+    /// A node's children are both tested when it is reached and only those that pass are
+    /// pushed, so each node tested is one whose parent passed (the count is that of a
+    /// walk testing each node as it is popped); a subtree is walked in its own loop.
     fn traverse(
         &self,
         stack: &mut Vec<[u32; 2]>,
@@ -154,39 +159,87 @@ impl<B: BoundingVolume> Bvh<B> {
         mut visit: impl FnMut(u32),
     ) -> u32 {
         stack.clear();
-        let mut visited = 0;
-        if self.top.root == INVALID {
+        let top = &self.top;
+        let Some(root_bounds) = top.bounds.get(top.root as usize) else {
             return 0;
+        };
+        let mut visited = 1;
+        if !overlaps(root_bounds) {
+            return visited;
         }
-        stack.push([TOP, self.top.root]);
-        while let Some([t, n]) = stack.pop() {
-            let tree = if t == TOP {
-                &self.top
-            } else {
-                &self.subtrees[t as usize]
-            };
-            visited += 1;
-            if !overlaps(&tree.bounds[n as usize]) {
-                continue;
-            }
-            let [l, r] = tree.children[n as usize];
+        stack.push([TOP, top.root]);
+        while let Some([_, n]) = stack.pop() {
+            let [l, r] = top.children[n as usize];
             if l & LEAF != 0 {
-                let payload = l & !LEAF;
-                if t != TOP {
-                    for &slot in tree.leaves[payload as usize].held() {
-                        visit(slot);
-                    }
-                } else if let Some(st) = self.subtrees.get(payload as usize)
+                if let Some(st) = self.subtrees.get((l & !LEAF) as usize)
                     && st.root != INVALID
                 {
-                    stack.push([payload, st.root]);
+                    visited += 1;
+                    if overlaps(&st.bounds[st.root as usize]) {
+                        visited += Self::walk_subtree(st, stack, &overlaps, &mut visit);
+                    }
                 }
-            } else {
-                stack.push([t, r]);
-                stack.push([t, l]);
+                continue;
+            }
+            visited += 2;
+            let (ol, or) = (
+                overlaps(&top.bounds[l as usize]),
+                overlaps(&top.bounds[r as usize]),
+            );
+            if or {
+                stack.push([TOP, r]);
+            }
+            if ol {
+                stack.push([TOP, l]);
             }
         }
         visited
+    }
+
+    /// The part of [`Self::traverse`] below a subtree's root (whose bounds passed): the
+    /// nodes tested, on top of the entries already on `stack` (left as found).
+    #[inline]
+    fn walk_subtree(
+        tree: &super::bvh::Tree<B>,
+        stack: &mut Vec<[u32; 2]>,
+        overlaps: &impl Fn(&B) -> bool,
+        visit: &mut impl FnMut(u32),
+    ) -> u32 {
+        let base = stack.len();
+        let mut visited = 0;
+        let mut n = tree.root;
+        loop {
+            let [l, r] = tree.children[n as usize];
+            if l & LEAF != 0 {
+                for &slot in tree.leaves[(l & !LEAF) as usize].held() {
+                    visit(slot);
+                }
+            } else {
+                visited += 2;
+                let (ol, or) = (
+                    overlaps(&tree.bounds[l as usize]),
+                    overlaps(&tree.bounds[r as usize]),
+                );
+                if ol {
+                    if or {
+                        stack.push([0, r]);
+                    }
+                    n = l;
+                    continue;
+                }
+                if or {
+                    n = r;
+                    continue;
+                }
+            }
+            if stack.len() == base {
+                return visited;
+            }
+            match stack.pop() {
+                Some([_, m]) => n = m,
+                None => return visited,
+            }
+        }
     }
 
     /// Replaces `out` by the primitives whose leaf bounds overlap the box `[min, max]`.
