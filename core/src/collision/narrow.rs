@@ -199,6 +199,19 @@ pub(crate) fn segment_plane(p: DVec3, q: DVec3, tri: [DVec3; 3]) -> Option<f64> 
     t.is_finite().then_some(t.clamp(0.0, 1.0))
 }
 
+/// [`segment_plane`] against the plane through `a` with normal `n = (b − a) × (c − a)`
+/// of a triangle `(a, b, c)` (the same values: [`side`] computes `n · (x − a)`).
+#[inline]
+fn segment_plane_normal(p: DVec3, q: DVec3, a: DVec3, n: DVec3) -> Option<f64> {
+    let vp = n.dot(p - a);
+    let vq = n.dot(q - a);
+    if (vp > 0.0 && vq > 0.0) || (vp < 0.0 && vq < 0.0) || (vp == 0.0 && vq == 0.0) {
+        return None;
+    }
+    let t = vp / (vp - vq);
+    t.is_finite().then_some(t.clamp(0.0, 1.0))
+}
+
 /// Where the primitive edge `p→q` crosses the surface swept by `sweep` (see the module docs
 /// for the patch split and the documented hard cases).
 ///
@@ -237,6 +250,9 @@ pub(crate) struct SweepPairs {
     pairs: [(DVec3, DVec3, f64); 5],
     t0: [DVec3; 3],
     t1: [DVec3; 3],
+    /// `(t[1] − t[0]) × (t[2] − t[0])` of `t0` and `t1` (what [`side`] computes first).
+    n0: DVec3,
+    n1: DVec3,
 }
 
 impl SweepPairs {
@@ -248,6 +264,9 @@ impl SweepPairs {
                 (d(x), d(y), 1.0)
             }
         };
+        let t0 = [d(sw.a0), d(sw.b0), d(sw.b1)];
+        let t1 = [d(sw.a0), d(sw.b1), d(sw.a1)];
+        let normal = |t: [DVec3; 3]| (t[1] - t[0]).cross(t[2] - t[0]);
         Self {
             pairs: [
                 pair(sw.a0, sw.b0),
@@ -256,8 +275,10 @@ impl SweepPairs {
                 pair(sw.b1, sw.a1),
                 pair(sw.a1, sw.a0),
             ],
-            t0: [d(sw.a0), d(sw.b0), d(sw.b1)],
-            t1: [d(sw.a0), d(sw.b1), d(sw.a1)],
+            t0,
+            t1,
+            n0: normal(t0),
+            n1: normal(t1),
         }
     }
 
@@ -278,26 +299,25 @@ fn edge_vs_swept_canonical(p: Vec3, q: Vec3, sw: &SweptEdge) -> Option<(f64, f64
 #[inline]
 pub(crate) fn edge_vs_sweep_pairs(dp: DVec3, dq: DVec3, sw: &SweepPairs) -> Option<(f64, f64, f64)> {
     // The five edges of the split quad; the diagonal's orientation is shared exactly.
+    // T1's two other edges are only computed when T0 is missed.
     let e_a0b0 = sw.orient(0, dp, dq);
     let e_b0b1 = sw.orient(1, dp, dq);
     let e_b1a0 = sw.orient(2, dp, dq);
-    let e_b1a1 = sw.orient(3, dp, dq);
-    let e_a1a0 = sw.orient(4, dp, dq);
     // T0 = (a0, b0, b1): weights of a0, b0, b1 come from the opposite edges.
     // The diagonal is half-open: a zero diagonal weight belongs to T0 only.
     if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0])
-        && let Some(t) = segment_plane(dp, dq, sw.t0)
+        && let Some(t) = segment_plane_normal(dp, dq, sw.t0[0], sw.n0)
     {
         // (u, s) of a0, b0, b1 = (0, 0), (1, 0), (1, 1).
         return Some((t, (w[1] + w[2]).clamp(0.0, 1.0), w[2].clamp(0.0, 1.0)));
     }
     // T1 = (a0, b1, a1): the diagonal b1→a0 seen from T1 is a0→b1, value −e_b1a0.
-    let w = [e_b1a1, e_a1a0, -e_b1a0];
-    if w[2] == 0.0 {
+    if e_b1a0 == 0.0 {
         return None; // on the diagonal: owned by T0
     }
+    let w = [sw.orient(3, dp, dq), sw.orient(4, dp, dq), -e_b1a0];
     let w = line_bary(w)?;
-    let t = segment_plane(dp, dq, sw.t1)?;
+    let t = segment_plane_normal(dp, dq, sw.t1[0], sw.n1)?;
     // (u, s) of a0, b1, a1 = (0, 0), (1, 1), (0, 1).
     Some((t, w[1].clamp(0.0, 1.0), (w[1] + w[2]).clamp(0.0, 1.0)))
 }
