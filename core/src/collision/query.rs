@@ -366,3 +366,104 @@ pub fn swept_hits_brute_force<P: Primitives>(
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec3;
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::TOP;
+    use crate::collision::bvh::LEAF;
+    use crate::collision::{Aabb, BoundingVolume, Bvh, BvhParameters, Primitives};
+    use crate::ids::INVALID;
+    use crate::mesh::{ElementFlags, TetSet};
+    use crate::scene::procedural;
+
+    /// The walk `Bvh::traverse` replaced: one stack of `[tree, node]`, each node tested
+    /// when popped. Returns the slots visited in order and the nodes tested.
+    fn reference_walk(bvh: &Bvh, min: Vec3, max: Vec3) -> (Vec<u32>, u32) {
+        let (mut out, mut visited, mut stack) = (Vec::new(), 0, Vec::new());
+        if bvh.top.root != INVALID {
+            stack.push([TOP, bvh.top.root]);
+        }
+        while let Some([t, n]) = stack.pop() {
+            let tree = if t == TOP {
+                &bvh.top
+            } else {
+                &bvh.subtrees[t as usize]
+            };
+            visited += 1;
+            if !tree.bounds[n as usize].intersects_aabb(min, max) {
+                continue;
+            }
+            let [l, r] = tree.children[n as usize];
+            if l & LEAF != 0 {
+                let payload = l & !LEAF;
+                if t != TOP {
+                    out.extend_from_slice(tree.leaves[payload as usize].held());
+                } else if let Some(st) = bvh.subtrees.get(payload as usize)
+                    && st.root != INVALID
+                {
+                    stack.push([payload, st.root]);
+                }
+            } else {
+                stack.push([t, r]);
+                stack.push([t, l]);
+            }
+        }
+        (out, visited)
+    }
+
+    #[test]
+    fn the_traversal_visits_the_slots_and_tests_the_nodes_of_the_reference_walk_in_its_order() {
+        // Many small subtrees, made uneven by removals and insertions; boxes from tiny to
+        // the whole block, and some missing it.
+        let m = procedural::tet_block(6, 1.0);
+        let mut tets = TetSet::from_elements(m.tets.clone());
+        let params = BvhParameters {
+            subtree_size: 64,
+            rebuild_ratio: 1e9,
+        };
+        let mut bvh: Bvh = Bvh::build(&m.positions, &tets, params);
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut stack, mut got) = (Vec::new(), Vec::new());
+        let (mut slots, mut nodes) = (0, 0);
+        for round in 0..6 {
+            for _ in 0..40 {
+                let c = Vec3::new(rng.random(), rng.random(), rng.random()) * 1.4 - 0.2;
+                let h = Vec3::splat(rng.random_range(0.0f32..0.6));
+                let (min, max) = (c - h, c + h);
+                let (want, want_visited) = reference_walk(&bvh, min, max);
+                let visited = bvh.traverse(
+                    &mut stack,
+                    |b: &Aabb| b.intersects_aabb(min, max),
+                    |s| got.push(s),
+                );
+                assert_eq!(got, want, "round {round}: box {min} {max}");
+                assert_eq!(visited, want_visited, "round {round}: box {min} {max}");
+                slots += got.len();
+                nodes += visited;
+                got.clear();
+            }
+            for _ in 0..30 {
+                let slot = rng.random_range(0..tets.slot_count());
+                if tets.remove(slot) {
+                    assert!(bvh.remove(slot as u32));
+                }
+            }
+            for _ in 0..30 {
+                let n = m.tets[rng.random_range(0..m.tets.len())];
+                let slot = tets.insert(n, ElementFlags::CUT_CREATED);
+                assert!(bvh.insert(slot as u32, tets.bounds(slot, &m.positions)));
+            }
+            bvh.finish_update(&m.positions, &tets);
+            bvh.assert_well_formed(&m.positions, &tets);
+        }
+        assert!(slots > 5_000 && nodes > 5_000, "{slots} slots, {nodes} nodes");
+        // An empty hierarchy tests nothing.
+        let empty: Bvh = Bvh::build(&m.positions, &TetSet::from_elements(Vec::new()), params);
+        assert_eq!(empty.traverse(&mut stack, |_: &Aabb| true, |s| got.push(s)), 0);
+        assert!(got.is_empty());
+    }
+}
