@@ -386,25 +386,38 @@ pub(crate) fn semi_implicit_fused(
                 .enumerate()
                 .filter_map(|(c, (fc, (xc, vc)))| {
                     let base = c * NODE_CHUNK;
-                    let wc = &w[base..base + fc.len()];
-                    let mut bad: Option<usize> = None;
-                    for (k, (((fo, xo), vo), &wi)) in fc.iter_mut().zip(xc).zip(vc).zip(wc).enumerate() {
-                        let i = base + k;
-                        let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
-                        // `update_node`, written out: the helper measured 5 % more
-                        // instructions here (callgrind, round 5).
-                        let ext = Vec3A::from(model.external(i, *vo));
-                        let fi = Vec3::from(row_sum(ext, row, |e| signed_term(sf, e)));
-                        *fo = fi;
-                        let vn = *vo + fi * (dt * wi);
-                        let xn = *xo + vn * (dt * mobile(wi));
-                        if vn.is_finite() && xn.is_finite() {
-                            (*vo, *xo) = (vn, xn);
-                        } else if bad.is_none() {
-                            bad = Some(i);
-                        }
+                    let len = fc.len();
+                    let wc = &w[base..base + len];
+                    let oc = &offsets[base..base + len + 1];
+                    let mc = &model.masses[base..base + len];
+                    let (g, drag) = (Vec3A::from(model.gravity), model.drag);
+                    // `x − x` is 0 for a finite `x` and NaN otherwise, so a non-finite
+                    // candidate anywhere in the chunk leaves a NaN in `probe`: one check
+                    // per chunk instead of a branch per node.
+                    let mut probe = Vec3A::ZERO;
+                    let nodes = fc.iter_mut().zip(xc.iter_mut()).zip(vc.iter_mut());
+                    for ((((fo, xo), vo), (&wi, &mi)), o) in nodes.zip(wc.iter().zip(mc)).zip(oc.windows(2)) {
+                        let row = &signed[o[0] as usize..o[1] as usize];
+                        // `update_node`, written out, with the candidate state written
+                        // unconditionally: a rejected step is undone from the packed copy
+                        // below. The operations (and bits) of `external` + `row_sum` +
+                        // the update, in 4-lane vectors.
+                        let (x0, v0) = (Vec3A::from(*xo), Vec3A::from(*vo));
+                        let ext = (g - v0 * drag) * mi;
+                        let fi = row_sum(ext, row, |e| signed_term(sf, e));
+                        let vn = v0 + fi * (dt * wi);
+                        let xn = x0 + vn * (dt * mobile(wi));
+                        (*fo, *vo, *xo) = (fi.into(), vn.into(), xn.into());
+                        #[allow(clippy::eq_op)] // `x − x` on purpose: 0, or NaN where not finite.
+                        let nan_if_bad = (vn - vn) + (xn - xn);
+                        probe += nan_if_bad;
                     }
-                    bad
+                    if probe.is_finite() {
+                        return None;
+                    }
+                    (0..len)
+                        .find(|&k| !(xc[k].is_finite() && vc[k].is_finite()))
+                        .map(|k| base + k)
                 })
                 .min()
         };
