@@ -14,7 +14,7 @@ use incise_benches::semi_implicit_step_bytes;
 use incise_benches::triad::Triad;
 use incise_core::dynamics::{
     DynamicsWorkspace, ForceAccumulation, ForceModel, ForceScratch, Integrator, IntegratorParameters,
-    SpringWindow, StepInput, accumulate_forces, signed_incidence, step_object,
+    SignedIncidence, SpringWindow, StepInput, accumulate_forces, signed_incidence, step_object,
 };
 use incise_core::mesh::{DeformableObject, VolumeBuilder};
 use incise_core::scene::procedural::tet_block;
@@ -66,7 +66,7 @@ fn dynamics(c: &mut Criterion) {
         g.sample_size(10);
         g.throughput(Throughput::Bytes(bytes as u64));
 
-        let mut signed = Vec::new();
+        let mut signed = SignedIncidence::new();
         assert!(signed_incidence(
             base.topology().node_springs(),
             base.springs().endpoints(),
@@ -226,7 +226,7 @@ fn count_mode(spec: &str) {
     let (n, steps): (usize, u64) = (n.parse().unwrap(), steps.parse().unwrap());
     let base = block(n);
     let p = pool(1);
-    let mut signed = Vec::new();
+    let mut signed = SignedIncidence::new();
     signed_incidence(
         base.topology().node_springs(),
         base.springs().endpoints(),

@@ -3,12 +3,15 @@
 //!
 //! Two strategies ([`ForceAccumulation`]): recompute each spring from both of its ends
 //! ([`ForceAccumulation::NodeGather`]), or compute each spring once into a scratch
-//! column and gather it ([`ForceAccumulation::SpringScratch`]). When every spring is
+//! column and gather it ([`ForceAccumulation::SpringScratch`]): a node sums the scratch
+//! forces of the springs it is the first end of, then subtracts the sum of those it is
+//! the second end of (see `row_sum`). When every spring is
 //! linear the spring pass is a specialised block kernel, runtime-dispatched (through
 //! `pulp`) to the widest SIMD level the CPU has; it gives the same bits as the scalar
 //! build (no FMA, only correctly rounded operations). With a signed incidence
 //! ([`signed_incidence`], cached per topology epoch by [`crate::dynamics::step_object`])
-//! the gather streams one column instead of re-reading each spring's endpoints.
+//! the gather streams one column, already split by end, instead of re-reading each
+//! spring's endpoints.
 
 use glam::{Mat4, Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
@@ -55,7 +58,7 @@ pub struct ForceModel<'a> {
     masses: &'a [f32],
     gravity: Vec3,
     drag: f32,
-    signed: Option<&'a [u32]>,
+    signed: Option<&'a SignedIncidence>,
     window: Option<&'a SpringWindow>,
     simd: bool,
 }
@@ -106,15 +109,26 @@ impl<'a> ForceModel<'a> {
     }
 
     /// The same view, gathering through `signed`, the signed incidence of the CSR this
-    /// model was built with (from [`signed_incidence`]): each entry is
-    /// `spring << 1 | (node is the spring's second endpoint)`, so the gather streams one
-    /// column instead of looking up each spring's endpoints. Ignored when its length
-    /// does not match the CSR's.
-    pub fn with_signed_incidence(mut self, signed: &'a [u32]) -> Self {
-        if signed.len() == self.items.len() {
+    /// model was built with (from [`signed_incidence`]): each node's springs split by
+    /// which end the node is, so the gather streams one column instead of looking up
+    /// each spring's endpoints. Ignored when its sizes do not match the CSR's.
+    pub fn with_signed_incidence(mut self, signed: &'a SignedIncidence) -> Self {
+        if signed.springs.len() == self.items.len() && signed.split.len() + 1 == self.offsets.len() {
             self.signed = Some(signed);
         }
         self
+    }
+
+    /// Node `i`'s springs through `signed`: those it is the first end of, then those
+    /// it is the second end of.
+    #[inline(always)]
+    fn signed_row(&self, signed: &'a SignedIncidence, i: usize) -> (&'a [u32], &'a [u32]) {
+        let (a, m, b) = (
+            self.offsets[i] as usize,
+            signed.split[i] as usize,
+            self.offsets[i + 1] as usize,
+        );
+        (&signed.springs[a..m], &signed.springs[m..b])
     }
 
     /// The same view with the runtime-dispatched wide-SIMD spring kernel switched on
@@ -264,17 +278,21 @@ where
             let sf = &*sf;
             match model.signed {
                 Some(signed) => gather_pass(model, x, v, out, &accept, |i| {
-                    let row = &signed[model.offsets[i] as usize..model.offsets[i + 1] as usize];
+                    let (first, second) = model.signed_row(signed, i);
                     let ext = Vec3A::from(model.external(i, v[i]));
-                    Vec3::from(row_sum(ext, row, |e| signed_term(sf, e)))
+                    Vec3::from(row_sum(ext, first, second, |s| sf[s as usize]))
                 }),
                 None => gather_pass(model, x, v, out, &accept, |i| {
+                    // The order of the signed incidence: first-end springs, then
+                    // second-end ones, each in CSR order.
                     let ext = Vec3A::from(model.external(i, v[i]));
-                    let iu = i as u32;
-                    Vec3::from(row_sum(ext, model.row(i), |s| {
-                        let s = s as usize;
-                        sf[s] * SIGN[(model.endpoints[s][0] != iu) as usize]
-                    }))
+                    let (iu, row, ends) = (i as u32, model.row(i), model.endpoints);
+                    let part = |first: bool| {
+                        row.iter()
+                            .filter(move |&&s| (ends[s as usize][0] == iu) == first)
+                            .map(|&s| sf[s as usize])
+                    };
+                    Vec3::from(ext + (pair_sum(part(true)) - pair_sum(part(false))))
                 }),
             }
         }
@@ -317,7 +335,6 @@ pub(crate) fn semi_implicit_fused(
         return None;
     }
     let signed = model.signed?;
-    let offsets = model.offsets;
     Some(pool.install(|| {
         let ForceScratch { springs, state } = scratch;
         let state = pack_state(model, x, v, state);
@@ -356,12 +373,11 @@ pub(crate) fn semi_implicit_fused(
                         let ring = &*ring;
                         for i in t..te {
                             let k = i - a;
-                            let row = &signed[offsets[i] as usize..offsets[i + 1] as usize];
                             let ok = update_node(
                                 model,
                                 i,
-                                row,
-                                |e| ring[((e >> 1) & mask) as usize] * SIGN[(e & 1) as usize],
+                                model.signed_row(signed, i),
+                                |s| ring[(s & mask) as usize],
                                 (&mut fc[k], &mut xc[k], &mut vc[k]),
                                 w[i],
                                 dt,
@@ -388,7 +404,8 @@ pub(crate) fn semi_implicit_fused(
                     let base = c * NODE_CHUNK;
                     let len = fc.len();
                     let wc = &w[base..base + len];
-                    let oc = &offsets[base..base + len + 1];
+                    let oc = &model.offsets[base..base + len + 1];
+                    let sc = &signed.split[base..base + len];
                     let mc = &model.masses[base..base + len];
                     let (g, drag) = (Vec3A::from(model.gravity), model.drag);
                     // `x − x` is 0 for a finite `x` and NaN otherwise, so a non-finite
@@ -396,15 +413,17 @@ pub(crate) fn semi_implicit_fused(
                     // per chunk instead of a branch per node.
                     let mut probe = Vec3A::ZERO;
                     let nodes = fc.iter_mut().zip(xc.iter_mut()).zip(vc.iter_mut());
-                    for ((((fo, xo), vo), (&wi, &mi)), o) in nodes.zip(wc.iter().zip(mc)).zip(oc.windows(2)) {
-                        let row = &signed[o[0] as usize..o[1] as usize];
+                    let rows = oc.windows(2).zip(sc);
+                    for ((((fo, xo), vo), (&wi, &mi)), (o, &h)) in nodes.zip(wc.iter().zip(mc)).zip(rows) {
+                        let first = &signed.springs[o[0] as usize..h as usize];
+                        let second = &signed.springs[h as usize..o[1] as usize];
                         // `update_node`, written out, with the candidate state written
                         // unconditionally: a rejected step is undone from the packed copy
                         // below. The operations (and bits) of `external` + `row_sum` +
                         // the update, in 4-lane vectors.
                         let (x0, v0) = (Vec3A::from(*xo), Vec3A::from(*vo));
                         let ext = (g - v0 * drag) * mi;
-                        let fi = row_sum(ext, row, |e| signed_term(sf, e));
+                        let fi = row_sum(ext, first, second, |s| sf[s as usize]);
                         let vn = v0 + fi * (dt * wi);
                         let xn = x0 + vn * (dt * mobile(wi));
                         (*fo, *vo, *xo) = (fi.into(), vn.into(), xn.into());
@@ -434,20 +453,20 @@ pub(crate) fn semi_implicit_fused(
 }
 
 /// Node `i` of the fused semi-implicit step: its force (external plus the terms of its
-/// signed `row`, by [`row_sum`]) into `fo`, then, when the candidate state is finite,
-/// `v += dt w f; x += dt v` in place. Returns whether it was finite.
+/// signed row `(first, second)`, by [`row_sum`]) into `fo`, then, when the candidate
+/// state is finite, `v += dt w f; x += dt v` in place. Returns whether it was finite.
 #[inline(always)]
 fn update_node(
     model: &ForceModel<'_>,
     i: usize,
-    row: &[u32],
+    (first, second): (&[u32], &[u32]),
     term: impl Fn(u32) -> Vec3A,
     (fo, xo, vo): (&mut Vec3, &mut Vec3, &mut Vec3),
     wi: f32,
     dt: f32,
 ) -> bool {
     let ext = Vec3A::from(model.external(i, *vo));
-    let fi = Vec3::from(row_sum(ext, row, term));
+    let fi = Vec3::from(row_sum(ext, first, second, term));
     *fo = fi;
     let vn = *vo + fi * (dt * wi);
     let xn = *xo + vn * (dt * mobile(wi));
@@ -575,7 +594,7 @@ fn ring_springs(
 fn windowed_pass<C>(
     model: &ForceModel<'_>,
     window: &SpringWindow,
-    signed: &[u32],
+    signed: &SignedIncidence,
     x: &[Vec3],
     v: &[Vec3],
     state: &[[Vec4; 2]],
@@ -614,11 +633,9 @@ where
                 let te = (t + TILE).min(b);
                 ring_springs(model, x, v, state, ring, prefix[t] as usize, prefix[te] as usize);
                 for i in t..te {
-                    let row = &signed[model.offsets[i] as usize..model.offsets[i + 1] as usize];
+                    let (first, second) = model.signed_row(signed, i);
                     let ext = Vec3A::from(model.external(i, v[i]));
-                    let f = Vec3::from(row_sum(ext, row, |e| {
-                        ring[((e >> 1) & mask) as usize] * SIGN[(e & 1) as usize]
-                    }));
+                    let f = Vec3::from(row_sum(ext, first, second, |s| ring[(s & mask) as usize]));
                     chunk[i - a] = f;
                     if bad.is_none() && !accept(i, f, x[i], v[i]) {
                         bad = Some(i);
@@ -630,50 +647,88 @@ where
         .min()
 }
 
-/// Fills `out` (one entry per spring, the signed incidence of `node_springs`): for
-/// every node row, `spring << 1 | (node is the spring's second endpoint)`. Returns false
-/// (and leaves `out` empty) when a spring index does not fit in 31 bits or an entry of
-/// the CSR is not a spring incident to its row's node.
-pub fn signed_incidence(node_springs: &Csr, endpoints: &[[u32; 2]], out: &mut Vec<u32>) -> bool {
-    out.clear();
-    if endpoints.len() >= 1 << 31 {
+/// The node→spring incidence split by end, for the scratch gather: for every node
+/// row of the CSR, first the springs the node is the first endpoint of, then those it
+/// is the second endpoint of, each part in CSR order. Built by [`signed_incidence`];
+/// [`crate::dynamics::step_object`] caches one per topology epoch.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SignedIncidence {
+    /// Spring ids, row by row (the CSR's offsets), split as above.
+    springs: Vec<u32>,
+    /// Per row, the index in `springs` where its second-endpoint part starts.
+    split: Vec<u32>,
+}
+
+impl SignedIncidence {
+    /// Empty (fill it with [`signed_incidence`]).
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Spring ids, row by row: the springs of row `i` (at the CSR's offsets) that node
+    /// `i` is the first endpoint of, then those it is the second endpoint of.
+    pub fn springs(&self) -> &[u32] {
+        &self.springs
+    }
+
+    /// Per row, the index in [`Self::springs`] where its second-endpoint part starts.
+    pub fn split(&self) -> &[u32] {
+        &self.split
+    }
+}
+
+/// Fills `out` with the signed incidence of `node_springs` (see [`SignedIncidence`]).
+/// Returns false (and leaves `out` empty) when the CSR does not fit in 32-bit indices
+/// or an entry of the CSR is not a spring incident to its row's node.
+pub fn signed_incidence(node_springs: &Csr, endpoints: &[[u32; 2]], out: &mut SignedIncidence) -> bool {
+    let SignedIncidence { springs, split } = out;
+    springs.clear();
+    split.clear();
+    if node_springs.items().len() > u32::MAX as usize {
         return false;
     }
-    out.reserve(node_springs.items().len());
+    springs.reserve(node_springs.items().len());
+    split.reserve(node_springs.rows());
+    let mut second = Vec::new();
     for i in 0..node_springs.rows() {
         let iu = i as u32;
+        second.clear();
         for &s in node_springs.row(i) {
             match endpoints.get(s as usize) {
-                Some(&[a, _]) if a == iu => out.push(s << 1),
-                Some(&[_, b]) if b == iu => out.push(s << 1 | 1),
+                Some(&[a, _]) if a == iu => springs.push(s),
+                Some(&[_, b]) if b == iu => second.push(s),
                 _ => {
-                    out.clear();
+                    springs.clear();
+                    split.clear();
                     return false;
                 }
             }
         }
+        split.push(springs.len() as u32);
+        springs.extend_from_slice(&second);
     }
     true
 }
 
-/// The sign of a spring's scratch force on its first and second endpoint.
-const SIGN: [f32; 2] = [1.0, -1.0];
-
-/// The term of signed incidence entry `e` (see [`signed_incidence`]): the scratch force
-/// of its spring, negated on the spring's second endpoint (×(±1) is exact: the same
-/// bits as a branch, without one).
+/// A sum of terms in one fixed order that depends only on their sequence: even and odd
+/// positions in two accumulators (two independent chains of additions instead of one,
+/// which halves the latency the sum waits on), then `even + odd`.
 #[inline(always)]
-fn signed_term(sf: &[Vec3A], e: u32) -> Vec3A {
-    sf[(e >> 1) as usize] * SIGN[(e & 1) as usize]
+fn pair_sum(mut terms: impl Iterator<Item = Vec3A>) -> Vec3A {
+    let (mut even, mut odd) = (Vec3A::ZERO, Vec3A::ZERO);
+    while let Some(a) = terms.next() {
+        even += a;
+        match terms.next() {
+            Some(b) => odd += b,
+            None => break,
+        }
+    }
+    even + odd
 }
 
-/// A node's total force: `ext` plus the terms of its row, summed in one fixed order
-/// that depends only on the row: even and odd positions in two accumulators (two
-/// independent chains of additions instead of one, which halves the latency the sum
-/// waits on), then `ext + (even + odd)`. Every force path that gathers a scratch
-/// column uses it, so they all give the same bits, for any number of threads.
+/// The [`pair_sum`] of the terms of a slice (the same bits, in pairs).
 #[inline(always)]
-fn row_sum<T: Copy>(ext: Vec3A, row: &[T], term: impl Fn(T) -> Vec3A) -> Vec3A {
+fn slice_sum<T: Copy>(row: &[T], term: &impl Fn(T) -> Vec3A) -> Vec3A {
     let (mut even, mut odd) = (Vec3A::ZERO, Vec3A::ZERO);
     let mut pairs = row.chunks_exact(2);
     for p in &mut pairs {
@@ -683,7 +738,18 @@ fn row_sum<T: Copy>(ext: Vec3A, row: &[T], term: impl Fn(T) -> Vec3A) -> Vec3A {
     if let [last] = pairs.remainder() {
         even += term(*last);
     }
-    ext + (even + odd)
+    even + odd
+}
+
+/// A node's total force: `ext` plus the scratch forces of the springs it is the first
+/// end of (`first`), minus those of the springs it is the second end of (`second`),
+/// each part summed by [`pair_sum`]: `ext + (Σ first − Σ second)`. No sign per term
+/// (each part is one run of additions), and an order that depends only on the row:
+/// every force path that gathers a scratch column uses it, so they all give the same
+/// bits, for any number of threads.
+#[inline(always)]
+fn row_sum<T: Copy>(ext: Vec3A, first: &[T], second: &[T], term: impl Fn(T) -> Vec3A) -> Vec3A {
+    ext + (slice_sum(first, &term) - slice_sum(second, &term))
 }
 
 /// Springs per block of the linear kernel: one 4×4 transpose of the end-to-end

@@ -25,7 +25,8 @@ pub mod workspace;
 pub use error::DynamicsError;
 pub use explicit::State;
 pub use forces::{
-    ForceModel, ForceScratch, SpringWindow, accumulate_forces, signed_incidence, spring_energy, total_energy,
+    ForceModel, ForceScratch, SignedIncidence, SpringWindow, accumulate_forces, signed_incidence,
+    spring_energy, total_energy,
 };
 pub use implicit::{ImplicitWorkspace, SolveReport};
 pub use integrator::{ForceAccumulation, Integrator, IntegratorParameters, IntegratorParseError};

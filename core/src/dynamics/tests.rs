@@ -604,24 +604,45 @@ fn perturbed(n: usize) -> (DeformableObject, Vec<Vec3>) {
 }
 
 #[test]
-fn signed_incidence_names_each_spring_and_which_end() {
+fn signed_incidence_splits_each_row_by_end_keeping_the_csr_order() {
     let (obj, _) = perturbed(3);
     let (csr, ends) = (obj.topology().node_springs(), obj.springs().endpoints());
-    let mut signed = Vec::new();
+    let mut signed = SignedIncidence::new();
     assert!(signed_incidence(csr, ends, &mut signed));
-    assert_eq!(signed.len(), csr.items().len());
+    assert_eq!(signed.springs().len(), csr.items().len());
+    assert_eq!(signed.split().len(), csr.rows());
+    let mut both = 0;
     for i in 0..csr.rows() {
-        let row = &signed[csr.offsets()[i] as usize..csr.offsets()[i + 1] as usize];
-        for (&e, &s) in row.iter().zip(csr.row(i)) {
-            assert_eq!(e >> 1, s);
-            assert_eq!(ends[s as usize][(e & 1) as usize], i as u32);
-        }
+        let (a, m, b) = (
+            csr.offsets()[i] as usize,
+            signed.split()[i] as usize,
+            csr.offsets()[i + 1] as usize,
+        );
+        assert!(a <= m && m <= b, "row {i}");
+        let iu = i as u32;
+        // First the springs node i is the first end of, then the others, each in CSR order.
+        let first: Vec<u32> = csr
+            .row(i)
+            .iter()
+            .copied()
+            .filter(|&s| ends[s as usize][0] == iu)
+            .collect();
+        let second: Vec<u32> = csr
+            .row(i)
+            .iter()
+            .copied()
+            .filter(|&s| ends[s as usize][1] == iu)
+            .collect();
+        assert_eq!(&signed.springs()[a..m], &first[..], "row {i}");
+        assert_eq!(&signed.springs()[m..b], &second[..], "row {i}");
+        both += usize::from(!first.is_empty() && !second.is_empty());
     }
+    assert!(both > 0, "some rows have springs of both ends");
     // A CSR that does not belong to these springs is refused, not mis-signed.
     let mut wrong = ends.to_vec();
     wrong[0] = [wrong[0][1] + 1, wrong[0][1] + 2];
     assert!(!signed_incidence(csr, &wrong, &mut signed));
-    assert!(signed.is_empty());
+    assert!(signed.springs().is_empty() && signed.split().is_empty());
 }
 
 #[test]
@@ -631,7 +652,7 @@ fn spring_scratch_variants_give_the_same_bits_and_match_a_brute_force_sum() {
     let n = obj.nodes().len();
     let x = obj.nodes().positions();
     let g = Vec3::new(0.0, 0.0, -9.81);
-    let mut signed = Vec::new();
+    let mut signed = SignedIncidence::new();
     assert!(signed_incidence(
         obj.topology().node_springs(),
         obj.springs().endpoints(),
@@ -800,7 +821,7 @@ fn semi_implicit_once(
     obj: &DeformableObject,
     x: &mut [Vec3],
     v: &mut [Vec3],
-    signed: Option<&[u32]>,
+    signed: Option<&SignedIncidence>,
     window: Option<&SpringWindow>,
     threads: usize,
 ) -> Result<Vec<Vec3>, (usize, &'static str)> {
@@ -841,7 +862,7 @@ fn fused_semi_implicit_step_gives_the_bits_of_the_two_pass_step_for_any_thread_c
     // 13³ cubes: 2744 nodes, two node chunks, with fixed (inverse mass 0) nodes.
     let (mut obj, v0) = perturbed(13);
     obj.fix_nodes_where(|p| p.z < 1e-6);
-    let mut signed = Vec::new();
+    let mut signed = SignedIncidence::new();
     assert!(signed_incidence(
         obj.topology().node_springs(),
         obj.springs().endpoints(),
@@ -855,7 +876,7 @@ fn fused_semi_implicit_step_gives_the_bits_of_the_two_pass_step_for_any_thread_c
         for (fused, windowed) in [(false, false), (true, false), (true, true)] {
             let (mut x, mut v) = (x0.clone(), v0.clone());
             let mut f = Vec::new();
-            let (s, w) = (fused.then_some(&signed[..]), windowed.then_some(&window));
+            let (s, w) = (fused.then_some(&signed), windowed.then_some(&window));
             // Three steps, so the second and third start from a state the first moved.
             for _ in 0..3 {
                 f = semi_implicit_once(&obj, &mut x, &mut v, s, w, threads).unwrap();
@@ -876,7 +897,7 @@ fn fused_semi_implicit_step_gives_the_bits_of_the_two_pass_step_for_any_thread_c
 #[test]
 fn fused_semi_implicit_step_rejects_a_non_finite_node_and_leaves_the_state_untouched() {
     let (obj, v0) = perturbed(13);
-    let mut signed = Vec::new();
+    let mut signed = SignedIncidence::new();
     assert!(signed_incidence(
         obj.topology().node_springs(),
         obj.springs().endpoints(),

@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use crate::dynamics::forces::{SpringWindow, signed_incidence};
+use crate::dynamics::forces::{SignedIncidence, SpringWindow, signed_incidence};
 use crate::dynamics::implicit::ImplicitWorkspace;
 
 /// Scratch buffers of one object's dynamics (stage states, accumulators, per-spring
@@ -26,7 +26,7 @@ pub struct DynamicsWorkspace {
     pub(crate) implicit: ImplicitWorkspace,
     /// Signed node→spring incidence (see [`crate::dynamics::signed_incidence`]) and
     /// the (epoch, nodes, springs, incidences) it was built for.
-    pub(crate) signed: Vec<u32>,
+    pub(crate) signed: SignedIncidence,
     pub(crate) signed_key: Option<(u64, usize, usize, usize)>,
     /// The windowed force pass's plan, built with the signed incidence (None when the
     /// springs are not sorted by lower endpoint), and whether the semi-implicit step
