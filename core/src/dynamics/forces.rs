@@ -335,6 +335,10 @@ pub(crate) fn semi_implicit_fused(
         return None;
     }
     let signed = model.signed?;
+    if signed.bound > model.endpoints.len() {
+        // Built for other springs: the gather below indexes the force column unchecked.
+        return None;
+    }
     Some(pool.install(|| {
         let ForceScratch { springs, state } = scratch;
         let state = pack_state(model, x, v, state);
@@ -423,7 +427,12 @@ pub(crate) fn semi_implicit_fused(
                         // the update, in 4-lane vectors.
                         let (x0, v0) = (Vec3A::from(*xo), Vec3A::from(*vo));
                         let ext = (g - v0 * drag) * mi;
-                        let fi = row_sum(ext, first, second, |s| sf[s as usize]);
+                        // SAFETY: every entry of `signed.springs` is below `signed.bound`
+                        // <= `m` = `sf.len()` (checked on entry), and `first` and `second`
+                        // are (checked) sub-slices of it.
+                        #[allow(unsafe_code)]
+                        let term = |s: u32| unsafe { *sf.get_unchecked(s as usize) };
+                        let fi = row_sum(ext, first, second, term);
                         let vn = v0 + fi * (dt * wi);
                         let xn = x0 + vn * (dt * mobile(wi));
                         (*fo, *vo, *xo) = (fi.into(), vn.into(), xn.into());
@@ -657,6 +666,10 @@ pub struct SignedIncidence {
     springs: Vec<u32>,
     /// Per row, the index in `springs` where its second-endpoint part starts.
     split: Vec<u32>,
+    /// One more than the largest entry of `springs` (0 when empty): the fused step
+    /// indexes the force column with the entries unchecked where this is at most the
+    /// column's length.
+    bound: usize,
 }
 
 impl SignedIncidence {
@@ -681,9 +694,14 @@ impl SignedIncidence {
 /// Returns false (and leaves `out` empty) when the CSR does not fit in 32-bit indices
 /// or an entry of the CSR is not a spring incident to its row's node.
 pub fn signed_incidence(node_springs: &Csr, endpoints: &[[u32; 2]], out: &mut SignedIncidence) -> bool {
-    let SignedIncidence { springs, split } = out;
+    let SignedIncidence {
+        springs,
+        split,
+        bound,
+    } = out;
     springs.clear();
     split.clear();
+    *bound = 0;
     if node_springs.items().len() > u32::MAX as usize {
         return false;
     }
@@ -707,6 +725,7 @@ pub fn signed_incidence(node_springs: &Csr, endpoints: &[[u32; 2]], out: &mut Si
         split.push(springs.len() as u32);
         springs.extend_from_slice(&second);
     }
+    *bound = springs.iter().max().map_or(0, |&s| s as usize + 1);
     true
 }
 
@@ -841,13 +860,34 @@ impl LinearSprings<'_, '_> {
     /// [`ForceModel::spring_on`] for a linear law (no FMA: the same bits).
     #[inline(always)]
     fn run(self) {
-        let m = self.out.len();
+        let m = self.out.len().min(self.ends.len());
         let n = self.state.len();
         if m == 0 || n == 0 {
             return;
         }
-        let hi = n - 1;
         let st = self.state;
+        // One vectorised pass over the chunk's endpoints (L1-sized, so the kernel then
+        // reads them from cache) proves every index in range; the kernel then loads
+        // without a check per endpoint. Otherwise (a model whose springs reach past
+        // the state: a caller's error) each index is clamped, as before: wrong forces,
+        // but no panic and no out-of-bounds read.
+        let top = self.ends[..m].iter().flatten().fold(0u32, |a, &b| a.max(b));
+        if (top as usize) < n {
+            // SAFETY: every endpoint of `self.ends[..m]` is at most `top` < `n` =
+            // `st.len()` (checked just above), and the kernel only indexes `st` with
+            // those endpoints.
+            #[allow(unsafe_code)]
+            self.blocks(m, |i| unsafe { st.get_unchecked(i as usize) })
+        } else {
+            let hi = n - 1;
+            self.blocks(m, |i| &st[(i as usize).min(hi)])
+        }
+    }
+
+    /// The kernel over the first `m` springs, loading each endpoint's packed state
+    /// through `at`.
+    #[inline(always)]
+    fn blocks<'s>(self, m: usize, at: impl Fn(u32) -> &'s [Vec4; 2]) {
         let full = m - m % LANES;
         let (ends, rest, k, c) = (
             &self.ends[..m],
@@ -860,11 +900,8 @@ impl LinearSprings<'_, '_> {
             .zip(rest[..full].chunks_exact(LANES))
             .zip(k[..full].chunks_exact(LANES).zip(c[..full].chunks_exact(LANES)));
         for (o, ((e, r), (kk, cc))) in self.out[..full].chunks_exact_mut(LANES).zip(blocks) {
-            // Clamping keeps the index provably in bounds (no panic path in the loop);
-            // a well-formed object never needs it.
             let end = |l: usize| {
-                let pa = &st[(e[l][0] as usize).min(hi)];
-                let pb = &st[(e[l][1] as usize).min(hi)];
+                let (pa, pb) = (at(e[l][0]), at(e[l][1]));
                 (pb[0] - pa[0], pb[1] - pa[1])
             };
             let ((d0, u0), (d1, u1), (d2, u2), (d3, u3)) = (end(0), end(1), end(2), end(3));
@@ -885,8 +922,7 @@ impl LinearSprings<'_, '_> {
             o[3] = Vec3A::from_vec4(f.w_axis);
         }
         for s in full..m {
-            let pa = &st[(ends[s][0] as usize).min(hi)];
-            let pb = &st[(ends[s][1] as usize).min(hi)];
+            let (pa, pb) = (at(ends[s][0]), at(ends[s][1]));
             let (d, dv) = (pb[0] - pa[0], pb[1] - pa[1]);
             let (fx, fy, fz) = linear_force(
                 d.truncate().to_array(),

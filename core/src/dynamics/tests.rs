@@ -962,3 +962,45 @@ fn step_object_gives_the_same_bits_with_and_without_the_spring_window() {
     assert!(runs.windows(2).all(|w| w[0] == w[1]));
     assert_ne!(runs[0].0, column_bits(base.nodes().positions()));
 }
+
+#[test]
+fn springs_reaching_past_the_state_are_clamped_not_read_out_of_bounds() {
+    // The springs and incidence of a 4³ block over the state of its first 30 nodes: a
+    // caller's error. The spring kernel's range check fails, so it takes the clamped
+    // loads (no panic, no read past the state), the same in SIMD and scalar.
+    let (obj, v) = perturbed(4);
+    let n = 30;
+    assert!(
+        obj.springs()
+            .endpoints()
+            .iter()
+            .flatten()
+            .any(|&e| e as usize >= n)
+    );
+    let (x, v) = (&obj.nodes().positions()[..n], &v[..n]);
+    let mut runs = Vec::new();
+    for simd in [false, true] {
+        let model = ForceModel::new(
+            obj.springs(),
+            obj.topology().node_springs(),
+            &obj.nodes().masses()[..n],
+            Vec3::new(0.0, 0.0, -9.81),
+            0.1,
+        )
+        .with_simd(simd);
+        let mut f = vec![Vec3::ZERO; n];
+        let bad = accumulate_forces(
+            &model,
+            ForceAccumulation::SpringScratch,
+            x,
+            v,
+            &mut f,
+            &mut ForceScratch::new(),
+            &pool(2),
+            |_, f, _, _| f.is_finite(),
+        );
+        assert_eq!(bad, None);
+        runs.push(column_bits(&f));
+    }
+    assert_eq!(runs[0], runs[1]);
+}
