@@ -771,6 +771,9 @@ fn row_sum<T: Copy>(ext: Vec3A, first: &[T], second: &[T], term: impl Fn(T) -> V
     ext + (slice_sum(first, &term) - slice_sum(second, &term))
 }
 
+/// Springs per range-checked piece of the linear kernel (a multiple of [`LANES`]).
+const SPRING_SUB: usize = 512;
+
 /// Springs per block of the linear kernel: one 4×4 transpose of the end-to-end
 /// differences turns four springs into four SIMD lanes.
 const LANES: usize = 4;
@@ -861,14 +864,46 @@ impl LinearSprings<'_, '_> {
     #[inline(always)]
     fn run(self) {
         let m = self.out.len().min(self.ends.len());
+        if m > 0 && m < 2 * SPRING_SUB {
+            return self.guarded();
+        }
+        // In pieces of `SPRING_SUB` springs (a multiple of LANES: the same blocks, the
+        // same bits), so each piece's range check reads a few KiB just before the kernel
+        // does, instead of a whole chunk's endpoints from memory in one burst.
+        let Self {
+            ends,
+            rest,
+            stiffness,
+            damping,
+            state,
+            out,
+        } = self;
+        for (o, lo) in out[..m].chunks_mut(SPRING_SUB).zip((0..m).step_by(SPRING_SUB)) {
+            let r = lo..lo + o.len();
+            Self {
+                ends: &ends[r.clone()],
+                rest: &rest[r.clone()],
+                stiffness: &stiffness[r.clone()],
+                damping: &damping[r],
+                state,
+                out: o,
+            }
+            .guarded();
+        }
+    }
+
+    /// [`Self::run`] on one piece.
+    #[inline(always)]
+    fn guarded(self) {
+        let m = self.out.len().min(self.ends.len());
         let n = self.state.len();
         if m == 0 || n == 0 {
             return;
         }
         let st = self.state;
-        // One vectorised pass over the chunk's endpoints (L1-sized, so the kernel then
-        // reads them from cache) proves every index in range; the kernel then loads
-        // without a check per endpoint. Otherwise (a model whose springs reach past
+        // One vectorised pass over the piece's endpoints (then read again from L1)
+        // proves every index in range; the kernel then loads without a check per
+        // endpoint. Otherwise (a model whose springs reach past
         // the state: a caller's error) each index is clamped, as before: wrong forces,
         // but no panic and no out-of-bounds read.
         let top = self.ends[..m].iter().flatten().fold(0u32, |a, &b| a.max(b));
