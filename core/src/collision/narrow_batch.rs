@@ -15,7 +15,7 @@
 //! bit for bit those of the per-primitive path ([`super::Primitives::swept_hits`], what
 //! [`super::swept_hits_brute_force`] runs), in the same order, each reported per primitive.
 
-use glam::Vec3;
+use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
@@ -552,21 +552,37 @@ pub(crate) fn tet_hits(
                 orient_of[j][rev as usize]
             };
             if let Some(w) = line_bary([side(0), side(1), side(2)]) {
-                let dt = [d(c[f[0]]), d(c[f[1]]), d(c[f[2]])];
-                if let Some(u) = segment_plane(a1, b1, dt) {
-                    out.push(SweptHit::Face {
-                        primitive: slot,
-                        local_face: K as u8,
-                        pierce: FacePierce {
-                            u: u as f32,
-                            bary: [w[0] as f32, w[1] as f32, w[2] as f32],
-                            point: (dt[0] * w[0] + dt[1] * w[1] + dt[2] * w[2]).as_vec3(),
-                        },
-                    });
-                }
+                push_face_hit(out, slot, K, a1, b1, [c[f[0]], c[f[1]], c[f[2]]], w);
             }
         }
     });
+}
+
+/// Appends the hit of the active edge `a1→b1` on face `k` of primitive `slot` (corners
+/// `tri`, the active line through it at barycentrics `w`) when the edge meets the face's
+/// plane: the face record both narrow paths push.
+#[inline(always)]
+fn push_face_hit(
+    out: &mut Vec<SweptHit>,
+    slot: u32,
+    k: usize,
+    a1: DVec3,
+    b1: DVec3,
+    tri: [Vec3; 3],
+    w: [f64; 3],
+) {
+    let dt = tri.map(d);
+    if let Some(u) = segment_plane(a1, b1, dt) {
+        out.push(SweptHit::Face {
+            primitive: slot,
+            local_face: k as u8,
+            pierce: FacePierce {
+                u: u as f32,
+                bary: [w[0] as f32, w[1] as f32, w[2] as f32],
+                point: (dt[0] * w[0] + dt[1] * w[1] + dt[2] * w[2]).as_vec3(),
+            },
+        });
+    }
 }
 
 #[cfg(test)]

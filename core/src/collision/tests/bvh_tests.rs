@@ -1188,6 +1188,15 @@ fn a_patched_refit_plan_gives_the_bits_of_a_fresh_plan_through_cuts_and_quiet_sp
     run::<Sphere>();
 }
 
+/// The six floats of a box as bits (NaN payloads and signed zeros told apart).
+fn aabb_bits(b: &Aabb) -> Vec<u32> {
+    [b.min.to_array(), b.max.to_array()]
+        .concat()
+        .iter()
+        .map(|x| x.to_bits())
+        .collect()
+}
+
 #[test]
 fn the_refit_merge_on_raw_floats_gives_the_bits_of_merge() {
     let mut rng = ChaCha8Rng::seed_from_u64(41);
@@ -1208,13 +1217,6 @@ fn the_refit_merge_on_raw_floats_gives_the_bits_of_merge() {
             rng.random_range(-10.0f32..10.0)
         }
     };
-    let bits = |b: &Aabb| {
-        [b.min.to_array(), b.max.to_array()]
-            .concat()
-            .iter()
-            .map(|x| x.to_bits())
-            .collect::<Vec<_>>()
-    };
     let mut checked = 0;
     for _ in 0..5000 {
         let mut v = || Vec3::new(coord(&mut rng), coord(&mut rng), coord(&mut rng));
@@ -1223,11 +1225,15 @@ fn the_refit_merge_on_raw_floats_gives_the_bits_of_merge() {
         for (n, l, r) in [(0, 1, 2), (3, 2, 1), (1, 1, 2)] {
             let want = column[l].merge(&column[r]);
             Aabb::merge_children(&mut column, n, l, r);
-            assert_eq!(bits(&column[n]), bits(&want), "merge of {l} and {r} into {n}");
+            assert_eq!(
+                aabb_bits(&column[n]),
+                aabb_bits(&want),
+                "merge of {l} and {r} into {n}"
+            );
             checked += 1;
         }
         // The other entries are untouched by a merge into `n`.
-        assert_eq!(bits(&column[2]), bits(&b));
+        assert_eq!(aabb_bits(&column[2]), aabb_bits(&b));
     }
     assert_eq!(checked, 15000);
 }
@@ -1238,13 +1244,6 @@ fn leaf_boxes_from_wide_loads_equal_the_boxes_of_the_points() {
     let positions: Vec<Vec3> = (0..50)
         .map(|_| rvec(&mut rng, Vec3::splat(-5.0), Vec3::splat(5.0)))
         .collect();
-    let bits = |b: &Aabb| {
-        [b.min.to_array(), b.max.to_array()]
-            .concat()
-            .iter()
-            .map(|x| x.to_bits())
-            .collect::<Vec<_>>()
-    };
     for k in 1..12 {
         // Every draw holds the last position, whose 16-byte load would run past the end.
         let mut points: Vec<u32> = (0..k).map(|_| rng.random_range(0..50)).collect();
@@ -1252,8 +1251,8 @@ fn leaf_boxes_from_wide_loads_equal_the_boxes_of_the_points() {
         let gathered: Vec<Vec3> = points.iter().map(|&i| positions[i as usize]).collect();
         let want = Aabb::from_points(&gathered);
         assert_eq!(
-            bits(&Aabb::from_leaf_points(&points, &positions)),
-            bits(&want),
+            aabb_bits(&Aabb::from_leaf_points(&points, &positions)),
+            aabb_bits(&want),
             "{points:?}"
         );
     }
