@@ -427,19 +427,7 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         let Some(w) = line_bary(w) else {
             continue;
         };
-        let dt = [d(c[f[0]]), d(c[f[1]]), d(c[f[2]])];
-        let Some(u) = segment_plane(a1, b1, dt) else {
-            continue;
-        };
-        out.push(SweptHit::Face {
-            primitive: slot,
-            local_face: k as u8,
-            pierce: FacePierce {
-                u: u as f32,
-                bary: [w[0] as f32, w[1] as f32, w[2] as f32],
-                point: (dt[0] * w[0] + dt[1] * w[1] + dt[2] * w[2]).as_vec3(),
-            },
-        });
+        push_face_hit(out, slot, k, a1, b1, [c[f[0]], c[f[1]], c[f[2]]], w);
     }
 }
 
