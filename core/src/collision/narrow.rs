@@ -158,12 +158,6 @@ fn edge_orient(p: DVec3, q: DVec3, x: Vec3, y: Vec3) -> f64 {
     }
 }
 
-/// Signed volume of tet `(a, b, c, x)`: which side of plane abc `x` is on.
-#[inline]
-fn side(a: DVec3, b: DVec3, c: DVec3, x: DVec3) -> f64 {
-    (b - a).cross(c - a).dot(x - a)
-}
-
 /// Whether the three values share a sign; zeros match either sign, not all may be zero.
 #[inline]
 fn same_sign(w: [f64; 3]) -> bool {
@@ -190,17 +184,11 @@ pub(crate) fn line_bary(w: [f64; 3]) -> Option<[f64; 3]> {
 /// ends; `None` when the segment lies in the plane or the triangle is degenerate).
 #[inline]
 pub(crate) fn segment_plane(p: DVec3, q: DVec3, tri: [DVec3; 3]) -> Option<f64> {
-    let vp = side(tri[0], tri[1], tri[2], p);
-    let vq = side(tri[0], tri[1], tri[2], q);
-    if (vp > 0.0 && vq > 0.0) || (vp < 0.0 && vq < 0.0) || (vp == 0.0 && vq == 0.0) {
-        return None;
-    }
-    let t = vp / (vp - vq);
-    t.is_finite().then_some(t.clamp(0.0, 1.0))
+    segment_plane_normal(p, q, tri[0], (tri[1] - tri[0]).cross(tri[2] - tri[0]))
 }
 
 /// [`segment_plane`] against the plane through `a` with normal `n = (b − a) × (c − a)`
-/// of a triangle `(a, b, c)` (the same values: [`side`] computes `n · (x − a)`).
+/// of a triangle `(a, b, c)`: each end's side is the signed volume `n · (x − a)`.
 #[inline]
 fn segment_plane_normal(p: DVec3, q: DVec3, a: DVec3, n: DVec3) -> Option<f64> {
     let vp = n.dot(p - a);
@@ -250,7 +238,7 @@ pub(crate) struct SweepPairs {
     pairs: [(DVec3, DVec3, f64); 5],
     t0: [DVec3; 3],
     t1: [DVec3; 3],
-    /// `(t[1] − t[0]) × (t[2] − t[0])` of `t0` and `t1` (what [`side`] computes first).
+    /// `(t[1] − t[0]) × (t[2] − t[0])` of `t0` and `t1` (the normals [`segment_plane`] would compute).
     n0: DVec3,
     n1: DVec3,
 }
