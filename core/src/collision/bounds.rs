@@ -61,6 +61,17 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
         }
         b
     }
+    /// [`Self::from_leaf_points`] of points that each have another position after them
+    /// (so a type may read a point's coordinates and the float that follows with one wide
+    /// load, without a bounds check): the same value.
+    ///
+    /// # Safety
+    /// Every entry of `points` is less than `positions.len() - 1`.
+    #[inline]
+    #[allow(unsafe_code)]
+    unsafe fn from_leaf_points_before_last(points: &[u32], positions: &[Vec3]) -> Self {
+        Self::from_leaf_points(points, positions)
+    }
 }
 
 /// An axis-aligned box `[min, max]`; empty when `min > max` on some axis.
@@ -181,29 +192,42 @@ impl BoundingVolume for Aabb {
     const UNION_OF_POINTS: bool = true;
     #[inline]
     fn from_leaf_points(points: &[u32], positions: &[Vec3]) -> Self {
-        let (lo, hi) = leaf_lanes(points, positions);
+        // One 16-byte load per point where a fourth float follows it (its lane is ignored:
+        // `Vec3A` arithmetic never lets it reach x, y or z), the 12-byte load for the last
+        // position.
+        let flat: &[f32] = bytemuck::cast_slice(positions);
+        let (lo, hi) = leaf_lanes(points, |i| {
+            let i = i as usize;
+            match flat.get(3 * i..3 * i + 4) {
+                Some(q) => Vec3A::from_vec4(Vec4::from_slice(q)),
+                None => positions.get(i).map_or(Vec3A::NAN, |&p| Vec3A::from(p)),
+            }
+        });
+        Self::new(lo.into(), hi.into())
+    }
+    /// Every point with one unchecked 16-byte load (the refit's sweep over a plan whose
+    /// points all precede the last position: no bounds check, no branch per point).
+    #[inline]
+    #[allow(unsafe_code)]
+    unsafe fn from_leaf_points_before_last(points: &[u32], positions: &[Vec3]) -> Self {
+        let flat: *const f32 = positions.as_ptr().cast();
+        let (lo, hi) = leaf_lanes(points, |i| {
+            // SAFETY: the caller guarantees `i + 1 < positions.len()`, so the four floats
+            // from `3 i` (the point and the x of the next one) lie inside `positions`.
+            let q = unsafe { flat.add(3 * i as usize).cast::<[f32; 4]>().read_unaligned() };
+            Vec3A::from_vec4(Vec4::from_array(q))
+        });
         Self::new(lo.into(), hi.into())
     }
 }
 
-/// The lower and upper corners of the box of `points` (indices into `positions`; an index
-/// out of range gives NaN corners), in 16-byte lanes whose fourth lane is not used.
+/// The lower and upper corners of the box of `points`, each read by `at` (`Vec3A` lanes
+/// whose fourth is not used).
 #[inline(always)]
-fn leaf_lanes(points: &[u32], positions: &[Vec3]) -> (Vec3A, Vec3A) {
+fn leaf_lanes(points: &[u32], at: impl Fn(u32) -> Vec3A) -> (Vec3A, Vec3A) {
     // Min/max are exact, so the box is the same for any point order. Two accumulator
     // pairs halve the min/max dependency chains.
     let (mut lo, mut hi) = ([Vec3A::INFINITY; 2], [Vec3A::NEG_INFINITY; 2]);
-    // One 16-byte load per point where a fourth float follows it (its lane is ignored:
-    // `Vec3A` arithmetic never lets it reach x, y or z), the 12-byte load for the last
-    // position.
-    let flat: &[f32] = bytemuck::cast_slice(positions);
-    let at = |i: u32| {
-        let i = i as usize;
-        match flat.get(3 * i..3 * i + 4) {
-            Some(q) => Vec3A::from_vec4(Vec4::from_slice(q)),
-            None => positions.get(i).map_or(Vec3A::NAN, |&p| Vec3A::from(p)),
-        }
-    };
     let pairs = points.chunks_exact(2);
     let rest = pairs.remainder();
     for q in pairs {

@@ -141,6 +141,11 @@ pub(crate) struct RefitPlan {
     pub point_start: Vec<u32>,
     /// Mesh nodes of the leaves (see [`BoundingVolume::from_leaf_points`]).
     pub points: Vec<u32>,
+    /// The largest entry of `points` plus 2 (0 when there is none): positions at least this
+    /// long have a position after every point, so the leaf sweep may read each with one
+    /// unchecked wide load ([`BoundingVolume::from_leaf_points_before_last`]). Set only
+    /// where `points` is filled.
+    pub wide_len: usize,
     /// Inner nodes in post-order: `[node, left, right]`.
     pub inner: Vec<[u32; 3]>,
     /// `[mesh node, leaf index]` for every point of every leaf, sorted (built on demand by

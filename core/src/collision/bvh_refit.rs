@@ -106,6 +106,7 @@ impl<B: BoundingVolume> Tree<B> {
             plan.leaf_node.push(n);
             plan.point_start.push(plan.points.len() as u32);
         }
+        plan.wide_len = plan.points.iter().max().map_or(0, |&m| m as usize + 2);
         plan.positions_len = np;
         plan.left_out = left_out;
         plan.valid = complete;
@@ -234,11 +235,28 @@ impl<B: BoundingVolume> Tree<B> {
             dirty,
             ..
         } = self;
-        for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
-            if n == INVALID {
-                continue;
+        if np >= plan.wide_len {
+            for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
+                if n == INVALID {
+                    continue;
+                }
+                let pts = &plan.points[s[0] as usize..s[1] as usize];
+                // SAFETY: every point is at most `wide_len − 2` (`build_plan` sets `wide_len`
+                // from the points, which nothing else writes), so below `np − 1`.
+                #[allow(unsafe_code)]
+                let b = unsafe { B::from_leaf_points_before_last(pts, positions) };
+                bounds[n as usize] = b;
             }
-            bounds[n as usize] = B::from_leaf_points(&plan.points[s[0] as usize..s[1] as usize], positions);
+        } else {
+            // The subtree holding the last position (its last leaf reads it with a
+            // checked load).
+            for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
+                if n == INVALID {
+                    continue;
+                }
+                bounds[n as usize] =
+                    B::from_leaf_points(&plan.points[s[0] as usize..s[1] as usize], positions);
+            }
         }
         for &[n, l, r] in &plan.inner {
             if n == INVALID {

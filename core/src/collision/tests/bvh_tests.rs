@@ -1260,3 +1260,89 @@ fn leaf_boxes_from_wide_loads_equal_the_boxes_of_the_points() {
     let b = Aabb::from_leaf_points(&[3, 50], &positions);
     assert!(b.min.is_nan() && b.max.is_nan(), "{b:?}");
 }
+
+#[test]
+fn unchecked_wide_leaf_boxes_equal_the_checked_boxes_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(43);
+    let mut positions: Vec<Vec3> = (0..64)
+        .map(|_| rvec(&mut rng, Vec3::splat(-5.0), Vec3::splat(5.0)))
+        .collect();
+    // Values where min/max depend on the order of the operands: NaNs, signed zeros.
+    positions[3] = Vec3::new(f32::NAN, 0.0, -0.0);
+    positions[7] = Vec3::new(-0.0, f32::NAN, 0.0);
+    positions[11] = Vec3::new(f32::INFINITY, f32::NEG_INFINITY, f32::MIN_POSITIVE / 4.0);
+    let mut checked = 0;
+    for k in 0..14 {
+        for _ in 0..50 {
+            // Every point before the last position (the precondition of the unchecked path).
+            let points: Vec<u32> = (0..k).map(|_| rng.random_range(0..63)).collect();
+            #[allow(unsafe_code)]
+            // SAFETY: every point is at most 62 < positions.len() - 1.
+            let wide = unsafe { Aabb::from_leaf_points_before_last(&points, &positions) };
+            assert_eq!(
+                aabb_bits(&wide),
+                aabb_bits(&Aabb::from_leaf_points(&points, &positions)),
+                "{points:?}"
+            );
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, 700);
+}
+
+#[test]
+fn a_refit_over_many_subtrees_gives_every_leaf_the_box_of_its_nodes_on_both_leaf_paths() {
+    // Only the subtree holding the last node takes the checked leaf path; the others read
+    // every point with an unchecked wide load. Both must give each leaf the exact box of
+    // its primitives' nodes, through deformations and after nodes are appended.
+    let m = procedural::tet_block(6, 1.0);
+    let tets = TetSet::from_elements(m.tets.clone());
+    let params = BvhParameters {
+        subtree_size: 64,
+        ..Default::default()
+    };
+    let mut bvh: Bvh<Aabb> = Bvh::build(&m.positions, &tets, params);
+    assert!(bvh.subtree_count() > 4);
+    let mut rng = ChaCha8Rng::seed_from_u64(44);
+    let mut positions = m.positions.clone();
+    for round in 0..4 {
+        for p in positions.iter_mut() {
+            *p += rvec(&mut rng, Vec3::splat(-0.2), Vec3::splat(0.2));
+        }
+        if round == 2 {
+            // Appended nodes (as a cut appends them): now every subtree has a position
+            // after its points, so all take the wide path.
+            positions.extend((0..5).map(|_| rvec(&mut rng, Vec3::ZERO, Vec3::ONE)));
+        }
+        bvh.refit(&positions, &tets, None);
+        let np = positions.len();
+        let wide = bvh.subtrees.iter().filter(|t| np >= t.plan.wide_len).count();
+        if round < 2 {
+            assert_eq!(wide, bvh.subtree_count() - 1, "round {round}");
+        } else {
+            assert_eq!(wide, bvh.subtree_count(), "round {round}");
+        }
+        let mut leaves = 0;
+        for t in &bvh.subtrees {
+            for n in 0..t.children.len() as u32 {
+                if t.children[n as usize][0] == crate::ids::INVALID || !t.is_leaf(n) {
+                    continue;
+                }
+                let leaf = &t.leaves[t.payload(n) as usize];
+                let nodes: Vec<Vec3> = leaf
+                    .held()
+                    .iter()
+                    .flat_map(|&s| tets.get(s as usize).map(|k| positions[k as usize]))
+                    .collect();
+                assert_eq!(
+                    aabb_bits(&t.bounds[n as usize]),
+                    aabb_bits(&Aabb::from_points(&nodes)),
+                    "round {round}, leaf {n}"
+                );
+                leaves += 1;
+            }
+        }
+        assert!(leaves * 4 >= tets.len(), "{leaves} leaves");
+        bvh.assert_well_formed(&positions, &tets);
+    }
+}
