@@ -30,6 +30,16 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
     fn merge_children(column: &mut [Self], n: usize, l: usize, r: usize) {
         column[n] = column[l].merge(&column[r]);
     }
+    /// [`Self::merge_children`] without bounds checks (the refit's inner sweep over a plan
+    /// whose nodes are all inside the column): the same value.
+    ///
+    /// # Safety
+    /// `n`, `l` and `r` are less than `column.len()`.
+    #[inline(always)]
+    #[allow(unsafe_code)]
+    unsafe fn merge_children_unchecked(column: &mut [Self], n: usize, l: usize, r: usize) {
+        Self::merge_children(column, n, l, r);
+    }
     /// Whether `other` lies inside this, up to an absolute tolerance `tol`.
     fn contains(&self, other: &Self, tol: f32) -> bool;
     /// Whether this may overlap the box `[min, max]` (conservative).
@@ -136,6 +146,32 @@ impl BoundingVolume for Aabb {
         let lo = Vec4::new(a[0], a[1], a[2], a[3]).min(Vec4::new(b[0], b[1], b[2], b[3]));
         let hi = Vec4::new(a[2], a[3], a[4], a[5]).max(Vec4::new(b[2], b[3], b[4], b[5]));
         c[n] = [lo.x, lo.y, lo.z, hi.y, hi.z, hi.w];
+    }
+    /// [`Self::merge_children`]'s arithmetic on raw pointers into the column.
+    #[inline(always)]
+    #[allow(unsafe_code)]
+    unsafe fn merge_children_unchecked(column: &mut [Self], n: usize, l: usize, r: usize) {
+        let c = column.as_mut_ptr().cast::<f32>();
+        // Each box is read as floats 0..4 and 4..6, the two pieces it is written in, so a
+        // parent merged right after its child reads the child's stores back whole (a load
+        // spanning two stores waits for them to reach the cache).
+        // SAFETY: the caller guarantees `n`, `l`, `r` < `column.len()`; an `Aabb` is six
+        // `f32`s (`#[repr(C)]`, `Pod`), so floats `6 i .. 6 i + 6` lie in the column.
+        let load = |i: usize| unsafe {
+            let p = c.add(6 * i);
+            let q = Vec4::from_array(p.cast::<[f32; 4]>().read_unaligned());
+            let t = p.add(4).cast::<[f32; 2]>().read_unaligned();
+            // `hi`: max x, y, z in lanes 1..4 (lane 0 not used).
+            (q, Vec4::new(q.w, q.w, t[0], t[1]))
+        };
+        let ((la, ha), (lb, hb)) = (load(l), load(r));
+        let (lo, hi) = (la.min(lb), ha.max(hb));
+        // SAFETY: as above.
+        unsafe {
+            let p = c.add(6 * n);
+            p.cast::<[f32; 4]>().write_unaligned([lo.x, lo.y, lo.z, hi.y]);
+            p.add(4).cast::<[f32; 2]>().write_unaligned([hi.z, hi.w]);
+        }
     }
     fn contains(&self, other: &Self, tol: f32) -> bool {
         other.is_empty() || (other.min.cmpge(self.min - tol).all() && other.max.cmple(self.max + tol).all())

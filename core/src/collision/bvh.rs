@@ -148,6 +148,11 @@ pub(crate) struct RefitPlan {
     pub wide_len: usize,
     /// Inner nodes in post-order: `[node, left, right]`.
     pub inner: Vec<[u32; 3]>,
+    /// One more than the largest node of `inner` and `leaf_node` (0 when none): a column
+    /// at least this long holds every node the sweeps read and write, so they may store
+    /// and merge without bounds checks ([`BoundingVolume::merge_children_unchecked`]). Set
+    /// only where the entries are filled; disabling an entry only lowers what it needs.
+    pub node_len: usize,
     /// `[mesh node, leaf index]` for every point of every leaf, sorted (built on demand by
     /// [`Bvh::refit_nodes`]; `by_node_valid` is cleared whenever the plan is rebuilt).
     pub by_node: Vec<[u32; 2]>,

@@ -107,6 +107,13 @@ impl<B: BoundingVolume> Tree<B> {
             plan.point_start.push(plan.points.len() as u32);
         }
         plan.wide_len = plan.points.iter().max().map_or(0, |&m| m as usize + 2);
+        plan.node_len = plan
+            .inner
+            .iter()
+            .flatten()
+            .chain(&plan.leaf_node)
+            .max()
+            .map_or(0, |&m| m as usize + 1);
         plan.positions_len = np;
         plan.left_out = left_out;
         plan.valid = complete;
@@ -235,17 +242,20 @@ impl<B: BoundingVolume> Tree<B> {
             dirty,
             ..
         } = self;
-        if np >= plan.wide_len {
+        if np >= plan.wide_len && plan.node_len <= bounds.len() {
             for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
                 if n == INVALID {
                     continue;
                 }
-                let pts = &plan.points[s[0] as usize..s[1] as usize];
-                // SAFETY: every point is at most `wide_len − 2` (`build_plan` sets `wide_len`
-                // from the points, which nothing else writes), so below `np − 1`.
+                // SAFETY: `build_plan` alone writes `points`, `point_start`, `wide_len` and
+                // `node_len` (entries are only disabled after): `point_start` rises from 0
+                // to `points.len()`, so the range is inside `points`; every point is at most
+                // `wide_len − 2`, so below `np − 1`; `n < node_len <= bounds.len()`.
                 #[allow(unsafe_code)]
-                let b = unsafe { B::from_leaf_points_before_last(pts, positions) };
-                bounds[n as usize] = b;
+                unsafe {
+                    let pts = plan.points.get_unchecked(s[0] as usize..s[1] as usize);
+                    *bounds.get_unchecked_mut(n as usize) = B::from_leaf_points_before_last(pts, positions);
+                }
             }
         } else {
             // The subtree holding the last position (its last leaf reads it with a
@@ -258,11 +268,25 @@ impl<B: BoundingVolume> Tree<B> {
                     B::from_leaf_points(&plan.points[s[0] as usize..s[1] as usize], positions);
             }
         }
-        for &[n, l, r] in &plan.inner {
-            if n == INVALID {
-                continue;
+        if plan.node_len <= bounds.len() {
+            for &[n, l, r] in &plan.inner {
+                if n == INVALID {
+                    continue;
+                }
+                // SAFETY: `n`, `l`, `r` < `node_len` (`build_plan` sets it from the
+                // entries, which are only ever disabled after) <= `bounds.len()`.
+                #[allow(unsafe_code)]
+                unsafe {
+                    B::merge_children_unchecked(bounds, n as usize, l as usize, r as usize)
+                };
             }
-            B::merge_children(bounds, n as usize, l as usize, r as usize);
+        } else {
+            for &[n, l, r] in &plan.inner {
+                if n == INVALID {
+                    continue;
+                }
+                B::merge_children(bounds, n as usize, l as usize, r as usize);
+            }
         }
         dirty.clear();
         if !plan.patched {

@@ -1221,21 +1221,32 @@ fn the_refit_merge_on_raw_floats_gives_the_bits_of_merge() {
     for _ in 0..5000 {
         let mut v = || Vec3::new(coord(&mut rng), coord(&mut rng), coord(&mut rng));
         let (a, b) = (Aabb::new(v(), v()), Aabb::new(v(), v()));
-        let mut column = [Aabb::empty(), a, b, Aabb::empty()];
-        for (n, l, r) in [(0, 1, 2), (3, 2, 1), (1, 1, 2)] {
-            let want = column[l].merge(&column[r]);
-            Aabb::merge_children(&mut column, n, l, r);
-            assert_eq!(
-                aabb_bits(&column[n]),
-                aabb_bits(&want),
-                "merge of {l} and {r} into {n}"
-            );
-            checked += 1;
+        // The checked merge and the unchecked one of the refit's inner sweep.
+        for unchecked in [false, true] {
+            let mut column = [Aabb::empty(), a, b, Aabb::empty()];
+            for (n, l, r) in [(0, 1, 2), (3, 2, 1), (1, 1, 2)] {
+                let want = column[l].merge(&column[r]);
+                if unchecked {
+                    // SAFETY: every index is below the column's length, 4.
+                    #[allow(unsafe_code)]
+                    unsafe {
+                        Aabb::merge_children_unchecked(&mut column, n, l, r)
+                    };
+                } else {
+                    Aabb::merge_children(&mut column, n, l, r);
+                }
+                assert_eq!(
+                    aabb_bits(&column[n]),
+                    aabb_bits(&want),
+                    "merge of {l} and {r} into {n} (unchecked: {unchecked})"
+                );
+                checked += 1;
+            }
+            // The other entries are untouched by a merge into `n`.
+            assert_eq!(aabb_bits(&column[2]), aabb_bits(&b));
         }
-        // The other entries are untouched by a merge into `n`.
-        assert_eq!(aabb_bits(&column[2]), aabb_bits(&b));
     }
-    assert_eq!(checked, 15000);
+    assert_eq!(checked, 30000);
 }
 
 #[test]
