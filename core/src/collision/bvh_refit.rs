@@ -5,7 +5,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use super::bounds::BoundingVolume;
-use super::bvh::{Bvh, Leaf, QUIET_REFITS, Tree};
+use super::bvh::{Bvh, Leaf, QUIET_REFITS, RefitPlan, Tree};
 use super::bvh::{LEAF, LEAF_SIZE};
 use super::primitives::Primitives;
 use crate::ids::INVALID;
@@ -67,6 +67,53 @@ fn gather_leaf<B: BoundingVolume, P: Primitives>(
         points.truncate(w);
     }
     (complete, left_out)
+}
+
+/// The leaf and inner sweeps of a plan without bounds checks.
+///
+/// # Safety
+/// `positions.len() >= plan.wide_len` and `plan.node_len <= bounds.len()`, for a plan
+/// whose entries `build_plan` wrote (they are only disabled after).
+#[inline(always)]
+#[allow(unsafe_code)]
+pub(crate) unsafe fn wide_sweeps<B: BoundingVolume>(plan: &RefitPlan, bounds: &mut [B], positions: &[Vec3]) {
+    for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
+        if n == INVALID {
+            continue;
+        }
+        // SAFETY: `build_plan` alone writes `points`, `point_start`, `wide_len` and
+        // `node_len`: `point_start` rises from 0 to `points.len()`, so the range is inside
+        // `points`; every point is at most `wide_len − 2`, so below `positions.len() − 1`;
+        // `n < node_len <= bounds.len()`.
+        unsafe {
+            let pts = plan.points.get_unchecked(s[0] as usize..s[1] as usize);
+            *bounds.get_unchecked_mut(n as usize) = B::from_leaf_points_before_last(pts, positions);
+        }
+    }
+    for &[n, l, r] in &plan.inner {
+        if n == INVALID {
+            continue;
+        }
+        // SAFETY: `n`, `l`, `r` < `node_len` <= `bounds.len()`.
+        unsafe { B::merge_children_unchecked(bounds, n as usize, l as usize, r as usize) };
+    }
+}
+
+/// [`wide_sweeps`] compiled for AVX (three-operand instructions: no register copies), the
+/// same operations and so the same bits.
+///
+/// # Safety
+/// That of [`wide_sweeps`], and the CPU has AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+#[allow(unsafe_code)]
+pub(crate) unsafe fn wide_sweeps_avx<B: BoundingVolume>(
+    plan: &RefitPlan,
+    bounds: &mut [B],
+    positions: &[Vec3],
+) {
+    // SAFETY: the caller's.
+    unsafe { wide_sweeps(plan, bounds, positions) }
 }
 
 impl<B: BoundingVolume> Tree<B> {
@@ -243,20 +290,26 @@ impl<B: BoundingVolume> Tree<B> {
             ..
         } = self;
         if np >= plan.wide_len && plan.node_len <= bounds.len() {
-            for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
-                if n == INVALID {
-                    continue;
-                }
-                // SAFETY: `build_plan` alone writes `points`, `point_start`, `wide_len` and
-                // `node_len` (entries are only disabled after): `point_start` rises from 0
-                // to `points.len()`, so the range is inside `points`; every point is at most
-                // `wide_len − 2`, so below `np − 1`; `n < node_len <= bounds.len()`.
+            #[cfg(target_arch = "x86_64")]
+            if std::is_x86_feature_detected!("avx") {
+                // SAFETY: the condition just checked; AVX was detected.
                 #[allow(unsafe_code)]
                 unsafe {
-                    let pts = plan.points.get_unchecked(s[0] as usize..s[1] as usize);
-                    *bounds.get_unchecked_mut(n as usize) = B::from_leaf_points_before_last(pts, positions);
-                }
+                    wide_sweeps_avx(plan, bounds, positions)
+                };
+            } else {
+                // SAFETY: the condition just checked.
+                #[allow(unsafe_code)]
+                unsafe {
+                    wide_sweeps(plan, bounds, positions)
+                };
             }
+            #[cfg(not(target_arch = "x86_64"))]
+            // SAFETY: the condition just checked.
+            #[allow(unsafe_code)]
+            unsafe {
+                wide_sweeps(plan, bounds, positions)
+            };
         } else {
             // The subtree holding the last position (its last leaf reads it with a
             // checked load).
@@ -267,20 +320,6 @@ impl<B: BoundingVolume> Tree<B> {
                 bounds[n as usize] =
                     B::from_leaf_points(&plan.points[s[0] as usize..s[1] as usize], positions);
             }
-        }
-        if plan.node_len <= bounds.len() {
-            for &[n, l, r] in &plan.inner {
-                if n == INVALID {
-                    continue;
-                }
-                // SAFETY: `n`, `l`, `r` < `node_len` (`build_plan` sets it from the
-                // entries, which are only ever disabled after) <= `bounds.len()`.
-                #[allow(unsafe_code)]
-                unsafe {
-                    B::merge_children_unchecked(bounds, n as usize, l as usize, r as usize)
-                };
-            }
-        } else {
             for &[n, l, r] in &plan.inner {
                 if n == INVALID {
                     continue;

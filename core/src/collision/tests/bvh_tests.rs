@@ -1357,3 +1357,56 @@ fn a_refit_over_many_subtrees_gives_every_leaf_the_box_of_its_nodes_on_both_leaf
         bvh.assert_well_formed(&positions, &tets);
     }
 }
+
+#[test]
+fn the_avx_and_the_baseline_wide_sweeps_give_the_same_bits() {
+    // The refit dispatches to an AVX build of its unchecked sweeps where the CPU has AVX;
+    // both must give every box the bits of the other (and of the checked sweep's merges).
+    let m = procedural::tet_block(7, 1.0);
+    let tets = TetSet::from_elements(m.tets.clone());
+    let params = BvhParameters {
+        subtree_size: 64,
+        ..Default::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(45);
+    let mut positions = m.positions.clone();
+    for p in positions.iter_mut() {
+        *p += rvec(&mut rng, Vec3::splat(-0.3), Vec3::splat(0.3));
+    }
+    // Some coordinates whose min/max depend on the operands' order.
+    positions[5].x = -0.0;
+    positions[9].y = f32::NAN;
+    positions.push(Vec3::ZERO); // every subtree has a position after its points
+    let mut bvh: Bvh<Aabb> = Bvh::build(&positions, &tets, params);
+    bvh.refit(&positions, &tets, None);
+    let mut swept = 0;
+    for t in &bvh.subtrees {
+        assert!(positions.len() >= t.plan.wide_len && t.plan.node_len <= t.bounds.len());
+        let mut base = vec![Aabb::empty(); t.bounds.len()];
+        // SAFETY: the condition asserted above.
+        #[allow(unsafe_code)]
+        unsafe {
+            crate::collision::bvh_refit::wide_sweeps(&t.plan, &mut base, &positions)
+        };
+        for n in 0..t.bounds.len() {
+            if t.children[n][0] != crate::ids::INVALID {
+                assert_eq!(aabb_bits(&base[n]), aabb_bits(&t.bounds[n]), "node {n}");
+            }
+        }
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx") {
+            let mut avx = vec![Aabb::empty(); t.bounds.len()];
+            // SAFETY: as above, and AVX was detected.
+            #[allow(unsafe_code)]
+            unsafe {
+                crate::collision::bvh_refit::wide_sweeps_avx(&t.plan, &mut avx, &positions)
+            };
+            assert_eq!(
+                avx.iter().map(aabb_bits).collect::<Vec<_>>(),
+                base.iter().map(aabb_bits).collect::<Vec<_>>()
+            );
+        }
+        swept += 1;
+    }
+    assert!(swept > 4, "{swept} subtrees");
+}
