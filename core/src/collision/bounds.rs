@@ -40,6 +40,20 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
     unsafe fn merge_children_unchecked(column: &mut [Self], n: usize, l: usize, r: usize) {
         Self::merge_children(column, n, l, r);
     }
+    /// Whether [`Self::with_column_scratch`] and [`Self::stream_copy`] are worth a large
+    /// refit's while: then it sweeps each subtree into a per-thread scratch column that
+    /// stays in cache and streams the result out, so the column is written without being
+    /// read first.
+    const STREAMS: bool = false;
+    /// Runs `f` on a scratch column of `n` entries (the default allocates one).
+    fn with_column_scratch(n: usize, f: &mut dyn FnMut(&mut [Self])) {
+        f(&mut vec![Self::empty(); n]);
+    }
+    /// `dst.copy_from_slice(src)` (the same length), with stores that bypass the cache
+    /// where a type can.
+    fn stream_copy(src: &[Self], dst: &mut [Self]) {
+        dst.copy_from_slice(src);
+    }
     /// Whether `other` lies inside this, up to an absolute tolerance `tol`.
     fn contains(&self, other: &Self, tol: f32) -> bool;
     /// Whether this may overlap the box `[min, max]` (conservative).
@@ -172,6 +186,55 @@ impl BoundingVolume for Aabb {
             p.cast::<[f32; 4]>().write_unaligned([lo.x, lo.y, lo.z, hi.y]);
             p.add(4).cast::<[f32; 2]>().write_unaligned([hi.z, hi.w]);
         }
+    }
+    const STREAMS: bool = true;
+    fn with_column_scratch(n: usize, f: &mut dyn FnMut(&mut [Self])) {
+        thread_local! {
+            /// Each thread's scratch column (kept: a subtree's fits the core's cache).
+            static SCRATCH: std::cell::RefCell<Vec<Aabb>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
+        SCRATCH.with_borrow_mut(|v| {
+            if v.len() < n {
+                v.resize(n, Aabb::empty());
+            }
+            f(&mut v[..n]);
+        });
+    }
+    /// Non-temporal 16-byte stores (`movntps`) for the 16-byte-aligned body, plain stores
+    /// for the ends, then a store fence so that the boxes are visible to any thread that
+    /// synchronises with this one afterwards. The bits are copied unchanged.
+    fn stream_copy(src: &[Self], dst: &mut [Self]) {
+        let (src, dst): (&[f32], &mut [f32]) = (bytemuck::cast_slice(src), bytemuck::cast_slice_mut(dst));
+        let n = src.len().min(dst.len());
+        #[cfg(target_arch = "x86_64")]
+        {
+            use std::arch::x86_64::{_mm_loadu_ps, _mm_sfence, _mm_stream_ps};
+            let head = ((16 - (dst.as_ptr() as usize) % 16) % 16 / 4).min(n);
+            dst[..head].copy_from_slice(&src[..head]);
+            let body = (n - head) / 4 * 4;
+            let (s, d) = (
+                src[head..head + body].as_ptr(),
+                dst[head..head + body].as_mut_ptr(),
+            );
+            for i in (0..body).step_by(4) {
+                // SAFETY: `i + 4 <= body`, so both four-float ranges lie in the slices
+                // just taken; `d + i` is 16-byte aligned (`head` floats past `dst`'s start
+                // align it, and `i` is a multiple of 4 floats), as `_mm_stream_ps` needs.
+                #[allow(unsafe_code)]
+                unsafe {
+                    _mm_stream_ps(d.add(i), _mm_loadu_ps(s.add(i)));
+                }
+            }
+            // Non-temporal stores are weakly ordered: fence them before anything after.
+            // SAFETY: SSE is part of the x86_64 baseline.
+            #[allow(unsafe_code)]
+            unsafe {
+                _mm_sfence()
+            };
+            dst[head + body..n].copy_from_slice(&src[head + body..n]);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        dst[..n].copy_from_slice(&src[..n]);
     }
     fn contains(&self, other: &Self, tol: f32) -> bool {
         other.is_empty() || (other.min.cmpge(self.min - tol).all() && other.max.cmple(self.max + tol).all())

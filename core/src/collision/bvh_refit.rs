@@ -69,6 +69,10 @@ fn gather_leaf<B: BoundingVolume, P: Primitives>(
     (complete, left_out)
 }
 
+/// Column bytes past which [`Bvh::refit`] streams its subtrees' columns out (about the
+/// last-level cache of the machines this was measured on, 8 MiB).
+pub(crate) const STREAM_BYTES: usize = 8 << 20;
+
 /// The leaf and inner sweeps of a plan without bounds checks.
 ///
 /// # Safety
@@ -97,6 +101,23 @@ pub(crate) unsafe fn wide_sweeps<B: BoundingVolume>(plan: &RefitPlan, bounds: &m
         // SAFETY: `n`, `l`, `r` < `node_len` <= `bounds.len()`.
         unsafe { B::merge_children_unchecked(bounds, n as usize, l as usize, r as usize) };
     }
+}
+
+/// [`wide_sweeps`] from the AVX build where the CPU has AVX.
+///
+/// # Safety
+/// That of [`wide_sweeps`].
+#[inline]
+#[allow(unsafe_code)]
+unsafe fn wide_sweeps_dispatch<B: BoundingVolume>(plan: &RefitPlan, bounds: &mut [B], positions: &[Vec3]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: the caller's, and AVX was detected.
+        unsafe { wide_sweeps_avx(plan, bounds, positions) };
+        return;
+    }
+    // SAFETY: the caller's.
+    unsafe { wide_sweeps(plan, bounds, positions) };
 }
 
 /// [`wide_sweeps`] compiled for AVX (three-operand instructions: no register copies), the
@@ -197,7 +218,7 @@ impl<B: BoundingVolume> Tree<B> {
             if self.plan.patched {
                 self.plan.valid = false;
             }
-            self.refit_subtree(positions, prims);
+            self.refit_subtree(positions, prims, false);
             return;
         }
         let Tree {
@@ -263,7 +284,7 @@ impl<B: BoundingVolume> Tree<B> {
     /// after all leaves are final, and the last path through a node recomputes it after
     /// both its children are final (a later change of a child would come from a path
     /// through the node too). Disabled entries are skipped.
-    fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
+    fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P, stream: bool) {
         let np = positions.len();
         if self.plan.patched {
             let t = &mut self.plan.touched;
@@ -289,26 +310,28 @@ impl<B: BoundingVolume> Tree<B> {
             dirty,
             ..
         } = self;
-        if np >= plan.wide_len && plan.node_len <= bounds.len() {
-            #[cfg(target_arch = "x86_64")]
-            if std::is_x86_feature_detected!("avx") {
-                // SAFETY: the condition just checked; AVX was detected.
+        if stream
+            && B::STREAMS
+            && np >= plan.wide_len
+            && !plan.patched
+            && plan.leaf_node.len() + plan.inner.len() == bounds.len()
+        {
+            // Every node of the column is an entry of the plan, so the sweeps write all of
+            // a scratch column, which is streamed out whole (the column is not read first).
+            B::with_column_scratch(bounds.len(), &mut |scratch| {
+                // SAFETY: `np >= wide_len` just checked; `node_len <= bounds.len()` since
+                // the plan's entries are distinct nodes of the column, as many as it has.
                 #[allow(unsafe_code)]
                 unsafe {
-                    wide_sweeps_avx(plan, bounds, positions)
+                    wide_sweeps_dispatch(plan, scratch, positions)
                 };
-            } else {
-                // SAFETY: the condition just checked.
-                #[allow(unsafe_code)]
-                unsafe {
-                    wide_sweeps(plan, bounds, positions)
-                };
-            }
-            #[cfg(not(target_arch = "x86_64"))]
+                B::stream_copy(scratch, bounds);
+            });
+        } else if np >= plan.wide_len && plan.node_len <= bounds.len() {
             // SAFETY: the condition just checked.
             #[allow(unsafe_code)]
             unsafe {
-                wide_sweeps(plan, bounds, positions)
+                wide_sweeps_dispatch(plan, bounds, positions)
             };
         } else {
             // The subtree holding the last position (its last leaf reads it with a
@@ -389,16 +412,32 @@ impl<B: BoundingVolume> Bvh<B> {
     /// not): subtrees in parallel on `pool`, or on the calling thread when `pool` is `None`;
     /// the bits are the same either way.
     pub fn refit<P: Primitives>(&mut self, positions: &[Vec3], prims: &P, pool: Option<&rayon::ThreadPool>) {
+        // A column larger than the caches is streamed out (written, not read first); a
+        // smaller one is written in place and stays in cache for the queries that follow.
+        let stream =
+            self.subtrees.iter().map(|t| t.bounds.len()).sum::<usize>() * size_of::<B>() > STREAM_BYTES;
+        self.refit_streaming(positions, prims, pool, stream);
+    }
+
+    /// [`Self::refit`] with the choice of streaming the columns out made by the caller
+    /// (the same bits either way).
+    pub(crate) fn refit_streaming<P: Primitives>(
+        &mut self,
+        positions: &[Vec3],
+        prims: &P,
+        pool: Option<&rayon::ThreadPool>,
+        stream: bool,
+    ) {
         match pool {
             Some(pool) if self.subtrees.len() > 1 => pool.install(|| {
                 self.subtrees
                     .par_iter_mut()
-                    .for_each(|t| t.refit_subtree(positions, prims));
+                    .for_each(|t| t.refit_subtree(positions, prims, stream));
             }),
             _ => self
                 .subtrees
                 .iter_mut()
-                .for_each(|t| t.refit_subtree(positions, prims)),
+                .for_each(|t| t.refit_subtree(positions, prims, stream)),
         }
         self.refit_top();
     }
