@@ -412,10 +412,15 @@ impl<B: BoundingVolume> Bvh<B> {
     /// not): subtrees in parallel on `pool`, or on the calling thread when `pool` is `None`;
     /// the bits are the same either way.
     pub fn refit<P: Primitives>(&mut self, positions: &[Vec3], prims: &P, pool: Option<&rayon::ThreadPool>) {
-        // A column larger than the caches is streamed out (written, not read first); a
-        // smaller one is written in place and stays in cache for the queries that follow.
-        let stream =
-            self.subtrees.iter().map(|t| t.bounds.len()).sum::<usize>() * size_of::<B>() > STREAM_BYTES;
+        // A column larger than the caches, refitted by several threads (which together
+        // saturate the memory bus), is streamed out: written, not read first. On one
+        // thread the copy costs more than the reads it saves (measured: docs/bench/
+        // collision.md, Round 11); a smaller column is written in place and stays in
+        // cache for the queries that follow.
+        let threads = pool.map_or(1, |p| p.current_num_threads());
+        let stream = threads > 1
+            && self.subtrees.len() > 1
+            && self.subtrees.iter().map(|t| t.bounds.len()).sum::<usize>() * size_of::<B>() > STREAM_BYTES;
         self.refit_streaming(positions, prims, pool, stream);
     }
 
