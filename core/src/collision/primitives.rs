@@ -1,7 +1,7 @@
 //! The element sets a BVH can be built over (triangles, tetrahedra) and their exact tests
 //! against a swept active edge.
 
-use glam::{DVec3, Vec3};
+use glam::{DVec3, Vec3, Vec4};
 
 use super::bounds::BoundingVolume;
 use super::excluded::{ExcludedFeatures, triangle_flag_mask};
@@ -12,18 +12,20 @@ use super::query::SweptHit;
 /// Relative margin of the f32 prefilter: far above f32 rounding of the plane tests.
 const MARGIN: f32 = 1e-4;
 
-/// The bits of [`SweepTest::node_code`].
+/// The bits of [`SweepTest::node_code`]: the positive sides of the first three planes of
+/// [`SweepTest::node_code`]'s lanes in bits 0–2, their negative sides in bits 3–5 (the
+/// order of its two lane masks), then the end caps.
 pub(crate) mod code {
     /// Strictly on the positive side of T0's plane ([`super::SweepTest::sides_fast`] +1).
     pub(crate) const T0_POS: u8 = 1;
-    /// Strictly on the negative side of T0's plane.
-    pub(crate) const T0_NEG: u8 = 2;
     /// Strictly on the positive side of T1's plane.
-    pub(crate) const T1_POS: u8 = 4;
-    /// Strictly on the negative side of T1's plane.
-    pub(crate) const T1_NEG: u8 = 8;
+    pub(crate) const T1_POS: u8 = 2;
     /// Strictly on the positive side of the plane through the active line.
-    pub(crate) const LINE_POS: u8 = 16;
+    pub(crate) const LINE_POS: u8 = 4;
+    /// Strictly on the negative side of T0's plane.
+    pub(crate) const T0_NEG: u8 = 8;
+    /// Strictly on the negative side of T1's plane.
+    pub(crate) const T1_NEG: u8 = 16;
     /// Strictly on the negative side of the plane through the active line.
     pub(crate) const LINE_NEG: u8 = 32;
     /// Strictly before `a1` along the active edge.
@@ -56,6 +58,12 @@ pub struct SweepTest {
     segment_normal: [Vec3; 2],
     /// The prefilter margin of each of `segment_normal` (at least `MARGIN·|normal|`).
     segment_scale: [f32; 2],
+    /// Four of [`Self::node_code`]'s planes side by side, one a lane: T0's, T1's, the one
+    /// through the active line and the start cap (at `a1`, normal `w`): their origins'
+    /// and normals' x, y and z, and their margin scales.
+    lane_origin: [Vec4; 3],
+    lane_normal: [Vec4; 3],
+    lane_scale: Vec4,
 }
 
 impl SweepTest {
@@ -74,7 +82,13 @@ impl SweepTest {
         let w = sweep.b1 - sweep.a1;
         let m = w.cross(Vec3::AXES[n1.abs().max_position()]);
         let lw = w.length();
+        let (a1, sl) = (sweep.a1, MARGIN * lw);
+        let lanes = |f: fn(Vec3) -> f32, p: [Vec3; 4]| Vec4::new(f(p[0]), f(p[1]), f(p[2]), f(p[3]));
+        let axes: [fn(Vec3) -> f32; 3] = [|v| v.x, |v| v.y, |v| v.z];
         Self {
+            lane_origin: axes.map(|f| lanes(f, [o0, o1, a1, a1])),
+            lane_normal: axes.map(|f| lanes(f, [n0, n1, m, w])),
+            lane_scale: Vec4::new(s0, s1, sl, sl),
             sweep: *sweep,
             origin: [o0, o1],
             normal: [n0, n1],
@@ -83,7 +97,7 @@ impl SweepTest {
             a1: d(sweep.a1),
             b1: d(sweep.b1),
             segment_normal: [m, w],
-            segment_scale: [MARGIN * lw, MARGIN * lw],
+            segment_scale: [sl, sl],
         }
     }
 
@@ -110,7 +124,7 @@ impl SweepTest {
     /// [`Self::sides`] without a square root: the margin uses `|r|₁ ≥ |r|₂`, so it is at
     /// least as wide (as conservative), and a point strictly beyond it is strictly beyond
     /// the other.
-    #[inline]
+    #[cfg(test)]
     pub(crate) fn sides_fast(&self, x: Vec3) -> [i8; 2] {
         let mut out = [0; 2];
         for k in 0..2 {
@@ -126,7 +140,7 @@ impl SweepTest {
     /// [`code::LINE_NEG`] when strictly on one side (beyond the margin, as
     /// [`Self::sides_fast`]) of the plane through the active edge's line, [`code::BEFORE`]
     /// when strictly before `a1` along `w`, [`code::BEYOND`] when strictly beyond `b1`.
-    #[inline]
+    #[cfg(test)]
     fn active_edge_code(&self, x: Vec3) -> u8 {
         let (a1, b1) = (self.sweep.a1, self.sweep.b1);
         let ([n, w], [sn, sw]) = (self.segment_normal, self.segment_scale);
@@ -147,8 +161,36 @@ impl SweepTest {
     /// (see [`code`]): its sides against both triangle planes ([`Self::sides_fast`]) and the
     /// bits of [`Self::active_edge_code`]. A function of the point alone, so a mesh node's
     /// code is computed once per query and shared by every primitive around it.
+    ///
+    /// Four planes are tested side by side, one a lane (`lane_*`: T0's, T1's, the active
+    /// line's, the start cap's), each lane with the float operations of the scalar tests in
+    /// their order (`(rx·nx + ry·ny) + rz·nz`, `(|rx| + |ry|) + |rz|`, no fused products),
+    /// so the bits are those of [`Self::node_code_reference`]; the end cap at `b1` is the
+    /// scalar test of [`Self::active_edge_code`].
     #[inline]
     pub(crate) fn node_code(&self, x: Vec3) -> u8 {
+        let [ox, oy, oz] = self.lane_origin;
+        let [nx, ny, nz] = self.lane_normal;
+        let (rx, ry, rz) = (
+            Vec4::splat(x.x) - ox,
+            Vec4::splat(x.y) - oy,
+            Vec4::splat(x.z) - oz,
+        );
+        let d = rx * nx + ry * ny + rz * nz;
+        let m = self.lane_scale * (rx.abs() + ry.abs() + rz.abs()) + Vec4::splat(f32::MIN_POSITIVE);
+        // Lanes 0–2 positive (the start cap's positive side means nothing), lanes 0–3
+        // negative (the start cap's negative side: before `a1`).
+        let pos = d.cmpgt(m).bitmask() & 7;
+        let neg = d.cmplt(-m).bitmask();
+        let (w, sw) = (self.segment_normal[1], self.segment_scale[1]);
+        let rb = x - self.sweep.b1;
+        let beyond = w.dot(rb) > sw * rb.abs().element_sum() + f32::MIN_POSITIVE;
+        (pos | (neg << 3)) as u8 | (beyond as u8 * code::BEYOND)
+    }
+
+    /// [`Self::node_code`] one plane at a time (its reference: the same bits).
+    #[cfg(test)]
+    pub(crate) fn node_code_reference(&self, x: Vec3) -> u8 {
         let [s0, s1] = self.sides_fast(x);
         let side = |s: i8, pos: u8, neg: u8| ((s > 0) as u8 * pos) | ((s < 0) as u8 * neg);
         side(s0, code::T0_POS, code::T0_NEG) | side(s1, code::T1_POS, code::T1_NEG) | self.active_edge_code(x)

@@ -781,6 +781,49 @@ fn the_node_codes_give_the_per_point_filters_decisions() {
 }
 
 #[test]
+fn the_lane_wise_node_code_gives_the_bits_of_the_plane_by_plane_one() {
+    // `node_code` tests four planes side by side; each lane must give the bits of the
+    // scalar tests: on grid nodes (on the planes, inside the margins) under grid-aligned
+    // and random sweeps, on points just off the sweep's corners (at the margins' edges), and
+    // on non-finite points.
+    use crate::collision::SweepTest;
+    let m = procedural::tet_block(5, 1.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(47);
+    let mut seen = [0usize; 8];
+    for k in 0..200 {
+        let sweep = capped_block_sweep(&mut rng, k);
+        let test = SweepTest::new(&sweep);
+        let corners = [sweep.a0, sweep.b0, sweep.a1, sweep.b1];
+        let mut points = m.positions.clone();
+        for c in corners {
+            for _ in 0..8 {
+                let e = rng.random_range(-20.0f32..20.0) * f32::EPSILON;
+                points.push(c + rvec(&mut rng, Vec3::splat(-1.0), Vec3::ONE) * e);
+            }
+        }
+        points.extend([
+            Vec3::NAN,
+            Vec3::INFINITY,
+            Vec3::NEG_INFINITY,
+            Vec3::new(0.5, f32::NAN, 0.5),
+        ]);
+        for x in points {
+            let code = test.node_code(x);
+            assert_eq!(
+                code,
+                test.node_code_reference(x),
+                "sweep {k} {sweep:?}: point {x}"
+            );
+            for (b, n) in seen.iter_mut().enumerate() {
+                *n += (code >> b & 1) as usize;
+            }
+        }
+    }
+    // Every bit is set somewhere, and cleared somewhere.
+    assert!(seen.iter().all(|&n| n > 100 && n < 200 * 220 - 100), "{seen:?}");
+}
+
+#[test]
 fn batched_narrow_phase_equals_the_per_primitive_path_on_grid_aligned_sheet_sweeps() {
     let s = procedural::sheet(5, 5, 1.0, 1.0);
     let tris = tri_set(&s);
