@@ -34,6 +34,11 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
     fn contains(&self, other: &Self, tol: f32) -> bool;
     /// Whether this may overlap the box `[min, max]` (conservative).
     fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool;
+    /// [`Self::intersects_aabb`] of a box prepared for many tests (the same answer).
+    #[inline]
+    fn intersects_box(&self, b: &PreparedBox) -> bool {
+        self.intersects_aabb(b.min, b.max)
+    }
     /// Whether this may overlap triangle `tri` (conservative; degenerate triangles allowed).
     fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool;
     /// [`Self::intersects_triangle`] of a triangle prepared for many tests (the same
@@ -133,6 +138,18 @@ impl BoundingVolume for Aabb {
     fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool {
         self.min.cmple(max).all() && self.max.cmpge(min).all()
     }
+    /// On the box as six floats: two overlapping 16-byte loads, `(min, max.x)` against
+    /// `(b.max, +∞)` and `(min.z, max)` against `(−∞, b.min)`, one mask. The two extra
+    /// lanes compare `max.x ≤ +∞` and `min.z ≥ −∞`, false only for a NaN that the lanes
+    /// of [`Self::intersects_aabb`] (`max.x ≥ b.min.x`, `min.z ≤ b.max.z`) already reject,
+    /// so the answer is its answer.
+    #[inline(always)]
+    fn intersects_box(&self, b: &PreparedBox) -> bool {
+        let f: &[f32; 6] = bytemuck::cast_ref(self);
+        let lo = Vec4::new(f[0], f[1], f[2], f[3]);
+        let hi = Vec4::new(f[2], f[3], f[4], f[5]);
+        (lo.cmple(b.upper) & hi.cmpge(b.lower)).all()
+    }
     #[inline]
     fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool {
         let tmin = tri[0].min(tri[1]).min(tri[2]);
@@ -151,7 +168,7 @@ impl BoundingVolume for Aabb {
     }
     #[inline]
     fn intersects_prepared(&self, t: &PreparedTriangle) -> bool {
-        if !self.intersects_aabb(t.min, t.max) {
+        if !self.intersects_box(&t.bounds) {
             return false;
         }
         let c = self.center();
@@ -316,8 +333,7 @@ impl BoundingVolume for Sphere {
 pub struct PreparedTriangle {
     /// The triangle.
     pub tri: [Vec3; 3],
-    min: Vec3,
-    max: Vec3,
+    bounds: PreparedBox,
     n: Vec3,
     n_abs: Vec3,
     n_dot: f32,
@@ -332,12 +348,37 @@ impl PreparedTriangle {
         let n_abs = n.abs();
         Self {
             tri,
-            min: tri[0].min(tri[1]).min(tri[2]),
-            max: tri[0].max(tri[1]).max(tri[2]),
+            bounds: PreparedBox::new(tri[0].min(tri[1]).min(tri[2]), tri[0].max(tri[1]).max(tri[2])),
             n,
             n_abs,
             n_dot: n.dot(tri[0]),
             n_mag: n_abs.dot(tri[0].abs()),
+        }
+    }
+}
+
+/// A box `[min, max]` prepared for many overlap tests ([`BoundingVolume::intersects_box`]):
+/// its corners, and the lanes [`Aabb`]'s test compares a box's six floats with.
+#[derive(Clone, Copy, Debug)]
+pub struct PreparedBox {
+    /// Lower corner.
+    pub min: Vec3,
+    /// Upper corner.
+    pub max: Vec3,
+    /// `(max.x, max.y, max.z, +∞)`: bounds of a box's `(min.x, min.y, min.z, max.x)`.
+    upper: Vec4,
+    /// `(−∞, min.x, min.y, min.z)`: bounds of a box's `(min.z, max.x, max.y, max.z)`.
+    lower: Vec4,
+}
+
+impl PreparedBox {
+    /// Prepares the box `[min, max]`.
+    pub fn new(min: Vec3, max: Vec3) -> Self {
+        Self {
+            min,
+            max,
+            upper: max.extend(f32::INFINITY),
+            lower: Vec4::new(f32::NEG_INFINITY, min.x, min.y, min.z),
         }
     }
 }

@@ -23,7 +23,7 @@ pub mod primitives;
 pub mod proximity;
 pub mod query;
 
-pub use bounds::{Aabb, BoundingVolume, PreparedTriangle, Sphere};
+pub use bounds::{Aabb, BoundingVolume, PreparedBox, PreparedTriangle, Sphere};
 pub use bvh::{Bvh, BvhParameters};
 pub use bvh_refit::BvhUpdate;
 pub use bvh_validation::BvhError;

@@ -128,17 +128,18 @@ pub(crate) fn less(a: Vec3, b: Vec3) -> bool {
         .is_lt()
 }
 
-/// A key whose integer order is [`less`]'s: each coordinate mapped as `f32::total_cmp`
-/// maps it (to a signed integer, made unsigned by flipping its sign bit), the three packed
-/// x-major. `less(a, b) == (order_key(a) < order_key(b))` for every pair of points.
+/// The order of `b` against `a` under [`less`], as a sign: negative when `less(b, a)`,
+/// positive when `less(a, b)`, zero when neither. Each coordinate is mapped as
+/// `f32::total_cmp` maps it (to a signed integer of the same order), and the three
+/// comparisons are weighted 4, 2, 1: the first one that differs outweighs the others.
 #[inline]
-pub(crate) fn order_key(v: Vec3) -> u128 {
+pub(crate) fn order_sign(a: Vec3, b: Vec3) -> i32 {
     let k = |f: f32| {
         let b = f.to_bits() as i32;
-        let b = b ^ ((((b >> 31) as u32) >> 1) as i32);
-        (b as u32 ^ 0x8000_0000) as u128
+        b ^ ((((b >> 31) as u32) >> 1) as i32)
     };
-    (k(v.x) << 64) | (k(v.y) << 32) | k(v.z)
+    let c = |x: f32, y: f32| (k(y) > k(x)) as i32 - (k(y) < k(x)) as i32;
+    4 * c(a.x, b.x) + 2 * c(a.y, b.y) + c(a.z, b.z)
 }
 
 /// Signed volume `((x − p) × (y − p)) · (q − p)`: the side of line p→q that edge x→y passes.

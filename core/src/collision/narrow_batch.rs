@@ -19,9 +19,9 @@ use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
-    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, line_bary, order_key, orient, segment_plane,
+    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, line_bary, order_sign, orient, segment_plane,
 };
-use super::primitives::SweepTest;
+use super::primitives::{SweepTest, code};
 use super::query::SweptHit;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES};
 
@@ -52,7 +52,7 @@ struct EdgeEntry {
     state: u8,
     /// Whether `orient` is computed (only once some primitive tests its faces).
     oriented: bool,
-    /// The position of the higher node orders before the lower one's ([`order_key`]):
+    /// The position of the higher node orders before the lower one's ([`order_sign`]):
     /// the canonical order runs backward.
     back_canonical: bool,
     /// The position of the lower node orders before the higher one's: the canonical
@@ -248,10 +248,10 @@ impl NarrowScratch {
                     stamp: self.stamp,
                 };
                 let (lo, hi) = if n0 <= n1 { (p0, p1) } else { (p1, p0) };
-                let (klo, khi) = (order_key(lo), order_key(hi));
+                let order = order_sign(lo, hi);
                 self.entries[i] = EdgeEntry {
-                    back_canonical: khi < klo,
-                    fwd_canonical: klo < khi,
+                    back_canonical: order < 0,
+                    fwd_canonical: order > 0,
                     ..EdgeEntry::EMPTY
                 };
                 self.unique_edges += 1;
@@ -447,6 +447,27 @@ macro_rules! unrolled {
 /// runs against the edge's local direction (see [`face_edges`]).
 const TET_FACE_EDGES: [[(usize, bool); 3]; 4] = face_edges(TET_EDGES, TET_FACES);
 
+// The bits `tet_cross_mask` reads: T0's sides at bits 0 and 3, T1's at bits 1 and 4.
+const _: () = assert!(code::T0_POS == 1 && code::T0_NEG == 8 && code::T1_POS == 2 && code::T1_NEG == 16);
+
+/// Bit `k` set for each local edge `k` of a tet ([`TET_EDGES`]) that may cross the swept
+/// surface, from its corners' [`SweepTest::node_code`]s: the six
+/// [`SweepTest::codes_may_cross`] at once, one byte an edge in a `u64`.
+#[inline(always)]
+pub(crate) fn tet_cross_mask(codes: [u8; 4]) -> u32 {
+    let [c0, c1, c2, c3] = codes.map(u64::from);
+    // Byte k of `x` and of `y`: the codes of the two ends of TET_EDGES[k].
+    let x = (c0 * 0x01_0101) | (c1 * 0x0101_0000_00) | (c2 << 40);
+    let y = c1 | (c2 << 8) | (c3 << 16) | (c2 << 24) | (c3 << 32) | (c3 << 40);
+    let both = x & y;
+    // Bit 0 of a byte: both ends strictly on one side of T0's plane; bit 1: of T1's.
+    let sides = (both | (both >> 3)) & 0x0303_0303_0303;
+    let apart = sides & (sides >> 1) & 0x0101_0101_0101;
+    // Bit 0 of byte k to bit k.
+    let packed = (apart.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32;
+    !packed & 0x3f
+}
+
 /// [`primitive_hits`] for a tetrahedron, written out per edge and per face: the same hits,
 /// bit for bit and in the same order. Each local edge is handled once, in order: its
 /// entry, its crossing (when it may cross) and, when the tet's faces are tested, its
@@ -474,12 +495,7 @@ pub(crate) fn tet_hits(
     // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
     // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
     // active edge surely misses.
-    let mut cross = 0u32;
-    unrolled!(K in [0, 1, 2, 3, 4, 5] {
-        let [i, j] = TET_EDGES[K];
-        cross |= (SweepTest::codes_may_cross(codes[i], codes[j]) as u32) << K;
-    });
-    cross &= !(mask as u32) & 0x3f;
+    let cross = tet_cross_mask(codes) & !(mask as u32);
     let faces_apart = SweepTest::codes_apart(codes[0] & codes[1] & codes[2] & codes[3]);
     if faces_apart && cross == 0 {
         return;
@@ -577,8 +593,38 @@ fn push_face_hit(
 mod tests {
     use glam::Vec3;
 
-    use super::{CODE_BITS, NarrowScratch};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{CODE_BITS, NarrowScratch, tet_cross_mask};
     use crate::collision::{SweepTest, SweptEdge};
+    use crate::mesh::geometry::TET_EDGES;
+
+    #[test]
+    fn the_packed_cross_mask_gives_each_edges_codes_may_cross() {
+        // Every combination of the four plane bits at the four corners, each with random
+        // other bits, then random codes.
+        let per_edge = |c: [u8; 4]| {
+            (0..6).fold(0, |m, k| {
+                let [i, j] = TET_EDGES[k];
+                m | (SweepTest::codes_may_cross(c[i], c[j]) as u32) << k
+            })
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let plane_bits = [0u8, 1, 2, 8, 16, 3, 9, 10, 17, 18, 24, 25, 26, 19, 11, 27];
+        let mut seen = [0usize; 64];
+        for n in 0..65_536u32 + 100_000 {
+            let c = if n < 65_536 {
+                [0, 1, 2, 3].map(|k| plane_bits[(n >> (4 * k)) as usize & 15] | (rng.random::<u8>() & 0xe4))
+            } else {
+                rng.random::<[u8; 4]>()
+            };
+            let want = per_edge(c);
+            assert_eq!(tet_cross_mask(c), want, "codes {c:?}");
+            seen[want as usize] += 1;
+        }
+        assert!(seen.iter().filter(|&&n| n > 0).count() > 30, "{seen:?}");
+    }
 
     #[test]
     fn node_codes_are_recomputed_for_each_query_through_the_stamp_wrap() {

@@ -9,7 +9,7 @@
 
 use glam::Vec3;
 
-use super::bounds::{BoundingVolume, PreparedTriangle};
+use super::bounds::{BoundingVolume, PreparedBox, PreparedTriangle};
 use super::bvh::{Bvh, LEAF};
 use super::excluded::ExcludedFeatures;
 use super::narrow::{EdgeCrossing, FacePierce, SweptEdge};
@@ -310,8 +310,9 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
         .root_bounds()
         .intersects_aabb(min, max)
         .then(|| sweep.triangles().map(PreparedTriangle::new));
+    let sweep_box = PreparedBox::new(min, max);
     let overlaps = |b: &B| {
-        b.intersects_aabb(min, max)
+        b.intersects_box(&sweep_box)
             && prepared
                 .as_ref()
                 .is_some_and(|[t0, t1]| b.intersects_prepared(t0) || b.intersects_prepared(t1))

@@ -781,6 +781,67 @@ fn the_node_codes_give_the_per_point_filters_decisions() {
 }
 
 #[test]
+fn the_prepared_box_test_answers_as_intersects_aabb() {
+    // Boxes and query boxes from a few special values (signed zeros, infinities, NaNs of
+    // both signs) and near ones, so that every lane compares equal, less, greater and
+    // unordered: the two-load test of a prepared box answers as the six comparisons.
+    use crate::collision::PreparedBox;
+    let specials = [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        0.5,
+        0.500_000_06,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+        -f32::NAN,
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(53);
+    let mut pick = |rng: &mut ChaCha8Rng| {
+        if rng.random_range(0..4) == 0 {
+            rng.random_range(-1.0..1.0)
+        } else {
+            specials[rng.random_range(0..specials.len())]
+        }
+    };
+    let mut v = |rng: &mut ChaCha8Rng| Vec3::new(pick(rng), pick(rng), pick(rng));
+    // Mostly ordered corners (else few boxes overlap).
+    let mut corners = |rng: &mut ChaCha8Rng| {
+        let (a, b) = (v(rng), v(rng));
+        if rng.random_range(0..4) == 0 {
+            (a, b)
+        } else {
+            (a.min(b), a.max(b))
+        }
+    };
+    let (mut yes, mut no) = (0, 0);
+    for _ in 0..200_000 {
+        let (lo, hi) = corners(&mut rng);
+        let b = Aabb::new(lo, hi);
+        let (min, max) = corners(&mut rng);
+        let want = b.intersects_aabb(min, max);
+        assert_eq!(
+            b.intersects_box(&PreparedBox::new(min, max)),
+            want,
+            "{b:?} {min} {max}"
+        );
+        let s = Sphere {
+            center: b.min,
+            radius: b.max.x,
+        };
+        assert_eq!(
+            s.intersects_box(&PreparedBox::new(min, max)),
+            s.intersects_aabb(min, max)
+        );
+        yes += want as usize;
+        no += !want as usize;
+    }
+    assert!(yes > 2_000 && no > 2_000, "{yes} {no}");
+}
+
+#[test]
 fn the_lane_wise_node_code_gives_the_bits_of_the_plane_by_plane_one() {
     // `node_code` tests four planes side by side; each lane must give the bits of the
     // scalar tests: on grid nodes (on the planes, inside the margins) under grid-aligned

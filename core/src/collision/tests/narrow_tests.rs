@@ -307,9 +307,9 @@ fn degenerate_triangles_and_non_finite_input_give_no_hit() {
 }
 
 #[test]
-fn the_order_key_orders_points_as_less_does() {
+fn the_order_sign_orders_points_as_less_does() {
     // Signed zeros, infinities, NaNs of both signs, subnormals, equal and near coordinates.
-    use crate::collision::narrow::{less, order_key};
+    use crate::collision::narrow::{less, order_sign};
     let specials = [
         0.0,
         -0.0,
@@ -348,10 +348,11 @@ fn the_order_key_orders_points_as_less_does() {
                 }
             }
         }
-        assert_eq!(order_key(a) < order_key(b), less(a, b), "{a:?} {b:?}");
-        assert_eq!(order_key(b) < order_key(a), less(b, a), "{a:?} {b:?}");
+        assert_eq!(order_sign(a, b) > 0, less(a, b), "{a:?} {b:?}");
+        assert_eq!(order_sign(a, b) < 0, less(b, a), "{a:?} {b:?}");
+        assert_eq!(order_sign(b, a), -order_sign(a, b), "{a:?} {b:?}");
         lt += less(a, b) as usize;
-        eq += (order_key(a) == order_key(b)) as usize;
+        eq += (order_sign(a, b) == 0) as usize;
     }
     assert!(lt > 5000 && eq > 100, "{lt} {eq}");
 }
