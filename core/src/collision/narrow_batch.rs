@@ -457,7 +457,7 @@ const _: () = assert!(code::T0_POS == 1 && code::T0_NEG == 8 && code::T1_POS == 
 pub(crate) fn tet_cross_mask(codes: [u8; 4]) -> u32 {
     let [c0, c1, c2, c3] = codes.map(u64::from);
     // Byte k of `x` and of `y`: the codes of the two ends of TET_EDGES[k].
-    let x = (c0 * 0x01_0101) | (c1 * 0x0101_0000_00) | (c2 << 40);
+    let x = (c0 * 0x01_0101) | (c1 * 0x0001_0100_0000) | (c2 << 40);
     let y = c1 | (c2 << 8) | (c3 << 16) | (c2 << 24) | (c3 << 32) | (c3 << 40);
     let both = x & y;
     // Bit 0 of a byte: both ends strictly on one side of T0's plane; bit 1: of T1's.

@@ -799,16 +799,16 @@ fn the_prepared_box_test_answers_as_intersects_aabb() {
         -f32::NAN,
     ];
     let mut rng = ChaCha8Rng::seed_from_u64(53);
-    let mut pick = |rng: &mut ChaCha8Rng| {
+    let pick = |rng: &mut ChaCha8Rng| {
         if rng.random_range(0..4) == 0 {
             rng.random_range(-1.0..1.0)
         } else {
             specials[rng.random_range(0..specials.len())]
         }
     };
-    let mut v = |rng: &mut ChaCha8Rng| Vec3::new(pick(rng), pick(rng), pick(rng));
+    let v = |rng: &mut ChaCha8Rng| Vec3::new(pick(rng), pick(rng), pick(rng));
     // Mostly ordered corners (else few boxes overlap).
-    let mut corners = |rng: &mut ChaCha8Rng| {
+    let corners = |rng: &mut ChaCha8Rng| {
         let (a, b) = (v(rng), v(rng));
         if rng.random_range(0..4) == 0 {
             (a, b)
