@@ -171,16 +171,31 @@ impl BoundingVolume for Aabb {
         if !self.intersects_box(&t.bounds) {
             return false;
         }
-        let c = self.center();
-        let h = (self.max - self.min) * 0.5;
-        let ca = c.abs();
         // The triangle's normal (the box axes were tested above); the slack bounds the
         // rounding of the products compared, far beyond f32's. The nine box × edge axes
         // of a full separating-axis test culled no node on the benchmark sweeps (nodes
         // visited unchanged) and cost more than they saved, so they are not tested.
-        let r = t.n_abs.dot(h);
-        let dist = t.n.dot(c) - t.n_dot;
-        if dist.abs() > r + SLACK * (r + t.n_abs.dot(ca) + t.n_mag) + f32::MIN_POSITIVE {
+        //
+        // In lanes: the centre `c = (min + max)·0.5`, the half extent `h = (max − min)·0.5`,
+        // and the three dot products `n_abs·h`, `n·c`, `n_abs·|c|` side by side, each
+        // summed `(x + y) + z` as `Vec3::dot` sums: the values of the scalar expressions,
+        // bit for bit.
+        let f: &[f32; 6] = bytemuck::cast_ref(self);
+        // `min` and `max` in lanes 0–2 (the box test's loads; lane 3 is not summed).
+        let (min, hi) = (
+            Vec4::new(f[0], f[1], f[2], f[3]),
+            Vec4::new(f[2], f[3], f[4], f[5]),
+        );
+        let max = Vec4::new(hi.y, hi.z, hi.w, hi.x);
+        let c = (min + max) * 0.5;
+        let h = (max - min) * 0.5;
+        let (p1, p2, p3) = (t.n_abs * h, t.n * c, t.n_abs * c.abs());
+        let sum = Vec4::new(p1.x, p2.x, p3.x, 0.0)
+            + Vec4::new(p1.y, p2.y, p3.y, 0.0)
+            + Vec4::new(p1.z, p2.z, p3.z, 0.0);
+        let (r, dist) = (sum.x, sum.y - t.n_dot);
+        // Rejected only beyond the bound (a NaN passes, as before).
+        if dist.abs() > r + SLACK * (r + sum.z + t.n_mag) + f32::MIN_POSITIVE {
             return false;
         }
         true
@@ -200,6 +215,26 @@ impl BoundingVolume for Aabb {
     fn from_leaf_points(points: &[u32], positions: &[Vec3]) -> Self {
         let (lo, hi) = leaf_lanes(points, positions);
         Self::new(lo.into(), hi.into())
+    }
+}
+
+impl Aabb {
+    /// [`BoundingVolume::intersects_prepared`] in scalars, as it was written before the
+    /// lanes (its reference: the same answers).
+    #[cfg(test)]
+    pub(crate) fn intersects_prepared_reference(&self, t: &PreparedTriangle) -> bool {
+        if !self.intersects_aabb(t.bounds.min, t.bounds.max) {
+            return false;
+        }
+        let (n, n_abs) = (t.n.truncate(), t.n_abs.truncate());
+        let c = self.center();
+        let h = (self.max - self.min) * 0.5;
+        let r = n_abs.dot(h);
+        let dist = n.dot(c) - t.n_dot;
+        if dist.abs() > r + SLACK * (r + n_abs.dot(c.abs()) + t.n_mag) + f32::MIN_POSITIVE {
+            return false;
+        }
+        true
     }
 }
 
@@ -334,8 +369,9 @@ pub struct PreparedTriangle {
     /// The triangle.
     pub tri: [Vec3; 3],
     bounds: PreparedBox,
-    n: Vec3,
-    n_abs: Vec3,
+    /// The normal `(t[1] − t[0]) × (t[2] − t[0])` and its absolute value (fourth lane 0).
+    n: Vec4,
+    n_abs: Vec4,
     n_dot: f32,
     n_mag: f32,
 }
@@ -349,8 +385,8 @@ impl PreparedTriangle {
         Self {
             tri,
             bounds: PreparedBox::new(tri[0].min(tri[1]).min(tri[2]), tri[0].max(tri[1]).max(tri[2])),
-            n,
-            n_abs,
+            n: n.extend(0.0),
+            n_abs: n_abs.extend(0.0),
             n_dot: n.dot(tri[0]),
             n_mag: n_abs.dot(tri[0].abs()),
         }

@@ -842,6 +842,49 @@ fn the_prepared_box_test_answers_as_intersects_aabb() {
 }
 
 #[test]
+fn the_lane_wise_prepared_triangle_test_answers_as_the_scalar_one() {
+    // Random boxes against random and degenerate triangles (points, segments, huge and
+    // tiny), many of them straddling the triangle's plane within the slack, and boxes
+    // with infinite or NaN corners.
+    use crate::collision::PreparedTriangle;
+    let mut rng = ChaCha8Rng::seed_from_u64(59);
+    let (mut yes, mut no) = (0, 0);
+    for k in 0..100_000 {
+        let s = [1e-3f32, 1.0, 1e3][k % 3];
+        let a = rvec(&mut rng, Vec3::splat(-s), Vec3::splat(s));
+        let mut tri = [
+            a,
+            rvec(&mut rng, Vec3::splat(-s), Vec3::splat(s)),
+            rvec(&mut rng, Vec3::splat(-s), Vec3::splat(s)),
+        ];
+        match k % 7 {
+            0 => tri[2] = tri[1],
+            1 => tri = [a; 3],
+            2 => tri[2] = tri[0].lerp(tri[1], 0.5),
+            _ => {}
+        }
+        let t = PreparedTriangle::new(tri);
+        // A box around a point of the triangle's plane (near it), of random extents.
+        let p = tri[0].lerp(tri[1], rng.random()).lerp(tri[2], rng.random())
+            + rvec(&mut rng, Vec3::splat(-1.0), Vec3::ONE) * s * [0.0, 1e-6, 1e-2, 1.0][k % 4];
+        let e = rvec(&mut rng, Vec3::ZERO, Vec3::splat(s)) * [1e-7, 1e-3, 1.0][k % 3];
+        let mut b = Aabb::new(p - e, p + e);
+        match k % 53 {
+            0 => b.max.x = f32::INFINITY,
+            1 => b.min.y = f32::NEG_INFINITY,
+            2 => b.min.z = f32::NAN,
+            3 => b.max.y = f32::NAN,
+            _ => {}
+        }
+        let want = b.intersects_prepared_reference(&t);
+        assert_eq!(b.intersects_prepared(&t), want, "{b:?} {tri:?}");
+        yes += want as usize;
+        no += !want as usize;
+    }
+    assert!(yes > 10_000 && no > 10_000, "{yes} {no}");
+}
+
+#[test]
 fn the_lane_wise_node_code_gives_the_bits_of_the_plane_by_plane_one() {
     // `node_code` tests four planes side by side; each lane must give the bits of the
     // scalar tests: on grid nodes (on the planes, inside the margins) under grid-aligned
