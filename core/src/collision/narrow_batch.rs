@@ -32,14 +32,16 @@ const MISS: u8 = 1;
 /// Crossing state of an entry: computed, crossing in `crossing` / `t_back`.
 const HIT: u8 = 2;
 
-/// The probed part of a table slot (kept apart from its [`EdgeEntry`] so that a probe
-/// reads 16 bytes a slot).
+/// One slot of the table: the probed key, and the values of its edge (one 64-byte slot,
+/// so that a probe and the values it finds cost one bounds check).
 #[derive(Clone, Copy, Debug, Default)]
-struct EdgeKey {
+struct Slot {
     /// `(min node << 32) | max node`.
     key: u64,
     /// The query that wrote this slot (slots of older queries count as empty).
     stamp: u32,
+    /// The edge's values.
+    entry: EdgeEntry,
 }
 
 /// One unique edge of a query (the values of a table slot). Its two directions are the
@@ -130,9 +132,8 @@ const CODE_BITS: u32 = 8;
 /// the mesh's node count, 4 bytes a node), so steady-state queries do not allocate.
 #[derive(Clone, Debug, Default)]
 pub struct NarrowScratch {
-    /// The table's probed keys; `entries[i]` holds the values of `keys[i]`.
-    keys: Vec<EdgeKey>,
-    entries: Vec<EdgeEntry>,
+    /// The table.
+    slots: Vec<Slot>,
     stamp: u32,
     shift: u32,
     /// Per mesh node: `(query stamp << CODE_BITS) | SweepTest::node_code` of the query that
@@ -153,15 +154,14 @@ impl NarrowScratch {
     pub(crate) fn begin(&mut self, expected: usize, node_count: usize) {
         self.begin_nodes(node_count);
         let want = (2 * expected).max(64).next_power_of_two();
-        if self.keys.len() < want {
-            self.keys = vec![EdgeKey::default(); want];
-            self.entries = vec![EdgeEntry::default(); want];
+        if self.slots.len() < want {
+            self.slots = vec![Slot::default(); want];
             self.stamp = 0;
         }
-        self.shift = 64 - self.keys.len().trailing_zeros();
+        self.shift = 64 - self.slots.len().trailing_zeros();
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
-            self.keys.iter_mut().for_each(|e| e.stamp = 0);
+            self.slots.iter_mut().for_each(|e| e.stamp = 0);
             self.stamp = 1;
         }
         self.unique_edges = 0;
@@ -199,29 +199,23 @@ impl NarrowScratch {
     /// between primitives only (it moves entries).
     #[inline]
     pub(crate) fn reserve(&mut self, more: usize) {
-        if 2 * (self.unique_edges as usize + more) > self.keys.len() {
+        if 2 * (self.unique_edges as usize + more) > self.slots.len() {
             self.grow(self.unique_edges as usize + more);
         }
     }
 
     #[cold]
     fn grow(&mut self, need: usize) {
-        let len = (4 * need).next_power_of_two().max(2 * self.keys.len());
-        let old_keys = std::mem::replace(&mut self.keys, vec![EdgeKey::default(); len]);
-        let old = std::mem::replace(&mut self.entries, vec![EdgeEntry::default(); len]);
+        let len = (4 * need).next_power_of_two().max(2 * self.slots.len());
+        let old = std::mem::replace(&mut self.slots, vec![Slot::default(); len]);
         self.shift = 64 - len.trailing_zeros();
         let mask = len - 1;
-        for (k, e) in old_keys
-            .into_iter()
-            .zip(old)
-            .filter(|(k, _)| k.stamp == self.stamp)
-        {
+        for k in old.into_iter().filter(|k| k.stamp == self.stamp) {
             let mut i = (k.key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
-            while self.keys[i].stamp == self.stamp {
+            while self.slots[i].stamp == self.stamp {
                 i = (i + 1) & mask;
             }
-            self.keys[i] = k;
-            self.entries[i] = e;
+            self.slots[i] = k;
         }
     }
 
@@ -231,28 +225,28 @@ impl NarrowScratch {
     #[inline(always)]
     fn entry_mut(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> &mut EdgeEntry {
         let i = self.entry(n0, n1, p0, p1);
-        &mut self.entries[i]
+        &mut self.slots[i].entry
     }
 
     /// [`Self::entry_mut`]'s index in the table.
     #[inline(always)]
     fn entry(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> usize {
         let key = ((n0.min(n1) as u64) << 32) | n0.max(n1) as u64;
-        let mask = self.keys.len() - 1;
+        let mask = self.slots.len() - 1;
         let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
         loop {
-            let e = &mut self.keys[i];
+            let e = &mut self.slots[i];
             if e.stamp != self.stamp {
-                *e = EdgeKey {
-                    key,
-                    stamp: self.stamp,
-                };
                 let (lo, hi) = if n0 <= n1 { (p0, p1) } else { (p1, p0) };
                 let order = order_sign(lo, hi);
-                self.entries[i] = EdgeEntry {
-                    back_canonical: order < 0,
-                    fwd_canonical: order > 0,
-                    ..EdgeEntry::EMPTY
+                *e = Slot {
+                    key,
+                    stamp: self.stamp,
+                    entry: EdgeEntry {
+                        back_canonical: order < 0,
+                        fwd_canonical: order > 0,
+                        ..EdgeEntry::EMPTY
+                    },
                 };
                 self.unique_edges += 1;
                 return i;
@@ -381,7 +375,7 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         if cross & (1 << k) == 0 {
             continue;
         }
-        let en = &mut scratch.entries[entry[k]];
+        let en = &mut scratch.slots[entry[k]].entry;
         if en.state == UNKNOWN {
             let (cp, cq) = canonical(en, k);
             scratch.edge_tests += 1;
@@ -407,7 +401,7 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     let (a1, b1) = (test.a1, test.b1);
     let mut orient_of = [[0.0f64; 2]; E];
     for k in 0..E {
-        let en = &mut scratch.entries[entry[k]];
+        let en = &mut scratch.slots[entry[k]].entry;
         if !en.oriented {
             let (cp, cq) = canonical(en, k);
             en.set_orient(orient(a1, b1, d(cp), d(cq)));
