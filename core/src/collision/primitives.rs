@@ -16,7 +16,7 @@ const MARGIN: f32 = 1e-4;
 /// [`SweepTest::node_code`]'s lanes in bits 0–2, their negative sides in bits 3–5 (the
 /// order of its two lane masks), then the end caps.
 pub(crate) mod code {
-    /// Strictly on the positive side of T0's plane ([`super::SweepTest::sides_fast`] +1).
+    /// Strictly on the positive side of T0's plane (`SweepTest::sides_fast` +1).
     pub(crate) const T0_POS: u8 = 1;
     /// Strictly on the positive side of T1's plane.
     pub(crate) const T1_POS: u8 = 2;
@@ -158,15 +158,15 @@ impl SweepTest {
     }
 
     /// Everything the batched narrow phase's filters need to know of one point, in one byte
-    /// (see [`code`]): its sides against both triangle planes ([`Self::sides_fast`]) and the
-    /// bits of [`Self::active_edge_code`]. A function of the point alone, so a mesh node's
+    /// (see [`code`]): its sides against both triangle planes (`sides_fast`) and the
+    /// bits of `active_edge_code`. A function of the point alone, so a mesh node's
     /// code is computed once per query and shared by every primitive around it.
     ///
     /// Four planes are tested side by side, one a lane (`lane_*`: T0's, T1's, the active
     /// line's, the start cap's), each lane with the float operations of the scalar tests in
     /// their order (`(rx·nx + ry·ny) + rz·nz`, `(|rx| + |ry|) + |rz|`, no fused products),
-    /// so the bits are those of [`Self::node_code_reference`]; the end cap at `b1` is the
-    /// scalar test of [`Self::active_edge_code`].
+    /// so the bits are those of `node_code_reference` (a test-only reference); the end cap
+    /// at `b1` is the scalar test of `active_edge_code`.
     #[inline]
     pub(crate) fn node_code(&self, x: Vec3) -> u8 {
         let [ox, oy, oz] = self.lane_origin;
@@ -220,7 +220,7 @@ impl SweepTest {
     /// Whether a primitive whose corners have the [`Self::node_code`]s ANDed into `all`
     /// surely keeps apart from the active edge at t: all corners strictly on one side of
     /// T1's plane (which holds the active edge), all strictly on one side of the plane through
-    /// the active line, all before `a1` or all beyond `b1` (see [`Self::active_edge_code`]).
+    /// the active line, all before `a1` or all beyond `b1` (see `active_edge_code`).
     #[inline]
     pub(crate) fn codes_apart(all: u8) -> bool {
         all & (code::T1_POS | code::T1_NEG | code::ACTIVE_EDGE) != 0
