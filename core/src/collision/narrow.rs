@@ -167,6 +167,13 @@ fn same_sign(w: [f64; 3]) -> bool {
     pos != neg
 }
 
+/// Whether `a` and `b` have strictly opposite signs (then no three weights holding both
+/// share a sign: [`line_bary`] is `None`).
+#[inline]
+fn opposite(a: f64, b: f64) -> bool {
+    (a > 0.0 && b < 0.0) || (a < 0.0 && b > 0.0)
+}
+
 /// Line p→q against triangle (x, y, z) given its three edge orientations
 /// `[w_x, w_y, w_z]` (`w_x` from the edge opposite x): the barycentrics, if inside.
 #[inline]
@@ -290,11 +297,13 @@ pub(crate) fn edge_vs_sweep_pairs(dp: DVec3, dq: DVec3, sw: &SweepPairs) -> Opti
     // The five edges of the split quad; the diagonal's orientation is shared exactly.
     // T1's two other edges are only computed when T0 is missed.
     let e_a0b0 = sw.orient(0, dp, dq);
-    let e_b0b1 = sw.orient(1, dp, dq);
     let e_b1a0 = sw.orient(2, dp, dq);
     // T0 = (a0, b0, b1): weights of a0, b0, b1 come from the opposite edges.
     // The diagonal is half-open: a zero diagonal weight belongs to T0 only.
-    if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0])
+    // Two weights of strictly opposite signs fail `line_bary` whatever the third: it is
+    // computed only when it can matter (the same answers, one orientation fewer).
+    if !opposite(e_a0b0, e_b1a0)
+        && let Some(w) = line_bary([sw.orient(1, dp, dq), e_b1a0, e_a0b0])
         && let Some(t) = segment_plane_normal(dp, dq, sw.t0[0], sw.n0)
     {
         // (u, s) of a0, b0, b1 = (0, 0), (1, 0), (1, 1).
@@ -304,10 +313,39 @@ pub(crate) fn edge_vs_sweep_pairs(dp: DVec3, dq: DVec3, sw: &SweepPairs) -> Opti
     if e_b1a0 == 0.0 {
         return None; // on the diagonal: owned by T0
     }
-    let w = [sw.orient(3, dp, dq), sw.orient(4, dp, dq), -e_b1a0];
+    let e_b1a1 = sw.orient(3, dp, dq);
+    if opposite(e_b1a1, -e_b1a0) {
+        return None;
+    }
+    let w = [e_b1a1, sw.orient(4, dp, dq), -e_b1a0];
     let w = line_bary(w)?;
     let t = segment_plane_normal(dp, dq, sw.t1[0], sw.n1)?;
     // (u, s) of a0, b1, a1 = (0, 0), (1, 1), (0, 1).
+    Some((t, w[1].clamp(0.0, 1.0), (w[1] + w[2]).clamp(0.0, 1.0)))
+}
+
+/// [`edge_vs_sweep_pairs`] computing every orientation it may need, as it was written
+/// before the early outs on two opposite weights (its reference: the same answers).
+#[cfg(test)]
+pub(crate) fn edge_vs_sweep_pairs_reference(
+    dp: DVec3,
+    dq: DVec3,
+    sw: &SweepPairs,
+) -> Option<(f64, f64, f64)> {
+    let e_a0b0 = sw.orient(0, dp, dq);
+    let e_b0b1 = sw.orient(1, dp, dq);
+    let e_b1a0 = sw.orient(2, dp, dq);
+    if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0])
+        && let Some(t) = segment_plane_normal(dp, dq, sw.t0[0], sw.n0)
+    {
+        return Some((t, (w[1] + w[2]).clamp(0.0, 1.0), w[2].clamp(0.0, 1.0)));
+    }
+    if e_b1a0 == 0.0 {
+        return None;
+    }
+    let w = [sw.orient(3, dp, dq), sw.orient(4, dp, dq), -e_b1a0];
+    let w = line_bary(w)?;
+    let t = segment_plane_normal(dp, dq, sw.t1[0], sw.n1)?;
     Some((t, w[1].clamp(0.0, 1.0), (w[1] + w[2]).clamp(0.0, 1.0)))
 }
 

@@ -356,3 +356,63 @@ fn the_order_sign_orders_points_as_less_does() {
     }
     assert!(lt > 5000 && eq > 100, "{lt} {eq}");
 }
+
+#[test]
+fn the_early_outs_of_the_exact_edge_test_keep_its_answers_bit_for_bit() {
+    // Edges through the sweep's corners and along its sides and diagonal, in its planes,
+    // grazing it by a few ulps, and random ones, over planar and twisted sweeps: the test
+    // with its early outs gives the bits of the one computing every orientation.
+    use crate::collision::narrow::{SweepPairs, edge_vs_sweep_pairs, edge_vs_sweep_pairs_reference};
+    let bits = |r: Option<(f64, f64, f64)>| r.map(|(t, u, s)| [t.to_bits(), u.to_bits(), s.to_bits()]);
+    let mut rng = ChaCha8Rng::seed_from_u64(61);
+    let (mut hits, mut misses) = (0, 0);
+    for k in 0..4_000 {
+        let a0 = rvec(&mut rng, 1.0);
+        let sweep = if k % 2 == 0 {
+            // Planar: a blade moved along a step.
+            let (blade, step) = (rvec(&mut rng, 1.0), rvec(&mut rng, 1.0));
+            SweptEdge::new(a0, a0 + blade, a0 + step, a0 + step + blade)
+        } else {
+            SweptEdge::new(a0, rvec(&mut rng, 1.0), rvec(&mut rng, 1.0), rvec(&mut rng, 1.0))
+        };
+        let pairs = SweepPairs::new(&sweep);
+        let corners = [sweep.a0, sweep.b0, sweep.a1, sweep.b1];
+        for j in 0..24 {
+            let c = |i: usize| corners[i % 4];
+            let (p, q) = match j % 6 {
+                // Through a corner, or a point of a side or of the diagonal.
+                0 => (c(j) + rvec(&mut rng, 1.0), c(j) - rvec(&mut rng, 1.0)),
+                1 => {
+                    let x = c(j).lerp(c(j + 1), rng.random());
+                    let d = rvec(&mut rng, 1.0);
+                    (x + d, x - d * rng.random::<f32>())
+                }
+                // In the plane of T0 (coplanar motion), or grazing a corner by a few ulps.
+                2 => (
+                    sweep.a0.lerp(sweep.b0, rng.random()),
+                    sweep.b0.lerp(sweep.b1, rng.random()),
+                ),
+                3 => {
+                    let e = rvec(&mut rng, 1.0) * 8.0 * f32::EPSILON;
+                    (c(j) + e, c(j) + e + rvec(&mut rng, 1.0))
+                }
+                _ => (rvec(&mut rng, 1.5), rvec(&mut rng, 1.5)),
+            };
+            let (cp, cq) = if crate::collision::narrow::less(q, p) {
+                (q, p)
+            } else {
+                (p, q)
+            };
+            let (dp, dq) = (cp.as_dvec3(), cq.as_dvec3());
+            let want = edge_vs_sweep_pairs_reference(dp, dq, &pairs);
+            assert_eq!(
+                bits(edge_vs_sweep_pairs(dp, dq, &pairs)),
+                bits(want),
+                "{sweep:?} {p} {q}"
+            );
+            hits += want.is_some() as usize;
+            misses += want.is_none() as usize;
+        }
+    }
+    assert!(hits > 5_000 && misses > 5_000, "{hits} {misses}");
+}
