@@ -58,6 +58,11 @@ pub trait BoundingVolume: Copy + Send + Sync + Debug + PartialEq + 'static {
     fn contains(&self, other: &Self, tol: f32) -> bool;
     /// Whether this may overlap the box `[min, max]` (conservative).
     fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool;
+    /// [`Self::intersects_aabb`] of a box prepared for many tests (the same answer).
+    #[inline]
+    fn intersects_box(&self, b: &PreparedBox) -> bool {
+        self.intersects_aabb(b.min, b.max)
+    }
     /// Whether this may overlap triangle `tri` (conservative; degenerate triangles allowed).
     fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool;
     /// [`Self::intersects_triangle`] of a triangle prepared for many tests (the same
@@ -243,6 +248,18 @@ impl BoundingVolume for Aabb {
     fn intersects_aabb(&self, min: Vec3, max: Vec3) -> bool {
         self.min.cmple(max).all() && self.max.cmpge(min).all()
     }
+    /// On the box as six floats: two overlapping 16-byte loads, `(min, max.x)` against
+    /// `(b.max, +∞)` and `(min.z, max)` against `(−∞, b.min)`, one mask. The two extra
+    /// lanes compare `max.x ≤ +∞` and `min.z ≥ −∞`, false only for a NaN that the lanes
+    /// of [`Self::intersects_aabb`] (`max.x ≥ b.min.x`, `min.z ≤ b.max.z`) already reject,
+    /// so the answer is its answer.
+    #[inline(always)]
+    fn intersects_box(&self, b: &PreparedBox) -> bool {
+        let f: &[f32; 6] = bytemuck::cast_ref(self);
+        let lo = Vec4::new(f[0], f[1], f[2], f[3]);
+        let hi = Vec4::new(f[2], f[3], f[4], f[5]);
+        (lo.cmple(b.upper) & hi.cmpge(b.lower)).all()
+    }
     #[inline]
     fn intersects_triangle(&self, tri: &[Vec3; 3]) -> bool {
         let tmin = tri[0].min(tri[1]).min(tri[2]);
@@ -261,19 +278,34 @@ impl BoundingVolume for Aabb {
     }
     #[inline]
     fn intersects_prepared(&self, t: &PreparedTriangle) -> bool {
-        if !self.intersects_aabb(t.min, t.max) {
+        if !self.intersects_box(&t.bounds) {
             return false;
         }
-        let c = self.center();
-        let h = (self.max - self.min) * 0.5;
-        let ca = c.abs();
         // The triangle's normal (the box axes were tested above); the slack bounds the
         // rounding of the products compared, far beyond f32's. The nine box × edge axes
         // of a full separating-axis test culled no node on the benchmark sweeps (nodes
         // visited unchanged) and cost more than they saved, so they are not tested.
-        let r = t.n_abs.dot(h);
-        let dist = t.n.dot(c) - t.n_dot;
-        if dist.abs() > r + SLACK * (r + t.n_abs.dot(ca) + t.n_mag) + f32::MIN_POSITIVE {
+        //
+        // In lanes: the centre `c = (min + max)·0.5`, the half extent `h = (max − min)·0.5`,
+        // and the three dot products `n_abs·h`, `n·c`, `n_abs·|c|` side by side, each
+        // summed `(x + y) + z` as `Vec3::dot` sums: the values of the scalar expressions,
+        // bit for bit.
+        let f: &[f32; 6] = bytemuck::cast_ref(self);
+        // `min` and `max` in lanes 0–2 (the box test's loads; lane 3 is not summed).
+        let (min, hi) = (
+            Vec4::new(f[0], f[1], f[2], f[3]),
+            Vec4::new(f[2], f[3], f[4], f[5]),
+        );
+        let max = Vec4::new(hi.y, hi.z, hi.w, hi.x);
+        let c = (min + max) * 0.5;
+        let h = (max - min) * 0.5;
+        let (p1, p2, p3) = (t.n_abs * h, t.n * c, t.n_abs * c.abs());
+        let sum = Vec4::new(p1.x, p2.x, p3.x, 0.0)
+            + Vec4::new(p1.y, p2.y, p3.y, 0.0)
+            + Vec4::new(p1.z, p2.z, p3.z, 0.0);
+        let (r, dist) = (sum.x, sum.y - t.n_dot);
+        // Rejected only beyond the bound (a NaN passes, as before).
+        if dist.abs() > r + SLACK * (r + sum.z + t.n_mag) + f32::MIN_POSITIVE {
             return false;
         }
         true
@@ -317,6 +349,26 @@ impl BoundingVolume for Aabb {
             Vec3A::from_vec4(Vec4::from_array(q))
         });
         Self::new(lo.into(), hi.into())
+    }
+}
+
+impl Aabb {
+    /// [`BoundingVolume::intersects_prepared`] in scalars, as it was written before the
+    /// lanes (its reference: the same answers).
+    #[cfg(test)]
+    pub(crate) fn intersects_prepared_reference(&self, t: &PreparedTriangle) -> bool {
+        if !self.intersects_aabb(t.bounds.min, t.bounds.max) {
+            return false;
+        }
+        let (n, n_abs) = (t.n.truncate(), t.n_abs.truncate());
+        let c = self.center();
+        let h = (self.max - self.min) * 0.5;
+        let r = n_abs.dot(h);
+        let dist = n.dot(c) - t.n_dot;
+        if dist.abs() > r + SLACK * (r + n_abs.dot(c.abs()) + t.n_mag) + f32::MIN_POSITIVE {
+            return false;
+        }
+        true
     }
 }
 
@@ -439,10 +491,10 @@ impl BoundingVolume for Sphere {
 pub struct PreparedTriangle {
     /// The triangle.
     pub tri: [Vec3; 3],
-    min: Vec3,
-    max: Vec3,
-    n: Vec3,
-    n_abs: Vec3,
+    bounds: PreparedBox,
+    /// The normal `(t[1] − t[0]) × (t[2] − t[0])` and its absolute value (fourth lane 0).
+    n: Vec4,
+    n_abs: Vec4,
     n_dot: f32,
     n_mag: f32,
 }
@@ -455,12 +507,37 @@ impl PreparedTriangle {
         let n_abs = n.abs();
         Self {
             tri,
-            min: tri[0].min(tri[1]).min(tri[2]),
-            max: tri[0].max(tri[1]).max(tri[2]),
-            n,
-            n_abs,
+            bounds: PreparedBox::new(tri[0].min(tri[1]).min(tri[2]), tri[0].max(tri[1]).max(tri[2])),
+            n: n.extend(0.0),
+            n_abs: n_abs.extend(0.0),
             n_dot: n.dot(tri[0]),
             n_mag: n_abs.dot(tri[0].abs()),
+        }
+    }
+}
+
+/// A box `[min, max]` prepared for many overlap tests ([`BoundingVolume::intersects_box`]):
+/// its corners, and the lanes [`Aabb`]'s test compares a box's six floats with.
+#[derive(Clone, Copy, Debug)]
+pub struct PreparedBox {
+    /// Lower corner.
+    pub min: Vec3,
+    /// Upper corner.
+    pub max: Vec3,
+    /// `(max.x, max.y, max.z, +∞)`: bounds of a box's `(min.x, min.y, min.z, max.x)`.
+    upper: Vec4,
+    /// `(−∞, min.x, min.y, min.z)`: bounds of a box's `(min.z, max.x, max.y, max.z)`.
+    lower: Vec4,
+}
+
+impl PreparedBox {
+    /// Prepares the box `[min, max]`.
+    pub fn new(min: Vec3, max: Vec3) -> Self {
+        Self {
+            min,
+            max,
+            upper: max.extend(f32::INFINITY),
+            lower: Vec4::new(f32::NEG_INFINITY, min.x, min.y, min.z),
         }
     }
 }

@@ -128,17 +128,18 @@ pub(crate) fn less(a: Vec3, b: Vec3) -> bool {
         .is_lt()
 }
 
-/// A key whose integer order is [`less`]'s: each coordinate mapped as `f32::total_cmp`
-/// maps it (to a signed integer, made unsigned by flipping its sign bit), the three packed
-/// x-major. `less(a, b) == (order_key(a) < order_key(b))` for every pair of points.
+/// The order of `b` against `a` under [`less`], as a sign: negative when `less(b, a)`,
+/// positive when `less(a, b)`, zero when neither. Each coordinate is mapped as
+/// `f32::total_cmp` maps it (to a signed integer of the same order), and the three
+/// comparisons are weighted 4, 2, 1: the first one that differs outweighs the others.
 #[inline]
-pub(crate) fn order_key(v: Vec3) -> u128 {
+pub(crate) fn order_sign(a: Vec3, b: Vec3) -> i32 {
     let k = |f: f32| {
         let b = f.to_bits() as i32;
-        let b = b ^ ((((b >> 31) as u32) >> 1) as i32);
-        (b as u32 ^ 0x8000_0000) as u128
+        b ^ ((((b >> 31) as u32) >> 1) as i32)
     };
-    (k(v.x) << 64) | (k(v.y) << 32) | k(v.z)
+    let c = |x: f32, y: f32| (k(y) > k(x)) as i32 - (k(y) < k(x)) as i32;
+    4 * c(a.x, b.x) + 2 * c(a.y, b.y) + c(a.z, b.z)
 }
 
 /// Signed volume `((x − p) × (y − p)) · (q − p)`: the side of line p→q that edge x→y passes.
@@ -164,6 +165,13 @@ fn same_sign(w: [f64; 3]) -> bool {
     let pos = w.iter().any(|&x| x > 0.0);
     let neg = w.iter().any(|&x| x < 0.0);
     pos != neg
+}
+
+/// Whether `a` and `b` have strictly opposite signs (then no three weights holding both
+/// share a sign: [`line_bary`] is `None`).
+#[inline]
+fn opposite(a: f64, b: f64) -> bool {
+    (a > 0.0 && b < 0.0) || (a < 0.0 && b > 0.0)
 }
 
 /// Line p→q against triangle (x, y, z) given its three edge orientations
@@ -289,11 +297,13 @@ pub(crate) fn edge_vs_sweep_pairs(dp: DVec3, dq: DVec3, sw: &SweepPairs) -> Opti
     // The five edges of the split quad; the diagonal's orientation is shared exactly.
     // T1's two other edges are only computed when T0 is missed.
     let e_a0b0 = sw.orient(0, dp, dq);
-    let e_b0b1 = sw.orient(1, dp, dq);
     let e_b1a0 = sw.orient(2, dp, dq);
     // T0 = (a0, b0, b1): weights of a0, b0, b1 come from the opposite edges.
     // The diagonal is half-open: a zero diagonal weight belongs to T0 only.
-    if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0])
+    // Two weights of strictly opposite signs fail `line_bary` whatever the third: it is
+    // computed only when it can matter (the same answers, one orientation fewer).
+    if !opposite(e_a0b0, e_b1a0)
+        && let Some(w) = line_bary([sw.orient(1, dp, dq), e_b1a0, e_a0b0])
         && let Some(t) = segment_plane_normal(dp, dq, sw.t0[0], sw.n0)
     {
         // (u, s) of a0, b0, b1 = (0, 0), (1, 0), (1, 1).
@@ -303,10 +313,39 @@ pub(crate) fn edge_vs_sweep_pairs(dp: DVec3, dq: DVec3, sw: &SweepPairs) -> Opti
     if e_b1a0 == 0.0 {
         return None; // on the diagonal: owned by T0
     }
-    let w = [sw.orient(3, dp, dq), sw.orient(4, dp, dq), -e_b1a0];
+    let e_b1a1 = sw.orient(3, dp, dq);
+    if opposite(e_b1a1, -e_b1a0) {
+        return None;
+    }
+    let w = [e_b1a1, sw.orient(4, dp, dq), -e_b1a0];
     let w = line_bary(w)?;
     let t = segment_plane_normal(dp, dq, sw.t1[0], sw.n1)?;
     // (u, s) of a0, b1, a1 = (0, 0), (1, 1), (0, 1).
+    Some((t, w[1].clamp(0.0, 1.0), (w[1] + w[2]).clamp(0.0, 1.0)))
+}
+
+/// [`edge_vs_sweep_pairs`] computing every orientation it may need, as it was written
+/// before the early outs on two opposite weights (its reference: the same answers).
+#[cfg(test)]
+pub(crate) fn edge_vs_sweep_pairs_reference(
+    dp: DVec3,
+    dq: DVec3,
+    sw: &SweepPairs,
+) -> Option<(f64, f64, f64)> {
+    let e_a0b0 = sw.orient(0, dp, dq);
+    let e_b0b1 = sw.orient(1, dp, dq);
+    let e_b1a0 = sw.orient(2, dp, dq);
+    if let Some(w) = line_bary([e_b0b1, e_b1a0, e_a0b0])
+        && let Some(t) = segment_plane_normal(dp, dq, sw.t0[0], sw.n0)
+    {
+        return Some((t, (w[1] + w[2]).clamp(0.0, 1.0), w[2].clamp(0.0, 1.0)));
+    }
+    if e_b1a0 == 0.0 {
+        return None;
+    }
+    let w = [sw.orient(3, dp, dq), sw.orient(4, dp, dq), -e_b1a0];
+    let w = line_bary(w)?;
+    let t = segment_plane_normal(dp, dq, sw.t1[0], sw.n1)?;
     Some((t, w[1].clamp(0.0, 1.0), (w[1] + w[2]).clamp(0.0, 1.0)))
 }
 

@@ -19,9 +19,9 @@ use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
-    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, line_bary, order_key, orient, segment_plane,
+    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, line_bary, order_sign, orient, segment_plane,
 };
-use super::primitives::SweepTest;
+use super::primitives::{SweepTest, code};
 use super::query::SweptHit;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES};
 
@@ -32,14 +32,16 @@ const MISS: u8 = 1;
 /// Crossing state of an entry: computed, crossing in `crossing` / `t_back`.
 const HIT: u8 = 2;
 
-/// The probed part of a table slot (kept apart from its [`EdgeEntry`] so that a probe
-/// reads 16 bytes a slot).
+/// One slot of the table: the probed key, and the values of its edge (one 64-byte slot,
+/// so that a probe and the values it finds cost one bounds check).
 #[derive(Clone, Copy, Debug, Default)]
-struct EdgeKey {
+struct Slot {
     /// `(min node << 32) | max node`.
     key: u64,
     /// The query that wrote this slot (slots of older queries count as empty).
     stamp: u32,
+    /// The edge's values.
+    entry: EdgeEntry,
 }
 
 /// One unique edge of a query (the values of a table slot). Its two directions are the
@@ -52,7 +54,7 @@ struct EdgeEntry {
     state: u8,
     /// Whether `orient` is computed (only once some primitive tests its faces).
     oriented: bool,
-    /// The position of the higher node orders before the lower one's ([`order_key`]):
+    /// The position of the higher node orders before the lower one's ([`order_sign`]):
     /// the canonical order runs backward.
     back_canonical: bool,
     /// The position of the lower node orders before the higher one's: the canonical
@@ -130,9 +132,8 @@ const CODE_BITS: u32 = 8;
 /// the mesh's node count, 4 bytes a node), so steady-state queries do not allocate.
 #[derive(Clone, Debug, Default)]
 pub struct NarrowScratch {
-    /// The table's probed keys; `entries[i]` holds the values of `keys[i]`.
-    keys: Vec<EdgeKey>,
-    entries: Vec<EdgeEntry>,
+    /// The table.
+    slots: Vec<Slot>,
     stamp: u32,
     shift: u32,
     /// Per mesh node: `(query stamp << CODE_BITS) | SweepTest::node_code` of the query that
@@ -153,15 +154,14 @@ impl NarrowScratch {
     pub(crate) fn begin(&mut self, expected: usize, node_count: usize) {
         self.begin_nodes(node_count);
         let want = (2 * expected).max(64).next_power_of_two();
-        if self.keys.len() < want {
-            self.keys = vec![EdgeKey::default(); want];
-            self.entries = vec![EdgeEntry::default(); want];
+        if self.slots.len() < want {
+            self.slots = vec![Slot::default(); want];
             self.stamp = 0;
         }
-        self.shift = 64 - self.keys.len().trailing_zeros();
+        self.shift = 64 - self.slots.len().trailing_zeros();
         self.stamp = self.stamp.wrapping_add(1);
         if self.stamp == 0 {
-            self.keys.iter_mut().for_each(|e| e.stamp = 0);
+            self.slots.iter_mut().for_each(|e| e.stamp = 0);
             self.stamp = 1;
         }
         self.unique_edges = 0;
@@ -199,29 +199,23 @@ impl NarrowScratch {
     /// between primitives only (it moves entries).
     #[inline]
     pub(crate) fn reserve(&mut self, more: usize) {
-        if 2 * (self.unique_edges as usize + more) > self.keys.len() {
+        if 2 * (self.unique_edges as usize + more) > self.slots.len() {
             self.grow(self.unique_edges as usize + more);
         }
     }
 
     #[cold]
     fn grow(&mut self, need: usize) {
-        let len = (4 * need).next_power_of_two().max(2 * self.keys.len());
-        let old_keys = std::mem::replace(&mut self.keys, vec![EdgeKey::default(); len]);
-        let old = std::mem::replace(&mut self.entries, vec![EdgeEntry::default(); len]);
+        let len = (4 * need).next_power_of_two().max(2 * self.slots.len());
+        let old = std::mem::replace(&mut self.slots, vec![Slot::default(); len]);
         self.shift = 64 - len.trailing_zeros();
         let mask = len - 1;
-        for (k, e) in old_keys
-            .into_iter()
-            .zip(old)
-            .filter(|(k, _)| k.stamp == self.stamp)
-        {
+        for k in old.into_iter().filter(|k| k.stamp == self.stamp) {
             let mut i = (k.key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
-            while self.keys[i].stamp == self.stamp {
+            while self.slots[i].stamp == self.stamp {
                 i = (i + 1) & mask;
             }
-            self.keys[i] = k;
-            self.entries[i] = e;
+            self.slots[i] = k;
         }
     }
 
@@ -231,28 +225,28 @@ impl NarrowScratch {
     #[inline(always)]
     fn entry_mut(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> &mut EdgeEntry {
         let i = self.entry(n0, n1, p0, p1);
-        &mut self.entries[i]
+        &mut self.slots[i].entry
     }
 
     /// [`Self::entry_mut`]'s index in the table.
     #[inline(always)]
     fn entry(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> usize {
         let key = ((n0.min(n1) as u64) << 32) | n0.max(n1) as u64;
-        let mask = self.keys.len() - 1;
+        let mask = self.slots.len() - 1;
         let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
         loop {
-            let e = &mut self.keys[i];
+            let e = &mut self.slots[i];
             if e.stamp != self.stamp {
-                *e = EdgeKey {
+                let (lo, hi) = if n0 <= n1 { (p0, p1) } else { (p1, p0) };
+                let order = order_sign(lo, hi);
+                *e = Slot {
                     key,
                     stamp: self.stamp,
-                };
-                let (lo, hi) = if n0 <= n1 { (p0, p1) } else { (p1, p0) };
-                let (klo, khi) = (order_key(lo), order_key(hi));
-                self.entries[i] = EdgeEntry {
-                    back_canonical: khi < klo,
-                    fwd_canonical: klo < khi,
-                    ..EdgeEntry::EMPTY
+                    entry: EdgeEntry {
+                        back_canonical: order < 0,
+                        fwd_canonical: order > 0,
+                        ..EdgeEntry::EMPTY
+                    },
                 };
                 self.unique_edges += 1;
                 return i;
@@ -381,7 +375,7 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         if cross & (1 << k) == 0 {
             continue;
         }
-        let en = &mut scratch.entries[entry[k]];
+        let en = &mut scratch.slots[entry[k]].entry;
         if en.state == UNKNOWN {
             let (cp, cq) = canonical(en, k);
             scratch.edge_tests += 1;
@@ -407,7 +401,7 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     let (a1, b1) = (test.a1, test.b1);
     let mut orient_of = [[0.0f64; 2]; E];
     for k in 0..E {
-        let en = &mut scratch.entries[entry[k]];
+        let en = &mut scratch.slots[entry[k]].entry;
         if !en.oriented {
             let (cp, cq) = canonical(en, k);
             en.set_orient(orient(a1, b1, d(cp), d(cq)));
@@ -447,6 +441,27 @@ macro_rules! unrolled {
 /// runs against the edge's local direction (see [`face_edges`]).
 const TET_FACE_EDGES: [[(usize, bool); 3]; 4] = face_edges(TET_EDGES, TET_FACES);
 
+// The bits `tet_cross_mask` reads: T0's sides at bits 0 and 3, T1's at bits 1 and 4.
+const _: () = assert!(code::T0_POS == 1 && code::T0_NEG == 8 && code::T1_POS == 2 && code::T1_NEG == 16);
+
+/// Bit `k` set for each local edge `k` of a tet ([`TET_EDGES`]) that may cross the swept
+/// surface, from its corners' [`SweepTest::node_code`]s: the six
+/// [`SweepTest::codes_may_cross`] at once, one byte an edge in a `u64`.
+#[inline(always)]
+pub(crate) fn tet_cross_mask(codes: [u8; 4]) -> u32 {
+    let [c0, c1, c2, c3] = codes.map(u64::from);
+    // Byte k of `x` and of `y`: the codes of the two ends of TET_EDGES[k].
+    let x = (c0 * 0x01_0101) | (c1 * 0x0001_0100_0000) | (c2 << 40);
+    let y = c1 | (c2 << 8) | (c3 << 16) | (c2 << 24) | (c3 << 32) | (c3 << 40);
+    let both = x & y;
+    // Bit 0 of a byte: both ends strictly on one side of T0's plane; bit 1: of T1's.
+    let sides = (both | (both >> 3)) & 0x0303_0303_0303;
+    let apart = sides & (sides >> 1) & 0x0101_0101_0101;
+    // Bit 0 of byte k to bit k.
+    let packed = (apart.wrapping_mul(0x0102_0408_1020_4080) >> 56) as u32;
+    !packed & 0x3f
+}
+
 /// [`primitive_hits`] for a tetrahedron, written out per edge and per face: the same hits,
 /// bit for bit and in the same order. Each local edge is handled once, in order: its
 /// entry, its crossing (when it may cross) and, when the tet's faces are tested, its
@@ -474,12 +489,7 @@ pub(crate) fn tet_hits(
     // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
     // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
     // active edge surely misses.
-    let mut cross = 0u32;
-    unrolled!(K in [0, 1, 2, 3, 4, 5] {
-        let [i, j] = TET_EDGES[K];
-        cross |= (SweepTest::codes_may_cross(codes[i], codes[j]) as u32) << K;
-    });
-    cross &= !(mask as u32) & 0x3f;
+    let cross = tet_cross_mask(codes) & !(mask as u32);
     let faces_apart = SweepTest::codes_apart(codes[0] & codes[1] & codes[2] & codes[3]);
     if faces_apart && cross == 0 {
         return;
@@ -577,8 +587,38 @@ fn push_face_hit(
 mod tests {
     use glam::Vec3;
 
-    use super::{CODE_BITS, NarrowScratch};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::{CODE_BITS, NarrowScratch, tet_cross_mask};
     use crate::collision::{SweepTest, SweptEdge};
+    use crate::mesh::geometry::TET_EDGES;
+
+    #[test]
+    fn the_packed_cross_mask_gives_each_edges_codes_may_cross() {
+        // Every combination of the four plane bits at the four corners, each with random
+        // other bits, then random codes.
+        let per_edge = |c: [u8; 4]| {
+            (0..6).fold(0, |m, k| {
+                let [i, j] = TET_EDGES[k];
+                m | (SweepTest::codes_may_cross(c[i], c[j]) as u32) << k
+            })
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let plane_bits = [0u8, 1, 2, 8, 16, 3, 9, 10, 17, 18, 24, 25, 26, 19, 11, 27];
+        let mut seen = [0usize; 64];
+        for n in 0..65_536u32 + 100_000 {
+            let c = if n < 65_536 {
+                [0, 1, 2, 3].map(|k| plane_bits[(n >> (4 * k)) as usize & 15] | (rng.random::<u8>() & 0xe4))
+            } else {
+                rng.random::<[u8; 4]>()
+            };
+            let want = per_edge(c);
+            assert_eq!(tet_cross_mask(c), want, "codes {c:?}");
+            seen[want as usize] += 1;
+        }
+        assert!(seen.iter().filter(|&&n| n > 0).count() > 30, "{seen:?}");
+    }
 
     #[test]
     fn node_codes_are_recomputed_for_each_query_through_the_stamp_wrap() {

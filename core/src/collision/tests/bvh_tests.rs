@@ -781,6 +781,153 @@ fn the_node_codes_give_the_per_point_filters_decisions() {
 }
 
 #[test]
+fn the_prepared_box_test_answers_as_intersects_aabb() {
+    // Boxes and query boxes from a few special values (signed zeros, infinities, NaNs of
+    // both signs) and near ones, so that every lane compares equal, less, greater and
+    // unordered: the two-load test of a prepared box answers as the six comparisons.
+    use crate::collision::PreparedBox;
+    let specials = [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        0.5,
+        0.500_000_06,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::NAN,
+        -f32::NAN,
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(53);
+    let pick = |rng: &mut ChaCha8Rng| {
+        if rng.random_range(0..4) == 0 {
+            rng.random_range(-1.0..1.0)
+        } else {
+            specials[rng.random_range(0..specials.len())]
+        }
+    };
+    let v = |rng: &mut ChaCha8Rng| Vec3::new(pick(rng), pick(rng), pick(rng));
+    // Mostly ordered corners (else few boxes overlap).
+    let corners = |rng: &mut ChaCha8Rng| {
+        let (a, b) = (v(rng), v(rng));
+        if rng.random_range(0..4) == 0 {
+            (a, b)
+        } else {
+            (a.min(b), a.max(b))
+        }
+    };
+    let (mut yes, mut no) = (0, 0);
+    for _ in 0..200_000 {
+        let (lo, hi) = corners(&mut rng);
+        let b = Aabb::new(lo, hi);
+        let (min, max) = corners(&mut rng);
+        let want = b.intersects_aabb(min, max);
+        assert_eq!(
+            b.intersects_box(&PreparedBox::new(min, max)),
+            want,
+            "{b:?} {min} {max}"
+        );
+        let s = Sphere {
+            center: b.min,
+            radius: b.max.x,
+        };
+        assert_eq!(
+            s.intersects_box(&PreparedBox::new(min, max)),
+            s.intersects_aabb(min, max)
+        );
+        yes += want as usize;
+        no += !want as usize;
+    }
+    assert!(yes > 2_000 && no > 2_000, "{yes} {no}");
+}
+
+#[test]
+fn the_lane_wise_prepared_triangle_test_answers_as_the_scalar_one() {
+    // Random boxes against random and degenerate triangles (points, segments, huge and
+    // tiny), many of them straddling the triangle's plane within the slack, and boxes
+    // with infinite or NaN corners.
+    use crate::collision::PreparedTriangle;
+    let mut rng = ChaCha8Rng::seed_from_u64(59);
+    let (mut yes, mut no) = (0, 0);
+    for k in 0..100_000 {
+        let s = [1e-3f32, 1.0, 1e3][k % 3];
+        let a = rvec(&mut rng, Vec3::splat(-s), Vec3::splat(s));
+        let mut tri = [
+            a,
+            rvec(&mut rng, Vec3::splat(-s), Vec3::splat(s)),
+            rvec(&mut rng, Vec3::splat(-s), Vec3::splat(s)),
+        ];
+        match k % 7 {
+            0 => tri[2] = tri[1],
+            1 => tri = [a; 3],
+            2 => tri[2] = tri[0].lerp(tri[1], 0.5),
+            _ => {}
+        }
+        let t = PreparedTriangle::new(tri);
+        // A box around a point of the triangle's plane (near it), of random extents.
+        let p = tri[0].lerp(tri[1], rng.random()).lerp(tri[2], rng.random())
+            + rvec(&mut rng, Vec3::splat(-1.0), Vec3::ONE) * s * [0.0, 1e-6, 1e-2, 1.0][k % 4];
+        let e = rvec(&mut rng, Vec3::ZERO, Vec3::splat(s)) * [1e-7, 1e-3, 1.0][k % 3];
+        let mut b = Aabb::new(p - e, p + e);
+        match k % 53 {
+            0 => b.max.x = f32::INFINITY,
+            1 => b.min.y = f32::NEG_INFINITY,
+            2 => b.min.z = f32::NAN,
+            3 => b.max.y = f32::NAN,
+            _ => {}
+        }
+        let want = b.intersects_prepared_reference(&t);
+        assert_eq!(b.intersects_prepared(&t), want, "{b:?} {tri:?}");
+        yes += want as usize;
+        no += !want as usize;
+    }
+    assert!(yes > 10_000 && no > 10_000, "{yes} {no}");
+}
+
+#[test]
+fn the_lane_wise_node_code_gives_the_bits_of_the_plane_by_plane_one() {
+    // `node_code` tests four planes side by side; each lane must give the bits of the
+    // scalar tests: on grid nodes (on the planes, inside the margins) under grid-aligned
+    // and random sweeps, on points just off the sweep's corners (at the margins' edges), and
+    // on non-finite points.
+    use crate::collision::SweepTest;
+    let m = procedural::tet_block(5, 1.0);
+    let mut rng = ChaCha8Rng::seed_from_u64(47);
+    let mut seen = [0usize; 8];
+    for k in 0..200 {
+        let sweep = capped_block_sweep(&mut rng, k);
+        let test = SweepTest::new(&sweep);
+        let corners = [sweep.a0, sweep.b0, sweep.a1, sweep.b1];
+        let mut points = m.positions.clone();
+        for c in corners {
+            for _ in 0..8 {
+                let e = rng.random_range(-20.0f32..20.0) * f32::EPSILON;
+                points.push(c + rvec(&mut rng, Vec3::splat(-1.0), Vec3::ONE) * e);
+            }
+        }
+        points.extend([
+            Vec3::NAN,
+            Vec3::INFINITY,
+            Vec3::NEG_INFINITY,
+            Vec3::new(0.5, f32::NAN, 0.5),
+        ]);
+        for x in points {
+            let code = test.node_code(x);
+            assert_eq!(
+                code,
+                test.node_code_reference(x),
+                "sweep {k} {sweep:?}: point {x}"
+            );
+            for (b, n) in seen.iter_mut().enumerate() {
+                *n += (code >> b & 1) as usize;
+            }
+        }
+    }
+    // Every bit is set somewhere, and cleared somewhere.
+    assert!(seen.iter().all(|&n| n > 100 && n < 200 * 220 - 100), "{seen:?}");
+}
+
+#[test]
 fn batched_narrow_phase_equals_the_per_primitive_path_on_grid_aligned_sheet_sweeps() {
     let s = procedural::sheet(5, 5, 1.0, 1.0);
     let tris = tri_set(&s);
