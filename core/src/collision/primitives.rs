@@ -414,6 +414,7 @@ impl Primitives for TetSet {
             }
         }
     }
+    #[inline(always)]
     fn swept_hits_many(
         &self,
         slots: &[u32],
