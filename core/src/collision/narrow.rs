@@ -292,7 +292,7 @@ fn edge_vs_swept_canonical(p: Vec3, q: Vec3, sw: &SweptEdge) -> Option<(f64, f64
 }
 
 /// [`edge_vs_swept_canonical`] against a prepared sweep.
-#[inline(always)]
+#[inline]
 pub(crate) fn edge_vs_sweep_pairs(dp: DVec3, dq: DVec3, sw: &SweepPairs) -> Option<(f64, f64, f64)> {
     // The five edges of the split quad; the diagonal's orientation is shared exactly.
     // T1's two other edges are only computed when T0 is missed.

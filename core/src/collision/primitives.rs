@@ -414,7 +414,6 @@ impl Primitives for TetSet {
             }
         }
     }
-    #[inline(always)]
     fn swept_hits_many(
         &self,
         slots: &[u32],

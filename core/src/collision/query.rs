@@ -287,47 +287,6 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
     ws: &mut SweptQueryWorkspace,
     out: &mut Vec<SweptHit>,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx") {
-        // SAFETY: AVX was detected.
-        #[allow(unsafe_code)]
-        unsafe {
-            swept_hits_avx(bvh, positions, prims, excluded, sweep, ws, out)
-        };
-        return;
-    }
-    swept_hits_impl(bvh, positions, prims, excluded, sweep, ws, out);
-}
-
-/// [`swept_hits_impl`] compiled for AVX.
-///
-/// # Safety
-/// The CPU has AVX.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx")]
-#[allow(unsafe_code)]
-unsafe fn swept_hits_avx<B: BoundingVolume, P: Primitives>(
-    bvh: &Bvh<B>,
-    positions: &[Vec3],
-    prims: &P,
-    excluded: &ExcludedFeatures,
-    sweep: &SweptEdge,
-    ws: &mut SweptQueryWorkspace,
-    out: &mut Vec<SweptHit>,
-) {
-    swept_hits_impl(bvh, positions, prims, excluded, sweep, ws, out);
-}
-
-#[inline(always)]
-fn swept_hits_impl<B: BoundingVolume, P: Primitives>(
-    bvh: &Bvh<B>,
-    positions: &[Vec3],
-    prims: &P,
-    excluded: &ExcludedFeatures,
-    sweep: &SweptEdge,
-    ws: &mut SweptQueryWorkspace,
-    out: &mut Vec<SweptHit>,
-) {
     out.clear();
     ws.counters = SweptQueryCounters::default();
     if !sweep.is_finite() {
