@@ -1,9 +1,10 @@
 //! The bounding volume hierarchy: a forest of binary subtrees under a small top tree.
 //!
 //! Each leaf holds up to [`LEAF_SIZE`] primitives (element slots), so a tree over `n`
-//! primitives has about `n / 2` nodes instead of `2n`. The hierarchy is split into a top tree
+//! primitives has `n / 2` to `2n / 3` nodes (leaves hold three on average after a build)
+//! instead of `2n`. The hierarchy is split into a top tree
 //! whose leaves are subtrees, each with its own node columns, so that the parallel refit
-//! hands whole subtrees to threads without sharing a column (no `unsafe`), and a local
+//! hands whole subtrees to threads without sharing a column, and a local
 //! insertion stays inside the subtree of the removed leaf.
 //!
 //! Aspects live in their own files: build (`bvh_build.rs`, binned SAH), refit and the

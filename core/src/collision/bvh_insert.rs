@@ -1,7 +1,8 @@
 //! Inserting a primitive into a [`Bvh`] locally: from where the last removal left its leaf
 //! (or the removed leaf's sibling), up until the node bounds the new primitive, then down by
-//! least enlargement to a leaf, which takes it if it has room, else gets a new sibling leaf. Ancestors grow at once (queries stay
-//! correct); tightening is deferred to [`Bvh::finish_update`].
+//! least enlargement to a leaf, which takes it if it has room, else gets a new sibling leaf.
+//! Ancestors grow at once (queries stay correct); tightening is deferred to
+//! [`Bvh::finish_update`].
 
 use super::bounds::BoundingVolume;
 use super::bvh::{Bvh, LEAF, LEAF_SIZE, Leaf, Tree};
