@@ -313,14 +313,15 @@ impl<B: BoundingVolume> Tree<B> {
         if stream
             && B::STREAMS
             && np >= plan.wide_len
+            && plan.node_len <= bounds.len()
             && !plan.patched
             && plan.leaf_node.len() + plan.inner.len() == bounds.len()
         {
             // Every node of the column is an entry of the plan, so the sweeps write all of
             // a scratch column, which is streamed out whole (the column is not read first).
             B::with_column_scratch(bounds.len(), &mut |scratch| {
-                // SAFETY: `np >= wide_len` just checked; `node_len <= bounds.len()` since
-                // the plan's entries are distinct nodes of the column, as many as it has.
+                // SAFETY: `np >= wide_len` and `node_len <= bounds.len() == scratch.len()`
+                // just checked.
                 #[allow(unsafe_code)]
                 unsafe {
                     wide_sweeps_dispatch(plan, scratch, positions)
