@@ -153,20 +153,26 @@ impl BoundingVolume for Aabb {
     fn merge(&self, other: &Self) -> Self {
         Self::new(self.min.min(other.min), self.max.max(other.max))
     }
-    /// On the column as floats (`[min, max]`, six a box): two overlapping 16-byte loads
-    /// a child, one `minps` and one `maxps`, where the `Vec3` fields cost a load and a
-    /// shuffle each. `minps`/`maxps` pick as `Vec3::min`/`max` do lane by lane (`a < b ? a
-    /// : b`, NaN included), so the bits are those of [`Self::merge`].
+    /// On the column as floats (`[min, max]`, six a box), through
+    /// [`Self::merge_children_unchecked`] once the three indices are checked: one
+    /// arithmetic for both.
     #[inline(always)]
     fn merge_children(column: &mut [Self], n: usize, l: usize, r: usize) {
-        let c: &mut [[f32; 6]] = bytemuck::cast_slice_mut(column);
-        let (a, b) = (c[l], c[r]);
-        // `lo`: min x, y, z (and a max x not used); `hi`: max x, y, z in lanes 1..4.
-        let lo = Vec4::new(a[0], a[1], a[2], a[3]).min(Vec4::new(b[0], b[1], b[2], b[3]));
-        let hi = Vec4::new(a[2], a[3], a[4], a[5]).max(Vec4::new(b[2], b[3], b[4], b[5]));
-        c[n] = [lo.x, lo.y, lo.z, hi.y, hi.z, hi.w];
+        let len = column.len();
+        assert!(
+            n < len && l < len && r < len,
+            "merge of {l} and {r} into {n} in a column of {len}"
+        );
+        // SAFETY: the three indices were just checked against the column's length.
+        #[allow(unsafe_code)]
+        unsafe {
+            Self::merge_children_unchecked(column, n, l, r)
+        };
     }
-    /// [`Self::merge_children`]'s arithmetic on raw pointers into the column.
+    /// Each child read as a 16-byte and an 8-byte load, one `minps` and one `maxps`, two
+    /// stores (where the `Vec3` fields cost a load and a shuffle each). `minps`/`maxps`
+    /// pick as `Vec3::min`/`max` do lane by lane (`a < b ? a : b`, NaN included), so the
+    /// bits are those of [`Self::merge`].
     #[inline(always)]
     #[allow(unsafe_code)]
     unsafe fn merge_children_unchecked(column: &mut [Self], n: usize, l: usize, r: usize) {

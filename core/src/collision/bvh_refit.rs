@@ -284,7 +284,9 @@ impl<B: BoundingVolume> Tree<B> {
     /// after all leaves are final, and the last path through a node recomputes it after
     /// both its children are final (a later change of a child would come from a path
     /// through the node too). Disabled entries are skipped.
-    fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P, stream: bool) {
+    /// Returns whether the sweeps were streamed out (`stream` asked for it and the plan
+    /// allowed it).
+    fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P, stream: bool) -> bool {
         let np = positions.len();
         if self.plan.patched {
             let t = &mut self.plan.touched;
@@ -310,26 +312,26 @@ impl<B: BoundingVolume> Tree<B> {
             dirty,
             ..
         } = self;
-        if stream
+        // The unchecked sweeps' precondition (see `wide_sweeps`).
+        let wide = np >= plan.wide_len && plan.node_len <= bounds.len();
+        let streamed = stream
             && B::STREAMS
-            && np >= plan.wide_len
-            && plan.node_len <= bounds.len()
+            && wide
             && !plan.patched
-            && plan.leaf_node.len() + plan.inner.len() == bounds.len()
-        {
+            && plan.leaf_node.len() + plan.inner.len() == bounds.len();
+        if streamed {
             // Every node of the column is an entry of the plan, so the sweeps write all of
             // a scratch column, which is streamed out whole (the column is not read first).
             B::with_column_scratch(bounds.len(), &mut |scratch| {
-                // SAFETY: `np >= wide_len` and `node_len <= bounds.len() == scratch.len()`
-                // just checked.
+                // SAFETY: `wide` (`scratch.len() == bounds.len()`).
                 #[allow(unsafe_code)]
                 unsafe {
                     wide_sweeps_dispatch(plan, scratch, positions)
                 };
                 B::stream_copy(scratch, bounds);
             });
-        } else if np >= plan.wide_len && plan.node_len <= bounds.len() {
-            // SAFETY: the condition just checked.
+        } else if wide {
+            // SAFETY: `wide`.
             #[allow(unsafe_code)]
             unsafe {
                 wide_sweeps_dispatch(plan, bounds, positions)
@@ -353,7 +355,7 @@ impl<B: BoundingVolume> Tree<B> {
         }
         dirty.clear();
         if !plan.patched {
-            return;
+            return streamed;
         }
         plan.quiet += 1;
         // Freed since touched (the removal that freed it touched a live node above).
@@ -385,6 +387,7 @@ impl<B: BoundingVolume> Tree<B> {
             // A slot not in the element set yet: look again next time with a fresh plan.
             plan.valid = false;
         }
+        streamed
     }
 
     /// Recomputes the bounds of the ancestors of every dirty node.
@@ -426,26 +429,31 @@ impl<B: BoundingVolume> Bvh<B> {
     }
 
     /// [`Self::refit`] with the choice of streaming the columns out made by the caller
-    /// (the same bits either way).
+    /// (the same bits either way); returns how many subtrees were streamed.
     pub(crate) fn refit_streaming<P: Primitives>(
         &mut self,
         positions: &[Vec3],
         prims: &P,
         pool: Option<&rayon::ThreadPool>,
         stream: bool,
-    ) {
-        match pool {
+    ) -> usize {
+        let streamed = match pool {
             Some(pool) if self.subtrees.len() > 1 => pool.install(|| {
                 self.subtrees
                     .par_iter_mut()
-                    .for_each(|t| t.refit_subtree(positions, prims, stream));
+                    .map(|t| t.refit_subtree(positions, prims, stream))
+                    .filter(|&s| s)
+                    .count()
             }),
             _ => self
                 .subtrees
                 .iter_mut()
-                .for_each(|t| t.refit_subtree(positions, prims, stream)),
-        }
+                .map(|t| t.refit_subtree(positions, prims, stream))
+                .filter(|&s| s)
+                .count(),
+        };
         self.refit_top();
+        streamed
     }
 
     /// Refits the bounds to `positions` after only `nodes` moved (in any order, repeats

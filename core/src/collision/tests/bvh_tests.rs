@@ -1562,7 +1562,8 @@ fn the_avx_and_the_baseline_wide_sweeps_give_the_same_bits() {
 fn a_streamed_refit_gives_the_bits_of_one_in_place_and_stream_copy_copies_every_bit() {
     // Streamed: each subtree swept into a per-thread scratch column and copied out with
     // non-temporal stores; in place: swept into the column. The same bits, through
-    // deformations, on 1 and 2 threads, and after a removal (a patched plan, not streamed).
+    // deformations, on 1 and 2 threads (every subtree streamed), and after a removal (the
+    // patched subtree is swept in place, the others still streamed).
     let m = procedural::tet_block(7, 1.0);
     let tets = TetSet::from_elements(m.tets.clone());
     let params = BvhParameters {
@@ -1581,8 +1582,14 @@ fn a_streamed_refit_gives_the_bits_of_one_in_place_and_stream_copy_copies_every_
         }
         positions[3 + round].z = -0.0;
         let pool = (round % 2 == 1).then_some(&pool);
-        a.refit_streaming(&positions, &tets, pool, true);
-        b.refit_streaming(&positions, &tets, pool, false);
+        if round == 3 {
+            // A removal patches its subtree's plan: that one is not streamed.
+            assert!(a.remove(17) && b.remove(17));
+        }
+        let streamed = a.refit_streaming(&positions, &tets, pool, true);
+        let want = a.subtree_count() - usize::from(round == 3);
+        assert_eq!(streamed, want, "round {round}");
+        assert_eq!(b.refit_streaming(&positions, &tets, pool, false), 0);
         for (ta, tb) in a.subtrees.iter().zip(&b.subtrees) {
             assert_eq!(
                 ta.bounds.iter().map(aabb_bits).collect::<Vec<_>>(),
@@ -1590,7 +1597,9 @@ fn a_streamed_refit_gives_the_bits_of_one_in_place_and_stream_copy_copies_every_
                 "round {round}"
             );
         }
-        a.assert_well_formed(&positions, &tets);
+        if round < 3 {
+            a.assert_well_formed(&positions, &tets);
+        }
     }
     // Every length and every alignment of the destination's start.
     let src: Vec<Aabb> = (0..40)
