@@ -13,6 +13,11 @@
 //! ```
 //!
 //! Instructions per query: the collected count over `N`.
+//!
+//! `ONLY_HITS=1` then removes every primitive the first query did not hit and rebuilds the
+//! hierarchy over the rest (the sweep stays the full mesh's): the queries that follow test
+//! only primitives that are hit, which gives the narrow phase's share of a query — its floor
+//! with a perfect traversal. (The hash then differs: the hits come in the new leaf order.)
 
 use std::collections::hash_map::DefaultHasher;
 use std::hash::{Hash, Hasher};
@@ -80,12 +85,24 @@ fn main() {
             (format!("tet_block({side})"), m.positions, m.tets)
         }
     };
-    let tets = TetSet::from_elements(elements);
-    let bvh: Bvh = Bvh::build(&positions, &tets, BvhParameters::default());
+    let mut tets = TetSet::from_elements(elements);
+    let mut bvh: Bvh = Bvh::build(&positions, &tets, BvhParameters::default());
     let sweep = cut_sweep(&positions, tets.len());
     let ex = ExcludedFeatures::new();
     let (mut ws, mut out) = (SweptQueryWorkspace::new(), Vec::new());
     swept_hits(&bvh, &positions, &tets, &ex, &sweep, &mut ws, &mut out);
+    if var("ONLY_HITS", 0) != 0 {
+        let hit: std::collections::HashSet<u32> = ws.last_hit().iter().copied().collect();
+        for s in 0..tets.slot_count() {
+            if !hit.contains(&(s as u32)) {
+                tets.remove(s);
+            }
+        }
+        bvh = Bvh::build(&positions, &tets, BvhParameters::default());
+        ws = SweptQueryWorkspace::new();
+        swept_hits(&bvh, &positions, &tets, &ex, &sweep, &mut ws, &mut out);
+        eprintln!("only the {} hit primitives kept", hit.len());
+    }
     let first = format!("{out:?}");
     let start = std::time::Instant::now();
     query_loop(
