@@ -438,7 +438,7 @@ impl<'a> VolumePlan<'a> {
     /// Plans the re-mesh of one record: its cut edges split; for a complete case the
     /// cut faces are marked, the original becomes permanent and its cut nodes are
     /// candidates for duplication. `false` when the original no longer exists. (The cutter
-    /// calls [`Self::remesh_with_faces`]; the case tests call this.)
+    /// calls [`Self::remesh_with_ends`]; the case tests call this.)
     #[cfg(test)]
     pub(crate) fn remesh(&mut self, key: VolumeKey, case: TetCase, edges: &[(usize, f32)]) -> bool {
         self.remesh_with_faces(key, case, edges, &[])
@@ -460,12 +460,18 @@ impl<'a> VolumePlan<'a> {
         self.remesh_with_ends(key, case, edges, faces, &[])
     }
 
-    /// [`Self::remesh_with_faces`] with the points where the blade's boundary (its end
-    /// nodes' paths, or its position at t−1 when it started cutting) crossed faces that
-    /// hold no point in `faces` (`TetRecord::ends`). A partial case whose `faces` span
-    /// nothing inside the original (all its points on one face) is coned with them added:
-    /// the cut surface there is the swept quad clipped to the tet, bounded by the blade
-    /// end's path, so those points close the front inside.
+    /// Plans the re-mesh of one record as `remesh` does (its cut edges split; for a
+    /// complete case the cut faces marked, the original permanent, its cut nodes candidates
+    /// for duplication; `false` when the original no longer exists), given the points where
+    /// the active edge last pierced the original's faces (`faces`: local face, barycentric
+    /// in `TET_FACES` order; a partial case with two of them, or any case of an original
+    /// already holding face nodes or a cone centre, is re-meshed as a cone, see
+    /// [`Self::cone_cut`]) and the points where the blade's boundary (its end nodes' paths,
+    /// or its position at t−1 when it started cutting) crossed faces that hold no point in
+    /// `faces` (`TetRecord::ends`). A partial case whose `faces` span nothing inside the
+    /// original (all its points on one face) is coned with them added: the cut surface
+    /// there is the swept quad clipped to the tet, bounded by the blade end's path, so
+    /// those points close the front inside.
     pub(crate) fn remesh_with_ends(
         &mut self,
         key: VolumeKey,
