@@ -237,17 +237,22 @@ impl NarrowScratch {
         loop {
             let e = &mut self.slots[i];
             if e.stamp != self.stamp {
-                let (lo, hi) = if n0 <= n1 { (p0, p1) } else { (p1, p0) };
-                let order = order_sign(lo, hi);
-                *e = Slot {
-                    key,
-                    stamp: self.stamp,
-                    entry: EdgeEntry {
-                        back_canonical: order < 0,
-                        fwd_canonical: order > 0,
-                        ..EdgeEntry::EMPTY
-                    },
+                // The order of the forward direction's endpoints (lower node id first):
+                // `order_sign` is antisymmetric, so the other call order is its negation.
+                let order = if n0 <= n1 {
+                    order_sign(p0, p1)
+                } else {
+                    -order_sign(p0, p1)
                 };
+                // Only the fields read before they are computed are written: the values
+                // (`crossing`, `t_back`, `orient`) keep an older query's bits, read only
+                // once `state` / `oriented` say they are this query's.
+                e.key = key;
+                e.stamp = self.stamp;
+                e.entry.state = UNKNOWN;
+                e.entry.oriented = false;
+                e.entry.back_canonical = order < 0;
+                e.entry.fwd_canonical = order > 0;
                 self.unique_edges += 1;
                 return i;
             }
@@ -366,10 +371,15 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
         }
     }
     // The canonically ordered endpoints of local edge `k` (its entry's order).
+    // (`i→j` runs against it when it runs forward and the canonical order backward, or
+    // the other way round: one choice.)
     let canonical = |en: &EdgeEntry, k: usize| {
         let [i, j] = shape.edges[k];
-        let (lo, hi) = if fwd[k] { (c[i], c[j]) } else { (c[j], c[i]) };
-        if en.back_canonical { (hi, lo) } else { (lo, hi) }
+        if fwd[k] == en.back_canonical {
+            (c[j], c[i])
+        } else {
+            (c[i], c[j])
+        }
     };
     for k in 0..E {
         if cross & (1 << k) == 0 {
@@ -507,9 +517,10 @@ pub(crate) fn tet_hits(
             let fwd = ni <= nj;
             let en = scratch.entry_mut(ni, nj, c[i], c[j]);
             // The canonically ordered endpoints (only for the rare exact tests).
+            // (`i→j` runs against them when it runs forward and the canonical order
+            // backward, or the other way round: one choice.)
             let canonical = |en: &EdgeEntry| {
-                let (lo, hi) = if fwd { (c[i], c[j]) } else { (c[j], c[i]) };
-                if en.back_canonical { (hi, lo) } else { (lo, hi) }
+                if fwd == en.back_canonical { (c[j], c[i]) } else { (c[i], c[j]) }
             };
             if may_cross {
                 if en.state == UNKNOWN {
