@@ -219,6 +219,33 @@ impl NarrowScratch {
         }
     }
 
+    /// The table for the probes of one primitive (call after [`Self::reserve`]); add its
+    /// `new` to `unique_edges` when done.
+    #[inline(always)]
+    fn table(&mut self) -> Table<'_> {
+        Table {
+            mask: self.slots.len() - 1,
+            slots: &mut self.slots,
+            stamp: self.stamp,
+            shift: self.shift,
+            new: 0,
+        }
+    }
+}
+
+/// [`NarrowScratch`]'s table as one primitive probes it: its length, stamp and shift copied
+/// into locals, so that they stay in registers across the primitive's edges (a store to a
+/// slot does not make them reload).
+struct Table<'a> {
+    slots: &'a mut [Slot],
+    mask: usize,
+    stamp: u32,
+    shift: u32,
+    /// Edges this primitive met first.
+    new: u32,
+}
+
+impl Table<'_> {
     /// The entry of edge `(n0, n1)` with node positions `p0, p1`, created (crossing and
     /// face orientation unknown, the canonical order of its endpoints set) if this query
     /// has not met it.
@@ -232,8 +259,7 @@ impl NarrowScratch {
     #[inline(always)]
     fn entry(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> usize {
         let key = ((n0.min(n1) as u64) << 32) | n0.max(n1) as u64;
-        let mask = self.slots.len() - 1;
-        let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
+        let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize & self.mask;
         loop {
             let e = &mut self.slots[i];
             if e.stamp != self.stamp {
@@ -253,13 +279,13 @@ impl NarrowScratch {
                 e.entry.oriented = false;
                 e.entry.back_canonical = order < 0;
                 e.entry.fwd_canonical = order > 0;
-                self.unique_edges += 1;
+                self.new += 1;
                 return i;
             }
             if e.key == key {
                 return i;
             }
-            i = (i + 1) & mask;
+            i = (i + 1) & self.mask;
         }
     }
 }
@@ -364,12 +390,15 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     let need = if faces_apart { cross } else { (1 << E) - 1 };
     let mut fwd = [false; E];
     let mut entry = [0usize; E];
+    let mut table = scratch.table();
     for (k, &[i, j]) in shape.edges.iter().enumerate() {
         fwd[k] = nodes[i] <= nodes[j];
         if need & (1 << k) != 0 {
-            entry[k] = scratch.entry(nodes[i], nodes[j], c[i], c[j]);
+            entry[k] = table.entry(nodes[i], nodes[j], c[i], c[j]);
         }
     }
+    let new = table.new;
+    scratch.unique_edges += new;
     // The canonically ordered endpoints of local edge `k` (its entry's order).
     // (`i→j` runs against it when it runs forward and the canonical order backward, or
     // the other way round: one choice.)
@@ -472,6 +501,15 @@ pub(crate) fn tet_cross_mask(codes: [u8; 4]) -> u32 {
     !packed & 0x3f
 }
 
+/// Whether all four corners of a tet, their [`SweepTest::node_code`]s ANDed into `all`,
+/// lie strictly on one side of T0's plane and strictly on one side of T1's: exactly when
+/// [`tet_cross_mask`] is 0 (every pair of corners, so every edge, is on one side of each
+/// plane only when all four are, as no code has both sides of a plane).
+#[inline(always)]
+pub(crate) fn tet_all_apart(all: u8) -> bool {
+    all & (code::T0_POS | code::T0_NEG) != 0 && all & (code::T1_POS | code::T1_NEG) != 0
+}
+
 /// [`primitive_hits`] for a tetrahedron, written out per edge and per face: the same hits,
 /// bit for bit and in the same order. Each local edge is handled once, in order: its
 /// entry, its crossing (when it may cross) and, when the tet's faces are tested, its
@@ -499,12 +537,20 @@ pub(crate) fn tet_hits(
     // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
     // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
     // active edge surely misses.
+    let all = codes[0] & codes[1] & codes[2] & codes[3];
+    // Most candidates lie strictly on one side of both swept planes: then no edge may
+    // cross (`tet_cross_mask` is 0, see `tet_all_apart`) and the faces are apart (T1's
+    // side is one of `codes_apart`'s), read off `all` before the mask is packed.
+    if tet_all_apart(all) {
+        return;
+    }
     let cross = tet_cross_mask(codes) & !(mask as u32);
-    let faces_apart = SweepTest::codes_apart(codes[0] & codes[1] & codes[2] & codes[3]);
+    let faces_apart = SweepTest::codes_apart(all);
     if faces_apart && cross == 0 {
         return;
     }
     scratch.reserve(6);
+    let mut table = scratch.table();
     let (a1, b1) = (test.a1, test.b1);
     let mut tests = 0;
     // Per local edge, the orientation of its local direction `i→j` and of `j→i`.
@@ -515,7 +561,7 @@ pub(crate) fn tet_hits(
         if may_cross || !faces_apart {
             let (ni, nj) = (nodes[i], nodes[j]);
             let fwd = ni <= nj;
-            let en = scratch.entry_mut(ni, nj, c[i], c[j]);
+            let en = table.entry_mut(ni, nj, c[i], c[j]);
             // The canonically ordered endpoints (only for the rare exact tests).
             // (`i→j` runs against them when it runs forward and the canonical order
             // backward, or the other way round: one choice.)
@@ -549,6 +595,8 @@ pub(crate) fn tet_hits(
             }
         }
     });
+    let new = table.new;
+    scratch.unique_edges += new;
     scratch.edge_tests += tests;
     if faces_apart {
         return;
@@ -601,12 +649,12 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    use super::{CODE_BITS, NarrowScratch, tet_cross_mask};
+    use super::{CODE_BITS, NarrowScratch, tet_all_apart, tet_cross_mask};
     use crate::collision::{SweepTest, SweptEdge};
     use crate::mesh::geometry::TET_EDGES;
 
     #[test]
-    fn the_packed_cross_mask_gives_each_edges_codes_may_cross() {
+    fn the_packed_cross_mask_gives_each_edges_codes_may_cross_and_the_early_out_its_zero() {
         // Every combination of the four plane bits at the four corners, each with random
         // other bits, then random codes.
         let per_edge = |c: [u8; 4]| {
@@ -618,16 +666,34 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let plane_bits = [0u8, 1, 2, 8, 16, 3, 9, 10, 17, 18, 24, 25, 26, 19, 11, 27];
         let mut seen = [0usize; 64];
-        for n in 0..65_536u32 + 100_000 {
+        let mut both_ways = [0usize; 2];
+        // Then corners sharing a side of each plane, one corner's plane bits often redrawn.
+        let valid = [0u8, 1, 2, 8, 16, 3, 10, 17, 24];
+        for n in 0..65_536u32 + 100_000 + 20_000 {
             let c = if n < 65_536 {
                 [0, 1, 2, 3].map(|k| plane_bits[(n >> (4 * k)) as usize & 15] | (rng.random::<u8>() & 0xe4))
-            } else {
+            } else if n < 165_536 {
                 rng.random::<[u8; 4]>()
+            } else {
+                let common = [3u8, 10, 17, 24][rng.random_range(0..4)];
+                let mut c = [0; 4].map(|_: u8| common | (rng.random::<u8>() & 0xe4));
+                if rng.random::<bool>() {
+                    let k = rng.random_range(0..4);
+                    c[k] = valid[rng.random_range(0..valid.len())] | (c[k] & 0xe4);
+                }
+                c
             };
             let want = per_edge(c);
             assert_eq!(tet_cross_mask(c), want, "codes {c:?}");
+            // A node code never has both sides of a plane: there the early out agrees.
+            if c.iter().all(|&x| x & 9 != 9 && x & 18 != 18) {
+                let apart = tet_all_apart(c[0] & c[1] & c[2] & c[3]);
+                assert_eq!(apart, want == 0, "codes {c:?}");
+                both_ways[apart as usize] += 1;
+            }
             seen[want as usize] += 1;
         }
+        assert!(both_ways.iter().all(|&n| n > 1000), "{both_ways:?}");
         assert!(seen.iter().filter(|&&n| n > 0).count() > 30, "{seen:?}");
     }
 
