@@ -223,6 +223,8 @@ impl NarrowScratch {
     /// `new` to `unique_edges` when done.
     #[inline(always)]
     fn table(&mut self) -> Table<'_> {
+        // `begin` made the table at least 64 slots long.
+        assert!(!self.slots.is_empty());
         Table {
             mask: self.slots.len() - 1,
             slots: &mut self.slots,
