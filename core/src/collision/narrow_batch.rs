@@ -19,7 +19,7 @@ use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
-    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, line_bary, order_sign, orient, segment_plane,
+    EdgeCrossing, FacePierce, SweepPairs, d, edge_vs_sweep_pairs, line_bary, order_sign, orient, segment_plane,
 };
 use super::primitives::{SweepTest, code};
 use super::query::SweptHit;
@@ -105,6 +105,13 @@ impl EdgeEntry {
             }
             None => self.state = MISS,
         }
+    }
+
+    /// [`Self::set_crossing`] of the exact test against `pairs` (out of line: the tet
+    /// path's hot per-edge code keeps its registers).
+    #[inline(never)]
+    fn cross_exactly(&mut self, cp: Vec3, cq: Vec3, pairs: &SweepPairs) {
+        self.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), pairs), cp, cq);
     }
 
     /// Records the canonical face orientation `o` for both directions.
@@ -574,7 +581,7 @@ pub(crate) fn tet_hits(
                 if en.state == UNKNOWN {
                     tests += 1;
                     let (cp, cq) = canonical(en);
-                    en.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), &test.pairs), cp, cq);
+                    en.cross_exactly(cp, cq, &test.pairs);
                 }
                 if en.state == HIT {
                     let mut crossing = en.crossing;
