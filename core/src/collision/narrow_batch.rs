@@ -19,7 +19,8 @@ use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
-    EdgeCrossing, FacePierce, SweepPairs, d, edge_vs_sweep_pairs, line_bary, order_sign, orient, segment_plane,
+    EdgeCrossing, FacePierce, SweepPairs, d, edge_vs_sweep_pairs, line_bary, order_sign, orient,
+    segment_plane,
 };
 use super::primitives::{SweepTest, code};
 use super::query::SweptHit;
@@ -192,13 +193,7 @@ impl NarrowScratch {
     /// query. Call after [`Self::begin`] with at least `n + 1` nodes.
     #[inline(always)]
     fn node_code(&mut self, n: usize, p: Vec3, test: &SweepTest) -> u8 {
-        let word = &mut self.nodes[n];
-        if *word >> CODE_BITS == self.node_stamp {
-            return *word as u8;
-        }
-        let code = test.node_code(p);
-        *word = (self.node_stamp << CODE_BITS) | code as u32;
-        code
+        cached_code(&mut self.nodes, self.node_stamp, n, p, test)
     }
 
     /// Makes room for `more` new edges at a load of at most one half (so a probe always
@@ -297,6 +292,19 @@ impl Table<'_> {
             i = (i + 1) & self.mask;
         }
     }
+}
+
+/// [`NarrowScratch::node_code`] on its node cache `cache` (`nodes`, or a prefix of it) at
+/// this query's stamp `stamp`.
+#[inline(always)]
+fn cached_code(cache: &mut [u32], stamp: u32, n: usize, p: Vec3, test: &SweepTest) -> u8 {
+    let word = &mut cache[n];
+    if *word >> CODE_BITS == stamp {
+        return *word as u8;
+    }
+    let code = test.node_code(p);
+    *word = (stamp << CODE_BITS) | code as u32;
+    code
 }
 
 /// For each face, the local edge of each of its directed sides `(f1,f2), (f2,f0), (f0,f1)`
@@ -537,11 +545,17 @@ pub(crate) fn tet_hits(
         return;
     };
     let c = [p0, p1, p2, p3];
+    // The node cache cut to the length of `positions` (`begin` made it at least that
+    // long): a node found in `positions` is then in range of it without a second check.
+    let stamp = scratch.node_stamp;
+    let Some(cache) = scratch.nodes.get_mut(..positions.len()) else {
+        return;
+    };
     let codes = [
-        scratch.node_code(nodes[0] as usize, p0, test),
-        scratch.node_code(nodes[1] as usize, p1, test),
-        scratch.node_code(nodes[2] as usize, p2, test),
-        scratch.node_code(nodes[3] as usize, p3, test),
+        cached_code(cache, stamp, nodes[0] as usize, p0, test),
+        cached_code(cache, stamp, nodes[1] as usize, p1, test),
+        cached_code(cache, stamp, nodes[2] as usize, p2, test),
+        cached_code(cache, stamp, nodes[3] as usize, p3, test),
     ];
     // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
     // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
