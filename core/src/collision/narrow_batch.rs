@@ -193,7 +193,7 @@ impl NarrowScratch {
     /// query. Call after [`Self::begin`] with at least `n + 1` nodes.
     #[inline(always)]
     fn node_code(&mut self, n: usize, p: Vec3, test: &SweepTest) -> u8 {
-        cached_code(&mut self.nodes, self.node_stamp, n, p, test)
+        cached_code(&mut self.nodes, self.node_stamp, n, || p, test)
     }
 
     /// Makes room for `more` new edges at a load of at most one half (so a probe always
@@ -295,14 +295,14 @@ impl Table<'_> {
 }
 
 /// [`NarrowScratch::node_code`] on its node cache `cache` (`nodes`, or a prefix of it) at
-/// this query's stamp `stamp`.
+/// this query's stamp `stamp`, the node's position `p()` read only when not cached.
 #[inline(always)]
-fn cached_code(cache: &mut [u32], stamp: u32, n: usize, p: Vec3, test: &SweepTest) -> u8 {
+fn cached_code(cache: &mut [u32], stamp: u32, n: usize, p: impl FnOnce() -> Vec3, test: &SweepTest) -> u8 {
     let word = &mut cache[n];
     if *word >> CODE_BITS == stamp {
         return *word as u8;
     }
-    let code = test.node_code(p);
+    let code = test.node_code(p());
     *word = (stamp << CODE_BITS) | code as u32;
     code
 }
@@ -541,22 +541,18 @@ pub(crate) fn tet_hits(
     scratch: &mut NarrowScratch,
     out: &mut Vec<SweptHit>,
 ) {
-    let [Some(&p0), Some(&p1), Some(&p2), Some(&p3)] = nodes.map(|n| positions.get(n as usize)) else {
-        return;
-    };
-    let c = [p0, p1, p2, p3];
     // The node cache cut to the length of `positions` (`begin` made it at least that
-    // long): a node found in `positions` is then in range of it without a second check.
+    // long): one range check of the four nodes serves both, and a corner's position is
+    // read only where its code is not cached yet or the tet gets past the early out.
     let stamp = scratch.node_stamp;
     let Some(cache) = scratch.nodes.get_mut(..positions.len()) else {
         return;
     };
-    let codes = [
-        cached_code(cache, stamp, nodes[0] as usize, p0, test),
-        cached_code(cache, stamp, nodes[1] as usize, p1, test),
-        cached_code(cache, stamp, nodes[2] as usize, p2, test),
-        cached_code(cache, stamp, nodes[3] as usize, p3, test),
-    ];
+    let n = nodes.map(|n| n as usize);
+    if n.iter().any(|&k| k >= cache.len()) {
+        return;
+    }
+    let codes = n.map(|k| cached_code(cache, stamp, k, || positions[k], test));
     // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
     // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
     // active edge surely misses.
@@ -567,6 +563,7 @@ pub(crate) fn tet_hits(
     if tet_all_apart(all) {
         return;
     }
+    let c = n.map(|k| positions[k]);
     let cross = tet_cross_mask(codes) & !(mask as u32);
     let faces_apart = SweepTest::codes_apart(all);
     if faces_apart && cross == 0 {
