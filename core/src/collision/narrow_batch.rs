@@ -549,7 +549,7 @@ pub(crate) fn tet_hits(
         return;
     };
     let n = nodes.map(|n| n as usize);
-    if n.iter().any(|&k| k >= cache.len()) {
+    if n[0].max(n[1]).max(n[2].max(n[3])) >= cache.len() {
         return;
     }
     let codes = n.map(|k| cached_code(cache, stamp, k, || positions[k], test));
