@@ -19,7 +19,8 @@ use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
-    EdgeCrossing, FacePierce, d, edge_vs_sweep_pairs, line_bary, order_sign, orient, segment_plane,
+    EdgeCrossing, FacePierce, SweepPairs, d, edge_vs_sweep_pairs, line_bary, order_sign, orient,
+    segment_plane,
 };
 use super::primitives::{SweepTest, code};
 use super::query::SweptHit;
@@ -107,6 +108,13 @@ impl EdgeEntry {
         }
     }
 
+    /// [`Self::set_crossing`] of the exact test against `pairs` (out of line: the tet
+    /// path's hot per-edge code keeps its registers).
+    #[inline(never)]
+    fn cross_exactly(&mut self, cp: Vec3, cq: Vec3, pairs: &SweepPairs) {
+        self.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), pairs), cp, cq);
+    }
+
     /// Records the canonical face orientation `o` for both directions.
     #[inline]
     fn set_orient(&mut self, o: f64) {
@@ -185,13 +193,7 @@ impl NarrowScratch {
     /// query. Call after [`Self::begin`] with at least `n + 1` nodes.
     #[inline(always)]
     fn node_code(&mut self, n: usize, p: Vec3, test: &SweepTest) -> u8 {
-        let word = &mut self.nodes[n];
-        if *word >> CODE_BITS == self.node_stamp {
-            return *word as u8;
-        }
-        let code = test.node_code(p);
-        *word = (self.node_stamp << CODE_BITS) | code as u32;
-        code
+        cached_code(&mut self.nodes, self.node_stamp, n, || p, test)
     }
 
     /// Makes room for `more` new edges at a load of at most one half (so a probe always
@@ -219,6 +221,35 @@ impl NarrowScratch {
         }
     }
 
+    /// The table for the probes of one primitive (call after [`Self::reserve`]); add its
+    /// `new` to `unique_edges` when done.
+    #[inline(always)]
+    fn table(&mut self) -> Table<'_> {
+        // `begin` made the table at least 64 slots long.
+        assert!(!self.slots.is_empty());
+        Table {
+            mask: self.slots.len() - 1,
+            slots: &mut self.slots,
+            stamp: self.stamp,
+            shift: self.shift,
+            new: 0,
+        }
+    }
+}
+
+/// [`NarrowScratch`]'s table as one primitive probes it: its length, stamp and shift copied
+/// into locals, so that they stay in registers across the primitive's edges (a store to a
+/// slot does not make them reload).
+struct Table<'a> {
+    slots: &'a mut [Slot],
+    mask: usize,
+    stamp: u32,
+    shift: u32,
+    /// Edges this primitive met first.
+    new: u32,
+}
+
+impl Table<'_> {
     /// The entry of edge `(n0, n1)` with node positions `p0, p1`, created (crossing and
     /// face orientation unknown, the canonical order of its endpoints set) if this query
     /// has not met it.
@@ -232,31 +263,48 @@ impl NarrowScratch {
     #[inline(always)]
     fn entry(&mut self, n0: u32, n1: u32, p0: Vec3, p1: Vec3) -> usize {
         let key = ((n0.min(n1) as u64) << 32) | n0.max(n1) as u64;
-        let mask = self.slots.len() - 1;
-        let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize;
+        let mut i = (key.wrapping_mul(0x9E37_79B9_7F4A_7C15) >> self.shift) as usize & self.mask;
         loop {
             let e = &mut self.slots[i];
             if e.stamp != self.stamp {
-                let (lo, hi) = if n0 <= n1 { (p0, p1) } else { (p1, p0) };
-                let order = order_sign(lo, hi);
-                *e = Slot {
-                    key,
-                    stamp: self.stamp,
-                    entry: EdgeEntry {
-                        back_canonical: order < 0,
-                        fwd_canonical: order > 0,
-                        ..EdgeEntry::EMPTY
-                    },
+                // The order of the forward direction's endpoints (lower node id first):
+                // `order_sign` is antisymmetric, so the other call order is its negation.
+                let order = if n0 <= n1 {
+                    order_sign(p0, p1)
+                } else {
+                    -order_sign(p0, p1)
                 };
-                self.unique_edges += 1;
+                // Only the fields read before they are computed are written: the values
+                // (`crossing`, `t_back`, `orient`) keep an older query's bits, read only
+                // once `state` / `oriented` say they are this query's.
+                e.key = key;
+                e.stamp = self.stamp;
+                e.entry.state = UNKNOWN;
+                e.entry.oriented = false;
+                e.entry.back_canonical = order < 0;
+                e.entry.fwd_canonical = order > 0;
+                self.new += 1;
                 return i;
             }
             if e.key == key {
                 return i;
             }
-            i = (i + 1) & mask;
+            i = (i + 1) & self.mask;
         }
     }
+}
+
+/// [`NarrowScratch::node_code`] on its node cache `cache` (`nodes`, or a prefix of it) at
+/// this query's stamp `stamp`, the node's position `p()` read only when not cached.
+#[inline(always)]
+fn cached_code(cache: &mut [u32], stamp: u32, n: usize, p: impl FnOnce() -> Vec3, test: &SweepTest) -> u8 {
+    let word = &mut cache[n];
+    if *word >> CODE_BITS == stamp {
+        return *word as u8;
+    }
+    let code = test.node_code(p());
+    *word = (stamp << CODE_BITS) | code as u32;
+    code
 }
 
 /// For each face, the local edge of each of its directed sides `(f1,f2), (f2,f0), (f0,f1)`
@@ -359,17 +407,25 @@ pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     let need = if faces_apart { cross } else { (1 << E) - 1 };
     let mut fwd = [false; E];
     let mut entry = [0usize; E];
+    let mut table = scratch.table();
     for (k, &[i, j]) in shape.edges.iter().enumerate() {
         fwd[k] = nodes[i] <= nodes[j];
         if need & (1 << k) != 0 {
-            entry[k] = scratch.entry(nodes[i], nodes[j], c[i], c[j]);
+            entry[k] = table.entry(nodes[i], nodes[j], c[i], c[j]);
         }
     }
+    let new = table.new;
+    scratch.unique_edges += new;
     // The canonically ordered endpoints of local edge `k` (its entry's order).
+    // (`i→j` runs against it when it runs forward and the canonical order backward, or
+    // the other way round: one choice.)
     let canonical = |en: &EdgeEntry, k: usize| {
         let [i, j] = shape.edges[k];
-        let (lo, hi) = if fwd[k] { (c[i], c[j]) } else { (c[j], c[i]) };
-        if en.back_canonical { (hi, lo) } else { (lo, hi) }
+        if fwd[k] == en.back_canonical {
+            (c[j], c[i])
+        } else {
+            (c[i], c[j])
+        }
     };
     for k in 0..E {
         if cross & (1 << k) == 0 {
@@ -462,6 +518,15 @@ pub(crate) fn tet_cross_mask(codes: [u8; 4]) -> u32 {
     !packed & 0x3f
 }
 
+/// Whether all four corners of a tet, their [`SweepTest::node_code`]s ANDed into `all`,
+/// lie strictly on one side of T0's plane and strictly on one side of T1's: exactly when
+/// [`tet_cross_mask`] is 0 (every pair of corners, so every edge, is on one side of each
+/// plane only when all four are, as no code has both sides of a plane).
+#[inline(always)]
+pub(crate) fn tet_all_apart(all: u8) -> bool {
+    all & (code::T0_POS | code::T0_NEG) != 0 && all & (code::T1_POS | code::T1_NEG) != 0
+}
+
 /// [`primitive_hits`] for a tetrahedron, written out per edge and per face: the same hits,
 /// bit for bit and in the same order. Each local edge is handled once, in order: its
 /// entry, its crossing (when it may cross) and, when the tet's faces are tested, its
@@ -476,25 +541,36 @@ pub(crate) fn tet_hits(
     scratch: &mut NarrowScratch,
     out: &mut Vec<SweptHit>,
 ) {
-    let [Some(&p0), Some(&p1), Some(&p2), Some(&p3)] = nodes.map(|n| positions.get(n as usize)) else {
+    // The node cache cut to the length of `positions` (`begin` made it at least that
+    // long): one range check of the four nodes serves both, and a corner's position is
+    // read only where its code is not cached yet or the tet gets past the early out.
+    let stamp = scratch.node_stamp;
+    let Some(cache) = scratch.nodes.get_mut(..positions.len()) else {
         return;
     };
-    let c = [p0, p1, p2, p3];
-    let codes = [
-        scratch.node_code(nodes[0] as usize, p0, test),
-        scratch.node_code(nodes[1] as usize, p1, test),
-        scratch.node_code(nodes[2] as usize, p2, test),
-        scratch.node_code(nodes[3] as usize, p3, test),
-    ];
+    let n = nodes.map(|n| n as usize);
+    if n[0].max(n[1]).max(n[2].max(n[3])) >= cache.len() {
+        return;
+    }
+    let codes = n.map(|k| cached_code(cache, stamp, k, || positions[k], test));
     // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
     // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
     // active edge surely misses.
+    let all = codes[0] & codes[1] & codes[2] & codes[3];
+    // Most candidates lie strictly on one side of both swept planes: then no edge may
+    // cross (`tet_cross_mask` is 0, see `tet_all_apart`) and the faces are apart (T1's
+    // side is one of `codes_apart`'s), read off `all` before the mask is packed.
+    if tet_all_apart(all) {
+        return;
+    }
+    let c = n.map(|k| positions[k]);
     let cross = tet_cross_mask(codes) & !(mask as u32);
-    let faces_apart = SweepTest::codes_apart(codes[0] & codes[1] & codes[2] & codes[3]);
+    let faces_apart = SweepTest::codes_apart(all);
     if faces_apart && cross == 0 {
         return;
     }
     scratch.reserve(6);
+    let mut table = scratch.table();
     let (a1, b1) = (test.a1, test.b1);
     let mut tests = 0;
     // Per local edge, the orientation of its local direction `i→j` and of `j→i`.
@@ -505,17 +581,18 @@ pub(crate) fn tet_hits(
         if may_cross || !faces_apart {
             let (ni, nj) = (nodes[i], nodes[j]);
             let fwd = ni <= nj;
-            let en = scratch.entry_mut(ni, nj, c[i], c[j]);
+            let en = table.entry_mut(ni, nj, c[i], c[j]);
             // The canonically ordered endpoints (only for the rare exact tests).
+            // (`i→j` runs against them when it runs forward and the canonical order
+            // backward, or the other way round: one choice.)
             let canonical = |en: &EdgeEntry| {
-                let (lo, hi) = if fwd { (c[i], c[j]) } else { (c[j], c[i]) };
-                if en.back_canonical { (hi, lo) } else { (lo, hi) }
+                if fwd == en.back_canonical { (c[j], c[i]) } else { (c[i], c[j]) }
             };
             if may_cross {
                 if en.state == UNKNOWN {
                     tests += 1;
                     let (cp, cq) = canonical(en);
-                    en.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), &test.pairs), cp, cq);
+                    en.cross_exactly(cp, cq, &test.pairs);
                 }
                 if en.state == HIT {
                     let mut crossing = en.crossing;
@@ -538,6 +615,8 @@ pub(crate) fn tet_hits(
             }
         }
     });
+    let new = table.new;
+    scratch.unique_edges += new;
     scratch.edge_tests += tests;
     if faces_apart {
         return;
@@ -590,12 +669,12 @@ mod tests {
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
-    use super::{CODE_BITS, NarrowScratch, tet_cross_mask};
+    use super::{CODE_BITS, NarrowScratch, tet_all_apart, tet_cross_mask};
     use crate::collision::{SweepTest, SweptEdge};
     use crate::mesh::geometry::TET_EDGES;
 
     #[test]
-    fn the_packed_cross_mask_gives_each_edges_codes_may_cross() {
+    fn the_packed_cross_mask_gives_each_edges_codes_may_cross_and_the_early_out_its_zero() {
         // Every combination of the four plane bits at the four corners, each with random
         // other bits, then random codes.
         let per_edge = |c: [u8; 4]| {
@@ -607,16 +686,34 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let plane_bits = [0u8, 1, 2, 8, 16, 3, 9, 10, 17, 18, 24, 25, 26, 19, 11, 27];
         let mut seen = [0usize; 64];
-        for n in 0..65_536u32 + 100_000 {
+        let mut both_ways = [0usize; 2];
+        // Then corners sharing a side of each plane, one corner's plane bits often redrawn.
+        let valid = [0u8, 1, 2, 8, 16, 3, 10, 17, 24];
+        for n in 0..65_536u32 + 100_000 + 20_000 {
             let c = if n < 65_536 {
                 [0, 1, 2, 3].map(|k| plane_bits[(n >> (4 * k)) as usize & 15] | (rng.random::<u8>() & 0xe4))
-            } else {
+            } else if n < 165_536 {
                 rng.random::<[u8; 4]>()
+            } else {
+                let common = [3u8, 10, 17, 24][rng.random_range(0..4)];
+                let mut c = [0; 4].map(|_: u8| common | (rng.random::<u8>() & 0xe4));
+                if rng.random::<bool>() {
+                    let k = rng.random_range(0..4);
+                    c[k] = valid[rng.random_range(0..valid.len())] | (c[k] & 0xe4);
+                }
+                c
             };
             let want = per_edge(c);
             assert_eq!(tet_cross_mask(c), want, "codes {c:?}");
+            // A node code never has both sides of a plane: there the early out agrees.
+            if c.iter().all(|&x| x & 9 != 9 && x & 18 != 18) {
+                let apart = tet_all_apart(c[0] & c[1] & c[2] & c[3]);
+                assert_eq!(apart, want == 0, "codes {c:?}");
+                both_ways[apart as usize] += 1;
+            }
             seen[want as usize] += 1;
         }
+        assert!(both_ways.iter().all(|&n| n > 1000), "{both_ways:?}");
         assert!(seen.iter().filter(|&&n| n > 0).count() > 30, "{seen:?}");
     }
 
