@@ -545,6 +545,13 @@ pub(crate) fn tet_hits(
     // long): one range check of the four nodes serves both, and a corner's position is
     // read only where its code is not cached yet or the tet gets past the early out.
     let stamp = scratch.node_stamp;
+    // A shorter cache would drop the tet's hits silently: a caller's bug, caught in tests.
+    debug_assert!(
+        scratch.nodes.len() >= positions.len(),
+        "node cache of {} for {} positions: `NarrowScratch::begin` not called for this mesh",
+        scratch.nodes.len(),
+        positions.len()
+    );
     let Some(cache) = scratch.nodes.get_mut(..positions.len()) else {
         return;
     };
