@@ -516,6 +516,26 @@ fn stroke_on_the_real_liver_surface_keeps_every_invariant() {
     cutter.finish(&mut obj);
     check_step(&obj, &c, &|p| (p.y - y).abs());
     assert!(cutter.counters().primitives_cut >= 20, "{:?}", cutter.counters());
+    // No flat triangle along an edge: the uncut crop's worst angle is 16.6°; snapping keeps
+    // created triangles well away from degenerate (a rest frame rounded at the size of the
+    // coordinates, ~100 mm from the origin here, left pieces of 1e-4° with a node on the
+    // opposite edge).
+    let worst = min_rest_angle_deg(&obj);
+    assert!(worst > 1.0, "worst triangle at rest {worst}°");
+}
+
+/// The smallest interior angle at rest of any live triangle, in degrees (f64).
+fn min_rest_angle_deg(obj: &DeformableObject) -> f64 {
+    let r = obj.nodes().rest_positions();
+    let mut worst = f64::INFINITY;
+    for (_, t) in obj.triangles().iter() {
+        let c = t.map(|i| r[i as usize].as_dvec3());
+        for k in 0..3 {
+            let (u, v) = (c[(k + 1) % 3] - c[k], c[(k + 2) % 3] - c[k]);
+            worst = worst.min(u.angle_between(v).to_degrees());
+        }
+    }
+    worst
 }
 
 /// Drives a closed wire polygon (`wire(step)`: its nodes at each step, every edge one

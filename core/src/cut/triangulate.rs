@@ -7,28 +7,36 @@
 use glam::{Vec2, Vec3};
 
 /// An orthonormal 2D frame in the plane of a rest triangle, counter-clockwise like it.
+///
+/// Points are mapped from their barycentric coordinates, `b.y · l1 + b.z · l2` with `l1`,
+/// `l2` the 2D images of corners 1 and 2 (corner 0 at the origin, corner 1 on the x axis),
+/// not from their 3D rest positions: rounding is then relative to the triangle's size,
+/// not to the size of its coordinates. A point on an edge stays on that edge up to one
+/// rounding of the edge's own 2D vector (exactly, on edge 0: `y = 0`), where the 3D route
+/// (a position far from the origin, minus the corner) put it micrometres off: on the
+/// patient liver, 100 mm from the origin, enough to take a point just outside its
+/// triangle for one not blocking an ear, and to leave a flat triangle along the edge.
 #[derive(Clone, Copy, Debug)]
 pub struct TriangleFrame {
     corners: [Vec3; 3],
-    origin: Vec3,
-    e1: Vec3,
-    e2: Vec3,
+    l1: Vec2,
+    l2: Vec2,
 }
 
 impl TriangleFrame {
     /// The frame of rest triangle `x`; `None` when it is degenerate.
     pub fn new(x: [Vec3; 3]) -> Option<Self> {
-        let n = (x[1] - x[0]).cross(x[2] - x[0]);
-        let e1 = (x[1] - x[0]).normalize_or_zero();
+        let (d1, d2) = (x[1] - x[0], x[2] - x[0]);
+        let n = d1.cross(d2);
+        let e1 = d1.normalize_or_zero();
         let e2 = n.cross(e1).normalize_or_zero();
         if e1 == Vec3::ZERO || e2 == Vec3::ZERO {
             return None;
         }
         Some(Self {
             corners: x,
-            origin: x[0],
-            e1,
-            e2,
+            l1: Vec2::new(d1.length(), 0.0),
+            l2: Vec2::new(d2.dot(e1), d2.dot(e2)),
         })
     }
     /// Rest position of barycentric point `b`.
@@ -37,8 +45,7 @@ impl TriangleFrame {
     }
     /// 2D coordinates of barycentric point `b`.
     pub fn local(&self, b: Vec3) -> Vec2 {
-        let d = self.point(b) - self.origin;
-        Vec2::new(d.dot(self.e1), d.dot(self.e2))
+        self.l1 * b.y + self.l2 * b.z
     }
 }
 
@@ -134,6 +141,54 @@ mod tests {
             .sum();
         assert!((area - 1.0).abs() < 1e-6);
         assert!(t.iter().all(|t| cross2(pts[t[0]], pts[t[1]], pts[t[2]]) > 0.0));
+    }
+
+    /// Three corners of the bundled liver surface (nodes 55423, 55085, 55128, in mm), about
+    /// 100 mm from the origin, and the crack tip a cut left on their first edge.
+    const LIVER: [Vec3; 3] = [
+        Vec3::new(37.5728, 109.3943, 134.7791),
+        Vec3::new(37.3737, 108.5891, 133.2153),
+        Vec3::new(37.6353, 108.0685, 134.774),
+    ];
+
+    #[test]
+    fn points_on_an_edge_stay_on_it_far_from_the_origin() {
+        let f = TriangleFrame::new(LIVER).unwrap();
+        let c = [Vec3::X, Vec3::Y, Vec3::Z].map(|b| f.local(b));
+        let scale = (c[1] - c[0]).length_squared().max((c[2] - c[0]).length_squared());
+        for i in 1..1000 {
+            let t = i as f32 / 1000.0;
+            // Edge 0 is the frame's x axis: exactly on it.
+            assert_eq!(f.local(Vec3::new(1.0 - t, t, 0.0)).y, 0.0, "t = {t}");
+            // The other two: within rounding of the edge's own 2D vector (the 3D route left
+            // points up to 2e-6 · scale off the first edge).
+            for (k, b) in [(1, Vec3::new(0.0, 1.0 - t, t)), (2, Vec3::new(t, 0.0, 1.0 - t))] {
+                let off = cross2(c[k], c[(k + 1) % 3], f.local(b)).abs();
+                assert!(off <= 1e-7 * scale, "edge {k}, t = {t}: {off}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_crack_tip_on_an_edge_far_from_the_origin_leaves_no_flat_piece() {
+        // The neighbour of a cut triangle, split at the cut's exit point on its first edge
+        // (the boundary loop `c0, tip, c1, c2`): two pieces of good shape. (With the frame
+        // taken through 3D rest positions the tip fell 3e-6 outside the edge, the whole
+        // triangle was clipped as an ear and a flat piece of 0.0000° was left along it.)
+        let f = TriangleFrame::new(LIVER).unwrap();
+        let loop_bary = [
+            Vec3::X,
+            Vec3::new(0.510_304_3, 0.489_695_73, 0.0),
+            Vec3::Y,
+            Vec3::Z,
+        ];
+        let pts = loop_bary.map(|b| f.local(b));
+        let t = ear_clip(&pts).unwrap();
+        assert_eq!(t.len(), 2);
+        for t in &t {
+            let q = min_angle(pts[t[0]], pts[t[1]], pts[t[2]]).to_degrees();
+            assert!(q > 10.0, "piece {t:?}: {q}°");
+        }
     }
 
     #[test]
