@@ -12,10 +12,11 @@ use glam::{Vec2, Vec3};
 /// `l2` the 2D images of corners 1 and 2 (corner 0 at the origin, corner 1 on the x axis),
 /// not from their 3D rest positions: rounding is then relative to the triangle's size,
 /// not to the size of its coordinates. A point on an edge stays on that edge up to one
-/// rounding of the edge's own 2D vector (exactly, on edge 0: `y = 0`), where the 3D route
-/// (a position far from the origin, minus the corner) put it micrometres off: on the
-/// patient liver, 100 mm from the origin, enough to take a point just outside its
-/// triangle for one not blocking an ear, and to leave a flat triangle along the edge.
+/// rounding of the edge's own 2D vector (exactly, on edge 0: `y = 0`). The 3D route (a
+/// position far from the origin, minus the corner) put it up to ~3e-6 of the edge off: on
+/// the patient liver, 100 mm from the origin, enough to put a point just outside its
+/// triangle, where it no longer blocked the ear of the whole triangle, and the ear clip
+/// left a flat triangle along the edge (docs/cutting.md).
 #[derive(Clone, Copy, Debug)]
 pub struct TriangleFrame {
     corners: [Vec3; 3],
