@@ -2,13 +2,17 @@
 //! with rest length `|X_a − X_b|` (material copied from the edge they descend from), and
 //! non-edge springs (between the layers of a layered surface) at a duplicated node are
 //! re-attached to the side their partner is on, or duplicated so every side keeps one.
+//! On a layered surface a new edge point is also joined to the other layer: to the point
+//! the cut made on the partner edge there, once that layer is cut ([`plan_layer_links`]).
 
 use std::collections::{HashMap, HashSet};
 
 use glam::Vec3;
 
 use crate::cut::planner::{Planner, sorted2};
-use crate::cut::transaction::TriRef;
+use crate::cut::transaction::{NewSource, TriRef};
+use crate::mesh::ObjectKind;
+use crate::mesh::nodes::NodeFlags;
 use crate::mesh::object::DeformableObject;
 use crate::mesh::springs::SpringMaterial;
 
@@ -136,12 +140,135 @@ pub(crate) fn plan_springs(pl: &mut Planner<'_>, splits: &[Split]) {
         }
     }
     pl.plan.springs_remove = removed_springs;
+    if obj.kind() == ObjectKind::Layered {
+        plan_layer_links(pl, splits);
+    }
+}
+
+/// The other layer's end of node `a`'s spring between the layers (one per node of a
+/// layered surface: the spring that is not on a mesh edge and joins the two layers).
+fn layer_partner(obj: &DeformableObject, a: u32) -> Option<(u32, usize)> {
+    let (topo, f) = (obj.topology(), obj.nodes().flags());
+    let ep = obj.springs().endpoints();
+    let layer = |n: u32| f[n as usize].contains(NodeFlags::SECOND_LAYER);
+    topo.node_springs().row(a as usize).iter().find_map(|&s| {
+        let e = ep[s as usize];
+        let x = if e[0] == a { e[1] } else { e[0] };
+        (layer(x) != layer(a) && topo.edge_id(a, x).is_none()).then_some((x, s as usize))
+    })
+}
+
+/// Layered surfaces: each edge point this plan creates on edge `a–b` is joined by a spring
+/// (rest length its rest distance, the material of `a`'s spring between the layers) to the
+/// point the cut already made on the partner edge `a'–b'` of the other layer, if any: the
+/// existing node on that edge closest to the same parameter, and each copy of it where
+/// that layer has opened. A point duplicated by this plan joins each partner copy from the
+/// side the copy is on ([`side_of_partner`]), or from every side where that is undecided
+/// (as the springs between the layers of a duplicated original node). The layer cut later
+/// links to this one's point when it is re-meshed. (Without this, points the cut made had
+/// springs in their own layer only, and the lips of a cut came apart from the other layer.)
+fn plan_layer_links(pl: &mut Planner<'_>, splits: &[Split]) {
+    let obj = pl.obj;
+    let topo = obj.topology();
+    let ep = obj.springs().endpoints();
+    let r = obj.nodes().rest_positions();
+    let mut links: Vec<([u32; 2], f32, SpringMaterial)> = Vec::new();
+    for i in 0..pl.plan.new_nodes.len() {
+        let NewSource::Interp { corners, bary } = pl.plan.new_nodes[i].source else {
+            continue;
+        };
+        let w = bary.to_array();
+        // An edge point: exactly two corners with weight.
+        let on: Vec<usize> = (0..3).filter(|&k| w[k] != 0.0).collect();
+        let [ka, kb] = on[..] else { continue };
+        let (a, b, t) = (corners[ka], corners[kb], w[kb]);
+        let (Some((a2, s)), Some((b2, _))) = (layer_partner(obj, a), layer_partner(obj, b)) else {
+            continue;
+        };
+        // Existing nodes on the partner edge's segment at rest, by parameter along it: mesh
+        // neighbours of either end (where that layer has opened, each copy of a point
+        // keeps the piece of the edge on its own side, so it neighbours one end only).
+        let (pa, pb) = (r[a2 as usize], r[b2 as usize]);
+        let d = pb - pa;
+        let len2 = d.length_squared();
+        if len2 <= 0.0 {
+            continue;
+        }
+        let mut on_edge: Vec<(f32, u32)> = Vec::new();
+        for end in [a2, b2] {
+            for &s in topo.node_springs().row(end as usize) {
+                let e = ep[s as usize];
+                let x = if e[0] == end { e[1] } else { e[0] };
+                let q = r[x as usize] - pa;
+                let u = q.dot(d) / len2;
+                let off = (q - d * u).length_squared();
+                if u > 0.0
+                    && u < 1.0
+                    && off <= 1e-8 * len2
+                    && topo.edge_id(end, x).is_some()
+                    && !on_edge.iter().any(|o| o.1 == x)
+                {
+                    on_edge.push((u, x));
+                }
+            }
+        }
+        let Some(&(best, _)) = on_edge
+            .iter()
+            .min_by(|x, y| (x.0 - t).abs().total_cmp(&(y.0 - t).abs()))
+        else {
+            continue;
+        };
+        // The closest point and its copies (the same rest position, so the same parameter).
+        on_edge.retain(|e| e.0 == best);
+        let p = pl.plan.base + i as u32;
+        let mat = material_of(obj, s);
+        let split = splits.iter().find(|(n, _, _)| *n == p);
+        for &(_, q) in &on_edge {
+            let l = (pl.rest(p) - r[q as usize]).length();
+            match split {
+                None => links.push(([p, q], l, mat)),
+                Some((_, comps, copies)) => {
+                    let rp = pl.rest(p);
+                    let offsets: Vec<Vec3> = comps
+                        .iter()
+                        .map(|c| {
+                            let mut m = Vec3::ZERO;
+                            for &tr in c {
+                                let n = pl.nodes_of(tr);
+                                m += (pl.rest(n[0]) + pl.rest(n[1]) + pl.rest(n[2])) / 3.0;
+                            }
+                            m / c.len().max(1) as f32 - rp
+                        })
+                        .collect();
+                    match side_of_partner(pl, q, &offsets) {
+                        Some(c) => links.push(([copies[c], q], l, mat)),
+                        None => links.extend(copies.iter().map(|&c| ([c, q], l, mat))),
+                    }
+                }
+            }
+        }
+    }
+    pl.plan.springs_add.extend(links);
 }
 
 /// The side (component index) a non-edge spring partner `x` belongs to, or `None` when
-/// `x`'s own fan is closed or ambiguous (then the spring is duplicated to every side).
+/// `x`'s own fan is closed or ambiguous, or `x` is a crack tip (then the spring is
+/// duplicated to every side).
+///
+/// A crack tip is one node where the cut in its own layer stopped: its fan holds both
+/// sides of that cut, so every copy of the node being split keeps a spring to it, and
+/// when the tip is split in turn each of those springs goes to the copy on its side.
+/// (Deciding a side by the tip's open fan left the other copies with none.)
 pub(crate) fn side_of_partner(pl: &Planner<'_>, x: u32, offsets: &[Vec3]) -> Option<usize> {
     let obj = pl.obj;
+    if obj
+        .nodes()
+        .flags()
+        .get(x as usize)
+        .is_some_and(|f| f.contains(NodeFlags::CRACK_TIP))
+    {
+        return None;
+    }
     let fan = pl.current_fan(x);
     if fan.is_empty() {
         return None;

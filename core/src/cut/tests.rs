@@ -393,19 +393,34 @@ fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
         let (a, b) = (r[e[0] as usize], r[e[1] as usize]);
         assert!((a.y - y) * (b.y - y) >= -1e-6, "spring {e:?} crosses the cut");
     }
-    // Every node at a grid position (an original node or a duplicate of one) keeps a
-    // vertical spring.
+    // Every node keeps a vertical spring: an original node or a duplicate of one (at a grid
+    // position), and every point the cut made on an edge, on each lip (joined to the other
+    // layer's point on the partner edge, from the same side: the two pieces above).
     let f = obj.nodes().flags();
     let topo = obj.topology();
     let on_grid = |p: Vec3| (p.truncate() * 8.0 - (p.truncate() * 8.0).round()).length() < 1e-4;
+    let mut created = 0;
     for i in 0..obj.nodes().len() {
-        if on_grid(r[i]) {
-            let has = topo.node_springs().row(i).iter().any(|&s| {
-                let e = obj.springs().endpoints()[s as usize];
-                let o = if e[0] as usize == i { e[1] } else { e[0] };
-                f[o as usize].contains(NodeFlags::SECOND_LAYER) != f[i].contains(NodeFlags::SECOND_LAYER)
-            });
-            assert!(has, "cut node {i} at {} lost its vertical spring", r[i]);
+        let has = topo.node_springs().row(i).iter().any(|&s| {
+            let e = obj.springs().endpoints()[s as usize];
+            let o = if e[0] as usize == i { e[1] } else { e[0] };
+            f[o as usize].contains(NodeFlags::SECOND_LAYER) != f[i].contains(NodeFlags::SECOND_LAYER)
+        });
+        assert!(has, "node {i} at {} has no vertical spring", r[i]);
+        if !on_grid(r[i]) {
+            assert!((r[i].y - y).abs() < 1e-4, "node {i} at {} is off the cut", r[i]);
+            created += 1;
+        }
+    }
+    // Both lips of both layers: 4 points per grid column crossed.
+    assert!(created >= 4 * 8, "{created} cut points");
+    // The blade is vertical: every spring between the layers joins a point to the one
+    // straight below it.
+    for e in obj.springs().endpoints() {
+        let (a, b) = (e[0] as usize, e[1] as usize);
+        if f[a].contains(NodeFlags::SECOND_LAYER) != f[b].contains(NodeFlags::SECOND_LAYER) {
+            let d = (r[a] - r[b]).truncate().length();
+            assert!(d < 1e-4, "spring {e:?} between the layers runs {d} sideways");
         }
     }
 }

@@ -502,6 +502,14 @@ pub(crate) fn apply(
                     let w = bary.to_array();
                     let mix =
                         |col: &[Vec3]| -> Vec3 { (0..3).map(|k| col[corners[k] as usize] * w[k]).sum() };
+                    // A point of a layered surface's second layer is in that layer (its
+                    // triangle's corners all are).
+                    let second = NodeFlags::SECOND_LAYER;
+                    let layer = if nodes.flags()[corners[0] as usize].contains(second) {
+                        second
+                    } else {
+                        NodeFlags::NONE
+                    };
                     NodeInit {
                         position: mix(nodes.positions()),
                         velocity: mix(nodes.velocities()),
@@ -510,7 +518,7 @@ pub(crate) fn apply(
                         uv: nodes
                             .uvs()
                             .map(|uv| (0..3).map(|k| uv[corners[k] as usize] * w[k]).sum::<Vec2>()),
-                        flags: nn.flags,
+                        flags: NodeFlags(nn.flags.0 | layer.0),
                     }
                 }
                 NewSource::Copy(src) => {
