@@ -425,6 +425,60 @@ fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
     }
 }
 
+/// The nodes of `obj` with no spring to the other layer, and whether every spring between
+/// the layers runs straight down (as a vertical blade cut them at rest).
+fn nodes_without_a_vertical_spring(obj: &DeformableObject) -> (Vec<usize>, bool) {
+    let f = obj.nodes().flags();
+    let r = obj.nodes().rest_positions();
+    let other =
+        |a: usize, b: usize| f[a].contains(NodeFlags::SECOND_LAYER) != f[b].contains(NodeFlags::SECOND_LAYER);
+    let mut has = vec![false; obj.nodes().len()];
+    let mut straight = true;
+    for e in obj.springs().endpoints() {
+        let (a, b) = (e[0] as usize, e[1] as usize);
+        if other(a, b) {
+            has[a] = true;
+            has[b] = true;
+            straight &= (r[a] - r[b]).truncate().length() < 1e-4;
+        }
+    }
+    ((0..has.len()).filter(|&i| !has[i]).collect(), straight)
+}
+
+#[test]
+fn layered_stroke_crossing_an_unfinished_cut_keeps_both_layers_joined_off_the_cut() {
+    // The strokes of `stroke_crossing_an_unfinished_cut_keeps_every_invariant` on two layers:
+    // the same three pieces, each of both layers.
+    let mut obj = layered_sheet(10, 0.05);
+    let mut cutter = SurfaceCutter::new(CutParameters::default());
+    let y = 0.537;
+    let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(0.62, y, 0.2), 60);
+    let path = |p: Vec3| (p.y - y).abs().min((p.x - 0.463).abs());
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
+    // Not joined: the face point where the blade stopped, one per layer (`plan_layer_links`
+    // links edge points only).
+    let at = |o: &DeformableObject, i: usize, x: f32| {
+        let r = o.nodes().rest_positions()[i];
+        (r.x - x).abs() < 1e-4 && (r.y - y).abs() < 1e-4
+    };
+    let (free, straight) = nodes_without_a_vertical_spring(&obj);
+    assert!(straight);
+    assert_eq!(free.len(), 2, "{free:?}");
+    assert!(free.iter().all(|&i| at(&obj, i, 0.62)), "{free:?}");
+    let pts = line(Vec3::new(0.463, -0.1, 0.2), Vec3::new(0.463, 1.1, 0.2), 90);
+    run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
+    assert_eq!(components(&obj), 3, "{:?}", cutter.counters());
+    // And the copy the crossing point gets on the first cut's other lip (`twin_lip`), one
+    // per layer.
+    let (free, straight) = nodes_without_a_vertical_spring(&obj);
+    assert!(straight);
+    assert_eq!(free.len(), 4, "{free:?}");
+    assert!(
+        free.iter().all(|&i| at(&obj, i, 0.62) || at(&obj, i, 0.463)),
+        "{free:?}"
+    );
+}
+
 #[test]
 fn injected_failure_leaves_the_object_exactly_as_before() {
     let mut obj = sheet_object(6);
