@@ -99,18 +99,7 @@ pub(crate) fn plan_springs(pl: &mut Planner<'_>, splits: &[Split]) {
         if *p >= pl.plan.base {
             continue;
         }
-        let rp = pl.rest(*p);
-        let offsets: Vec<Vec3> = comps
-            .iter()
-            .map(|c| {
-                let mut s = Vec3::ZERO;
-                for &t in c {
-                    let n = pl.nodes_of(t);
-                    s += (pl.rest(n[0]) + pl.rest(n[1]) + pl.rest(n[2])) / 3.0;
-                }
-                s / c.len().max(1) as f32 - rp
-            })
-            .collect();
+        let offsets = fan_offsets(pl, *p, comps);
         let ep = obj.springs().endpoints();
         for &s in topo.node_springs().row(*p as usize) {
             let s = s as usize;
@@ -143,6 +132,23 @@ pub(crate) fn plan_springs(pl: &mut Planner<'_>, splits: &[Split]) {
     if obj.kind() == ObjectKind::Layered {
         plan_layer_links(pl, splits);
     }
+}
+
+/// Per fan component of split node `p`: the direction from `p` to the mean centroid of
+/// the component's triangles (at rest), which [`side_of_partner`] compares a partner with.
+fn fan_offsets(pl: &Planner<'_>, p: u32, comps: &[Vec<TriRef>]) -> Vec<Vec3> {
+    let rp = pl.rest(p);
+    comps
+        .iter()
+        .map(|c| {
+            let mut s = Vec3::ZERO;
+            for &t in c {
+                let n = pl.nodes_of(t);
+                s += (pl.rest(n[0]) + pl.rest(n[1]) + pl.rest(n[2])) / 3.0;
+            }
+            s / c.len().max(1) as f32 - rp
+        })
+        .collect()
 }
 
 /// The other layer's end of node `a`'s spring between the layers (one per node of a
@@ -222,24 +228,19 @@ fn plan_layer_links(pl: &mut Planner<'_>, splits: &[Split]) {
         on_edge.retain(|e| e.0 == best);
         let p = pl.plan.base + i as u32;
         let mat = material_of(obj, s);
+        // The point across: about the layers' distance away (a point an earlier cut made
+        // elsewhere on that edge is not it; three times allows a blade slanted by 70°).
+        let across = 3.0 * obj.springs().rest_lengths()[s];
         let split = splits.iter().find(|(n, _, _)| *n == p);
         for &(_, q) in &on_edge {
             let l = (pl.rest(p) - r[q as usize]).length();
+            if l > across {
+                continue;
+            }
             match split {
                 None => links.push(([p, q], l, mat)),
                 Some((_, comps, copies)) => {
-                    let rp = pl.rest(p);
-                    let offsets: Vec<Vec3> = comps
-                        .iter()
-                        .map(|c| {
-                            let mut m = Vec3::ZERO;
-                            for &tr in c {
-                                let n = pl.nodes_of(tr);
-                                m += (pl.rest(n[0]) + pl.rest(n[1]) + pl.rest(n[2])) / 3.0;
-                            }
-                            m / c.len().max(1) as f32 - rp
-                        })
-                        .collect();
+                    let offsets = fan_offsets(pl, p, comps);
                     match side_of_partner(pl, q, &offsets) {
                         Some(c) => links.push(([copies[c], q], l, mat)),
                         None => links.extend(copies.iter().map(|&c| ([c, q], l, mat))),
