@@ -298,7 +298,10 @@ fn sigterm_stops_the_loop_and_stats_are_still_written() {
         .arg(&stats)
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(400));
+    // Long enough for the loop to tick well past 50 times even when the machine is loaded
+    // (this file's tests run side by side, each with its own 1 kHz loop): at 400 ms a
+    // loaded run once stopped a loop that had started late, before its 50th tick.
+    std::thread::sleep(Duration::from_millis(1000));
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
         .status()
