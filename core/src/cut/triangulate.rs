@@ -13,7 +13,7 @@ use glam::{Vec2, Vec3};
 /// not from their 3D rest positions: rounding is then relative to the triangle's size,
 /// not to the size of its coordinates. A point on an edge stays on that edge up to one
 /// rounding of the edge's own 2D vector (exactly, on edge 0: `y = 0`). The 3D route (a
-/// position far from the origin, minus the corner) put it up to ~3e-6 of the edge off: on
+/// position far from the origin, minus the corner) put it ~2e-6 of the edge off: on
 /// the patient liver, 100 mm from the origin, enough to put a point just outside its
 /// triangle, where it no longer blocked the ear of the whole triangle, and the ear clip
 /// left a flat triangle along the edge (docs/cutting.md).
@@ -174,7 +174,7 @@ mod tests {
     fn a_crack_tip_on_an_edge_far_from_the_origin_leaves_no_flat_piece() {
         // The neighbour of a cut triangle, split at the cut's exit point on its first edge
         // (the boundary loop `c0, tip, c1, c2`): two pieces of good shape. (With the frame
-        // taken through 3D rest positions the tip fell 3e-6 outside the edge, the whole
+        // taken through 3D rest positions the tip fell 3.3e-6 mm outside the edge, the whole
         // triangle was clipped as an ear and a flat piece of 0.0000° was left along it.)
         let f = TriangleFrame::new(LIVER).unwrap();
         let loop_bary = [
