@@ -395,34 +395,19 @@ fn layered_sheet_separates_along_the_cut_and_nowhere_else() {
     }
     // Every node keeps a vertical spring: an original node or a duplicate of one (at a grid
     // position), and every point the cut made on an edge, on each lip (joined to the other
-    // layer's point on the partner edge, from the same side: the two pieces above).
-    let f = obj.nodes().flags();
-    let topo = obj.topology();
+    // layer's point on the partner edge, from the same side: the two pieces above). The
+    // blade is vertical, so each such spring runs straight down.
+    let (free, straight) = nodes_without_a_vertical_spring(&obj);
+    assert!(free.is_empty(), "nodes without a vertical spring: {free:?}");
+    assert!(straight, "a spring between the layers runs sideways");
     let on_grid = |p: Vec3| (p.truncate() * 8.0 - (p.truncate() * 8.0).round()).length() < 1e-4;
-    let mut created = 0;
-    for i in 0..obj.nodes().len() {
-        let has = topo.node_springs().row(i).iter().any(|&s| {
-            let e = obj.springs().endpoints()[s as usize];
-            let o = if e[0] as usize == i { e[1] } else { e[0] };
-            f[o as usize].contains(NodeFlags::SECOND_LAYER) != f[i].contains(NodeFlags::SECOND_LAYER)
-        });
-        assert!(has, "node {i} at {} has no vertical spring", r[i]);
-        if !on_grid(r[i]) {
-            assert!((r[i].y - y).abs() < 1e-4, "node {i} at {} is off the cut", r[i]);
-            created += 1;
-        }
-    }
+    let created: Vec<Vec3> = r.iter().copied().filter(|&p| !on_grid(p)).collect();
+    assert!(
+        created.iter().all(|p| (p.y - y).abs() < 1e-4),
+        "a node off the cut"
+    );
     // Both lips of both layers: 4 points per grid column crossed.
-    assert!(created >= 4 * 8, "{created} cut points");
-    // The blade is vertical: every spring between the layers joins a point to the one
-    // straight below it.
-    for e in obj.springs().endpoints() {
-        let (a, b) = (e[0] as usize, e[1] as usize);
-        if f[a].contains(NodeFlags::SECOND_LAYER) != f[b].contains(NodeFlags::SECOND_LAYER) {
-            let d = (r[a] - r[b]).truncate().length();
-            assert!(d < 1e-4, "spring {e:?} between the layers runs {d} sideways");
-        }
-    }
+    assert!(created.len() >= 4 * 8, "{} cut points", created.len());
 }
 
 /// The nodes of `obj` with no spring to the other layer, and whether every spring between
@@ -593,18 +578,13 @@ fn stroke_on_the_real_liver_surface_keeps_every_invariant() {
     assert!(worst > 1.0, "worst triangle at rest {worst}°");
 }
 
-/// The smallest interior angle at rest of any live triangle, in degrees (f64).
+/// The smallest interior angle at rest of any live triangle, in degrees.
 fn min_rest_angle_deg(obj: &DeformableObject) -> f64 {
     let r = obj.nodes().rest_positions();
-    let mut worst = f64::INFINITY;
-    for (_, t) in obj.triangles().iter() {
-        let c = t.map(|i| r[i as usize].as_dvec3());
-        for k in 0..3 {
-            let (u, v) = (c[(k + 1) % 3] - c[k], c[(k + 2) % 3] - c[k]);
-            worst = worst.min(u.angle_between(v).to_degrees());
-        }
-    }
-    worst
+    obj.triangles()
+        .iter()
+        .map(|(_, t)| crate::mesh::quality::triangle_quality(t.map(|i| r[i as usize])).min_angle_deg)
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Drives a closed wire polygon (`wire(step)`: its nodes at each step, every edge one
