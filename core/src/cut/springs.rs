@@ -164,92 +164,165 @@ fn layer_partner(obj: &DeformableObject, a: u32) -> Option<(u32, usize)> {
     })
 }
 
-/// Layered surfaces: each edge point this plan creates on edge `a–b` is joined by a spring
-/// (rest length its rest distance, the material of `a`'s spring between the layers) to the
-/// point the cut already made on the partner edge `a'–b'` of the other layer, if any: the
-/// existing node on that edge closest to the same parameter, and each copy of it where
-/// that layer has opened. A point duplicated by this plan joins each partner copy from the
-/// side the copy is on ([`side_of_partner`]), or from every side where that is undecided
-/// (as the springs between the layers of a duplicated original node). The layer cut later
-/// links to this one's point when it is re-meshed. (Without this, points the cut made had
-/// springs in their own layer only, and the lips of a cut came apart from the other layer.)
+/// Layered surfaces: each point this plan creates on an edge `a–b` or inside a triangle
+/// `a b c` is joined by a spring (rest length its rest distance, the material of `a`'s
+/// spring between the layers) to the point the cut already made on the partner edge
+/// `a'–b'` or in the partner triangle `a' b' c'` of the other layer, if any: the existing
+/// node there closest to the same place, and each copy of it where that layer has opened.
+/// A point duplicated by this plan joins each partner copy from the side the copy is on
+/// ([`side_of_partner`]), or from every side where that is undecided (as the springs
+/// between the layers of a duplicated original node). The layer cut later links to this
+/// one's point when it is re-meshed. (Without this, points the cut made had springs in
+/// their own layer only, and the lips of a cut came apart from the other layer; a face
+/// point is the crack tip where a blade stopped inside a triangle.)
 fn plan_layer_links(pl: &mut Planner<'_>, splits: &[Split]) {
     let obj = pl.obj;
-    let topo = obj.topology();
-    let ep = obj.springs().endpoints();
-    let r = obj.nodes().rest_positions();
     let mut links: Vec<([u32; 2], f32, SpringMaterial)> = Vec::new();
     for i in 0..pl.plan.new_nodes.len() {
         let NewSource::Interp { corners, bary } = pl.plan.new_nodes[i].source else {
             continue;
         };
         let w = bary.to_array();
-        // An edge point: exactly two corners with weight.
+        // An edge point has exactly two corners with weight, a face point three.
         let on: Vec<usize> = (0..3).filter(|&k| w[k] != 0.0).collect();
-        let [ka, kb] = on[..] else { continue };
-        let (a, b, t) = (corners[ka], corners[kb], w[kb]);
-        let (Some((a2, s)), Some((b2, _))) = (layer_partner(obj, a), layer_partner(obj, b)) else {
+        let found = match on[..] {
+            [ka, kb] => partner_on_edge([corners[ka], corners[kb]], w[kb], obj),
+            [_, _, _] => partner_in_triangle(corners, w, obj),
+            _ => None,
+        };
+        let Some((s, across_nodes)) = found else {
             continue;
         };
-        // Existing nodes on the partner edge's segment at rest, by parameter along it: mesh
-        // neighbours of either end (where that layer has opened, each copy of a point
-        // keeps the piece of the edge on its own side, so it neighbours one end only).
-        let (pa, pb) = (r[a2 as usize], r[b2 as usize]);
-        let d = pb - pa;
-        let len2 = d.length_squared();
-        if len2 <= 0.0 {
+        link_across(pl, pl.plan.base + i as u32, s, &across_nodes, splits, &mut links);
+    }
+    pl.plan.springs_add.extend(links);
+}
+
+/// Plans the springs joining new point `p` to the points `across_nodes` of the other
+/// layer found for it, those within reach (see [`plan_layer_links`]; `s` is the spring
+/// between the layers whose material the new springs take).
+fn link_across(
+    pl: &Planner<'_>,
+    p: u32,
+    s: usize,
+    across_nodes: &[u32],
+    splits: &[Split],
+    links: &mut Vec<([u32; 2], f32, SpringMaterial)>,
+) {
+    let obj = pl.obj;
+    let mat = material_of(obj, s);
+    // The point across: about the layers' distance away (a point an earlier cut made
+    // elsewhere on that edge is not it; three times allows a blade slanted by 70°).
+    let across = 3.0 * obj.springs().rest_lengths()[s];
+    let r = obj.nodes().rest_positions();
+    let split = splits.iter().find(|(n, _, _)| *n == p);
+    for &q in across_nodes {
+        let l = (pl.rest(p) - r[q as usize]).length();
+        if l > across {
             continue;
         }
-        let mut on_edge: Vec<(f32, u32)> = Vec::new();
-        for end in [a2, b2] {
-            for &s in topo.node_springs().row(end as usize) {
-                let e = ep[s as usize];
-                let x = if e[0] == end { e[1] } else { e[0] };
-                let q = r[x as usize] - pa;
-                let u = q.dot(d) / len2;
-                let off = (q - d * u).length_squared();
-                if u > 0.0
-                    && u < 1.0
-                    && off <= 1e-8 * len2
-                    && topo.edge_id(end, x).is_some()
-                    && !on_edge.iter().any(|o| o.1 == x)
-                {
-                    on_edge.push((u, x));
-                }
-            }
-        }
-        let Some(&(best, _)) = on_edge
-            .iter()
-            .min_by(|x, y| (x.0 - t).abs().total_cmp(&(y.0 - t).abs()))
-        else {
-            continue;
-        };
-        // The closest point and its copies (the same rest position, so the same parameter).
-        on_edge.retain(|e| e.0 == best);
-        let p = pl.plan.base + i as u32;
-        let mat = material_of(obj, s);
-        // The point across: about the layers' distance away (a point an earlier cut made
-        // elsewhere on that edge is not it; three times allows a blade slanted by 70°).
-        let across = 3.0 * obj.springs().rest_lengths()[s];
-        let split = splits.iter().find(|(n, _, _)| *n == p);
-        for &(_, q) in &on_edge {
-            let l = (pl.rest(p) - r[q as usize]).length();
-            if l > across {
-                continue;
-            }
-            match split {
-                None => links.push(([p, q], l, mat)),
-                Some((_, comps, copies)) => {
-                    let offsets = fan_offsets(pl, p, comps);
-                    match side_of_partner(pl, q, &offsets) {
-                        Some(c) => links.push(([copies[c], q], l, mat)),
-                        None => links.extend(copies.iter().map(|&c| ([c, q], l, mat))),
-                    }
+        match split {
+            None => links.push(([p, q], l, mat)),
+            Some((_, comps, copies)) => {
+                let offsets = fan_offsets(pl, p, comps);
+                match side_of_partner(pl, q, &offsets) {
+                    Some(c) => links.push(([copies[c], q], l, mat)),
+                    None => links.extend(copies.iter().map(|&c| ([c, q], l, mat))),
                 }
             }
         }
     }
-    pl.plan.springs_add.extend(links);
+}
+
+/// The other layer's mesh neighbours of `ends` (each once, `ends` themselves left out).
+fn mesh_neighbours(obj: &DeformableObject, ends: &[u32]) -> Vec<u32> {
+    let (topo, ep) = (obj.topology(), obj.springs().endpoints());
+    let mut out: Vec<u32> = Vec::new();
+    for &end in ends {
+        for &s in topo.node_springs().row(end as usize) {
+            let e = ep[s as usize];
+            let x = if e[0] == end { e[1] } else { e[0] };
+            if topo.edge_id(end, x).is_some() && !ends.contains(&x) && !out.contains(&x) {
+                out.push(x);
+            }
+        }
+    }
+    out
+}
+
+/// For a new point at parameter `t` along `a–b` (`ends`): the spring between the layers
+/// of `a` (its material and length set the new spring's), and the existing nodes on the
+/// partner edge `a'–b'` at rest nearest the same parameter (a point and its copies: one
+/// rest position). Mesh neighbours of either end are searched (where that layer has
+/// opened, each copy of a point keeps the piece of the edge on its own side, so it
+/// neighbours one end only).
+fn partner_on_edge(ends: [u32; 2], t: f32, obj: &DeformableObject) -> Option<(usize, Vec<u32>)> {
+    let [pa2, pb2] = ends.map(|n| layer_partner(obj, n));
+    let ((a2, s), (b2, _)) = (pa2?, pb2?);
+    let r = obj.nodes().rest_positions();
+    let (pa, pb) = (r[a2 as usize], r[b2 as usize]);
+    let d = pb - pa;
+    let len2 = d.length_squared();
+    if len2 <= 0.0 {
+        return None;
+    }
+    let on_edge: Vec<(f32, u32)> = mesh_neighbours(obj, &[a2, b2])
+        .into_iter()
+        .filter_map(|x| {
+            let q = r[x as usize] - pa;
+            let u = q.dot(d) / len2;
+            let off = (q - d * u).length_squared();
+            (u > 0.0 && u < 1.0 && off <= 1e-8 * len2).then_some((u, x))
+        })
+        .collect();
+    let best = on_edge
+        .iter()
+        .map(|e| e.0)
+        .min_by(|x, y| (x - t).abs().total_cmp(&(y - t).abs()))?;
+    Some((s, on_edge.iter().filter(|e| e.0 == best).map(|e| e.1).collect()))
+}
+
+/// [`partner_on_edge`] for a new point inside triangle `corners` at barycentrics `w`: the
+/// existing nodes strictly inside the partner triangle `a' b' c'` at rest nearest the
+/// point with the same barycentrics there (mesh neighbours of its corners: a point the cut
+/// made inside it is joined to some of them by the re-mesh around it). A node on the
+/// partner's sides is an earlier cut's edge point, not the point across.
+fn partner_in_triangle(corners: [u32; 3], w: [f32; 3], obj: &DeformableObject) -> Option<(usize, Vec<u32>)> {
+    let [pa2, pb2, pc2] = corners.map(|n| layer_partner(obj, n));
+    let ((a2, s), (b2, _), (c2, _)) = (pa2?, pb2?, pc2?);
+    let tri = [a2, b2, c2];
+    let r = obj.nodes().rest_positions();
+    let [pa, pb, pc] = tri.map(|n| r[n as usize]);
+    let target = pa * w[0] + pb * w[1] + pc * w[2];
+    let inside: Vec<(f32, u32)> = mesh_neighbours(obj, &tri)
+        .into_iter()
+        .filter(|&x| in_triangle(r[x as usize], [pa, pb, pc]))
+        .map(|x| ((r[x as usize] - target).length_squared(), x))
+        .collect();
+    let best = inside.iter().map(|e| e.0).min_by(f32::total_cmp)?;
+    Some((s, inside.iter().filter(|e| e.0 == best).map(|e| e.1).collect()))
+}
+
+/// Whether `x` lies strictly inside triangle `t`: in its plane (to a millionth of the
+/// longest edge) and at barycentrics there of at least a ten-thousandth each.
+fn in_triangle(x: Vec3, t: [Vec3; 3]) -> bool {
+    let (e0, e1, q) = (t[1] - t[0], t[2] - t[0], x - t[0]);
+    let n = e0.cross(e1);
+    let scale = e0
+        .length_squared()
+        .max(e1.length_squared())
+        .max((t[2] - t[1]).length_squared());
+    let n2 = n.length_squared();
+    if n2 <= 0.0 || q.dot(n).powi(2) > 1e-12 * scale * n2 {
+        return false;
+    }
+    // Barycentrics of x's projection (Ericson, Real-Time Collision Detection, 3.4).
+    let (d00, d01, d11, d20, d21) = (e0.dot(e0), e0.dot(e1), e1.dot(e1), q.dot(e0), q.dot(e1));
+    let den = d00 * d11 - d01 * d01;
+    let v = (d11 * d20 - d01 * d21) / den;
+    let u = (d00 * d21 - d01 * d20) / den;
+    let tol = 1e-4;
+    v >= tol && u >= tol && 1.0 - u - v >= tol
 }
 
 /// The side (component index) a non-edge spring partner `x` belongs to, or `None` when

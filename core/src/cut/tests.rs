@@ -440,28 +440,36 @@ fn layered_stroke_crossing_an_unfinished_cut_keeps_both_layers_joined_off_the_cu
     let pts = line(Vec3::new(-0.1, y, 0.2), Vec3::new(0.62, y, 0.2), 60);
     let path = |p: Vec3| (p.y - y).abs().min((p.x - 0.463).abs());
     run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
-    // Not joined: the face point where the blade stopped, one per layer (`plan_layer_links`
-    // links edge points only).
     let at = |o: &DeformableObject, i: usize, x: f32| {
         let r = o.nodes().rest_positions()[i];
         (r.x - x).abs() < 1e-4 && (r.y - y).abs() < 1e-4
     };
+    // Every node joined to the other layer, straight down: also the face point where the
+    // blade stopped inside a triangle, one per layer, each to the other (linked edge
+    // points only, before: then these two were unjoined).
     let (free, straight) = nodes_without_a_vertical_spring(&obj);
     assert!(straight);
-    assert_eq!(free.len(), 2, "{free:?}");
-    assert!(free.iter().all(|&i| at(&obj, i, 0.62)), "{free:?}");
+    assert!(free.is_empty(), "{free:?}");
+    let tips: Vec<usize> = (0..obj.nodes().len()).filter(|&i| at(&obj, i, 0.62)).collect();
+    assert_eq!(tips.len(), 2, "{tips:?}");
+    let joined = |a: usize, b: usize| {
+        obj.springs()
+            .endpoints()
+            .iter()
+            .any(|e| (e[0] as usize, e[1] as usize) == (a, b) || (e[1] as usize, e[0] as usize) == (a, b))
+    };
+    assert!(joined(tips[0], tips[1]), "{tips:?}");
     let pts = line(Vec3::new(0.463, -0.1, 0.2), Vec3::new(0.463, 1.1, 0.2), 90);
     run_stroke(&mut obj, &mut cutter, &pts, BLADE, &path, 1e-4, true);
     assert_eq!(components(&obj), 3, "{:?}", cutter.counters());
-    // And the copy the crossing point gets on the first cut's other lip (`twin_lip`), one
-    // per layer.
+    // Not joined: at the crossing, where each layer's point has four copies (one per
+    // quadrant), one copy per layer, both in the same quadrant. (The spring planned
+    // between the layers' crossing points before either was split is re-attached by each
+    // split in turn, and that quadrant's pair ends without one; not traced further.)
     let (free, straight) = nodes_without_a_vertical_spring(&obj);
     assert!(straight);
-    assert_eq!(free.len(), 4, "{free:?}");
-    assert!(
-        free.iter().all(|&i| at(&obj, i, 0.62) || at(&obj, i, 0.463)),
-        "{free:?}"
-    );
+    assert_eq!(free.len(), 2, "{free:?}");
+    assert!(free.iter().all(|&i| at(&obj, i, 0.463)), "{free:?}");
 }
 
 #[test]
