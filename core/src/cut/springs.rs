@@ -2,8 +2,9 @@
 //! with rest length `|X_a − X_b|` (material copied from the edge they descend from), and
 //! non-edge springs (between the layers of a layered surface) at a duplicated node are
 //! re-attached to the side their partner is on, or duplicated so every side keeps one.
-//! On a layered surface a new edge point is also joined to the other layer: to the point
-//! the cut made on the partner edge there, once that layer is cut ([`plan_layer_links`]).
+//! On a layered surface a new edge or face point is also joined to the other layer: to the
+//! point the cut made on the partner edge or in the partner triangle there, once that layer
+//! is cut ([`plan_layer_links`]).
 
 use std::collections::{HashMap, HashSet};
 
