@@ -14,6 +14,10 @@
 //!
 //! Instructions per query: the collected count over `N`.
 //!
+//! `BLADE` and `STEP` (factors, 1 by default) scale the sweep's blade length and step, e.g.
+//! to sweep the liver over the blocks' area in element units (`BLADE=0.383 STEP=0.612`,
+//! docs/bench/collision.md Round 14).
+//!
 //! `ONLY_HITS=1` then removes every primitive the first query did not hit and rebuilds the
 //! hierarchy over the rest (the sweep stays the full mesh's): the queries that follow test
 //! only primitives that are hit, which gives the narrow phase's share of a query — its floor
@@ -38,13 +42,21 @@ fn var(name: &str, default: usize) -> usize {
         .unwrap_or(default)
 }
 
-/// The bench's cut sweep (`sweeps` in `benches/benches/collision.rs`).
-fn cut_sweep(p: &[Vec3], elements: usize) -> SweptEdge {
+fn fvar(name: &str, default: f32) -> f32 {
+    std::env::var(name)
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(default)
+}
+
+/// The bench's cut sweep (`sweeps` in `benches/benches/collision.rs`), its blade length and
+/// its step scaled by `blade` and `step` (1 and 1: the bench's).
+fn cut_sweep(p: &[Vec3], elements: usize, blade_scale: f32, step_scale: f32) -> SweptEdge {
     let lo = p.iter().fold(Vec3::INFINITY, |a, &x| a.min(x));
     let hi = p.iter().fold(Vec3::NEG_INFINITY, |a, &x| a.max(x));
     let (c, ext) = ((lo + hi) * 0.5, hi - lo);
-    let blade = Vec3::Z * ext.length() * 0.1;
-    let h = ext.length() / (elements as f32).cbrt();
+    let blade = Vec3::Z * ext.length() * 0.1 * blade_scale;
+    let h = ext.length() / (elements as f32).cbrt() * step_scale;
     let step = Vec3::new(h, 0.3 * h, 0.0);
     let a = c + blade * 0.5;
     SweptEdge::new(a, a - blade, a + step, a + step - blade)
@@ -87,7 +99,7 @@ fn main() {
     };
     let mut tets = TetSet::from_elements(elements);
     let mut bvh: Bvh = Bvh::build(&positions, &tets, BvhParameters::default());
-    let sweep = cut_sweep(&positions, tets.len());
+    let sweep = cut_sweep(&positions, tets.len(), fvar("BLADE", 1.0), fvar("STEP", 1.0));
     let ex = ExcludedFeatures::new();
     let (mut ws, mut out) = (SweptQueryWorkspace::new(), Vec::new());
     swept_hits(&bvh, &positions, &tets, &ex, &sweep, &mut ws, &mut out);
