@@ -334,13 +334,6 @@ fn in_triangle(x: Vec3, t: [Vec3; 3]) -> bool {
 /// sides of that cut, so every copy of the node being split keeps a spring to it, and
 /// when the tip is split in turn each of those springs goes to the copy on its side.
 /// (Deciding a side by the tip's open fan left the other copies with none.)
-///
-/// Likewise a partner whose fan has triangles toward more than one side: it is not split
-/// where this node is (e.g. it lies on an earlier cut's lip that a second cut crosses
-/// here, so its fan is open but spans both sides of the second cut). Deciding by its
-/// fan's mean direction gave the spring to one side, and where the partner was split in
-/// turn a copy on each layer was left without one (the crossing of
-/// `layered_stroke_crossing_an_unfinished_cut_keeps_both_layers_joined_off_the_cut`).
 pub(crate) fn side_of_partner(pl: &Planner<'_>, x: u32, offsets: &[Vec3]) -> Option<usize> {
     let obj = pl.obj;
     if obj
@@ -370,20 +363,7 @@ pub(crate) fn side_of_partner(pl: &Planner<'_>, x: u32, offsets: &[Vec3]) -> Opt
     if count.values().all(|&k| k == 2) {
         return None;
     }
-    // A fan whose triangles lie toward more than one side (the partner not split there
-    // yet, e.g. on an earlier cut's lip where a second cut now splits this node): duplicate.
-    let rx = pl.rest(x);
-    let dirs: Vec<Vec3> = offsets.iter().map(|d| d.normalize_or_zero()).collect();
-    let nearest = |t: usize| {
-        let n = obj.triangles().get(t);
-        let d = ((pl.rest(n[0]) + pl.rest(n[1]) + pl.rest(n[2])) / 3.0 - rx).normalize_or_zero();
-        (0..dirs.len()).max_by(|&i, &j| dirs[i].dot(d).total_cmp(&dirs[j].dot(d)))
-    };
-    let first = nearest(fan[0]);
-    if fan.iter().any(|&t| nearest(t) != first) {
-        return None;
-    }
-    let dx = c / fan.len() as f32 - rx;
+    let dx = c / fan.len() as f32 - pl.rest(x);
     let mut dots: Vec<(f32, usize)> = offsets
         .iter()
         .enumerate()
