@@ -50,7 +50,7 @@ fn fvar(name: &str, default: f32) -> f32 {
 }
 
 /// The bench's cut sweep (`sweeps` in `benches/benches/collision.rs`), its blade length and
-/// its step scaled by `blade` and `step` (1 and 1: the bench's).
+/// its step scaled by `blade_scale` and `step_scale` (1 and 1: the bench's).
 fn cut_sweep(p: &[Vec3], elements: usize, blade_scale: f32, step_scale: f32) -> SweptEdge {
     let lo = p.iter().fold(Vec3::INFINITY, |a, &x| a.min(x));
     let hi = p.iter().fold(Vec3::NEG_INFINITY, |a, &x| a.max(x));

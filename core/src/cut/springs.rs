@@ -235,7 +235,7 @@ fn link_across(
     }
 }
 
-/// The other layer's mesh neighbours of `ends` (each once, `ends` themselves left out).
+/// The mesh neighbours of `ends` (each once, `ends` themselves left out).
 fn mesh_neighbours(obj: &DeformableObject, ends: &[u32]) -> Vec<u32> {
     let (topo, ep) = (obj.topology(), obj.springs().endpoints());
     let mut out: Vec<u32> = Vec::new();

@@ -445,8 +445,8 @@ fn layered_stroke_crossing_an_unfinished_cut_keeps_both_layers_joined_off_the_cu
         (r.x - x).abs() < 1e-4 && (r.y - y).abs() < 1e-4
     };
     // Every node joined to the other layer, straight down: also the face point where the
-    // blade stopped inside a triangle, one per layer, each to the other (linked edge
-    // points only, before: then these two were unjoined).
+    // blade stopped inside a triangle, one per layer, each to the other (until only edge
+    // points were linked, these two were not).
     let (free, straight) = nodes_without_a_vertical_spring(&obj);
     assert!(straight);
     assert!(free.is_empty(), "{free:?}");
