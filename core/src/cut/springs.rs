@@ -10,6 +10,7 @@ use std::collections::{HashMap, HashSet};
 
 use glam::Vec3;
 
+use crate::collision::proximity::closest_point_on_triangle;
 use crate::cut::planner::{Planner, sorted2};
 use crate::cut::transaction::{NewSource, TriRef};
 use crate::mesh::ObjectKind;
@@ -304,26 +305,16 @@ fn partner_in_triangle(corners: [u32; 3], w: [f32; 3], obj: &DeformableObject) -
     Some((s, inside.iter().filter(|e| e.0 == best).map(|e| e.1).collect()))
 }
 
-/// Whether `x` lies strictly inside triangle `t`: in its plane (to a millionth of the
-/// longest edge) and at barycentrics there of at least a ten-thousandth each.
+/// Whether `x` lies strictly inside triangle `t`: in it (its closest point there, from
+/// the collision module's [`closest_point_on_triangle`], within a millionth of the longest
+/// edge) at barycentrics of at least a ten-thousandth each.
 fn in_triangle(x: Vec3, t: [Vec3; 3]) -> bool {
-    let (e0, e1, q) = (t[1] - t[0], t[2] - t[0], x - t[0]);
-    let n = e0.cross(e1);
-    let scale = e0
+    let scale = (t[1] - t[0])
         .length_squared()
-        .max(e1.length_squared())
+        .max((t[2] - t[0]).length_squared())
         .max((t[2] - t[1]).length_squared());
-    let n2 = n.length_squared();
-    if n2 <= 0.0 || q.dot(n).powi(2) > 1e-12 * scale * n2 {
-        return false;
-    }
-    // Barycentrics of x's projection (Ericson, Real-Time Collision Detection, 3.4).
-    let (d00, d01, d11, d20, d21) = (e0.dot(e0), e0.dot(e1), e1.dot(e1), q.dot(e0), q.dot(e1));
-    let den = d00 * d11 - d01 * d01;
-    let v = (d11 * d20 - d01 * d21) / den;
-    let u = (d00 * d21 - d01 * d20) / den;
-    let tol = 1e-4;
-    v >= tol && u >= tol && 1.0 - u - v >= tol
+    let (q, w) = closest_point_on_triangle(x, &t);
+    (q - x).length_squared() <= 1e-12 * scale && w.iter().all(|&k| k >= 1e-4)
 }
 
 /// The side (component index) a non-edge spring partner `x` belongs to, or `None` when
