@@ -11,7 +11,7 @@
 //! Stages: a semi-implicit dynamics step on 10k- and 105k-tet blocks (1 and 2 threads), a
 //! tet-BVH refit (105k tets), a BVH build and a swept scalpel query on the bundled
 //! 112k-triangle liver surface, a whole scripted cut of a 3,200-triangle sheet through
-//! `incise_tools::sim::Simulation` (collision, cut, dynamics, force model per loop), and
+//! `incise_core::sim::Simulation` (collision, cut, dynamics, force model per loop), and
 //! a STREAM-style triad, so that a machine that is simply slower (or busier) shows as a
 //! slower triad too.
 
@@ -28,8 +28,8 @@ use incise_core::io::{MeshData, read_mesh};
 use incise_core::mesh::{DeformableObject, SpringMaterial, SurfaceBuilder, VolumeBuilder};
 use incise_core::pipeline::Pipeline;
 use incise_core::scene::{Scene, procedural};
-use incise_tools::scene_file::{LoadedScene, ToolSpec};
-use incise_tools::sim::{Pose, Simulation};
+use incise_core::sim::scene_file::{LoadedScene, ToolSpec};
+use incise_core::sim::{Pose, Simulation};
 
 fn block(n: usize) -> DeformableObject {
     let m = procedural::tet_block(n, 1.0);

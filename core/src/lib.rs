@@ -1,5 +1,8 @@
 //! Incise core: deformable tissue models cut by virtual surgical tools.
 //!
+//! The entry point is [`sim::Simulation`]: a scene in, tool poses in, `step()`, forces
+//! and results out (`core/examples/embed.rs` is a whole embedding program).
+//!
 //! Meshes are structure-of-arrays sets ([`mesh`]); objects are surfaces, layered
 //! surfaces or tetrahedral volumes joined by springs. Start at
 //! [`mesh::DeformableObject`], build one with [`mesh::SurfaceBuilder`] /
@@ -15,6 +18,7 @@ pub mod io;
 pub mod mesh;
 pub mod pipeline;
 pub mod scene;
+pub mod sim;
 pub mod tool;
 
 pub use glam;

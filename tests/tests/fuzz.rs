@@ -531,19 +531,19 @@ generator = { kind = \"sheet\", nx = 3, ny = 3, width = 1.0, height = 1.0 }\nlay
     let path = dir.join("fuzz.toml");
     for s in &seeds {
         std::fs::write(&path, s).unwrap();
-        incise_tools::scene_file::load_scene(&path)
+        incise_core::sim::scene_file::load_scene(&path)
             .unwrap_or_else(|e| panic!("a seed scene does not load: {e:#}"));
     }
     fuzz("scene", &seeds, &|b| {
         std::fs::write(&path, b).unwrap();
-        if let Ok(loaded) = incise_tools::scene_file::load_scene(&path) {
+        if let Ok(loaded) = incise_core::sim::scene_file::load_scene(&path) {
             for o in loaded.scene.objects() {
                 assert!(o.nodes().positions().iter().all(|p| p.is_finite()));
             }
             // What loads also simulates: a few steps are accepted with a finite state, or
             // rejected with a reason (bad dt, drag, …), never a panic.
             let cut = incise_core::cut::CutParameters::default();
-            if let Ok(mut sim) = incise_tools::sim::Simulation::new(loaded, cut) {
+            if let Ok(mut sim) = incise_core::sim::Simulation::new(loaded, cut) {
                 for _ in 0..3 {
                     if sim.step().is_err() {
                         break;

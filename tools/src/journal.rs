@@ -28,7 +28,7 @@
 //! - `end`: the session ended normally: total steps, the final state hash (after the open
 //!   cuts were finished), and why it ended.
 //!
-//! Hashes are `"0x"` + 16 hex digits (FNV-1a 64, see [`crate::sim::hash`]).
+//! Hashes are `"0x"` + 16 hex digits (FNV-1a 64, see [`incise_core::sim::hash`]).
 //!
 //! # Crashes
 //!
@@ -51,9 +51,9 @@ use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;
 use serde::{Deserialize, Serialize};
 
-use crate::scene_file::load_scene;
-use crate::sim::hash::fnv1a64;
-use crate::sim::{Pose, Simulation};
+use incise_core::sim::hash::fnv1a64;
+use incise_core::sim::scene_file::load_scene;
+use incise_core::sim::{Pose, Simulation};
 
 /// The value of the header's `format` field.
 pub const FORMAT: &str = "incise-journal";
@@ -200,6 +200,20 @@ pub enum Record {
         core_ns: u64,
         /// [`Simulation::state_hash`].
         hash: String,
+    },
+    /// Step `step` was rejected for object `object`, rolled back and re-run on the
+    /// scene's fallback; the object stays on it and the session went on.
+    Fallback {
+        /// The step that was re-run (steps taken before it).
+        step: u64,
+        /// Core clock (ns).
+        core_ns: u64,
+        /// Index of the object.
+        object: usize,
+        /// The fallback it runs on (`substeps:N` or an integrator name).
+        fallback: String,
+        /// Why the step was rejected.
+        reason: String,
     },
     /// A step was rejected and the session ended with that error.
     Failed {
@@ -530,6 +544,9 @@ pub struct ReplayReport {
     pub matches: bool,
     /// Recorded step failures reproduced at the same step.
     pub failures_reproduced: u64,
+    /// Recorded fallbacks (a rejected step re-run on the scene's fallback) the replay
+    /// reproduced at the same step.
+    pub fallbacks_reproduced: u64,
     /// Threads the replay ran with.
     pub threads: usize,
     /// Records after the last mark of a journal without `end` (not replayed: no hash to
@@ -649,6 +666,15 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
                     report.first_divergence = Some(*step);
                 }
                 last_mark = Some(hash.clone());
+            }
+            Record::Fallback { step, object, .. } => {
+                step_to(&mut sim, *step + 1, &mut report)?;
+                if !sim.pipeline().on_fallback(*object) {
+                    bail!(
+                        "object {object} went on its fallback at step {step} in the session but not in the replay"
+                    );
+                }
+                report.fallbacks_reproduced += 1;
             }
             Record::Failed { step, hash, .. } => {
                 step_to(&mut sim, *step, &mut report)?;

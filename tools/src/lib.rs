@@ -1,12 +1,11 @@
-//! Library side of the `incise` tool: what its subcommands share and what other crates
-//! and the tool's integration tests call directly.
+//! Library side of the `incise` tool: what its subcommands share and what the tool's
+//! integration tests call directly. The simulation itself is core's
+//! [`incise_core::sim::Simulation`]; this crate holds only its front ends.
 //!
 //! - [`render`]: the headless software renderer behind `incise render`.
-//! - [`scene_file`]: TOML scene files.
 //! - [`journal`]: session journals and their replay.
-//! - [`sim`]: the simulation every command drives, and the core process loop.
+//! - [`serve_loop`]: the core process's loop over iceoryx2 (`incise serve`, `incise demo`).
 
 pub mod journal;
 pub mod render;
-pub mod scene_file;
-pub mod sim;
+pub mod serve_loop;

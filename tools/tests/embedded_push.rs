@@ -7,9 +7,9 @@ use std::path::PathBuf;
 
 use glam::{Quat, Vec3};
 use incise_core::cut::{CutParameters, check_conforming_volume};
+use incise_core::sim::scene_file::load_scene;
+use incise_core::sim::{Pose, Simulation};
 use incise_core::tool::EdgeMode;
-use incise_tools::scene_file::load_scene;
-use incise_tools::sim::{Pose, Simulation};
 
 mod common;
 use common::scratch_file;

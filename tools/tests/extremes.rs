@@ -11,8 +11,8 @@ use common::{repo, scratch_dir};
 
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;
-use incise_tools::scene_file::load_scene;
-use incise_tools::sim::{Pose, Simulation};
+use incise_core::sim::scene_file::load_scene;
+use incise_core::sim::{Pose, Simulation};
 
 const BREAKING: f32 = 0.5;
 

@@ -6,8 +6,8 @@
 
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;
-use incise_tools::scene_file::load_scene;
-use incise_tools::sim::{Pose, Simulation};
+use incise_core::sim::scene_file::load_scene;
+use incise_core::sim::{Pose, Simulation};
 
 /// The polyp of `loop.toml` (stalk radius 7.5 mm, 25 mm tall) with an unbreakable
 /// material of spring stiffness `stiffness`, and the 15 mm loop; no dynamics.

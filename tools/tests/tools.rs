@@ -9,8 +9,8 @@ mod common;
 use common::{incise, repo, scratch_file};
 
 use incise_core::cut::CutParameters;
-use incise_tools::scene_file::load_scene;
-use incise_tools::sim::Simulation;
+use incise_core::sim::Simulation;
+use incise_core::sim::scene_file::load_scene;
 
 fn tmp(name: &str) -> PathBuf {
     scratch_file("tools", name)

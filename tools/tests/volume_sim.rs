@@ -11,8 +11,8 @@ use std::path::PathBuf;
 
 use glam::{Quat, Vec3};
 use incise_core::cut::{CutParameters, check_conforming_volume, volume_components};
-use incise_tools::scene_file::load_scene;
-use incise_tools::sim::{Pose, Simulation};
+use incise_core::sim::scene_file::load_scene;
+use incise_core::sim::{Pose, Simulation};
 
 mod common;
 use common::{incise, json as report, repo, scratch_file};

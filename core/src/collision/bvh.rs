@@ -382,6 +382,20 @@ pub struct Bvh<B: BoundingVolume = Aabb> {
     /// Insertions and removals since the last build or quality check.
     pub(crate) mutations: usize,
     pub(crate) params: BvhParameters,
+    /// Scratch of [`Self::refit_nodes`]: the leaves holding the moved nodes (kept so a
+    /// push's refit allocates nothing once grown).
+    pub(crate) refit_leaves: Scratch<u32>,
+}
+
+/// Scratch memory kept inside a set: not part of its value (every two are equal), so a
+/// derived `PartialEq` compares only the data.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct Scratch<T>(pub(crate) Vec<T>);
+
+impl<T> PartialEq for Scratch<T> {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl<B: BoundingVolume> Bvh<B> {

@@ -85,6 +85,7 @@ impl<B: BoundingVolume> Bvh<B> {
             built_cost: 0.0,
             mutations: 0,
             params,
+            refit_leaves: Default::default(),
         };
         bvh.index_leaves();
         bvh.refit_top();

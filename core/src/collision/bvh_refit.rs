@@ -469,10 +469,11 @@ impl<B: BoundingVolume> Bvh<B> {
         if nodes.is_empty() && self.subtrees.iter().all(|t| t.plan_current(positions.len())) {
             return;
         }
-        let mut leaves = Vec::new();
+        let mut leaves = std::mem::take(&mut self.refit_leaves.0);
         for t in &mut self.subtrees {
             t.refit_nodes_subtree(nodes, positions, prims, &mut leaves);
         }
+        self.refit_leaves.0 = leaves;
         self.refit_top();
     }
 

@@ -15,6 +15,7 @@
 
 pub mod error;
 pub mod explicit;
+pub mod fallback;
 pub mod forces;
 pub mod implicit;
 pub mod integrator;
@@ -24,6 +25,7 @@ pub mod workspace;
 
 pub use error::DynamicsError;
 pub use explicit::State;
+pub use fallback::{Fallback, FallbackParseError, MAX_SUBSTEPS};
 pub use forces::{
     ForceModel, ForceScratch, SignedIncidence, SpringWindow, accumulate_forces, signed_incidence,
     spring_energy, total_energy,

@@ -2,17 +2,35 @@
 //!
 //! [`Pipeline`] owns the rayon pool (the simulation never uses the global pool), one
 //! [`crate::dynamics::DynamicsWorkspace`] per object, and the per-stage timers and
-//! counters. [`Pipeline::step`] runs the stages of DESIGN.md in order; stages other than
-//! dynamics are empty until their modules land, but keep their timer slots.
+//! counters, and where each object stands with its [`Fallback`]. The whole step of
+//! DESIGN.md (tools, refit, collision, cut, dynamics, force model) is
+//! [`crate::sim::Simulation::step`], which times each [`Stage`] with a [`StageClock`] and
+//! records it here; [`Pipeline::step`] is the dynamics stage alone, for scenes without
+//! tools (benches, `incise tradeoff`).
+//!
+//! A rejected dynamics step leaves every object as it was before it (each integrator is
+//! atomic; a scene of several objects restores the ones already stepped). With a
+//! fallback, the rejected object is put on it and its step is re-run there at once, so
+//! the step still completes; the event is kept for [`Pipeline::take_fallback_events`].
 
+mod fallback;
 mod stages;
 
-pub use stages::{PipelineBuildError, Stage, StageTimers, StepCounters};
+pub use crate::dynamics::Fallback;
+pub use fallback::{FallbackEvent, SETTLE_SECONDS};
+pub use stages::{PipelineBuildError, Stage, StageClock, StageTimers, StepCounters};
+
+use fallback::FallbackState;
 
 use std::sync::Arc;
-use std::time::{Duration, Instant};
 
-use crate::dynamics::{DynamicsError, DynamicsWorkspace, StepInput, step_object};
+use glam::Vec3;
+use std::time::Duration;
+
+use crate::dynamics::{
+    DynamicsError, DynamicsWorkspace, IntegratorParameters, ObjectStepReport, StepInput, step_object,
+};
+use crate::mesh::DeformableObject;
 use crate::scene::Scene;
 
 /// What one pipeline step did.
@@ -37,6 +55,12 @@ pub struct Pipeline {
     workspaces: Vec<DynamicsWorkspace>,
     timers: StageTimers,
     counters: StepCounters,
+    /// Per object: whether it runs on its fallback, and for how long.
+    fallback: Vec<FallbackState>,
+    /// Objects put on their fallback since the last [`Pipeline::take_fallback_events`].
+    events: Vec<FallbackEvent>,
+    /// The state before a substepped fallback step (restored if a substep is rejected).
+    substep_saved: (Vec<Vec3>, Vec<Vec3>),
 }
 
 impl Pipeline {
@@ -52,11 +76,18 @@ impl Pipeline {
             workspaces: Vec::new(),
             timers: StageTimers::default(),
             counters: StepCounters::default(),
+            fallback: Vec::new(),
+            events: Vec::new(),
+            substep_saved: (Vec::new(), Vec::new()),
         })
     }
 
     /// The pool the pipeline runs its parallel kernels on.
     pub fn pool(&self) -> &rayon::ThreadPool {
+        &self.pool
+    }
+    /// The pool, shared (to install a caller's loop on it, as [`crate::sim::Simulation::run`]).
+    pub fn pool_handle(&self) -> &Arc<rayon::ThreadPool> {
         &self.pool
     }
     /// Runs `f` on one of the pipeline's own worker threads, so that every kernel it
@@ -84,33 +115,36 @@ impl Pipeline {
         self.workspaces.get(i)
     }
 
-    /// Advances `scene` by one step. On error every object is left as it was before
-    /// the step, the scene's clock does not advance, and the error names the object,
-    /// node and step.
+    /// Advances `scene` by one dynamics step (the [`Stage::Dynamics`] timer; the other
+    /// stages are [`crate::sim::Simulation::step`]'s). On error every object is left as
+    /// it was before the step, the scene's clock does not advance, and the error names
+    /// the object, node and step; with a fallback, see the module documentation.
     pub fn step(&mut self, scene: &mut Scene) -> Result<StepReport, DynamicsError> {
-        let step = scene.steps();
-        let mut durations = [Duration::ZERO; Stage::COUNT];
-        for stage in [
-            Stage::ToolKinematics,
-            Stage::Collision,
-            Stage::Response,
-            Stage::Cut,
-            Stage::ObjectUpdate,
-        ] {
-            // Empty until the tool, collision and cutting modules land.
-            let t = Instant::now();
-            durations[stage as usize] = t.elapsed();
-        }
+        let mut clock = StageClock::start();
+        let result = self.step_dynamics(scene);
+        clock.lap(Stage::Dynamics);
+        self.record(&clock);
+        let step = scene.steps().saturating_sub(result.is_ok() as u64);
+        result.map(|(nodes_updated, solver_iterations)| StepReport {
+            step,
+            time: scene.time(),
+            stage_durations: *clock.durations(),
+            nodes_updated,
+            solver_iterations,
+        })
+    }
 
-        let t = Instant::now();
+    /// Records one step's stage durations in the timers.
+    pub fn record(&mut self, clock: &StageClock) {
+        self.timers.record(clock.durations());
+    }
+
+    /// The dynamics stage, untimed: every object, atomically, with fallbacks; advances
+    /// the scene's clock when accepted. Returns the nodes updated and solver iterations.
+    pub fn step_dynamics(&mut self, scene: &mut Scene) -> Result<(usize, u64), DynamicsError> {
+        let step = scene.steps();
         let pool = Arc::clone(&self.pool);
         let result = pool.install(|| self.dynamics(scene, step));
-        durations[Stage::Dynamics as usize] = t.elapsed();
-
-        let t = Instant::now();
-        durations[Stage::ForceModel as usize] = t.elapsed();
-
-        self.timers.record(&durations);
         match result {
             Ok((nodes_updated, solver_iterations)) => {
                 scene.advance(scene.parameters().dt);
@@ -119,13 +153,7 @@ impl Pipeline {
                 self.counters.solver_iterations += solver_iterations;
                 self.counters.symbolic_factorizations =
                     self.workspaces.iter().map(|w| w.symbolic_factorizations()).sum();
-                Ok(StepReport {
-                    step,
-                    time: scene.time(),
-                    stage_durations: durations,
-                    nodes_updated,
-                    solver_iterations,
-                })
+                Ok((nodes_updated, solver_iterations))
             }
             Err(e) => {
                 self.counters.rejected_steps += 1;
@@ -134,13 +162,38 @@ impl Pipeline {
         }
     }
 
+    /// Whether object `i` runs on its fallback.
+    pub fn on_fallback(&self, i: usize) -> bool {
+        self.fallback.get(i).is_some_and(|f| f.active)
+    }
+
+    /// Whether object `i` went on its fallback less than [`SETTLE_SECONDS`] of simulated
+    /// time ago (`dt` the scene's step): its tools' forces are faded until it settles.
+    pub fn settling(&self, i: usize, dt: f32) -> bool {
+        let settle = (SETTLE_SECONDS / f64::from(dt.max(1e-9))).ceil() as u64;
+        self.fallback.get(i).is_some_and(|f| f.settling(settle))
+    }
+
+    /// The objects put on their fallback since the last call, in order (empty, and no
+    /// allocation, on a step without one).
+    pub fn take_fallback_events(&mut self) -> std::vec::Drain<'_, FallbackEvent> {
+        self.events.drain(..)
+    }
+
     /// The dynamics stage: every object, atomically (a failure restores the objects
-    /// already stepped from their saved state).
+    /// already stepped from their saved state). An object whose step is rejected goes on
+    /// the scene's fallback, and its step is re-run there.
     fn dynamics(&mut self, scene: &mut Scene, step: u64) -> Result<(usize, u64), DynamicsError> {
-        let (integrator, parameters, gravity) = (scene.integrator(), *scene.parameters(), scene.gravity());
+        let (integrator, parameters, gravity, fallback) = (
+            scene.integrator(),
+            *scene.parameters(),
+            scene.gravity(),
+            scene.fallback(),
+        );
         let (objects, contacts) = scene.objects_and_contacts_mut();
         if self.workspaces.len() < objects.len() {
             self.workspaces.resize_with(objects.len(), DynamicsWorkspace::new);
+            self.fallback.resize(objects.len(), FallbackState::default());
         }
         // Only a scene of several objects needs saved states: one object's step is
         // atomic by itself.
@@ -159,8 +212,32 @@ impl Pipeline {
                 step,
                 object: k,
             };
-            match step_object(object, &input, ws, &self.pool) {
+            let state = &mut self.fallback[k];
+            let mut result = if state.active {
+                step_on_fallback(object, &input, fallback, ws, &mut self.substep_saved, &self.pool)
+            } else {
+                step_object(object, &input, ws, &self.pool)
+            };
+            if let Err(reason) = &result
+                && !state.active
+                && fallback != Fallback::None
+            {
+                // The object is as it was before the step: re-run it on the fallback.
+                state.active = true;
+                self.counters.fallbacks += 1;
+                self.events.push(FallbackEvent {
+                    object: k,
+                    step,
+                    reason: reason.clone(),
+                    fallback,
+                });
+                result = step_on_fallback(object, &input, fallback, ws, &mut self.substep_saved, &self.pool);
+            }
+            match result {
                 Ok(r) => {
+                    if state.active {
+                        state.steps_on += 1;
+                    }
                     nodes += r.nodes_updated;
                     iterations += r.solver_iterations as u64;
                 }
@@ -176,6 +253,58 @@ impl Pipeline {
             }
         }
         Ok((nodes, iterations))
+    }
+}
+
+/// One step of `object` on `fallback`, atomic like [`step_object`]: substeps restore the
+/// state before the step if one of them is rejected.
+fn step_on_fallback(
+    object: &mut DeformableObject,
+    input: &StepInput<'_>,
+    fallback: Fallback,
+    ws: &mut DynamicsWorkspace,
+    saved: &mut (Vec<Vec3>, Vec<Vec3>),
+    pool: &rayon::ThreadPool,
+) -> Result<ObjectStepReport, DynamicsError> {
+    match fallback {
+        Fallback::None => step_object(object, input, ws, pool),
+        Fallback::Integrator(integrator) => {
+            step_object(object, &StepInput { integrator, ..*input }, ws, pool)
+        }
+        Fallback::Substeps(n) => {
+            let parameters = IntegratorParameters {
+                dt: input.parameters.dt / n as f32,
+                ..*input.parameters
+            };
+            let sub = StepInput {
+                parameters: &parameters,
+                ..*input
+            };
+            // The state before the step, kept apart from the scene's own saved states.
+            let (x0, v0) = saved;
+            x0.clear();
+            x0.extend_from_slice(object.nodes().positions());
+            v0.clear();
+            v0.extend_from_slice(object.nodes().velocities());
+            let mut total = ObjectStepReport::default();
+            for _ in 0..n {
+                match step_object(object, &sub, ws, pool) {
+                    Ok(r) => {
+                        total.nodes_updated = total.nodes_updated.max(r.nodes_updated);
+                        total.solver_iterations += r.solver_iterations;
+                        total.converged = r.converged;
+                        total.symbolic_reused = r.symbolic_reused;
+                    }
+                    Err(e) => {
+                        let nodes = object.nodes_mut();
+                        nodes.positions_mut().copy_from_slice(x0);
+                        nodes.velocities_mut().copy_from_slice(v0);
+                        return Err(e);
+                    }
+                }
+            }
+            Ok(total)
+        }
     }
 }
 

@@ -1,52 +1,79 @@
 //! Stage names, per-stage timers and step counters.
 
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use thiserror::Error;
 
-/// The stages of one simulation step, in the order they run.
+/// The stages of one simulation step, in the order they run. [`crate::sim::Simulation::step`]
+/// runs all of them; [`crate::pipeline::Pipeline::step`] (dynamics alone) times only
+/// [`Stage::Dynamics`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Stage {
-    /// Each tool's latest state and active edges.
-    ToolKinematics = 0,
-    /// BVH refit and queries, narrow phase.
-    Collision = 1,
-    /// Push / cut response per tool behaviour.
-    Response = 2,
-    /// Re-meshing of primitives the tools have left.
+    /// Each tool moves to its latest pose and jaw (a loop steps its wire).
+    ToolMotion = 0,
+    /// BVH refits to the nodes dynamics moved (only where a tool can reach).
+    Refit = 1,
+    /// Swept queries and narrow phase per active edge, and the push / cut response.
+    Collision = 2,
+    /// Re-meshing of the primitives the tools have left, the object update (mass, uv,
+    /// rest lengths, springs, adjacency) and the BVH patches.
     Cut = 3,
-    /// Mass, uv, rest lengths, springs, adjacency and BVH after a cut.
-    ObjectUpdate = 4,
-    /// Force accumulation and integration.
-    Dynamics = 5,
+    /// Force accumulation and integration (with a rejected object's fallback).
+    Dynamics = 4,
     /// Per tool, the local force model for the haptic loop.
-    ForceModel = 6,
+    ForceModel = 5,
 }
 
 impl Stage {
     /// Number of stages.
-    pub const COUNT: usize = 7;
+    pub const COUNT: usize = 6;
     /// Every stage, in order.
     pub const ALL: [Stage; Stage::COUNT] = [
-        Stage::ToolKinematics,
+        Stage::ToolMotion,
+        Stage::Refit,
         Stage::Collision,
-        Stage::Response,
         Stage::Cut,
-        Stage::ObjectUpdate,
         Stage::Dynamics,
         Stage::ForceModel,
     ];
     /// The stage's name in reports.
     pub fn name(self) -> &'static str {
         match self {
-            Stage::ToolKinematics => "tool kinematics",
+            Stage::ToolMotion => "tool motion",
+            Stage::Refit => "refit",
             Stage::Collision => "collision",
-            Stage::Response => "response",
             Stage::Cut => "cut",
-            Stage::ObjectUpdate => "object update",
             Stage::Dynamics => "dynamics",
             Stage::ForceModel => "force model",
         }
+    }
+}
+
+/// A stopwatch over one step's stages: each [`Self::lap`] adds the time since the
+/// previous lap to a stage (a stage run once per object accumulates).
+#[derive(Clone, Copy, Debug)]
+pub struct StageClock {
+    last: Instant,
+    durations: [Duration; Stage::COUNT],
+}
+
+impl StageClock {
+    /// A clock started now.
+    pub fn start() -> Self {
+        Self {
+            last: Instant::now(),
+            durations: [Duration::ZERO; Stage::COUNT],
+        }
+    }
+    /// Adds the time since the previous lap (or the start) to `stage`.
+    pub fn lap(&mut self, stage: Stage) {
+        let now = Instant::now();
+        self.durations[stage as usize] += now - self.last;
+        self.last = now;
+    }
+    /// The durations so far, indexed by [`Stage`].
+    pub fn durations(&self) -> &[Duration; Stage::COUNT] {
+        &self.durations
     }
 }
 
@@ -107,6 +134,8 @@ pub struct StepCounters {
     pub solver_iterations: u64,
     /// Cholesky symbolic factorizations computed (over all objects).
     pub symbolic_factorizations: u64,
+    /// Objects put on their fallback after a rejected step (each object once).
+    pub fallbacks: u64,
 }
 
 /// Why a [`crate::pipeline::Pipeline`] could not be created.

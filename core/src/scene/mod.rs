@@ -6,7 +6,7 @@
 
 use glam::Vec3;
 
-use crate::dynamics::{Integrator, IntegratorParameters};
+use crate::dynamics::{Fallback, Integrator, IntegratorParameters};
 use crate::mesh::DeformableObject;
 
 pub mod procedural;
@@ -34,6 +34,7 @@ pub struct Scene {
     gravity: Vec3,
     integrator: Integrator,
     parameters: IntegratorParameters,
+    fallback: Fallback,
     time: f64,
     steps: u64,
 }
@@ -47,6 +48,7 @@ impl Scene {
             gravity: Vec3::new(0.0, 0.0, -9.81),
             integrator,
             parameters,
+            fallback: Fallback::default(),
             time: 0.0,
             steps: 0,
         }
@@ -103,6 +105,16 @@ impl Scene {
     #[inline]
     pub fn parameters_mut(&mut self) -> &mut IntegratorParameters {
         &mut self.parameters
+    }
+    /// What an object whose step is rejected runs on from then; default
+    /// [`Fallback::None`] (the step's error is returned).
+    #[inline]
+    pub fn fallback(&self) -> Fallback {
+        self.fallback
+    }
+    /// Sets the fallback ([`Fallback::None`]: a rejected step is an error).
+    pub fn set_fallback(&mut self, fallback: Fallback) {
+        self.fallback = fallback;
     }
     /// Contact nodes of object `i` (where ordered quasi-static starts); empty if none.
     pub fn contact_nodes(&self, i: usize) -> &[u32] {

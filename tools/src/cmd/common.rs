@@ -6,8 +6,8 @@ use anyhow::{Context, anyhow};
 use incise_core::cut::CutParameters;
 use incise_core::io::write_object;
 use incise_core::mesh::ObjectKind;
+use incise_core::sim::Simulation;
 use incise_tools::render::{RenderOptions, render_object, write_png};
-use incise_tools::sim::Simulation;
 
 use crate::Failure;
 

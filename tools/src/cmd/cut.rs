@@ -5,7 +5,7 @@
 //! [--blade-length L] [--layer-thickness H]`
 //!
 //! A scalpel is played here ([`run_volume`] for a volume); scissors and a loop, for
-//! every kind, go through the simulation (`incise_tools::sim::Simulation`, as in
+//! every kind, go through the simulation (`incise_core::sim::Simulation`, as in
 //! `incise run`) with `run::cut_with_tool`.
 //!
 //! The stroke CSV has the header `t,px,py,pz,qx,qy,qz,qw,jaw` (seconds; mesh units; unit

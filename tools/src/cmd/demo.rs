@@ -11,11 +11,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow};
 use incise_core::cut::{check_conforming, components};
+use incise_core::sim::Simulation;
+use incise_core::sim::scene_file::load_scene;
 use incise_ipc::CoreEndpoint;
 use incise_tools::journal::{JournalHeader, JournalWriter};
-use incise_tools::scene_file::load_scene;
-use incise_tools::sim::Simulation;
-use incise_tools::sim::serve_loop::{ServeOptions, serve_journaled};
+use incise_tools::serve_loop::{ServeOptions, serve_journaled};
 
 use crate::Failure;
 use crate::cmd::common::{cut_parameters, write_outputs};

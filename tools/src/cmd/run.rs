@@ -22,10 +22,10 @@ use incise_core::cut::{check_conforming, check_conforming_volume, components, vo
 use incise_core::io::MeshData;
 use incise_core::mesh::{ObjectKind, SpringMaterial};
 use incise_core::scene::Scene;
+use incise_core::sim::scene_file::{LoadedScene, Needs, ToolSpec, build_object, load_scene};
+use incise_core::sim::{Pose, Simulation};
 use incise_ipc::stroke::{StrokeSample, read_stroke, sample_at};
 use incise_tools::render::{RenderOptions, render_object, write_png};
-use incise_tools::scene_file::{LoadedScene, Needs, ToolSpec, build_object, load_scene};
-use incise_tools::sim::{Pose, Simulation};
 use serde_json::json;
 
 use crate::Failure;

@@ -1,7 +1,7 @@
 //! `incise serve SCENE.toml [--session NAME] [--threads N] [--duration S] [--json FILE]`:
 //! the core as its own process. It subscribes to tool states from `incise-haptic-loop`,
 //! steps the scene as fast as it allows (never ahead of the wall clock), publishes a force
-//! model per tool, and survives the haptic process dying and reconnecting (a tool without
+//! model per tool (`--lockstep`: one step per tool-state sequence), and survives the haptic process dying and reconnecting (a tool without
 //! fresh state is frozen, not dragged).
 
 use std::path::PathBuf;
@@ -10,11 +10,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
+use incise_core::sim::Simulation;
+use incise_core::sim::scene_file::load_scene;
 use incise_ipc::CoreEndpoint;
 use incise_tools::journal::{JournalHeader, JournalWriter};
-use incise_tools::scene_file::load_scene;
-use incise_tools::sim::Simulation;
-use incise_tools::sim::serve_loop::{ServeOptions, serve_journaled};
+use incise_tools::serve_loop::{ServeOptions, serve_journaled};
 
 use crate::Failure;
 use crate::cmd::common::{cut_parameters, write_json, write_outputs};
@@ -51,6 +51,10 @@ pub struct Args {
     /// Write the session journal here (replay it with `incise replay`).
     #[arg(long)]
     pub journal: Option<PathBuf>,
+    /// Step once per new tool-state sequence instead of by the wall clock; pair with
+    /// `incise-haptic-loop --lockstep` (reproducible two-process runs).
+    #[arg(long)]
+    pub lockstep: bool,
 }
 
 /// Runs `incise serve`.
@@ -101,6 +105,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         duration: args.duration.map(Duration::from_secs_f64),
         exit_when_stroke_ends: args.exit_when_stroke_ends,
         progress_every: args.progress.then_some(Duration::from_secs(1)),
+        lockstep: args.lockstep,
         ..Default::default()
     };
     let report = serve_journaled(

@@ -6,7 +6,7 @@
 //! - **cut** (default): `incise stress --mesh FILE [--kind surface|layered|volume]
 //!   [--tool scalpel|scissors|loop] [--integrator NAME] [--threads N] [--path STROKE.csv]
 //!   [--json FILE] [--plot FILE.png]` (or `--block N` for a generated tet block) drives a
-//!   scripted cut through the mesh with [`incise_tools::sim::Simulation`] (one interaction
+//!   scripted cut through the mesh with [`incise_core::sim::Simulation`] (one interaction
 //!   loop = tools → collision → cut → dynamics → force model) and prints, like the paper,
 //!   rows at 0, 1, 25, 50, 75, 100, 200, 400, … primitives cut: primitives created, time
 //!   of that interaction loop and its split into object update (with nodes updated),

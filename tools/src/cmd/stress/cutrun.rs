@@ -37,8 +37,8 @@ use incise_core::dynamics::{Integrator, IntegratorParameters};
 use incise_core::io::{MeshData, read_mesh};
 use incise_core::mesh::{DeformableObject, SpringMaterial};
 use incise_core::scene::{Scene, procedural};
-use incise_tools::scene_file::{LoadedScene, ToolSpec, build_object};
-use incise_tools::sim::{Pose, Simulation};
+use incise_core::sim::scene_file::{LoadedScene, ToolSpec, build_object};
+use incise_core::sim::{Pose, Simulation};
 use serde::Serialize;
 
 use super::{Args, Kind, cpu_seconds, plot};

@@ -6,6 +6,7 @@
 //! dt = 0.001
 //! gravity = [0.0, 0.0, -9.81]
 //! threads = 1                          # the sim's rayon pool; leave a core to the haptic loop
+//! fallback = "implicit_euler_cg"       # a rejected step's object runs on this: none | substeps:N | integrator
 //!
 //! [[objects]]
 //! mesh = "liver_cgal_surface.obj"      # relative to this file; or `generator = {...}`
@@ -34,15 +35,83 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, anyhow, bail};
-use glam::Vec3;
-use incise_core::dynamics::{Integrator, IntegratorParameters};
-use incise_core::io::{MeshData, read_mesh};
-use incise_core::mesh::{
-    DeformableObject, SpringMaterial, SurfaceBuilder, SurfaceMesh, VolumeBuilder, VolumeMesh,
+use crate::dynamics::{Fallback, Integrator, IntegratorParameters};
+use crate::io::{MeshData, read_mesh};
+use crate::mesh::{
+    DeformableObject, MeshBuildError, SpringMaterial, SurfaceBuilder, SurfaceMesh, VolumeBuilder, VolumeMesh,
 };
-use incise_core::scene::{Scene, procedural};
+use crate::scene::{Scene, procedural};
+use glam::Vec3;
 use serde::Deserialize;
+use thiserror::Error;
+
+/// Why a scene file could not be loaded; the message names the file, then the section
+/// and key at fault.
+#[derive(Debug, Error)]
+pub enum SceneLoadError {
+    /// The file could not be read.
+    #[error("cannot read scene {}: {error}", path.display())]
+    Read {
+        /// The scene file.
+        path: PathBuf,
+        /// What the file system said.
+        error: std::io::Error,
+    },
+    /// The file is not valid TOML, or has an unknown key or a value of the wrong type.
+    #[error("{}: {message}", path.display())]
+    Parse {
+        /// The scene file.
+        path: PathBuf,
+        /// The TOML parser's message (it names the line, column and key).
+        message: String,
+    },
+    /// The file parses but a value is refused.
+    #[error("in scene {}: {error}", path.display())]
+    Invalid {
+        /// The scene file.
+        path: PathBuf,
+        /// The section and what is wrong with it.
+        error: SceneBuildError,
+    },
+}
+
+/// Why a scene's contents (or an object built from a mesh) are refused: the section
+/// (`[simulation]`, `[[objects]] #2`, `[[tools]] #0`), when known, and what is wrong.
+#[derive(Clone, Debug, Error, PartialEq, Eq)]
+#[error("{}{message}", section.as_deref().map(|s| format!("{s}: ")).unwrap_or_default())]
+pub struct SceneBuildError {
+    /// The section at fault, if the error was raised inside one.
+    pub section: Option<String>,
+    /// What is wrong, naming the key and its value.
+    pub message: String,
+}
+
+impl SceneBuildError {
+    fn new(message: impl Into<String>) -> Self {
+        Self {
+            section: None,
+            message: message.into(),
+        }
+    }
+    /// The same error, raised inside `section` (an inner section is kept: it is more precise).
+    fn within(mut self, section: String) -> Self {
+        self.section.get_or_insert(section);
+        self
+    }
+}
+
+impl From<MeshBuildError> for SceneBuildError {
+    fn from(e: MeshBuildError) -> Self {
+        SceneBuildError::new(e.to_string())
+    }
+}
+
+/// Returns early with a [`SceneBuildError`] formatted like `format!`.
+macro_rules! bail {
+    ($($arg:tt)*) => {
+        return Err(SceneBuildError::new(format!($($arg)*)))
+    };
+}
 
 /// The whole file.
 #[derive(Clone, Debug, Deserialize)]
@@ -95,6 +164,11 @@ pub struct SimulationSection {
     /// Viscous drag per unit mass (1/s); default 0.
     #[serde(default)]
     pub viscous_drag: f32,
+    /// What an object whose step is rejected (non-finite state) runs on from then:
+    /// `"none"` (the session ends), `"substeps:N"` or an integrator name; default
+    /// `"implicit_euler_cg"` ([`crate::dynamics::Fallback::RECOMMENDED`]).
+    #[serde(default)]
+    pub fallback: Option<String>,
 }
 
 fn default_integrator() -> String {
@@ -118,6 +192,7 @@ impl Default for SimulationSection {
             gravity: default_gravity(),
             threads: default_threads(),
             viscous_drag: 0.0,
+            fallback: None,
         }
     }
 }
@@ -144,7 +219,7 @@ pub enum Generator {
         /// Edge length of the block.
         size: f32,
     },
-    /// `incise_core::tool::polyp`: a disc with a finger-like polyp (the loop's test shape).
+    /// `crate::tool::polyp`: a disc with a finger-like polyp (the loop's test shape).
     Polyp {
         /// Disc radius.
         outer: f32,
@@ -299,15 +374,22 @@ pub struct LoadedScene {
 }
 
 /// Parses and builds the scene in `path`; errors name the file and the key.
-pub fn load_scene(path: &Path) -> anyhow::Result<LoadedScene> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read scene {}", path.display()))?;
-    let file: SceneFile = toml::from_str(&text).map_err(|e| anyhow!("{}: {e}", path.display()))?;
-    build_scene(&file, path.parent().unwrap_or(Path::new(".")))
-        .with_context(|| format!("in scene {}", path.display()))
+pub fn load_scene(path: &Path) -> Result<LoadedScene, SceneLoadError> {
+    let text = std::fs::read_to_string(path).map_err(|error| SceneLoadError::Read {
+        path: path.to_owned(),
+        error,
+    })?;
+    let file: SceneFile = toml::from_str(&text).map_err(|e| SceneLoadError::Parse {
+        path: path.to_owned(),
+        message: e.to_string(),
+    })?;
+    build_scene(&file, path.parent().unwrap_or(Path::new("."))).map_err(|error| SceneLoadError::Invalid {
+        path: path.to_owned(),
+        error,
+    })
 }
 
-fn object_kind(sec: &ObjectSection, is_volume: bool) -> anyhow::Result<&'static str> {
+fn object_kind(sec: &ObjectSection, is_volume: bool) -> Result<&'static str, SceneBuildError> {
     Ok(match sec.kind.as_deref() {
         None if is_volume => "volume",
         None => "surface",
@@ -326,7 +408,7 @@ pub fn build_object(
     material: SpringMaterial,
     layer_thickness: Option<f32>,
     texture: bool,
-) -> anyhow::Result<DeformableObject> {
+) -> Result<DeformableObject, SceneBuildError> {
     let diag = bbox_diagonal(data.positions());
     match (data, kind) {
         (MeshData::Volume(VolumeMesh { positions, tets }), "volume") => {
@@ -361,12 +443,12 @@ pub fn build_object(
     }
 }
 
-fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
+fn build_scene(file: &SceneFile, base: &Path) -> Result<LoadedScene, SceneBuildError> {
     let sim = &file.simulation;
     let integrator: Integrator = sim
         .integrator
         .parse()
-        .map_err(|e| anyhow!("[simulation] integrator: {e}"))?;
+        .map_err(|e| SceneBuildError::new(format!("[simulation] integrator: {e}")))?;
     let mut params = IntegratorParameters::with_dt(sim.dt);
     params.viscous_drag = sim.viscous_drag;
     if let Some((name, value)) = params.invalid() {
@@ -379,8 +461,15 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
     if !g.is_finite() {
         bail!("[simulation] gravity {:?} is not finite", sim.gravity);
     }
+    let fallback = match &sim.fallback {
+        None => Fallback::RECOMMENDED,
+        Some(name) => name
+            .parse()
+            .map_err(|e| SceneBuildError::new(format!("[simulation] fallback: {e}")))?,
+    };
     let mut scene = Scene::new(integrator, params);
     scene.set_gravity(g);
+    scene.set_fallback(fallback);
     let mut names = Vec::new();
     let mut first_diag = None;
     for (i, sec) in file.objects.iter().enumerate() {
@@ -388,12 +477,12 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
         let data = match (&sec.mesh, &sec.generator) {
             (Some(m), None) => {
                 let p = base.join(m);
-                read_mesh(&p).with_context(ctx)?
+                read_mesh(&p).map_err(|e| SceneBuildError::new(e.to_string()).within(ctx()))?
             }
-            (None, Some(g)) => generate(g).with_context(ctx)?,
-            _ => bail!("{}: give exactly one of `mesh` and `generator`", ctx()),
+            (None, Some(g)) => generate(g).map_err(|e| e.within(ctx()))?,
+            _ => return Err(SceneBuildError::new("give exactly one of `mesh` and `generator`").within(ctx())),
         };
-        let kind = object_kind(sec, data.is_volume()).with_context(ctx)?;
+        let kind = object_kind(sec, data.is_volume()).map_err(|e| e.within(ctx()))?;
         let material = sec.material.unwrap_or_default();
         let mut obj = build_object(
             data,
@@ -403,7 +492,7 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
             sec.layer_thickness,
             sec.texture || file.needs.texture,
         )
-        .with_context(ctx)?;
+        .map_err(|e| e.within(ctx()))?;
         for r in &sec.fixed {
             let (lo, hi) = (Vec3::from_array(r.min), Vec3::from_array(r.max));
             obj.fix_nodes_where(|x| x.cmpge(lo).all() && x.cmple(hi).all());
@@ -430,7 +519,7 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
         if tools.iter().any(|x: &ToolSpec| x.id == id) {
             bail!("[[tools]] #{i}: tool id {id} is used twice");
         }
-        tools.push(tool_spec(t, id, blade_length, base).with_context(|| format!("[[tools]] #{i}"))?);
+        tools.push(tool_spec(t, id, blade_length, base).map_err(|e| e.within(format!("[[tools]] #{i}")))?);
     }
     for (i, t) in tools.iter().enumerate() {
         if tools[..i].iter().any(|x| x.name == t.name) {
@@ -446,7 +535,7 @@ fn build_scene(file: &SceneFile, base: &Path) -> anyhow::Result<LoadedScene> {
     })
 }
 
-fn tool_spec(t: &ToolSection, id: u32, blade_length: f32, base: &Path) -> anyhow::Result<ToolSpec> {
+fn tool_spec(t: &ToolSection, id: u32, blade_length: f32, base: &Path) -> Result<ToolSpec, SceneBuildError> {
     let mut spec = ToolSpec::new(&t.kind, blade_length);
     spec.id = id;
     spec.name = t.name.clone().unwrap_or_else(|| id.to_string());
@@ -454,7 +543,9 @@ fn tool_spec(t: &ToolSection, id: u32, blade_length: f32, base: &Path) -> anyhow
         if v.is_finite() && v > 0.0 {
             Ok(v)
         } else {
-            Err(anyhow!("{name} = {v} must be finite and > 0"))
+            Err(SceneBuildError::new(format!(
+                "{name} = {v} must be finite and > 0"
+            )))
         }
     };
     if let Some(v) = t.jaw_min {
@@ -516,8 +607,8 @@ const MAX_SHEET_QUADS: usize = 4 << 20;
 const MAX_BLOCK_N: usize = 100;
 const MAX_ELLIPSOID_SUBDIVISIONS: usize = 8;
 
-fn generate(g: &Generator) -> anyhow::Result<MeshData> {
-    let positive = |name: &str, v: f32| -> anyhow::Result<()> {
+fn generate(g: &Generator) -> Result<MeshData, SceneBuildError> {
+    let positive = |name: &str, v: f32| -> Result<(), SceneBuildError> {
         if v.is_finite() && v > 0.0 {
             Ok(())
         } else {
@@ -557,12 +648,7 @@ fn generate(g: &Generator) -> anyhow::Result<MeshData> {
             if radius >= outer {
                 bail!("generator polyp radius = {radius} must be smaller than outer = {outer}");
             }
-            MeshData::Surface(incise_core::tool::polyp(
-                outer,
-                radius,
-                height,
-                segments.clamp(3, 4096),
-            ))
+            MeshData::Surface(crate::tool::polyp(outer, radius, height, segments.clamp(3, 4096)))
         }
         Generator::Ellipsoid { radii, subdivisions } => {
             if subdivisions > MAX_ELLIPSOID_SUBDIVISIONS {

@@ -10,7 +10,7 @@
 
 use glam::Vec3;
 
-use super::Simulation;
+use crate::sim::Simulation;
 
 /// FNV-1a, 64 bit.
 #[derive(Clone, Copy, Debug)]

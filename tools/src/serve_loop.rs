@@ -9,8 +9,8 @@ use incise_ipc::wire::{buttons, contact};
 use incise_ipc::{CoreEndpoint, ForceModel, PeerState, Role, Status, ToolState};
 use serde::Serialize;
 
-use super::{Pose, Simulation};
 use crate::journal::{JournalWriter, Record};
+use incise_core::sim::{Pose, Simulation};
 
 /// When the loop stops.
 #[derive(Clone, Debug)]
@@ -26,6 +26,11 @@ pub struct ServeOptions {
     pub connect_timeout: Option<Duration>,
     /// Print a progress line this often (default: never).
     pub progress_every: Option<Duration>,
+    /// Step once per new tool-state sequence number, never by the wall clock, and answer
+    /// each with the force models echoing it (default false: free-running). The haptic
+    /// loop's `--lockstep` waits for that answer before its next tick, so the stroke is
+    /// sampled at the same times whatever the load (`docs/haptics.md`, "Lockstep").
+    pub lockstep: bool,
 }
 
 impl Default for ServeOptions {
@@ -36,6 +41,7 @@ impl Default for ServeOptions {
             settle: Duration::from_millis(200),
             connect_timeout: None,
             progress_every: None,
+            lockstep: false,
         }
     }
 }
@@ -69,6 +75,12 @@ pub struct ServeReport {
     pub journal_records: u64,
     /// Why the journal stopped being written, if it did (the session went on).
     pub journal_error: Option<String>,
+    /// Objects put on their fallback after a rejected step (the session went on).
+    pub fallbacks: u64,
+    /// Why the last object was put on its fallback.
+    pub last_fallback: Option<String>,
+    /// Steps taken because a new tool-state sequence arrived (lockstep mode only).
+    pub lockstep_steps: u64,
 }
 
 /// The journal of a running session: a write error is reported once and ends the journal,
@@ -131,6 +143,8 @@ pub fn serve_journaled(
     let mut last_progress = Instant::now();
     let mut status = Status::new(Role::Core, endpoint.hello().instance_id);
     let mut last_refusal: Option<String> = None;
+    // Lockstep: the newest sequence stepped for, per tool.
+    let mut stepped_seq: Vec<(u32, u64)> = last_seq.clone();
     loop {
         if stop() {
             report.stop_reason = "stopped by signal".into();
@@ -212,8 +226,17 @@ pub fn serve_journaled(
                 ended.push(s.tool_id);
             }
         }
-        // Never run ahead of the wall clock: simulated time follows real time.
-        if sim_time <= start.elapsed().as_secs_f64() {
+        // Never run ahead of the wall clock: simulated time follows real time. In lockstep,
+        // step once per new sequence instead.
+        let due = if options.lockstep {
+            let fresh = last_seq != stepped_seq;
+            stepped_seq.clone_from(&last_seq);
+            fresh
+        } else {
+            sim_time <= start.elapsed().as_secs_f64()
+        };
+        if due {
+            let step = sim.totals().steps;
             if let Err(e) = sim.step() {
                 let step = sim.totals().steps;
                 let core_ns = now_ns(start);
@@ -228,11 +251,34 @@ pub fn serve_journaled(
                     })?;
                     j.flush()
                 });
-                return Err(e);
+                return Err(e.into());
             }
+            for ev in sim.take_fallback_events() {
+                let reason = ev.reason.to_string();
+                eprintln!(
+                    "incise serve: step {step}: object {} rolled back and put on {}: {reason}",
+                    ev.object, ev.fallback
+                );
+                let core_ns = now_ns(start);
+                journal.with(|j| {
+                    j.record(&Record::Fallback {
+                        step,
+                        core_ns,
+                        object: ev.object,
+                        fallback: ev.fallback.to_string(),
+                        reason: reason.clone(),
+                    })
+                });
+                report.fallbacks += 1;
+                report.last_fallback = Some(reason);
+            }
+            report.lockstep_steps += u64::from(options.lockstep);
             sim_time += dt;
         } else {
             std::thread::yield_now();
+            if options.lockstep {
+                continue;
+            }
         }
         for &(id, seq) in &last_seq {
             if seq == 0 {
@@ -245,8 +291,9 @@ pub fn serve_journaled(
             m.k = f.k;
             m.x0 = f.x0;
             m.max_force = f.max_force;
-            m.contact_flags =
-                if f.touching { contact::TOUCHING } else { 0 } | if f.cutting { contact::CUTTING } else { 0 };
+            m.contact_flags = if f.touching { contact::TOUCHING } else { 0 }
+                | if f.cutting { contact::CUTTING } else { 0 }
+                | if f.unstable { contact::UNSTABLE } else { 0 };
             endpoint.publish_force(&m).context("publishing a force model")?;
         }
         let core_ns = now_ns(start);
