@@ -65,7 +65,12 @@ fn build() -> Simulation {
 fn run() -> Summary {
     let mut sim = build();
     let mass = |sim: &Simulation| -> f64 {
-        sim.scene().objects()[0].nodes().masses().iter().map(|&m| f64::from(m)).sum()
+        sim.scene().objects()[0]
+            .nodes()
+            .masses()
+            .iter()
+            .map(|&m| f64::from(m))
+            .sum()
     };
     let mut s = Summary {
         mass_before: mass(&sim),
@@ -73,8 +78,16 @@ fn run() -> Summary {
     };
     let (lower, draw) = (100, 800);
     for k in 0..lower + draw {
-        let z = if k < lower { 25.0 - 15.0 * k as f32 / lower as f32 } else { 10.0 };
-        let x = if k < lower { 10.0 } else { 10.0 + 80.0 * (k - lower) as f32 / draw as f32 };
+        let z = if k < lower {
+            25.0 - 15.0 * k as f32 / lower as f32
+        } else {
+            10.0
+        };
+        let x = if k < lower {
+            10.0
+        } else {
+            10.0 + 80.0 * (k - lower) as f32 / draw as f32
+        };
         let pose = Pose {
             position: Vec3::new(x, 50.0, z),
             orientation: Quat::IDENTITY,
@@ -97,7 +110,13 @@ fn run() -> Summary {
     let t = &sim.totals().stage_seconds;
     println!(
         "{} steps: {} primitives cut, {} steps touching, {} cutting, max |F| {:.3} N, mass {:.6} -> {:.6}",
-        s.steps, s.primitives_cut, s.steps_touching, s.steps_cutting, s.max_force, s.mass_before, s.mass_after
+        s.steps,
+        s.primitives_cut,
+        s.steps_touching,
+        s.steps_cutting,
+        s.max_force,
+        s.mass_before,
+        s.mass_after
     );
     println!(
         "stage seconds: collision {:.4} (refit {:.4}), cut {:.4}, dynamics {:.4}, force model {:.4}",
@@ -118,5 +137,8 @@ fn the_embedded_loop_pushes_then_cuts_and_conserves_mass() {
     assert!(s.steps_cutting > 0, "{s:?}");
     assert!(s.primitives_cut > 20, "{s:?}");
     assert!(s.max_force > 0.0 && s.max_force <= 0.3 * 1.01, "{s:?}");
-    assert!((s.mass_after - s.mass_before).abs() <= 1e-9 * s.mass_before, "{s:?}");
+    assert!(
+        (s.mass_after - s.mass_before).abs() <= 1e-9 * s.mass_before,
+        "{s:?}"
+    );
 }

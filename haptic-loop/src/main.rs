@@ -1,8 +1,9 @@
 //! `incise-haptic-loop`: the 1 kHz haptic process. See `docs/haptics.md` for flags and outputs.
 //!
 //! Exit status: 0 normal end (duration, stroke end, SIGINT/SIGTERM); 2 bad input (device file,
-//! flags); 3 refused by the core (protocol version mismatch); 1 any other failure. The stats
-//! JSON, force log and record are written in every case where the loop ran.
+//! flags); 3 refused by the core (protocol version mismatch); 4 a lockstep wait failed (no core,
+//! no answer within `--lockstep-timeout-ms`, core gone or restarted); 1 any other failure. The
+//! stats JSON, force log and record are written in every case where the loop ran.
 
 use std::path::PathBuf;
 use std::sync::mpsc;
@@ -75,6 +76,14 @@ struct Args {
     /// Ask for SCHED_FIFO real-time priority (reported when not permitted).
     #[arg(long)]
     realtime: bool,
+    /// Lockstep: sample the device at tick x period (virtual time) and wait for the core's answer
+    /// to every tool state before the next tick (for `incise serve --lockstep`).
+    #[arg(long)]
+    lockstep: bool,
+    /// Lockstep: end with exit status 4 when the core does not connect, or answer a tool
+    /// state, within this many ms.
+    #[arg(long, default_value_t = 10_000.0)]
+    lockstep_timeout_ms: f64,
     /// Announce this protocol version instead of ours (testing the mismatch path only).
     #[arg(long, hide = true)]
     protocol_version: Option<u32>,
@@ -145,6 +154,10 @@ fn real_main() -> anyhow::Result<i32> {
         args.watchdog_ms > 0.0 && args.watchdog_ms.is_finite(),
         "--watchdog-ms must be > 0"
     );
+    anyhow::ensure!(
+        args.lockstep_timeout_ms > 0.0 && args.lockstep_timeout_ms.is_finite(),
+        "--lockstep-timeout-ms must be > 0"
+    );
     // Install the SIGINT/SIGTERM capture before anything else (termination_requested() reads it).
     let _ = SignalHandler::termination_requested();
     let loaded = LoadedDevice::load(&args.device).context("loading the device")?;
@@ -159,6 +172,7 @@ fn real_main() -> anyhow::Result<i32> {
         rate_hz: args.rate_hz,
         realtime_requested: args.realtime,
         pinned_core: args.pin_core,
+        lockstep_timeout_ms: args.lockstep_timeout_ms,
         ..RunContext::default()
     };
     let result = run_on_thread(&config, loaded, limits, &args, &mut ctx)?;
@@ -179,12 +193,19 @@ fn real_main() -> anyhow::Result<i32> {
         report.stats.period.quantile(0.99),
         report.stats.max_force
     );
-    if report.exit_reason == ExitReason::VersionMismatch {
-        let e = report.handshake_error.map(|e| e.to_string()).unwrap_or_default();
-        eprintln!("incise-haptic-loop: refused by the core: {e}");
-        return Ok(3);
+    match report.exit_reason {
+        ExitReason::VersionMismatch => {
+            let e = report.error_text().unwrap_or_default();
+            eprintln!("incise-haptic-loop: refused by the core: {e}");
+            Ok(3)
+        }
+        ExitReason::LockstepTimeout | ExitReason::CoreLost => {
+            let e = report.error_text().unwrap_or_default();
+            eprintln!("incise-haptic-loop: {e}");
+            Ok(4)
+        }
+        _ => Ok(0),
     }
-    Ok(0)
 }
 
 fn make_config(args: &Args, loaded: &LoadedDevice) -> LoopConfig {
@@ -200,6 +221,10 @@ fn make_config(args: &Args, loaded: &LoadedDevice) -> LoopConfig {
         .unwrap_or(args.watchdog_ms * 0.5)
         .clamp(0.0, args.watchdog_ms);
     c.safety.hold = Duration::from_secs_f64(hold * 1e-3);
+    // The instability fade takes the watchdog's own ramp.
+    c.safety.unstable_fade = c.safety.watchdog.saturating_sub(c.safety.hold);
+    c.lockstep = args.lockstep;
+    c.lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout_ms * 1e-3);
     c.duration = args.duration.map(|d| Duration::from_secs_f64(d.max(0.0)));
     c.tail = Duration::from_secs_f64(args.tail_ms.max(0.0) * 1e-3);
     let expected = match c.duration {

@@ -19,6 +19,8 @@ pub struct RunContext {
     pub realtime_message: String,
     pub pinned_core: Option<usize>,
     pub error: Option<String>,
+    /// `--lockstep-timeout-ms` (reported in `lockstep.timeout_ms`).
+    pub lockstep_timeout_ms: f64,
 }
 
 /// The stats JSON value of a run.
@@ -37,7 +39,7 @@ pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
         "ticks": s.ticks,
         "duration_s": report.elapsed.as_secs_f64(),
         "exit_reason": report.exit_reason.as_str(),
-        "error": ctx.error.clone().or_else(|| report.handshake_error.map(|e| e.to_string())),
+        "error": ctx.error.clone().or_else(|| report.error_text()),
         "period_us": period,
         "jitter_us": { "p50": jitter.p50, "p99": jitter.p99, "max": jitter.max },
         "missed_deadlines": s.missed_deadlines,
@@ -48,6 +50,7 @@ pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
             "max_rate_n_per_s": s.max_force_rate,
             "limit_n": report.safety.max_force,
             "rate_limit_n_per_s": report.safety.max_force_rate,
+            "unstable_fade_ms": report.safety.unstable_fade.as_secs_f64() * 1e3,
         },
         "models": {
             "received": s.models_received,
@@ -61,6 +64,12 @@ pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
             "ms": report.safety.watchdog.as_secs_f64() * 1e3,
             "expired_ticks": s.watchdog_expired_ticks,
             "fades": s.watchdog_fades,
+        },
+        "unstable_ticks": s.unstable_ticks,
+        "unstable_episodes": s.unstable_episodes,
+        "lockstep": {
+            "enabled": report.lockstep,
+            "timeout_ms": ctx.lockstep_timeout_ms,
         },
         "core": {
             "connected": report.core_connected,

@@ -6,10 +6,18 @@
 //! while `age <= hold`, then linearly down to 0 at `age = watchdog`; from `age >= watchdog` on
 //! the output is exactly zero (even if the rate limit would ask for a slower ramp: safety first).
 //! `hold` defaults to half the watchdog, so pick `--watchdog-ms` above twice the core's step time.
+//!
+//! Instability: while the newest accepted model carries [`contact::UNSTABLE`] (the core rolled
+//! a step back and runs that object on its fallback integrator), the target force is scaled
+//! linearly from 1 down to 0 over `unstable_fade`, counted from the first flagged model, and
+//! the output is exactly zero from then on (like the watchdog's expiry). A model without the
+//! flag ends the fade at once: the target is the full model again and the output climbs back
+//! through the rate limit, never in a jump. The two fades combine as the smaller scale.
 
 use std::time::Duration;
 
 use incise_ipc::ForceModel;
+use incise_ipc::wire::contact;
 
 /// Limits and watchdog times of the [`ForceFilter`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -22,6 +30,9 @@ pub struct SafetyParameters {
     pub watchdog: Duration,
     /// Time after the last model during which it is rendered at full strength. Default 25 ms.
     pub hold: Duration,
+    /// Time over which the force of a model flagged [`contact::UNSTABLE`] fades to zero.
+    /// Default 25 ms (the binary sets `watchdog - hold`: the watchdog's own ramp).
+    pub unstable_fade: Duration,
 }
 
 impl Default for SafetyParameters {
@@ -31,6 +42,7 @@ impl Default for SafetyParameters {
             max_force_rate: 500.0,
             watchdog: Duration::from_millis(50),
             hold: Duration::from_millis(25),
+            unstable_fade: Duration::from_millis(25),
         }
     }
 }
@@ -41,6 +53,9 @@ pub struct ForceFilter {
     params: SafetyParameters,
     model: Option<ForceModel>,
     model_at: Duration,
+    /// Loop time of the first model of the current [`contact::UNSTABLE`] run; `None` while the
+    /// newest model is not flagged.
+    unstable_since: Option<Duration>,
     output: [f32; 3],
 }
 
@@ -67,6 +82,7 @@ impl ForceFilter {
             params: SafetyParameters { hold, ..params },
             model: None,
             model_at: Duration::ZERO,
+            unstable_since: None,
             output: [0.0; 3],
         }
     }
@@ -78,6 +94,11 @@ impl ForceFilter {
 
     /// Accepts a (validated) model received at loop time `now`.
     pub fn set_model(&mut self, model: ForceModel, now: Duration) {
+        self.unstable_since = if model.contact_flags & contact::UNSTABLE != 0 {
+            Some(self.unstable_since.unwrap_or(now))
+        } else {
+            None
+        };
         self.model = Some(model);
         self.model_at = now;
     }
@@ -95,6 +116,26 @@ impl ForceFilter {
     /// Forgets the model (e.g. the core restarted); the force then ramps to zero at the rate limit.
     pub fn clear_model(&mut self) {
         self.model = None;
+        self.unstable_since = None;
+    }
+
+    /// Whether the newest model carries [`contact::UNSTABLE`] (its force is being faded).
+    pub fn unstable(&self) -> bool {
+        self.unstable_since.is_some()
+    }
+
+    /// Instability scale in [0, 1] at `now`: 1 unless the newest model is flagged, then linear
+    /// down to 0 at `unstable_fade` after the first flagged model.
+    pub fn unstable_fade(&self, now: Duration) -> f32 {
+        let Some(since) = self.unstable_since else {
+            return 1.0;
+        };
+        let (age, fade) = (now.saturating_sub(since), self.params.unstable_fade);
+        if age >= fade {
+            0.0
+        } else {
+            (fade - age).as_secs_f32() / fade.as_secs_f32()
+        }
     }
 
     /// The last output force.
@@ -124,7 +165,8 @@ impl ForceFilter {
         let target = match &self.model {
             Some(m) => {
                 let f = m.evaluate(x);
-                let s = self.fade(now.saturating_sub(self.model_at));
+                let watchdog = self.fade(now.saturating_sub(self.model_at));
+                let s = watchdog.min(self.unstable_fade(now));
                 clamp_magnitude([f[0] * s, f[1] * s, f[2] * s], self.params.max_force)
             }
             None => [0.0; 3],
@@ -146,7 +188,7 @@ impl ForceFilter {
             self.output[1] + d[1],
             self.output[2] + d[2],
         ];
-        if self.model.is_some() && self.expired(now) {
+        if self.model.is_some() && (self.expired(now) || self.unstable_fade(now) == 0.0) {
             out = [0.0; 3];
         }
         self.output = clamp_magnitude(out, self.params.max_force);
@@ -286,6 +328,76 @@ mod tests {
             slow.update([0.0; 3], MS * i, 0.001);
         }
         assert_eq!(slow.output(), [0.0; 3]);
+    }
+
+    /// `model([2, 0, 0])`, flagged [`contact::UNSTABLE`] when `unstable`.
+    fn flagged(unstable: bool) -> ForceModel {
+        let mut m = model([2.0, 0.0, 0.0], 0.0, [0.0; 3]);
+        if unstable {
+            m.contact_flags = contact::TOUCHING | contact::UNSTABLE;
+        }
+        m
+    }
+
+    #[test]
+    fn an_unstable_model_fades_to_zero_within_the_fade_and_returns_through_the_rate_limit() {
+        // Defaults: 500 N/s (0.5 N per 1 ms tick), unstable fade 25 ms; a fresh model every
+        // tick, so the watchdog never fades anything here.
+        let mut f = ForceFilter::new(SafetyParameters::default());
+        for i in 1..=10u32 {
+            f.set_model(flagged(false), MS * i);
+            f.update([0.0; 3], MS * i, 0.001);
+        }
+        assert_eq!(f.output(), [2.0, 0.0, 0.0]);
+        // First flagged model at 11 ms: the force is 2 N * (1 - (t - 11 ms) / 25 ms), and
+        // exactly 0 from 36 ms (25 ticks later) while the flag stays.
+        for i in 11..=50u32 {
+            f.set_model(flagged(true), MS * i);
+            let out = f.update([0.0; 3], MS * i, 0.001);
+            assert!(f.unstable());
+            let expect = (2.0 * (25.0 - (i - 11) as f32) / 25.0).max(0.0);
+            assert!((out[0] - expect).abs() < 1e-4, "t={i} ms: {out:?} vs {expect}");
+            if i >= 36 {
+                assert_eq!(out, [0.0; 3], "t={i} ms");
+            }
+        }
+        // The flag clears: back to 2 N, at most 0.5 N per tick (no jump).
+        let mut prev = f.output();
+        for i in 51..=60u32 {
+            f.set_model(flagged(false), MS * i);
+            let out = f.update([0.0; 3], MS * i, 0.001);
+            assert!(!f.unstable());
+            let d = norm([out[0] - prev[0], out[1] - prev[1], out[2] - prev[2]]);
+            assert!(d <= 0.5 + 1e-5, "t={i} ms: |dF| = {d}");
+            let expect = (0.5 * (i - 50) as f32).min(2.0);
+            assert!((out[0] - expect).abs() < 1e-5, "t={i} ms: {out:?} vs {expect}");
+            prev = out;
+        }
+    }
+
+    #[test]
+    fn an_unstable_model_is_zero_at_the_end_of_its_fade_even_with_a_slow_rate_limit() {
+        let mut f = ForceFilter::new(SafetyParameters {
+            max_force_rate: 1e9,
+            ..SafetyParameters::default()
+        });
+        f.set_model(flagged(false), Duration::ZERO);
+        f.update([0.0; 3], MS, 0.001);
+        let mut slow = ForceFilter {
+            params: SafetyParameters {
+                max_force_rate: 10.0,
+                ..SafetyParameters::default()
+            },
+            ..f.clone()
+        };
+        for i in 2..=27u32 {
+            slow.set_model(flagged(true), MS * i);
+            slow.update([0.0; 3], MS * i, 0.001);
+        }
+        assert_eq!(slow.output(), [0.0; 3]);
+        // A core restart forgets the flag with the model.
+        slow.clear_model();
+        assert!(!slow.unstable() && slow.unstable_fade(MS * 28) == 1.0);
     }
 
     #[test]

@@ -2,15 +2,22 @@
 //!
 //! JSON keys (all times in microseconds, forces in N):
 //! `protocol_version`, `session`, `device`, `tool_id`, `rate_hz`, `ticks`, `duration_s`,
-//! `exit_reason` (`duration` | `device_finished` | `signal` | `version_mismatch` | `error`),
+//! `exit_reason` (`duration` | `device_finished` | `signal` | `version_mismatch` |
+//! `lockstep_timeout` | `core_lost`),
 //! `error` (text or null), `period_us {count, mean, p50, p99, max}`,
 //! `jitter_us {p50, p99, max}` (|period − nominal|), `missed_deadlines` (periods > 1.5× nominal),
 //! `missed_deadline_fraction`, `round_trip_us {count, p50, p99, max}` (ToolState published →
 //! ForceModel echoing its sequence received), `force {max_n, max_rate_n_per_s, limit_n,
-//! rate_limit_n_per_s}`, `models {received, accepted, rejected, late, other_tool}`,
-//! `watchdog {expired_ticks, fades}`, `core {connected, restarts, handshake}`,
-//! `realtime {requested, granted, message}`, `pinned_core`, `force_log_dropped`,
-//! `record_dropped`.
+//! rate_limit_n_per_s, unstable_fade_ms}`, `models {received, accepted, rejected, late,
+//! other_tool, foreign}`,
+//! `watchdog {expired_ticks, fades}`, `unstable_ticks`, `unstable_episodes` (ticks whose
+//! newest model carried `contact::UNSTABLE`, and runs of such ticks), `lockstep {enabled,
+//! timeout_ms}`, `core {connected, restarts, handshake}`, `realtime {requested, granted,
+//! message}`, `pinned_core`, `force_log_dropped`, `record_dropped`. In lockstep the period,
+//! jitter and missed-deadline entries stay empty (no deadlines); `round_trip_us` is then the
+//! time each tick waited for the core.
+//!
+//! The full table is in `docs/haptics.md`, "Outputs".
 
 use serde::Serialize;
 
@@ -118,6 +125,10 @@ pub struct LoopStats {
     pub models_foreign: u64,
     pub watchdog_expired_ticks: u64,
     pub watchdog_fades: u64,
+    /// Ticks whose newest model carried `contact::UNSTABLE` (force faded for instability).
+    pub unstable_ticks: u64,
+    /// Runs of consecutive such ticks.
+    pub unstable_episodes: u64,
     pub force_log_dropped: u64,
     pub record_dropped: u64,
     pub send_errors: u64,
@@ -141,9 +152,25 @@ impl Default for LoopStats {
             models_foreign: 0,
             watchdog_expired_ticks: 0,
             watchdog_fades: 0,
+            unstable_ticks: 0,
+            unstable_episodes: 0,
             force_log_dropped: 0,
             record_dropped: 0,
             send_errors: 0,
+        }
+    }
+}
+
+impl LoopStats {
+    /// Accounts one tick-to-tick period `dt` of a loop of nominal period `period_us`
+    /// (histograms, jitter, a missed deadline when over 1.5 × nominal).
+    #[inline]
+    pub fn add_period(&mut self, dt: std::time::Duration, period_us: f64) {
+        let us = dt.as_secs_f64() * 1e6;
+        self.period.add(us);
+        self.jitter.add((us - period_us).abs());
+        if us > 1.5 * period_us {
+            self.missed_deadlines += 1;
         }
     }
 }

@@ -11,8 +11,10 @@
 //! Endpoints are not `Send` (iceoryx2's single-threaded `ipc::Service` ports, no locks on the
 //! hot path): open each on the thread that uses it.
 //!
-//! Nothing here blocks, and after `open`/`connect` nothing allocates except
+//! Nothing here blocks, and after `open`/`connect` nothing of ours allocates except
 //! [`CoreEndpoint::latest_tool_states`] growing its output vector up to the number of tools.
+//! Every publish costs one small allocation inside iceoryx2 0.10 (an `Rc` per loaned sample,
+//! freed when it is sent); receiving allocates nothing (`tests/tests/no_alloc_haptic.rs`).
 
 use std::time::{Duration, Instant};
 

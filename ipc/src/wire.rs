@@ -88,6 +88,11 @@ pub mod contact {
     pub const TOUCHING: u32 = 1;
     /// The tool is cutting.
     pub const CUTTING: u32 = 2;
+    /// The object this tool touches had a step rolled back and runs on its fallback
+    /// integrator: the haptic side fades this tool's force to zero until the flag clears
+    /// (then the force returns through its rate limit). A flag bit only: no layout change, no
+    /// version bump (a peer that does not know it renders the model as before).
+    pub const UNSTABLE: u32 = 4;
 }
 
 /// Local linear contact model `F(x) = F0 + K (x - x0)` published by the core per tool.
@@ -193,6 +198,10 @@ const _: () = assert!(size_of::<ForceModel>() == 112);
 const _: () = assert!(size_of::<Status>() == 72);
 const _: () = assert!(size_of::<Hello>() == 128);
 const _: () = assert!(align_of::<ToolState>() == 8 && align_of::<ForceModel>() == 8);
+const _: () = assert!(
+    contact::TOUCHING & contact::CUTTING == 0
+        && (contact::TOUCHING | contact::CUTTING) & contact::UNSTABLE == 0
+);
 
 impl ToolState {
     /// A state of our protocol version with the given pose.

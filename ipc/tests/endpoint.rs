@@ -1,4 +1,7 @@
 //! Real iceoryx2 shared memory, one process, unique session names per test.
+//!
+//! No test waits for time: each waits for an event (a hello, a message, a counter) under
+//! [`HANG`], a bound that only catches hangs.
 
 use std::time::{Duration, Instant};
 
@@ -13,6 +16,19 @@ fn session(tag: &str) -> String {
         std::process::id(),
         incise_ipc::wire::new_instance_id() % 1_000_000
     )
+}
+
+/// Longest any wait of these tests may take: it only catches hangs.
+const HANG: Duration = Duration::from_secs(30);
+
+/// Polls `cond` until it holds (a short sleep between polls); panics naming `what` after
+/// [`HANG`].
+fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
+    let deadline = Instant::now() + HANG;
+    while !cond() {
+        assert!(Instant::now() < deadline, "no {what} within {HANG:?}");
+        std::thread::sleep(Duration::from_micros(100));
+    }
 }
 
 fn haptic_hello(tool: u32) -> Hello {
@@ -33,32 +49,29 @@ fn tool_state_and_force_model_round_trip_between_two_threads() {
     let s2 = s.clone();
     let haptic = std::thread::spawn(move || {
         let mut h = HapticEndpoint::connect(&s2, haptic_hello(4)).unwrap();
-        let peer = h.wait_for_peer(Duration::from_secs(5)).unwrap();
+        let peer = h.wait_for_peer(HANG).unwrap();
         assert_eq!(peer.role, Role::Core as u32);
         let mut answered = Vec::new();
         for seq in 1..=20u64 {
             h.publish_tool_state(&state(4, seq, seq as f32 * 0.01)).unwrap();
-            let deadline = Instant::now() + Duration::from_secs(5);
-            loop {
-                if let Some(m) = h.receive_force_model().unwrap()
-                    && m.sequence == seq
-                {
-                    answered.push(m);
-                    break;
+            wait_until(&format!("answer to seq {seq}"), || {
+                match h.receive_force_model().unwrap() {
+                    Some(m) if m.sequence == seq => {
+                        answered.push(m);
+                        true
+                    }
+                    _ => false,
                 }
-                assert!(Instant::now() < deadline, "no answer to seq {seq}");
-                std::hint::spin_loop();
-            }
+            });
         }
         answered
     });
-    let hello = core.wait_for_peer(Duration::from_secs(5)).unwrap();
+    let hello = core.wait_for_peer(HANG).unwrap();
     assert_eq!(hello.tools(), &[4]);
     assert_eq!(hello.max_force, 5.0);
     let mut states = Vec::new();
     let mut last = 0;
-    let deadline = Instant::now() + Duration::from_secs(10);
-    while last < 20 && Instant::now() < deadline {
+    wait_until("tool state 20", || {
         core.latest_tool_states(&mut states).unwrap();
         for st in &states {
             let mut m = ForceModel::zero(st.tool_id, st.sequence);
@@ -66,7 +79,8 @@ fn tool_state_and_force_model_round_trip_between_two_threads() {
             core.publish_force(&m).unwrap();
             last = st.sequence;
         }
-    }
+        last >= 20
+    });
     let answered = haptic.join().unwrap();
     assert_eq!(answered.len(), 20);
     for (i, m) in answered.iter().enumerate() {
@@ -84,15 +98,13 @@ fn version_mismatch_names_both_versions_on_both_sides() {
     let theirs = PROTOCOL_VERSION + 41;
     let mut core = CoreEndpoint::open_with_version(&s, theirs).unwrap();
     let mut haptic = HapticEndpoint::connect(&s, haptic_hello(0)).unwrap();
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let e = loop {
+    let mut reported = None;
+    wait_until("mismatch report", || {
         let _ = core.poll_handshake();
-        if let Err(e) = haptic.poll_handshake() {
-            break e;
-        }
-        assert!(Instant::now() < deadline, "no mismatch reported");
-        std::thread::sleep(Duration::from_millis(2));
-    };
+        reported = haptic.poll_handshake().err();
+        reported.is_some()
+    });
+    let e = reported.unwrap();
     assert_eq!(
         e,
         HandshakeError::VersionMismatch {
@@ -105,7 +117,7 @@ fn version_mismatch_names_both_versions_on_both_sides() {
         text.contains(&format!("v{PROTOCOL_VERSION}")) && text.contains(&format!("v{theirs}")),
         "{text}"
     );
-    let e = core.wait_for_peer(Duration::from_secs(5)).unwrap_err();
+    let e = core.wait_for_peer(HANG).unwrap_err();
     assert_eq!(
         e,
         HandshakeError::VersionMismatch {
@@ -113,11 +125,19 @@ fn version_mismatch_names_both_versions_on_both_sides() {
             theirs: PROTOCOL_VERSION
         }
     );
-    // No data crosses between the versions.
+    // No data crosses between the versions: a state of ours goes out first, then a marker
+    // from a haptic endpoint of the core's version; once the core has the marker it has
+    // drained everything on its tool-state service, and the marker is all there was.
     haptic.publish_tool_state(&state(0, 1, 0.0)).unwrap();
-    std::thread::sleep(Duration::from_millis(20));
+    let mut hello = haptic_hello(0);
+    hello.header.protocol_version = theirs;
+    let mut marker = HapticEndpoint::connect(&s, hello).unwrap();
+    marker.publish_tool_state(&state(0, 77, 0.7)).unwrap();
     let mut out = Vec::new();
-    assert_eq!(core.latest_tool_states(&mut out).unwrap(), 0);
+    wait_until("the marker", || core.latest_tool_states(&mut out).unwrap() > 0);
+    assert_eq!(out.len(), 1);
+    assert_eq!(out[0].sequence, 77);
+    assert_eq!(core.counters().tool_states_received, 1);
 }
 
 #[test]
@@ -126,39 +146,31 @@ fn haptic_started_first_connects_and_a_restarted_haptic_reconnects() {
     let mut first = HapticEndpoint::connect(&s, haptic_hello(1)).unwrap();
     let _ = first.poll_handshake().unwrap();
     let mut core = CoreEndpoint::open(&s).unwrap();
-    let deadline = Instant::now() + Duration::from_secs(5);
-    let h1 = loop {
+    let mut connected = None;
+    wait_until("handshake", || {
         let a = first.poll_handshake().unwrap();
         let b = core.poll_handshake().unwrap();
         if let (PeerState::Connected(_), PeerState::Connected(h)) = (a, b) {
-            break h;
+            connected = Some(h);
         }
-        assert!(Instant::now() < deadline, "no handshake");
-        std::thread::sleep(Duration::from_millis(2));
-    };
+        connected.is_some()
+    });
+    let h1 = connected.unwrap();
     assert_eq!(h1.instance_id, first.hello().instance_id);
     drop(first);
     let mut second = HapticEndpoint::connect(&s, haptic_hello(1)).unwrap();
     let id2 = second.hello().instance_id;
     assert_ne!(id2, h1.instance_id);
-    let deadline = Instant::now() + Duration::from_secs(5);
-    loop {
+    wait_until("the restarted haptic side", || {
         let _ = second.poll_handshake();
-        if let Ok(PeerState::Connected(h)) = core.poll_handshake()
-            && h.instance_id == id2
-        {
-            break;
-        }
-        assert!(Instant::now() < deadline, "restarted haptic side not seen");
-        std::thread::sleep(Duration::from_millis(2));
-    }
+        matches!(core.poll_handshake(), Ok(PeerState::Connected(h)) if h.instance_id == id2)
+    });
     assert_eq!(core.counters().peer_restarts, 1);
     second.publish_tool_state(&state(1, 1, 0.5)).unwrap();
     let mut out = Vec::new();
-    let deadline = Instant::now() + Duration::from_secs(5);
-    while core.latest_tool_states(&mut out).unwrap() == 0 {
-        assert!(Instant::now() < deadline);
-    }
+    wait_until("its tool state", || {
+        core.latest_tool_states(&mut out).unwrap() > 0
+    });
     assert_eq!(out[0].position[0], 0.5);
 }
 
@@ -184,16 +196,14 @@ fn core_rejects_and_counts_malformed_tool_states_and_keeps_newest_per_tool() {
         haptic.publish_tool_state(&m).unwrap();
     }
     let mut out = Vec::new();
-    let mut total = 0;
-    let deadline = Instant::now() + Duration::from_secs(5);
     let mut newest = std::collections::HashMap::new();
-    while total < 6 && Instant::now() < deadline {
+    wait_until("all six states", || {
         core.latest_tool_states(&mut out).unwrap();
         for st in &out {
             newest.insert(st.tool_id, st.sequence);
         }
-        total = core.counters().tool_states_received;
-    }
+        core.counters().tool_states_received >= 6
+    });
     assert_eq!(core.counters().tool_states_received, 6);
     assert_eq!(core.counters().tool_states_rejected, 3);
     assert!(matches!(

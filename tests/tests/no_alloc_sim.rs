@@ -86,7 +86,11 @@ fn simulation(threads: usize) -> Simulation {
     sheet.fix_nodes_where(|x| x.y < 0.5 || x.y > 99.5);
     scene.add_object(sheet);
     let b = procedural::tet_block(6, 10.0);
-    let positions = b.positions.iter().map(|p| *p + Vec3::new(200.0, 0.0, 0.0)).collect();
+    let positions = b
+        .positions
+        .iter()
+        .map(|p| *p + Vec3::new(200.0, 0.0, 0.0))
+        .collect();
     let mut block = VolumeBuilder::new(positions, b.tets)
         .density(1e-3)
         .material(material())
@@ -136,7 +140,10 @@ fn steady_state_simulation_steps_do_not_allocate() {
         // The tool beside both objects: collision finds nothing.
         let mut sim = simulation(threads);
         let away = steady_allocations(&mut sim, |_| pose(50.0, 50.0, 200.0), 500);
-        assert_eq!(away, 0, "{threads} thread(s), tool away: {away} allocations in 500 steps");
+        assert_eq!(
+            away, 0,
+            "{threads} thread(s), tool away: {away} allocations in 500 steps"
+        );
 
         // The blade through the sheet, rocking 1 mm back and forth along its cutting
         // direction: it pushes (the breaking force is out of reach).
@@ -145,7 +152,13 @@ fn steady_state_simulation_steps_do_not_allocate() {
         let pushing = steady_allocations(&mut sim, rock, 500);
         let t = sim.totals();
         assert_eq!(t.primitives_cut, 0, "{t:?}");
-        assert!(sim.tool_stats(0).unwrap().push_steps > 0, "the blade never touched the sheet");
-        assert_eq!(pushing, 0, "{threads} thread(s), tool pushing: {pushing} allocations in 500 steps");
+        assert!(
+            sim.tool_stats(0).unwrap().push_steps > 0,
+            "the blade never touched the sheet"
+        );
+        assert_eq!(
+            pushing, 0,
+            "{threads} thread(s), tool pushing: {pushing} allocations in 500 steps"
+        );
     }
 }

@@ -143,7 +143,9 @@ pub fn serve_journaled(
     let mut last_progress = Instant::now();
     let mut status = Status::new(Role::Core, endpoint.hello().instance_id);
     let mut last_refusal: Option<String> = None;
-    // Lockstep: the newest sequence stepped for, per tool.
+    // Lockstep: the newest sequence received (accepted or refused: each is answered),
+    // and the newest one stepped for, per tool.
+    let mut received_seq: Vec<(u32, u64)> = last_seq.clone();
     let mut stepped_seq: Vec<(u32, u64)> = last_seq.clone();
     loop {
         if stop() {
@@ -196,6 +198,9 @@ pub fn serve_journaled(
                 .set_tool_pose(s.tool_id, pose)
                 .and_then(|()| sim.set_tool_jaw(s.tool_id, s.jaw));
             let accepted = result.is_ok();
+            if let Some(e) = received_seq.iter_mut().find(|e| e.0 == s.tool_id) {
+                e.1 = e.1.max(s.sequence);
+            }
             if let Err(e) = result {
                 report.last_pose_refusal = Some(e.to_string());
             }
@@ -229,8 +234,8 @@ pub fn serve_journaled(
         // Never run ahead of the wall clock: simulated time follows real time. In lockstep,
         // step once per new sequence instead.
         let due = if options.lockstep {
-            let fresh = last_seq != stepped_seq;
-            stepped_seq.clone_from(&last_seq);
+            let fresh = received_seq != stepped_seq;
+            stepped_seq.clone_from(&received_seq);
             fresh
         } else {
             sim_time <= start.elapsed().as_secs_f64()
@@ -276,11 +281,18 @@ pub fn serve_journaled(
             sim_time += dt;
         } else {
             std::thread::yield_now();
-            if options.lockstep {
-                continue;
-            }
         }
-        for &(id, seq) in &last_seq {
+        // In lockstep a model answers a step, echoing the newest sequence received;
+        // free-running, the newest accepted one, every pass.
+        let answered = if options.lockstep {
+            &received_seq
+        } else {
+            &last_seq
+        };
+        for &(id, seq) in answered {
+            if options.lockstep && !due {
+                break;
+            }
             if seq == 0 {
                 continue;
             }
@@ -327,7 +339,13 @@ pub fn serve_journaled(
             && last_seq.iter().all(|e| ended.contains(&e.0))
         {
             let at = *ended_at.get_or_insert_with(Instant::now);
-            if at.elapsed() >= options.settle {
+            // In lockstep the haptic loop's tail is steps too: serve until it is gone.
+            let settled = if options.lockstep {
+                !endpoint.peer_alive()
+            } else {
+                at.elapsed() >= options.settle
+            };
+            if settled {
                 report.stop_reason = "stroke ended".into();
                 break;
             }

@@ -18,6 +18,26 @@ pub enum DynamicsError {
         /// `"position"` or `"velocity"` (or `"force"` when detected before integration).
         field: &'static str,
     },
+    /// The step moved a node farther than the object's divergence length, or left it fast
+    /// enough to move that far in the next step: the state is
+    /// still finite but growing without bound (an explicit method past its stability
+    /// limit). Checked only where the scene names a fallback (see
+    /// `crate::pipeline`), so it is caught while the state before the step is sound.
+    #[error(
+        "step {step}: object {object} node {node} moves {displacement} per step (more than {limit}): diverging; the step was rejected"
+    )]
+    Diverged {
+        /// Index of the object in its scene.
+        object: usize,
+        /// The first (lowest-index) offending node.
+        node: u32,
+        /// The step counter of the scene when it happened.
+        step: u64,
+        /// How far the node moved in the step, or `|v|·dt` if larger (mesh units).
+        displacement: f32,
+        /// The object's divergence length (mesh units).
+        limit: f32,
+    },
     /// A linear solver failed (e.g. the Cholesky factorization found a non-positive pivot).
     #[error("step {step}: object {object}: {solver} failed: {reason}; the step was rejected")]
     SolverFailed {

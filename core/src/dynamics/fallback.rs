@@ -22,21 +22,16 @@ use crate::dynamics::Integrator;
 /// assert_eq!("implicit_euler_cg".parse::<Fallback>().unwrap(), Fallback::Integrator(Integrator::ImplicitEulerCg));
 /// assert!("substeps:1".parse::<Fallback>().is_err());
 /// ```
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Fallback {
     /// No fallback: the step's error ends the step (the objects are left as they were).
+    #[default]
     None,
     /// From the rejected step on, that object takes `n` substeps of `dt / n` with the
     /// scene's integrator.
     Substeps(u32),
     /// From the rejected step on, that object is stepped with this integrator.
     Integrator(Integrator),
-}
-
-impl Default for Fallback {
-    fn default() -> Self {
-        Fallback::None
-    }
 }
 
 impl Fallback {

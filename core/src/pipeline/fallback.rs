@@ -18,13 +18,16 @@ pub struct FallbackEvent {
 }
 
 /// Where an object stands with its fallback.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct FallbackState {
     /// The object runs on the fallback (it never goes back: the same instability would
     /// come back on the next step whether the tool moves or not).
     pub(crate) active: bool,
     /// Accepted fallback steps since the object went on it.
     pub(crate) steps_on: u64,
+    /// How far a node may move in one step before the step counts as diverging (mesh
+    /// units; 0 until the first checked step measures the object).
+    pub(crate) divergence_length: f32,
 }
 
 /// Simulated seconds an object must run on its fallback without a rejection before it

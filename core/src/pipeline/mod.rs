@@ -195,13 +195,14 @@ impl Pipeline {
             self.workspaces.resize_with(objects.len(), DynamicsWorkspace::new);
             self.fallback.resize(objects.len(), FallbackState::default());
         }
-        // Only a scene of several objects needs saved states: one object's step is
-        // atomic by itself.
+        // A scene of several objects needs saved states (one object's step is atomic by
+        // itself), and so does the divergence check of a scene with a fallback.
         let several = objects.len() > 1;
+        let check = fallback != Fallback::None;
         let (mut nodes, mut iterations) = (0usize, 0u64);
         for (k, object) in objects.iter_mut().enumerate() {
             let ws = &mut self.workspaces[k];
-            if several {
+            if several || check {
                 ws.save(object.nodes().positions(), object.nodes().velocities());
             }
             let input = StepInput {
@@ -213,14 +214,21 @@ impl Pipeline {
                 object: k,
             };
             let state = &mut self.fallback[k];
+            if check && state.divergence_length == 0.0 {
+                state.divergence_length = divergence_length(object);
+            }
+            let limit = state.divergence_length;
             let mut result = if state.active {
                 step_on_fallback(object, &input, fallback, ws, &mut self.substep_saved, &self.pool)
             } else {
                 step_object(object, &input, ws, &self.pool)
             };
+            if check && result.is_ok() {
+                result = reject_divergence(object, ws, &input, limit, result);
+            }
             if let Err(reason) = &result
                 && !state.active
-                && fallback != Fallback::None
+                && check
             {
                 // The object is as it was before the step: re-run it on the fallback.
                 state.active = true;
@@ -232,6 +240,9 @@ impl Pipeline {
                     fallback,
                 });
                 result = step_on_fallback(object, &input, fallback, ws, &mut self.substep_saved, &self.pool);
+                if result.is_ok() {
+                    result = reject_divergence(object, ws, &input, limit, result);
+                }
             }
             match result {
                 Ok(r) => {
@@ -254,6 +265,59 @@ impl Pipeline {
         }
         Ok((nodes, iterations))
     }
+}
+
+/// Multiple of the mean rest spring length a node may move in one dynamics step before
+/// the step counts as diverging.
+pub const DIVERGENCE_EDGE_LENGTHS: f32 = 2.0;
+
+/// The divergence length of `object`: [`DIVERGENCE_EDGE_LENGTHS`] mean rest spring
+/// lengths (the bounding box's size for an object without springs).
+fn divergence_length(object: &DeformableObject) -> f32 {
+    let l = object.springs().rest_lengths();
+    let mean = if l.is_empty() {
+        let p = object.nodes().rest_positions();
+        let lo = p.iter().fold(Vec3::splat(f32::MAX), |a, &b| a.min(b));
+        let hi = p.iter().fold(Vec3::splat(f32::MIN), |a, &b| a.max(b));
+        (hi - lo).length()
+    } else {
+        (l.iter().map(|&x| f64::from(x)).sum::<f64>() / l.len() as f64) as f32
+    };
+    (DIVERGENCE_EDGE_LENGTHS * mean).max(f32::MIN_POSITIVE)
+}
+
+/// `result`, or a [`DynamicsError::Diverged`] (the object restored from `ws`'s saved
+/// state) when a node moved farther than `limit` in the step, or now moves fast enough to
+/// do so in the next (`|v|·dt > limit`: an explicit method's position lags its velocity
+/// by one step, and the state before that step is the last sound one).
+fn reject_divergence(
+    object: &mut DeformableObject,
+    ws: &DynamicsWorkspace,
+    input: &StepInput<'_>,
+    limit: f32,
+    result: Result<ObjectStepReport, DynamicsError>,
+) -> Result<ObjectStepReport, DynamicsError> {
+    let (x0, v0) = ws.saved();
+    let dt = input.parameters.dt;
+    let nodes = object.nodes();
+    let moved = |i: usize| ((nodes.positions()[i] - x0[i]).length()).max(nodes.velocities()[i].length() * dt);
+    let limit2 = limit * limit;
+    let far = (0..nodes.len()).position(|i| {
+        (nodes.positions()[i] - x0[i]).length_squared() > limit2
+            || nodes.velocities()[i].length_squared() * (dt * dt) > limit2
+    });
+    let Some(node) = far else { return result };
+    let displacement = moved(node);
+    let nodes = object.nodes_mut();
+    nodes.positions_mut().copy_from_slice(x0);
+    nodes.velocities_mut().copy_from_slice(v0);
+    Err(DynamicsError::Diverged {
+        object: input.object,
+        node: node as u32,
+        step: input.step,
+        displacement,
+        limit,
+    })
 }
 
 /// One step of `object` on `fallback`, atomic like [`step_object`]: substeps restore the

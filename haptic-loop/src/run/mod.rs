@@ -1,0 +1,28 @@
+//! The haptic loop: one tick per period, reading the device, publishing the tool state, taking
+//! the newest force model, rendering it through the [`ForceFilter`](crate::ForceFilter), and
+//! measuring everything. Start at [`run_loop`].
+//!
+//! - `config.rs`: [`LoopConfig`], what a run is asked to do.
+//! - `report.rs`: [`LoopReport`] and [`ExitReason`], what it produced and why it stopped.
+//! - `tick.rs`: [`run_loop`] and the stages of one tick.
+//! - `lockstep.rs`: the lockstep waits (for the core's hello, then for its answer to each
+//!   tick) and [`LockstepWaitError`]; protocol in `docs/haptics.md`, "Lockstep".
+//!
+//! Nothing of ours in the tick allocates: the send-time ring, histograms, force log and record
+//! buffers are allocated before the first tick, and the iceoryx2 calls used per tick
+//! (`send_copy`, `receive`) copy into pre-mapped shared memory. The exception is iceoryx2's:
+//! 0.10 allocates a small `Rc` per published sample (`tests/tests/no_alloc_haptic.rs` counts
+//! and allows exactly that; `docs/haptics.md`, "No allocation").
+//! Free-running, nothing blocks on the core: every receive is a non-blocking poll, and a silent
+//! core only triggers the watchdog fade. In lockstep the loop waits for the core by design,
+//! bounded by [`LoopConfig::lockstep_timeout`].
+
+mod config;
+mod lockstep;
+mod report;
+mod tick;
+
+pub use config::{DEFAULT_LOCKSTEP_TIMEOUT, DEFAULT_LOG_CAPACITY, LoopConfig};
+pub use lockstep::LockstepWaitError;
+pub use report::{ExitReason, ForceLogEntry, LoopReport};
+pub use tick::run_loop;
