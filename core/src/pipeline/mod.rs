@@ -223,7 +223,9 @@ impl Pipeline {
             } else {
                 step_object(object, &input, ws, &self.pool)
             };
-            if check && result.is_ok() {
+            // The fallback itself is checked for non-finite state only: a fast but sound
+            // motion rejected there would end the session for nothing.
+            if check && !state.active && result.is_ok() {
                 result = reject_divergence(object, ws, &input, limit, result);
             }
             if let Err(reason) = &result
@@ -240,9 +242,6 @@ impl Pipeline {
                     fallback,
                 });
                 result = step_on_fallback(object, &input, fallback, ws, &mut self.substep_saved, &self.pool);
-                if result.is_ok() {
-                    result = reject_divergence(object, ws, &input, limit, result);
-                }
             }
             match result {
                 Ok(r) => {
@@ -268,8 +267,11 @@ impl Pipeline {
 }
 
 /// Multiple of the mean rest spring length a node may move in one dynamics step before
-/// the step counts as diverging.
-pub const DIVERGENCE_EDGE_LENGTHS: f32 = 2.0;
+/// the step counts as diverging. Ten: a freed flap of the bundled scissors scene snaps at
+/// 2.0 edge lengths per step (a first try at 2 rejected it), while an explicit method past
+/// its limit grows by orders of magnitude per step, so any multiple up to the object's
+/// size catches it while the state before the step is sound.
+pub const DIVERGENCE_EDGE_LENGTHS: f32 = 10.0;
 
 /// The divergence length of `object`: [`DIVERGENCE_EDGE_LENGTHS`] mean rest spring
 /// lengths (the bounding box's size for an object without springs).
