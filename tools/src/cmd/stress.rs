@@ -11,13 +11,15 @@
 //!   rows at 0, 1, 25, 50, 75, 100, 200, 400, … primitives cut: primitives created, time
 //!   of that interaction loop and its split into object update (with nodes updated),
 //!   collision detection, collision response, time to cut and ordering work. The stroke is
-//!   generated from the mesh's bounding box unless `--path` is given (see [`cutrun`]).
+//!   generated from the mesh's bounding box unless `--path` is given.
 //! - **scaling** (`--scaling`): generated tet blocks (10k to 2M tets by default), 1 and 2
 //!   threads: time per step of dynamics and collision, memory per tet, and the effective
 //!   bandwidth of the dynamics step beside a STREAM-style triad in the same run (see
-//!   [`scaling`]).
+//!   [`incise_measure::stress::scaling`]).
 //!
-//! The JSON keys are documented in `docs/bench/stress.md`.
+//! The measuring code is [`incise_measure::stress`]; this front end keeps the arguments,
+//! the progress bar, the tables, the plots and the JSON files. The JSON keys are
+//! documented in `docs/bench/stress.md`.
 
 mod cutrun;
 mod plot;
@@ -49,17 +51,6 @@ pub enum Tool {
     Scissors,
     /// A wire of several active edges.
     Loop,
-}
-
-impl Tool {
-    /// The tool kind's name in scene files.
-    pub fn name(self) -> &'static str {
-        match self {
-            Tool::Scalpel => "scalpel",
-            Tool::Scissors => "scissors",
-            Tool::Loop => "loop",
-        }
-    }
 }
 
 /// Arguments of `incise stress`.
@@ -137,28 +128,4 @@ pub fn run(args: Args) -> Result<(), Failure> {
         return scaling::run(&args);
     }
     cutrun::run(&args)
-}
-
-/// The process's resident set and its peak (bytes), from `/proc/self/status`; `None`
-/// where that file is missing.
-fn rss() -> Option<(u64, u64)> {
-    let s = std::fs::read_to_string("/proc/self/status").ok()?;
-    let field = |name: &str| -> Option<u64> {
-        let line = s.lines().find(|l| l.starts_with(name))?;
-        let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
-        Some(kb * 1024)
-    };
-    Some((field("VmRSS:")?, field("VmHWM:")?))
-}
-
-/// CPU seconds (user + system) this process has used so far, from `/proc/self/stat`
-/// (clock-tick resolution, 10 ms); `None` where that file is missing. Beside the wall
-/// time of a run it says how much of a core the run got on a shared machine.
-fn cpu_seconds() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = &s[s.rfind(')')? + 2..];
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
 }

@@ -12,17 +12,21 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod wait;
+#[allow(unused_imports)] // as above: not every test target waits for processes
+pub use wait::*;
+
 /// The `incise` binary of this build.
 pub fn incise() -> Command {
     Command::new(env!("CARGO_BIN_EXE_incise"))
 }
 
-/// `incise-haptic-loop`, built next to `incise` by `cargo test --workspace`.
+/// `incise-haptic-loop`, built next to `incise` when the whole workspace's tests are built.
 pub fn haptic_loop() -> Command {
     let exe = Path::new(env!("CARGO_BIN_EXE_incise")).with_file_name("incise-haptic-loop");
     assert!(
         exe.is_file(),
-        "{} is missing: run the workspace tests (cargo test --workspace) so it is built",
+        "{} is missing: build the workspace's tests (cargo nextest run --workspace) so it is built",
         exe.display()
     );
     Command::new(exe)

@@ -4,10 +4,8 @@
 
 use std::path::Path;
 
+use incise_measure::stress::{CutRunReport, LoopSample, ScalingReport, ScalingRow};
 use plotters::prelude::*;
-
-use super::cutrun::Report;
-use super::scaling::ScalingReport;
 
 const W: u32 = 1100;
 const H: u32 = 700;
@@ -34,8 +32,8 @@ fn write_rgb(path: &Path, buffer: &[u8]) -> anyhow::Result<()> {
 }
 
 /// Per-stage time of every interaction loop against the loop index (log y).
-pub fn draw_loops(path: &Path, r: &Report) -> anyhow::Result<()> {
-    let pick = |f: fn(&super::cutrun::LoopSample) -> f64| -> Vec<(f64, f64)> {
+pub fn draw_loops(path: &Path, r: &CutRunReport) -> anyhow::Result<()> {
+    let pick = |f: fn(&LoopSample) -> f64| -> Vec<(f64, f64)> {
         r.per_loop
             .iter()
             .enumerate()
@@ -61,7 +59,7 @@ pub fn draw_scaling(path: &Path, r: &ScalingReport) -> anyhow::Result<()> {
     let mut series: Vec<Series> = Vec::new();
     for &t in &r.thread_counts {
         let rows: Vec<_> = r.rows.iter().filter(|x| x.threads == t).collect();
-        let s = |f: fn(&super::scaling::ScalingRow) -> f64| -> Vec<(f64, f64)> {
+        let s = |f: fn(&ScalingRow) -> f64| -> Vec<(f64, f64)> {
             rows.iter().map(|x| (x.tets as f64, f(x).max(1e-4))).collect()
         };
         series.push((format!("dynamics step, {t} thread(s)"), s(|x| x.dynamics_ms)));

@@ -2,9 +2,8 @@
 
 use std::path::Path;
 
+use incise_measure::tradeoff::RunReport;
 use plotters::prelude::*;
-
-use super::Run;
 
 const COLORS: [RGBColor; 8] = [
     RGBColor(228, 26, 28),
@@ -22,7 +21,7 @@ const COLORS: [RGBColor; 8] = [
 /// machines without fonts).
 pub fn draw(
     path: &Path,
-    runs: &[(usize, &Run)],
+    runs: &[(usize, &RunReport)],
     integrators: &[&str],
     problems: &[&str],
     text: bool,

@@ -5,14 +5,20 @@ use glam::Vec3;
 use incise_core::mesh::{DeformableObject, SpringMaterial, SurfaceBuilder, VolumeBuilder};
 use incise_core::scene::procedural::{sheet, tet_block};
 
-/// One reference problem.
+/// One reference problem: an object, its load and how long it runs.
 #[derive(Clone, Debug)]
 pub struct Problem {
+    /// Short name (`hanging_sheet`, `oscillating_block`, `stiff_sheet`).
     pub name: &'static str,
+    /// One sentence saying what the problem is.
     pub description: &'static str,
+    /// The object at its initial state.
     pub object: DeformableObject,
+    /// Gravity (mesh units / s²).
     pub gravity: Vec3,
+    /// Viscous drag (1/s).
     pub drag: f32,
+    /// Simulated time (s).
     pub duration: f64,
     /// Largest spring stiffness over the smallest.
     pub stiffness_ratio: f64,
@@ -58,7 +64,7 @@ fn hanging_sheet(cells: usize, stiffness: impl Fn(Vec3) -> f32) -> DeformableObj
     obj
 }
 
-/// The three problems (smaller and shorter with `quick`).
+/// The three reference problems, in report order (smaller and shorter with `quick`).
 pub fn problems(quick: bool) -> Vec<Problem> {
     let cells = if quick { 4 } else { 8 };
     let sheet = Problem {

@@ -7,9 +7,11 @@ use incise_core::mesh::{DeformableObject, SpringLaw};
 
 /// An f64 copy of an object's springs and nodes.
 #[derive(Clone, Debug)]
-pub struct ReferenceSystem {
-    pub x: Vec<DVec3>,
-    pub v: Vec<DVec3>,
+pub(crate) struct ReferenceSystem {
+    /// Node positions.
+    pub(crate) x: Vec<DVec3>,
+    /// Node velocities.
+    pub(crate) v: Vec<DVec3>,
     mass: Vec<f64>,
     mobile: Vec<bool>,
     springs: Vec<(usize, usize, f64, f64, f64, SpringLaw)>,
@@ -19,7 +21,7 @@ pub struct ReferenceSystem {
 
 impl ReferenceSystem {
     /// Copies `object`'s state, masses, fixed set and springs.
-    pub fn new(object: &DeformableObject, gravity: DVec3, drag: f64) -> Self {
+    pub(crate) fn new(object: &DeformableObject, gravity: DVec3, drag: f64) -> Self {
         let n = object.nodes();
         let s = object.springs();
         let springs = (0..s.len())
@@ -70,7 +72,7 @@ impl ReferenceSystem {
     }
 
     /// Advances by `steps` RK4 steps of `dt`.
-    pub fn run(&mut self, dt: f64, steps: u64) {
+    pub(crate) fn run(&mut self, dt: f64, steps: u64) {
         let n = self.x.len();
         let z = vec![DVec3::ZERO; n];
         let (mut a1, mut a2, mut a3, mut a4) = (z.clone(), z.clone(), z.clone(), z.clone());
@@ -105,12 +107,12 @@ impl ReferenceSystem {
     }
 
     /// Total mechanical energy (kinetic + springs − work of gravity).
-    pub fn energy(&self) -> f64 {
+    pub(crate) fn energy(&self) -> f64 {
         energy_of(self, &self.x, &self.v)
     }
 
     /// Total energy of another state `(x, v)` of the same system.
-    pub fn energy_at(&self, x: &[DVec3], v: &[DVec3]) -> f64 {
+    pub(crate) fn energy_at(&self, x: &[DVec3], v: &[DVec3]) -> f64 {
         energy_of(self, x, v)
     }
 }
