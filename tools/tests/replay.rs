@@ -73,7 +73,7 @@ fn sheet_demo(dir: &Path) -> PathBuf {
     std::fs::write(
         &scene,
         format!(
-            "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, -9810.0]\n\n\
+            "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, -9810.0]\nfallback = \"none\"\n\n\
              [[objects]]\nmesh = {:?}\nkind = \"surface\"\n\
              fixed = [{{ min = [-1.0, -1.0, -1.0], max = [101.0, 1.0, 1.0] }}]\n\n\
              [[tools]]\nid = 0\nkind = \"scalpel\"\n",
@@ -188,12 +188,14 @@ fn journals_that_are_not_journals_are_refused_by_name() {
 #[test]
 fn a_session_ended_by_a_rejected_step_replays_to_the_same_rejection() {
     let dir = tmp("failed");
-    // Stiffness 1e9 with an explicit integrator: the dynamics rejects a step within a few.
+    // Stiffness 1e9 with an explicit integrator: the dynamics rejects a step within a few,
+    // and with no fallback that ends the session (tools/tests/rollback.rs: with one, it
+    // goes on).
     let scene = dir.join("stiff.toml");
     std::fs::write(
         &scene,
         format!(
-            "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, -9810.0]\n\n\
+            "[simulation]\nintegrator = \"semi_implicit_euler\"\ngravity = [0.0, 0.0, -9810.0]\nfallback = \"none\"\n\n\
              [[objects]]\nmesh = {:?}\nkind = \"surface\"\n\
              material = {{ stiffness = 1e9, damping = 0.01, breaking_force = 0.5 }}\n\
              fixed = [{{ min = [-1.0, -1.0, -1.0], max = [101.0, 1.0, 1.0] }}]\n",
