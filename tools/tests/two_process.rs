@@ -1,10 +1,13 @@
 //! Two-process tests: the real `incise serve` / `incise demo` and the real
 //! `incise-haptic-loop` binary, talking over real iceoryx2 shared memory, each test
-//! under its own session name so they run in parallel.
+//! under its own session name so they run in parallel. Each step waits for an event (a
+//! line on the core's stderr, records in its journal, a status message, a process exit),
+//! never for a fixed time; processes run until the test ends them, `--duration` only guards
+//! against a hang.
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 mod common;
 use common::{haptic_loop, incise, json, repo, scratch_dir};
@@ -41,18 +44,24 @@ fn sheet_scene_with(dir: &Path, breaking_force: f32) -> PathBuf {
     p
 }
 
-fn wait_with_timeout(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
-    let end = Instant::now() + limit;
-    loop {
-        if let Some(s) = child.try_wait().unwrap() {
-            return s;
-        }
-        if Instant::now() > end {
-            let _ = child.kill();
-            panic!("process did not finish within {limit:?}");
-        }
-        std::thread::sleep(Duration::from_millis(20));
+/// Spawns `incise serve` and returns it with its stderr once it listens for a haptic peer.
+fn serve_listening(cmd: &mut std::process::Command) -> (Child, common::Lines) {
+    let mut core = cmd.stdin(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
+    let mut err = common::Lines::new(core.stderr.take().unwrap());
+    err.wait_for("waiting for incise-haptic-loop");
+    (core, err)
+}
+
+/// A stroke of 5 s entering the sheet at 0.2 s and crossing it at 22 mm/s.
+fn slow_stroke(dir: &Path) -> PathBuf {
+    let p = dir.join("slow.csv");
+    let mut rows = vec!["t,px,py,pz,qx,qy,qz,qw,jaw".to_string()];
+    for i in 0..=100 {
+        let t = i as f64 * 0.05;
+        rows.push(format!("{t:.3},{:.3},50.3,10,0,0,0,1,0", -5.0 + 22.0 * t));
     }
+    std::fs::write(&p, rows.join("\n") + "\n").unwrap();
+    p
 }
 
 #[test]
@@ -74,17 +83,18 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
     // Two processes.
     let s = session("same");
     let served = dir.join("served.json");
-    let mut core = incise()
-        .arg("serve")
-        .arg(sheet_scene_with(&dir, 0.0))
-        .args(["--session", &s, "--exit-when-stroke-ends", "--duration", "60"])
-        .arg("--out")
-        .arg(dir.join("out"))
-        .arg("--json")
-        .arg(&served)
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap();
+    // The core ends when the stroke does; the haptic loop starts once the core listens.
+    let (mut core, _err) = serve_listening(
+        incise()
+            .arg("serve")
+            .arg(sheet_scene_with(&dir, 0.0))
+            .args(["--session", &s, "--exit-when-stroke-ends"])
+            .args(["--duration", common::HANG_GUARD_S])
+            .arg("--out")
+            .arg(dir.join("out"))
+            .arg("--json")
+            .arg(&served),
+    );
     let mut haptic = haptic_loop()
         .args(["--session", &s, "--device"])
         .arg(format!("scripted:{}", stroke.display()))
@@ -92,8 +102,8 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
         .arg(dir.join("haptic.json"))
         .spawn()
         .unwrap();
-    assert!(wait_with_timeout(&mut haptic, Duration::from_secs(60)).success());
-    assert!(wait_with_timeout(&mut core, Duration::from_secs(60)).success());
+    assert!(common::wait_for_exit(&mut haptic).success());
+    assert!(common::wait_for_exit(&mut core).success());
     let a = json(&offline);
     let b = json(&served);
     assert!(a["primitives_cut"].as_u64().unwrap() > 10);
@@ -121,20 +131,23 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
 fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconnects() {
     let dir = tmp("restart");
     let s = session("restart");
-    let stroke = repo().join("data/strokes/sheet_scalpel.csv");
     let served = dir.join("served.json");
-    let mut core = incise()
-        .arg("serve")
-        .arg(sheet_scene(&dir))
-        .args(["--session", &s, "--duration", "6"])
-        .arg("--json")
-        .arg(&served)
-        .arg("--out")
-        .arg(dir.join("out"))
-        .stdin(Stdio::null())
-        .spawn()
-        .unwrap();
-    let spawn = || {
+    let journal = dir.join("j.jsonl");
+    // The core ends once a stroke has ended; the first haptic process never gets that far.
+    let (mut core, _err) = serve_listening(
+        incise()
+            .arg("serve")
+            .arg(sheet_scene(&dir))
+            .args(["--session", &s, "--exit-when-stroke-ends"])
+            .args(["--duration", common::HANG_GUARD_S])
+            .arg("--json")
+            .arg(&served)
+            .arg("--journal")
+            .arg(&journal)
+            .arg("--out")
+            .arg(dir.join("out")),
+    );
+    let spawn = |stroke: &Path| {
         haptic_loop()
             .args(["--session", &s, "--device"])
             .arg(format!("scripted:{}", stroke.display()))
@@ -142,18 +155,26 @@ fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconn
             .spawn()
             .unwrap()
     };
-    let mut first = spawn();
-    std::thread::sleep(Duration::from_millis(1200));
+    let mut first = spawn(&slow_stroke(&dir));
+    // Kill the first haptic process once the core has applied its tool states for a while.
+    let mut watch = common::JournalWatch::new(&journal);
+    watch.wait("300 tool states", |p| p.poses >= 300);
+    assert!(
+        first.try_wait().unwrap().is_none(),
+        "the first haptic process ended its stroke before it was killed"
+    );
     first.kill().unwrap();
     let _ = first.wait();
-    std::thread::sleep(Duration::from_millis(500));
+    // The core goes on without it: its loop keeps writing marks (one each 0.1 s).
+    let marks = watch.poll().marks;
+    watch.wait("3 marks after the kill", |p| p.marks >= marks + 3);
     assert!(
         core.try_wait().unwrap().is_none(),
         "the core died with the haptic process"
     );
-    let mut second = spawn();
-    assert!(wait_with_timeout(&mut second, Duration::from_secs(30)).success());
-    assert!(wait_with_timeout(&mut core, Duration::from_secs(30)).success());
+    let mut second = spawn(&repo().join("data/strokes/sheet_scalpel.csv"));
+    assert!(common::wait_for_exit(&mut second).success());
+    assert!(common::wait_for_exit(&mut core).success());
     let b = json(&served);
     assert!(b["serve"]["peer_restarts"].as_u64().unwrap() >= 1, "{b}");
     let check = incise()
@@ -166,27 +187,18 @@ fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconn
 
 #[test]
 fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_named() {
-    use std::io::{BufRead, BufReader};
     let dir = tmp("version");
     let s = session("version");
     let served = dir.join("served.json");
-    let mut core = incise()
-        .arg("serve")
-        .arg(sheet_scene(&dir))
-        .args(["--session", &s, "--duration", "4"])
-        .arg("--json")
-        .arg(&served)
-        .stdin(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
     // Start the mismatched peer once the core listens.
-    let mut lines = BufReader::new(core.stderr.take().unwrap()).lines();
-    for line in lines.by_ref() {
-        if line.unwrap().contains("waiting for incise-haptic-loop") {
-            break;
-        }
-    }
+    let (mut core, mut lines) = serve_listening(
+        incise()
+            .arg("serve")
+            .arg(sheet_scene(&dir))
+            .args(["--session", &s, "--duration", common::HANG_GUARD_S])
+            .arg("--json")
+            .arg(&served),
+    );
     let out = haptic_loop()
         .args([
             "--session",
@@ -194,7 +206,7 @@ fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_na
             "--device",
             "null",
             "--duration",
-            "3",
+            "30",
             "--protocol-version",
             "42",
         ])
@@ -204,10 +216,14 @@ fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_na
     let err = String::from_utf8_lossy(&out.stderr);
     let ours = format!("v{}", incise_ipc::PROTOCOL_VERSION);
     assert!(err.contains(&ours) && err.contains("v42"), "{err}");
-    let rest: Vec<String> = lines.map(|l| l.unwrap()).collect();
-    let st = wait_with_timeout(&mut core, Duration::from_secs(30));
-    assert!(st.success(), "the core keeps serving after refusing a peer");
-    let text = rest.join("\n");
+    // The core reports the refusal and keeps serving until told to stop.
+    lines.wait_for("refused a haptic peer");
+    assert!(
+        core.try_wait().unwrap().is_none(),
+        "the core stopped after refusing a peer"
+    );
+    assert!(common::terminate(&mut core).success());
+    let text = lines.rest();
     assert!(
         text.contains("refused") && text.contains(&ours) && text.contains("v42"),
         "{text}"
@@ -261,39 +277,45 @@ fn force_log(path: &Path) -> Vec<(f64, f64, f64)> {
 fn killing_the_core_fades_the_haptic_force_to_zero_within_the_watchdog_and_never_past_the_limit() {
     let dir = tmp("kill-core");
     let s = session("killcore");
-    // A long slow stroke through the sheet so the core is cutting (force on) when it dies.
-    let stroke = dir.join("slow.csv");
-    let mut rows = vec!["t,px,py,pz,qx,qy,qz,qw,jaw".to_string()];
-    for i in 0..=100 {
-        let t = i as f64 * 0.05;
-        rows.push(format!("{t:.3},{:.3},50.3,10,0,0,0,1,0", -5.0 + 22.0 * t));
-    }
-    std::fs::write(&stroke, rows.join("\n") + "\n").unwrap();
-    let mut core = incise()
-        .arg("serve")
-        .arg(sheet_scene(&dir))
-        .args(["--session", &s, "--duration", "30"])
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let log = dir.join("force.csv");
+    let journal = dir.join("j.jsonl");
+    let (mut core, _err) = serve_listening(
+        incise()
+            .arg("serve")
+            .arg(sheet_scene(&dir))
+            .args(["--session", &s, "--duration", common::HANG_GUARD_S])
+            .arg("--journal")
+            .arg(&journal),
+    );
+    let (log, stats) = (dir.join("force.csv"), dir.join("haptic.json"));
     let (limit, watchdog_ms) = (0.5f64, 50.0f64);
+    // A long slow stroke through the sheet so the core is cutting (force on) when it dies.
+    // The loop's own 4 s end leaves it running long after the kill, force faded.
     let mut haptic = haptic_loop()
         .args(["--session", &s, "--device"])
-        .arg(format!("scripted:{}", stroke.display()))
+        .arg(format!("scripted:{}", slow_stroke(&dir).display()))
         .args(["--max-force", "0.5", "--watchdog-ms", "50", "--duration", "4"])
         .arg("--force-log")
         .arg(&log)
+        .arg("--stats")
+        .arg(&stats)
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(2000));
+    // Kill the core once it has applied tool states 30 mm into the sheet.
+    common::JournalWatch::new(&journal).wait("a pose 30 mm into the sheet", |p| {
+        p.last_position.is_some_and(|x| x[0] >= 30.0)
+    });
+    assert!(
+        haptic.try_wait().unwrap().is_none(),
+        "the haptic loop ended before the core was killed"
+    );
     core.kill().unwrap();
     let _ = core.wait();
-    assert!(wait_with_timeout(&mut haptic, Duration::from_secs(30)).success());
+    assert!(common::wait_for_exit(&mut haptic).success());
     let rows = force_log(&log);
-    // 4 s at 1 kHz; a loaded machine misses ticks, so only a tenth are required.
-    assert!(rows.len() > 400, "{} ticks logged", rows.len());
+    // The log holds every tick the loop counted.
+    let h = json(&stats);
+    assert_eq!(rows.len() as u64, h["ticks"].as_u64().unwrap(), "{h}");
+    assert_eq!(h["force_log_dropped"], 0, "{h}");
     assert!(
         rows.iter().any(|r| r.1 > 0.05),
         "the core never rendered a force before it died"
@@ -320,27 +342,25 @@ fn malformed_and_non_finite_tool_states_are_rejected_and_counted_never_simulated
     let dir = tmp("malformed");
     let s = session("malformed");
     let served = dir.join("served.json");
-    let mut core = incise()
-        .arg("serve")
-        .arg(sheet_scene(&dir))
-        .args(["--session", &s, "--duration", "3"])
-        .arg("--json")
-        .arg(&served)
-        .arg("--out")
-        .arg(dir.join("out"))
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let (mut core, _err) = serve_listening(
+        incise()
+            .arg("serve")
+            .arg(sheet_scene(&dir))
+            .args(["--session", &s, "--duration", common::HANG_GUARD_S])
+            .arg("--json")
+            .arg(&served)
+            .arg("--out")
+            .arg(dir.join("out")),
+    );
     let mut hello = Hello::new(Role::Haptic, &[0]);
     hello.max_force = 5.0;
     let mut ep = HapticEndpoint::connect(&s, hello).unwrap();
-    let start = Instant::now();
     let mut seq = 1;
-    // A NaN pose, a non-unit quaternion and a wrong header, each a few times, moving the
+    // A NaN pose, a non-unit quaternion and a wrong header, 250 times each, moving the
     // "tool" right through the sheet: none of it may cut.
-    while start.elapsed() < Duration::from_millis(1500) {
-        let x = -5.0 + 80.0 * start.elapsed().as_secs_f32();
+    const ROUNDS: u64 = 250;
+    for round in 0..ROUNDS {
+        let x = -5.0 + 120.0 * round as f32 / ROUNDS as f32;
         let mut states = [
             ToolState::new(0, seq, [f32::NAN, 50.0, 10.0], [0.0, 0.0, 0.0, 1.0], 0.0),
             ToolState::new(0, seq + 1, [x, 50.0, 10.0], [0.0, 0.0, 0.5, 1.0], 0.0),
@@ -350,12 +370,18 @@ fn malformed_and_non_finite_tool_states_are_rejected_and_counted_never_simulated
         for st in &states {
             ep.publish_tool_state(st).unwrap();
             let _ = ep.poll_handshake();
+            // Paces the states so that few are overwritten before the core reads them.
             std::thread::sleep(Duration::from_millis(2));
         }
         seq += 3;
     }
+    // The core's status (over iceoryx2, every 50 ms) counts the rejections.
+    common::wait_until("a core status with more than 10 rejected states", || {
+        let _ = ep.poll_handshake();
+        ep.peer_status().filter(|st| st.messages_rejected > 10)
+    });
     drop(ep);
-    assert!(wait_with_timeout(&mut core, Duration::from_secs(30)).success());
+    assert!(common::terminate(&mut core).success());
     let b = json(&served);
     assert!(b["serve"]["tool_states_rejected"].as_u64().unwrap() > 10, "{b}");
     assert_eq!(
