@@ -64,6 +64,8 @@ fn slow_stroke(dir: &Path) -> PathBuf {
     p
 }
 
+/// In lockstep (one step per tool state, whatever the load), as every comparison of results
+/// between processes.
 #[test]
 fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
     let dir = tmp("same-cut");
@@ -88,7 +90,7 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
         incise()
             .arg("serve")
             .arg(sheet_scene_with(&dir, 0.0))
-            .args(["--session", &s, "--exit-when-stroke-ends"])
+            .args(["--session", &s, "--exit-when-stroke-ends", "--lockstep"])
             .args(["--duration", common::HANG_GUARD_S])
             .arg("--out")
             .arg(dir.join("out"))
@@ -96,7 +98,7 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
             .arg(&served),
     );
     let mut haptic = haptic_loop()
-        .args(["--session", &s, "--device"])
+        .args(["--session", &s, "--lockstep", "--tail-ms", "0", "--device"])
         .arg(format!("scripted:{}", stroke.display()))
         .arg("--stats")
         .arg(dir.join("haptic.json"))
