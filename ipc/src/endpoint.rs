@@ -13,8 +13,8 @@
 //!
 //! Nothing here blocks, and after `open`/`connect` nothing of ours allocates except
 //! [`CoreEndpoint::latest_tool_states`] growing its output vector up to the number of tools.
-//! Every publish costs one small allocation inside iceoryx2 0.10 (an `Rc` per loaned sample,
-//! freed when it is sent); receiving allocates nothing (`tests/tests/no_alloc_haptic.rs`).
+//! Publishing and receiving allocate nothing either (`send_copy` as patched in
+//! `vendor/PATCHES.md`; `tests/tests/no_alloc_haptic.rs`).
 
 use std::time::{Duration, Instant};
 

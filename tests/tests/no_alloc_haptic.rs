@@ -14,14 +14,10 @@
 //! free-running, and the scripted device in lockstep. One `#[test]`, and per-thread counting,
 //! so other tests in the process could not disturb it either.
 //!
-//! The one allocation that is not ours: iceoryx2 0.10 allocates an `Rc` for every sample a
-//! publisher loans (`Publisher::send_copy` → `loan_uninit` → `ChunkMutSharedState::new`) and
-//! frees it when the sample is sent, so each message the loop publishes (its tool state every
-//! tick, a status every 100 ticks, a hello every 100 ms) costs one small allocation that no
-//! caller can avoid. The test measures that cost first ([`iceoryx2_send_cost`]: allocations
-//! and size per `publish_tool_state`) and then requires that every allocation of the counted
-//! ticks has that size and that there are no more of them than messages the loop can have
-//! sent; any other allocation fails the test. See `docs/haptics.md`, "No allocation".
+//! The sends included: iceoryx2 0.10.0 allocates a shared state per loaned sample, and the
+//! workspace patches its `Publisher::send_copy` not to (`vendor/PATCHES.md`).
+//! [`a_send_allocates_nothing`] pins the patch on its own; the loop test asserts zero
+//! allocations of any size. See `docs/haptics.md`, "No allocation".
 
 // The counting allocator implements the unsafe trait `GlobalAlloc`; each block forwards to
 // `System` unchanged.
@@ -211,19 +207,20 @@ struct Window {
     counted: Counted,
     /// Ticks inside the window (at least [`COUNTED`]).
     ticks: u64,
-    /// Its wall time (bounds the hellos sent in it: one per 100 ms).
+    /// Its wall time (it held a hello per 100 ms, a status per 100 ticks).
     wall: Duration,
 }
 
-/// Allocations (and size) of one `publish_tool_state`: iceoryx2's per-sample `Rc`.
-fn iceoryx2_send_cost() -> (u64, usize) {
+/// Allocations of 100 `publish_tool_state` calls after the first ten (connections, first
+/// loans).
+fn send_allocations() -> Counted {
     const SENDS: u64 = 100;
-    let session = format!("noalloc-calibrate-{}", std::process::id());
+    let session = format!("noalloc-send-{}", std::process::id());
     let core = CoreEndpoint::open(&session).unwrap();
     let mut haptic = HapticEndpoint::connect(&session, Hello::new(Role::Haptic, &[0])).unwrap();
     let state = |seq| ToolState::new(0, seq, [0.0; 3], [0.0, 0.0, 0.0, 1.0], 0.0);
     for seq in 1..=10 {
-        haptic.publish_tool_state(&state(seq)).unwrap(); // connections, first loans
+        haptic.publish_tool_state(&state(seq)).unwrap();
     }
     let ((), c) = counted(|| {
         for seq in 11..11 + SENDS {
@@ -231,11 +228,7 @@ fn iceoryx2_send_cost() -> (u64, usize) {
         }
     });
     drop(core);
-    assert!(
-        c.by_size.len() == 1 && c.total % SENDS == 0,
-        "iceoryx2 sends allocate irregularly: {c:?}"
-    );
-    (c.total / SENDS, c.by_size[0].0)
+    c
 }
 
 /// Counts the allocations of the steady-state ticks of one run of `device`.
@@ -304,8 +297,17 @@ fn count_steady_state(tag: &str, device: &mut dyn HapticDevice, lockstep: bool) 
 }
 
 #[test]
-fn the_haptic_loop_allocates_nothing_of_its_own_in_steady_state_with_every_device() {
-    let (per_send, rc_size) = iceoryx2_send_cost();
+fn a_send_allocates_nothing() {
+    let c = send_allocations();
+    assert_eq!(
+        c.total, 0,
+        "100 sends allocated (size, count) {:?}: is the iceoryx2 patch of vendor/PATCHES.md applied?",
+        c.by_size
+    );
+}
+
+#[test]
+fn the_haptic_loop_allocates_nothing_in_steady_state_with_every_device() {
     let dir =
         std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("no-alloc-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
@@ -340,23 +342,10 @@ fn the_haptic_loop_allocates_nothing_of_its_own_in_steady_state_with_every_devic
     ));
     std::fs::remove_dir_all(&dir).ok();
     for (case, w) in &windows {
-        let ours: Vec<_> = w.counted.by_size.iter().filter(|&&(s, _)| s != rc_size).collect();
-        assert!(
-            ours.is_empty(),
-            "{case}: allocations (size, count) in {} steady-state ticks besides iceoryx2's \
-             {rc_size}-byte one per message: {ours:?}",
-            w.ticks
-        );
-        // One tool state per tick, a status per 100 ticks, a hello per 100 ms (+1 each for
-        // the window's edges).
-        let messages = w.ticks + w.ticks / 100 + 1 + w.wall.as_millis() as u64 / 100 + 1;
-        assert!(
-            w.counted.total <= per_send * messages,
-            "{case}: {} allocations of {rc_size} bytes, more than {per_send} per message sent \
-             (at most {messages} in {} ticks, {:?})",
-            w.counted.total,
-            w.ticks,
-            w.wall
+        assert_eq!(
+            w.counted.total, 0,
+            "{case}: allocations (size, count) in {} steady-state ticks ({:?}): {:?}",
+            w.ticks, w.wall, w.counted.by_size
         );
     }
 }

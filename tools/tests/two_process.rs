@@ -247,12 +247,22 @@ fn demo_cuts_the_bundled_liver_over_two_processes() {
         r["mass_after"].as_f64().unwrap(),
     );
     assert!(((m1 - m0) / m0).abs() < 1e-5);
-    // The haptic process played its whole stroke and rendered force models of this core.
-    // (No tick-count floor: how many 1 kHz ticks fit depends on the machine's load.)
+    // The haptic process played its whole stroke and received valid force models of this
+    // core for its tool. Whether it rendered them depends on load, not on the product: a model
+    // answering a state older than the watchdog (50 ms) is refused as late, and under
+    // `stress-ng --cpu 2` every liver step of the demo took longer than that (3 received, 3
+    // late). No tick-count floor either, for the same reason.
     let h = &r["haptic"];
     assert_eq!(h["exit_reason"], "device_finished", "{h}");
     assert!(h["ticks"].as_u64().unwrap() > 0, "{h}");
-    assert!(h["models"]["accepted"].as_u64().unwrap() > 0, "{h}");
+    let models = |k: &str| h["models"][k].as_u64().unwrap();
+    assert!(models("received") > 0, "{h}");
+    assert_eq!(
+        (models("foreign"), models("rejected"), models("other_tool")),
+        (0, 0, 0),
+        "{h}"
+    );
+    assert_eq!(models("accepted") + models("late"), models("received"), "{h}");
     // The force felt never exceeds what the tissue can resist: the demo liver's breaking
     // force (0.8 N, data/scenes/demo.toml), however stale a model gets under load (without
     // the model's bound, 2.1–4.7 N were measured while the core took 25 ms for a step).

@@ -8,11 +8,11 @@
 //! - `lockstep.rs`: the lockstep waits (for the core's hello, then for its answer to each
 //!   tick) and [`LockstepWaitError`]; protocol in `docs/haptics.md`, "Lockstep".
 //!
-//! Nothing of ours in the tick allocates: the send-time ring, histograms, force log and record
+//! Nothing in the tick allocates: the send-time ring, histograms, force log and record
 //! buffers are allocated before the first tick, and the iceoryx2 calls used per tick
-//! (`send_copy`, `receive`) copy into pre-mapped shared memory. The exception is iceoryx2's:
-//! 0.10 allocates a small `Rc` per published sample (`tests/tests/no_alloc_haptic.rs` counts
-//! and allows exactly that; `docs/haptics.md`, "No allocation").
+//! (`send_copy`, `receive`) copy into pre-mapped shared memory (`send_copy` as patched in
+//! `vendor/PATCHES.md`; `tests/tests/no_alloc_haptic.rs` counts zero; `docs/haptics.md`,
+//! "No allocation").
 //! Free-running, nothing blocks on the core: every receive is a non-blocking poll, and a silent
 //! core only triggers the watchdog fade. In lockstep the loop waits for the core by design,
 //! bounded by [`LoopConfig::lockstep_timeout`].
