@@ -350,7 +350,7 @@ fn bench_volume(c: &mut Criterion) {
     g.finish();
 }
 
-/// One deep liver cut (the `incise cut --kind volume` stroke of `docs/bench/volume.md`:
+/// One deep liver cut (the `incise cut --kind volume` stroke of BENCHMARKS.md, "Volume cutting":
 /// a vertical blade from z = 230 to 110 along y = 110.3, x from 20 to 250, sub-steps of
 /// a third of the mean edge, hits from the BVH, the BVH patched after each step).
 /// Returns the cutter and the BVH patch time.

@@ -1,5 +1,5 @@
 //! A swept-query driver for instruction counts (load-independent), the method of
-//! docs/bench/collision.md: the bench's cut query (`benches/benches/collision.rs`: the
+//! docs/bench/history/collision.md: the bench's cut query (`benches/benches/collision.rs`: the
 //! same mesh, AABB hierarchy and sweep) run once, then `N` more warm queries in
 //! `query_loop` (each starting from the last one's hits; `COLD=1` clears the workspace
 //! before each). It prints a hash of the `Debug` text of the hit list, which a change
@@ -16,7 +16,7 @@
 //!
 //! `BLADE` and `STEP` (factors, 1 by default) scale the sweep's blade length and step, e.g.
 //! to sweep the liver over the blocks' area in element units (`BLADE=0.383 STEP=0.612`,
-//! docs/bench/collision.md Round 14).
+//! BENCHMARKS.md, "Collision").
 //!
 //! `ONLY_HITS=1` then removes every primitive the first query did not hit and rebuilds the
 //! hierarchy over the rest (the sweep stays the full mesh's): the queries that follow test

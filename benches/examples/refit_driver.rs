@@ -1,5 +1,5 @@
 //! A refit driver for instruction counts (load-independent), the method of
-//! docs/bench/collision.md: `N` refits of the AABB hierarchy of `tet_block(S)` on the
+//! docs/bench/history/collision.md: `N` refits of the AABB hierarchy of `tet_block(S)` on the
 //! calling thread, one node nudged before each (so no refit is skipped). The steady-state
 //! cost of one refit is `(Ir(N = 20) − Ir(N = 10)) / 10`:
 //!

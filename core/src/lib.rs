@@ -21,4 +21,7 @@ pub mod scene;
 pub mod sim;
 pub mod tool;
 
+#[cfg(test)]
+mod test_data;
+
 pub use glam;

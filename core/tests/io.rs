@@ -1,3 +1,4 @@
+#![cfg(feature = "io")]
 //! Reading and writing real and synthetic mesh files; every bad-file case of the
 //! formats issue; random bytes and truncations fed to every reader.
 

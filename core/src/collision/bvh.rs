@@ -352,7 +352,7 @@ impl<B: BoundingVolume> Tree<B> {
 /// A bounding volume hierarchy over the live slots of an element set.
 ///
 /// The default bound is [`Aabb`], which measured faster than [`super::Sphere`] for both
-/// refit and queries (see `docs/bench/collision.md`).
+/// refit and queries (see BENCHMARKS.md, "Collision").
 ///
 /// # Examples
 /// ```

@@ -418,8 +418,9 @@ impl<B: BoundingVolume> Bvh<B> {
     pub fn refit<P: Primitives>(&mut self, positions: &[Vec3], prims: &P, pool: Option<&rayon::ThreadPool>) {
         // A column larger than the caches, refitted by several threads (which together
         // saturate the memory bus), is streamed out: written, not read first. On one
-        // thread the copy costs more than the reads it saves (measured: docs/bench/
-        // collision.md, Round 11); a smaller column is written in place and stays in
+        // thread the copy costs more than the reads it saves (measured:
+        // docs/bench/history/collision.md, "the refit's sweeps unchecked, in AVX, streamed
+        // out"); a smaller column is written in place and stays in
         // cache for the queries that follow.
         let threads = pool.map_or(1, |p| p.current_num_threads());
         let stream = threads > 1

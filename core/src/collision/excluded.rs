@@ -81,5 +81,5 @@ impl ExcludedFeatures {
 /// The edge bits of a mask taken from a triangle's flags (`EXCLUDED_BASE << k` → bit `k`).
 #[inline]
 pub fn triangle_flag_mask(flags: ElementFlags) -> u16 {
-    ((flags.0 / ElementFlags::EXCLUDED_BASE) & 0b111) as u16
+    ((flags.bits() / ElementFlags::EXCLUDED_BASE) & 0b111) as u16
 }

@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use thiserror::Error;
 
 use crate::mesh::object::DeformableObject;
+use crate::mesh::union_find::UnionFind;
 
 /// Why a surface is not conforming.
 #[derive(Clone, Debug, Error, PartialEq)]
@@ -106,36 +107,21 @@ pub fn check_conforming(obj: &DeformableObject) -> Result<(), ConformityError> {
 /// edges and by springs (so a layered surface's layers count as one while joined).
 pub fn components(obj: &DeformableObject) -> usize {
     let n = obj.nodes().len();
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn find(p: &mut [u32], mut i: u32) -> u32 {
-        while p[i as usize] != i {
-            p[i as usize] = p[p[i as usize] as usize];
-            i = p[i as usize];
-        }
-        i
-    }
+    let mut uf = UnionFind::new(n);
     let mut used = vec![false; n];
-    let join = |p: &mut Vec<u32>, a: u32, b: u32| {
-        let (ra, rb) = (find(p, a), find(p, b));
-        if ra != rb {
-            p[ra as usize] = rb;
-        }
-    };
     for (_, t) in obj.triangles().iter() {
         for &k in &t {
             used[k as usize] = true;
         }
-        join(&mut parent, t[0], t[1]);
-        join(&mut parent, t[1], t[2]);
+        uf.union(t[0], t[1]);
+        uf.union(t[1], t[2]);
     }
     for e in obj.springs().endpoints() {
         if used[e[0] as usize] || used[e[1] as usize] {
             used[e[0] as usize] = true;
             used[e[1] as usize] = true;
-            join(&mut parent, e[0], e[1]);
+            uf.union(e[0], e[1]);
         }
     }
-    (0..n as u32)
-        .filter(|&i| used[i as usize] && find(&mut parent, i) == i)
-        .count()
+    uf.count_roots(|i| used[i as usize])
 }

@@ -367,7 +367,7 @@ pub(crate) fn plan_neighbours(
         for t in local {
             let b = [lp[t[0]].bary, lp[t[1]].bary, lp[t[2]].bary];
             let on = on_edges(b);
-            let flags = ElementFlags(excluded_flags(on).0 | (orig.flags.0 & ElementFlags::CUT_SURFACE.0));
+            let flags = excluded_flags(on) | (orig.flags & ElementFlags::CUT_SURFACE);
             pl.plan
                 .inserted
                 .push(([lp[t[0]].node, lp[t[1]].node, lp[t[2]].node], flags));

@@ -16,6 +16,7 @@ use crate::cut::triangulate::{TriangleFrame, ear_clip};
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::nodes::NodeFlags;
 use crate::mesh::object::DeformableObject;
+use crate::mesh::union_find::UnionFind;
 
 pub(crate) fn sorted2(a: u32, b: u32) -> [u32; 2] {
     if a < b { [a, b] } else { [b, a] }
@@ -112,10 +113,10 @@ pub(crate) fn on_edges(b: [Vec3; 3]) -> [Option<u8>; 3] {
 }
 
 pub(crate) fn excluded_flags(on: [Option<u8>; 3]) -> ElementFlags {
-    let mut f = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
+    let mut f = ElementFlags::TEMPORARY | ElementFlags::CUT_CREATED;
     for (k, e) in on.iter().enumerate() {
         if e.is_none() {
-            f.0 |= ElementFlags::EXCLUDED_BASE << k;
+            f |= ElementFlags::excluded(k);
         }
     }
     f
@@ -254,29 +255,20 @@ impl<'a> Planner<'a> {
 /// Connected components of `p`'s fan, adjacency across edges `p–x` that are not cut.
 pub(crate) fn fan_components(pl: &Planner<'_>, p: u32, fan: &[TriRef]) -> Vec<Vec<TriRef>> {
     let nodes: Vec<[u32; 3]> = fan.iter().map(|&t| pl.nodes_of(t)).collect();
-    let mut parent: Vec<usize> = (0..fan.len()).collect();
-    fn find(parent: &mut [usize], i: usize) -> usize {
-        let mut r = i;
-        while parent[r] != r {
-            r = parent[r];
-        }
-        parent[i] = r;
-        r
-    }
+    let mut uf = UnionFind::new(fan.len());
     for i in 0..fan.len() {
         for j in i + 1..fan.len() {
             for &x in &nodes[i] {
                 if x != p && nodes[j].contains(&x) && !pl.cut_edges.contains(&sorted2(p, x)) {
-                    let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                    parent[a] = b;
+                    uf.union(i as u32, j as u32);
                 }
             }
         }
     }
-    let mut comps: BTreeMap<usize, Vec<TriRef>> = BTreeMap::new();
-    for i in 0..fan.len() {
-        let r = find(&mut parent, i);
-        comps.entry(r).or_default().push(fan[i]);
+    // Pieces in the order of their roots (fixed by the unions, see `UnionFind`).
+    let mut comps: BTreeMap<u32, Vec<TriRef>> = BTreeMap::new();
+    for (i, &t) in fan.iter().enumerate() {
+        comps.entry(uf.find(i as u32)).or_default().push(t);
     }
     comps.into_values().collect()
 }

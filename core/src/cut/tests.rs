@@ -303,7 +303,7 @@ fn stroke_crossing_an_earlier_cut_splits_the_sheet_into_four() {
     assert_eq!(components(&obj), 4, "{:?}", cutter.counters());
 }
 
-/// Issue #7 (the scissors T-junction on the liver): dynamics opened a cut, one lip moved
+/// The scissors T-junction on the liver: dynamics opened a cut, one lip moved
 /// away, and a later stroke crossed only the other lip. The node it put on that lip lay
 /// inside the far lip's edge at rest (a T-junction) unless the far lip gets it too.
 #[test]
@@ -500,17 +500,7 @@ fn injected_failure_leaves_the_object_exactly_as_before() {
 
 /// A crop of the real liver surface around a stroke, or `None` when the data is absent.
 fn liver_crop() -> Option<DeformableObject> {
-    let path = [
-        "../data/liver_cgal_surface.obj",
-        "/work/shared/data/liver_cgal_surface.obj",
-    ]
-    .into_iter()
-    .map(std::path::PathBuf::from)
-    .find(|p| p.exists());
-    let Some(path) = path else {
-        eprintln!("note: liver surface not found; skipping");
-        return None;
-    };
+    let path = crate::test_data::find("liver_cgal_surface.obj")?;
     let text = std::fs::read_to_string(path).ok()?;
     let mut v = Vec::new();
     let mut f = Vec::new();
@@ -669,7 +659,7 @@ fn a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off() {
     assert_eq!(components(&obj), 2, "tilt {tilt}°: {:?}", cutter.counters());
 }
 
-/// Issue #7, reproduced in core: the loop cautery (push first, then cut once an edge's
+/// Reproduced in core: the loop cautery (push first, then cut once an edge's
 /// push reaches the breaking force) closing round the polyp's stalk with its plane
 /// tilted 3° leaves the polyp attached (22 lone crossings, 2 rejected crack-tip
 /// re-meshes at step 173, 16 groups open after `finish`; the wire stalls at radius 0.06).

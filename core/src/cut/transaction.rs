@@ -192,7 +192,7 @@ pub struct RemeshOutcome {
 
 /// Edge parameter within which a new edge point is the edge's end vertex: a point closer
 /// would leave a sliver in the triangle across, which the crack-tip re-mesh cannot
-/// triangulate (the oblique loop on the polyp, issue #7).
+/// triangulate (seen with the oblique loop on the polyp).
 const VERTEX_SNAP: f32 = 0.01;
 
 /// The vertex a path point is, after [`VERTEX_SNAP`].
@@ -402,8 +402,9 @@ pub(crate) fn plan_remesh(
         }
         Shape::AlongEdge { path } => pl.add_cut_edge(path[0], path[1]),
     }
-    let tri_flags =
-        ElementFlags(orig.flags.0 & !(ElementFlags::TEMPORARY.0) & 0b1000_0011 | ElementFlags::CUT_CREATED.0);
+    let tri_flags = ElementFlags::from_bits_retain(
+        orig.flags.bits() & !ElementFlags::TEMPORARY.bits() & 0b1000_0011 | ElementFlags::CUT_CREATED.bits(),
+    );
     for t in out_tris {
         pl.plan.inserted.push((t, tri_flags));
         pl.plan.permanent_created += 1;
@@ -518,7 +519,7 @@ pub(crate) fn apply(
                         uv: nodes
                             .uvs()
                             .map(|uv| (0..3).map(|k| uv[corners[k] as usize] * w[k]).sum::<Vec2>()),
-                        flags: NodeFlags(nn.flags.0 | layer.0),
+                        flags: nn.flags | layer,
                     }
                 }
                 NewSource::Copy(src) => {
@@ -529,7 +530,7 @@ pub(crate) fn apply(
                         rest: nodes.rest_positions()[i],
                         mass: 0.0,
                         uv: nodes.uvs().map(|uv| uv[i]),
-                        flags: NodeFlags(nodes.flags()[i].0 | nn.flags.0),
+                        flags: nodes.flags()[i] | nn.flags,
                     }
                 }
             };

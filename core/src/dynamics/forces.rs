@@ -495,8 +495,9 @@ const TILE: usize = 256;
 /// before gathering the tile needs only the last `ring` spring forces, a buffer that
 /// stays in cache. Build it once per topology epoch. It gives the same bits as the
 /// two-pass path but measured no faster on the development VM (compute-bound there, see
-/// `docs/bench/dynamics.md`), so [`crate::dynamics::step_object`] does not use it; it
-/// is opt-in through [`ForceModel::with_spring_window`].
+/// `docs/bench/history/dynamics.md`, "The windowed force pass"), so
+/// [`crate::dynamics::step_object`] does not use it; it is opt-in through
+/// [`ForceModel::with_spring_window`].
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct SpringWindow {
     /// `prefix[i]`: springs whose lower endpoint is below node `i` (`nodes + 1` entries).

@@ -130,7 +130,7 @@ pub enum ForceAccumulation {
     /// Spring forces are computed once into a scratch column (in parallel), then
     /// gathered per node in node→spring CSR order. The default: it measured 1.2–1.4×
     /// faster than [`Self::NodeGather`] on the 10k-, 100k- and 1M-tet blocks (see
-    /// `docs/bench/dynamics.md`).
+    /// `docs/bench/history/dynamics.md`).
     #[default]
     SpringScratch,
 }

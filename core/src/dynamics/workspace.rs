@@ -49,7 +49,9 @@ impl DynamicsWorkspace {
 
     /// The same workspace, with the windowed force pass of the semi-implicit step on
     /// (where the springs are sorted by lower endpoint) or off (the default). Both give
-    /// the same bits; see `docs/bench/dynamics.md` (rounds 3 and 5) for when it pays.
+    /// the same bits; see `docs/bench/history/dynamics.md` ("The windowed force pass", and
+    /// the windowed step beside the fused one under "a transposed 4-lane spring kernel") for
+    /// when it pays.
     pub fn with_spring_window(mut self, on: bool) -> Self {
         self.window_on = on;
         self

@@ -25,6 +25,7 @@ use serde::Serialize;
 use super::MeshData;
 use crate::mesh::object::DeformableObject;
 use crate::mesh::quality::{QualityStats, face_incidence, tet_mesh_quality, triangle_mesh_quality};
+use crate::mesh::union_find::UnionFind;
 
 /// Axis-aligned bounding box.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
@@ -125,28 +126,6 @@ pub struct CheckReport {
     pub notes: Vec<String>,
 }
 
-struct UnionFind(Vec<u32>);
-
-impl UnionFind {
-    fn new(n: usize) -> Self {
-        Self((0..n as u32).collect())
-    }
-    fn find(&mut self, mut a: u32) -> u32 {
-        while self.0[a as usize] != a {
-            let p = self.0[self.0[a as usize] as usize];
-            self.0[a as usize] = p;
-            a = p;
-        }
-        a
-    }
-    fn union(&mut self, a: u32, b: u32) {
-        let (ra, rb) = (self.find(a), self.find(b));
-        if ra != rb {
-            self.0[ra.max(rb) as usize] = ra.min(rb);
-        }
-    }
-}
-
 fn components(n: usize, elements: impl Iterator<Item = Vec<u32>>) -> usize {
     let mut uf = UnionFind::new(n);
     let mut used = vec![false; n];
@@ -156,9 +135,7 @@ fn components(n: usize, elements: impl Iterator<Item = Vec<u32>>) -> usize {
             uf.union(e[0], v);
         }
     }
-    (0..n as u32)
-        .filter(|&i| used[i as usize] && uf.find(i) == i)
-        .count()
+    uf.count_roots(|i| used[i as usize])
 }
 
 /// Edge topology of `triangles` over `node_count` nodes.

@@ -25,15 +25,19 @@
 
 pub mod check;
 pub mod error;
+#[cfg(feature = "io")]
 pub mod msh;
 pub mod obj;
+#[cfg(feature = "io")]
 pub mod ply;
+#[cfg(feature = "io")]
 pub mod stl;
 pub mod tetgen;
 mod text;
+#[cfg(feature = "io")]
 pub mod vtk;
 
-#[cfg(test)]
+#[cfg(all(test, feature = "io"))]
 mod tests;
 
 use std::path::Path;
@@ -41,6 +45,7 @@ use std::path::Path;
 use glam::Vec3;
 
 pub use error::{MeshReadError, MeshReadErrorKind, MeshWriteError};
+#[cfg(feature = "io")]
 pub use msh::MshEncoding;
 
 use crate::mesh::geometry::{TET_EDGES, tet_volume_f64, triangle_area_f64};
@@ -91,6 +96,17 @@ pub enum MeshFormat {
 
 /// The extensions [`MeshFormat::from_path`] knows.
 pub const SUPPORTED_EXTENSIONS: &str = "obj, stl, ply, msh, node, ele, vtk, vtu";
+
+/// What a path of a format that needs core's `io` feature reads or writes as, in a build
+/// without it.
+#[cfg(not(feature = "io"))]
+fn needs_io_feature(format: MeshFormat) -> String {
+    format!(
+        "{} files need incise-core's `io` feature (on by default); this build has only obj \
+         and tetgen (.node/.ele)",
+        format.name()
+    )
+}
 
 impl MeshFormat {
     /// The format named by `path`'s extension (case-insensitive).
@@ -149,11 +165,25 @@ fn format_of(path: &Path) -> Result<MeshFormat, MeshReadError> {
 pub fn read_mesh(path: &Path) -> Result<MeshData, MeshReadError> {
     let data = match format_of(path)? {
         MeshFormat::Obj => MeshData::Surface(obj::read_obj(path)?.0),
-        MeshFormat::Stl => MeshData::Surface(stl::read_stl(path)?),
-        MeshFormat::Ply => MeshData::Surface(ply::read_ply(path)?),
-        MeshFormat::Msh => msh::read_msh(path)?,
         MeshFormat::TetGen => MeshData::Volume(tetgen::read_tetgen(path)?),
+        #[cfg(feature = "io")]
+        MeshFormat::Stl => MeshData::Surface(stl::read_stl(path)?),
+        #[cfg(feature = "io")]
+        MeshFormat::Ply => MeshData::Surface(ply::read_ply(path)?),
+        #[cfg(feature = "io")]
+        MeshFormat::Msh => msh::read_msh(path)?,
+        #[cfg(feature = "io")]
         MeshFormat::Vtk | MeshFormat::Vtu => vtk::read_vtk(path)?,
+        #[cfg(not(feature = "io"))]
+        other => {
+            return Err(MeshReadError::new(
+                path,
+                None,
+                MeshReadErrorKind::Unsupported {
+                    what: needs_io_feature(other),
+                },
+            ));
+        }
     };
     check_indices(path, &data)?;
     Ok(data)
@@ -292,13 +322,22 @@ fn write_format(path: &Path, writable: &'static str) -> Result<MeshFormat, MeshW
 pub fn write_surface(path: &Path, mesh: &SurfaceMesh) -> Result<(), MeshWriteError> {
     match write_format(path, "obj, stl, ply, msh, vtk, vtu")? {
         MeshFormat::Obj => obj::write_obj(path, mesh),
+        #[cfg(feature = "io")]
         MeshFormat::Stl => stl::write_stl(path, mesh),
+        #[cfg(feature = "io")]
         MeshFormat::Ply => ply::write_ply(path, mesh, ply::PlyEncoding::BinaryLittleEndian),
+        #[cfg(feature = "io")]
         MeshFormat::Msh => msh::write_msh_surface(path, mesh, MshEncoding::Ascii),
+        #[cfg(feature = "io")]
         MeshFormat::Vtk | MeshFormat::Vtu => vtk::write_vtk_surface(path, mesh, &vtk::CellFields::default()),
         MeshFormat::TetGen => Err(MeshWriteError::Unsupported {
             path: path.to_path_buf(),
             what: "TetGen .node/.ele holds tetrahedra; a surface cannot be written to it".into(),
+        }),
+        #[cfg(not(feature = "io"))]
+        other => Err(MeshWriteError::Unsupported {
+            path: path.to_path_buf(),
+            what: needs_io_feature(other),
         }),
     }
 }
@@ -307,10 +346,17 @@ pub fn write_surface(path: &Path, mesh: &SurfaceMesh) -> Result<(), MeshWriteErr
 /// `.obj`, `.stl`, `.ply` get its boundary surface.
 pub fn write_volume(path: &Path, mesh: &VolumeMesh) -> Result<(), MeshWriteError> {
     match write_format(path, SUPPORTED_EXTENSIONS)? {
+        #[cfg(feature = "io")]
         MeshFormat::Msh => msh::write_msh_volume(path, mesh, MshEncoding::Ascii),
         MeshFormat::TetGen => tetgen::write_tetgen(path, mesh),
+        #[cfg(feature = "io")]
         MeshFormat::Vtk | MeshFormat::Vtu => vtk::write_vtk_volume(path, mesh, &vtk::CellFields::default()),
         MeshFormat::Obj | MeshFormat::Stl | MeshFormat::Ply => write_surface(path, &boundary_surface(mesh)),
+        #[cfg(not(feature = "io"))]
+        other => Err(MeshWriteError::Unsupported {
+            path: path.to_path_buf(),
+            what: needs_io_feature(other),
+        }),
     }
 }
 
@@ -389,6 +435,7 @@ pub fn write_object(path: &Path, obj: &DeformableObject) -> Result<(), MeshWrite
     let surface = object_surface(obj);
     let volume = object_volume(obj);
     match (format, &volume) {
+        #[cfg(feature = "io")]
         (MeshFormat::Vtu | MeshFormat::Vtk, _) => vtk::write_vtk_object(path, obj),
         (MeshFormat::Msh | MeshFormat::TetGen, Some(v)) => write_volume(path, v),
         (MeshFormat::Obj | MeshFormat::Stl | MeshFormat::Ply, Some(_)) => write_surface(

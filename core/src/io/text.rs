@@ -24,6 +24,7 @@ pub(crate) fn as_text<'a>(path: &Path, bytes: &'a [u8]) -> Result<&'a str, MeshR
 }
 
 /// 1-based line of byte `offset` in `bytes`.
+#[cfg_attr(not(feature = "io"), allow(dead_code))] // used by the MSH reader
 pub(crate) fn line_of(bytes: &[u8], offset: usize) -> usize {
     1 + bytes[..offset.min(bytes.len())]
         .iter()

@@ -7,33 +7,36 @@
 
 use crate::ids::Handle;
 
-/// Per-element flag bits.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-#[repr(transparent)]
-pub struct ElementFlags(pub u8);
+bitflags::bitflags! {
+    /// Per-element flag bits (`contains`, `set`, `|` and the rest from `bitflags`).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    #[repr(transparent)]
+    pub struct ElementFlags: u8 {
+        /// The element was created by a cut.
+        const CUT_CREATED = 1;
+        /// The element is a temporary re-mesh around a crack tip.
+        const TEMPORARY = 2;
+        /// Local feature 0 (edge or face) excluded from intersection tests.
+        const EXCLUDED_0 = 4;
+        /// Local feature 1 excluded.
+        const EXCLUDED_1 = 8;
+        /// Local feature 2 excluded.
+        const EXCLUDED_2 = 16;
+        /// The element lies on a cut surface (a boundary face created by a cut).
+        const CUT_SURFACE = 128;
+    }
+}
 
 impl ElementFlags {
     /// No flag set.
-    pub const NONE: Self = Self(0);
-    /// The element was created by a cut.
-    pub const CUT_CREATED: Self = Self(1);
-    /// The element is a temporary re-mesh around a crack tip.
-    pub const TEMPORARY: Self = Self(2);
-    /// Local features 0..=2 (edges or faces) flagged as excluded from intersection tests:
-    /// bits 2.. hold one bit per local feature (`EXCLUDED_BASE << k`).
+    pub const NONE: Self = Self::empty();
+    /// Local features 0..=2 flagged as excluded from intersection tests: bits 2.. hold one
+    /// bit per local feature (`EXCLUDED_BASE << k`).
     pub const EXCLUDED_BASE: u8 = 4;
-    /// The element lies on a cut surface (a boundary face created by a cut).
-    pub const CUT_SURFACE: Self = Self(128);
-
-    /// Whether every bit of `other` is set.
+    /// The excluded-feature flag of local feature `k` (0..=2).
     #[inline]
-    pub fn contains(self, other: Self) -> bool {
-        self.0 & other.0 == other.0
-    }
-    /// Sets or clears the bits of `other`.
-    #[inline]
-    pub fn set(&mut self, other: Self, on: bool) {
-        if on { self.0 |= other.0 } else { self.0 &= !other.0 }
+    pub const fn excluded(k: usize) -> Self {
+        Self::from_bits_retain(Self::EXCLUDED_BASE << k)
     }
 }
 

@@ -13,6 +13,7 @@ pub mod plain;
 pub mod quality;
 pub mod springs;
 pub mod topology;
+pub mod union_find;
 
 pub use builder::{MeshBuildError, SurfaceBuilder, VolumeBuilder, vertex_normals};
 pub use elements::{ElementFlags, ElementSet, TetSet, TriangleSet};

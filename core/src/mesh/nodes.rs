@@ -4,40 +4,25 @@ use glam::{Vec2, Vec3};
 
 use crate::ids::NodeId;
 
-/// Per-node flag bits.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
-#[repr(transparent)]
-pub struct NodeFlags(pub u8);
-
-impl NodeFlags {
-    /// No flag set.
-    pub const NONE: Self = Self(0);
-    /// The node is held in place (inverse mass 0 for the integrators).
-    pub const FIXED: Self = Self(1);
-    /// The node was created by a cut.
-    pub const CUT_CREATED: Self = Self(2);
-    /// The node belongs to the second (offset) layer of a layered surface.
-    pub const SECOND_LAYER: Self = Self(4);
-    /// The node is a crack tip (a single node where a cut leaves a primitive).
-    pub const CRACK_TIP: Self = Self(8);
-
-    /// Whether every bit of `other` is set.
-    #[inline]
-    pub fn contains(self, other: Self) -> bool {
-        self.0 & other.0 == other.0
-    }
-    /// Sets or clears the bits of `other`.
-    #[inline]
-    pub fn set(&mut self, other: Self, on: bool) {
-        if on { self.0 |= other.0 } else { self.0 &= !other.0 }
+bitflags::bitflags! {
+    /// Per-node flag bits (`contains`, `set`, `|` and the rest from `bitflags`).
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+    #[repr(transparent)]
+    pub struct NodeFlags: u8 {
+        /// The node is held in place (inverse mass 0 for the integrators).
+        const FIXED = 1;
+        /// The node was created by a cut.
+        const CUT_CREATED = 2;
+        /// The node belongs to the second (offset) layer of a layered surface.
+        const SECOND_LAYER = 4;
+        /// The node is a crack tip (a single node where a cut leaves a primitive).
+        const CRACK_TIP = 8;
     }
 }
 
-impl std::ops::BitOr for NodeFlags {
-    type Output = Self;
-    fn bitor(self, rhs: Self) -> Self {
-        Self(self.0 | rhs.0)
-    }
+impl NodeFlags {
+    /// No flag set.
+    pub const NONE: Self = Self::empty();
 }
 
 /// The fields of one new node.

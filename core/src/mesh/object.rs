@@ -272,7 +272,7 @@ impl DeformableObject {
             // Keep the flags (cut surface, created by cut) of faces that survive.
             let kept: std::collections::HashMap<[u32; 3], _> = old
                 .iter()
-                .filter(|(i, _)| old.flags(*i).0 != 0)
+                .filter(|(i, _)| !old.flags(*i).is_empty())
                 .map(|(i, t)| (sorted(t), old.flags(i)))
                 .collect();
             for i in 0..tris.slot_count() {

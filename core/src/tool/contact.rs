@@ -227,7 +227,7 @@ impl ToolContact {
         // The wire closes as a whole (the sum over its edges of their motion along their
         // cutting directions is positive): its edges' own motions are not each within
         // `allowed_angle` of inwards. Under the tissue's load a wire edge drifts
-        // sideways, or backs off by a hair, while its neighbours advance (issue #7, the
+        // sideways, or backs off by a hair, while its neighbours advance (the
         // loop tilted 3°: midpoint motions 2e-5–3e-4 at 50°–130° from inwards); judged
         // alone it would drop back to pushing, and a pushing edge passes through the
         // tissue behind its earlier position uncut (`push_node`), leaving a bridge.
@@ -273,7 +273,7 @@ impl ToolContact {
                 cut_hits.extend(self.hits.iter().map(CutHit::from));
                 normals.extend(std::iter::repeat_n(n, self.hits.len()));
                 // Where the cut curve begins or ends inside a face the edge does not
-                // pierce at t (issue #7): its end nodes' paths, and its position at t−1
+                // pierce at t: its end nodes' paths, and its position at t−1
                 // if it starts cutting now.
                 let mut ends = Vec::new();
                 crate::collision::node_path::sweep_end_pierces(
@@ -344,7 +344,7 @@ impl ToolContact {
 /// (it was pushing and the tissue bulged past it): consecutive pierce points of the edge
 /// at t−1 in two triangles that share an edge are joined across that edge, at its point
 /// closest to the active edge (an edge crossing at s = 0). Without it the tissue between
-/// them stays uncut: the sweep from t−1 on begins at those pierce points (issue #7, the
+/// them stays uncut: the sweep from t−1 on begins at those pierce points (seen with the
 /// loop tilted 3° through `incise run`: a bridge at the middle of most wire edges).
 /// Consecutive pierce points in triangles that do not share an edge are joined by a walk
 /// over the surface between them ([`bridge_walk`]; the loop round the liver's lobe tip:

@@ -55,7 +55,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
         let faces = x
             .side_triangles
             .iter()
-            .filter(|(_, f)| f.0 != 0)
+            .filter(|(_, f)| !f.is_empty())
             .map(|(t, _)| {
                 let mut s = *t;
                 s.sort_unstable();

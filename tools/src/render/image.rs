@@ -30,13 +30,19 @@ impl RgbImage {
 
 /// Writes `img` as an 8-bit RGB PNG.
 pub fn write_png(path: &Path, img: &RgbImage) -> anyhow::Result<()> {
+    let data: Vec<u8> = img.pixels.iter().flatten().copied().collect();
+    write_rgb_png(path, img.width, img.height, &data)
+}
+
+/// Writes `width × height` packed 8-bit RGB pixels (`rgb`, rows top to bottom) as a PNG: the
+/// one PNG writer of the tools (renders and plots).
+pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> anyhow::Result<()> {
     let f = std::fs::File::create(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), img.width, img.height);
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(f), width, height);
     enc.set_color(png::ColorType::Rgb);
     enc.set_depth(png::BitDepth::Eight);
     let mut w = enc.write_header()?;
-    let data: Vec<u8> = img.pixels.iter().flatten().copied().collect();
-    w.write_image_data(&data)?;
+    w.write_image_data(rgb)?;
     w.finish()?;
     Ok(())
 }

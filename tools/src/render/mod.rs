@@ -8,7 +8,7 @@
 mod image;
 mod raster;
 
-pub use image::{RgbImage, read_png, write_png};
+pub use image::{RgbImage, read_png, write_png, write_rgb_png};
 pub use raster::{Scene, render_scene};
 
 use incise_core::io::MeshData;

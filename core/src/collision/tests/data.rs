@@ -1,21 +1,14 @@
 //! The real liver meshes for the tests, read with [`crate::io::read_mesh`] from the copies
-//! bundled in the repository's `data/` (a test skips, with a note, when one is absent).
-
-use std::path::PathBuf;
+//! bundled in the repository's `data/` or the shared ones ([`crate::test_data::find`]; a test
+//! skips, with a note, when one is absent).
 
 use glam::Vec3;
 
 use crate::io::{MeshData, read_mesh};
 
 fn bundled(name: &str) -> Option<MeshData> {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../data")
-        .join(name);
-    if !path.is_file() {
-        eprintln!("note: {} absent, skipping", path.display());
-        return None;
-    }
-    Some(read_mesh(&path).unwrap_or_else(|e| panic!("bundled mesh {name} unreadable: {e}")))
+    let path = crate::test_data::find(name)?;
+    Some(read_mesh(&path).unwrap_or_else(|e| panic!("mesh {name} unreadable: {e}")))
 }
 
 /// Positions and tets of a bundled TetGen mesh `<stem>.node/.ele`.

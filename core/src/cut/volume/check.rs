@@ -11,6 +11,7 @@ use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::TET_FACES;
 use crate::mesh::object::DeformableObject;
 use crate::mesh::quality::tet_quality;
+use crate::mesh::union_find::UnionFind;
 
 /// Why a volume is not conforming.
 #[derive(Clone, Debug, Error, PartialEq)]
@@ -174,29 +175,17 @@ fn hanging_nodes(obj: &DeformableObject, boundary: &[[u32; 3]]) -> Result<(), Vo
 pub fn volume_components(obj: &DeformableObject) -> usize {
     let Some(tets) = obj.tets() else { return 0 };
     let n = obj.nodes().len();
-    let mut parent: Vec<u32> = (0..n as u32).collect();
-    fn find(p: &mut [u32], mut i: u32) -> u32 {
-        while p[i as usize] != i {
-            p[i as usize] = p[p[i as usize] as usize];
-            i = p[i as usize];
-        }
-        i
-    }
+    let mut uf = UnionFind::new(n);
     let mut used = vec![false; n];
     for (_, t) in tets.iter() {
         for &k in &t {
             used[k as usize] = true;
         }
         for k in 1..4 {
-            let (a, b) = (find(&mut parent, t[0]), find(&mut parent, t[k]));
-            if a != b {
-                parent[a as usize] = b;
-            }
+            uf.union(t[0], t[k]);
         }
     }
-    (0..n as u32)
-        .filter(|&i| used[i as usize] && find(&mut parent, i) == i)
-        .count()
+    uf.count_roots(|i| used[i as usize])
 }
 
 /// Quality of the tets a cut created (flagged `CUT_CREATED`, temporary ones included).

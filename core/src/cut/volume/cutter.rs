@@ -128,7 +128,8 @@ impl VolumeCutter {
     /// the 25k liver's deep cut has 23 fallbacks instead of 32 with the same worst tet
     /// (0.484°), but a snapped point moves the cut off the blade: up to 0.038 mm off the
     /// swept surface on the liver and 0.006 below the blade in a block
-    /// (`docs/bench/volume.md`), so the opening can run ahead of the blade.
+    /// (`docs/bench/history/volume.md`, "the blade end's path crossings and face-point
+    /// snapping"), so the opening can run ahead of the blade.
     pub fn set_snap_face_points(&mut self, on: bool) {
         self.snap_face_points = on;
     }

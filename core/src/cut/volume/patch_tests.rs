@@ -197,12 +197,7 @@ proptest! {
 /// compared with the rebuilt cut after every step.
 #[test]
 fn a_cut_into_the_bundled_liver_patches_like_a_rebuild_after_every_step() {
-    let path = ["../data/liver_tet_25k.msh", "/work/shared/data/liver_tet_25k.msh"]
-        .into_iter()
-        .map(std::path::PathBuf::from)
-        .find(|p| p.exists());
-    let Some(path) = path else {
-        eprintln!("note: liver_tet_25k.msh not found; skipping");
+    let Some(path) = crate::test_data::find("liver_tet_25k.msh") else {
         return;
     };
     let crate::io::MeshData::Volume(m) = crate::io::read_mesh(&path).unwrap() else {

@@ -365,14 +365,7 @@ proptest! {
 
 /// The bundled 25,789-tet liver, or `None` when absent.
 fn liver(name: &str) -> Option<DeformableObject> {
-    let path = [format!("../data/{name}"), format!("/work/shared/data/{name}")]
-        .into_iter()
-        .map(std::path::PathBuf::from)
-        .find(|p| p.exists());
-    let Some(path) = path else {
-        eprintln!("note: {name} not found; skipping");
-        return None;
-    };
+    let path = crate::test_data::find(name)?;
     let crate::io::MeshData::Volume(m) = crate::io::read_mesh(&path).ok()? else {
         return None;
     };
@@ -426,13 +419,10 @@ fn deep_cut_into_the_bundled_liver_keeps_every_invariant() {
     assert!((obj.total_mass() - m0).abs() <= 1e-5 * m0);
 }
 
-/// The 445,677-tet liver: opt-in (`INCISE_BIG_LIVER=1`), skipped when the data is absent.
+/// The 445,677-tet liver of the shared data: opt-in (`INCISE_LARGE_MESHES=/path/to/data`),
+/// skipped when the file is not there.
 #[test]
 fn deep_cut_into_the_445k_liver_keeps_every_invariant() {
-    if std::env::var_os("INCISE_BIG_LIVER").is_none() {
-        eprintln!("note: set INCISE_BIG_LIVER=1 to run the 445k liver test; skipping");
-        return;
-    }
     let Some(mut obj) = liver("liver_tet_500k.msh") else {
         return;
     };

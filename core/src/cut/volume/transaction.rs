@@ -28,6 +28,7 @@ use crate::mesh::nodes::{NodeFlags, NodeInit};
 use crate::mesh::object::DeformableObject;
 use crate::mesh::springs::SpringSet;
 use crate::mesh::topology::{BoundaryChange, SpringEdit, VolumePatch};
+use crate::mesh::union_find::UnionFind;
 
 /// Why a volume step's re-meshes were not applied; the object is unchanged.
 #[derive(Clone, Debug, thiserror::Error, PartialEq)]
@@ -166,7 +167,7 @@ pub enum PartialOpening {
     FellBack,
 }
 
-const TEMP_FLAGS: ElementFlags = ElementFlags(ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
+const TEMP_FLAGS: ElementFlags = ElementFlags::TEMPORARY.union(ElementFlags::CUT_CREATED);
 
 impl<'a> VolumePlan<'a> {
     /// An empty plan over `obj` (a volume) with a copy of the cutter state. A crossing
@@ -1081,8 +1082,7 @@ impl<'a> VolumePlan<'a> {
     fn make_permanent(&mut self, pieces: &[TetRef]) {
         for &r in pieces {
             let n = self.nodes_of(r);
-            let flags =
-                ElementFlags(self.flags_of(r).0 & !ElementFlags::TEMPORARY.0 | ElementFlags::CUT_CREATED.0);
+            let flags = self.flags_of(r).difference(ElementFlags::TEMPORARY) | ElementFlags::CUT_CREATED;
             match r {
                 TetRef::New(i) => {
                     self.new_tets[i].flags = flags;
@@ -1292,14 +1292,7 @@ impl<'a> VolumePlan<'a> {
             if star.len() < 2 {
                 continue;
             }
-            let mut parent: Vec<usize> = (0..star.len()).collect();
-            fn find(p: &mut [usize], mut i: usize) -> usize {
-                while p[i] != i {
-                    p[i] = p[p[i]];
-                    i = p[i];
-                }
-                i
-            }
+            let mut uf = UnionFind::new(star.len());
             let mut first: HashMap<[u32; 3], usize> = HashMap::new();
             for (i, &r) in star.iter().enumerate() {
                 let n = self.nodes_of(r);
@@ -1310,8 +1303,7 @@ impl<'a> VolumePlan<'a> {
                     }
                     match first.get(&tri) {
                         Some(&j) => {
-                            let (a, b) = (find(&mut parent, i), find(&mut parent, j));
-                            parent[a] = b;
+                            uf.union(i as u32, j as u32);
                         }
                         None => {
                             first.insert(tri, i);
@@ -1319,8 +1311,8 @@ impl<'a> VolumePlan<'a> {
                     }
                 }
             }
-            let roots: Vec<usize> = (0..star.len()).map(|i| find(&mut parent, i)).collect();
-            let mut comps: Vec<usize> = Vec::new();
+            let roots: Vec<u32> = (0..star.len() as u32).map(|i| uf.find(i)).collect();
+            let mut comps: Vec<u32> = Vec::new();
             for &r in &roots {
                 if !comps.contains(&r) {
                     comps.push(r);
@@ -1521,9 +1513,10 @@ fn connected(segs: &[(u32, u32)]) -> bool {
 /// (it lies close to one of the sub-triangle's edges) makes no face node: splitting there
 /// would make a sliver triangle and flat tets on both sides of the face (0.0156° on the
 /// 25k liver's deep cut with a 1e−4 margin; 0.484° with this rule, measured in
-/// `docs/bench/volume.md`). The cone re-mesh falls back to edge splits in that tet, so the
-/// opening stops at the tet before it until the blade moves on. Clamping the point off the
-/// edge instead was measured and rejected: it moves the cut off the blade. 0.05.
+/// `docs/bench/history/volume.md`, "The worst created tet since the cone re-mesh"). The
+/// cone re-mesh falls back to edge splits in that tet, so the opening stops at the tet
+/// before it until the blade moves on. Clamping the point off the edge instead was
+/// measured and rejected: it moves the cut off the blade. 0.05.
 pub const FACE_NODE_MIN_BARY: f32 = 0.05;
 
 /// Smallest crossing parameter kept off a vertex, so no split makes a sliver that f32
@@ -1606,7 +1599,7 @@ impl ReadyPlan {
                             rest: nodes.rest_positions()[i],
                             mass: 0.0,
                             uv: nodes.uvs().map(|uv| uv[i]),
-                            flags: NodeFlags(nodes.flags()[i].0 | NodeFlags::CUT_CREATED.0),
+                            flags: nodes.flags()[i] | NodeFlags::CUT_CREATED,
                         }
                     }
                 };
@@ -1730,7 +1723,7 @@ impl ReadyPlan {
 }
 
 /// Flags of a boundary triangle on the cut surface.
-const CUT_FACE_FLAGS: ElementFlags = ElementFlags(ElementFlags::CUT_SURFACE.0 | ElementFlags::CUT_CREATED.0);
+const CUT_FACE_FLAGS: ElementFlags = ElementFlags::CUT_SURFACE.union(ElementFlags::CUT_CREATED);
 
 /// Removes springs `gone` (ascending, distinct) by swap removal, highest id first, so
 /// only the moved springs change ids; returns every removal and move, by old id.

@@ -1,4 +1,4 @@
-//! Extremes (issue 2 item 7): stiffness 1e-3..1e7, time steps past the explicit limits,
+//! Extremes: stiffness 1e-3..1e7, time steps past the explicit limits,
 //! masses of 1e-9, zero rest lengths, a fully fixed mesh, an empty mesh, a single node.
 //! None may panic; a diverging step is reported and leaves the state as it was.
 

@@ -23,12 +23,7 @@ const COLORS: [RGBColor; 6] = [
 type Series = (String, Vec<(f64, f64)>);
 
 fn write_rgb(path: &Path, buffer: &[u8]) -> anyhow::Result<()> {
-    let file = std::fs::File::create(path)?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), W, H);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.write_header()?.write_image_data(buffer)?;
-    Ok(())
+    incise_tools::render::write_rgb_png(path, W, H, buffer)
 }
 
 /// Per-stage time of every interaction loop against the loop index (log y).

@@ -46,12 +46,7 @@ pub fn draw(
     }
     let mut buffer = vec![255u8; (W * H * 3) as usize];
     draw_into(&mut buffer, &pts, (x0, x1, y0, y1), integrators, problems, text)?;
-    let file = std::fs::File::create(path)?;
-    let mut enc = png::Encoder::new(std::io::BufWriter::new(file), W, H);
-    enc.set_color(png::ColorType::Rgb);
-    enc.set_depth(png::BitDepth::Eight);
-    enc.write_header()?.write_image_data(&buffer)?;
-    Ok(())
+    incise_tools::render::write_rgb_png(path, W, H, &buffer)
 }
 
 const W: u32 = 1100;
