@@ -13,8 +13,9 @@ use incise_benches::naive::NaiveSystem;
 use incise_benches::semi_implicit_step_bytes;
 use incise_benches::triad::Triad;
 use incise_core::dynamics::{
-    DynamicsWorkspace, ForceAccumulation, ForceModel, ForceScratch, Integrator, IntegratorParameters,
-    SignedIncidence, SpringWindow, StepInput, accumulate_forces, signed_incidence, step_object,
+    DynamicsWorkspace, ForceAccumulation, ForceModel, ForceRun, ForceScratch, Integrator,
+    IntegratorParameters, SignedIncidence, SpringWindow, StepInput, accumulate_forces, signed_incidence,
+    step_object,
 };
 use incise_core::mesh::{DeformableObject, VolumeBuilder};
 use incise_core::scene::procedural::tet_block;
@@ -142,12 +143,11 @@ fn dynamics(c: &mut Criterion) {
                         timed(p, iters, || {
                             accumulate_forces(
                                 &model,
-                                method,
+                                ForceRun { method, pool: p },
                                 x,
                                 v,
                                 &mut out,
                                 &mut scratch,
-                                p,
                                 |_, _, _, _| true,
                             );
                         })
@@ -290,9 +290,15 @@ fn count_mode(spec: &str) {
                 other => panic!("unknown variant {other}"),
             };
             let (x, v) = (base.nodes().positions(), base.nodes().velocities());
-            accumulate_forces(&model, method, x, v, &mut out, &mut scratch, &p, |_, _, _, _| {
-                true
-            });
+            accumulate_forces(
+                &model,
+                ForceRun { method, pool: &p },
+                x,
+                v,
+                &mut out,
+                &mut scratch,
+                |_, _, _, _| true,
+            );
         }
     };
     run();

@@ -31,7 +31,7 @@ pub use excluded::ExcludedFeatures;
 pub use narrow::{EdgeCrossing, FacePierce, SweptEdge, edge_vs_swept, segment_vs_triangle};
 pub use narrow_batch::NarrowScratch;
 pub use primitives::{Primitives, SweepTest};
-pub use proximity::{Contact, ProximityWorkspace, closest_contacts};
+pub use proximity::{Capsule, Contact, ProximityWorkspace, closest_contacts};
 pub use query::{SweptHit, SweptQueryCounters, SweptQueryWorkspace, swept_hits, swept_hits_brute_force};
 
 #[cfg(test)]

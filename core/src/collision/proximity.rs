@@ -31,6 +31,17 @@ pub struct Contact {
     pub tool_u: f32,
 }
 
+/// A tool segment `a → b` swept into a capsule of `radius` (the shape that pushes).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Capsule {
+    /// One end of the segment.
+    pub a: Vec3,
+    /// The other end.
+    pub b: Vec3,
+    /// Radius around the segment.
+    pub radius: f32,
+}
+
 /// Scratch of [`closest_contacts`]: traversal stack and candidate list.
 #[derive(Clone, Debug, Default)]
 pub struct ProximityWorkspace {
@@ -213,12 +224,10 @@ pub fn segment_triangle_contact(
     })
 }
 
-/// Replaces `out` by the contacts of the capsule `a→b` of radius `radius` with the live
-/// surface triangles of `tris` held by `bvh` (one per triangle within reach).
+/// Replaces `out` by the contacts of `capsule` with the live surface triangles of `tris`
+/// held by `bvh` (one per triangle within reach).
 pub fn closest_contacts<B: BoundingVolume>(
-    a: Vec3,
-    b: Vec3,
-    radius: f32,
+    capsule: Capsule,
     positions: &[Vec3],
     tris: &TriangleSet,
     bvh: &Bvh<B>,
@@ -226,6 +235,7 @@ pub fn closest_contacts<B: BoundingVolume>(
     out: &mut Vec<Contact>,
 ) {
     out.clear();
+    let Capsule { a, b, radius } = capsule;
     let radius = radius.max(0.0);
     if !(a.is_finite() && b.is_finite() && radius.is_finite()) {
         return;

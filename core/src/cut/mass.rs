@@ -57,7 +57,7 @@ pub fn redistribute(total: f64, areas: &[f64]) -> Option<Vec<f32>> {
 /// 4·10⁻⁸ kg (the mean is 1.5·10⁻⁴) joined by springs of rest length 2·10⁻⁵ mm, and the
 /// explicit step diverged at step 339. With this floor (an absolute one, the same for every
 /// re-mesh of the object) that run completes its 1,501 steps (tested in
-/// `tools/tests/patient_tools.rs`). Total mass stays conserved exactly; a floored node takes
+/// `tools/tests/system/patient_tools.rs`). Total mass stays conserved exactly; a floored node takes
 /// mass from its neighbours in the same re-mesh.
 pub const MIN_NODE_MASS_FRACTION: f64 = 0.1;
 

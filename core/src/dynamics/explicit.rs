@@ -6,28 +6,14 @@
 use glam::Vec3;
 use rayon::prelude::*;
 
-use crate::dynamics::forces::{ForceModel, ForceScratch, NODE_CHUNK, accumulate_forces, semi_implicit_fused};
+use crate::dynamics::forces::{
+    ForceModel, ForceRun, ForceScratch, NODE_CHUNK, accumulate_forces, semi_implicit_fused,
+};
 use crate::dynamics::integrator::ForceAccumulation;
 use crate::dynamics::workspace::DynamicsWorkspace;
 
-/// 1 for a node that moves, 0 for a fixed or massless one.
-#[inline(always)]
-pub(crate) fn mobile(w: f32) -> f32 {
-    if w > 0.0 { 1.0 } else { 0.0 }
-}
-
-/// The state columns of one object a kernel integrates.
-#[derive(Debug)]
-pub struct State<'a> {
-    /// Positions, updated in place.
-    pub x: &'a mut [Vec3],
-    /// Velocities, updated in place.
-    pub v: &'a mut [Vec3],
-    /// Force column (holds the forces of the last evaluation at the old state).
-    pub f: &'a mut [Vec3],
-    /// Inverse masses.
-    pub w: &'a [f32],
-}
+pub use crate::dynamics::forces::State;
+pub(crate) use crate::dynamics::forces::mobile;
 
 /// Why an explicit kernel rejected its step: the first non-finite node and which field.
 pub(crate) type Rejection = (usize, &'static str);
@@ -44,12 +30,11 @@ pub fn explicit_euler(
     let w = s.w;
     let bad = accumulate_forces(
         model,
-        method,
+        ForceRun { method, pool },
         s.x,
         s.v,
         s.f,
         &mut ws.spring_forces,
-        pool,
         |i, f, x, v| (v + f * (dt * w[i])).is_finite() && (x + v * (dt * mobile(w[i]))).is_finite(),
     );
     if let Some(i) = bad {
@@ -89,17 +74,22 @@ pub fn semi_implicit_euler(
     pool: &rayon::ThreadPool,
 ) -> Result<(), (usize, &'static str)> {
     let w = s.w;
-    if let Some(r) = semi_implicit_fused(model, method, s.x, s.v, s.f, w, dt, spring_scratch, pool) {
+    let fused = State {
+        x: &mut *s.x,
+        v: &mut *s.v,
+        f: &mut *s.f,
+        w,
+    };
+    if let Some(r) = semi_implicit_fused(model, ForceRun { method, pool }, fused, dt, spring_scratch) {
         return r.map_err(|i| (i, "velocity"));
     }
     let bad = accumulate_forces(
         model,
-        method,
+        ForceRun { method, pool },
         s.x,
         s.v,
         s.f,
         spring_scratch,
-        pool,
         |i, f, x, v| {
             let vn = v + f * (dt * w[i]);
             vn.is_finite() && (x + vn * (dt * mobile(w[i]))).is_finite()
@@ -136,7 +126,15 @@ fn stage(
     scratch: &mut ForceScratch,
     pool: &rayon::ThreadPool,
 ) -> Result<(), Rejection> {
-    match accumulate_forces(model, method, x, v, f, scratch, pool, |_, f, _, _| f.is_finite()) {
+    match accumulate_forces(
+        model,
+        ForceRun { method, pool },
+        x,
+        v,
+        f,
+        scratch,
+        |_, f, _, _| f.is_finite(),
+    ) {
         Some(i) => Err((i, "force")),
         None => Ok(()),
     }

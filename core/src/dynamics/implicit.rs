@@ -20,7 +20,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::dynamics::explicit::{State, mobile};
-use crate::dynamics::forces::{ForceModel, NODE_CHUNK, accumulate_forces};
+use crate::dynamics::forces::{ForceModel, ForceRun, NODE_CHUNK, accumulate_forces};
 use crate::dynamics::integrator::{ForceAccumulation, IntegratorParameters};
 
 /// Per-spring linearisation and the Cholesky cache of one object.
@@ -181,9 +181,15 @@ pub fn solve_cg(
 ) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
     let dt = p.dt;
     let n = s.x.len();
-    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| {
-        f.is_finite()
-    }) {
+    if let Some(i) = accumulate_forces(
+        model,
+        ForceRun { method, pool },
+        s.x,
+        s.v,
+        s.f,
+        scratch,
+        |_, f, _, _| f.is_finite(),
+    ) {
         return Err((i, "force", None));
     }
     linearise(model, s.x, dt, iw);
@@ -388,19 +394,17 @@ fn build_cache(
 /// and commits.
 pub fn solve_cholesky(
     model: &ForceModel<'_>,
-    method: ForceAccumulation,
+    run: ForceRun<'_>,
     s: State<'_>,
     p: &IntegratorParameters,
     epoch: u64,
     iw: &mut ImplicitWorkspace,
     scratch: &mut crate::dynamics::forces::ForceScratch,
-    pool: &rayon::ThreadPool,
 ) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
+    let pool = run.pool;
     let dt = p.dt;
     let n = s.x.len();
-    if let Some(i) = accumulate_forces(model, method, s.x, s.v, s.f, scratch, pool, |_, f, _, _| {
-        f.is_finite()
-    }) {
+    if let Some(i) = accumulate_forces(model, run, s.x, s.v, s.f, scratch, |_, f, _, _| f.is_finite()) {
         return Err((i, "force", None));
     }
     linearise(model, s.x, dt, iw);

@@ -24,11 +24,10 @@ pub mod step;
 pub mod workspace;
 
 pub use error::DynamicsError;
-pub use explicit::State;
 pub use fallback::{Fallback, FallbackParseError, MAX_SUBSTEPS};
 pub use forces::{
-    ForceModel, ForceScratch, SignedIncidence, SpringWindow, accumulate_forces, signed_incidence,
-    spring_energy, total_energy,
+    ForceModel, ForceRun, ForceScratch, SignedIncidence, SpringWindow, State, accumulate_forces,
+    signed_incidence, spring_energy, total_energy,
 };
 pub use implicit::{ImplicitWorkspace, SolveReport};
 pub use integrator::{ForceAccumulation, Integrator, IntegratorParameters, IntegratorParseError};

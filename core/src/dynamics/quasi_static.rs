@@ -12,7 +12,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::dynamics::explicit::{Rejection, State, mobile};
-use crate::dynamics::forces::{ForceModel, NODE_CHUNK, accumulate_forces};
+use crate::dynamics::forces::{ForceModel, ForceRun, NODE_CHUNK, accumulate_forces};
 use crate::dynamics::integrator::{ForceAccumulation, IntegratorParameters};
 use crate::dynamics::workspace::DynamicsWorkspace;
 
@@ -53,12 +53,11 @@ pub fn quasi_static(
     for _ in 0..p.quasi_static_iterations {
         let bad = accumulate_forces(
             model,
-            method,
+            ForceRun { method, pool },
             &ws.xt,
             &ws.vt,
             &mut ws.f,
             &mut ws.spring_forces,
-            pool,
             |_, f, _, _| f.is_finite(),
         );
         if let Some(i) = bad {

@@ -4,7 +4,7 @@ use glam::Vec3;
 
 use crate::dynamics::error::DynamicsError;
 use crate::dynamics::explicit::{self, State};
-use crate::dynamics::forces::ForceModel;
+use crate::dynamics::forces::{ForceModel, ForceRun};
 use crate::dynamics::implicit;
 use crate::dynamics::integrator::{Integrator, IntegratorParameters};
 use crate::dynamics::quasi_static;
@@ -191,13 +191,12 @@ fn step_with(
             } else {
                 implicit::solve_cholesky(
                     model,
-                    method,
+                    ForceRun { method, pool },
                     state,
                     p,
                     epoch,
                     &mut ws.implicit,
                     &mut ws.spring_forces,
-                    pool,
                 )
             };
             let r = solved.map_err(|(node, field, reason)| match reason {

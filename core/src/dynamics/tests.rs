@@ -108,22 +108,26 @@ fn node_gather_and_spring_scratch_agree() {
     let x = obj.nodes().positions();
     accumulate_forces(
         &model,
-        ForceAccumulation::NodeGather,
+        ForceRun {
+            method: ForceAccumulation::NodeGather,
+            pool: &p,
+        },
         x,
         &v,
         &mut fa,
         &mut scratch,
-        &p,
         |_, _, _, _| true,
     );
     accumulate_forces(
         &model,
-        ForceAccumulation::SpringScratch,
+        ForceRun {
+            method: ForceAccumulation::SpringScratch,
+            pool: &p,
+        },
         x,
         &v,
         &mut fb,
         &mut scratch,
-        &p,
         |_, _, _, _| true,
     );
     let scale = fa.iter().map(|f| f.length()).fold(0.0, f32::max);
@@ -157,12 +161,14 @@ fn spring_forces_conserve_momentum() {
     let mut f = vec![Vec3::ZERO; n];
     accumulate_forces(
         &model,
-        ForceAccumulation::NodeGather,
+        ForceRun {
+            method: ForceAccumulation::NodeGather,
+            pool: &pool(1),
+        },
         obj.nodes().positions(),
         &v,
         &mut f,
         &mut ForceScratch::new(),
-        &pool(1),
         |_, _, _, _| true,
     );
     let sum: glam::DVec3 = f.iter().map(|f| f.as_dvec3()).sum();
@@ -479,12 +485,14 @@ fn quasi_static_methods_reach_the_static_equilibrium() {
         let mut f = vec![Vec3::ZERO; n];
         accumulate_forces(
             &model,
-            ForceAccumulation::NodeGather,
+            ForceRun {
+                method: ForceAccumulation::NodeGather,
+                pool: &pool(1),
+            },
             o.nodes().positions(),
             &vec![Vec3::ZERO; n],
             &mut f,
             &mut ForceScratch::new(),
-            &pool(1),
             |_, _, _, _| true,
         );
         let weight = 9.81 * o.total_mass() as f32 / n as f32;
@@ -687,12 +695,14 @@ fn spring_scratch_variants_give_the_same_bits_and_match_a_brute_force_sum() {
             let mut f = vec![Vec3::ZERO; n];
             accumulate_forces(
                 &model,
-                ForceAccumulation::SpringScratch,
+                ForceRun {
+                    method: ForceAccumulation::SpringScratch,
+                    pool: &p,
+                },
                 x,
                 &v,
                 &mut f,
                 &mut ForceScratch::new(),
-                &p,
                 |_, _, _, _| true,
             );
             results.push(
@@ -788,23 +798,27 @@ fn the_spring_window_needs_springs_sorted_by_lower_endpoint() {
     let none = |_: usize, _: Vec3, _: Vec3, _: Vec3| true;
     accumulate_forces(
         &model,
-        ForceAccumulation::SpringScratch,
+        ForceRun {
+            method: ForceAccumulation::SpringScratch,
+            pool: &p,
+        },
         x,
         v,
         &mut fa,
         &mut ForceScratch::new(),
-        &p,
         none,
     );
     let with = model.with_spring_window(&other);
     accumulate_forces(
         &with,
-        ForceAccumulation::SpringScratch,
+        ForceRun {
+            method: ForceAccumulation::SpringScratch,
+            pool: &p,
+        },
         x,
         v,
         &mut fb,
         &mut ForceScratch::new(),
-        &p,
         none,
     );
     assert_eq!(fa, fb);
@@ -991,12 +1005,14 @@ fn springs_reaching_past_the_state_are_clamped_not_read_out_of_bounds() {
         let mut f = vec![Vec3::ZERO; n];
         let bad = accumulate_forces(
             &model,
-            ForceAccumulation::SpringScratch,
+            ForceRun {
+                method: ForceAccumulation::SpringScratch,
+                pool: &pool(2),
+            },
             x,
             v,
             &mut f,
             &mut ForceScratch::new(),
-            &pool(2),
             |_, f, _, _| f.is_finite(),
         );
         assert_eq!(bad, None);

@@ -2,17 +2,17 @@
 //! (volumes only), and the node→spring incidence (CSR) that the force gather walks.
 //!
 //! Everything here is derived from the element and spring sets and stamped with the
-//! object's topology epoch; [`Topology::check_well_formed`] recomputes it from scratch
-//! and compares (in a canonical order: a patched volume keeps its edges and faces in
-//! patch order, found through per-node indices). A cut patches it locally:
-//! [`Topology::patch_surface`] for surfaces, [`Topology::patch_volume`] and
+//! object's topology epoch; [`Topology::check_well_formed`] (in `topology/check.rs`)
+//! recomputes it from scratch and compares (in a canonical order: a patched volume keeps
+//! its edges and faces in patch order, found through per-node indices). A cut patches it
+//! locally: [`Topology::patch_surface`] for surfaces, [`Topology::patch_volume`] and
 //! [`Topology::patch_boundary`] (in `topology/volume_patch.rs`) for volumes.
 
+mod check;
 mod volume_patch;
 
+pub use check::TopologyError;
 pub use volume_patch::{BoundaryChange, SpringEdit, VolumePatch};
-
-use thiserror::Error;
 
 use crate::ids::INVALID;
 use crate::mesh::elements::{TetSet, TriangleSet};
@@ -201,51 +201,6 @@ impl RowSet {
         }
         self.len[i] as usize
     }
-}
-
-/// What [`Topology::check_well_formed`] found wrong.
-#[derive(Clone, Debug, Error, PartialEq)]
-pub enum TopologyError {
-    /// The stored topology is older than the element sets.
-    #[error("topology epoch {stored} is stale (object epoch {current})")]
-    StaleEpoch {
-        /// Epoch the topology was built at.
-        stored: u64,
-        /// Current object epoch.
-        current: u64,
-    },
-    /// An element references a node that does not exist.
-    #[error("element {element} references node {node}, but there are {node_count} nodes")]
-    NodeOutOfRange {
-        /// Element slot.
-        element: usize,
-        /// Offending node index.
-        node: u32,
-        /// Number of nodes.
-        node_count: usize,
-    },
-    /// A stored table differs from the one recomputed from the elements.
-    #[error("stored {table} differs from the one recomputed from the elements")]
-    Mismatch {
-        /// Which table.
-        table: &'static str,
-    },
-    /// A face is shared by more than two tetrahedra (the volume is not conforming).
-    #[error("face {face:?} is shared by {count} tetrahedra")]
-    NonManifoldFace {
-        /// The face's sorted nodes.
-        face: [u32; 3],
-        /// How many tets share it.
-        count: usize,
-    },
-    /// A spring joins a node to itself or to a missing node.
-    #[error("spring {spring} has invalid endpoints {endpoints:?}")]
-    BadSpring {
-        /// Spring index.
-        spring: usize,
-        /// Its endpoints.
-        endpoints: [u32; 2],
-    },
 }
 
 /// Reusable buffers of a rebuild (so a cut's rebuild does not fault fresh pages in).
@@ -663,130 +618,6 @@ impl Topology {
     #[inline]
     pub fn node_count(&self) -> usize {
         self.node_count
-    }
-
-    /// Recomputes everything from the elements and compares it with what is stored.
-    pub fn check_well_formed(
-        &self,
-        node_count: usize,
-        triangles: &TriangleSet,
-        tets: Option<&TetSet>,
-        springs: &SpringSet,
-        current_epoch: u64,
-    ) -> Result<(), TopologyError> {
-        if self.epoch != current_epoch {
-            return Err(TopologyError::StaleEpoch {
-                stored: self.epoch,
-                current: current_epoch,
-            });
-        }
-        for (slot, t) in triangles.iter() {
-            if let Some(&n) = t.iter().find(|&&n| n as usize >= node_count) {
-                return Err(TopologyError::NodeOutOfRange {
-                    element: slot,
-                    node: n,
-                    node_count,
-                });
-            }
-        }
-        if let Some(tets) = tets {
-            for (slot, t) in tets.iter() {
-                if let Some(&n) = t.iter().find(|&&n| n as usize >= node_count) {
-                    return Err(TopologyError::NodeOutOfRange {
-                        element: slot,
-                        node: n,
-                        node_count,
-                    });
-                }
-            }
-        }
-        for (s, e) in springs.endpoints().iter().enumerate() {
-            if e[0] == e[1] || e[0] as usize >= node_count || e[1] as usize >= node_count {
-                return Err(TopologyError::BadSpring {
-                    spring: s,
-                    endpoints: *e,
-                });
-            }
-        }
-        let fresh = Topology::build(node_count, triangles, tets, springs, current_epoch);
-        // Edges with their sorted element rows, in canonical (sorted) order.
-        let canon_edges = |t: &Topology| {
-            let mut v: Vec<([u32; 2], Vec<u32>)> = (0..t.edges.len())
-                .map(|e| {
-                    let mut r = t.edge_elements.row(e).to_vec();
-                    r.sort_unstable();
-                    (t.edges[e], r)
-                })
-                .collect();
-            v.sort_unstable();
-            v
-        };
-        let (a, b) = (canon_edges(&fresh), canon_edges(self));
-        if a.len() != b.len() || a.iter().zip(&b).any(|(x, y)| x.0 != y.0) {
-            return Err(TopologyError::Mismatch { table: "edges" });
-        }
-        if a != b {
-            return Err(TopologyError::Mismatch {
-                table: "edge_elements",
-            });
-        }
-        // Faces with their sorted tet pairs, in canonical order.
-        let canon_faces = |t: &Topology| {
-            let mut v: Vec<([u32; 3], [u32; 2])> = t
-                .faces
-                .iter()
-                .flatten()
-                .zip(t.face_tets.iter().flatten())
-                .map(|(f, p)| (*f, sorted2(p[0], p[1])))
-                .collect();
-            v.sort_unstable();
-            v
-        };
-        let (a, b) = (canon_faces(&fresh), canon_faces(self));
-        if fresh.faces.is_some() != self.faces.is_some()
-            || a.len() != b.len()
-            || a.iter().zip(&b).any(|(x, y)| x.0 != y.0)
-        {
-            return Err(TopologyError::Mismatch { table: "faces" });
-        }
-        if let Some(tets) = tets {
-            // Count tets per face directly (the table keeps at most two).
-            let mut fl: Vec<[u32; 3]> = Vec::new();
-            for (_, t) in tets.iter() {
-                for f in TET_FACES {
-                    fl.push(sorted3([t[f[0]], t[f[1]], t[f[2]]]));
-                }
-            }
-            fl.sort_unstable();
-            let mut i = 0;
-            while i < fl.len() {
-                let mut j = i;
-                while j < fl.len() && fl[j] == fl[i] {
-                    j += 1;
-                }
-                if j - i > 2 {
-                    return Err(TopologyError::NonManifoldFace {
-                        face: fl[i],
-                        count: j - i,
-                    });
-                }
-                i = j;
-            }
-        }
-        if a != b {
-            return Err(TopologyError::Mismatch { table: "face_tets" });
-        }
-        if !self.indices_consistent() {
-            return Err(TopologyError::Mismatch {
-                table: "edge and face indices",
-            });
-        }
-        if fresh.node_springs != self.node_springs {
-            return Err(TopologyError::Mismatch {
-                table: "node_springs",
-            });
-        }
-        Ok(())
     }
 
     /// Approximate heap bytes held.

@@ -5,7 +5,7 @@ use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
 use crate::collision::proximity::{closest_point_on_triangle, segment_triangle_contact};
-use crate::collision::{Bvh, Contact, ProximityWorkspace, Sphere, closest_contacts};
+use crate::collision::{Bvh, Capsule, Contact, ProximityWorkspace, Sphere, closest_contacts};
 use crate::mesh::TriangleSet;
 use crate::scene::procedural;
 
@@ -17,7 +17,14 @@ fn tool_above_a_sheet_touches_with_depth_radius_minus_height() {
     let (mut ws, mut out) = (ProximityWorkspace::new(), Vec::new());
     // A horizontal tool 0.02 above the sheet, radius 0.05.
     let (a, b) = (Vec3::new(0.33, 0.41, 0.02), Vec3::new(0.47, 0.43, 0.02));
-    closest_contacts(a, b, 0.05, &s.positions, &tris, &bvh, &mut ws, &mut out);
+    closest_contacts(
+        Capsule { a, b, radius: 0.05 },
+        &s.positions,
+        &tris,
+        &bvh,
+        &mut ws,
+        &mut out,
+    );
     assert!(!out.is_empty());
     let deepest = out.iter().map(|c| c.depth).fold(f32::MIN, f32::max);
     assert!((deepest - 0.03).abs() < 1e-5, "{deepest}");
@@ -30,9 +37,11 @@ fn tool_above_a_sheet_touches_with_depth_radius_minus_height() {
     }
     // Pierced: depth = radius + how deep the lower end is.
     closest_contacts(
-        Vec3::new(0.55, 0.55, 0.1),
-        Vec3::new(0.55, 0.55, -0.2),
-        0.05,
+        Capsule {
+            a: Vec3::new(0.55, 0.55, 0.1),
+            b: Vec3::new(0.55, 0.55, -0.2),
+            radius: 0.05,
+        },
         &s.positions,
         &tris,
         &bvh,
@@ -43,9 +52,11 @@ fn tool_above_a_sheet_touches_with_depth_radius_minus_height() {
     assert!((deepest - 0.25).abs() < 1e-5, "{deepest}");
     // Far away: nothing.
     closest_contacts(
-        Vec3::new(0.5, 0.5, 0.2),
-        Vec3::new(0.6, 0.5, 0.2),
-        0.05,
+        Capsule {
+            a: Vec3::new(0.5, 0.5, 0.2),
+            b: Vec3::new(0.6, 0.5, 0.2),
+            radius: 0.05,
+        },
         &s.positions,
         &tris,
         &bvh,
@@ -75,7 +86,14 @@ fn contacts_equal_brute_force_on_an_ellipsoid() {
             rng.random_range(-0.2..0.2),
         );
         let r = rng.random_range(0.01..0.1);
-        closest_contacts(a, b, r, &e.positions, &tris, &bvh, &mut ws, &mut out);
+        closest_contacts(
+            Capsule { a, b, radius: r },
+            &e.positions,
+            &tris,
+            &bvh,
+            &mut ws,
+            &mut out,
+        );
         let mut want: Vec<Contact> = tris
             .iter()
             .filter_map(|(i, t)| {

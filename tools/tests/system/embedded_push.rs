@@ -11,8 +11,7 @@ use incise_core::sim::scene_file::load_scene;
 use incise_core::sim::{Pose, Simulation};
 use incise_core::tool::EdgeMode;
 
-mod common;
-use common::scratch_file;
+use crate::common::scratch_file;
 
 const BREAKING: f32 = 0.5;
 

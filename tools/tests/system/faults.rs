@@ -11,10 +11,9 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{JournalWatch, Lines, signal};
+use crate::common::{JournalWatch, Lines, signal};
 
-mod common;
-use common::{haptic_loop, incise, json, repo, scratch_dir};
+use crate::common::{haptic_loop, incise, json, repo, scratch_dir};
 
 use incise_tools::journal::{Journal, ReplayOptions, replay};
 
@@ -63,7 +62,7 @@ fn serve(dir: &Path, s: &str, journal: &Path) -> (Child, Lines) {
     let mut core = incise()
         .arg("serve")
         .arg(sheet_scene(dir))
-        .args(["--session", s, "--duration", common::HANG_GUARD_S])
+        .args(["--session", s, "--duration", crate::common::HANG_GUARD_S])
         .arg("--json")
         .arg(dir.join("served.json"))
         .arg("--journal")
@@ -150,7 +149,7 @@ fn core_frozen_and_resumed_fades_the_force_and_recovers() {
     let journal = dir.join("j.jsonl");
     let (mut core, _err) = serve(&dir, &s, &journal);
     let log = dir.join("force.csv");
-    let mut h = haptic(&s, &slow_stroke(&dir), common::HANG_GUARD_S, &log);
+    let mut h = haptic(&s, &slow_stroke(&dir), crate::common::HANG_GUARD_S, &log);
     // Freeze the core only once it serves the haptic process (its journal, flushed every
     // 0.1 s, holds tool states): frozen before its first force model, no model could go
     // stale.
@@ -163,8 +162,8 @@ fn core_frozen_and_resumed_fades_the_force_and_recovers() {
     // Serving again: wait until it has applied 300 more tool states, then end both.
     let resumed = watch.poll().poses;
     watch.wait("300 tool states after SIGCONT", |p| p.poses >= resumed + 300);
-    assert!(common::terminate(&mut h).success());
-    assert!(common::terminate(&mut core).success());
+    assert!(crate::common::terminate(&mut h).success());
+    assert!(crate::common::terminate(&mut core).success());
     let rows = assert_force_safe(&log);
     // The freeze is visible (a model older than the watchdog, its force faded: the loop
     // counted a fade) and models came back after it.
@@ -189,7 +188,7 @@ fn haptic_frozen_and_resumed_keeps_the_core_serving_and_the_force_safe() {
     let journal = dir.join("j.jsonl");
     let (mut core, _err) = serve(&dir, &s, &journal);
     let log = dir.join("force.csv");
-    let mut h = haptic(&s, &slow_stroke(&dir), common::HANG_GUARD_S, &log);
+    let mut h = haptic(&s, &slow_stroke(&dir), crate::common::HANG_GUARD_S, &log);
     // Freeze the haptic process once the core serves it (not after a fixed delay).
     let mut watch = JournalWatch::new(&journal);
     watch.wait("500 tool states", |p| p.poses >= 500);
@@ -207,8 +206,8 @@ fn haptic_frozen_and_resumed_keeps_the_core_serving_and_the_force_safe() {
     signal(&h, "CONT");
     let resumed = watch.poll().poses;
     watch.wait("300 tool states after SIGCONT", |p| p.poses >= resumed + 300);
-    assert!(common::terminate(&mut h).success());
-    assert!(common::terminate(&mut core).success());
+    assert!(crate::common::terminate(&mut h).success());
+    assert!(crate::common::terminate(&mut core).success());
     assert_force_safe(&log);
     assert_replays(&journal);
     assert!(json(&dir.join("served.json"))["serve"]["peer_connected"] == true);
@@ -221,7 +220,7 @@ fn haptic_killed_then_a_wrong_version_is_refused_then_the_right_one_reconnects()
     let journal = dir.join("j.jsonl");
     let (mut core, mut err) = serve(&dir, &s, &journal);
     let stroke = slow_stroke(&dir);
-    let mut first = haptic(&s, &stroke, common::HANG_GUARD_S, &dir.join("f1.csv"));
+    let mut first = haptic(&s, &stroke, crate::common::HANG_GUARD_S, &dir.join("f1.csv"));
     let mut watch = JournalWatch::new(&journal);
     watch.wait("500 tool states", |p| p.poses >= 500);
     first.kill().unwrap();
@@ -243,14 +242,14 @@ fn haptic_killed_then_a_wrong_version_is_refused_then_the_right_one_reconnects()
     err.wait_for("refused a haptic peer");
     assert!(core.try_wait().unwrap().is_none(), "the core died with its peers");
     let log = dir.join("f2.csv");
-    let mut second = haptic(&s, &stroke, common::HANG_GUARD_S, &log);
+    let mut second = haptic(&s, &stroke, crate::common::HANG_GUARD_S, &log);
     // The core takes the new process up (a reacquire in its journal) and serves it.
     let taken = watch.wait("a reacquire", |p| p.reacquires >= 1).poses;
     watch.wait("300 tool states of the second process", |p| {
         p.poses >= taken + 300
     });
-    assert!(common::terminate(&mut second).success());
-    assert!(common::terminate(&mut core).success());
+    assert!(crate::common::terminate(&mut second).success());
+    assert!(crate::common::terminate(&mut core).success());
     assert_force_safe(&log);
     let b = json(&dir.join("served.json"));
     assert!(b["serve"]["peer_restarts"].as_u64().unwrap() >= 1, "{b}");
@@ -273,7 +272,7 @@ fn a_flood_of_tool_states_is_survived_and_journaled() {
     let (mut core, _err) = serve(&dir, &s, &journal);
     let mut ep = HapticEndpoint::connect(&s, Hello::new(Role::Haptic, &[0])).unwrap();
     let mut watch = JournalWatch::new(&journal);
-    let end = Instant::now() + common::HANG;
+    let end = Instant::now() + crate::common::HANG;
     let mut seq = 1u64;
     let mut sent = 0u64;
     let mut rejected = 0u64;
@@ -281,7 +280,7 @@ fn a_flood_of_tool_states_is_survived_and_journaled() {
     // NaN, huge, non-unit and wrong-tool ones; no sleep. At least 50,000 of them, and on
     // until the core has journaled 20 poses and 3 marks and its status counts rejections.
     const FLOOD: u64 = 50_000;
-    let enough = |p: common::JournalProgress| p.poses >= 20 && p.marks >= 3;
+    let enough = |p: crate::common::JournalProgress| p.poses >= 20 && p.marks >= 3;
     while sent < FLOOD || rejected == 0 || !enough(watch.poll()) {
         assert!(Instant::now() < end, "hung: the core took nothing from the flood");
         let x = -5.0 + 110.0 * (seq % FLOOD) as f32 / FLOOD as f32;
@@ -303,7 +302,7 @@ fn a_flood_of_tool_states_is_survived_and_journaled() {
         sent += 1;
     }
     drop(ep);
-    assert!(common::terminate(&mut core).success());
+    assert!(crate::common::terminate(&mut core).success());
     let b = json(&dir.join("served.json"));
     assert!(sent > 1000, "only {sent} states sent");
     assert!(b["serve"]["tool_states_received"].as_u64().unwrap() > 0, "{b}");
@@ -326,9 +325,9 @@ fn a_rogue_core_flooding_absurd_force_models_never_moves_the_device_past_its_lim
     let dir = tmp("flood-forces");
     let s = session("floodfm");
     let log = dir.join("force.csv");
-    let mut h = haptic(&s, &slow_stroke(&dir), common::HANG_GUARD_S, &log);
+    let mut h = haptic(&s, &slow_stroke(&dir), crate::common::HANG_GUARD_S, &log);
     let mut ep = CoreEndpoint::open(&s).unwrap();
-    let end = Instant::now() + common::HANG;
+    let end = Instant::now() + crate::common::HANG;
     let mut states: Vec<ToolState> = Vec::new();
     let mut last_seq = 0u64;
     let mut answered = 0u64;
@@ -377,11 +376,11 @@ fn a_rogue_core_flooding_absurd_force_models_never_moves_the_device_past_its_lim
     }
     // Then silence: the force must fade to zero. The loop's status (every 100 ticks) shows
     // it ran 300 more ticks, at least 0.3 s (ticks never come early), six watchdogs.
-    let silent_from = common::wait_until("a haptic status", || ep.peer_status()).ticks;
-    common::wait_until("300 haptic ticks of silence", || {
+    let silent_from = crate::common::wait_until("a haptic status", || ep.peer_status()).ticks;
+    crate::common::wait_until("300 haptic ticks of silence", || {
         ep.peer_status().filter(|st| st.ticks >= silent_from + 300)
     });
-    assert!(common::terminate(&mut h).success());
+    assert!(crate::common::terminate(&mut h).success());
     drop(ep);
     assert!(published > 100, "only {published} models published");
     let rows = assert_force_safe(&log);
@@ -421,7 +420,7 @@ fn a_killed_core_loses_at_most_a_tenth_of_a_second_of_tool_states_and_its_stale_
     );
     core.kill().unwrap(); // SIGKILL: no cleanup, no end record
     let _ = core.wait();
-    assert!(common::wait_for_exit(&mut h).success());
+    assert!(crate::common::wait_for_exit(&mut h).success());
     let rows = assert_force_safe(&log);
     assert_eq!(rows.last().unwrap().1, 0.0);
 
@@ -463,10 +462,10 @@ fn a_killed_core_loses_at_most_a_tenth_of_a_second_of_tool_states_and_its_stale_
         "the restarted core has no node"
     );
     let log2 = dir.join("force2.csv");
-    let mut h2 = haptic(&s, &stroke, common::HANG_GUARD_S, &log2);
+    let mut h2 = haptic(&s, &stroke, crate::common::HANG_GUARD_S, &log2);
     JournalWatch::new(&journal2).wait("300 tool states", |p| p.poses >= 300);
-    assert!(common::terminate(&mut h2).success());
-    assert!(common::terminate(&mut core2).success());
+    assert!(crate::common::terminate(&mut h2).success());
+    assert!(crate::common::terminate(&mut core2).success());
     assert_force_safe(&log2);
     assert_eq!(json(&dir.join("served.json"))["serve"]["peer_connected"], true);
 }
@@ -506,7 +505,7 @@ fn shared_memory_and_iceoryx2_files_are_private_to_the_user_even_under_umask_000
             "umask 000; exec {:?} serve {:?} --session {s} --duration {}",
             env!("CARGO_BIN_EXE_incise"),
             sheet_scene(&dir),
-            common::HANG_GUARD_S
+            crate::common::HANG_GUARD_S
         ))
         .stdin(Stdio::null())
         .stderr(Stdio::piped())
@@ -519,7 +518,7 @@ fn shared_memory_and_iceoryx2_files_are_private_to_the_user_even_under_umask_000
         .filter(|f| !before.contains(&f.0))
         .collect();
     // `exec`: the child is the core itself, which stops normally on SIGTERM.
-    assert!(common::terminate(&mut core).success());
+    assert!(crate::common::terminate(&mut core).success());
     lines.rest();
     let shm: Vec<_> = new.iter().filter(|f| f.0.starts_with("/dev/shm")).collect();
     assert!(!shm.is_empty(), "the core created no shared memory?");

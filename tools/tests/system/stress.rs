@@ -4,8 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-mod common;
-use common::{incise, repo, scratch_file};
+use crate::common::{incise, repo, scratch_file};
 
 use serde_json::Value;
 

@@ -9,8 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::time::Duration;
 
-mod common;
-use common::{haptic_loop, incise, json, repo, scratch_dir};
+use crate::common::{haptic_loop, incise, json, repo, scratch_dir};
 
 fn tmp(test: &str) -> PathBuf {
     scratch_dir(&format!("2p-{test}"))
@@ -45,9 +44,9 @@ fn sheet_scene_with(dir: &Path, breaking_force: f32) -> PathBuf {
 }
 
 /// Spawns `incise serve` and returns it with its stderr once it listens for a haptic peer.
-fn serve_listening(cmd: &mut std::process::Command) -> (Child, common::Lines) {
+fn serve_listening(cmd: &mut std::process::Command) -> (Child, crate::common::Lines) {
     let mut core = cmd.stdin(Stdio::null()).stderr(Stdio::piped()).spawn().unwrap();
-    let mut err = common::Lines::new(core.stderr.take().unwrap());
+    let mut err = crate::common::Lines::new(core.stderr.take().unwrap());
     err.wait_for("waiting for incise-haptic-loop");
     (core, err)
 }
@@ -91,7 +90,7 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
             .arg("serve")
             .arg(sheet_scene_with(&dir, 0.0))
             .args(["--session", &s, "--exit-when-stroke-ends", "--lockstep"])
-            .args(["--duration", common::HANG_GUARD_S])
+            .args(["--duration", crate::common::HANG_GUARD_S])
             .arg("--out")
             .arg(dir.join("out"))
             .arg("--json")
@@ -104,8 +103,8 @@ fn scripted_stroke_through_serve_and_haptic_loop_cuts_like_incise_cut() {
         .arg(dir.join("haptic.json"))
         .spawn()
         .unwrap();
-    assert!(common::wait_for_exit(&mut haptic).success());
-    assert!(common::wait_for_exit(&mut core).success());
+    assert!(crate::common::wait_for_exit(&mut haptic).success());
+    assert!(crate::common::wait_for_exit(&mut core).success());
     let a = json(&offline);
     let b = json(&served);
     assert!(a["primitives_cut"].as_u64().unwrap() > 10);
@@ -141,7 +140,7 @@ fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconn
             .arg("serve")
             .arg(sheet_scene(&dir))
             .args(["--session", &s, "--exit-when-stroke-ends"])
-            .args(["--duration", common::HANG_GUARD_S])
+            .args(["--duration", crate::common::HANG_GUARD_S])
             .arg("--json")
             .arg(&served)
             .arg("--journal")
@@ -159,7 +158,7 @@ fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconn
     };
     let mut first = spawn(&slow_stroke(&dir));
     // Kill the first haptic process once the core has applied its tool states for a while.
-    let mut watch = common::JournalWatch::new(&journal);
+    let mut watch = crate::common::JournalWatch::new(&journal);
     watch.wait("300 tool states", |p| p.poses >= 300);
     assert!(
         first.try_wait().unwrap().is_none(),
@@ -175,8 +174,8 @@ fn killing_the_haptic_process_leaves_the_core_running_and_a_restarted_one_reconn
         "the core died with the haptic process"
     );
     let mut second = spawn(&repo().join("data/strokes/sheet_scalpel.csv"));
-    assert!(common::wait_for_exit(&mut second).success());
-    assert!(common::wait_for_exit(&mut core).success());
+    assert!(crate::common::wait_for_exit(&mut second).success());
+    assert!(crate::common::wait_for_exit(&mut core).success());
     let b = json(&served);
     assert!(b["serve"]["peer_restarts"].as_u64().unwrap() >= 1, "{b}");
     let check = incise()
@@ -197,7 +196,7 @@ fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_na
         incise()
             .arg("serve")
             .arg(sheet_scene(&dir))
-            .args(["--session", &s, "--duration", common::HANG_GUARD_S])
+            .args(["--session", &s, "--duration", crate::common::HANG_GUARD_S])
             .arg("--json")
             .arg(&served),
     );
@@ -224,7 +223,7 @@ fn a_haptic_process_of_another_protocol_version_is_refused_with_both_versions_na
         core.try_wait().unwrap().is_none(),
         "the core stopped after refusing a peer"
     );
-    assert!(common::terminate(&mut core).success());
+    assert!(crate::common::terminate(&mut core).success());
     let text = lines.rest();
     assert!(
         text.contains("refused") && text.contains(&ours) && text.contains("v42"),
@@ -289,7 +288,7 @@ fn killing_the_core_fades_the_haptic_force_to_zero_within_the_watchdog_and_never
         incise()
             .arg("serve")
             .arg(sheet_scene(&dir))
-            .args(["--session", &s, "--duration", common::HANG_GUARD_S])
+            .args(["--session", &s, "--duration", crate::common::HANG_GUARD_S])
             .arg("--journal")
             .arg(&journal),
     );
@@ -308,7 +307,7 @@ fn killing_the_core_fades_the_haptic_force_to_zero_within_the_watchdog_and_never
         .spawn()
         .unwrap();
     // Kill the core once it has applied tool states 30 mm into the sheet.
-    common::JournalWatch::new(&journal).wait("a pose 30 mm into the sheet", |p| {
+    crate::common::JournalWatch::new(&journal).wait("a pose 30 mm into the sheet", |p| {
         p.last_position.is_some_and(|x| x[0] >= 30.0)
     });
     assert!(
@@ -317,7 +316,7 @@ fn killing_the_core_fades_the_haptic_force_to_zero_within_the_watchdog_and_never
     );
     core.kill().unwrap();
     let _ = core.wait();
-    assert!(common::wait_for_exit(&mut haptic).success());
+    assert!(crate::common::wait_for_exit(&mut haptic).success());
     let rows = force_log(&log);
     // The log holds every tick the loop counted.
     let h = json(&stats);
@@ -353,7 +352,7 @@ fn malformed_and_non_finite_tool_states_are_rejected_and_counted_never_simulated
         incise()
             .arg("serve")
             .arg(sheet_scene(&dir))
-            .args(["--session", &s, "--duration", common::HANG_GUARD_S])
+            .args(["--session", &s, "--duration", crate::common::HANG_GUARD_S])
             .arg("--json")
             .arg(&served)
             .arg("--out")
@@ -383,12 +382,12 @@ fn malformed_and_non_finite_tool_states_are_rejected_and_counted_never_simulated
         seq += 3;
     }
     // The core's status (over iceoryx2, every 50 ms) counts the rejections.
-    common::wait_until("a core status with more than 10 rejected states", || {
+    crate::common::wait_until("a core status with more than 10 rejected states", || {
         let _ = ep.poll_handshake();
         ep.peer_status().filter(|st| st.messages_rejected > 10)
     });
     drop(ep);
-    assert!(common::terminate(&mut core).success());
+    assert!(crate::common::terminate(&mut core).success());
     let b = json(&served);
     assert!(b["serve"]["tool_states_rejected"].as_u64().unwrap() > 10, "{b}");
     assert_eq!(

@@ -5,8 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-mod common;
-use common::{incise, repo, scratch_file};
+use crate::common::{incise, repo, scratch_file};
 
 use incise_core::cut::CutParameters;
 use incise_core::sim::Simulation;

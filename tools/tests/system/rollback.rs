@@ -5,8 +5,7 @@
 //! settles. In-process through `Simulation`, and through the real `incise serve` and the
 //! real `incise-haptic-loop` over iceoryx2.
 
-mod common;
-use common::{haptic_loop, incise, json, repo, scratch_dir};
+use crate::common::{haptic_loop, incise, json, repo, scratch_dir};
 
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;
@@ -140,7 +139,7 @@ fn through_serve_and_the_haptic_loop_the_session_goes_on_and_replays() {
         .arg("serve")
         .arg(scene(&dir, "explicit_euler", 1.0e7, None))
         .args(["--session", &s, "--exit-when-stroke-ends", "--lockstep"])
-        .args(["--duration", common::HANG_GUARD_S])
+        .args(["--duration", crate::common::HANG_GUARD_S])
         .arg("--journal")
         .arg(&journal)
         .arg("--out")
@@ -150,7 +149,7 @@ fn through_serve_and_the_haptic_loop_the_session_goes_on_and_replays() {
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
-    let mut err = common::Lines::new(core.stderr.take().unwrap());
+    let mut err = crate::common::Lines::new(core.stderr.take().unwrap());
     err.wait_for("waiting for incise-haptic-loop");
     let mut haptic = haptic_loop()
         .args(["--session", &s, "--lockstep", "--device"])
@@ -162,8 +161,12 @@ fn through_serve_and_the_haptic_loop_the_session_goes_on_and_replays() {
         .arg(&stats)
         .spawn()
         .unwrap();
-    assert!(common::wait_for_exit(&mut haptic).success());
-    assert!(common::wait_for_exit(&mut core).success(), "{}", err.rest());
+    assert!(crate::common::wait_for_exit(&mut haptic).success());
+    assert!(
+        crate::common::wait_for_exit(&mut core).success(),
+        "{}",
+        err.rest()
+    );
     let b = json(&served);
     assert_eq!(b["serve"]["fallbacks"], 1, "{b}");
     assert_eq!(b["totals"]["fallbacks"], 1, "{b}");

@@ -1,8 +1,7 @@
 //! `incise tradeoff --quick --json`: the report's shape, and implicit Euler stable where
 //! explicit Euler diverges.
 
-mod common;
-use common::{incise, scratch_dir};
+use crate::common::{incise, scratch_dir};
 
 use serde_json::Value;
 

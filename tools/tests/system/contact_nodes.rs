@@ -2,8 +2,7 @@
 //! edges hold and the nodes of the primitives they hit become the scene's contact nodes
 //! of that object (where its sweeps start), and the list empties when the tool leaves.
 
-mod common;
-use common::{repo, scratch_dir};
+use crate::common::{repo, scratch_dir};
 
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;

@@ -6,8 +6,7 @@
 //! in any node, no non-positive or non-finite mass, a finite force model within the
 //! material's breaking force; a rejected step says why; the cut mesh stays well-formed.
 
-mod common;
-use common::{repo, scratch_dir};
+use crate::common::{repo, scratch_dir};
 
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;

@@ -8,8 +8,7 @@ use std::path::{Path, PathBuf};
 use glam::Vec3;
 use incise_core::scene::procedural::tet_box;
 
-mod common;
-use common::{incise, json, scratch_file};
+use crate::common::{incise, json, scratch_file};
 
 fn tmp(name: &str) -> PathBuf {
     scratch_file("volume_tools", name)
@@ -117,7 +116,7 @@ fn a_loop_tightened_round_a_bar_cuts_it_through() {
 
 #[test]
 fn a_surface_mesh_with_kind_volume_and_scissors_exits_with_status_2() {
-    let sheet = common::repo().join("data/sheet_100mm.obj");
+    let sheet = crate::common::repo().join("data/sheet_100mm.obj");
     let stroke = write_stroke(
         "any.csv",
         &[

@@ -4,8 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-mod common;
-use common::{incise, json, repo, scratch_dir};
+use crate::common::{incise, json, repo, scratch_dir};
 
 use incise_tools::journal::{Journal, JournalError, ReplayOptions, replay};
 
@@ -189,7 +188,7 @@ fn journals_that_are_not_journals_are_refused_by_name() {
 fn a_session_ended_by_a_rejected_step_replays_to_the_same_rejection() {
     let dir = tmp("failed");
     // Stiffness 1e9 with an explicit integrator: the dynamics rejects a step within a few,
-    // and with no fallback that ends the session (tools/tests/rollback.rs: with one, it
+    // and with no fallback that ends the session (tools/tests/system/rollback.rs: with one, it
     // goes on).
     let scene = dir.join("stiff.toml");
     std::fs::write(

@@ -7,8 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 
-mod common;
-use common::{haptic_loop, incise, json, repo, scratch_dir};
+use crate::common::{haptic_loop, incise, json, repo, scratch_dir};
 
 /// The bundled sheet, no gravity, a material that parts on contact (as `incise cut`'s
 /// geometric scalpel), one scalpel.
@@ -35,7 +34,7 @@ fn lockstep_session(dir: &Path, tag: &str, stroke: &Path) -> serde_json::Value {
         .arg("serve")
         .arg(sheet_scene(dir))
         .args(["--session", &s, "--exit-when-stroke-ends", "--lockstep"])
-        .args(["--duration", common::HANG_GUARD_S])
+        .args(["--duration", crate::common::HANG_GUARD_S])
         .arg("--out")
         .arg(dir.join(tag))
         .arg("--json")
@@ -44,15 +43,19 @@ fn lockstep_session(dir: &Path, tag: &str, stroke: &Path) -> serde_json::Value {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let mut err = common::Lines::new(core.stderr.take().unwrap());
+    let mut err = crate::common::Lines::new(core.stderr.take().unwrap());
     err.wait_for("waiting for incise-haptic-loop");
     let mut haptic = haptic_loop()
         .args(["--session", &s, "--lockstep", "--tail-ms", "0", "--device"])
         .arg(format!("scripted:{}", stroke.display()))
         .spawn()
         .unwrap();
-    assert!(common::wait_for_exit(&mut haptic).success());
-    assert!(common::wait_for_exit(&mut core).success(), "{}", err.rest());
+    assert!(crate::common::wait_for_exit(&mut haptic).success());
+    assert!(
+        crate::common::wait_for_exit(&mut core).success(),
+        "{}",
+        err.rest()
+    );
     json(&served)
 }
 

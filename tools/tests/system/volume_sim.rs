@@ -14,8 +14,7 @@ use incise_core::cut::{CutParameters, check_conforming_volume, volume_components
 use incise_core::sim::scene_file::load_scene;
 use incise_core::sim::{Pose, Simulation};
 
-mod common;
-use common::{incise, json as report, repo, scratch_file};
+use crate::common::{incise, json as report, repo, scratch_file};
 
 fn tmp(name: &str) -> PathBuf {
     scratch_file("volume-sim", name)

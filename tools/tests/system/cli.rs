@@ -4,8 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-mod common;
-use common::scratch_file;
+use crate::common::scratch_file;
 
 use incise_core::io::{MeshData, read_mesh, write_surface, write_volume};
 use incise_core::mesh::{SurfaceMesh, VolumeMesh};

@@ -6,14 +6,10 @@
 //! with the test process id; creating one removes those left by test processes that
 //! are no longer running, so repeated runs do not pile up output.
 
-// Each test target uses its own subset of these helpers.
-#![allow(dead_code)]
-
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
 mod wait;
-#[allow(unused_imports)] // as above: not every test target waits for processes
 pub use wait::*;
 
 /// The `incise` binary of this build.

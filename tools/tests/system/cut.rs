@@ -4,8 +4,7 @@
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
-mod common;
-use common::{incise, repo, scratch_file};
+use crate::common::{incise, repo, scratch_file};
 
 fn tmp(name: &str) -> PathBuf {
     scratch_file("cut", name)
