@@ -1,9 +1,7 @@
-//! Typed indices for every entity kind, and generational handles for anything held
-//! across frames.
-//!
-//! Ids are plain `u32` newtypes: they index the columns of their set directly. A
-//! [`Handle`] adds the slot's generation, so a handle kept by a tool (its last-hit
-//! primitive, say) is detected as stale once the slot is freed by a cut and reused.
+//! Typed indices of the entity kinds an API hands out by id (nodes, springs): plain `u32`
+//! newtypes that index the columns of their set directly. Elements (triangles, tets) are
+//! addressed by slot. Element slots held across steps carry no generation
+//! (see `mesh::elements` for why none is needed).
 
 use serde::{Deserialize, Serialize};
 
@@ -57,39 +55,3 @@ typed_id!(
     /// A spring of a deformable object.
     SpringId
 );
-typed_id!(
-    /// A triangle of a surface, a layer, or a volume's boundary.
-    TriId
-);
-typed_id!(
-    /// A tetrahedron of a volume.
-    TetId
-);
-typed_id!(
-    /// A unique edge of an object's topology.
-    EdgeId
-);
-typed_id!(
-    /// A unique triangular face of a volume's topology.
-    FaceId
-);
-typed_id!(
-    /// A deformable object of a scene.
-    ObjectId
-);
-typed_id!(
-    /// A tool of a scene.
-    ToolId
-);
-
-/// A generational handle to a slot of a set with free slots (triangles, tetrahedra).
-///
-/// Valid while the slot's generation equals `generation`; a removal bumps the slot's
-/// generation, so handles held across a cut go stale instead of aliasing new elements.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
-pub struct Handle {
-    /// Slot index.
-    pub index: u32,
-    /// Generation of the slot when the handle was taken.
-    pub generation: u32,
-}

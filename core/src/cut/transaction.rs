@@ -71,7 +71,9 @@ pub enum CutError {
         /// The primitive.
         key: RecordKey,
     },
-    /// A failure injected by a test, after planning and before applying.
+    /// A failure injected by a unit test, after planning and before applying (only in
+    /// core's own test build: a user of the crate never sees it).
+    #[cfg(test)]
     #[error("{key:?}: injected failure")]
     Injected {
         /// The primitive.

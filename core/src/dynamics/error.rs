@@ -70,3 +70,37 @@ pub enum DynamicsError {
         value: f64,
     },
 }
+
+/// Why an integration kernel rejected its step (the state is left as it was): the first
+/// (lowest-index) node whose candidate state is not finite and which field, or, from an
+/// implicit solve, the solver's stage and what it reported. [`crate::dynamics::step_object`]
+/// turns it into a [`DynamicsError`] naming the object and the step.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Rejection {
+    /// The node (0 for a solver failure, which has none).
+    pub node: usize,
+    /// `"position"`, `"velocity"`, `"force"`, or the solver stage (`"symbolic"`, `"numeric"`).
+    pub field: &'static str,
+    /// The solver's message, for a solver failure.
+    pub reason: Option<String>,
+}
+
+impl Rejection {
+    /// A non-finite `field` at `node`.
+    pub fn at(node: usize, field: &'static str) -> Self {
+        Self {
+            node,
+            field,
+            reason: None,
+        }
+    }
+
+    /// A failure of the solver's `stage`, with its message.
+    pub fn solver(stage: &'static str, reason: String) -> Self {
+        Self {
+            node: 0,
+            field: stage,
+            reason: Some(reason),
+        }
+    }
+}

@@ -16,7 +16,7 @@ pub use crate::dynamics::forces::State;
 pub(crate) use crate::dynamics::forces::mobile;
 
 /// Why an explicit kernel rejected its step: the first non-finite node and which field.
-pub(crate) type Rejection = (usize, &'static str);
+pub use crate::dynamics::error::Rejection;
 
 /// One explicit Euler step: `x += dt v; v += dt w f(x, v)`.
 pub fn explicit_euler(
@@ -26,7 +26,7 @@ pub fn explicit_euler(
     dt: f32,
     ws: &mut DynamicsWorkspace,
     pool: &rayon::ThreadPool,
-) -> Result<(), (usize, &'static str)> {
+) -> Result<(), Rejection> {
     let w = s.w;
     let bad = accumulate_forces(
         model,
@@ -38,7 +38,7 @@ pub fn explicit_euler(
         |i, f, x, v| (v + f * (dt * w[i])).is_finite() && (x + v * (dt * mobile(w[i]))).is_finite(),
     );
     if let Some(i) = bad {
-        return Err((i, "velocity"));
+        return Err(Rejection::at(i, "velocity"));
     }
     let f = &*s.f;
     pool.install(|| {
@@ -72,7 +72,7 @@ pub fn semi_implicit_euler(
     dt: f32,
     spring_scratch: &mut ForceScratch,
     pool: &rayon::ThreadPool,
-) -> Result<(), (usize, &'static str)> {
+) -> Result<(), Rejection> {
     let w = s.w;
     let fused = State {
         x: &mut *s.x,
@@ -81,7 +81,7 @@ pub fn semi_implicit_euler(
         w,
     };
     if let Some(r) = semi_implicit_fused(model, ForceRun { method, pool }, fused, dt, spring_scratch) {
-        return r.map_err(|i| (i, "velocity"));
+        return r.map_err(|i| Rejection::at(i, "velocity"));
     }
     let bad = accumulate_forces(
         model,
@@ -96,7 +96,7 @@ pub fn semi_implicit_euler(
         },
     );
     if let Some(i) = bad {
-        return Err((i, "velocity"));
+        return Err(Rejection::at(i, "velocity"));
     }
     let f = &*s.f;
     pool.install(|| {
@@ -135,7 +135,7 @@ fn stage(
         scratch,
         |_, f, _, _| f.is_finite(),
     ) {
-        Some(i) => Err((i, "force")),
+        Some(i) => Err(Rejection::at(i, "force")),
         None => Ok(()),
     }
 }
@@ -159,7 +159,7 @@ fn commit(s: State<'_>, xt: &[Vec3], vt: &[Vec3], pool: &rayon::ThreadPool) -> R
             .min()
     });
     if let Some(b) = bad {
-        return Err(b);
+        return Err(Rejection::at(b.0, b.1));
     }
     s.x.copy_from_slice(xt);
     s.v.copy_from_slice(vt);

@@ -19,6 +19,7 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
+use crate::dynamics::error::Rejection;
 use crate::dynamics::explicit::{State, mobile};
 use crate::dynamics::forces::{ForceModel, ForceRun, NODE_CHUNK, accumulate_forces};
 use crate::dynamics::integrator::{ForceAccumulation, IntegratorParameters};
@@ -178,7 +179,7 @@ pub fn solve_cg(
     iw: &mut ImplicitWorkspace,
     scratch: &mut crate::dynamics::forces::ForceScratch,
     pool: &rayon::ThreadPool,
-) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
+) -> Result<SolveReport, Rejection> {
     let dt = p.dt;
     let n = s.x.len();
     if let Some(i) = accumulate_forces(
@@ -190,7 +191,7 @@ pub fn solve_cg(
         scratch,
         |_, f, _, _| f.is_finite(),
     ) {
-        return Err((i, "force", None));
+        return Err(Rejection::at(i, "force"));
     }
     linearise(model, s.x, dt, iw);
     build_rhs(model, s.f, s.v, s.w, dt, iw, pool);
@@ -265,7 +266,7 @@ pub fn solve_cg(
     let dv = std::mem::take(&mut iw.dv);
     let r = commit_velocity_change(s, &dv, dt);
     iw.dv = dv;
-    r.map(|()| report).map_err(|(i, f)| (i, f, None))
+    r.map(|()| report)
 }
 
 /// `q = A p` (matrix-free, gathered per node on the pool).
@@ -288,15 +289,15 @@ fn apply(model: &ForceModel<'_>, iw: &mut ImplicitWorkspace, w: &[f32], dt: f32,
 }
 
 /// `v += Δv; x += dt v` at mobile nodes, after checking the result is finite.
-fn commit_velocity_change(s: State<'_>, dv: &[Vec3], dt: f32) -> Result<(), (usize, &'static str)> {
+fn commit_velocity_change(s: State<'_>, dv: &[Vec3], dt: f32) -> Result<(), Rejection> {
     for i in 0..s.x.len() {
         let m = mobile(s.w[i]);
         let vn = s.v[i] + dv[i] * m;
         if !vn.is_finite() {
-            return Err((i, "velocity"));
+            return Err(Rejection::at(i, "velocity"));
         }
         if !(s.x[i] + vn * (dt * m)).is_finite() {
-            return Err((i, "position"));
+            return Err(Rejection::at(i, "position"));
         }
     }
     for i in 0..s.x.len() {
@@ -400,12 +401,12 @@ pub fn solve_cholesky(
     epoch: u64,
     iw: &mut ImplicitWorkspace,
     scratch: &mut crate::dynamics::forces::ForceScratch,
-) -> Result<SolveReport, (usize, &'static str, Option<String>)> {
+) -> Result<SolveReport, Rejection> {
     let pool = run.pool;
     let dt = p.dt;
     let n = s.x.len();
     if let Some(i) = accumulate_forces(model, run, s.x, s.v, s.f, scratch, |_, f, _, _| f.is_finite()) {
-        return Err((i, "force", None));
+        return Err(Rejection::at(i, "force"));
     }
     linearise(model, s.x, dt, iw);
     build_rhs(model, s.f, s.v, s.w, dt, iw, pool);
@@ -415,7 +416,7 @@ pub fn solve_cholesky(
         iw.cholesky = None;
         let cache = pool
             .install(|| build_cache(model, s.w, key))
-            .map_err(|e| (0, "symbolic", Some(e)))?;
+            .map_err(|e| Rejection::solver("symbolic", e))?;
         iw.cholesky = Some(cache);
         iw.symbolic_builds += 1;
     }
@@ -440,7 +441,7 @@ pub fn solve_cholesky(
     let mat = SparseColMatRef::new(cache.pattern.as_ref(), &cache.values);
     let llt = pool
         .install(|| Llt::try_new_with_symbolic(cache.symbolic.clone(), mat, Side::Lower))
-        .map_err(|e| (0, "numeric", Some(format!("{e:?}"))))?;
+        .map_err(|e| Rejection::solver("numeric", format!("{e:?}")))?;
     let len = cache.rhs.len();
     {
         use faer::linalg::solvers::Solve;
@@ -466,7 +467,6 @@ pub fn solve_cholesky(
         converged: true,
         symbolic_reused: reused,
     })
-    .map_err(|(i, f)| (i, f, None))
 }
 
 /// Fills the numeric values of the cached pattern.

@@ -23,7 +23,7 @@ pub mod quasi_static;
 pub mod step;
 pub mod workspace;
 
-pub use error::DynamicsError;
+pub use error::{DynamicsError, Rejection};
 pub use fallback::{Fallback, FallbackParseError, MAX_SUBSTEPS};
 pub use forces::{
     ForceModel, ForceRun, ForceScratch, SignedIncidence, SpringWindow, State, accumulate_forces,

@@ -61,7 +61,7 @@ pub fn quasi_static(
             |_, f, _, _| f.is_finite(),
         );
         if let Some(i) = bad {
-            return Err((i, "force"));
+            return Err(Rejection::at(i, "force"));
         }
         let (f, diag) = (&ws.f, &ws.diag);
         pool.install(|| {
@@ -134,7 +134,7 @@ pub fn ordered_quasi_static(
             }
             let step = f * (omega / d);
             if !step.is_finite() {
-                return Err((i, "position"));
+                return Err(Rejection::at(i, "position"));
             }
             ws.xt[i] += step;
             if ws.dv[i].x == 0.0 {
@@ -181,7 +181,7 @@ fn node_static_force(model: &ForceModel<'_>, x: &[Vec3], i: usize) -> (Vec3, f32
 /// Writes relaxed positions (checked finite) and zero velocities.
 fn commit_static(s: State<'_>, xt: &[Vec3]) -> Result<(), Rejection> {
     if let Some(i) = xt.iter().position(|x| !x.is_finite()) {
-        return Err((i, "position"));
+        return Err(Rejection::at(i, "position"));
     }
     s.x.copy_from_slice(xt);
     s.v.iter_mut().for_each(|v| *v = Vec3::ZERO);

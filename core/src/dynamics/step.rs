@@ -2,7 +2,7 @@
 
 use glam::Vec3;
 
-use crate::dynamics::error::DynamicsError;
+use crate::dynamics::error::{DynamicsError, Rejection};
 use crate::dynamics::explicit::{self, State};
 use crate::dynamics::forces::{ForceModel, ForceRun};
 use crate::dynamics::implicit;
@@ -141,11 +141,11 @@ fn step_with(
     let w = state.w;
     let method = p.force_accumulation;
     let mobile = || w.iter().filter(|&&wi| wi > 0.0).count();
-    let reject = |(node, field): (usize, &'static str)| DynamicsError::NonFinite {
+    let reject = |r: Rejection| DynamicsError::NonFinite {
         object: input.object,
-        node: node as u32,
+        node: r.node as u32,
         step: input.step,
-        field,
+        field: r.field,
     };
     let mut report = ObjectStepReport {
         converged: true,
@@ -199,7 +199,7 @@ fn step_with(
                     &mut ws.spring_forces,
                 )
             };
-            let r = solved.map_err(|(node, field, reason)| match reason {
+            let r = solved.map_err(|r| match r.reason {
                 Some(reason) => DynamicsError::SolverFailed {
                     object: input.object,
                     step: input.step,
@@ -208,9 +208,9 @@ fn step_with(
                     } else {
                         "sparse Cholesky"
                     },
-                    reason: format!("{field}: {reason}"),
+                    reason: format!("{}: {reason}", r.field),
                 },
-                None => reject((node, field)),
+                None => reject(Rejection::at(r.node, r.field)),
             })?;
             report.nodes_updated = mobile();
             report.solver_iterations = r.iterations;

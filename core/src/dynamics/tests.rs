@@ -838,7 +838,7 @@ fn semi_implicit_once(
     signed: Option<&SignedIncidence>,
     window: Option<&SpringWindow>,
     threads: usize,
-) -> Result<Vec<Vec3>, (usize, &'static str)> {
+) -> Result<Vec<Vec3>, Rejection> {
     let n = obj.nodes().len();
     let mut model = ForceModel::new(
         obj.springs(),
@@ -938,7 +938,7 @@ fn fused_semi_implicit_step_rejects_a_non_finite_node_and_leaves_the_state_untou
     for threads in [1, 2, 3] {
         for w in [None, Some(&window)] {
             let e = semi_implicit_once(&obj, &mut x, &mut v, Some(&signed), w, threads).unwrap_err();
-            assert_eq!(e.0, first);
+            assert_eq!(e.node, first);
             assert_eq!(column_bits(&x), xb);
             assert_eq!(column_bits(&v), vb);
         }

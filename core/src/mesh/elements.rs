@@ -1,11 +1,14 @@
-//! Element sets (triangles, tetrahedra) with free slots and generations.
+//! Element sets (triangles, tetrahedra) with free slots.
 //!
-//! Removing an element frees its slot (it stays in the columns, marked dead, and its
-//! generation is bumped); a later insertion reuses the most recently freed slot. Ids of
-//! live elements therefore never change when others are removed, which keeps BVH leaves
-//! and cut records valid across a re-mesh.
-
-use crate::ids::Handle;
+//! Removing an element frees its slot (it stays in the columns, marked dead); a later
+//! insertion reuses the most recently freed slot. Ids of live elements therefore never
+//! change when others are removed, which keeps BVH leaves and cut records valid across a
+//! re-mesh.
+//!
+//! Slots held across steps need no generation: the BVH and the cut records are updated
+//! by the same transaction that frees or reuses a slot, and a swept query's warm start
+//! (the slots an active edge hit last, `SweptQueryWorkspace`) only orders the candidates,
+//! each of which is tested again, so a reused slot there costs one test and changes no hit.
 
 bitflags::bitflags! {
     /// Per-element flag bits (`contains`, `set`, `|` and the rest from `bitflags`).
@@ -48,7 +51,6 @@ impl ElementFlags {
 pub struct ElementSet<const N: usize> {
     nodes: Vec<[u32; N]>,
     alive: Vec<bool>,
-    generation: Vec<u32>,
     flags: Vec<ElementFlags>,
     free: Vec<u32>,
 }
@@ -58,7 +60,6 @@ impl<const N: usize> Default for ElementSet<N> {
         Self {
             nodes: Vec::new(),
             alive: Vec::new(),
-            generation: Vec::new(),
             flags: Vec::new(),
             free: Vec::new(),
         }
@@ -82,7 +83,6 @@ impl<const N: usize> ElementSet<N> {
         Self {
             nodes: elements,
             alive: vec![true; n],
-            generation: vec![0; n],
             flags: vec![ElementFlags::NONE; n],
             free: Vec::new(),
         }
@@ -128,20 +128,6 @@ impl<const N: usize> ElementSet<N> {
     pub fn set_flags(&mut self, i: usize, flags: ElementFlags) {
         self.flags[i] = flags;
     }
-    /// A generational handle to live slot `i`.
-    #[inline]
-    pub fn handle(&self, i: usize) -> Handle {
-        Handle {
-            index: i as u32,
-            generation: self.generation[i],
-        }
-    }
-    /// Whether `h` still names the element it was taken from.
-    #[inline]
-    pub fn is_current(&self, h: Handle) -> bool {
-        let i = h.index as usize;
-        self.is_alive(i) && self.generation[i] == h.generation
-    }
 
     /// Iterates over `(slot, nodes)` of the live elements, in slot order.
     pub fn iter(&self) -> impl Iterator<Item = (usize, [u32; N])> + Clone + '_ {
@@ -168,7 +154,6 @@ impl<const N: usize> ElementSet<N> {
         } else {
             self.nodes.push(nodes);
             self.alive.push(true);
-            self.generation.push(0);
             self.flags.push(flags);
             self.nodes.len() - 1
         }
@@ -180,12 +165,11 @@ impl<const N: usize> ElementSet<N> {
             return false;
         }
         self.alive[i] = false;
-        self.generation[i] = self.generation[i].wrapping_add(1);
         self.free.push(i as u32);
         true
     }
 
-    /// Replaces the nodes of live slot `i` in place (same slot, same generation).
+    /// Replaces the nodes of live slot `i` in place (same slot).
     pub fn replace(&mut self, i: usize, nodes: [u32; N]) {
         debug_assert!(self.is_alive(i));
         self.nodes[i] = nodes;

@@ -213,15 +213,14 @@ fn well_formed_check_detects_corruption() {
 }
 
 #[test]
-fn element_slots_are_reused_with_a_new_generation() {
+fn element_slots_are_reused_after_removal() {
     let mut s = TriangleSet::from_elements(vec![[0, 1, 2], [1, 2, 3]]);
-    let h = s.handle(0);
     assert!(s.remove(0));
     assert!(!s.remove(0));
-    assert!(!s.is_current(h));
+    assert!(!s.is_alive(0));
     let slot = s.insert([4, 5, 6], ElementFlags::CUT_CREATED);
     assert_eq!(slot, 0);
-    assert!(!s.is_current(h));
+    assert_eq!(s.get(0), [4, 5, 6]);
     assert_eq!(s.len(), 2);
     assert!(s.flags(0).contains(ElementFlags::CUT_CREATED));
 }

@@ -49,7 +49,9 @@ pub enum VolumeCutError {
     /// The masses could not be redistributed (zero or non-finite volume).
     #[error("mass redistribution failed (zero or non-finite dual volume)")]
     Mass,
-    /// A failure injected by a test, after planning and before applying.
+    /// A failure injected by a unit test, after planning and before applying (only in
+    /// core's own test build: a user of the crate never sees it).
+    #[cfg(test)]
     #[error("injected failure")]
     Injected,
 }
