@@ -7,7 +7,7 @@ use std::fmt::Debug;
 
 use glam::{Vec3, Vec3A, Vec4};
 
-use super::proximity::closest_point_on_triangle;
+use super::narrow::closest_point_on_triangle;
 
 /// Relative slack of the conservative overlap tests.
 const SLACK: f32 = 1e-5;

@@ -379,3 +379,77 @@ pub fn segment_vs_triangle(a: Vec3, b: Vec3, tri: [Vec3; 3]) -> Option<FacePierc
         point,
     })
 }
+
+/// The closest point of triangle `tri` to `p` and its barycentric coordinates
+/// (degenerate triangles are handled as their longest edge).
+pub fn closest_point_on_triangle(p: Vec3, tri: &[Vec3; 3]) -> (Vec3, [f32; 3]) {
+    let [a, b, c] = *tri;
+    let (ab, ac, ap) = (b - a, c - a, p - a);
+    let (d1, d2) = (ab.dot(ap), ac.dot(ap));
+    if d1 <= 0.0 && d2 <= 0.0 {
+        return (a, [1.0, 0.0, 0.0]);
+    }
+    let bp = p - b;
+    let (d3, d4) = (ab.dot(bp), ac.dot(bp));
+    if d3 >= 0.0 && d4 <= d3 {
+        return (b, [0.0, 1.0, 0.0]);
+    }
+    let vc = d1 * d4 - d3 * d2;
+    if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
+        let v = d1 / (d1 - d3);
+        if v.is_finite() {
+            return (a + ab * v, [1.0 - v, v, 0.0]);
+        }
+    }
+    let cp = p - c;
+    let (d5, d6) = (ab.dot(cp), ac.dot(cp));
+    if d6 >= 0.0 && d5 <= d6 {
+        return (c, [0.0, 0.0, 1.0]);
+    }
+    let vb = d5 * d2 - d1 * d6;
+    if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
+        let w = d2 / (d2 - d6);
+        if w.is_finite() {
+            return (a + ac * w, [1.0 - w, 0.0, w]);
+        }
+    }
+    let va = d3 * d6 - d5 * d4;
+    if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
+        let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        if w.is_finite() {
+            return (b + (c - b) * w, [0.0, 1.0 - w, w]);
+        }
+    }
+    let denom = va + vb + vc;
+    let (v, w) = (vb / denom, vc / denom);
+    if denom > 0.0 && v.is_finite() && w.is_finite() {
+        return (a + ab * v + ac * w, [1.0 - v - w, v, w]);
+    }
+    closest_on_edges(p, tri)
+}
+
+/// Fallback for degenerate triangles: the closest point over the three edges.
+fn closest_on_edges(p: Vec3, tri: &[Vec3; 3]) -> (Vec3, [f32; 3]) {
+    let mut best = (tri[0], [1.0, 0.0, 0.0]);
+    let mut best_d = f32::INFINITY;
+    for k in 0..3 {
+        let (a, b) = (tri[k], tri[(k + 1) % 3]);
+        let ab = b - a;
+        let l2 = ab.length_squared();
+        let t = if l2 > 0.0 {
+            ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let q = a + ab * t;
+        let d = q.distance_squared(p);
+        if d < best_d {
+            best_d = d;
+            let mut bary = [0.0; 3];
+            bary[k] = 1.0 - t;
+            bary[(k + 1) % 3] = t;
+            best = (q, bary);
+        }
+    }
+    best
+}

@@ -20,8 +20,7 @@ use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 
 use crate::dynamics::error::Rejection;
-use crate::dynamics::explicit::{State, mobile};
-use crate::dynamics::forces::{ForceModel, ForceRun, NODE_CHUNK, accumulate_forces};
+use crate::dynamics::forces::{ForceModel, ForceRun, NODE_CHUNK, State, accumulate_forces, mobile};
 use crate::dynamics::integrator::{ForceAccumulation, IntegratorParameters};
 
 /// Per-spring linearisation and the Cholesky cache of one object.
