@@ -33,8 +33,6 @@ def module_files(src):
             name = parts[-1] if parts else ""
             if "tests" in parts or name == "tests" or name.endswith("_tests") or name == "test_data":
                 continue
-            if rel.startswith("bin" + os.sep) or rel.startswith("cmd" + os.sep):
-                pass
             mods[tuple(parts)] = os.path.join(src, rel)
     return mods
 
