@@ -669,7 +669,7 @@ fn a_tilted_wire_loop_closing_round_a_stalk_cuts_it_off() {
 #[test]
 fn a_tilted_loop_cautery_cuts_off_the_polyp() {
     use crate::collision::{Bvh, ExcludedFeatures};
-    use crate::tool::{ContactParameters, LoopCautery, Tool, ToolContact, ToolPose};
+    use crate::tool::{ContactParameters, LoopCautery, SurfaceCutOutput, Tool, ToolContact, ToolPose};
     let m = crate::tool::polyp(1.0, 0.15, 0.5, 40);
     let mut obj = SurfaceBuilder::new(m.positions, m.triangles)
         .material(SpringMaterial {
@@ -700,8 +700,10 @@ fn a_tilted_loop_cautery_cuts_off_the_polyp() {
             &mut bvh,
             &ExcludedFeatures::new(),
             &params,
-            &mut hits,
-            &mut normals,
+            SurfaceCutOutput {
+                hits: &mut hits,
+                normals: &mut normals,
+            },
         );
         tool.feel_contacts([&contact]);
         let out = cutter.step_multi(&mut obj, &hits, &normals);

@@ -12,7 +12,7 @@ use crate::mesh::DeformableObject;
 use crate::pipeline::{FallbackEvent, Stage, StageClock};
 use crate::sim::Simulation;
 use crate::sim::types::ToolForce;
-use crate::tool::{ContactParameters, ToolForceModel, ToolPose};
+use crate::tool::{ContactParameters, SurfaceCutOutput, ToolForceModel, ToolPose, VolumeBvhs};
 
 /// Why [`Simulation::step`] failed. The objects are as they were before the dynamics
 /// stage (what the tools cut this step stays cut: a complete transaction), and the
@@ -116,8 +116,10 @@ impl Simulation {
                 bvh,
                 &self.excluded,
                 &params,
-                &mut self.cut_hits,
-                &mut self.normals,
+                SurfaceCutOutput {
+                    hits: &mut self.cut_hits,
+                    normals: &mut self.normals,
+                },
             );
             tool.stats.cut_hits += s.cut_hits as u64;
             tool.stats.displaced += s.displaced as u64;
@@ -186,8 +188,10 @@ impl Simulation {
             let s = tool.contacts[oi].step_volume(
                 &tool.tool,
                 obj,
-                boundary,
-                tet_bvh,
+                VolumeBvhs {
+                    boundary,
+                    tets: tet_bvh,
+                },
                 cutter.excluded(),
                 &params,
                 &mut self.tet_hits,

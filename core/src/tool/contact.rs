@@ -24,9 +24,17 @@ use glam::{Mat3, Vec3};
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
 use crate::cut::CutHit;
 use crate::mesh::DeformableObject;
-use crate::tool::model::{Tool, ToolKind, WorldEdge};
+use crate::tool::edge::WorldEdge;
+use crate::tool::model::Tool;
 
+mod bridge;
+mod machine;
+mod push;
 mod volume;
+use bridge::start_bridges;
+use machine::{ContactGeometry, ContactMachine};
+use push::PushWorkspace;
+pub use volume::VolumeBvhs;
 use volume::VolumeScratch;
 
 /// Parameters of the contact response.
@@ -87,16 +95,60 @@ pub enum EdgeMode {
     Cut,
 }
 
+/// The contact state of one active edge (the state of the [`ContactMachine`]).
 #[derive(Clone, Debug, Default)]
 struct EdgeState {
+    /// What it did in the last step.
     mode: EdgeMode,
+    /// The nodes it holds (pushed, and within `reach`).
     held: Vec<u32>,
+    /// The direction it pushes along: its last nonzero direction of motion.
     push_dir: Vec3,
+    /// What the tissue exerts on it.
     force: Vec3,
     /// Magnitude of the spring reaction before the cap at the breaking force.
     reaction: f32,
+    /// d `force` / d edge displacement.
     stiffness: Mat3,
+    /// Query scratch of its sweeps against the triangles.
     query: SweptQueryWorkspace,
+}
+
+/// One active edge's motion over a step: the edge at t−1 and at t, its sweep, and the
+/// unit direction of its midpoint's motion (zero when it did not move).
+#[derive(Clone, Copy, Debug)]
+struct EdgeMotion {
+    /// Index of the active edge.
+    i: usize,
+    /// The edge at t−1.
+    e0: WorldEdge,
+    /// The edge at t.
+    e1: WorldEdge,
+    /// Its sweep from t−1 to t.
+    sweep: SweptEdge,
+    /// Unit direction of its midpoint's motion.
+    dir: Vec3,
+}
+
+impl EdgeMotion {
+    /// Edge `i`'s motion from `e0` to `e1`.
+    #[inline]
+    fn new(i: usize, e0: WorldEdge, e1: WorldEdge) -> Self {
+        let motion = e1.midpoint() - e0.midpoint();
+        Self {
+            i,
+            e0,
+            e1,
+            sweep: SweptEdge::new(e0.a, e0.b, e1.a, e1.b),
+            dir: motion.normalize_or_zero(),
+        }
+    }
+
+    /// Whether the edge moved.
+    #[inline]
+    fn moves(&self) -> bool {
+        self.dir != Vec3::ZERO
+    }
 }
 
 /// What one [`ToolContact::step`] did.
@@ -118,13 +170,12 @@ pub struct ContactStep {
 /// The contact state of one tool against one object (see the module docs).
 #[derive(Clone, Debug, Default)]
 pub struct ToolContact {
+    /// Per active edge, its state.
     edges: Vec<EdgeState>,
-    hits: Vec<SweptHit>,
-    moved: Vec<u32>,
+    /// Scratch of the pushes.
+    push: PushWorkspace,
+    /// Scratch of the tet queries.
     volume: VolumeScratch,
-    /// Refit the whole BVH at every push iteration (the behaviour before
-    /// [`Bvh::refit_nodes`]; kept for the tests that compare the two).
-    full_refit: bool,
 }
 
 impl ToolContact {
@@ -137,10 +188,9 @@ impl ToolContact {
     /// the per-node refit must reproduce bit for bit.
     #[cfg(test)]
     pub(crate) fn with_full_refit() -> Self {
-        Self {
-            full_refit: true,
-            ..Self::default()
-        }
+        let mut contact = Self::default();
+        contact.push.full_refit = true;
+        contact
     }
 
     /// Mode of active edge `i` after the last step.
@@ -196,11 +246,10 @@ impl ToolContact {
     }
 
     /// One step of `tool` (its edges at t−1 and t) against `obj`: pushes, and appends
-    /// the hits to cut (with the swept-surface normal of each) to `cut_hits` and
-    /// `normals`. `bvh` holds `obj`'s triangles, fitted to `obj`'s current positions
-    /// (a refit after anything else moved its nodes), and is refitted after pushes to the
-    /// nodes they moved ([`Bvh::refit_nodes`]).
-    #[allow(clippy::too_many_arguments)]
+    /// the hits to cut (with the swept-surface normal of each) to `cut`. `bvh` holds
+    /// `obj`'s triangles, fitted to `obj`'s current positions (a refit after anything
+    /// else moved its nodes), and is refitted after pushes to the nodes they moved
+    /// ([`Bvh::refit_nodes`]). Each edge pushes or cuts as the module docs say.
     pub fn step(
         &mut self,
         tool: &Tool,
@@ -208,311 +257,137 @@ impl ToolContact {
         bvh: &mut Bvh<Aabb>,
         excluded: &ExcludedFeatures,
         params: &ContactParameters,
-        cut_hits: &mut Vec<CutHit>,
-        normals: &mut Vec<Vec3>,
+        cut: SurfaceCutOutput<'_>,
     ) -> ContactStep {
-        let (prev, cur) = (tool.previous_edges(), tool.current_edges());
-        self.edges.resize_with(cur.len(), EdgeState::default);
-        let mut out = ContactStep::default();
-        let breaking = obj.material().breaking_force;
-        let cos_allowed = params.allowed_angle.cos();
-        // A loop's wire is one cutting wire: once one edge may cut, every edge does, or
-        // the edges still pushing pass through the tissue at the wire nodes (a pushed
-        // node behind an edge's earlier position is not pushed) and leave it uncut.
-        let together = matches!(tool.kind(), ToolKind::Loop(_))
-            && self
-                .edges
+        self.edges
+            .resize_with(tool.current_edges().len(), EdgeState::default);
+        let mut surface = SurfaceContact {
+            bvh,
+            excluded,
+            params,
+            push: &mut self.push,
+            cut,
+        };
+        ContactMachine::new::<SurfaceContact<'_>>(tool, obj, params, &self.edges).step(
+            &mut self.edges,
+            obj,
+            &mut surface,
+        )
+    }
+}
+
+/// Where a surface contact step hands its cut: the hits for the object's cutter and, per
+/// hit, the normal of the surface the edge swept (zero for the end and bridge points);
+/// parallel columns, appended to.
+#[derive(Debug)]
+pub struct SurfaceCutOutput<'a> {
+    /// The hits to cut.
+    pub hits: &'a mut Vec<CutHit>,
+    /// The swept-surface normal of each hit.
+    pub normals: &'a mut Vec<Vec3>,
+}
+
+/// The surface side of the [`ContactMachine`]: the object's triangles are what the
+/// edges touch, push and cut.
+struct SurfaceContact<'a> {
+    bvh: &'a mut Bvh<Aabb>,
+    excluded: &'a ExcludedFeatures,
+    params: &'a ContactParameters,
+    push: &'a mut PushWorkspace,
+    cut: SurfaceCutOutput<'a>,
+}
+
+impl ContactGeometry for SurfaceContact<'_> {
+    const WIRE_CUTS_TOGETHER: bool = true;
+
+    fn probe(&mut self, obj: &DeformableObject, state: &mut EdgeState, m: &EdgeMotion) {
+        swept_hits(
+            self.bvh,
+            obj.nodes().positions(),
+            obj.triangles(),
+            self.excluded,
+            &m.sweep,
+            &mut state.query,
+            &mut self.push.hits,
+        );
+    }
+
+    fn in_contact(&self) -> bool {
+        !self.push.hits.is_empty()
+    }
+
+    fn any_hit_node(&self, obj: &DeformableObject, f: impl Fn(u32) -> bool) -> bool {
+        self.push
+            .hits
+            .iter()
+            .any(|h| obj.triangles().get(h.primitive() as usize).iter().any(|&n| f(n)))
+    }
+
+    fn hand_to_cutter(&mut self, obj: &DeformableObject, m: &EdgeMotion, mode_before: EdgeMode) -> usize {
+        let starts = mode_before != EdgeMode::Cut;
+        let hits = &self.push.hits;
+        let n = sweep_normal(&m.e0, &m.e1);
+        self.cut.hits.extend(hits.iter().map(CutHit::from));
+        self.cut.normals.extend(std::iter::repeat_n(n, hits.len()));
+        self.hand_end_pierces(obj, m, starts);
+        if starts {
+            let before = self.cut.hits.len();
+            start_bridges(self.bvh, obj, self.excluded, m.e0.a, m.e0.b, self.cut.hits);
+            self.cut
+                .normals
+                .extend(std::iter::repeat_n(Vec3::ZERO, self.cut.hits.len() - before));
+        }
+        self.push.hits.len()
+    }
+
+    fn push(
+        &mut self,
+        obj: &mut DeformableObject,
+        state: &mut EdgeState,
+        m: &EdgeMotion,
+        out: &mut ContactStep,
+    ) -> bool {
+        let (displaced, unresolved) =
+            self.push
+                .push_edge(state, m, obj, (&mut *self.bvh, self.excluded), self.params);
+        out.displaced += displaced;
+        out.unresolved += unresolved as usize;
+        unresolved
+    }
+
+    fn cut_stuck(&mut self, _obj: &DeformableObject, _m: &EdgeMotion) -> Option<usize> {
+        None
+    }
+
+    fn released(&mut self, _edge: usize) {}
+}
+
+impl SurfaceContact<'_> {
+    /// Where the cut curve begins or ends inside a face the edge does not pierce at t:
+    /// its end nodes' paths, and its position at t−1 if it starts cutting now (`starts`).
+    fn hand_end_pierces(&mut self, obj: &DeformableObject, m: &EdgeMotion, starts: bool) {
+        let mut ends = Vec::new();
+        crate::collision::node_path::sweep_end_pierces(
+            self.bvh,
+            obj.nodes().positions(),
+            obj.triangles(),
+            (m.e0.a, m.e0.b),
+            (m.e1.a, m.e1.b),
+            starts,
+            &mut Vec::new(),
+            &mut ends,
+        );
+        let hits = &self.push.hits;
+        ends.retain(|p| {
+            !hits
                 .iter()
-                .any(|e| e.mode == EdgeMode::Cut || e.reaction >= breaking);
-        // The wire closes as a whole (the sum over its edges of their motion along their
-        // cutting directions is positive): its edges' own motions are not each within
-        // `allowed_angle` of inwards. Under the tissue's load a wire edge drifts
-        // sideways, or backs off by a hair, while its neighbours advance (the
-        // loop tilted 3°: midpoint motions 2e-5–3e-4 at 50°–130° from inwards); judged
-        // alone it would drop back to pushing, and a pushing edge passes through the
-        // tissue behind its earlier position uncut (`push_node`), leaving a bridge.
-        let closing = together
-            && cur
-                .iter()
-                .zip(prev)
-                .map(|(e1, e0)| (e1.midpoint() - e0.midpoint()).dot(e1.cut_direction))
-                .sum::<f32>()
-                > 0.0;
-        for i in 0..cur.len() {
-            let (e0, e1) = (prev[i], cur[i]);
-            let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
-            let state = &mut self.edges[i];
-            swept_hits(
-                bvh,
-                obj.nodes().positions(),
-                obj.triangles(),
-                excluded,
-                &sweep,
-                &mut state.query,
-                &mut self.hits,
-            );
-            let motion = e1.midpoint() - e0.midpoint();
-            let dir = motion.normalize_or_zero();
-            let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
-            // Once a closing loop cuts, each of its edges cuts whichever way the wire's
-            // dynamics move it (see `closing`).
-            let along = along || (closing && dir != Vec3::ZERO);
-            let gate =
-                e1.behaviour.cuts() && e1.may_cut && along && cut_gate(tool, i, obj, &self.hits, state);
-            let strong = together || state.mode == EdgeMode::Cut || state.reaction >= breaking;
-            let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
-            if (gate && strong || paused) && !self.hits.is_empty() {
-                let starts = state.mode != EdgeMode::Cut;
-                state.mode = EdgeMode::Cut;
-                state.held.clear();
-                if dir != Vec3::ZERO {
-                    state.force = -dir * breaking;
-                }
-                state.stiffness = Mat3::ZERO;
-                let n = sweep_normal(&e0, &e1);
-                cut_hits.extend(self.hits.iter().map(CutHit::from));
-                normals.extend(std::iter::repeat_n(n, self.hits.len()));
-                // Where the cut curve begins or ends inside a face the edge does not
-                // pierce at t: its end nodes' paths, and its position at t−1
-                // if it starts cutting now.
-                let mut ends = Vec::new();
-                crate::collision::node_path::sweep_end_pierces(
-                    bvh,
-                    obj.nodes().positions(),
-                    obj.triangles(),
-                    (e0.a, e0.b),
-                    (e1.a, e1.b),
-                    starts,
-                    &mut Vec::new(),
-                    &mut ends,
-                );
-                ends.retain(|p| {
-                    !self
-                        .hits
-                        .iter()
-                        .any(|h| matches!(h, SweptHit::Face { primitive, .. } if *primitive == p.triangle))
-                });
-                cut_hits.extend(ends.iter().map(CutHit::from));
-                normals.extend(std::iter::repeat_n(Vec3::ZERO, ends.len()));
-                if starts {
-                    let before = cut_hits.len();
-                    start_bridges(bvh, obj, excluded, e0.a, e0.b, cut_hits);
-                    normals.extend(std::iter::repeat_n(Vec3::ZERO, cut_hits.len() - before));
-                }
-                out.cutting_edges += 1;
-                out.cut_hits += self.hits.len();
-                continue;
-            }
-            if gate && strong && !state.held.is_empty() {
-                // Ready to cut but the held tissue lies just ahead: stop pushing it so
-                // the edge reaches it (and cuts it) next step.
-                spring_reaction(state, obj);
-                state.mode = EdgeMode::Push;
-                out.pushing_edges += 1;
-                continue;
-            }
-            if dir != Vec3::ZERO {
-                state.push_dir = dir;
-            }
-            let (displaced, unresolved) = push_edge(
-                state,
-                &e0,
-                &e1,
-                obj,
-                bvh,
-                excluded,
-                params,
-                &mut self.hits,
-                &mut self.moved,
-                self.full_refit,
-            );
-            out.displaced += displaced;
-            out.unresolved += unresolved as usize;
-            spring_reaction(state, obj);
-            state.mode = if state.held.is_empty() {
-                EdgeMode::Free
-            } else {
-                out.pushing_edges += 1;
-                EdgeMode::Push
-            };
-        }
-        out
+                .any(|h| matches!(h, SweptHit::Face { primitive, .. } if *primitive == p.triangle))
+        });
+        self.cut.hits.extend(ends.iter().map(CutHit::from));
+        self.cut
+            .normals
+            .extend(std::iter::repeat_n(Vec3::ZERO, ends.len()));
     }
-}
-
-/// Where an edge that starts cutting this step already passes through the tissue at t−1
-/// (it was pushing and the tissue bulged past it): consecutive pierce points of the edge
-/// at t−1 in two triangles that share an edge are joined across that edge, at its point
-/// closest to the active edge (an edge crossing at s = 0). Without it the tissue between
-/// them stays uncut: the sweep from t−1 on begins at those pierce points (seen with the
-/// loop tilted 3° through `incise run`: a bridge at the middle of most wire edges).
-/// Consecutive pierce points in triangles that do not share an edge are joined by a walk
-/// over the surface between them ([`bridge_walk`]; the loop round the liver's lobe tip:
-/// its first cutting edge pierced two triangles 1.4 mm apart at t−1, and the slit kept a
-/// bridge there).
-fn start_bridges(
-    bvh: &Bvh<Aabb>,
-    obj: &DeformableObject,
-    excluded: &ExcludedFeatures,
-    a0: Vec3,
-    b0: Vec3,
-    out: &mut Vec<CutHit>,
-) {
-    let (x, tris) = (obj.nodes().positions(), obj.triangles());
-    if !(a0.is_finite() && b0.is_finite()) || a0 == b0 {
-        return;
-    }
-    let mut candidates = Vec::new();
-    bvh.query_aabb(a0.min(b0), a0.max(b0), &mut candidates);
-    let mut pierced: Vec<(f32, usize)> = candidates
-        .iter()
-        .map(|&s| s as usize)
-        .filter(|&s| tris.is_alive(s))
-        .filter_map(|s| {
-            let t = tris.get(s).map(|n| x[n as usize]);
-            crate::collision::segment_vs_triangle(a0, b0, t).map(|h| (h.u, s))
-        })
-        .collect();
-    pierced.sort_by(|p, q| p.0.total_cmp(&q.0).then(p.1.cmp(&q.1)));
-    for w in pierced.windows(2) {
-        let (s, r) = (w[0].1, w[1].1);
-        let (ns, nr) = (tris.get(s), tris.get(r));
-        // The edges the two triangles share: (local edge in `s`, local edge in `r`).
-        let shared: Vec<(usize, usize)> = (0..3)
-            .filter_map(|k| local_edge(nr, ns[k], ns[(k + 1) % 3]).map(|j| (k, j)))
-            .collect();
-        if shared.is_empty() {
-            let at = |u: f32| a0 + (b0 - a0) * u;
-            bridge_walk(obj, excluded, (s, at(w[0].0)), (r, at(w[1].0)), out);
-            continue;
-        }
-        for (k, j) in shared {
-            let (p, q) = (ns[k], ns[(k + 1) % 3]);
-            let t = closest_parameter(x[p as usize], x[q as usize], a0, b0);
-            if t > 0.0 && t < 1.0 {
-                push_crossing_pair(out, (s, k, ns), (r, j, nr), t);
-            }
-        }
-    }
-}
-
-/// The local edge of triangle `tri` joining nodes `p` and `q` (either direction).
-fn local_edge(tri: [u32; 3], p: u32, q: u32) -> Option<usize> {
-    (0..3).find(|&j| {
-        let (u, v) = (tri[j], tri[(j + 1) % 3]);
-        (u == p && v == q) || (u == q && v == p)
-    })
-}
-
-/// Pushes the crossing at parameter `t` of local edge `k` of triangle `s` (nodes `ns`),
-/// at s = 0, and the same point on local edge `j` of the triangle `r` across it.
-fn push_crossing_pair(
-    out: &mut Vec<CutHit>,
-    (s, k, ns): (usize, usize, [u32; 3]),
-    (r, j, nr): (usize, usize, [u32; 3]),
-    t: f32,
-) {
-    out.push(CutHit::Edge {
-        triangle: s,
-        local_edge: k as u8,
-        t,
-        s: 0.0,
-    });
-    out.push(CutHit::Edge {
-        triangle: r,
-        local_edge: j as u8,
-        t: if nr[j] == ns[k] { t } else { 1.0 - t },
-        s: 0.0,
-    });
-}
-
-/// Most triangles [`bridge_walk`] crosses before it gives up.
-const BRIDGE_WALK_STEPS: usize = 16;
-
-/// Joins the point `ps` in triangle `s` to the point `pr` in triangle `r` (not adjacent)
-/// across the mesh edges between them: the walk follows the plane through both points that
-/// holds the mean normal of the two triangles, from triangle to triangle across the edge
-/// that plane leaves each one by, towards `pr`, and pushes a crossing (at s = 0) of every
-/// edge it crosses, on both of that edge's triangles. It pushes nothing when it does not
-/// reach `r` within [`BRIDGE_WALK_STEPS`] triangles, meets a boundary or non-manifold edge
-/// or an excluded one (inside a temporary group), or turns back.
-fn bridge_walk(
-    obj: &DeformableObject,
-    excluded: &ExcludedFeatures,
-    (s, ps): (usize, Vec3),
-    (r, pr): (usize, Vec3),
-    out: &mut Vec<CutHit>,
-) {
-    let (x, tris, topo) = (obj.nodes().positions(), obj.triangles(), obj.topology());
-    let normal = |t: usize| {
-        let n = tris.get(t).map(|i| x[i as usize]);
-        (n[1] - n[0]).cross(n[2] - n[0]).normalize_or_zero()
-    };
-    let d = pr - ps;
-    let m = d.cross(normal(s) + normal(r)).normalize_or_zero();
-    if m == Vec3::ZERO || d.length_squared() == 0.0 {
-        return;
-    }
-    let side = |i: u32| m.dot(x[i as usize] - ps);
-    let mut crossings = Vec::new();
-    let (mut cur, mut entry, mut progress) = (s, None::<[u32; 2]>, 0.0f32);
-    for _ in 0..BRIDGE_WALK_STEPS {
-        if cur == r {
-            out.extend(crossings);
-            return;
-        }
-        let n = tris.get(cur);
-        // The edge the plane leaves `cur` by: its ends on opposite sides, not the one it
-        // came in by, the crossing furthest along `ps→pr`.
-        let exit = (0..3)
-            .filter_map(|k| {
-                let (p, q) = (n[k], n[(k + 1) % 3]);
-                if entry.is_some_and(|e| e == [p.min(q), p.max(q)]) {
-                    return None;
-                }
-                let (fp, fq) = (side(p), side(q));
-                if (fp >= 0.0) == (fq >= 0.0) {
-                    return None;
-                }
-                let t = (fp / (fp - fq)).clamp(1e-3, 1.0 - 1e-3);
-                let c = x[p as usize] + (x[q as usize] - x[p as usize]) * t;
-                Some((k, t, d.dot(c - ps)))
-            })
-            .max_by(|a, b| a.2.total_cmp(&b.2));
-        let Some((k, t, along)) = exit else { return };
-        if along < progress || excluded.mask(cur as u32) & ExcludedFeatures::edge_bit(k) != 0 {
-            return;
-        }
-        progress = along;
-        let (p, q) = (n[k], n[(k + 1) % 3]);
-        let Some(e) = topo.edge_id(p, q) else { return };
-        let row = topo.edge_elements().row(e);
-        let [a, b] = row else { return };
-        let next = if *a as usize == cur { *b } else { *a } as usize;
-        if !tris.is_alive(next) {
-            return;
-        }
-        let nn = tris.get(next);
-        let Some(j) = local_edge(nn, p, q) else { return };
-        if excluded.mask(next as u32) & ExcludedFeatures::edge_bit(j) != 0 {
-            return;
-        }
-        push_crossing_pair(&mut crossings, (cur, k, n), (next, j, nn), t);
-        entry = Some([p.min(q), p.max(q)]);
-        cur = next;
-    }
-}
-
-/// Parameter along `p→q` of its point closest to the line through `a` and `b` (NaN when
-/// they are parallel).
-fn closest_parameter(p: Vec3, q: Vec3, a: Vec3, b: Vec3) -> f32 {
-    let (d1, d2, r) = (q - p, b - a, p - a);
-    let (aa, bb, cc, ee, ff) = (d1.dot(d1), d1.dot(d2), d1.dot(r), d2.dot(d2), d2.dot(r));
-    let den = aa * ee - bb * bb;
-    if den <= 1e-12 * aa * ee {
-        return f32::NAN;
-    }
-    (bb * ff - cc * ee) / den
 }
 
 /// Normal of the surface an edge swept between two instants.
@@ -522,221 +397,25 @@ fn sweep_normal(e0: &WorldEdge, e1: &WorldEdge) -> Vec3 {
         .normalize_or_zero()
 }
 
-/// Tool-specific condition for cutting: scissors cut only on tissue between the blades
-/// (straddling), or once the blades meet (pinching).
-fn cut_gate(tool: &Tool, edge: usize, obj: &DeformableObject, hits: &[SweptHit], state: &EdgeState) -> bool {
-    let ToolKind::Scissors(s) = tool.kind() else {
-        return true;
-    };
-    let Some(pose) = tool.pose() else { return false };
-    if edge != 0 {
-        return false;
-    }
-    if pose.jaw <= s.jaw_meet {
-        return true;
-    }
-    let inv = pose.orientation.inverse();
-    let x = obj.nodes().positions();
-    let between = |n: u32| s.local_between(inv * (x[n as usize] - pose.position), pose.jaw);
-    state.held.iter().any(|&n| between(n))
-        || hits.iter().any(|h| {
-            obj.triangles()
-                .get(h.primitive() as usize)
-                .iter()
-                .any(|&n| between(n))
-        })
-}
-
-/// The point of segment `a→b` whose projection along `m` is closest to `x`'s.
-fn shadow_point(a: Vec3, b: Vec3, m: Vec3, x: Vec3) -> Vec3 {
-    let flat = |p: Vec3| p - m * p.dot(m);
-    let (fa, fb, fx) = (flat(a), flat(b), flat(x));
-    let d = fb - fa;
-    let l2 = d.length_squared();
-    if l2 < 1e-12 * (a - b).length_squared().max(1e-30) {
-        // The edge moves along itself: its leading end.
-        return if (b - a).dot(m) > 0.0 { b } else { a };
-    }
-    let u = ((fx - fa).dot(d) / l2).clamp(0.0, 1.0);
-    a.lerp(b, u)
-}
-
-fn distance_to_segment(a: Vec3, b: Vec3, x: Vec3) -> f32 {
-    let d = b - a;
-    let u = ((x - a).dot(d) / d.length_squared().max(1e-30)).clamp(0.0, 1.0);
-    (a + d * u).distance(x)
-}
-
-/// Displaces node `n` so that it lies `margin` ahead of edge `e` along `m`, unless it
-/// lies behind the edge's earlier position `from` (the edge never swept over it: it is
-/// tissue the edge is embedded in, not tissue in its way); returns whether it moved.
-fn push_node(
-    obj: &mut DeformableObject,
-    n: u32,
-    from: Option<&WorldEdge>,
-    e: &WorldEdge,
-    m: Vec3,
-    margin: f32,
-) -> bool {
-    if obj.nodes().inv_masses()[n as usize] == 0.0 {
-        return false;
-    }
-    let x = obj.nodes().positions()[n as usize];
-    if let Some(f) = from
-        && (x - shadow_point(f.a, f.b, m, x)).dot(m) < -margin
-    {
-        return false;
-    }
-    let c = shadow_point(e.a, e.b, m, x);
-    let behind = (c - x).dot(m) + margin;
-    if behind <= 0.0 {
-        return false;
-    }
-    let to = x + m * behind;
-    // A tool at absurd (finite) coordinates must not push a node to inf/NaN.
-    if !to.is_finite() {
-        return false;
-    }
-    obj.nodes_mut().positions_mut()[n as usize] = to;
-    true
-}
-
-/// The push of one edge: re-projects held nodes, displaces the nodes of hit primitives
-/// until out of collision, lets go of nodes out of reach. Returns (displacements,
-/// still in collision); `moved` ends with every node displaced (once per displacement).
-///
-/// Before each re-query the BVH is refitted to the nodes displaced since the last refit
-/// ([`Bvh::refit_nodes`]): only they moved since the BVH was fitted (the caller's
-/// precondition, kept by every earlier push), so the boxes are bit for bit a full
-/// refit's and the re-query sees every primitive where it is. `full_refit` refits the
-/// whole BVH instead (the reference).
-#[allow(clippy::too_many_arguments)]
-fn push_edge(
-    state: &mut EdgeState,
-    e0: &WorldEdge,
-    e1: &WorldEdge,
-    obj: &mut DeformableObject,
-    bvh: &mut Bvh<Aabb>,
-    excluded: &ExcludedFeatures,
-    params: &ContactParameters,
-    hits: &mut Vec<SweptHit>,
-    moved: &mut Vec<u32>,
-    full_refit: bool,
-) -> (usize, bool) {
-    let m = state.push_dir;
-    let mut displaced = 0;
-    moved.clear();
-    if m == Vec3::ZERO {
-        state.held.clear();
-        return (0, !hits.is_empty());
-    }
-    for &n in &state.held {
-        if push_node(obj, n, None, e1, m, params.margin) {
-            moved.push(n);
-        }
-    }
-    let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
-    // `moved[fitted..]` were displaced since the last refit.
-    let mut fitted = 0;
-    let refit = |bvh: &mut Bvh<Aabb>, obj: &DeformableObject, moved: &[u32], fitted: &mut usize| {
-        if full_refit {
-            bvh.refit(obj.nodes().positions(), obj.triangles(), None);
-        } else {
-            bvh.refit_nodes(&moved[*fitted..], obj.nodes().positions(), obj.triangles());
-        }
-        *fitted = moved.len();
-    };
-    let mut unresolved = false;
-    let mut iter = 0;
-    while !hits.is_empty() {
-        if iter == params.push_iterations {
-            unresolved = true;
-            break;
-        }
-        iter += 1;
-        let mut any = false;
-        for h in hits.iter() {
-            let tri = obj.triangles().get(h.primitive() as usize);
-            for n in tri {
-                if push_node(obj, n, Some(e0), e1, m, params.margin) {
-                    any = true;
-                    moved.push(n);
-                    if !state.held.contains(&n) {
-                        state.held.push(n);
-                    }
+impl Tool {
+    /// The tissue pushes back on a loop's wire: sums what the tissue exerts on each
+    /// active edge over `contacts` (this tool's contact with each object, after the
+    /// step), which the wire feels in its next [`Self::set_pose`]. Rigid tools ignore it
+    /// (their pose is imposed).
+    pub fn feel_contacts<'a>(&mut self, contacts: impl IntoIterator<Item = &'a ToolContact>) {
+        let Some(load) = self.reset_wire_load() else {
+            return;
+        };
+        let n = load.forces.len();
+        for c in contacts {
+            for i in 0..n {
+                if c.mode(i) != EdgeMode::Free {
+                    load.forces[i] += c.edge_force(i);
+                    load.stiffnesses[i] += c.edge_stiffness(i);
                 }
             }
         }
-        if moved.len() > fitted {
-            refit(bvh, obj, moved, &mut fitted);
-        }
-        if !any {
-            unresolved = true;
-            break;
-        }
-        swept_hits(
-            bvh,
-            obj.nodes().positions(),
-            obj.triangles(),
-            excluded,
-            &sweep,
-            &mut state.query,
-            hits,
-        );
     }
-    if moved.len() > fitted {
-        refit(bvh, obj, moved, &mut fitted);
-    }
-    displaced += moved.len();
-    let x = obj.nodes().positions();
-    state.held.retain(|&n| {
-        (n as usize) < x.len() && distance_to_segment(e1.a, e1.b, x[n as usize]) <= params.reach
-    });
-    (displaced, unresolved)
-}
-
-/// Sum of the spring forces on the held nodes and their tangent stiffness; the force is
-/// capped at the material's breaking force (the tissue yields there: it never transmits
-/// more), the uncapped magnitude kept in `state.reaction` for the cut decision.
-fn spring_reaction(state: &mut EdgeState, obj: &DeformableObject) {
-    let breaking = obj.material().breaking_force;
-    let x = obj.nodes().positions();
-    let springs = obj.springs();
-    let csr = obj.topology().node_springs();
-    let (mut f, mut k) = (Vec3::ZERO, Mat3::ZERO);
-    for &n in &state.held {
-        if n as usize >= csr.rows() {
-            continue;
-        }
-        for &s in csr.row(n as usize) {
-            let s = s as usize;
-            let [p, q] = springs.endpoints()[s];
-            let other = if p == n { q } else { p };
-            let d = x[other as usize] - x[n as usize];
-            let l = d.length();
-            if l <= 1e-12 {
-                continue;
-            }
-            let u = d / l;
-            let (kk, l0, law) = (
-                springs.stiffnesses()[s],
-                springs.rest_lengths()[s],
-                springs.laws()[s],
-            );
-            f += u * law.tension(kk, l0, l - l0);
-            k -= Mat3::from_cols(u * u.x, u * u.y, u * u.z) * law.tangent(kk, l0, l - l0);
-        }
-    }
-    state.reaction = f.length();
-    // Yielding tissue: the force and its stiffness scale down together, so the haptic
-    // model F0 + K·dx does not predict more than the cap right away.
-    let scale = if state.reaction > breaking && state.reaction > 0.0 {
-        breaking / state.reaction
-    } else {
-        1.0
-    };
-    state.force = f * scale;
-    state.stiffness = k * scale;
 }
 
 #[cfg(test)]

@@ -24,7 +24,7 @@ use std::f32::consts::TAU;
 
 use glam::{Mat3, Vec3};
 
-use crate::tool::model::{Behaviour, ToolPose, WorldEdge};
+use crate::tool::edge::{Behaviour, ToolPose, WorldEdge};
 
 /// Loop cautery parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -142,65 +142,12 @@ impl LoopCautery {
         let dt = if dt.is_finite() && dt > 0.0 { dt } else { 1e-3 };
         let omega = TAU * self.frequency.max(1e-3);
         let k = omega * omega;
-        let stiffness = if self.stiffness.is_finite() && self.stiffness > 0.0 {
-            self.stiffness
-        } else {
-            1.0
-        };
-        // Per node: the tissue's force and stiffness (per unit mass), and where measured.
-        let loaded = load.at.len() == n && !load.is_empty();
-        let per_mass = k / stiffness;
-        let tissue: Vec<(Vec3, Mat3)> = if loaded {
-            (0..n)
-                .map(|i| {
-                    let (f, s) = load.node(i, n);
-                    (f * per_mass, s * per_mass)
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
-        // The stiffest node sets the sub-step and the damping.
-        let k_tissue = tissue
-            .iter()
-            .map(|(_, s)| {
-                (s.x_axis.length_squared() + s.y_axis.length_squared() + s.z_axis.length_squared()).sqrt()
-            })
-            .fold(0.0f32, f32::max);
-        let omega_eff = (k + k_tissue).sqrt();
-        let c = 2.0 * omega_eff;
-        let sub = ((dt * omega_eff / 0.25).ceil() as usize).clamp(1, 4000);
-        let h = dt / sub as f32;
+        let tissue = self.tissue_per_mass(load, n, k);
         let r = self.radius_at(pose.jaw);
         let chord = 2.0 * r * (std::f32::consts::PI / n as f32).sin();
+        let dynamics = WireDynamics::new(k, &tissue, dt, chord);
         let targets: Vec<Vec3> = (0..n).map(|i| self.target(pose, i)).collect();
-        let mut acc = vec![Vec3::ZERO; n];
-        for _ in 0..sub {
-            for i in 0..n {
-                let x = wire.positions[i];
-                let mut a = k * (targets[i] - x) - c * wire.velocities[i];
-                for j in [(i + 1) % n, (i + n - 1) % n] {
-                    let d = wire.positions[j] - x;
-                    let l = d.length();
-                    if l > 1e-12 {
-                        a += 0.5 * k * (l - chord) * d / l;
-                    }
-                }
-                if let Some(&(f0, s)) = tissue.get(i) {
-                    // The tissue only pushes: a linearised force that would pull (the
-                    // wire backed off further than the indentation) is none.
-                    let f = f0 + s * (x - load.at[i]);
-                    if f.dot(f0) > 0.0 {
-                        a += f;
-                    }
-                }
-                acc[i] = a;
-            }
-            for i in 0..n {
-                wire.velocities[i] += h * acc[i];
-                wire.positions[i] += h * wire.velocities[i];
-            }
-        }
+        dynamics.integrate(wire, &targets, &tissue, load);
         // A wire at absurd coordinates restarts on its target rather than going non-finite.
         if wire
             .positions
@@ -209,6 +156,29 @@ impl LoopCautery {
             .any(|p| !p.is_finite())
         {
             *wire = self.initial_state(pose);
+        }
+    }
+
+    /// Per node of `n`: the tissue's force and stiffness per unit mass (the wire's
+    /// anchoring stiffness per mass is `k`); empty when there is no load measured at this
+    /// wire.
+    fn tissue_per_mass(&self, load: &WireLoad, n: usize, k: f32) -> Vec<(Vec3, Mat3)> {
+        let stiffness = if self.stiffness.is_finite() && self.stiffness > 0.0 {
+            self.stiffness
+        } else {
+            1.0
+        };
+        let loaded = load.at.len() == n && !load.is_empty();
+        let per_mass = k / stiffness;
+        if loaded {
+            (0..n)
+                .map(|i| {
+                    let (f, s) = load.node(i, n);
+                    (f * per_mass, s * per_mass)
+                })
+                .collect()
+        } else {
+            Vec::new()
         }
     }
 
@@ -229,5 +199,83 @@ impl LoopCautery {
                 may_cut: true,
             });
         }
+    }
+}
+
+/// The wire's dynamics over one step: anchoring and segment stiffness per mass `k`,
+/// critical damping `c` and `sub` sub-steps of `h`, set by the stiffest node (wire plus
+/// tissue), and the segments' rest length `chord`.
+struct WireDynamics {
+    k: f32,
+    c: f32,
+    chord: f32,
+    sub: usize,
+    h: f32,
+}
+
+impl WireDynamics {
+    /// The dynamics of a step of `dt` with per-node `tissue` load (per mass).
+    fn new(k: f32, tissue: &[(Vec3, Mat3)], dt: f32, chord: f32) -> Self {
+        // The stiffest node sets the sub-step and the damping.
+        let k_tissue = tissue
+            .iter()
+            .map(|(_, s)| {
+                (s.x_axis.length_squared() + s.y_axis.length_squared() + s.z_axis.length_squared()).sqrt()
+            })
+            .fold(0.0f32, f32::max);
+        let omega_eff = (k + k_tissue).sqrt();
+        let c = 2.0 * omega_eff;
+        let sub = ((dt * omega_eff / 0.25).ceil() as usize).clamp(1, 4000);
+        let h = dt / sub as f32;
+        Self { k, c, chord, sub, h }
+    }
+
+    /// Semi-implicit Euler over the sub-steps: every node's acceleration, then every
+    /// node's velocity and position.
+    fn integrate(&self, wire: &mut LoopState, targets: &[Vec3], tissue: &[(Vec3, Mat3)], load: &WireLoad) {
+        let n = wire.positions.len();
+        let mut acc = vec![Vec3::ZERO; n];
+        for _ in 0..self.sub {
+            for (i, a) in acc.iter_mut().enumerate() {
+                *a = self.acceleration(wire, i, targets[i], tissue.get(i), load);
+            }
+            for i in 0..n {
+                wire.velocities[i] += self.h * acc[i];
+                wire.positions[i] += self.h * wire.velocities[i];
+            }
+        }
+    }
+
+    /// Node `i`'s acceleration: its anchor towards `target`, the damping, its two
+    /// segments, and the tissue's linearised push (`tissue`, per mass, measured at
+    /// `load.at`).
+    #[inline]
+    fn acceleration(
+        &self,
+        wire: &LoopState,
+        i: usize,
+        target: Vec3,
+        tissue: Option<&(Vec3, Mat3)>,
+        load: &WireLoad,
+    ) -> Vec3 {
+        let (k, n) = (self.k, wire.positions.len());
+        let x = wire.positions[i];
+        let mut a = k * (target - x) - self.c * wire.velocities[i];
+        for j in [(i + 1) % n, (i + n - 1) % n] {
+            let d = wire.positions[j] - x;
+            let l = d.length();
+            if l > 1e-12 {
+                a += 0.5 * k * (l - self.chord) * d / l;
+            }
+        }
+        if let Some(&(f0, s)) = tissue {
+            // The tissue only pushes: a linearised force that would pull (the wire
+            // backed off further than the indentation) is none.
+            let f = f0 + s * (x - load.at[i]);
+            if f.dot(f0) > 0.0 {
+                a += f;
+            }
+        }
+        a
     }
 }

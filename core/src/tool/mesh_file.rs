@@ -18,7 +18,7 @@ use std::path::Path;
 use glam::Vec3;
 
 use crate::mesh::SurfaceMesh;
-use crate::tool::model::{ActiveEdge, Behaviour};
+use crate::tool::edge::{ActiveEdge, Behaviour};
 
 /// Why a tool mesh could not be read. Lines are 1-based.
 #[derive(Debug, thiserror::Error)]
@@ -53,6 +53,8 @@ pub fn read_tool_mesh(path: &Path) -> Result<(SurfaceMesh, Vec<ActiveEdge>), Too
     parse_tool_obj(&text)
 }
 
+/// The 0-based index of the vertex named by token `tok` (`i`, `i/…`; negative:
+/// relative to the end) of `n` vertices, on line `line`.
 fn index(tok: &str, n: usize, line: usize) -> Result<usize, ToolMeshError> {
     let bad = |what: String| ToolMeshError::Parse { line, what };
     let first = tok.split('/').next().unwrap_or("");
@@ -81,89 +83,18 @@ pub fn parse_tool_obj(text: &str) -> Result<(SurfaceMesh, Vec<ActiveEdge>), Tool
     let mut edges = Vec::new();
     let mut behaviour = Behaviour::Cut;
     for (ln, raw) in text.lines().enumerate() {
-        let line = ln + 1;
         let raw = raw.split('#').next().unwrap_or("");
         let mut tok = raw.split_whitespace();
         let Some(head) = tok.next() else { continue };
-        let rest: Vec<&str> = tok.collect();
-        let bad = |what: String| ToolMeshError::Parse { line, what };
+        let l = ObjLine {
+            line: ln + 1,
+            rest: tok.collect(),
+        };
         match head {
-            "v" => {
-                if rest.len() < 3 {
-                    return Err(bad("a vertex needs x y z".into()));
-                }
-                let mut c = [0.0f32; 3];
-                for (k, t) in rest.iter().take(3).enumerate() {
-                    c[k] = t.parse().map_err(|_| bad(format!("bad coordinate {t:?}")))?;
-                    if !c[k].is_finite() {
-                        return Err(bad(format!("coordinate {t:?} is not finite")));
-                    }
-                }
-                mesh.positions.push(Vec3::from_array(c));
-            }
-            "f" => {
-                let n = mesh.positions.len();
-                let ids = rest
-                    .iter()
-                    .map(|t| index(t, n, line))
-                    .collect::<Result<Vec<_>, _>>()?;
-                if ids.len() < 3 {
-                    return Err(bad("a face needs three vertices".into()));
-                }
-                for k in 1..ids.len() - 1 {
-                    mesh.triangles
-                        .push([ids[0] as u32, ids[k] as u32, ids[k + 1] as u32]);
-                }
-            }
-            "g" | "o" => {
-                let name = rest.first().copied().unwrap_or("").to_ascii_lowercase();
-                if name.starts_with("push") {
-                    behaviour = Behaviour::Push;
-                } else if name.starts_with("cut") || name.is_empty() {
-                    behaviour = Behaviour::Cut;
-                }
-            }
-            "l" => {
-                let n = mesh.positions.len();
-                let ids = rest
-                    .iter()
-                    .map(|t| index(t, n, line))
-                    .collect::<Result<Vec<_>, _>>()?;
-                if ids.len() < 2 {
-                    return Err(bad("an active edge needs two vertices".into()));
-                }
-                let p = &mesh.positions;
-                if behaviour == Behaviour::Cut {
-                    if ids.len() > 3 {
-                        return Err(bad("a cut edge is `l a b` or `l a b c`".into()));
-                    }
-                    let (a, b) = (p[ids[0]], p[ids[1]]);
-                    let axis = (b - a).normalize_or_zero();
-                    if axis == Vec3::ZERO {
-                        return Err(bad("an active edge has zero length".into()));
-                    }
-                    let want = ids.get(2).map_or(Vec3::X, |&c| p[c] - 0.5 * (a + b));
-                    let dir = (want - axis * want.dot(axis)).normalize_or_zero();
-                    if dir == Vec3::ZERO {
-                        return Err(bad("the cutting direction is parallel to the edge".into()));
-                    }
-                    edges.push(ActiveEdge {
-                        a,
-                        b,
-                        behaviour,
-                        cut_direction: dir,
-                    });
-                } else {
-                    for w in ids.windows(2) {
-                        edges.push(ActiveEdge {
-                            a: p[w[0]],
-                            b: p[w[1]],
-                            behaviour,
-                            cut_direction: Vec3::ZERO,
-                        });
-                    }
-                }
-            }
+            "v" => mesh.positions.push(l.vertex()?),
+            "f" => l.face(&mut mesh)?,
+            "g" | "o" => l.group(&mut behaviour),
+            "l" => l.active_edges(&mesh.positions, behaviour, &mut edges)?,
             _ => {}
         }
     }
@@ -171,4 +102,116 @@ pub fn parse_tool_obj(text: &str) -> Result<(SurfaceMesh, Vec<ActiveEdge>), Tool
         return Err(ToolMeshError::NoActiveEdge);
     }
     Ok((mesh, edges))
+}
+
+/// One element line of a tool mesh: its 1-based number and the tokens after its head.
+struct ObjLine<'a> {
+    line: usize,
+    rest: Vec<&'a str>,
+}
+
+impl ObjLine<'_> {
+    /// A parse error on this line.
+    fn bad(&self, what: String) -> ToolMeshError {
+        ToolMeshError::Parse {
+            line: self.line,
+            what,
+        }
+    }
+
+    /// The 0-based vertex indices of the tokens, `n` vertices read so far.
+    fn indices(&self, n: usize) -> Result<Vec<usize>, ToolMeshError> {
+        self.rest
+            .iter()
+            .map(|t| index(t, n, self.line))
+            .collect::<Result<Vec<_>, _>>()
+    }
+
+    /// `v x y z`: a finite vertex.
+    fn vertex(&self) -> Result<Vec3, ToolMeshError> {
+        if self.rest.len() < 3 {
+            return Err(self.bad("a vertex needs x y z".into()));
+        }
+        let mut c = [0.0f32; 3];
+        for (k, t) in self.rest.iter().take(3).enumerate() {
+            c[k] = t.parse().map_err(|_| self.bad(format!("bad coordinate {t:?}")))?;
+            if !c[k].is_finite() {
+                return Err(self.bad(format!("coordinate {t:?} is not finite")));
+            }
+        }
+        Ok(Vec3::from_array(c))
+    }
+
+    /// `f a b c …`: a face, appended to `mesh` as a fan of triangles.
+    fn face(&self, mesh: &mut SurfaceMesh) -> Result<(), ToolMeshError> {
+        let ids = self.indices(mesh.positions.len())?;
+        if ids.len() < 3 {
+            return Err(self.bad("a face needs three vertices".into()));
+        }
+        for k in 1..ids.len() - 1 {
+            mesh.triangles
+                .push([ids[0] as u32, ids[k] as u32, ids[k + 1] as u32]);
+        }
+        Ok(())
+    }
+
+    /// `g name` / `o name`: the behaviour of the active edges that follow.
+    fn group(&self, behaviour: &mut Behaviour) {
+        let name = self.rest.first().copied().unwrap_or("").to_ascii_lowercase();
+        if name.starts_with("push") {
+            *behaviour = Behaviour::Push;
+        } else if name.starts_with("cut") || name.is_empty() {
+            *behaviour = Behaviour::Cut;
+        }
+    }
+
+    /// `l a b …`: active edges of the current `behaviour`, appended to `edges`.
+    fn active_edges(
+        &self,
+        p: &[Vec3],
+        behaviour: Behaviour,
+        edges: &mut Vec<ActiveEdge>,
+    ) -> Result<(), ToolMeshError> {
+        let ids = self.indices(p.len())?;
+        if ids.len() < 2 {
+            return Err(self.bad("an active edge needs two vertices".into()));
+        }
+        if behaviour == Behaviour::Cut {
+            edges.push(self.cut_edge(p, &ids)?);
+        } else {
+            for w in ids.windows(2) {
+                edges.push(ActiveEdge {
+                    a: p[w[0]],
+                    b: p[w[1]],
+                    behaviour,
+                    cut_direction: Vec3::ZERO,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    /// `l a b` or `l a b c` in a `cut` group: one cutting edge, towards `c` (or +x),
+    /// made perpendicular to the edge.
+    fn cut_edge(&self, p: &[Vec3], ids: &[usize]) -> Result<ActiveEdge, ToolMeshError> {
+        if ids.len() > 3 {
+            return Err(self.bad("a cut edge is `l a b` or `l a b c`".into()));
+        }
+        let (a, b) = (p[ids[0]], p[ids[1]]);
+        let axis = (b - a).normalize_or_zero();
+        if axis == Vec3::ZERO {
+            return Err(self.bad("an active edge has zero length".into()));
+        }
+        let want = ids.get(2).map_or(Vec3::X, |&c| p[c] - 0.5 * (a + b));
+        let dir = (want - axis * want.dot(axis)).normalize_or_zero();
+        if dir == Vec3::ZERO {
+            return Err(self.bad("the cutting direction is parallel to the edge".into()));
+        }
+        Ok(ActiveEdge {
+            a,
+            b,
+            behaviour: Behaviour::Cut,
+            cut_direction: dir,
+        })
+    }
 }

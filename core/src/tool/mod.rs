@@ -11,6 +11,7 @@
 //! contact stiffness K. Frames and conventions are in `docs/tools.md`.
 
 pub mod contact;
+pub mod edge;
 pub mod force;
 pub mod loop_cautery;
 pub mod mesh_file;
@@ -19,11 +20,12 @@ pub mod polyp;
 pub mod scissors;
 
 pub use crate::cut::Scalpel;
-pub use contact::{ContactParameters, ContactStep, EdgeMode, ToolContact};
+pub use contact::{ContactParameters, ContactStep, EdgeMode, SurfaceCutOutput, ToolContact, VolumeBvhs};
+pub use edge::{ActiveEdge, Behaviour, ToolPose, WorldEdge};
 pub use force::{ForceParameters, ToolForceModel};
 pub use loop_cautery::{LoopCautery, LoopState, WireLoad};
 pub use mesh_file::{ToolMeshError, parse_tool_obj, read_tool_mesh};
-pub use model::{ActiveEdge, Behaviour, Tool, ToolKind, ToolPose, WorldEdge};
+pub use model::{Tool, ToolKind};
 pub use polyp::polyp;
 pub use scissors::Scissors;
 

@@ -1,97 +1,13 @@
-//! The tool model: pose, render mesh, active edges with a behaviour and a cutting
-//! direction, and the built-in kinds.
+//! The tool model: a kind, a render mesh, a pose, and its active edges at t−1 and t
+//! (the edge and pose types are in `edge.rs`).
 
-use glam::{Quat, Vec3};
+use glam::Vec3;
 
 use crate::cut::Scalpel;
 use crate::mesh::SurfaceMesh;
-use crate::tool::contact::{EdgeMode, ToolContact};
+use crate::tool::edge::{ActiveEdge, Behaviour, ToolPose, WorldEdge};
 use crate::tool::loop_cautery::{LoopCautery, LoopState, WireLoad};
 use crate::tool::scissors::Scissors;
-
-/// What an active primitive does to tissue it meets.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-#[non_exhaustive]
-pub enum Behaviour {
-    /// Cuts when moved along its cutting direction with enough force; pushes otherwise.
-    Cut,
-    /// Only pushes (a blunt edge, the stabilising blade of a pair).
-    Push,
-    /// Reserved: holds the nodes it touches (handled as [`Behaviour::Push`] for now).
-    Grasp,
-    /// Reserved: cuts and coagulates (handled as [`Behaviour::Cut`] for now).
-    Cauterize,
-}
-
-impl Behaviour {
-    /// Whether this behaviour may cut.
-    pub fn cuts(self) -> bool {
-        matches!(self, Behaviour::Cut | Behaviour::Cauterize)
-    }
-}
-
-/// An active edge in the tool frame.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ActiveEdge {
-    /// First end (tool frame).
-    pub a: Vec3,
-    /// Second end (tool frame).
-    pub b: Vec3,
-    /// What it does.
-    pub behaviour: Behaviour,
-    /// Unit cutting direction (tool frame; zero for a push-only edge).
-    pub cut_direction: Vec3,
-}
-
-/// An active edge in the world at one instant.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct WorldEdge {
-    /// First end.
-    pub a: Vec3,
-    /// Second end.
-    pub b: Vec3,
-    /// What it does.
-    pub behaviour: Behaviour,
-    /// Unit cutting direction (zero for a push-only edge).
-    pub cut_direction: Vec3,
-    /// Whether the tool's own state allows cutting this step (scissors: closing).
-    pub may_cut: bool,
-}
-
-impl WorldEdge {
-    /// Midpoint of the edge.
-    pub fn midpoint(&self) -> Vec3 {
-        0.5 * (self.a + self.b)
-    }
-}
-
-/// A tool pose: origin, orientation and jaw (radians; scissors and loop).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct ToolPose {
-    /// Tool origin (mesh units).
-    pub position: Vec3,
-    /// Unit quaternion.
-    pub orientation: Quat,
-    /// Jaw angle in radians (scissors: opening angle; loop: opening, 0 = tight).
-    pub jaw: f32,
-}
-
-impl Default for ToolPose {
-    fn default() -> Self {
-        Self {
-            position: Vec3::ZERO,
-            orientation: Quat::IDENTITY,
-            jaw: 0.0,
-        }
-    }
-}
-
-impl ToolPose {
-    /// Maps a tool-frame point to the world.
-    pub fn to_world(&self, p: Vec3) -> Vec3 {
-        self.position + self.orientation * p
-    }
-}
 
 /// The built-in kinds of tool, and tools read from a mesh file.
 #[derive(Clone, Debug, PartialEq)]
@@ -196,12 +112,11 @@ impl Tool {
         self.load = WireLoad::default();
     }
 
-    /// The tissue pushes back on a loop's wire: sums what the tissue exerts on each
-    /// active edge over `contacts` (this tool's contact with each object, after the
-    /// step), which the wire feels in its next [`Self::set_pose`]. Rigid tools ignore it
-    /// (their pose is imposed).
-    pub fn feel_contacts<'a>(&mut self, contacts: impl IntoIterator<Item = &'a ToolContact>) {
-        let Some(wire) = &self.wire else { return };
+    /// A loop's wire load, cleared to zero per active edge and measured at the wire as
+    /// it is now, for [`Self::feel_contacts`] (`contact.rs`) to sum the contacts into;
+    /// `None` for a rigid tool.
+    pub(crate) fn reset_wire_load(&mut self) -> Option<&mut WireLoad> {
+        let wire = self.wire.as_ref()?;
         let n = self.current.len();
         let load = &mut self.load;
         load.forces.clear();
@@ -209,14 +124,7 @@ impl Tool {
         load.stiffnesses.clear();
         load.stiffnesses.resize(n, glam::Mat3::ZERO);
         load.at.clone_from(&wire.positions);
-        for c in contacts {
-            for i in 0..n {
-                if c.mode(i) != EdgeMode::Free {
-                    load.forces[i] += c.edge_force(i);
-                    load.stiffnesses[i] += c.edge_stiffness(i);
-                }
-            }
-        }
+        Some(load)
     }
 
     /// The tissue load the wire will feel at its next step.
@@ -233,6 +141,16 @@ impl Tool {
         self.previous_jaw = prev_jaw;
         std::mem::swap(&mut self.previous, &mut self.current);
         self.current.clear();
+        self.push_current_edges(&pose, prev_jaw, dt);
+        if first || self.previous.len() != self.current.len() {
+            self.previous.clone_from(&self.current);
+        }
+        self.pose = Some(pose);
+    }
+
+    /// Appends the active edges at `pose` to `current` (a loop's wire first takes its
+    /// dynamics steps over `dt` under the load it felt).
+    fn push_current_edges(&mut self, pose: &ToolPose, prev_jaw: f32, dt: f32) {
         match &self.kind {
             ToolKind::Scalpel(s) => {
                 let (a, b) = s.active_edge(pose.position, pose.orientation);
@@ -244,12 +162,12 @@ impl Tool {
                     may_cut: true,
                 });
             }
-            ToolKind::Scissors(s) => s.world_edges(&pose, prev_jaw, &mut self.current),
+            ToolKind::Scissors(s) => s.world_edges(pose, prev_jaw, &mut self.current),
             ToolKind::Loop(l) => {
-                let wire = self.wire.get_or_insert_with(|| l.initial_state(&pose));
-                l.step_wire_loaded(wire, &pose, dt, &self.load);
+                let wire = self.wire.get_or_insert_with(|| l.initial_state(pose));
+                l.step_wire_loaded(wire, pose, dt, &self.load);
                 self.load = WireLoad::default();
-                l.world_edges(wire, &pose, &mut self.current);
+                l.world_edges(wire, pose, &mut self.current);
             }
             ToolKind::Mesh(edges) => {
                 for e in edges {
@@ -263,10 +181,6 @@ impl Tool {
                 }
             }
         }
-        if first || self.previous.len() != self.current.len() {
-            self.previous.clone_from(&self.current);
-        }
-        self.pose = Some(pose);
     }
 
     /// Jaw change of the last [`Self::set_pose`] (negative while closing).

@@ -13,7 +13,7 @@
 
 use glam::Vec3;
 
-use crate::tool::model::{Behaviour, ToolPose, WorldEdge};
+use crate::tool::edge::{Behaviour, ToolPose, WorldEdge};
 
 /// Scissors parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -59,8 +59,10 @@ impl Rig {
                 &mut self.bvh,
                 &ExcludedFeatures::new(),
                 &self.params,
-                &mut self.cut_hits,
-                &mut self.normals,
+                SurfaceCutOutput {
+                    hits: &mut self.cut_hits,
+                    normals: &mut self.normals,
+                },
             ));
             // The tissue pushes back on a loop's wire at its next step.
             tool.feel_contacts([&**contact]);

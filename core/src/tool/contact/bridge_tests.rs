@@ -4,6 +4,7 @@
 
 use glam::{Vec2, Vec3};
 
+use super::bridge::bridge_walk;
 use super::*;
 use crate::mesh::SurfaceBuilder;
 use crate::scene::procedural;

@@ -69,8 +69,10 @@ impl SurfaceRun {
             &mut self.bvh,
             &ExcludedFeatures::new(),
             &params,
-            &mut hits,
-            &mut normals,
+            SurfaceCutOutput {
+                hits: &mut hits,
+                normals: &mut normals,
+            },
         );
         let out = self.cutter.step_multi(&mut self.obj, &hits, &normals);
         let mut slots: Vec<usize> = out
@@ -168,8 +170,10 @@ fn a_volume_push_gives_the_positions_of_a_full_refit_bit_for_bit() {
             let s = contact.step_volume(
                 &tool,
                 &mut obj,
-                &mut boundary,
-                &mut tets,
+                VolumeBvhs {
+                    boundary: &mut boundary,
+                    tets: &mut tets,
+                },
                 &ExcludedFeatures::new(),
                 &params,
                 &mut hits,

@@ -3,18 +3,18 @@
 //!
 //! Per active edge and step, [`ToolContact::step_volume`] sweeps the edge against the
 //! tet BVH (skipping the volume cutter's excluded features). Tet hits decide contact the
-//! way triangle hits do for a surface: an edge allowed to cut (direction, breaking force,
-//! the tool's own gate) with tet hits hands them to the volume cutter; any other edge
-//! pushes the boundary triangles it sweeps (`obj.triangles()` holds a volume's boundary)
-//! with the surface's push ([`super::push_edge`]), then the tet edges its sweep crosses
-//! (the hits the cutter would get): an edge embedded in the tissue (it has cut in, or was
-//! pushed in) meets no boundary as it moves sideways, and would otherwise pass through
-//! the tets without cutting and without force. Each crossed tet edge is translated along
-//! the motion until its crossing lies `margin` ahead of the edge, re-queried until out
-//! of collision; the moved nodes ahead of the edge are held. Its contact force and
-//! stiffness are the spring reaction on the nodes it holds, capped at the breaking force
-//! as for a surface. A boundary triangle edge is a tet edge, so an edge that touches the
-//! boundary always has tet hits.
+//! way triangle hits do for a surface (the same state machine, `machine.rs`): an edge
+//! allowed to cut (direction, breaking force, the tool's own gate) with tet hits hands
+//! them to the volume cutter; any other edge pushes the boundary triangles it sweeps
+//! (`obj.triangles()` holds a volume's boundary) with the surface's push
+//! (`push.rs`), then the tet edges its sweep crosses (the hits the cutter would get): an
+//! edge embedded in the tissue (it has cut in, or was pushed in) meets no boundary as it
+//! moves sideways, and would otherwise pass through the tets without cutting and without
+//! force. Each crossed tet edge is translated along the motion until its crossing lies
+//! `margin` ahead of the edge, re-queried until out of collision; the moved nodes ahead
+//! of the edge are held. Its contact force and stiffness are the spring reaction on the
+//! nodes it holds, capped at the breaking force as for a surface. A boundary triangle
+//! edge is a tet edge, so an edge that touches the boundary always has tet hits.
 //!
 //! A push that cannot get the edge out of collision (a fixed node in the way) while the
 //! edge may cut and its reaction has reached the breaking force cuts in the same step
@@ -23,19 +23,30 @@
 //! a bridge of uncut tets at the entry). And from the step an edge turns from pushing to
 //! cutting until it has moved `reach` further, its tet query sweeps from where the push
 //! began, so that the tet edges it crossed while pushing, and the pushed nodes that slip
-//! back behind it as they relax, are cut too.
+//! back behind it as they relax, are cut too. A loop's wire does not cut as one here:
+//! each of its edges decides alone.
 
-use glam::{Mat3, Vec3};
+use glam::Vec3;
 
-use super::{
-    ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, distance_to_segment, push_edge,
-    shadow_point, spring_reaction,
-};
+use super::machine::{ContactGeometry, ContactMachine};
+use super::push::{PushWorkspace, distance_to_segment, shadow_point};
+use super::{ContactParameters, ContactStep, EdgeMode, EdgeMotion, EdgeState, ToolContact};
 use crate::collision::node_path::{TetEndPierce, sweep_end_pierces_tets};
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
-use crate::mesh::DeformableObject;
 use crate::mesh::geometry::TET_EDGES;
-use crate::tool::model::{Tool, ToolKind, WorldEdge};
+use crate::mesh::{DeformableObject, TetSet};
+use crate::tool::edge::WorldEdge;
+use crate::tool::model::Tool;
+
+/// The two BVHs of a volume, both fitted to its current positions: its boundary
+/// triangles (`obj.triangles()`) and its tets.
+#[derive(Debug)]
+pub struct VolumeBvhs<'a> {
+    /// The boundary triangles' BVH.
+    pub boundary: &'a mut Bvh<Aabb>,
+    /// The tets' BVH.
+    pub tets: &'a mut Bvh<Aabb>,
+}
 
 /// Scratch of the tet queries: one workspace per active edge, the hits, and where each
 /// edge's push began (for the catch-up sweep when it turns to cutting).
@@ -57,6 +68,14 @@ pub(super) struct VolumeScratch {
 }
 
 impl VolumeScratch {
+    /// Sizes the per-edge columns for `n` active edges and forgets the last step's ends.
+    fn start_step(&mut self, n: usize) {
+        self.queries.resize_with(n, SweptQueryWorkspace::default);
+        self.push_from.resize(n, None);
+        self.catch_up_to.resize(n, 0.0);
+        self.ends.clear();
+    }
+
     /// The tet hits of edge `i` swept by `sweep`.
     fn query(
         &mut self,
@@ -78,109 +97,6 @@ impl VolumeScratch {
             ),
             None => self.hits.clear(),
         }
-    }
-
-    /// The push of edge `i` inside the tissue: the tet edges its sweep crosses (the
-    /// cutter's hits, skipping `excluded`) are moved along the push direction until
-    /// their crossing lies `margin` ahead of the edge at t (both ends translated by the
-    /// same distance, the largest any crossed edge asks of a node), re-queried up to
-    /// `push_iterations` times until out of collision. Fixed nodes stay. The moved nodes
-    /// ahead of the edge and within `reach` of it are held. Returns (displacements,
-    /// still in collision); `moved` ends with every node displaced. Both BVHs are
-    /// refitted to the moved nodes before each re-query and at the end.
-    #[allow(clippy::too_many_arguments)]
-    fn push_embedded(
-        &mut self,
-        i: usize,
-        state: &mut EdgeState,
-        (e0, e1): (&WorldEdge, &WorldEdge),
-        obj: &mut DeformableObject,
-        (boundary, tets): (&mut Bvh<Aabb>, &mut Bvh<Aabb>),
-        excluded: &ExcludedFeatures,
-        params: &ContactParameters,
-        moved: &mut Vec<u32>,
-        full_refit: bool,
-    ) -> (usize, bool) {
-        moved.clear();
-        let m = state.push_dir;
-        if m == Vec3::ZERO || obj.tets().is_none() {
-            return (0, false);
-        }
-        let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
-        let behind_start = |x: Vec3| (x - shadow_point(e0.a, e0.b, m, x)).dot(m) < -params.margin;
-        let mut unresolved = false;
-        for iter in 0..=params.push_iterations {
-            // The first pass takes the step's own hits (found before any push moved a
-            // node: each is an edge the blade would pass); a re-query also finds the
-            // edges of the tets the blade sits in, stretched from a node left behind
-            // its start to a node pushed ahead: those it does not pass.
-            if iter > 0 {
-                self.query(i, tets, obj, excluded, &sweep);
-            }
-            let Some(set) = obj.tets() else { break };
-            let x = obj.nodes().positions();
-            self.shift.clear();
-            for h in &self.hits {
-                let SweptHit::Edge {
-                    primitive,
-                    local_edge,
-                    crossing,
-                } = *h
-                else {
-                    continue;
-                };
-                let t = set.get(primitive as usize);
-                let [a, b] = TET_EDGES[local_edge as usize].map(|k| t[k]);
-                let (pa, pb) = (x[a as usize], x[b as usize]);
-                if iter > 0 && (behind_start(pa) || behind_start(pb)) {
-                    continue;
-                }
-                let c = pa.lerp(pb, crossing.t);
-                let d = (shadow_point(e1.a, e1.b, m, c) - c).dot(m) + params.margin;
-                if d.is_nan() || d <= 0.0 {
-                    continue;
-                }
-                self.shift.push((a, d));
-                self.shift.push((b, d));
-            }
-            if self.shift.is_empty() {
-                break;
-            }
-            if iter == params.push_iterations {
-                unresolved = true;
-                break;
-            }
-            // The largest shift per node.
-            self.shift
-                .sort_unstable_by(|p, q| p.0.cmp(&q.0).then(q.1.total_cmp(&p.1)));
-            self.shift.dedup_by_key(|s| s.0);
-            let fitted = moved.len();
-            for &(n, d) in &self.shift {
-                if obj.nodes().inv_masses()[n as usize] == 0.0 {
-                    continue;
-                }
-                let to = obj.nodes().positions()[n as usize] + m * d;
-                // A tool at absurd (finite) coordinates must not push a node to inf/NaN.
-                if to.is_finite() {
-                    obj.nodes_mut().positions_mut()[n as usize] = to;
-                    moved.push(n);
-                }
-            }
-            if moved.len() == fitted {
-                unresolved = true;
-                break;
-            }
-            refit_moved(obj, (boundary, tets), &moved[fitted..], full_refit);
-        }
-        let x = obj.nodes().positions();
-        for &n in moved.iter() {
-            let p = x[n as usize];
-            let ahead = (p - shadow_point(e1.a, e1.b, m, p)).dot(m) >= 0.0;
-            if ahead && distance_to_segment(e1.a, e1.b, p) <= params.reach && !state.held.contains(&n) {
-                state.held.push(n);
-            }
-        }
-        (moved.len(), unresolved)
     }
 
     /// Edge `i` cuts this step, ending at `e1`, after being in `mode_before`: the sweep
@@ -218,167 +134,344 @@ impl ToolContact {
 
     /// One step of `tool` (its edges at t−1 and t) against the volume `obj`: pushes its
     /// boundary, and appends the tet hits to cut to `cut_hits` (for the object's
-    /// [`crate::cut::VolumeCutter`]). `boundary` holds `obj`'s boundary triangles and
-    /// `tets` its tets, both fitted to `obj`'s current positions; both are refitted after
-    /// pushes to the nodes they moved ([`Bvh::refit_nodes`]). `tet_excluded` is the volume
-    /// cutter's [`crate::cut::VolumeCutter::excluded`]. Nothing happens for a surface.
+    /// [`crate::cut::VolumeCutter`]). `bvhs` are `obj`'s boundary and tet BVHs, both
+    /// fitted to `obj`'s current positions; both are refitted after pushes to the nodes
+    /// they moved ([`Bvh::refit_nodes`]). `tet_excluded` is the volume cutter's
+    /// [`crate::cut::VolumeCutter::excluded`]. Nothing happens for a surface.
     ///
     /// From the step an edge turns from pushing to cutting until it has moved
     /// `params.reach` further, its tet query sweeps from where the push began: the tet
     /// edges it crossed while pushing were not cut then, and the pushed nodes, let go,
     /// may slip back behind it. A pushing edge inside the tissue pushes the tet edges
     /// it sweeps (see the module docs), so it never passes a tet unresisted.
-    #[allow(clippy::too_many_arguments)]
     pub fn step_volume(
         &mut self,
         tool: &Tool,
         obj: &mut DeformableObject,
-        boundary: &mut Bvh<Aabb>,
-        tets: &mut Bvh<Aabb>,
+        bvhs: VolumeBvhs<'_>,
         tet_excluded: &ExcludedFeatures,
         params: &ContactParameters,
         cut_hits: &mut Vec<SweptHit>,
     ) -> ContactStep {
-        let (prev, cur) = (tool.previous_edges(), tool.current_edges());
-        let n = cur.len();
+        let n = tool.current_edges().len();
         self.edges.resize_with(n, EdgeState::default);
-        let v = &mut self.volume;
-        v.queries.resize_with(n, SweptQueryWorkspace::default);
-        v.push_from.resize(n, None);
-        v.catch_up_to.resize(n, 0.0);
-        let mut out = ContactStep::default();
-        self.volume.ends.clear();
+        self.volume.start_step(n);
         if obj.tets().is_none() {
-            return out;
+            return ContactStep::default();
         }
-        let breaking = obj.material().breaking_force;
-        let cos_allowed = params.allowed_angle.cos();
-        for i in 0..n {
-            let (e0, e1) = (prev[i], cur[i]);
-            let sweep = SweptEdge::new(e0.a, e0.b, e1.a, e1.b);
-            self.volume.query(i, tets, obj, tet_excluded, &sweep);
-            let state = &mut self.edges[i];
-            let motion = e1.midpoint() - e0.midpoint();
-            let dir = motion.normalize_or_zero();
-            let along = dir != Vec3::ZERO && dir.dot(e1.cut_direction) >= cos_allowed;
-            let gate = e1.behaviour.cuts()
-                && e1.may_cut
-                && along
-                && volume_cut_gate(tool, i, obj, &self.volume.hits, state);
-            let strong = state.mode == EdgeMode::Cut || state.reaction >= breaking;
-            let paused = state.mode == EdgeMode::Cut && dir == Vec3::ZERO;
-            if (gate && strong || paused) && !self.volume.hits.is_empty() {
-                let starts = state.mode != EdgeMode::Cut;
-                let mut from = (e0.a, e0.b);
-                if let Some(long) = self.volume.catch_up_sweep(i, state.mode, &e1, params.reach) {
-                    self.volume.query(i, tets, obj, tet_excluded, &long);
-                    from = (long.a0, long.b0);
-                }
-                // Where the sweep's boundary (its end nodes' paths, and its start when
-                // the edge starts cutting) crosses tet faces: the cutter's end points.
-                if let Some(tet_set) = obj.tets() {
-                    let v = &mut self.volume;
-                    sweep_end_pierces_tets(
-                        tets,
-                        obj.nodes().positions(),
-                        tet_set,
-                        tet_excluded,
-                        from,
-                        (e1.a, e1.b),
-                        starts,
-                        &mut v.candidates,
-                        &mut v.ends,
-                    );
-                }
-                enter_cut(state, dir, breaking, &self.volume.hits, cut_hits, &mut out);
-                continue;
-            }
-            if gate && strong && !state.held.is_empty() {
-                // Ready to cut but the held boundary lies just ahead: stop pushing it so
-                // the edge enters the tets (and cuts them) next step.
-                spring_reaction(state, obj);
-                state.mode = EdgeMode::Push;
-                out.pushing_edges += 1;
-                continue;
-            }
-            if dir != Vec3::ZERO {
-                state.push_dir = dir;
-            }
-            swept_hits(
-                boundary,
+        let mut volume = VolumeContact {
+            bvhs,
+            tet_excluded,
+            params,
+            scratch: &mut self.volume,
+            push: &mut self.push,
+            cut_hits,
+        };
+        ContactMachine::new::<VolumeContact<'_>>(tool, obj, params, &self.edges).step(
+            &mut self.edges,
+            obj,
+            &mut volume,
+        )
+    }
+}
+
+/// The volume side of the [`ContactMachine`]: tet hits decide and are cut; the boundary
+/// triangles and, inside the tissue, the tet edges are pushed.
+struct VolumeContact<'a> {
+    bvhs: VolumeBvhs<'a>,
+    tet_excluded: &'a ExcludedFeatures,
+    params: &'a ContactParameters,
+    scratch: &'a mut VolumeScratch,
+    push: &'a mut PushWorkspace,
+    cut_hits: &'a mut Vec<SweptHit>,
+}
+
+impl ContactGeometry for VolumeContact<'_> {
+    const WIRE_CUTS_TOGETHER: bool = false;
+
+    fn probe(&mut self, obj: &DeformableObject, _state: &mut EdgeState, m: &EdgeMotion) {
+        self.scratch
+            .query(m.i, self.bvhs.tets, obj, self.tet_excluded, &m.sweep);
+    }
+
+    fn in_contact(&self) -> bool {
+        !self.scratch.hits.is_empty()
+    }
+
+    fn any_hit_node(&self, obj: &DeformableObject, f: impl Fn(u32) -> bool) -> bool {
+        obj.tets().is_some_and(|tets| {
+            self.scratch
+                .hits
+                .iter()
+                .any(|h| tets.get(h.primitive() as usize).iter().any(|&n| f(n)))
+        })
+    }
+
+    fn hand_to_cutter(&mut self, obj: &DeformableObject, m: &EdgeMotion, mode_before: EdgeMode) -> usize {
+        let starts = mode_before != EdgeMode::Cut;
+        let mut from = (m.e0.a, m.e0.b);
+        if let Some(long) = self
+            .scratch
+            .catch_up_sweep(m.i, mode_before, &m.e1, self.params.reach)
+        {
+            self.scratch
+                .query(m.i, self.bvhs.tets, obj, self.tet_excluded, &long);
+            from = (long.a0, long.b0);
+        }
+        // Where the sweep's boundary (its end nodes' paths, and its start when the edge
+        // starts cutting) crosses tet faces: the cutter's end points.
+        if let Some(tet_set) = obj.tets() {
+            let v = &mut *self.scratch;
+            sweep_end_pierces_tets(
+                self.bvhs.tets,
                 obj.nodes().positions(),
-                obj.triangles(),
-                &self.volume.none,
-                &sweep,
-                &mut state.query,
-                &mut self.hits,
+                tet_set,
+                self.tet_excluded,
+                from,
+                (m.e1.a, m.e1.b),
+                starts,
+                &mut v.candidates,
+                &mut v.ends,
             );
-            let (displaced, unresolved) = push_edge(
-                state,
-                &e0,
-                &e1,
-                obj,
-                boundary,
-                &self.volume.none,
-                params,
-                &mut self.hits,
-                &mut self.moved,
-                self.full_refit,
-            );
-            out.displaced += displaced;
-            out.unresolved += unresolved as usize;
-            if displaced > 0
-                && let Some(tet_set) = obj.tets()
-            {
-                // Only the pushed nodes moved since the tets were fitted (the boundary's
-                // nodes are tet nodes): the same boxes as a full refit.
-                if self.full_refit {
-                    tets.refit(obj.nodes().positions(), tet_set, None);
-                } else {
-                    tets.refit_nodes(&self.moved, obj.nodes().positions(), tet_set);
-                }
-            }
-            // An edge embedded in the tissue meets no boundary: push the tet edges its
-            // sweep crosses (the hits the cutter would get) out of the sweep.
-            let (embedded, stuck) = self.volume.push_embedded(
-                i,
-                state,
-                (&e0, &e1),
-                obj,
-                (boundary, tets),
-                tet_excluded,
-                params,
-                &mut self.moved,
-                self.full_refit,
-            );
-            out.displaced += embedded;
-            out.unresolved += (stuck && !unresolved) as usize;
-            let (displaced, unresolved) = (displaced + embedded, unresolved || stuck);
-            spring_reaction(state, obj);
-            if displaced > 0 || !state.held.is_empty() {
-                self.volume.push_from[i].get_or_insert(e0);
-            }
-            if unresolved && gate && state.reaction >= breaking {
-                // Stuck on what it cannot push (a fixed node), hard enough to cut: cut
-                // what it is still in collision with now (no later sweep crosses it
-                // again), and catch up next step on what the push left just ahead.
-                if let Some(long) = self.volume.catch_up_sweep(i, EdgeMode::Push, &e1, params.reach) {
-                    self.volume.query(i, tets, obj, tet_excluded, &long);
-                }
-                if !self.volume.hits.is_empty() {
-                    enter_cut(state, dir, breaking, &self.volume.hits, cut_hits, &mut out);
-                    continue;
-                }
-            }
-            state.mode = if state.held.is_empty() {
-                self.volume.push_from[i] = None;
-                EdgeMode::Free
-            } else {
-                out.pushing_edges += 1;
-                EdgeMode::Push
-            };
         }
-        out
+        self.cut_hits.extend_from_slice(&self.scratch.hits);
+        self.scratch.hits.len()
+    }
+
+    fn push(
+        &mut self,
+        obj: &mut DeformableObject,
+        state: &mut EdgeState,
+        m: &EdgeMotion,
+        out: &mut ContactStep,
+    ) -> bool {
+        let (displaced, unresolved) = self.push_boundary(obj, state, m);
+        out.displaced += displaced;
+        out.unresolved += unresolved as usize;
+        // An edge embedded in the tissue meets no boundary: push the tet edges its
+        // sweep crosses (the hits the cutter would get) out of the sweep.
+        let (embedded, stuck) = self.push_embedded(obj, state, m);
+        out.displaced += embedded;
+        out.unresolved += (stuck && !unresolved) as usize;
+        if displaced + embedded > 0 || !state.held.is_empty() {
+            self.scratch.push_from[m.i].get_or_insert(m.e0);
+        }
+        unresolved || stuck
+    }
+
+    fn cut_stuck(&mut self, obj: &DeformableObject, m: &EdgeMotion) -> Option<usize> {
+        // Stuck on what it cannot push (a fixed node), hard enough to cut: cut what it is
+        // still in collision with now (no later sweep crosses it again), and catch up
+        // next step on what the push left just ahead.
+        if let Some(long) = self
+            .scratch
+            .catch_up_sweep(m.i, EdgeMode::Push, &m.e1, self.params.reach)
+        {
+            self.scratch
+                .query(m.i, self.bvhs.tets, obj, self.tet_excluded, &long);
+        }
+        if self.scratch.hits.is_empty() {
+            return None;
+        }
+        self.cut_hits.extend_from_slice(&self.scratch.hits);
+        Some(self.scratch.hits.len())
+    }
+
+    fn released(&mut self, edge: usize) {
+        self.scratch.push_from[edge] = None;
+    }
+}
+
+impl VolumeContact<'_> {
+    /// The surface's push against the boundary triangles the edge sweeps (no feature
+    /// excluded), then the tets refitted to the nodes it moved; returns (displacements,
+    /// still in collision).
+    fn push_boundary(
+        &mut self,
+        obj: &mut DeformableObject,
+        state: &mut EdgeState,
+        m: &EdgeMotion,
+    ) -> (usize, bool) {
+        swept_hits(
+            self.bvhs.boundary,
+            obj.nodes().positions(),
+            obj.triangles(),
+            &self.scratch.none,
+            &m.sweep,
+            &mut state.query,
+            &mut self.push.hits,
+        );
+        let (displaced, unresolved) = self.push.push_edge(
+            state,
+            m,
+            obj,
+            (&mut *self.bvhs.boundary, &self.scratch.none),
+            self.params,
+        );
+        if displaced > 0
+            && let Some(tet_set) = obj.tets()
+        {
+            // Only the pushed nodes moved since the tets were fitted (the boundary's
+            // nodes are tet nodes): the same boxes as a full refit.
+            if self.push.full_refit {
+                self.bvhs.tets.refit(obj.nodes().positions(), tet_set, None);
+            } else {
+                self.bvhs
+                    .tets
+                    .refit_nodes(&self.push.moved, obj.nodes().positions(), tet_set);
+            }
+        }
+        (displaced, unresolved)
+    }
+
+    /// The push of the edge inside the tissue: the tet edges its sweep crosses (the
+    /// cutter's hits, skipping the cutter's excluded features) are moved along the push
+    /// direction until their crossing lies `margin` ahead of the edge at t (both ends
+    /// translated by the same distance, the largest any crossed edge asks of a node),
+    /// re-queried up to `push_iterations` times until out of collision. Fixed nodes stay.
+    /// The moved nodes ahead of the edge and within `reach` of it are held. Returns
+    /// (displacements, still in collision); `moved` ends with every node displaced. Both
+    /// BVHs are refitted to the moved nodes before each re-query and at the end.
+    fn push_embedded(
+        &mut self,
+        obj: &mut DeformableObject,
+        state: &mut EdgeState,
+        m: &EdgeMotion,
+    ) -> (usize, bool) {
+        self.push.moved.clear();
+        let dir = state.push_dir;
+        if dir == Vec3::ZERO || obj.tets().is_none() {
+            return (0, false);
+        }
+        let shape = EmbeddedPush {
+            e0: m.e0,
+            e1: m.e1,
+            dir,
+            margin: self.params.margin,
+        };
+        let mut unresolved = false;
+        for iter in 0..=self.params.push_iterations {
+            // The first pass takes the step's own hits (found before any push moved a
+            // node: each is an edge the blade would pass); a re-query also finds the
+            // edges of the tets the blade sits in, stretched from a node left behind
+            // its start to a node pushed ahead: those it does not pass.
+            if iter > 0 {
+                self.scratch
+                    .query(m.i, self.bvhs.tets, obj, self.tet_excluded, &m.sweep);
+            }
+            if !self.collect_shifts(obj, &shape, iter > 0) {
+                break;
+            }
+            if iter == self.params.push_iterations || !self.apply_shifts(obj, dir) {
+                unresolved = true;
+                break;
+            }
+        }
+        self.hold_ahead(obj, state, &shape);
+        (self.push.moved.len(), unresolved)
+    }
+
+    /// Fills `shift` with the displacement each crossed tet edge asks of its two ends
+    /// (after a re-query, `requeried`, skipping edges with an end behind the edge's
+    /// start); returns whether there is any.
+    fn collect_shifts(&mut self, obj: &DeformableObject, shape: &EmbeddedPush, requeried: bool) -> bool {
+        let Some(set) = obj.tets() else { return false };
+        let x = obj.nodes().positions();
+        self.scratch.shift.clear();
+        for h in &self.scratch.hits {
+            if let Some(([a, b], d)) = shape.edge_shift(h, set, x, requeried) {
+                self.scratch.shift.push((a, d));
+                self.scratch.shift.push((b, d));
+            }
+        }
+        !self.scratch.shift.is_empty()
+    }
+
+    /// Moves each node in `shift` by its largest shift along `dir` (fixed nodes stay, and
+    /// nothing goes non-finite), and refits both BVHs to the nodes moved; returns whether
+    /// any moved.
+    fn apply_shifts(&mut self, obj: &mut DeformableObject, dir: Vec3) -> bool {
+        // The largest shift per node.
+        self.scratch
+            .shift
+            .sort_unstable_by(|p, q| p.0.cmp(&q.0).then(q.1.total_cmp(&p.1)));
+        self.scratch.shift.dedup_by_key(|s| s.0);
+        let moved = &mut self.push.moved;
+        let fitted = moved.len();
+        for &(n, d) in &self.scratch.shift {
+            if obj.nodes().inv_masses()[n as usize] == 0.0 {
+                continue;
+            }
+            let to = obj.nodes().positions()[n as usize] + dir * d;
+            // A tool at absurd (finite) coordinates must not push a node to inf/NaN.
+            if to.is_finite() {
+                obj.nodes_mut().positions_mut()[n as usize] = to;
+                moved.push(n);
+            }
+        }
+        if moved.len() == fitted {
+            return false;
+        }
+        let bvhs = (&mut *self.bvhs.boundary, &mut *self.bvhs.tets);
+        refit_moved(obj, bvhs, &moved[fitted..], self.push.full_refit);
+        true
+    }
+
+    /// Holds the moved nodes ahead of the edge at t and within `reach` of it.
+    fn hold_ahead(&self, obj: &DeformableObject, state: &mut EdgeState, shape: &EmbeddedPush) {
+        let (x, e1) = (obj.nodes().positions(), &shape.e1);
+        for &n in self.push.moved.iter() {
+            let p = x[n as usize];
+            let ahead = (p - shadow_point(e1.a, e1.b, shape.dir, p)).dot(shape.dir) >= 0.0;
+            if ahead && distance_to_segment(e1.a, e1.b, p) <= self.params.reach && !state.held.contains(&n) {
+                state.held.push(n);
+            }
+        }
+    }
+}
+
+/// The geometry of one embedded push: the edge at t−1 and t, the push direction and
+/// the margin ahead of the edge.
+#[derive(Clone, Copy, Debug)]
+struct EmbeddedPush {
+    e0: WorldEdge,
+    e1: WorldEdge,
+    dir: Vec3,
+    margin: f32,
+}
+
+impl EmbeddedPush {
+    /// Whether `x` lies behind the edge's start (more than `margin`).
+    #[inline]
+    fn behind_start(&self, x: Vec3) -> bool {
+        (x - shadow_point(self.e0.a, self.e0.b, self.dir, x)).dot(self.dir) < -self.margin
+    }
+
+    /// The ends of the tet edge hit `h` crosses and how far both must move along the
+    /// push so that the crossing lies `margin` ahead of the edge at t; `None` for a face
+    /// hit, an edge already ahead, or (`requeried`) one with an end behind the start.
+    #[inline]
+    fn edge_shift(&self, h: &SweptHit, set: &TetSet, x: &[Vec3], requeried: bool) -> Option<([u32; 2], f32)> {
+        let SweptHit::Edge {
+            primitive,
+            local_edge,
+            crossing,
+        } = *h
+        else {
+            return None;
+        };
+        let t = set.get(primitive as usize);
+        let [a, b] = TET_EDGES[local_edge as usize].map(|k| t[k]);
+        let (pa, pb) = (x[a as usize], x[b as usize]);
+        if requeried && (self.behind_start(pa) || self.behind_start(pb)) {
+            return None;
+        }
+        let c = pa.lerp(pb, crossing.t);
+        let d = (shadow_point(self.e1.a, self.e1.b, self.dir, c) - c).dot(self.dir) + self.margin;
+        if d.is_nan() || d <= 0.0 {
+            return None;
+        }
+        Some(([a, b], d))
     }
 }
 
@@ -399,56 +492,6 @@ fn refit_moved(
         tets.refit_nodes(nodes, x, set);
         boundary.refit_nodes(nodes, x, obj.triangles());
     }
-}
-
-/// The edge cuts: lets go of what it held; its contact force is the breaking force
-/// against its motion (kept while it pauses); its hits go to the cutter.
-fn enter_cut(
-    state: &mut EdgeState,
-    dir: Vec3,
-    breaking: f32,
-    hits: &[SweptHit],
-    cut_hits: &mut Vec<SweptHit>,
-    out: &mut ContactStep,
-) {
-    state.mode = EdgeMode::Cut;
-    state.held.clear();
-    if dir != Vec3::ZERO {
-        state.force = -dir * breaking;
-    }
-    state.stiffness = Mat3::ZERO;
-    cut_hits.extend_from_slice(hits);
-    out.cutting_edges += 1;
-    out.cut_hits += hits.len();
-}
-
-/// [`super::cut_gate`] for tet hits: scissors cut only tissue between the blades (a held
-/// node or a node of a hit tet), or once the blades meet; other tools always may.
-fn volume_cut_gate(
-    tool: &Tool,
-    edge: usize,
-    obj: &DeformableObject,
-    hits: &[SweptHit],
-    state: &EdgeState,
-) -> bool {
-    let ToolKind::Scissors(s) = tool.kind() else {
-        return true;
-    };
-    let Some(pose) = tool.pose() else { return false };
-    if edge != 0 {
-        return false;
-    }
-    if pose.jaw <= s.jaw_meet {
-        return true;
-    }
-    let Some(tets) = obj.tets() else { return false };
-    let inv = pose.orientation.inverse();
-    let x = obj.nodes().positions();
-    let between = |n: u32| s.local_between(inv * (x[n as usize] - pose.position), pose.jaw);
-    state.held.iter().any(|&n| between(n))
-        || hits
-            .iter()
-            .any(|h| tets.get(h.primitive() as usize).iter().any(|&n| between(n)))
 }
 
 #[cfg(test)]
@@ -508,8 +551,10 @@ mod tests {
             let s = contact.step_volume(
                 &tool,
                 obj,
-                &mut boundary,
-                &mut bvh,
+                VolumeBvhs {
+                    boundary: &mut boundary,
+                    tets: &mut bvh,
+                },
                 cutter.excluded(),
                 &params,
                 &mut hits,
@@ -630,8 +675,10 @@ mod tests {
             let s = self.contact.step_volume(
                 &self.tool,
                 &mut self.obj,
-                &mut self.boundary,
-                &mut self.tets,
+                VolumeBvhs {
+                    boundary: &mut self.boundary,
+                    tets: &mut self.tets,
+                },
                 self.cutter.excluded(),
                 &self.params,
                 &mut hits,
