@@ -152,16 +152,7 @@ impl Tool {
     /// dynamics steps over `dt` under the load it felt).
     fn push_current_edges(&mut self, pose: &ToolPose, prev_jaw: f32, dt: f32) {
         match &self.kind {
-            ToolKind::Scalpel(s) => {
-                let (a, b) = s.active_edge(pose.position, pose.orientation);
-                self.current.push(WorldEdge {
-                    a,
-                    b,
-                    behaviour: Behaviour::Cut,
-                    cut_direction: pose.orientation * Vec3::X,
-                    may_cut: true,
-                });
-            }
+            ToolKind::Scalpel(s) => self.current.push(scalpel_edge(s, pose)),
             ToolKind::Scissors(s) => s.world_edges(pose, prev_jaw, &mut self.current),
             ToolKind::Loop(l) => {
                 let wire = self.wire.get_or_insert_with(|| l.initial_state(pose));
@@ -171,13 +162,7 @@ impl Tool {
             }
             ToolKind::Mesh(edges) => {
                 for e in edges {
-                    self.current.push(WorldEdge {
-                        a: pose.to_world(e.a),
-                        b: pose.to_world(e.b),
-                        behaviour: e.behaviour,
-                        cut_direction: (pose.orientation * e.cut_direction).normalize_or_zero(),
-                        may_cut: true,
-                    });
+                    self.current.push(mesh_edge(e, pose));
                 }
             }
         }
@@ -186,5 +171,28 @@ impl Tool {
     /// Jaw change of the last [`Self::set_pose`] (negative while closing).
     pub fn jaw_rate(&self) -> f32 {
         self.pose.map_or(0.0, |p| p.jaw - self.previous_jaw)
+    }
+}
+
+/// A scalpel's blade at `pose`: cutting along the tool's +x.
+fn scalpel_edge(s: &Scalpel, pose: &ToolPose) -> WorldEdge {
+    let (a, b) = s.active_edge(pose.position, pose.orientation);
+    WorldEdge {
+        a,
+        b,
+        behaviour: Behaviour::Cut,
+        cut_direction: pose.orientation * Vec3::X,
+        may_cut: true,
+    }
+}
+
+/// A tool mesh's active edge `e` at `pose`.
+fn mesh_edge(e: &ActiveEdge, pose: &ToolPose) -> WorldEdge {
+    WorldEdge {
+        a: pose.to_world(e.a),
+        b: pose.to_world(e.b),
+        behaviour: e.behaviour,
+        cut_direction: (pose.orientation * e.cut_direction).normalize_or_zero(),
+        may_cut: true,
     }
 }

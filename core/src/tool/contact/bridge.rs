@@ -133,29 +133,56 @@ pub(super) fn bridge_walk(
     let Some(plane) = WalkPlane::new(obj, (s, ps), (r, pr)) else {
         return;
     };
-    let (x, tris) = (obj.nodes().positions(), obj.triangles());
-    let mut crossings = Vec::new();
-    let (mut cur, mut entry, mut progress) = (s, None::<[u32; 2]>, 0.0f32);
+    let mut walk = Walk {
+        cur: s,
+        entry: None,
+        progress: 0.0,
+        crossings: Vec::new(),
+    };
     for _ in 0..BRIDGE_WALK_STEPS {
-        if cur == r {
-            out.extend(crossings);
+        if walk.cur == r {
+            out.extend(walk.crossings);
             return;
         }
+        if walk.advance(&plane, obj, excluded).is_none() {
+            return;
+        }
+    }
+}
+
+/// Where a [`bridge_walk`] is: its triangle, the edge it came in by (sorted nodes), how
+/// far along `ps→pr` it has come, and the crossings it pushed so far.
+struct Walk {
+    cur: usize,
+    entry: Option<[u32; 2]>,
+    progress: f32,
+    crossings: Vec<CutHit>,
+}
+
+impl Walk {
+    /// Crosses into the next triangle along `plane`, pushing the crossing; `None` where
+    /// the walk gives up (no exit, turning back, an excluded, boundary or non-manifold
+    /// edge).
+    fn advance(
+        &mut self,
+        plane: &WalkPlane,
+        obj: &DeformableObject,
+        excluded: &ExcludedFeatures,
+    ) -> Option<()> {
+        let (x, tris) = (obj.nodes().positions(), obj.triangles());
+        let cur = self.cur;
         let n = tris.get(cur);
-        let Some((k, t, along)) = plane.exit(x, n, entry) else {
-            return;
-        };
-        if along < progress || excluded.mask(cur as u32) & ExcludedFeatures::edge_bit(k) != 0 {
-            return;
+        let (k, t, along) = plane.exit(x, n, self.entry)?;
+        if along < self.progress || excluded.mask(cur as u32) & ExcludedFeatures::edge_bit(k) != 0 {
+            return None;
         }
-        progress = along;
-        let Some((next, nn, j)) = across(obj, excluded, cur, n, k) else {
-            return;
-        };
-        push_crossing_pair(&mut crossings, (cur, k, n), (next, j, nn), t);
+        self.progress = along;
+        let (next, nn, j) = across(obj, excluded, cur, n, k)?;
+        push_crossing_pair(&mut self.crossings, (cur, k, n), (next, j, nn), t);
         let (p, q) = (n[k], n[(k + 1) % 3]);
-        entry = Some([p.min(q), p.max(q)]);
-        cur = next;
+        self.entry = Some([p.min(q), p.max(q)]);
+        self.cur = next;
+        Some(())
     }
 }
 

@@ -60,12 +60,8 @@ impl PushWorkspace {
         if self.moved.len() > self.fitted {
             self.refit(bvh, obj);
         }
-        let displaced = self.moved.len();
-        let x = obj.nodes().positions();
-        state.held.retain(|&n| {
-            (n as usize) < x.len() && distance_to_segment(m.e1.a, m.e1.b, x[n as usize]) <= params.reach
-        });
-        (displaced, unresolved)
+        let_go_out_of_reach(state, obj, &m.e1, params.reach);
+        (self.moved.len(), unresolved)
     }
 
     /// Displaces the nodes of the hit primitives and re-queries, up to `push_iterations`
@@ -92,15 +88,7 @@ impl PushWorkspace {
             if !any {
                 return true;
             }
-            swept_hits(
-                bvh,
-                obj.nodes().positions(),
-                obj.triangles(),
-                excluded,
-                &m.sweep,
-                &mut state.query,
-                &mut self.hits,
-            );
+            requery(state, m, obj, (&*bvh, excluded), &mut self.hits);
         }
         false
     }
@@ -145,6 +133,35 @@ impl PushWorkspace {
         }
         self.fitted = self.moved.len();
     }
+}
+
+/// The hits of `m`'s sweep against `obj`'s triangles, into `hits`.
+#[inline]
+fn requery(
+    state: &mut EdgeState,
+    m: &EdgeMotion,
+    obj: &DeformableObject,
+    (bvh, excluded): (&Bvh<Aabb>, &ExcludedFeatures),
+    hits: &mut Vec<SweptHit>,
+) {
+    swept_hits(
+        bvh,
+        obj.nodes().positions(),
+        obj.triangles(),
+        excluded,
+        &m.sweep,
+        &mut state.query,
+        hits,
+    );
+}
+
+/// Lets go of the held nodes farther than `reach` from edge `e1` (and of any that no
+/// longer exists).
+fn let_go_out_of_reach(state: &mut EdgeState, obj: &DeformableObject, e1: &WorldEdge, reach: f32) {
+    let x = obj.nodes().positions();
+    state
+        .held
+        .retain(|&n| (n as usize) < x.len() && distance_to_segment(e1.a, e1.b, x[n as usize]) <= reach);
 }
 
 /// The point of segment `a→b` whose projection along `m` is closest to `x`'s.

@@ -308,20 +308,25 @@ impl VolumeContact<'_> {
             (&mut *self.bvhs.boundary, &self.scratch.none),
             self.params,
         );
-        if displaced > 0
-            && let Some(tet_set) = obj.tets()
-        {
-            // Only the pushed nodes moved since the tets were fitted (the boundary's
-            // nodes are tet nodes): the same boxes as a full refit.
-            if self.push.full_refit {
-                self.bvhs.tets.refit(obj.nodes().positions(), tet_set, None);
-            } else {
-                self.bvhs
-                    .tets
-                    .refit_nodes(&self.push.moved, obj.nodes().positions(), tet_set);
-            }
+        if displaced > 0 {
+            self.refit_tets_to_moved(obj);
         }
         (displaced, unresolved)
+    }
+
+    /// Refits the tet BVH to the nodes the boundary push moved (or whole, under
+    /// `full_refit`).
+    fn refit_tets_to_moved(&mut self, obj: &DeformableObject) {
+        let Some(tet_set) = obj.tets() else { return };
+        // Only the pushed nodes moved since the tets were fitted (the boundary's nodes
+        // are tet nodes): the same boxes as a full refit.
+        if self.push.full_refit {
+            self.bvhs.tets.refit(obj.nodes().positions(), tet_set, None);
+        } else {
+            self.bvhs
+                .tets
+                .refit_nodes(&self.push.moved, obj.nodes().positions(), tet_set);
+        }
     }
 
     /// The push of the edge inside the tissue: the tet edges its sweep crosses (the
@@ -349,7 +354,15 @@ impl VolumeContact<'_> {
             dir,
             margin: self.params.margin,
         };
-        let mut unresolved = false;
+        let unresolved = self.push_out_of_tets(obj, m, &shape);
+        self.hold_ahead(obj, state, &shape);
+        (self.push.moved.len(), unresolved)
+    }
+
+    /// Shifts the crossed tet edges ahead of the edge and re-queries, up to
+    /// `push_iterations` times, until none is crossed; returns whether it is still in
+    /// collision (the iteration cap, or nothing could move).
+    fn push_out_of_tets(&mut self, obj: &mut DeformableObject, m: &EdgeMotion, shape: &EmbeddedPush) -> bool {
         for iter in 0..=self.params.push_iterations {
             // The first pass takes the step's own hits (found before any push moved a
             // node: each is an edge the blade would pass); a re-query also finds the
@@ -359,16 +372,14 @@ impl VolumeContact<'_> {
                 self.scratch
                     .query(m.i, self.bvhs.tets, obj, self.tet_excluded, &m.sweep);
             }
-            if !self.collect_shifts(obj, &shape, iter > 0) {
-                break;
+            if !self.collect_shifts(obj, shape, iter > 0) {
+                return false;
             }
-            if iter == self.params.push_iterations || !self.apply_shifts(obj, dir) {
-                unresolved = true;
-                break;
+            if iter == self.params.push_iterations || !self.apply_shifts(obj, shape.dir) {
+                return true;
             }
         }
-        self.hold_ahead(obj, state, &shape);
-        (self.push.moved.len(), unresolved)
+        false
     }
 
     /// Fills `shift` with the displacement each crossed tet edge asks of its two ends
