@@ -125,6 +125,52 @@ pub fn force_model_service(
     )
 }
 
+/// A data channel's payload, bound to its channel name and to the function that opens it
+/// with its QoS ([`ToolState`]: [`TOOL_STATE`], [`ForceModel`]: [`FORCE_MODEL`]).
+pub trait DataChannel: core::fmt::Debug + Copy + ZeroCopySend + 'static {
+    /// The channel name under `incise/<session>/v<version>/`.
+    const CHANNEL: &'static str;
+
+    /// Opens (or creates) this payload's data service of `session` at `version`.
+    fn open_service(
+        node: &Node<ipc::Service>,
+        session: &str,
+        version: u32,
+    ) -> Result<PortFactory<ipc::Service, Self, ()>, IpcError>;
+}
+
+impl DataChannel for ToolState {
+    const CHANNEL: &'static str = TOOL_STATE;
+
+    fn open_service(
+        node: &Node<ipc::Service>,
+        session: &str,
+        version: u32,
+    ) -> Result<PortFactory<ipc::Service, Self, ()>, IpcError> {
+        tool_state_service(node, session, version)
+    }
+}
+
+impl DataChannel for ForceModel {
+    const CHANNEL: &'static str = FORCE_MODEL;
+
+    fn open_service(
+        node: &Node<ipc::Service>,
+        session: &str,
+        version: u32,
+    ) -> Result<PortFactory<ipc::Service, Self, ()>, IpcError> {
+        force_model_service(node, session, version)
+    }
+}
+
+/// The status channel of `role`: [`STATUS_CORE`] or [`STATUS_HAPTIC`].
+pub const fn status_channel(role: Role) -> &'static str {
+    match role {
+        Role::Core => STATUS_CORE,
+        Role::Haptic => STATUS_HAPTIC,
+    }
+}
+
 /// Status of `role`: latest value (history 0, buffer 1, safe overflow).
 pub fn status_service(
     node: &Node<ipc::Service>,
@@ -132,10 +178,7 @@ pub fn status_service(
     version: u32,
     role: Role,
 ) -> Result<PortFactory<ipc::Service, Status, ()>, IpcError> {
-    let channel = match role {
-        Role::Core => STATUS_CORE,
-        Role::Haptic => STATUS_HAPTIC,
-    };
+    let channel = status_channel(role);
     latest_value(node, &data_service_name(session, version, channel), 0, 1)
 }
 

@@ -3,8 +3,9 @@
 //! No test waits for time: each waits for an event (a hello, a message, a counter) under
 //! [`HANG`], a bound that only catches hangs.
 
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
+use incise_ipc::testing::{WaitBound, wait_until};
 use incise_ipc::{
     CoreEndpoint, ForceModel, HandshakeError, HapticEndpoint, Hello, PROTOCOL_VERSION, PeerState, Role,
     ToolState, ToolStateError,
@@ -20,16 +21,11 @@ fn session(tag: &str) -> String {
 
 /// Longest any wait of these tests may take: it only catches hangs.
 const HANG: Duration = Duration::from_secs(30);
-
-/// Polls `cond` until it holds (a short sleep between polls); panics naming `what` after
-/// [`HANG`].
-fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
-    let deadline = Instant::now() + HANG;
-    while !cond() {
-        assert!(Instant::now() < deadline, "no {what} within {HANG:?}");
-        std::thread::sleep(Duration::from_micros(100));
-    }
-}
+/// Every wait of these tests: [`HANG`], a short sleep between polls.
+const WAIT: WaitBound = WaitBound {
+    limit: HANG,
+    poll_every: Duration::from_micros(100),
+};
 
 fn haptic_hello(tool: u32) -> Hello {
     let mut h = Hello::new(Role::Haptic, &[tool]);
@@ -54,15 +50,10 @@ fn tool_state_and_force_model_round_trip_between_two_threads() {
         let mut answered = Vec::new();
         for seq in 1..=20u64 {
             h.publish_tool_state(&state(4, seq, seq as f32 * 0.01)).unwrap();
-            wait_until(&format!("answer to seq {seq}"), || {
-                match h.receive_force_model().unwrap() {
-                    Some(m) if m.sequence == seq => {
-                        answered.push(m);
-                        true
-                    }
-                    _ => false,
-                }
+            let m = wait_until(&format!("answer to seq {seq}"), WAIT, || {
+                h.receive_force_model().unwrap().filter(|m| m.sequence == seq)
             });
+            answered.push(m);
         }
         answered
     });
@@ -71,7 +62,7 @@ fn tool_state_and_force_model_round_trip_between_two_threads() {
     assert_eq!(hello.max_force, 5.0);
     let mut states = Vec::new();
     let mut last = 0;
-    wait_until("tool state 20", || {
+    wait_until("tool state 20", WAIT, || {
         core.latest_tool_states(&mut states).unwrap();
         for st in &states {
             let mut m = ForceModel::zero(st.tool_id, st.sequence);
@@ -79,7 +70,7 @@ fn tool_state_and_force_model_round_trip_between_two_threads() {
             core.publish_force(&m).unwrap();
             last = st.sequence;
         }
-        last >= 20
+        (last >= 20).then_some(())
     });
     let answered = haptic.join().unwrap();
     assert_eq!(answered.len(), 20);
@@ -98,13 +89,10 @@ fn version_mismatch_names_both_versions_on_both_sides() {
     let theirs = PROTOCOL_VERSION + 41;
     let mut core = CoreEndpoint::open_with_version(&s, theirs).unwrap();
     let mut haptic = HapticEndpoint::connect(&s, haptic_hello(0)).unwrap();
-    let mut reported = None;
-    wait_until("mismatch report", || {
+    let e = wait_until("mismatch report", WAIT, || {
         let _ = core.poll_handshake();
-        reported = haptic.poll_handshake().err();
-        reported.is_some()
+        haptic.poll_handshake().err()
     });
-    let e = reported.unwrap();
     assert_eq!(
         e,
         HandshakeError::VersionMismatch {
@@ -134,7 +122,9 @@ fn version_mismatch_names_both_versions_on_both_sides() {
     let mut marker = HapticEndpoint::connect(&s, hello).unwrap();
     marker.publish_tool_state(&state(0, 77, 0.7)).unwrap();
     let mut out = Vec::new();
-    wait_until("the marker", || core.latest_tool_states(&mut out).unwrap() > 0);
+    wait_until("the marker", WAIT, || {
+        (core.latest_tool_states(&mut out).unwrap() > 0).then_some(())
+    });
     assert_eq!(out.len(), 1);
     assert_eq!(out[0].sequence, 77);
     assert_eq!(core.counters().tool_states_received, 1);
@@ -146,30 +136,28 @@ fn haptic_started_first_connects_and_a_restarted_haptic_reconnects() {
     let mut first = HapticEndpoint::connect(&s, haptic_hello(1)).unwrap();
     let _ = first.poll_handshake().unwrap();
     let mut core = CoreEndpoint::open(&s).unwrap();
-    let mut connected = None;
-    wait_until("handshake", || {
+    let h1 = wait_until("handshake", WAIT, || {
         let a = first.poll_handshake().unwrap();
         let b = core.poll_handshake().unwrap();
-        if let (PeerState::Connected(_), PeerState::Connected(h)) = (a, b) {
-            connected = Some(h);
+        match (a, b) {
+            (PeerState::Connected(_), PeerState::Connected(h)) => Some(h),
+            _ => None,
         }
-        connected.is_some()
     });
-    let h1 = connected.unwrap();
     assert_eq!(h1.instance_id, first.hello().instance_id);
     drop(first);
     let mut second = HapticEndpoint::connect(&s, haptic_hello(1)).unwrap();
     let id2 = second.hello().instance_id;
     assert_ne!(id2, h1.instance_id);
-    wait_until("the restarted haptic side", || {
+    wait_until("the restarted haptic side", WAIT, || {
         let _ = second.poll_handshake();
-        matches!(core.poll_handshake(), Ok(PeerState::Connected(h)) if h.instance_id == id2)
+        matches!(core.poll_handshake(), Ok(PeerState::Connected(h)) if h.instance_id == id2).then_some(())
     });
     assert_eq!(core.counters().peer_restarts, 1);
     second.publish_tool_state(&state(1, 1, 0.5)).unwrap();
     let mut out = Vec::new();
-    wait_until("its tool state", || {
-        core.latest_tool_states(&mut out).unwrap() > 0
+    wait_until("its tool state", WAIT, || {
+        (core.latest_tool_states(&mut out).unwrap() > 0).then_some(())
     });
     assert_eq!(out[0].position[0], 0.5);
 }
@@ -197,12 +185,12 @@ fn core_rejects_and_counts_malformed_tool_states_and_keeps_newest_per_tool() {
     }
     let mut out = Vec::new();
     let mut newest = std::collections::HashMap::new();
-    wait_until("all six states", || {
+    wait_until("all six states", WAIT, || {
         core.latest_tool_states(&mut out).unwrap();
         for st in &out {
             newest.insert(st.tool_id, st.sequence);
         }
-        core.counters().tool_states_received >= 6
+        (core.counters().tool_states_received >= 6).then_some(())
     });
     assert_eq!(core.counters().tool_states_received, 6);
     assert_eq!(core.counters().tool_states_rejected, 3);
