@@ -18,7 +18,7 @@ use incise_haptic_loop::output::{RunContext, stats_json, write_force_log};
 use incise_haptic_loop::run::DEFAULT_LOG_CAPACITY;
 use incise_haptic_loop::{
     DeviceLimits, DeviceSpec, ExitReason, HapticDevice, LoopConfig, LoopReport, NullDevice, ReplayDevice,
-    ScriptedDevice, run_loop,
+    SafetyParameters, ScriptedDevice, run_loop,
 };
 use incise_ipc::stroke::StrokeSample;
 use incise_ipc::{IpcError, ToolState};
@@ -138,6 +138,34 @@ fn main() {
 fn real_main() -> anyhow::Result<i32> {
     let args = Args::parse();
     incise_ipc::quiet_iceoryx2_logging();
+    check_args(&args)?;
+    // Install the SIGINT/SIGTERM capture before anything else (termination_requested() reads it).
+    let _ = SignalHandler::termination_requested();
+    let loaded = LoadedDevice::load(&args.device).context("loading the device")?;
+    let job = LoopJob {
+        config: make_config(&args, &loaded),
+        device: loaded,
+        limits: DeviceLimits {
+            max_force: args.max_force,
+            max_force_rate: args.max_force_rate,
+        },
+    };
+    let mut ctx = run_context(&args);
+    let result = run_on_thread(job, &args, &mut ctx)?;
+    let report = match result {
+        Ok(r) => r,
+        Err(e) => {
+            eprintln!("incise-haptic-loop: error: {e}");
+            return Ok(1);
+        }
+    };
+    write_outputs(&args, &report, &ctx)?;
+    print_summary(&report);
+    Ok(exit_code(&report))
+}
+
+/// Refuses flags out of their ranges, naming the flag.
+fn check_args(args: &Args) -> anyhow::Result<()> {
     anyhow::ensure!(
         args.rate_hz > 0.0 && args.rate_hz <= 100_000.0,
         "--rate-hz must be in (0, 100000]"
@@ -158,15 +186,12 @@ fn real_main() -> anyhow::Result<i32> {
         args.lockstep_timeout_ms > 0.0 && args.lockstep_timeout_ms.is_finite(),
         "--lockstep-timeout-ms must be > 0"
     );
-    // Install the SIGINT/SIGTERM capture before anything else (termination_requested() reads it).
-    let _ = SignalHandler::termination_requested();
-    let loaded = LoadedDevice::load(&args.device).context("loading the device")?;
-    let config = make_config(&args, &loaded);
-    let limits = DeviceLimits {
-        max_force: args.max_force,
-        max_force_rate: args.max_force_rate,
-    };
-    let mut ctx = RunContext {
+    Ok(())
+}
+
+/// The facts of the stats JSON known from the flags (the thread set-up adds the rest).
+fn run_context(args: &Args) -> RunContext {
+    RunContext {
         session: args.session.clone(),
         tool_id: args.tool_id,
         rate_hz: args.rate_hz,
@@ -174,16 +199,11 @@ fn real_main() -> anyhow::Result<i32> {
         pinned_core: args.pin_core,
         lockstep_timeout_ms: args.lockstep_timeout_ms,
         ..RunContext::default()
-    };
-    let result = run_on_thread(&config, loaded, limits, &args, &mut ctx)?;
-    let report = match result {
-        Ok(r) => r,
-        Err(e) => {
-            eprintln!("incise-haptic-loop: error: {e}");
-            return Ok(1);
-        }
-    };
-    write_outputs(&args, &report, &ctx)?;
+    }
+}
+
+/// The one-line summary of a run on stderr.
+fn print_summary(report: &LoopReport) {
     eprintln!(
         "incise-haptic-loop: {} ticks in {:.2} s ({}), missed deadlines {}, period p99 {:.0} us, max |F| {:.3} N",
         report.stats.ticks,
@@ -193,18 +213,23 @@ fn real_main() -> anyhow::Result<i32> {
         report.stats.period.quantile(0.99),
         report.stats.max_force
     );
+}
+
+/// The exit status of a run that ended with `report` (see the crate doc), after saying why
+/// on stderr when it is not 0.
+fn exit_code(report: &LoopReport) -> i32 {
     match report.exit_reason {
         ExitReason::VersionMismatch => {
             let e = report.error_text().unwrap_or_default();
             eprintln!("incise-haptic-loop: refused by the core: {e}");
-            Ok(3)
+            3
         }
         ExitReason::LockstepTimeout | ExitReason::CoreLost => {
             let e = report.error_text().unwrap_or_default();
             eprintln!("incise-haptic-loop: {e}");
-            Ok(4)
+            4
         }
-        _ => Ok(0),
+        _ => 0,
     }
 }
 
@@ -213,27 +238,12 @@ fn make_config(args: &Args, loaded: &LoadedDevice) -> LoopConfig {
     c.tool_id = args.tool_id;
     c.period = Duration::from_secs_f64(1.0 / args.rate_hz);
     c.spin = Duration::from_micros(args.spin_us);
-    c.safety.max_force = args.max_force;
-    c.safety.max_force_rate = args.max_force_rate;
-    c.safety.watchdog = Duration::from_secs_f64(args.watchdog_ms * 1e-3);
-    let hold = args
-        .watchdog_hold_ms
-        .unwrap_or(args.watchdog_ms * 0.5)
-        .clamp(0.0, args.watchdog_ms);
-    c.safety.hold = Duration::from_secs_f64(hold * 1e-3);
-    // The instability fade takes the watchdog's own ramp.
-    c.safety.unstable_fade = c.safety.watchdog.saturating_sub(c.safety.hold);
+    set_safety(&mut c.safety, args);
     c.lockstep = args.lockstep;
     c.lockstep_timeout = Duration::from_secs_f64(args.lockstep_timeout_ms * 1e-3);
     c.duration = args.duration.map(|d| Duration::from_secs_f64(d.max(0.0)));
     c.tail = Duration::from_secs_f64(args.tail_ms.max(0.0) * 1e-3);
-    let expected = match c.duration {
-        Some(d) => Some((d.as_secs_f64() * args.rate_hz) as usize + 16),
-        None => loaded.ticks(c.period, c.tail),
-    };
-    let cap = expected
-        .unwrap_or(DEFAULT_LOG_CAPACITY)
-        .min(DEFAULT_LOG_CAPACITY * 6);
+    let cap = log_capacity(args, loaded, &c);
     c.force_log_capacity = if args.force_log.is_some() { cap } else { 0 };
     c.record_capacity = if args.record.is_some() { cap } else { 0 };
     if let Some(v) = args.protocol_version {
@@ -242,52 +252,104 @@ fn make_config(args: &Args, loaded: &LoadedDevice) -> LoopConfig {
     c
 }
 
+/// Sets the force limits and the watchdog of `safety` from the flags.
+fn set_safety(safety: &mut SafetyParameters, args: &Args) {
+    safety.max_force = args.max_force;
+    safety.max_force_rate = args.max_force_rate;
+    safety.watchdog = Duration::from_secs_f64(args.watchdog_ms * 1e-3);
+    let hold = args
+        .watchdog_hold_ms
+        .unwrap_or(args.watchdog_ms * 0.5)
+        .clamp(0.0, args.watchdog_ms);
+    safety.hold = Duration::from_secs_f64(hold * 1e-3);
+    // The instability fade takes the watchdog's own ramp.
+    safety.unstable_fade = safety.watchdog.saturating_sub(safety.hold);
+}
+
+/// Ticks the force log and the record keep: the expected run length (from `--duration` or
+/// the device), at most six times [`DEFAULT_LOG_CAPACITY`].
+fn log_capacity(args: &Args, loaded: &LoadedDevice, c: &LoopConfig) -> usize {
+    let expected = match c.duration {
+        Some(d) => Some((d.as_secs_f64() * args.rate_hz) as usize + 16),
+        None => loaded.ticks(c.period, c.tail),
+    };
+    expected
+        .unwrap_or(DEFAULT_LOG_CAPACITY)
+        .min(DEFAULT_LOG_CAPACITY * 6)
+}
+
 type Outcome = Result<LoopReport, IpcError>;
+
+/// What the loop thread runs: the configuration, the loaded device and its limits.
+#[derive(Debug, Clone)]
+struct LoopJob {
+    config: LoopConfig,
+    device: LoadedDevice,
+    limits: DeviceLimits,
+}
+
+impl LoopJob {
+    /// Builds the device and runs the loop until it ends or a signal asks it to stop.
+    fn run(self) -> Outcome {
+        let mut device = self.device.build(self.limits);
+        run_loop(
+            &self.config,
+            device.as_mut(),
+            &SignalHandler::termination_requested,
+        )
+    }
+}
 
 /// Runs the loop on its own thread: SCHED_FIFO (and pinned) when asked and permitted, else a
 /// normal thread (pinned when asked).
-fn run_on_thread(
-    config: &LoopConfig,
-    loaded: LoadedDevice,
-    limits: DeviceLimits,
-    args: &Args,
-    ctx: &mut RunContext,
-) -> anyhow::Result<Outcome> {
+fn run_on_thread(job: LoopJob, args: &Args, ctx: &mut RunContext) -> anyhow::Result<Outcome> {
     let (tx, rx) = mpsc::channel::<Outcome>();
-    let stop = || SignalHandler::termination_requested();
-    if args.realtime {
-        let (cfg, dev, tx) = (config.clone(), loaded.clone(), tx.clone());
-        let mut builder = ThreadBuilder::new()
-            .inherit_scheduling_attributes(false)
-            .scheduler(Scheduler::Fifo)
-            .priority(128);
-        if let Some(core) = args.pin_core {
-            builder = builder.affinity(&[core]);
+    if args.realtime && run_realtime(job.clone(), args.pin_core, ctx, tx.clone()) {
+        return rx.recv().context("loop thread ended without a result");
+    }
+    run_normal(job, args.pin_core, ctx, tx)?;
+    rx.recv().context("loop thread ended without a result")
+}
+
+/// Runs `job` on a SCHED_FIFO thread (pinned to `pin` when given) and sends its outcome on
+/// `tx`; returns whether such a thread was permitted (else says so and returns `false`).
+fn run_realtime(job: LoopJob, pin: Option<usize>, ctx: &mut RunContext, tx: mpsc::Sender<Outcome>) -> bool {
+    let mut builder = ThreadBuilder::new()
+        .inherit_scheduling_attributes(false)
+        .scheduler(Scheduler::Fifo)
+        .priority(128);
+    if let Some(core) = pin {
+        builder = builder.affinity(&[core]);
+    }
+    match builder.spawn(move || {
+        let _ = tx.send(job.run());
+    }) {
+        Ok(thread) => {
+            drop(thread); // joins
+            ctx.realtime_granted = true;
+            ctx.realtime_message = "SCHED_FIFO granted".into();
+            true
         }
-        match builder.spawn(move || {
-            let mut device = dev.build(limits);
-            let _ = tx.send(run_loop(&cfg, device.as_mut(), &stop));
-        }) {
-            Ok(thread) => {
-                drop(thread); // joins
-                ctx.realtime_granted = true;
-                ctx.realtime_message = "SCHED_FIFO granted".into();
-                return rx.recv().context("loop thread ended without a result");
-            }
-            Err(e) => {
-                ctx.realtime_message =
-                    format!("SCHED_FIFO not permitted ({e:?}); running at normal priority");
-                eprintln!("incise-haptic-loop: {}", ctx.realtime_message);
-            }
+        Err(e) => {
+            ctx.realtime_message = format!("SCHED_FIFO not permitted ({e:?}); running at normal priority");
+            eprintln!("incise-haptic-loop: {}", ctx.realtime_message);
+            false
         }
     }
-    let cfg = config.clone();
-    let pin = args.pin_core;
+}
+
+/// Runs `job` on a normal thread, pinned to `pin` when given and possible, and sends its
+/// outcome on `tx`.
+fn run_normal(
+    job: LoopJob,
+    pin: Option<usize>,
+    ctx: &mut RunContext,
+    tx: mpsc::Sender<Outcome>,
+) -> anyhow::Result<()> {
     let pin_result = std::thread::scope(|s| {
         s.spawn(move || {
             let pinned = pin.map(incise_haptic_loop::rate::pin_current_thread);
-            let mut device = loaded.build(limits);
-            let _ = tx.send(run_loop(&cfg, device.as_mut(), &stop));
+            let _ = tx.send(job.run());
             pinned
         })
         .join()
@@ -300,7 +362,7 @@ fn run_on_thread(
         Ok(_) => {}
         Err(_) => anyhow::bail!("loop thread panicked"),
     }
-    rx.recv().context("loop thread ended without a result")
+    Ok(())
 }
 
 fn write_outputs(args: &Args, report: &LoopReport, ctx: &RunContext) -> anyhow::Result<()> {

@@ -7,6 +7,7 @@ use std::path::Path;
 use serde_json::json;
 
 use crate::run::{ForceLogEntry, LoopReport};
+use crate::stats::LoopStats;
 
 /// Extra facts for the stats JSON that the loop itself does not know.
 #[derive(Debug, Clone, Default)]
@@ -26,9 +27,6 @@ pub struct RunContext {
 /// The stats JSON value of a run.
 pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
     let s = &report.stats;
-    let period = s.period.summary();
-    let jitter = s.jitter.summary();
-    let rtt = s.round_trip.summary();
     let intervals = s.period.summary().count.max(1) as f64;
     json!({
         "protocol_version": incise_ipc::PROTOCOL_VERSION,
@@ -40,52 +38,93 @@ pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
         "duration_s": report.elapsed.as_secs_f64(),
         "exit_reason": report.exit_reason.as_str(),
         "error": ctx.error.clone().or_else(|| report.error_text()),
-        "period_us": period,
-        "jitter_us": { "p50": jitter.p50, "p99": jitter.p99, "max": jitter.max },
+        "period_us": s.period.summary(),
+        "jitter_us": jitter_json(s),
         "missed_deadlines": s.missed_deadlines,
         "missed_deadline_fraction": s.missed_deadlines as f64 / intervals,
-        "round_trip_us": { "count": rtt.count, "p50": rtt.p50, "p99": rtt.p99, "max": rtt.max },
-        "force": {
-            "max_n": s.max_force,
-            "max_rate_n_per_s": s.max_force_rate,
-            "limit_n": report.safety.max_force,
-            "rate_limit_n_per_s": report.safety.max_force_rate,
-            "unstable_fade_ms": report.safety.unstable_fade.as_secs_f64() * 1e3,
-        },
-        "models": {
-            "received": s.models_received,
-            "accepted": s.models_accepted,
-            "rejected": s.models_rejected,
-            "late": s.models_late,
-            "other_tool": s.models_other_tool,
-            "foreign": s.models_foreign,
-        },
-        "watchdog": {
-            "ms": report.safety.watchdog.as_secs_f64() * 1e3,
-            "expired_ticks": s.watchdog_expired_ticks,
-            "fades": s.watchdog_fades,
-        },
+        "round_trip_us": round_trip_json(s),
+        "force": force_json(report),
+        "models": models_json(s),
+        "watchdog": watchdog_json(report),
         "unstable_ticks": s.unstable_ticks,
         "unstable_episodes": s.unstable_episodes,
-        "lockstep": {
-            "enabled": report.lockstep,
-            "timeout_ms": ctx.lockstep_timeout_ms,
-        },
-        "core": {
-            "connected": report.core_connected,
-            "restarts": report.core_restarts,
-            "handshake": if report.handshake_error.is_some() { "refused" }
-                         else if report.core_connected { "ok" } else { "none" },
-        },
-        "realtime": {
-            "requested": ctx.realtime_requested,
-            "granted": ctx.realtime_granted,
-            "message": ctx.realtime_message,
-        },
+        "lockstep": { "enabled": report.lockstep, "timeout_ms": ctx.lockstep_timeout_ms },
+        "core": core_json(report),
+        "realtime": realtime_json(ctx),
         "pinned_core": ctx.pinned_core,
         "send_errors": s.send_errors,
         "force_log_dropped": s.force_log_dropped,
         "record_dropped": s.record_dropped,
+    })
+}
+
+/// `jitter_us`: p50, p99 and max of the jitter, µs.
+fn jitter_json(s: &LoopStats) -> serde_json::Value {
+    let jitter = s.jitter.summary();
+    json!({ "p50": jitter.p50, "p99": jitter.p99, "max": jitter.max })
+}
+
+/// `round_trip_us`: count, p50, p99 and max of the round trips, µs.
+fn round_trip_json(s: &LoopStats) -> serde_json::Value {
+    let rtt = s.round_trip.summary();
+    json!({ "count": rtt.count, "p50": rtt.p50, "p99": rtt.p99, "max": rtt.max })
+}
+
+/// `force`: the largest force and force rate rendered, and the limits enforced.
+fn force_json(report: &LoopReport) -> serde_json::Value {
+    let s = &report.stats;
+    json!({
+        "max_n": s.max_force,
+        "max_rate_n_per_s": s.max_force_rate,
+        "limit_n": report.safety.max_force,
+        "rate_limit_n_per_s": report.safety.max_force_rate,
+        "unstable_fade_ms": report.safety.unstable_fade.as_secs_f64() * 1e3,
+    })
+}
+
+/// `models`: the force models received, by what became of them.
+fn models_json(s: &LoopStats) -> serde_json::Value {
+    json!({
+        "received": s.models_received,
+        "accepted": s.models_accepted,
+        "rejected": s.models_rejected,
+        "late": s.models_late,
+        "other_tool": s.models_other_tool,
+        "foreign": s.models_foreign,
+    })
+}
+
+/// `watchdog`: its length, the ticks it was expired and the fades it started.
+fn watchdog_json(report: &LoopReport) -> serde_json::Value {
+    json!({
+        "ms": report.safety.watchdog.as_secs_f64() * 1e3,
+        "expired_ticks": report.stats.watchdog_expired_ticks,
+        "fades": report.stats.watchdog_fades,
+    })
+}
+
+/// `core`: whether a core connected, its restarts, and the handshake's outcome.
+fn core_json(report: &LoopReport) -> serde_json::Value {
+    let handshake = if report.handshake_error.is_some() {
+        "refused"
+    } else if report.core_connected {
+        "ok"
+    } else {
+        "none"
+    };
+    json!({
+        "connected": report.core_connected,
+        "restarts": report.core_restarts,
+        "handshake": handshake,
+    })
+}
+
+/// `realtime`: whether SCHED_FIFO was asked for and granted, and what the system said.
+fn realtime_json(ctx: &RunContext) -> serde_json::Value {
+    json!({
+        "requested": ctx.realtime_requested,
+        "granted": ctx.realtime_granted,
+        "message": ctx.realtime_message,
     })
 }
 

@@ -13,54 +13,13 @@ use std::time::{Duration, Instant};
 
 use incise_ipc::Role;
 
-use super::report::{ExitReason, LoopEnd};
+use super::end::{ExitReason, LockstepWaitError, LoopEnd};
 use super::tick::LoopState;
 
 /// Poll interval while waiting for the core's hello (a process start-up, not a tick).
 const HELLO_POLL: Duration = Duration::from_millis(1);
 /// How often, while the core is silent, the loop asks iceoryx2 whether its node still lives.
 const LIVENESS_EVERY: Duration = Duration::from_millis(100);
-
-/// Why a lockstep run could not go on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-pub enum LockstepWaitError {
-    /// No core of our version connected before the first tick.
-    #[error(
-        "lockstep: no core connected within {waited_ms} ms (start `incise serve --lockstep` on the \
-         same session)"
-    )]
-    NoCore { waited_ms: u64 },
-    /// The core did not answer `sequence` in time.
-    #[error(
-        "lockstep: no force model for tool {tool_id} echoing sequence {sequence} within {waited_ms} \
-         ms (is the core stepping in lockstep?)"
-    )]
-    Timeout {
-        tool_id: u32,
-        sequence: u64,
-        waited_ms: u64,
-    },
-    /// The core's process went away while the loop waited for its answer to `sequence`.
-    #[error("lockstep: the core went away while tool {tool_id} waited for its answer to sequence {sequence}")]
-    CoreLost { tool_id: u32, sequence: u64 },
-    /// Another core instance took over while the loop waited for `sequence`: it has not
-    /// simulated the states before, so the run cannot go on.
-    #[error(
-        "lockstep: the core restarted while tool {tool_id} waited for its answer to sequence \
-         {sequence}; a lockstep run cannot go on in another core's simulation"
-    )]
-    CoreRestarted { tool_id: u32, sequence: u64 },
-}
-
-impl LockstepWaitError {
-    /// The [`ExitReason`] this error ends the loop with.
-    pub fn exit_reason(&self) -> ExitReason {
-        match self {
-            Self::NoCore { .. } | Self::Timeout { .. } => ExitReason::LockstepTimeout,
-            Self::CoreLost { .. } | Self::CoreRestarted { .. } => ExitReason::CoreLost,
-        }
-    }
-}
 
 impl LoopState<'_> {
     /// Lockstep only (free-running: returns at once): polls the handshake until a core of our
@@ -90,42 +49,76 @@ impl LoopState<'_> {
     /// Lockstep: takes models (at loop time `now`) until one echoing the sequence just
     /// published, or later, is accepted.
     pub(super) fn wait_for_echo(&mut self, now: Duration, stop: &dyn Fn() -> bool) -> Result<(), LoopEnd> {
-        let (since, restarts) = (Instant::now(), self.core.restarts);
-        let (tool_id, sequence) = (self.config.tool_id, self.seq);
-        let mut checked_at = since;
+        let mut wait = EchoWait::start(self);
         loop {
             self.take_models(now);
-            if self.filter.model().is_some_and(|m| m.sequence >= sequence) {
+            if self.filter.model().is_some_and(|m| m.sequence >= wait.sequence) {
                 return Ok(());
             }
             self.poll_core().map_err(LoopEnd::refused)?;
-            if self.core.restarts != restarts {
-                let e = LockstepWaitError::CoreRestarted { tool_id, sequence };
-                return Err(LoopEnd::lockstep(e));
-            }
-            if stop() {
-                return Err(LoopEnd::normal(ExitReason::Signal));
-            }
-            let timeout = self.config.lockstep_timeout;
-            if since.elapsed() >= timeout {
-                let waited_ms = timeout.as_millis() as u64;
-                let e = LockstepWaitError::Timeout {
+            self.check_echo_wait(&mut wait, stop)?;
+            std::thread::yield_now();
+        }
+    }
+
+    /// Ends the echo wait when the core restarted, a stop is requested, the timeout passed,
+    /// or the silent core's process is gone.
+    fn check_echo_wait(&self, wait: &mut EchoWait, stop: &dyn Fn() -> bool) -> Result<(), LoopEnd> {
+        let (tool_id, sequence) = (wait.tool_id, wait.sequence);
+        if self.core.restarts != wait.restarts {
+            let e = LockstepWaitError::CoreRestarted { tool_id, sequence };
+            return Err(LoopEnd::lockstep(e));
+        }
+        if stop() {
+            return Err(LoopEnd::normal(ExitReason::Signal));
+        }
+        let timeout = self.config.lockstep_timeout;
+        if wait.since.elapsed() >= timeout {
+            let waited_ms = timeout.as_millis() as u64;
+            let e = LockstepWaitError::Timeout {
+                tool_id,
+                sequence,
+                waited_ms,
+            };
+            return Err(LoopEnd::lockstep(e));
+        }
+        if !self.endpoint.peer_alive() && wait.checked_at.elapsed() >= LIVENESS_EVERY {
+            wait.checked_at = Instant::now();
+            if !core_node_alive(&self.config.session) {
+                return Err(LoopEnd::lockstep(LockstepWaitError::CoreLost {
                     tool_id,
                     sequence,
-                    waited_ms,
-                };
-                return Err(LoopEnd::lockstep(e));
+                }));
             }
-            if !self.endpoint.peer_alive() && checked_at.elapsed() >= LIVENESS_EVERY {
-                checked_at = Instant::now();
-                if !core_node_alive(&self.config.session) {
-                    return Err(LoopEnd::lockstep(LockstepWaitError::CoreLost {
-                        tool_id,
-                        sequence,
-                    }));
-                }
-            }
-            std::thread::yield_now();
+        }
+        Ok(())
+    }
+}
+
+/// One tick's wait for the core's answer: what it waits for and since when.
+#[derive(Debug, Clone, Copy)]
+struct EchoWait {
+    /// When the wait began.
+    since: Instant,
+    /// The core restarts counted when it began (another restart ends the wait).
+    restarts: u64,
+    /// When the core's node was last looked up while the core was silent.
+    checked_at: Instant,
+    tool_id: u32,
+    /// The sequence just published, which the answer must echo (or pass).
+    sequence: u64,
+}
+
+impl EchoWait {
+    /// A wait starting now for the answer to the sequence `lp` just published.
+    fn start(lp: &LoopState<'_>) -> Self {
+        let since = Instant::now();
+        Self {
+            since,
+            restarts: lp.core.restarts,
+            checked_at: since,
+            tool_id: lp.config.tool_id,
+            sequence: lp.seq,
         }
     }
 }

@@ -2,11 +2,13 @@
 //! the newest force model, rendering it through the [`ForceFilter`](crate::ForceFilter), and
 //! measuring everything. Start at [`run_loop`].
 //!
+//! Files, bottom up:
 //! - `config.rs`: [`LoopConfig`], what a run is asked to do.
-//! - `report.rs`: [`LoopReport`] and [`ExitReason`], what it produced and why it stopped.
+//! - `end.rs`: [`ExitReason`] and [`LockstepWaitError`], why a run stopped.
+//! - `report.rs`: [`LoopReport`], what it produced.
 //! - `tick.rs`: [`run_loop`] and the stages of one tick.
 //! - `lockstep.rs`: the lockstep waits (for the core's hello, then for its answer to each
-//!   tick) and [`LockstepWaitError`]; protocol in `docs/haptics.md`, "Lockstep".
+//!   tick); protocol in `docs/haptics.md`, "Lockstep".
 //!
 //! Nothing in the tick allocates: the send-time ring, histograms, force log and record
 //! buffers are allocated before the first tick, and the iceoryx2 calls used per tick
@@ -18,11 +20,12 @@
 //! bounded by [`LoopConfig::lockstep_timeout`].
 
 mod config;
+mod end;
 mod lockstep;
 mod report;
 mod tick;
 
 pub use config::{DEFAULT_LOCKSTEP_TIMEOUT, DEFAULT_LOG_CAPACITY, LoopConfig};
-pub use lockstep::LockstepWaitError;
-pub use report::{ExitReason, ForceLogEntry, LoopReport};
+pub use end::{ExitReason, LockstepWaitError};
+pub use report::{ForceLogEntry, LoopReport};
 pub use tick::run_loop;

@@ -4,10 +4,11 @@
 use std::time::{Duration, Instant};
 
 use incise_ipc::wire::{Role, now_ns, state};
-use incise_ipc::{HandshakeError, HapticEndpoint, Hello, IpcError, PeerState, Status, ToolState};
+use incise_ipc::{ForceModel, HandshakeError, HapticEndpoint, Hello, IpcError, PeerState, Status, ToolState};
 
 use super::config::LoopConfig;
-use super::report::{ExitReason, ForceLogEntry, LoopEnd, LoopReport};
+use super::end::{ExitReason, LoopEnd};
+use super::report::{ForceLogEntry, LoopReport};
 use crate::device::{DeviceLimits, DeviceSample, HapticDevice};
 use crate::rate::RateControl;
 use crate::safety::{ForceFilter, SafetyParameters};
@@ -28,6 +29,32 @@ struct SentState {
     loop_at: Duration,
     /// Wall time since the start, for the round-trip histogram.
     wall_at: Duration,
+}
+
+/// Why a received force model does not drive the device; each reason has its counter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum ModelSkip {
+    /// For another tool (`models_other_tool`).
+    OtherTool,
+    /// Not from the core we are connected to (`models_foreign`).
+    Foreign,
+    /// Invalid, or answering a sequence never sent (`models_rejected`).
+    Rejected,
+    /// Older than the current model, or than the watchdog (`models_late`).
+    Late,
+}
+
+impl ModelSkip {
+    /// The counter of `stats` this reason counts in.
+    #[inline]
+    fn counter(self, stats: &mut LoopStats) -> &mut u64 {
+        match self {
+            Self::OtherTool => &mut stats.models_other_tool,
+            Self::Foreign => &mut stats.models_foreign,
+            Self::Rejected => &mut stats.models_rejected,
+            Self::Late => &mut stats.models_late,
+        }
+    }
 }
 
 /// What the loop knows of the core it is connected to.
@@ -156,6 +183,16 @@ pub fn run_loop(
     Ok(lp.into_report(end, device.name()))
 }
 
+/// Our hello: the tool, the protocol version, the limits enforced and the period.
+fn hello(config: &LoopConfig, safety: &SafetyParameters) -> Hello {
+    let mut hello = Hello::new(Role::Haptic, &[config.tool_id]);
+    hello.header.protocol_version = config.protocol_version;
+    hello.max_force = safety.max_force;
+    hello.max_force_rate = safety.max_force_rate;
+    hello.period_us = config.period.as_micros() as u32;
+    hello
+}
+
 /// The smaller of the configured and the device's limits.
 fn enforced(safety: SafetyParameters, limits: DeviceLimits) -> SafetyParameters {
     SafetyParameters {
@@ -168,12 +205,7 @@ fn enforced(safety: SafetyParameters, limits: DeviceLimits) -> SafetyParameters 
 impl<'c> LoopState<'c> {
     /// Connects the endpoint and allocates every buffer the ticks fill.
     fn open(config: &'c LoopConfig, safety: SafetyParameters) -> Result<Self, IpcError> {
-        let mut hello = Hello::new(Role::Haptic, &[config.tool_id]);
-        hello.header.protocol_version = config.protocol_version;
-        hello.max_force = safety.max_force;
-        hello.max_force_rate = safety.max_force_rate;
-        hello.period_us = config.period.as_micros() as u32;
-        let endpoint = HapticEndpoint::connect(&config.session, hello)?;
+        let endpoint = HapticEndpoint::connect(&config.session, hello(config, &safety))?;
         let status = Status::new(Role::Haptic, endpoint.hello().instance_id);
         let unused = SentState {
             seq: 0,
@@ -206,30 +238,16 @@ impl<'c> LoopState<'c> {
         let mut finished_at: Option<Duration> = None;
         loop {
             let (now, dt) = clock.next(&mut self.stats);
-            if stop() {
-                return LoopEnd::normal(ExitReason::Signal);
-            }
-            if self.config.duration.is_some_and(|d| now >= d) {
-                return LoopEnd::normal(ExitReason::Duration);
+            if let Some(reason) = self.stop_reason(now, stop) {
+                return LoopEnd::normal(reason);
             }
             let sample = device.read(now);
-            if sample.finished {
-                // The first finished sample always goes out (it carries STROKE_END).
-                let at = *finished_at.get_or_insert(now);
-                if self.config.duration.is_none() && now > at && now - at >= self.config.tail {
-                    return LoopEnd::normal(ExitReason::DeviceFinished);
-                }
+            if sample.finished && self.tail_elapsed(now, &mut finished_at) {
+                return LoopEnd::normal(ExitReason::DeviceFinished);
             }
             self.publish(&sample, now);
-            if self.config.lockstep {
-                if let Err(end) = self.wait_for_echo(now, stop) {
-                    return end;
-                }
-            } else {
-                self.take_models(now);
-            }
-            if let Err(e) = self.poll_core() {
-                return LoopEnd::refused(e);
+            if let Err(end) = self.take_answer(now, stop) {
+                return end;
             }
             let f = self.render(sample.position, now, dt);
             device.apply_force(f);
@@ -237,10 +255,63 @@ impl<'c> LoopState<'c> {
         }
     }
 
+    /// Why the tick at `now` ends the run before it starts: a stop request or `duration`.
+    #[inline]
+    fn stop_reason(&self, now: Duration, stop: &dyn Fn() -> bool) -> Option<ExitReason> {
+        if stop() {
+            return Some(ExitReason::Signal);
+        }
+        if self.config.duration.is_some_and(|d| now >= d) {
+            return Some(ExitReason::Duration);
+        }
+        None
+    }
+
+    /// With a finished sample at `now`: whether the tail after the device's end (first
+    /// finished at `finished_at`, set here) has elapsed. Never with a `duration`.
+    #[inline]
+    fn tail_elapsed(&self, now: Duration, finished_at: &mut Option<Duration>) -> bool {
+        // The first finished sample always goes out (it carries STROKE_END).
+        let at = *finished_at.get_or_insert(now);
+        self.config.duration.is_none() && now > at && now - at >= self.config.tail
+    }
+
+    /// Takes the core's answer to the tick's state (lockstep: waits for it) and polls the
+    /// handshake.
+    #[inline]
+    fn take_answer(&mut self, now: Duration, stop: &dyn Fn() -> bool) -> Result<(), LoopEnd> {
+        if self.config.lockstep {
+            self.wait_for_echo(now, stop)?;
+        } else {
+            self.take_models(now);
+        }
+        self.poll_core().map_err(LoopEnd::refused)
+    }
+
     /// Publishes the tick's tool state (next sequence) and remembers when it went out.
     fn publish(&mut self, sample: &DeviceSample, now: Duration) {
-        let config = self.config;
         self.seq += 1;
+        let msg = self.tool_state(sample, now);
+        if self.endpoint.publish_tool_state(&msg).is_err() {
+            self.stats.send_errors += 1;
+        }
+        self.ring[(self.seq as usize) % SEND_RING] = SentState {
+            seq: self.seq,
+            loop_at: now,
+            wall_at: self.start.elapsed(),
+        };
+        if self.record.len() < self.record.capacity() {
+            self.record.push(msg);
+        } else if self.config.record_capacity > 0 {
+            self.stats.record_dropped += 1;
+        }
+    }
+
+    /// The tool state of `sample` at loop time `now`, with the current sequence and a
+    /// timestamp (lockstep: the loop time; free-running: the wall clock).
+    #[inline]
+    fn tool_state(&self, sample: &DeviceSample, now: Duration) -> ToolState {
+        let config = self.config;
         let mut msg = ToolState::new(
             config.tool_id,
             self.seq,
@@ -255,56 +326,56 @@ impl<'c> LoopState<'c> {
         } else {
             now_ns()
         };
-        if self.endpoint.publish_tool_state(&msg).is_err() {
-            self.stats.send_errors += 1;
-        }
-        self.ring[(self.seq as usize) % SEND_RING] = SentState {
-            seq: self.seq,
-            loop_at: now,
-            wall_at: self.start.elapsed(),
-        };
-        if self.record.len() < self.record.capacity() {
-            self.record.push(msg);
-        } else if config.record_capacity > 0 {
-            self.stats.record_dropped += 1;
-        }
+        msg
     }
 
     /// Drains the force-model channel, accepting the newest valid, fresh model for our tool.
     pub(super) fn take_models(&mut self, now: Duration) {
         while let Ok(Some(m)) = self.endpoint.receive_force_model() {
             self.stats.models_received += 1;
-            if m.tool_id != self.config.tool_id {
-                self.stats.models_other_tool += 1;
-                continue;
+            match self.screen(&m, now) {
+                Ok(sent) => self.accept(m, sent, now),
+                Err(skip) => *skip.counter(&mut self.stats) += 1,
             }
-            // Only the core we are connected to (its hello's instance id) may drive the device.
-            if self.core.instance == 0 || m.core_tag != self.core.instance as u32 {
-                self.stats.models_foreign += 1;
-                continue;
-            }
-            if m.validate().is_err() || m.sequence == 0 || m.sequence > self.seq {
-                self.stats.models_rejected += 1;
-                continue;
-            }
-            if self.filter.model().is_some_and(|c| m.sequence < c.sequence) {
-                self.stats.models_late += 1;
-                continue;
-            }
-            let sent = self.ring[(m.sequence as usize) % SEND_RING];
-            if sent.seq != m.sequence || now.saturating_sub(sent.loop_at) > self.config.safety.watchdog {
-                self.stats.models_late += 1;
-                continue;
-            }
-            if m.sequence > self.last_rtt_seq {
-                let rtt = self.start.elapsed().saturating_sub(sent.wall_at);
-                self.stats.round_trip.add(rtt.as_secs_f64() * 1e6);
-                self.last_rtt_seq = m.sequence;
-            }
-            self.filter.set_model(m, now);
-            self.stats.models_accepted += 1;
-            self.had_model = true;
         }
+    }
+
+    /// Whether the model `m`, received at loop time `now`, may drive the device: the state it
+    /// answers, or why it is skipped.
+    #[inline]
+    fn screen(&self, m: &ForceModel, now: Duration) -> Result<SentState, ModelSkip> {
+        if m.tool_id != self.config.tool_id {
+            return Err(ModelSkip::OtherTool);
+        }
+        // Only the core we are connected to (its hello's instance id) may drive the device.
+        if self.core.instance == 0 || m.core_tag != self.core.instance as u32 {
+            return Err(ModelSkip::Foreign);
+        }
+        if m.validate().is_err() || m.sequence == 0 || m.sequence > self.seq {
+            return Err(ModelSkip::Rejected);
+        }
+        if self.filter.model().is_some_and(|c| m.sequence < c.sequence) {
+            return Err(ModelSkip::Late);
+        }
+        let sent = self.ring[(m.sequence as usize) % SEND_RING];
+        if sent.seq != m.sequence || now.saturating_sub(sent.loop_at) > self.config.safety.watchdog {
+            return Err(ModelSkip::Late);
+        }
+        Ok(sent)
+    }
+
+    /// Takes the screened model `m` answering `sent` into the filter, timing the round trip
+    /// of the first answer to each state.
+    #[inline]
+    fn accept(&mut self, m: ForceModel, sent: SentState, now: Duration) {
+        if m.sequence > self.last_rtt_seq {
+            let rtt = self.start.elapsed().saturating_sub(sent.wall_at);
+            self.stats.round_trip.add(rtt.as_secs_f64() * 1e6);
+            self.last_rtt_seq = m.sequence;
+        }
+        self.filter.set_model(m, now);
+        self.stats.models_accepted += 1;
+        self.had_model = true;
     }
 
     /// Polls the handshake; a core restart drops the old model. Only a version mismatch is fatal.
