@@ -17,6 +17,7 @@ use incise_haptic_loop::{
     DeviceLimits, ExitReason, LockstepWaitError, LoopConfig, LoopReport, NullDevice, ScriptedDevice, run_loop,
 };
 use incise_ipc::stroke::{parse_stroke, sample_at};
+use incise_ipc::testing::{WaitBound, wait_until};
 use incise_ipc::wire::{buttons, contact};
 use incise_ipc::{CoreEndpoint, ForceModel, PROTOCOL_VERSION, ToolState};
 
@@ -26,6 +27,11 @@ const STROKE: &str = "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n0.5,0.1,0,0
 const SHORT_STROKE: &str = "t,px,py,pz,qx,qy,qz,qw,jaw\n0,0,0,0,0,0,0,1,0\n0.1,0.1,0,0,0,0,0,1,0.2\n";
 /// Longest any wait of these tests may take: it only catches hangs.
 const HANG: Duration = Duration::from_secs(30);
+/// Every wait of these tests: [`HANG`], polling every millisecond.
+const WAIT: WaitBound = WaitBound {
+    limit: HANG,
+    poll_every: Duration::from_millis(1),
+};
 const LIMITS: DeviceLimits = DeviceLimits {
     max_force: 5.0,
     max_force_rate: 500.0,
@@ -44,15 +50,6 @@ fn session(tag: &str) -> String {
         std::process::id(),
         incise_ipc::wire::new_instance_id() % 1_000_000
     )
-}
-
-/// Polls `cond` (every millisecond) until it holds; panics naming `what` after [`HANG`].
-fn wait_until(what: &str, mut cond: impl FnMut() -> bool) {
-    let deadline = Instant::now() + HANG;
-    while !cond() {
-        assert!(Instant::now() < deadline, "no {what} within {HANG:?}");
-        std::thread::sleep(Duration::from_millis(1));
-    }
 }
 
 /// Which tool states a [`FakeCore`] answers.
@@ -306,7 +303,9 @@ fn force_fades_to_zero_within_the_watchdog_when_the_core_goes_silent() {
     let run = LoopProcess::spawn(&s, &dir, &["--duration", "60", "--watchdog-ms", "50"]);
     // Ticks never come early, so 450 ticks after the last answer the model is at least
     // 450 ms old, whatever the load: the watchdog has long expired.
-    wait_until("600 haptic ticks", || core.haptic_ticks() >= 600);
+    wait_until("600 haptic ticks", WAIT, || {
+        (core.haptic_ticks() >= 600).then_some(())
+    });
     run.terminate();
     let (out, stats, rows) = run.wait();
     core.finish();
@@ -426,9 +425,9 @@ fn sigterm_stops_the_loop_and_stats_are_still_written() {
         .arg(&stats)
         .spawn()
         .unwrap();
-    wait_until("a haptic status at 100 ticks", || {
+    wait_until("a haptic status at 100 ticks", WAIT, || {
         let _ = core.poll_handshake();
-        core.peer_status().is_some_and(|st| st.ticks >= 100)
+        core.peer_status().filter(|st| st.ticks >= 100)
     });
     let killed = Command::new("kill")
         .args(["-TERM", &child.id().to_string()])
@@ -460,7 +459,9 @@ fn a_restarted_core_is_picked_up_by_the_running_loop() {
     let second = FakeCore::spawn(&s, Answer::Always, other_constant_model);
     // The second core's hello goes out before its first answer, so the loop knows it well
     // before its 300th.
-    wait_until("300 answers of the second core", || second.answered() >= 300);
+    wait_until("300 answers of the second core", WAIT, || {
+        (second.answered() >= 300).then_some(())
+    });
     run.terminate();
     let (out, stats, rows) = run.wait();
     second.finish();
@@ -492,12 +493,12 @@ fn a_killed_haptic_process_can_restart_and_reconnect_to_a_running_core() {
     };
     let wait_for_states = |core: &mut CoreEndpoint, restarts: u64| {
         let mut states = Vec::new();
-        wait_until(&format!("tool states (restarts {restarts})"), || {
+        wait_until(&format!("tool states (restarts {restarts})"), WAIT, || {
             let _ = core.poll_handshake();
             core.latest_tool_states(&mut states).unwrap();
-            !states.is_empty() && core.counters().peer_restarts >= restarts && core.peer_alive()
-        });
-        states[0]
+            let ready = core.counters().peer_restarts >= restarts && core.peer_alive();
+            states.first().copied().filter(|_| ready)
+        })
     };
     let mut first = spawn("60");
     wait_for_states(&mut core, 0);
@@ -545,9 +546,15 @@ fn models_not_stamped_by_the_connected_core_are_never_rendered() {
         }
     });
     let run = LoopProcess::spawn(&s, &dir, &["--duration", "60"]);
-    wait_until("200 impostor models, 200 answers and 500 haptic ticks", || {
-        sent.load(Ordering::Relaxed) >= 200 && core.answered() >= 200 && core.haptic_ticks() >= 500
-    });
+    wait_until(
+        "200 impostor models, 200 answers and 500 haptic ticks",
+        WAIT,
+        || {
+            let done =
+                sent.load(Ordering::Relaxed) >= 200 && core.answered() >= 200 && core.haptic_ticks() >= 500;
+            done.then_some(())
+        },
+    );
     run.terminate();
     let (out, stats, rows) = run.wait();
     stop.store(true, Ordering::Relaxed);

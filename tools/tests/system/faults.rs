@@ -376,8 +376,8 @@ fn a_rogue_core_flooding_absurd_force_models_never_moves_the_device_past_its_lim
     }
     // Then silence: the force must fade to zero. The loop's status (every 100 ticks) shows
     // it ran 300 more ticks, at least 0.3 s (ticks never come early), six watchdogs.
-    let silent_from = crate::common::wait_until("a haptic status", || ep.peer_status()).ticks;
-    crate::common::wait_until("300 haptic ticks of silence", || {
+    let silent_from = crate::common::wait_until("a haptic status", crate::common::WAIT, || ep.peer_status()).ticks;
+    crate::common::wait_until("300 haptic ticks of silence", crate::common::WAIT, || {
         ep.peer_status().filter(|st| st.ticks >= silent_from + 300)
     });
     assert!(crate::common::terminate(&mut h).success());

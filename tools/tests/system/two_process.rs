@@ -382,7 +382,7 @@ fn malformed_and_non_finite_tool_states_are_rejected_and_counted_never_simulated
         seq += 3;
     }
     // The core's status (over iceoryx2, every 50 ms) counts the rejections.
-    crate::common::wait_until("a core status with more than 10 rejected states", || {
+    crate::common::wait_until("a core status with more than 10 rejected states", crate::common::WAIT, || {
         let _ = ep.poll_handshake();
         ep.peer_status().filter(|st| st.messages_rejected > 10)
     });

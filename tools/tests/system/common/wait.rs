@@ -8,6 +8,8 @@ use std::process::{Child, Command, ExitStatus};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
+pub use incise_ipc::testing::wait_until;
+use incise_ipc::testing::WaitBound;
 use incise_tools::journal::Record;
 
 /// How long any wait may take before the test fails as hung. Default 120 s: far beyond any
@@ -18,17 +20,11 @@ pub const HANG: Duration = Duration::from_secs(120);
 /// tests end their processes by signal once the event they wait for has happened.
 pub const HANG_GUARD_S: &str = "150";
 
-/// Calls `poll` every 5 ms until it returns `Some`; panics naming `what` after [`HANG`].
-pub fn wait_until<T>(what: &str, mut poll: impl FnMut() -> Option<T>) -> T {
-    let end = Instant::now() + HANG;
-    loop {
-        if let Some(v) = poll() {
-            return v;
-        }
-        assert!(Instant::now() < end, "hung: no {what} within {HANG:?}");
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
+/// The bound of every [`wait_until`] of these tests: [`HANG`], polling every 5 ms.
+pub const WAIT: WaitBound = WaitBound {
+    limit: HANG,
+    poll_every: Duration::from_millis(5),
+};
 
 /// Waits for `child` to exit; kills it and panics after [`HANG`].
 pub fn wait_for_exit(child: &mut Child) -> ExitStatus {
@@ -207,7 +203,7 @@ impl JournalWatch {
     /// Waits until `done` holds for the journal's progress and returns that progress; panics
     /// naming `what` after [`HANG`].
     pub fn wait(&mut self, what: &str, done: impl Fn(&JournalProgress) -> bool) -> JournalProgress {
-        wait_until(&format!("{what} in {}", self.path.display()), || {
+        wait_until(&format!("{what} in {}", self.path.display()), WAIT, || {
             let p = self.poll();
             done(&p).then_some(p)
         })
