@@ -162,6 +162,19 @@ impl ForceFilter {
 
     /// The force for tool position `x` at loop time `now`, `dt` seconds after the previous tick.
     pub fn update(&mut self, x: [f32; 3], now: Duration, dt: f32) -> [f32; 3] {
+        let target = self.target(x, now);
+        let mut out = self.rate_limited(target, dt);
+        if self.model.is_some() && (self.expired(now) || self.unstable_fade(now) == 0.0) {
+            out = [0.0; 3];
+        }
+        self.output = clamp_magnitude(out, self.params.max_force);
+        self.output
+    }
+
+    /// The force the model asks for at `x` and `now`, faded and clamped (zero without a
+    /// model, or when it is not finite).
+    #[inline]
+    fn target(&self, x: [f32; 3], now: Duration) -> [f32; 3] {
         let target = match &self.model {
             Some(m) => {
                 let f = m.evaluate(x);
@@ -171,11 +184,16 @@ impl ForceFilter {
             }
             None => [0.0; 3],
         };
-        let target = if target.iter().all(|c| c.is_finite()) {
+        if target.iter().all(|c| c.is_finite()) {
             target
         } else {
             [0.0; 3]
-        };
+        }
+    }
+
+    /// The last output moved towards `target` by at most the rate limit over `dt` seconds.
+    #[inline]
+    fn rate_limited(&self, target: [f32; 3], dt: f32) -> [f32; 3] {
         let step = self.params.max_force_rate * dt.max(0.0);
         let d = [
             target[0] - self.output[0],
@@ -183,16 +201,11 @@ impl ForceFilter {
             target[2] - self.output[2],
         ];
         let d = clamp_magnitude(d, step);
-        let mut out = [
+        [
             self.output[0] + d[0],
             self.output[1] + d[1],
             self.output[2] + d[2],
-        ];
-        if self.model.is_some() && (self.expired(now) || self.unstable_fade(now) == 0.0) {
-            out = [0.0; 3];
-        }
-        self.output = clamp_magnitude(out, self.params.max_force);
-        self.output
+        ]
     }
 }
 

@@ -110,18 +110,7 @@ pub fn read_stroke(path: impl AsRef<Path>) -> Result<Vec<StrokeSample>, StrokeEr
 pub fn parse_stroke(text: &str) -> Result<Vec<StrokeSample>, StrokeError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text.lines().enumerate();
-    let header = loop {
-        match lines.next() {
-            None => return Err(StrokeError::Empty),
-            Some((_, l)) if l.trim().is_empty() => continue,
-            Some((_, l)) => break l.trim(),
-        }
-    };
-    if header != STROKE_HEADER {
-        return Err(StrokeError::BadHeader {
-            found: header.to_string(),
-        });
-    }
+    skip_header(&mut lines)?;
     let mut out: Vec<StrokeSample> = Vec::new();
     for (index, raw) in lines {
         if raw.trim().is_empty() {
@@ -145,6 +134,24 @@ pub fn parse_stroke(text: &str) -> Result<Vec<StrokeSample>, StrokeError> {
     Ok(out)
 }
 
+/// Takes the first non-blank line of `lines`, which must be [`STROKE_HEADER`].
+fn skip_header<'a>(lines: &mut impl Iterator<Item = (usize, &'a str)>) -> Result<(), StrokeError> {
+    let header = loop {
+        match lines.next() {
+            None => return Err(StrokeError::Empty),
+            Some((_, l)) if l.trim().is_empty() => continue,
+            Some((_, l)) => break l.trim(),
+        }
+    };
+    if header != STROKE_HEADER {
+        return Err(StrokeError::BadHeader {
+            found: header.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// Parses the sample on line `line` (1-based), `raw`.
 fn parse_line(line: usize, raw: &str) -> Result<StrokeSample, StrokeError> {
     let fields: Vec<&str> = raw.split(',').map(str::trim).collect();
     if fields.len() != 9 {
@@ -155,17 +162,7 @@ fn parse_line(line: usize, raw: &str) -> Result<StrokeSample, StrokeError> {
     }
     let mut v = [0f64; 9];
     for (i, text) in fields.iter().enumerate() {
-        let (column, name) = (i + 1, STROKE_COLUMNS[i]);
-        let x: f64 = text.parse().map_err(|_| StrokeError::BadNumber {
-            line,
-            column,
-            name,
-            text: text.to_string(),
-        })?;
-        if !x.is_finite() || (i > 0 && !(x as f32).is_finite()) {
-            return Err(StrokeError::NonFinite { line, column, name });
-        }
-        v[i] = x;
+        v[i] = parse_field(line, i, text)?;
     }
     let q = [v[4] as f32, v[5] as f32, v[6] as f32, v[7] as f32];
     let norm = q.iter().map(|c| c * c).sum::<f32>().sqrt();
@@ -178,6 +175,22 @@ fn parse_line(line: usize, raw: &str) -> Result<StrokeSample, StrokeError> {
         orientation: q.map(|c| c / norm),
         jaw: v[8] as f32,
     })
+}
+
+/// Parses field `i` (0-based) of line `line`, `text`: a number, finite (and, but for `t`,
+/// finite as `f32`).
+fn parse_field(line: usize, i: usize, text: &str) -> Result<f64, StrokeError> {
+    let (column, name) = (i + 1, STROKE_COLUMNS[i]);
+    let x: f64 = text.parse().map_err(|_| StrokeError::BadNumber {
+        line,
+        column,
+        name,
+        text: text.to_string(),
+    })?;
+    if !x.is_finite() || (i > 0 && !(x as f32).is_finite()) {
+        return Err(StrokeError::NonFinite { line, column, name });
+    }
+    Ok(x)
 }
 
 /// Writes samples as stroke CSV text (the inverse of [`parse_stroke`]).

@@ -120,9 +120,19 @@ impl ToolState {
         if sequence == 0 {
             return Err(ToolStateError::ZeroSequence { tool_id });
         }
+        self.check_finite()?;
+        self.check_ranges()
+    }
+
+    /// The first of position, orientation and jaw that is not finite, if any.
+    #[inline]
+    fn check_finite(&self) -> Result<(), ToolStateError> {
+        let (tool_id, sequence) = (self.tool_id, self.sequence);
+        let jaw = [self.jaw];
         for (field, v) in [
             ("position", &self.position[..]),
             ("orientation", &self.orientation[..]),
+            ("jaw", &jaw[..]),
         ] {
             if !all_finite(v) {
                 return Err(ToolStateError::NonFinite {
@@ -132,13 +142,13 @@ impl ToolState {
                 });
             }
         }
-        if !self.jaw.is_finite() {
-            return Err(ToolStateError::NonFinite {
-                tool_id,
-                sequence,
-                field: "jaw",
-            });
-        }
+        Ok(())
+    }
+
+    /// Position bounds, unit quaternion and jaw range, in that order (all finite).
+    #[inline]
+    fn check_ranges(&self) -> Result<(), ToolStateError> {
+        let (tool_id, sequence) = (self.tool_id, self.sequence);
         if self.position.iter().any(|c| c.abs() > POSITION_LIMIT) {
             return Err(ToolStateError::AbsurdPosition { tool_id, sequence });
         }
@@ -172,6 +182,21 @@ impl ForceModel {
                 error,
             }
         })?;
+        self.check_finite()?;
+        if self.max_force < 0.0 {
+            return Err(ForceModelError::NegativeBound {
+                tool_id,
+                sequence,
+                max_force: self.max_force,
+            });
+        }
+        Ok(())
+    }
+
+    /// The first of `f0`, `k`, `x0` and `max_force` that is not finite, if any.
+    #[inline]
+    fn check_finite(&self) -> Result<(), ForceModelError> {
+        let (tool_id, sequence) = (self.tool_id, self.sequence);
         let bound = [self.max_force];
         for (field, v) in [
             ("f0", &self.f0[..]),
@@ -186,13 +211,6 @@ impl ForceModel {
                     field,
                 });
             }
-        }
-        if self.max_force < 0.0 {
-            return Err(ForceModelError::NegativeBound {
-                tool_id,
-                sequence,
-                max_force: self.max_force,
-            });
         }
         Ok(())
     }

@@ -59,14 +59,22 @@ pub fn read_record(path: &Path) -> Result<Vec<ToolState>, ReplayError> {
         .chunks_exact(record)
         .map(bytemuck::pod_read_unaligned::<ToolState>)
         .collect();
+    check_records(path, &states)?;
+    Ok(states)
+}
+
+/// Checks the header of every record of `states`, read from `path`.
+fn check_records(path: &Path, states: &[ToolState]) -> Result<(), ReplayError> {
     for (index, s) in states.iter().enumerate() {
-        check_header(&s.header, MessageKind::ToolState, record).map_err(|error| ReplayError::BadRecord {
-            path: path.to_path_buf(),
-            index,
-            error,
+        check_header(&s.header, MessageKind::ToolState, size_of::<ToolState>()).map_err(|error| {
+            ReplayError::BadRecord {
+                path: path.to_path_buf(),
+                index,
+                error,
+            }
         })?;
     }
-    Ok(states)
+    Ok(())
 }
 
 /// Replays a recording tick by tick: the `i`-th `read` returns the pose, jaw and buttons of the

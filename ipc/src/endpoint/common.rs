@@ -5,11 +5,11 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 
-use super::error::{HandshakeError, IpcError, port_error, send_error};
+use super::error::{HandshakeError, IpcError, send_error};
 use super::handshake::{Handshake, PeerState};
 use super::nodes::create_node;
+use super::ports::{Pub, Sub, publisher_of, subscriber_of};
 use super::role::{EndpointRole, RoleState};
-use super::{Pub, Sub};
 use crate::services::{self, DataChannel};
 use crate::wire::{Hello, Status};
 
@@ -46,22 +46,10 @@ impl<R: EndpointRole> Endpoint<R> {
         Ok(Self {
             session: session.to_string(),
             handshake,
-            publisher: publishes
-                .publisher_builder()
-                .create()
-                .map_err(|e| port_error(name(R::Publishes::CHANNEL), e))?,
-            subscriber: receives
-                .subscriber_builder()
-                .create()
-                .map_err(|e| port_error(name(R::Receives::CHANNEL), e))?,
-            status: status
-                .publisher_builder()
-                .create()
-                .map_err(|e| port_error(name(services::status_channel(R::ROLE)), e))?,
-            peer_status: peer_status
-                .subscriber_builder()
-                .create()
-                .map_err(|e| port_error(name(services::status_channel(R::PEER)), e))?,
+            publisher: publisher_of(&publishes, name(R::Publishes::CHANNEL))?,
+            subscriber: subscriber_of(&receives, name(R::Receives::CHANNEL))?,
+            status: publisher_of(&status, name(services::status_channel(R::ROLE)))?,
+            peer_status: subscriber_of(&peer_status, name(services::status_channel(R::PEER)))?,
             state: R::State::default(),
             _node: node,
         })

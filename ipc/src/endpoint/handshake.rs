@@ -4,8 +4,8 @@ use std::time::{Duration, Instant};
 
 use iceoryx2::prelude::*;
 
-use super::error::{HandshakeError, IpcError, port_error};
-use super::{Pub, Sub};
+use super::error::{HandshakeError, IpcError};
+use super::ports::{Pub, Sub, publisher_of, subscriber_of};
 use crate::services;
 use crate::wire::{Hello, MessageKind, Role};
 
@@ -48,14 +48,8 @@ impl Handshake {
     ) -> Result<Self, IpcError> {
         let out = services::hello_service(node, session, own_role)?;
         let inp = services::hello_service(node, session, peer_role)?;
-        let publisher = out
-            .publisher_builder()
-            .create()
-            .map_err(|e| port_error(services::hello_service_name(session, own_role), e))?;
-        let subscriber = inp
-            .subscriber_builder()
-            .create()
-            .map_err(|e| port_error(services::hello_service_name(session, peer_role), e))?;
+        let publisher = publisher_of(&out, services::hello_service_name(session, own_role))?;
+        let subscriber = subscriber_of(&inp, services::hello_service_name(session, peer_role))?;
         Ok(Self {
             own,
             publisher,

@@ -17,7 +17,7 @@
 //! its own `peer_status`, since only the core counts a peer status as hearing from the peer.
 //!
 //! Files, bottom up: `error.rs` ([`IpcError`], [`HandshakeError`]), `nodes.rs` (node names,
-//! listing and cleaning up nodes), `handshake.rs` (the hello exchange, [`PeerState`]),
+//! listing and cleaning up nodes), `ports.rs` (port types and their creation), `handshake.rs` (the hello exchange, [`PeerState`]),
 //! `role.rs` ([`EndpointRole`]), `common.rs` ([`Endpoint`] and its shared methods),
 //! `core_side.rs` and `haptic_side.rs` (each role and its own methods).
 //!
@@ -40,16 +40,13 @@
 //!
 //! [`Role`]: crate::Role
 
-use iceoryx2::port::publisher::Publisher;
-use iceoryx2::port::subscriber::Subscriber;
-use iceoryx2::prelude::*;
-
 mod common;
 mod core_side;
 mod error;
 mod handshake;
 mod haptic_side;
 mod nodes;
+mod ports;
 mod role;
 
 pub use common::Endpoint;
@@ -59,8 +56,3 @@ pub use handshake::{HELLO_PERIOD, PEER_TIMEOUT, PeerState};
 pub use haptic_side::{Haptic, HapticEndpoint};
 pub use nodes::{NodeInfo, list_nodes, node_name, remove_dead_nodes};
 pub use role::{EndpointRole, RoleState};
-
-/// A publisher of `T` on a local iceoryx2 service.
-type Pub<T> = Publisher<ipc::Service, T, ()>;
-/// A subscriber of `T` on a local iceoryx2 service.
-type Sub<T> = Subscriber<ipc::Service, T, ()>;
