@@ -27,7 +27,6 @@ pub struct RunContext {
 /// The stats JSON value of a run.
 pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
     let s = &report.stats;
-    let intervals = s.period.summary().count.max(1) as f64;
     json!({
         "protocol_version": incise_ipc::PROTOCOL_VERSION,
         "session": ctx.session,
@@ -41,14 +40,14 @@ pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
         "period_us": s.period.summary(),
         "jitter_us": jitter_json(s),
         "missed_deadlines": s.missed_deadlines,
-        "missed_deadline_fraction": s.missed_deadlines as f64 / intervals,
+        "missed_deadline_fraction": missed_deadline_fraction(s),
         "round_trip_us": round_trip_json(s),
         "force": force_json(report),
         "models": models_json(s),
         "watchdog": watchdog_json(report),
         "unstable_ticks": s.unstable_ticks,
         "unstable_episodes": s.unstable_episodes,
-        "lockstep": { "enabled": report.lockstep, "timeout_ms": ctx.lockstep_timeout_ms },
+        "lockstep": lockstep_json(report, ctx),
         "core": core_json(report),
         "realtime": realtime_json(ctx),
         "pinned_core": ctx.pinned_core,
@@ -56,6 +55,17 @@ pub fn stats_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
         "force_log_dropped": s.force_log_dropped,
         "record_dropped": s.record_dropped,
     })
+}
+
+/// Missed deadlines per measured period (at least one).
+fn missed_deadline_fraction(s: &LoopStats) -> f64 {
+    let intervals = s.period.summary().count.max(1) as f64;
+    s.missed_deadlines as f64 / intervals
+}
+
+/// `lockstep`: whether the run was in lockstep, and its timeout.
+fn lockstep_json(report: &LoopReport, ctx: &RunContext) -> serde_json::Value {
+    json!({ "enabled": report.lockstep, "timeout_ms": ctx.lockstep_timeout_ms })
 }
 
 /// `jitter_us`: p50, p99 and max of the jitter, µs.
