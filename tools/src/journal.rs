@@ -49,6 +49,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, anyhow, bail};
 use glam::{Quat, Vec3};
 use incise_core::cut::CutParameters;
+use incise_ipc::ToolState;
 use serde::{Deserialize, Serialize};
 
 use incise_core::sim::hash::fnv1a64;
@@ -241,30 +242,19 @@ pub enum Record {
 }
 
 impl Record {
-    /// A `pose` record of a tool state.
-    #[allow(clippy::too_many_arguments)]
-    pub fn pose(
-        step: u64,
-        tool: u32,
-        seq: u64,
-        time_ns: u64,
-        core_ns: u64,
-        position: [f32; 3],
-        orientation: [f32; 4],
-        jaw: f32,
-        buttons: u32,
-        accepted: bool,
-    ) -> Self {
+    /// A `pose` record of tool state `s`, applied before step `step` at core clock
+    /// `core_ns`, and whether the simulation `accepted` it.
+    pub fn pose(step: u64, core_ns: u64, s: &ToolState, accepted: bool) -> Self {
         Record::Pose {
             step,
-            tool,
-            seq,
-            time_ns,
+            tool: s.tool_id,
+            seq: s.sequence,
+            time_ns: s.timestamp_ns,
             core_ns,
-            p: position.map(f32::to_bits),
-            q: orientation.map(f32::to_bits),
-            jaw: Some(jaw.to_bits()),
-            buttons,
+            p: s.position.map(f32::to_bits),
+            q: s.orientation.map(f32::to_bits),
+            jaw: Some(s.jaw.to_bits()),
+            buttons: s.buttons,
             accepted,
         }
     }

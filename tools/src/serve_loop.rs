@@ -103,6 +103,7 @@ impl Journaling<'_> {
     }
 }
 
+/// Nanoseconds since `start`.
 fn now_ns(start: Instant) -> u64 {
     start.elapsed().as_nanos() as u64
 }
@@ -126,179 +127,279 @@ pub fn serve_journaled(
     stop: &dyn Fn() -> bool,
     journal: Option<&mut JournalWriter>,
 ) -> anyhow::Result<ServeReport> {
-    let mut journal = Journaling {
-        writer: journal,
-        error: None,
-    };
-    let start = Instant::now();
-    let mut report = ServeReport::default();
-    let mut states: Vec<ToolState> = Vec::with_capacity(8);
-    let mut last_seq: Vec<(u32, u64)> = sim.tool_ids().into_iter().map(|id| (id, 0)).collect();
-    let mut ended: Vec<u32> = Vec::new();
-    let mut ended_at: Option<Instant> = None;
-    let mut restarts = 0;
-    let dt = sim.scene().parameters().dt as f64;
-    let mut sim_time = 0.0f64;
-    let mut last_status = Instant::now();
-    let mut last_progress = Instant::now();
-    let mut status = Status::new(Role::Core, endpoint.hello().instance_id);
-    let mut last_refusal: Option<String> = None;
-    // Lockstep: the newest sequence received (accepted or refused: each is answered),
-    // and the newest one stepped for, per tool.
-    let mut received_seq: Vec<(u32, u64)> = last_seq.clone();
-    let mut stepped_seq: Vec<(u32, u64)> = last_seq.clone();
+    let mut session = ServeLoop::new(sim, endpoint, options, journal);
     loop {
+        if let Some(reason) = session.pass(stop)? {
+            session.report.stop_reason = reason.into();
+            break;
+        }
+    }
+    Ok(session.finish())
+}
+
+/// The state the core loop carries from one pass to the next; one method per stage.
+struct ServeLoop<'a> {
+    sim: &'a mut Simulation,
+    endpoint: &'a mut CoreEndpoint,
+    options: &'a ServeOptions,
+    journal: Journaling<'a>,
+    start: Instant,
+    report: ServeReport,
+    /// The tool states received this pass.
+    states: Vec<ToolState>,
+    /// The newest accepted sequence, per tool.
+    last_seq: Vec<(u32, u64)>,
+    /// Tools whose stroke has ended (STROKE_END seen).
+    ended: Vec<u32>,
+    /// When every tool's stroke had ended.
+    ended_at: Option<Instant>,
+    /// Haptic restarts seen so far.
+    restarts: u64,
+    /// Time step (s).
+    dt: f64,
+    /// Simulated time (s).
+    sim_time: f64,
+    last_status: Instant,
+    last_progress: Instant,
+    status: Status,
+    /// Why the last haptic peer was refused (each reason is reported once in a row).
+    last_refusal: Option<String>,
+    /// Lockstep: the newest sequence received (accepted or refused: each is answered),
+    /// per tool.
+    received_seq: Vec<(u32, u64)>,
+    /// Lockstep: the newest sequence stepped for, per tool.
+    stepped_seq: Vec<(u32, u64)>,
+}
+
+impl<'a> ServeLoop<'a> {
+    /// The loop's state before its first pass.
+    fn new(
+        sim: &'a mut Simulation,
+        endpoint: &'a mut CoreEndpoint,
+        options: &'a ServeOptions,
+        journal: Option<&'a mut JournalWriter>,
+    ) -> Self {
+        let journal = Journaling {
+            writer: journal,
+            error: None,
+        };
+        let start = Instant::now();
+        let last_seq: Vec<(u32, u64)> = sim.tool_ids().into_iter().map(|id| (id, 0)).collect();
+        let dt = sim.scene().parameters().dt as f64;
+        let status = Status::new(Role::Core, endpoint.hello().instance_id);
+        Self {
+            journal,
+            start,
+            report: ServeReport::default(),
+            states: Vec::with_capacity(8),
+            received_seq: last_seq.clone(),
+            stepped_seq: last_seq.clone(),
+            last_seq,
+            ended: Vec::new(),
+            ended_at: None,
+            restarts: 0,
+            dt,
+            sim_time: 0.0,
+            last_status: Instant::now(),
+            last_progress: Instant::now(),
+            status,
+            last_refusal: None,
+            sim,
+            endpoint,
+            options,
+        }
+    }
+
+    /// One pass of the loop; `Some(reason)` when the loop ends here.
+    fn pass(&mut self, stop: &dyn Fn() -> bool) -> anyhow::Result<Option<&'static str>> {
         if stop() {
-            report.stop_reason = "stopped by signal".into();
-            break;
+            return Ok(Some("stopped by signal"));
         }
-        let elapsed = start.elapsed();
-        if options.duration.is_some_and(|d| elapsed >= d) {
-            report.stop_reason = "duration reached".into();
-            break;
+        let elapsed = self.start.elapsed();
+        if self.options.duration.is_some_and(|d| elapsed >= d) {
+            return Ok(Some("duration reached"));
         }
-        match endpoint.poll_handshake() {
-            Ok(PeerState::Connected(_)) => report.peer_connected = true,
+        self.poll_peer(elapsed)?;
+        self.receive()?;
+        let due = self.step_if_due()?;
+        self.publish_forces(due)?;
+        let core_ns = now_ns(self.start);
+        self.journal.with(|j| j.tick(self.sim, core_ns));
+        self.publish_status();
+        self.print_progress();
+        Ok(self.stroke_settled().then_some("stroke ended"))
+    }
+
+    /// Polls the handshake; fails when no peer connected within the connect timeout.
+    fn poll_peer(&mut self, elapsed: Duration) -> anyhow::Result<()> {
+        match self.endpoint.poll_handshake() {
+            Ok(PeerState::Connected(_)) => self.report.peer_connected = true,
             Ok(_) => {}
             // A mismatched peer is refused (it gets the same error on its side) and
             // reported once; the core keeps serving for a peer of the right version.
             Err(e) => {
                 let msg = e.to_string();
-                if last_refusal.as_deref() != Some(msg.as_str()) {
+                if self.last_refusal.as_deref() != Some(msg.as_str()) {
                     eprintln!("incise serve: refused a haptic peer: {msg}");
-                    report.peers_refused += 1;
-                    last_refusal = Some(msg);
+                    self.report.peers_refused += 1;
+                    self.last_refusal = Some(msg);
                 }
             }
         }
-        if !report.peer_connected
-            && let Some(t) = options.connect_timeout
+        if !self.report.peer_connected
+            && let Some(t) = self.options.connect_timeout
             && elapsed >= t
         {
             anyhow::bail!("no haptic process connected within {:.1} s", t.as_secs_f64());
         }
-        endpoint
-            .latest_tool_states(&mut states)
+        Ok(())
+    }
+
+    /// Takes the newest tool states, reacquires the tools after a haptic restart, and
+    /// applies each state.
+    fn receive(&mut self) -> anyhow::Result<()> {
+        self.endpoint
+            .latest_tool_states(&mut self.states)
             .context("receiving tool states")?;
-        let c = endpoint.counters();
-        if c.peer_restarts != restarts {
-            restarts = c.peer_restarts;
-            sim.reacquire_tools();
-            let step = sim.totals().steps;
-            let core_ns = now_ns(start);
-            journal.with(|j| j.record(&Record::Reacquire { step, core_ns }));
+        let c = self.endpoint.counters();
+        if c.peer_restarts != self.restarts {
+            self.restarts = c.peer_restarts;
+            self.sim.reacquire_tools();
+            let step = self.sim.totals().steps;
+            let core_ns = now_ns(self.start);
+            self.journal
+                .with(|j| j.record(&Record::Reacquire { step, core_ns }));
         }
+        let states = std::mem::take(&mut self.states);
         for s in &states {
-            let pose = Pose {
-                position: Vec3::from_array(s.position),
-                orientation: Quat::from_array(s.orientation),
-            };
-            // Pose, then jaw (scissors, loop); replay applies them in the same order.
-            let result = sim
-                .set_tool_pose(s.tool_id, pose)
-                .and_then(|()| sim.set_tool_jaw(s.tool_id, s.jaw));
-            let accepted = result.is_ok();
-            if let Some(e) = received_seq.iter_mut().find(|e| e.0 == s.tool_id) {
-                e.1 = e.1.max(s.sequence);
-            }
-            if let Err(e) = result {
-                report.last_pose_refusal = Some(e.to_string());
-            }
-            let step = sim.totals().steps;
-            let core_ns = now_ns(start);
-            journal.with(|j| {
-                j.record(&Record::pose(
-                    step,
-                    s.tool_id,
-                    s.sequence,
-                    s.timestamp_ns,
-                    core_ns,
-                    s.position,
-                    s.orientation,
-                    s.jaw,
-                    s.buttons,
-                    accepted,
-                ))
-            });
-            if !accepted {
-                report.poses_refused += 1;
-                continue;
-            }
-            if let Some(e) = last_seq.iter_mut().find(|e| e.0 == s.tool_id) {
-                e.1 = s.sequence;
-            }
-            if s.buttons & buttons::STROKE_END != 0 && !ended.contains(&s.tool_id) {
-                ended.push(s.tool_id);
-            }
+            self.apply(s);
         }
+        self.states = states;
+        Ok(())
+    }
+
+    /// Applies one tool state (pose, then jaw), journals it, and notes its sequence and
+    /// whether its stroke ended.
+    fn apply(&mut self, s: &ToolState) {
+        let pose = Pose {
+            position: Vec3::from_array(s.position),
+            orientation: Quat::from_array(s.orientation),
+        };
+        // Pose, then jaw (scissors, loop); replay applies them in the same order.
+        let result = self
+            .sim
+            .set_tool_pose(s.tool_id, pose)
+            .and_then(|()| self.sim.set_tool_jaw(s.tool_id, s.jaw));
+        let accepted = result.is_ok();
+        if let Some(e) = self.received_seq.iter_mut().find(|e| e.0 == s.tool_id) {
+            e.1 = e.1.max(s.sequence);
+        }
+        if let Err(e) = result {
+            self.report.last_pose_refusal = Some(e.to_string());
+        }
+        let step = self.sim.totals().steps;
+        let core_ns = now_ns(self.start);
+        self.journal
+            .with(|j| j.record(&Record::pose(step, core_ns, s, accepted)));
+        if !accepted {
+            self.report.poses_refused += 1;
+            return;
+        }
+        if let Some(e) = self.last_seq.iter_mut().find(|e| e.0 == s.tool_id) {
+            e.1 = s.sequence;
+        }
+        if s.buttons & buttons::STROKE_END != 0 && !self.ended.contains(&s.tool_id) {
+            self.ended.push(s.tool_id);
+        }
+    }
+
+    /// Steps when a step is due (returning whether it was): never ahead of the wall
+    /// clock, or in lockstep once per new sequence.
+    fn step_if_due(&mut self) -> anyhow::Result<bool> {
         // Never run ahead of the wall clock: simulated time follows real time. In lockstep,
         // step once per new sequence instead.
-        let due = if options.lockstep {
-            let fresh = received_seq != stepped_seq;
-            stepped_seq.clone_from(&received_seq);
+        let due = if self.options.lockstep {
+            let fresh = self.received_seq != self.stepped_seq;
+            self.stepped_seq.clone_from(&self.received_seq);
             fresh
         } else {
-            sim_time <= start.elapsed().as_secs_f64()
+            self.sim_time <= self.start.elapsed().as_secs_f64()
         };
         if due {
-            let step = sim.totals().steps;
-            if let Err(e) = sim.step() {
-                let step = sim.totals().steps;
-                let core_ns = now_ns(start);
-                let reason = format!("{e:#}");
-                let hash = crate::journal::hex(sim.state_hash());
-                journal.with(|j| {
-                    j.record(&Record::Failed {
-                        step,
-                        core_ns,
-                        reason,
-                        hash,
-                    })?;
-                    j.flush()
-                });
-                return Err(e.into());
-            }
-            for ev in sim.take_fallback_events() {
-                let reason = ev.reason.to_string();
-                eprintln!(
-                    "incise serve: step {step}: object {} rolled back and put on {}: {reason}",
-                    ev.object, ev.fallback
-                );
-                let core_ns = now_ns(start);
-                journal.with(|j| {
-                    j.record(&Record::Fallback {
-                        step,
-                        core_ns,
-                        object: ev.object,
-                        fallback: ev.fallback.to_string(),
-                        reason: reason.clone(),
-                    })
-                });
-                report.fallbacks += 1;
-                report.last_fallback = Some(reason);
-            }
-            report.lockstep_steps += u64::from(options.lockstep);
-            sim_time += dt;
+            self.step()?;
         } else {
             std::thread::yield_now();
         }
-        // In lockstep a model answers a step, echoing the newest sequence received;
-        // free-running, the newest accepted one, every pass.
-        let answered = if options.lockstep {
-            &received_seq
+        Ok(due)
+    }
+
+    /// One simulation step: a rejection is journaled and ends the session; fallbacks are
+    /// reported and journaled.
+    fn step(&mut self) -> anyhow::Result<()> {
+        let step = self.sim.totals().steps;
+        if let Err(e) = self.sim.step() {
+            self.journal_failure(&e);
+            return Err(e.into());
+        }
+        for ev in self.sim.take_fallback_events() {
+            let reason = ev.reason.to_string();
+            eprintln!(
+                "incise serve: step {step}: object {} rolled back and put on {}: {reason}",
+                ev.object, ev.fallback
+            );
+            let core_ns = now_ns(self.start);
+            self.journal.with(|j| {
+                j.record(&Record::Fallback {
+                    step,
+                    core_ns,
+                    object: ev.object,
+                    fallback: ev.fallback.to_string(),
+                    reason: reason.clone(),
+                })
+            });
+            self.report.fallbacks += 1;
+            self.report.last_fallback = Some(reason);
+        }
+        self.report.lockstep_steps += u64::from(self.options.lockstep);
+        self.sim_time += self.dt;
+        Ok(())
+    }
+
+    /// Journals a rejected step (`failed`) and flushes.
+    fn journal_failure(&mut self, e: &impl std::fmt::Display) {
+        let step = self.sim.totals().steps;
+        let core_ns = now_ns(self.start);
+        let reason = format!("{e:#}");
+        let hash = crate::journal::hex(self.sim.state_hash());
+        self.journal.with(|j| {
+            j.record(&Record::Failed {
+                step,
+                core_ns,
+                reason,
+                hash,
+            })?;
+            j.flush()
+        });
+    }
+
+    /// Publishes the force models: in lockstep one per tool answering a step, echoing the
+    /// newest sequence received; free-running, the newest accepted one, every pass.
+    fn publish_forces(&mut self, due: bool) -> anyhow::Result<()> {
+        let answered = if self.options.lockstep {
+            &self.received_seq
         } else {
-            &last_seq
+            &self.last_seq
         };
         for &(id, seq) in answered {
-            if options.lockstep && !due {
+            if self.options.lockstep && !due {
                 break;
             }
             if seq == 0 {
                 continue;
             }
-            let f = sim.force(id).unwrap_or_default();
+            let f = self.sim.force(id).unwrap_or_default();
             let mut m = ForceModel::zero(id, seq);
-            m.timestamp_ns = now_ns(start);
+            m.timestamp_ns = now_ns(self.start);
             m.f0 = f.f0;
             m.k = f.k;
             m.x0 = f.x0;
@@ -306,64 +407,83 @@ pub fn serve_journaled(
             m.contact_flags = if f.touching { contact::TOUCHING } else { 0 }
                 | if f.cutting { contact::CUTTING } else { 0 }
                 | if f.unstable { contact::UNSTABLE } else { 0 };
-            endpoint.publish_force(&m).context("publishing a force model")?;
+            self.endpoint
+                .publish_force(&m)
+                .context("publishing a force model")?;
         }
-        let core_ns = now_ns(start);
-        journal.with(|j| j.tick(sim, core_ns));
-        if last_status.elapsed() >= Duration::from_millis(50) {
-            last_status = Instant::now();
-            let c = endpoint.counters();
-            status.state = incise_ipc::wire::state::RUNNING;
-            status.ticks = sim.totals().steps;
-            status.messages_sent = c.force_models_sent;
-            status.messages_received = c.tool_states_received;
-            status.messages_rejected = c.tool_states_rejected;
-            let _ = endpoint.publish_status(&status);
+        Ok(())
+    }
+
+    /// Publishes the core's status every 50 ms.
+    fn publish_status(&mut self) {
+        if self.last_status.elapsed() < Duration::from_millis(50) {
+            return;
         }
-        if let Some(every) = options.progress_every
-            && last_progress.elapsed() >= every
+        self.last_status = Instant::now();
+        let c = self.endpoint.counters();
+        self.status.state = incise_ipc::wire::state::RUNNING;
+        self.status.ticks = self.sim.totals().steps;
+        self.status.messages_sent = c.force_models_sent;
+        self.status.messages_received = c.tool_states_received;
+        self.status.messages_rejected = c.tool_states_rejected;
+        let _ = self.endpoint.publish_status(&self.status);
+    }
+
+    /// Prints a progress line every [`ServeOptions::progress_every`].
+    fn print_progress(&mut self) {
+        if let Some(every) = self.options.progress_every
+            && self.last_progress.elapsed() >= every
         {
-            last_progress = Instant::now();
-            let t = sim.totals();
+            self.last_progress = Instant::now();
+            let t = self.sim.totals();
             eprintln!(
                 "  t={:5.2}s steps={} cut={} created={} peer={}",
-                start.elapsed().as_secs_f64(),
+                self.start.elapsed().as_secs_f64(),
                 t.steps,
                 t.primitives_cut,
                 t.primitives_created,
-                if endpoint.peer_alive() { "up" } else { "down" }
+                if self.endpoint.peer_alive() { "up" } else { "down" }
             );
         }
-        if options.exit_when_stroke_ends
-            && !last_seq.is_empty()
-            && last_seq.iter().all(|e| ended.contains(&e.0))
+    }
+
+    /// Whether every tool's stroke has ended and the session has settled (with
+    /// [`ServeOptions::exit_when_stroke_ends`]).
+    fn stroke_settled(&mut self) -> bool {
+        if !(self.options.exit_when_stroke_ends
+            && !self.last_seq.is_empty()
+            && self.last_seq.iter().all(|e| self.ended.contains(&e.0)))
         {
-            let at = *ended_at.get_or_insert_with(Instant::now);
-            // In lockstep the haptic loop's tail is steps too: serve until it is gone.
-            let settled = if options.lockstep {
-                !endpoint.peer_alive()
-            } else {
-                at.elapsed() >= options.settle
-            };
-            if settled {
-                report.stop_reason = "stroke ended".into();
-                break;
-            }
+            return false;
+        }
+        let at = *self.ended_at.get_or_insert_with(Instant::now);
+        // In lockstep the haptic loop's tail is steps too: serve until it is gone.
+        if self.options.lockstep {
+            !self.endpoint.peer_alive()
+        } else {
+            at.elapsed() >= self.options.settle
         }
     }
-    sim.finish();
-    let core_ns = now_ns(start);
-    journal.with(|j| j.end(sim, core_ns, &report.stop_reason));
-    report.journal_records = journal.writer.as_ref().map_or(0, |w| w.records());
-    report.journal_error = journal.error;
-    let c = endpoint.counters();
-    report.wall_seconds = start.elapsed().as_secs_f64();
-    report.sim_rate_hz = sim.totals().steps as f64 / report.wall_seconds.max(1e-9);
-    report.tool_states_received = c.tool_states_received;
-    report.tool_states_rejected = c.tool_states_rejected;
-    report.force_models_sent = c.force_models_sent;
-    report.peer_restarts = c.peer_restarts;
-    status.state = incise_ipc::wire::state::STOPPING;
-    let _ = endpoint.publish_status(&status);
-    Ok(report)
+
+    /// Finishes the open cuts, ends the journal, says goodbye on the status channel and
+    /// returns the report.
+    fn finish(mut self) -> ServeReport {
+        self.sim.finish();
+        let core_ns = now_ns(self.start);
+        let reason = &self.report.stop_reason;
+        self.journal.with(|j| j.end(self.sim, core_ns, reason));
+        let mut report = self.report;
+        report.journal_records = self.journal.writer.as_ref().map_or(0, |w| w.records());
+        report.journal_error = self.journal.error;
+        let c = self.endpoint.counters();
+        report.wall_seconds = self.start.elapsed().as_secs_f64();
+        report.sim_rate_hz = self.sim.totals().steps as f64 / report.wall_seconds.max(1e-9);
+        report.tool_states_received = c.tool_states_received;
+        report.tool_states_rejected = c.tool_states_rejected;
+        report.force_models_sent = c.force_models_sent;
+        report.peer_restarts = c.peer_restarts;
+        self.status.state = incise_ipc::wire::state::STOPPING;
+        let _ = self.endpoint.publish_status(&self.status);
+        report
+    }
 }

@@ -79,6 +79,7 @@ mod cut_options;
 mod cut_report;
 mod cut_scene;
 mod cut_stages;
+mod scaling_options;
 mod scaling_run;
 mod scaling_setup;
 
@@ -88,7 +89,6 @@ pub use cut_options::{
 };
 pub use cut_report::{CutRunReport, LoopSample, LoopSummary, MilestoneRow, milestones, rows, summary};
 pub use cut_stages::cut_run;
-pub use scaling_run::{
-    MAX_SCALING_BLOCK, ScalingOptions, ScalingReport, ScalingRow, ScalingRunError, scaling,
-};
+pub use scaling_options::{MAX_SCALING_BLOCK, ScalingOptions, ScalingRunError};
+pub use scaling_run::{ScalingReport, ScalingRow, scaling};
 pub use scaling_setup::{step_bytes, triad};

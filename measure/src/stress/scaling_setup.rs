@@ -10,7 +10,7 @@ use incise_core::scene::procedural;
 use rayon::prelude::*;
 
 use super::cut_scene::scale_masses;
-use super::scaling_run::ScalingRunError;
+use super::scaling_options::ScalingRunError;
 
 /// Bytes a semi-implicit step must move at least (as `incise_benches`): 84 B per node,
 /// 28 B per spring.
