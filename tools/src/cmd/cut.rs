@@ -28,6 +28,7 @@ use serde::Serialize;
 
 use incise_tools::render::{RenderOptions, render_object, write_png};
 
+use super::run::ToolCut;
 use crate::Failure;
 
 /// What the mesh is cut as.
@@ -205,24 +206,22 @@ pub fn run(args: Args) -> Result<(), Failure> {
     if args.tool != "scalpel" {
         // Scissors and loop: multi-edge tools, through the simulation (`incise run`), for
         // every kind (a volume's tet hits go to its volume cutter there).
-        return super::run::cut_with_tool(
-            &args.mesh,
-            &args.tool,
-            &args.path,
-            (
-                match args.kind {
-                    Kind::Surface => "surface",
-                    Kind::Layered => "layered",
-                    Kind::Volume => "volume",
-                },
-                args.layer_thickness,
-            ),
-            args.blade_length,
-            args.epsilon,
-            args.out.as_deref(),
-            args.json.as_deref(),
-            args.render.as_deref(),
-        );
+        return super::run::cut_with_tool(&ToolCut {
+            mesh: &args.mesh,
+            tool: &args.tool,
+            stroke: &args.path,
+            kind: match args.kind {
+                Kind::Surface => "surface",
+                Kind::Layered => "layered",
+                Kind::Volume => "volume",
+            },
+            layer_thickness: args.layer_thickness,
+            blade_length: args.blade_length,
+            epsilon: args.epsilon,
+            out: args.out.as_deref(),
+            json: args.json.as_deref(),
+            render: args.render.as_deref(),
+        });
     }
     if !(args.epsilon.is_finite() && (0.0..0.5).contains(&args.epsilon)) {
         return Err(Failure::input(anyhow!(

@@ -18,9 +18,11 @@ use std::time::Instant;
 
 use anyhow::{Context, anyhow};
 use glam::{Quat, Vec3};
-use incise_core::cut::{check_conforming, check_conforming_volume, components, volume_components};
+use incise_core::cut::{
+    CutCounters, check_conforming, check_conforming_volume, components, volume_components,
+};
 use incise_core::io::MeshData;
-use incise_core::mesh::{ObjectKind, SpringMaterial};
+use incise_core::mesh::{DeformableObject, ObjectKind, SpringMaterial};
 use incise_core::scene::Scene;
 use incise_core::sim::scene_file::{LoadedScene, Needs, ToolSpec, build_object, load_scene};
 use incise_core::sim::{Pose, Simulation};
@@ -56,6 +58,9 @@ pub struct Args {
     pub no_dynamics: bool,
 }
 
+/// The strokes of a run: each tool's id, its stroke file and the stroke.
+type Strokes = Vec<(u32, PathBuf, Vec<StrokeSample>)>;
+
 /// Finds the tool a `--path` names (its name first, then its id).
 fn find_tool(specs: &[&ToolSpec], key: &str) -> Option<u32> {
     specs
@@ -69,22 +74,12 @@ fn find_tool(specs: &[&ToolSpec], key: &str) -> Option<u32> {
         .map(|s| s.id)
 }
 
-fn parse_paths(
-    sim: &Simulation,
-    paths: &[String],
-) -> Result<Vec<(u32, PathBuf, Vec<StrokeSample>)>, Failure> {
+/// The strokes the `--path TOOL=STROKE.csv` arguments give, each tool at most once.
+fn parse_paths(sim: &Simulation, paths: &[String]) -> Result<Strokes, Failure> {
     let specs = sim.tool_specs();
-    let mut out: Vec<(u32, PathBuf, Vec<StrokeSample>)> = Vec::new();
+    let mut out: Strokes = Vec::new();
     for p in paths {
-        let (tool, file) = p
-            .split_once('=')
-            .ok_or_else(|| Failure::input(anyhow!("--path {p:?}: expected TOOL=STROKE.csv")))?;
-        let id = find_tool(&specs, tool).ok_or_else(|| {
-            let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
-            Failure::input(anyhow!(
-                "--path {p:?}: the scene has no tool {tool:?} (tools: {names:?})"
-            ))
-        })?;
+        let (id, tool, file) = parse_path(&specs, p)?;
         if out.iter().any(|(i, ..)| *i == id) {
             return Err(Failure::input(anyhow!(
                 "--path {p:?}: tool {tool:?} has two strokes"
@@ -100,6 +95,20 @@ fn parse_paths(
         out.push((id, file, samples));
     }
     Ok(out)
+}
+
+/// Splits one `--path TOOL=STROKE.csv` into the tool's id, the tool as named and the file.
+fn parse_path<'p>(specs: &[&ToolSpec], p: &'p str) -> Result<(u32, &'p str, &'p str), Failure> {
+    let (tool, file) = p
+        .split_once('=')
+        .ok_or_else(|| Failure::input(anyhow!("--path {p:?}: expected TOOL=STROKE.csv")))?;
+    let id = find_tool(specs, tool).ok_or_else(|| {
+        let names: Vec<&str> = specs.iter().map(|s| s.name.as_str()).collect();
+        Failure::input(anyhow!(
+            "--path {p:?}: the scene has no tool {tool:?} (tools: {names:?})"
+        ))
+    })?;
+    Ok((id, tool, file))
 }
 
 /// Plays every stroke through the simulation at the scene's time step, then withdraws
@@ -131,7 +140,7 @@ fn play(sim: &mut Simulation, strokes: &[(u32, PathBuf, Vec<StrokeSample>)]) -> 
 
 /// Connected components of an object: of its tets for a volume, of its triangles
 /// otherwise.
-fn object_components(o: &incise_core::mesh::DeformableObject) -> usize {
+fn object_components(o: &DeformableObject) -> usize {
     if o.kind() == ObjectKind::Volume {
         volume_components(o)
     } else {
@@ -158,67 +167,72 @@ fn summarize(sim: &Simulation, before: &[(f64, usize, f64)]) -> (serde_json::Val
         .iter()
         .enumerate()
         .map(|(i, o)| {
-            let well_formed = o.check_well_formed().err().map(|e| e.to_string());
-            let conforming = if o.kind() == ObjectKind::Volume {
-                check_conforming_volume(o).err().map(|e| e.to_string())
-            } else {
-                check_conforming(o).err().map(|e| e.to_string())
-            };
-            sound &= well_formed.is_none() && conforming.is_none();
-            json!({
-                "name": sim.names()[i],
-                "kind": format!("{:?}", o.kind()).to_lowercase(),
-                "nodes": o.nodes().len(),
-                "triangles": o.triangles().iter().count(),
-                "tets": o.tets().map(|t| t.iter().count()),
-                "has_uv": o.nodes().has_uv(),
-                "has_bvh": sim.bvh(i).is_some(),
-                "components_before": before[i].1,
-                "components_after": object_components(o),
-                "mass_before": before[i].0,
-                "mass_after": o.total_mass(),
-                "measure_before": before[i].2,
-                "measure_after": o.rest_measure(),
-                "well_formed": well_formed.is_none(),
-                "well_formed_error": well_formed,
-                "conforming": conforming.is_none(),
-                "conforming_error": conforming,
-                "primitives_cut": sim.cutter(i).map(|c| c.counters().primitives_cut),
-                "primitives_created": sim.cutter(i).map(|c| c.counters().primitives_created),
-                "nodes_created": sim.cutter(i).map(|c| c.counters().nodes_created),
-                "skipped_cases": sim.cutter(i).map(|c| c.counters().skipped_cases()),
-                "has_boundary_bvh": sim.boundary_bvh(i).is_some(),
-            })
+            let (entry, ok) = object_summary(sim, i, o, before[i]);
+            sound &= ok;
+            entry
         })
         .collect();
-    let tools: Vec<serde_json::Value> = sim
-        .tool_specs()
-        .iter()
-        .map(|s| {
-            json!({
-                "id": s.id,
-                "name": s.name,
-                "kind": s.kind,
-                "active_edges": sim.tool(s.id).map_or(0, |t| t.current_edges().len()),
-                "stats": sim.tool_stats(s.id),
-            })
-        })
-        .collect();
+    let tools: Vec<serde_json::Value> = sim.tool_specs().iter().map(|s| tool_summary(sim, s)).collect();
     (json!(objects), json!(tools), sound)
+}
+
+/// Object `i`'s entry of the report (against its mass, components and rest measure
+/// `before`), and whether it is well formed and conforming.
+fn object_summary(
+    sim: &Simulation,
+    i: usize,
+    o: &DeformableObject,
+    before: (f64, usize, f64),
+) -> (serde_json::Value, bool) {
+    let well_formed = o.check_well_formed().err().map(|e| e.to_string());
+    let conforming = if o.kind() == ObjectKind::Volume {
+        check_conforming_volume(o).err().map(|e| e.to_string())
+    } else {
+        check_conforming(o).err().map(|e| e.to_string())
+    };
+    let sound = well_formed.is_none() && conforming.is_none();
+    let entry = json!({
+        "name": sim.names()[i],
+        "kind": format!("{:?}", o.kind()).to_lowercase(),
+        "nodes": o.nodes().len(),
+        "triangles": o.triangles().iter().count(),
+        "tets": o.tets().map(|t| t.iter().count()),
+        "has_uv": o.nodes().has_uv(),
+        "has_bvh": sim.bvh(i).is_some(),
+        "components_before": before.1,
+        "components_after": object_components(o),
+        "mass_before": before.0,
+        "mass_after": o.total_mass(),
+        "measure_before": before.2,
+        "measure_after": o.rest_measure(),
+        "well_formed": well_formed.is_none(),
+        "well_formed_error": well_formed,
+        "conforming": conforming.is_none(),
+        "conforming_error": conforming,
+        "primitives_cut": sim.cutter(i).map(|c| c.counters().primitives_cut),
+        "primitives_created": sim.cutter(i).map(|c| c.counters().primitives_created),
+        "nodes_created": sim.cutter(i).map(|c| c.counters().nodes_created),
+        "skipped_cases": sim.cutter(i).map(|c| c.counters().skipped_cases()),
+        "has_boundary_bvh": sim.boundary_bvh(i).is_some(),
+    });
+    (entry, sound)
+}
+
+/// A tool's entry of the report.
+fn tool_summary(sim: &Simulation, s: &ToolSpec) -> serde_json::Value {
+    json!({
+        "id": s.id,
+        "name": s.name,
+        "kind": s.kind,
+        "active_edges": sim.tool(s.id).map_or(0, |t| t.current_edges().len()),
+        "stats": sim.tool_stats(s.id),
+    })
 }
 
 /// Runs `incise run`.
 pub fn run(args: Args) -> Result<(), Failure> {
     let total = Instant::now();
-    let loaded = load_scene(&args.scene).map_err(Failure::input)?;
-    let mut sim = Simulation::new(loaded, cut_parameters(args.epsilon)?).map_err(Failure::input)?;
-    sim.set_dynamics(!args.no_dynamics);
-    let strokes = parse_paths(&sim, &args.paths)?;
-    if strokes.is_empty() {
-        return Err(Failure::input(anyhow!(
-            "give at least one --path TOOL=STROKE.csv"
-        )));
-    }
+    let (mut sim, strokes) = load(&args)?;
     let before = measure_before(sim.scene());
     let steps = play(&mut sim, &strokes)?;
     let (objects, tools, sound) = summarize(&sim, &before);
@@ -242,6 +256,25 @@ pub fn run(args: Args) -> Result<(), Failure> {
         args.json.as_deref(),
         args.render.as_deref(),
     )?;
+    print_summary(&sim, steps, sound)
+}
+
+/// Loads the scene and its strokes (at least one).
+fn load(args: &Args) -> Result<(Simulation, Strokes), Failure> {
+    let loaded = load_scene(&args.scene).map_err(Failure::input)?;
+    let mut sim = Simulation::new(loaded, cut_parameters(args.epsilon)?).map_err(Failure::input)?;
+    sim.set_dynamics(!args.no_dynamics);
+    let strokes = parse_paths(&sim, &args.paths)?;
+    if strokes.is_empty() {
+        return Err(Failure::input(anyhow!(
+            "give at least one --path TOOL=STROKE.csv"
+        )));
+    }
+    Ok((sim, strokes))
+}
+
+/// Prints the one-line summary of `incise run`; fails when an object is not sound.
+fn print_summary(sim: &Simulation, steps: u64, sound: bool) -> Result<(), Failure> {
     let t = sim.totals();
     println!(
         "run: {} steps, {} primitives cut -> {} created, {} skipped, {} failed re-meshes; {}",
@@ -264,6 +297,7 @@ pub fn run(args: Args) -> Result<(), Failure> {
     Ok(())
 }
 
+/// Writes the outputs asked for: the folder `out`, the JSON report, the render.
 fn finish_outputs(
     sim: &Simulation,
     report: &serde_json::Value,
@@ -287,45 +321,91 @@ fn finish_outputs(
     Ok(())
 }
 
+/// What `incise cut --tool scissors|loop` cuts, with what, and where it writes.
+#[derive(Clone, Copy, Debug)]
+pub struct ToolCut<'a> {
+    /// The mesh file.
+    pub mesh: &'a Path,
+    /// `scissors` or `loop`.
+    pub tool: &'a str,
+    /// The stroke CSV.
+    pub stroke: &'a Path,
+    /// `surface`, `layered` or `volume`.
+    pub kind: &'a str,
+    /// Layer thickness of a layered surface (default: 1 % of the bounding-box diagonal).
+    pub layer_thickness: Option<f32>,
+    /// Blade length (default: a quarter of the bounding-box diagonal).
+    pub blade_length: Option<f32>,
+    /// Snapping distance as a fraction of the edge.
+    pub epsilon: f32,
+    /// Write the cut mesh here.
+    pub out: Option<&'a Path>,
+    /// Write the JSON report here.
+    pub json: Option<&'a Path>,
+    /// Write the render here (PNG).
+    pub render: Option<&'a Path>,
+}
+
 /// `incise cut --tool scissors|loop`: the mesh as a one-object scene of `kind`
 /// (`surface`, `layered` or `volume`; no dynamics, a material that parts on contact),
 /// the tool of that kind following the stroke, through [`Simulation`] as `incise run`
 /// (a volume: tet hits to its volume cutter); writes the mesh (`--out`), the render
 /// (`--render`) and the JSON report (`--json`, the keys of `incise run`'s report).
-#[allow(clippy::too_many_arguments)]
-pub fn cut_with_tool(
-    mesh: &Path,
-    tool: &str,
-    stroke: &Path,
-    (kind, layer_thickness): (&str, Option<f32>),
-    blade_length: Option<f32>,
-    epsilon: f32,
-    out: Option<&Path>,
-    json_path: Option<&Path>,
-    render: Option<&Path>,
-) -> Result<(), Failure> {
+pub fn cut_with_tool(c: &ToolCut<'_>) -> Result<(), Failure> {
     let total = Instant::now();
+    let tool = c.tool;
     if !matches!(tool, "scissors" | "loop") {
         return Err(Failure::input(anyhow!(
             "unknown tool {tool:?} (expected scalpel, scissors or loop)"
         )));
     }
-    let data = incise_core::io::read_mesh(mesh).map_err(Failure::input)?;
-    match (&data, kind == "volume") {
-        (MeshData::Volume(_), false) => {
-            return Err(Failure::input(anyhow!(
-                "{}: a volume mesh; cut it with --kind volume",
-                mesh.display()
-            )));
-        }
-        (MeshData::Surface(_), true) => {
-            return Err(Failure::input(anyhow!(
-                "{}: a surface mesh; --kind volume needs tetrahedra (.msh, .node/.ele, .vtu)",
-                mesh.display()
-            )));
-        }
-        _ => {}
+    let mut sim = tool_cut_simulation(c, read_tool_cut_mesh(c)?)?;
+    let samples = read_stroke(c.stroke)
+        .with_context(|| format!("stroke {}", c.stroke.display()))
+        .map_err(Failure::input)?;
+    let strokes = vec![(0u32, c.stroke.to_path_buf(), samples)];
+    let before = measure_before(sim.scene());
+    let steps = play(&mut sim, &strokes)?;
+    let (objects, tools, sound) = summarize(&sim, &before);
+    let counters = sim.cutter(0).map(|c| c.counters().clone()).unwrap_or_default();
+    let report = json!({
+        "tool": tool,
+        "primitives_cut": counters.primitives_cut,
+        "primitives_created": counters.primitives_created,
+        "nodes_created": counters.nodes_created,
+        "skipped_cases": counters.skipped_cases(),
+        "steps": steps,
+        "objects": objects,
+        "tools": tools,
+        "totals": sim.totals(),
+        "wall_seconds": total.elapsed().as_secs_f64(),
+    });
+    if let Some(o) = c.out {
+        incise_core::io::write_object(o, &sim.scene().objects()[0]).map_err(Failure::input)?;
     }
+    finish_outputs(&sim, &report, None, c.json, c.render)?;
+    print_tool_cut(&sim, tool, &counters, before[0].1, sound)
+}
+
+/// Reads the mesh of a [`ToolCut`]: tets exactly when its kind is `volume`.
+fn read_tool_cut_mesh(c: &ToolCut<'_>) -> Result<MeshData, Failure> {
+    let data = incise_core::io::read_mesh(c.mesh).map_err(Failure::input)?;
+    match (&data, c.kind == "volume") {
+        (MeshData::Volume(_), false) => Err(Failure::input(anyhow!(
+            "{}: a volume mesh; cut it with --kind volume",
+            c.mesh.display()
+        ))),
+        (MeshData::Surface(_), true) => Err(Failure::input(anyhow!(
+            "{}: a surface mesh; --kind volume needs tetrahedra (.msh, .node/.ele, .vtu)",
+            c.mesh.display()
+        ))),
+        _ => Ok(data),
+    }
+}
+
+/// The one-object scene of a [`ToolCut`] (its blade length and layer thickness
+/// defaulting from the bounding-box diagonal), as a simulation without dynamics.
+fn tool_cut_simulation(c: &ToolCut<'_>, data: MeshData) -> Result<Simulation, Failure> {
     let p = data.positions();
     let (lo, hi) = p
         .iter()
@@ -333,69 +413,62 @@ pub fn cut_with_tool(
             (a.min(x), b.max(x))
         });
     let diag = (hi - lo).length();
-    let length = blade_length.unwrap_or(0.25 * diag);
+    let length = c.blade_length.unwrap_or(0.25 * diag);
     if !(length.is_finite() && length > 0.0) {
         return Err(Failure::input(anyhow!(
             "--blade-length must be > 0, got {length}"
         )));
     }
-    let thickness = Some(layer_thickness.unwrap_or(0.01 * diag));
+    let thickness = Some(c.layer_thickness.unwrap_or(0.01 * diag));
     // Like the scalpel branch of `incise cut`, a geometric cut: the tissue parts on
     // contact (breaking force 0); scissors still cut only while closing.
     let material = SpringMaterial {
         breaking_force: 0.0,
         ..SpringMaterial::default()
     };
+    let kind = c.kind;
     let obj = build_object(data, kind, 1.0, material, thickness, true)
-        .with_context(|| format!("{}: not a valid {kind}", mesh.display()))
+        .with_context(|| format!("{}: not a valid {kind}", c.mesh.display()))
         .map_err(Failure::input)?;
+    let loaded = one_object_scene(obj, c.mesh, ToolSpec::new(c.tool, length));
+    let mut sim = Simulation::new(loaded, cut_parameters(c.epsilon)?).map_err(Failure::input)?;
+    sim.set_dynamics(false);
+    Ok(sim)
+}
+
+/// A scene of `obj` alone (named by the stem of `mesh`) and `tool`, at dt 1 ms, one thread.
+fn one_object_scene(obj: DeformableObject, mesh: &Path, tool: ToolSpec) -> LoadedScene {
     let mut scene = Scene::new(
         Default::default(),
         incise_core::dynamics::IntegratorParameters::with_dt(1e-3),
     );
     scene.add_object(obj);
-    let loaded = LoadedScene {
+    LoadedScene {
         scene,
         names: vec![
             mesh.file_stem()
                 .map_or("mesh".into(), |s| s.to_string_lossy().into_owned()),
         ],
-        tools: vec![ToolSpec::new(tool, length)],
+        tools: vec![tool],
         threads: 1,
         needs: Needs::default(),
-    };
-    let mut sim = Simulation::new(loaded, cut_parameters(epsilon)?).map_err(Failure::input)?;
-    sim.set_dynamics(false);
-    let samples = read_stroke(stroke)
-        .with_context(|| format!("stroke {}", stroke.display()))
-        .map_err(Failure::input)?;
-    let strokes = vec![(0u32, stroke.to_path_buf(), samples)];
-    let before = measure_before(sim.scene());
-    let steps = play(&mut sim, &strokes)?;
-    let (objects, tools, sound) = summarize(&sim, &before);
-    let c = sim.cutter(0).map(|c| c.counters().clone()).unwrap_or_default();
-    let report = json!({
-        "tool": tool,
-        "primitives_cut": c.primitives_cut,
-        "primitives_created": c.primitives_created,
-        "nodes_created": c.nodes_created,
-        "skipped_cases": c.skipped_cases(),
-        "steps": steps,
-        "objects": objects,
-        "tools": tools,
-        "totals": sim.totals(),
-        "wall_seconds": total.elapsed().as_secs_f64(),
-    });
-    if let Some(o) = out {
-        incise_core::io::write_object(o, &sim.scene().objects()[0]).map_err(Failure::input)?;
     }
-    finish_outputs(&sim, &report, None, json_path, render)?;
+}
+
+/// Prints the one-line summary of a tool cut; fails when the object is not sound.
+fn print_tool_cut(
+    sim: &Simulation,
+    tool: &str,
+    c: &CutCounters,
+    components_before: usize,
+    sound: bool,
+) -> Result<(), Failure> {
     println!(
         "cut ({tool}): {} primitives -> {} created, {} skipped; components {} -> {}",
         c.primitives_cut,
         c.primitives_created,
         c.skipped_cases(),
-        before[0].1,
+        components_before,
         object_components(&sim.scene().objects()[0])
     );
     if !sound {
