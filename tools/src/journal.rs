@@ -422,7 +422,6 @@ impl Journal {
 
     /// Parses journal bytes; `path` only names the source in errors.
     pub fn parse(bytes: &[u8], path: &Path) -> Result<Self, JournalError> {
-        let p = || path.to_path_buf();
         let mut lines: Vec<&[u8]> = bytes.split(|&b| b == b'\n').collect();
         // A complete file ends with '\n': the split leaves an empty last piece.
         let complete_last = lines.last().is_some_and(|l| l.is_empty());
@@ -430,60 +429,11 @@ impl Journal {
             lines.pop();
         }
         let first = lines.first().ok_or_else(|| JournalError::BadHeader {
-            path: p(),
+            path: path.to_path_buf(),
             reason: "empty file".into(),
         })?;
-        let header: JournalHeader = std::str::from_utf8(first)
-            .map_err(|e| e.to_string())
-            .and_then(|s| serde_json::from_str(s).map_err(|e| e.to_string()))
-            .map_err(|reason| JournalError::BadHeader { path: p(), reason })?;
-        if header.format != FORMAT {
-            return Err(JournalError::BadHeader {
-                path: p(),
-                reason: format!("format is {:?}, not {FORMAT:?}", header.format),
-            });
-        }
-        if header.version != VERSION {
-            return Err(JournalError::Version {
-                path: p(),
-                found: header.version,
-            });
-        }
-        let mut records = Vec::with_capacity(lines.len());
-        let mut torn = None;
-        let n = lines.len();
-        for (i, line) in lines.iter().enumerate().skip(1) {
-            let parsed = std::str::from_utf8(line)
-                .map_err(|e| e.to_string())
-                .and_then(|s| serde_json::from_str::<Record>(s).map_err(|e| e.to_string()));
-            let last = i + 1 == n;
-            // A last line without its newline was cut mid-write, even if it parses.
-            if last && !complete_last {
-                torn = Some(TornRecord {
-                    line: i + 1,
-                    bytes: line.len(),
-                    error: parsed.err().unwrap_or_else(|| "no line end".into()),
-                });
-                break;
-            }
-            match parsed {
-                Ok(r) => records.push(r),
-                Err(reason) if last => {
-                    torn = Some(TornRecord {
-                        line: i + 1,
-                        bytes: line.len(),
-                        error: reason,
-                    })
-                }
-                Err(reason) => {
-                    return Err(JournalError::BadRecord {
-                        path: p(),
-                        line: i + 1,
-                        reason,
-                    });
-                }
-            }
-        }
+        let header = parse_header(first, path)?;
+        let (records, torn) = parse_records(&lines, complete_last, path)?;
         Ok(Self {
             header,
             records,
@@ -498,6 +448,67 @@ impl Journal {
             .rev()
             .find(|r| matches!(r, Record::End { .. }))
     }
+}
+
+/// The header line: a JSON [`JournalHeader`] of [`FORMAT`] and [`VERSION`].
+fn parse_header(first: &[u8], path: &Path) -> Result<JournalHeader, JournalError> {
+    let p = || path.to_path_buf();
+    let header: JournalHeader = std::str::from_utf8(first)
+        .map_err(|e| e.to_string())
+        .and_then(|s| serde_json::from_str(s).map_err(|e| e.to_string()))
+        .map_err(|reason| JournalError::BadHeader { path: p(), reason })?;
+    if header.format != FORMAT {
+        return Err(JournalError::BadHeader {
+            path: p(),
+            reason: format!("format is {:?}, not {FORMAT:?}", header.format),
+        });
+    }
+    if header.version != VERSION {
+        return Err(JournalError::Version {
+            path: p(),
+            found: header.version,
+        });
+    }
+    Ok(header)
+}
+
+/// The records after the header line, and a torn last line (one without its newline,
+/// `complete_last` false, or one that does not parse).
+fn parse_records(
+    lines: &[&[u8]],
+    complete_last: bool,
+    path: &Path,
+) -> Result<(Vec<Record>, Option<TornRecord>), JournalError> {
+    let mut records = Vec::with_capacity(lines.len());
+    let n = lines.len();
+    for (i, line) in lines.iter().enumerate().skip(1) {
+        let parsed = std::str::from_utf8(line)
+            .map_err(|e| e.to_string())
+            .and_then(|s| serde_json::from_str::<Record>(s).map_err(|e| e.to_string()));
+        let last = i + 1 == n;
+        let torn = |error| TornRecord {
+            line: i + 1,
+            bytes: line.len(),
+            error,
+        };
+        // A last line without its newline was cut mid-write, even if it parses.
+        if last && !complete_last {
+            let error = parsed.err().unwrap_or_else(|| "no line end".into());
+            return Ok((records, Some(torn(error))));
+        }
+        match parsed {
+            Ok(r) => records.push(r),
+            Err(reason) if last => return Ok((records, Some(torn(reason)))),
+            Err(reason) => {
+                return Err(JournalError::BadRecord {
+                    path: path.to_path_buf(),
+                    line: i + 1,
+                    reason,
+                });
+            }
+        }
+    }
+    Ok((records, None))
 }
 
 /// How to replay.
@@ -548,17 +559,27 @@ pub struct ReplayReport {
 /// initial state hash), applies every record at its step, finishes the cut if the session
 /// ended normally, and compares the hashes.
 pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Simulation, ReplayReport)> {
-    let h = &journal.header;
-    let scene = options.scene.clone().unwrap_or_else(|| h.scene.clone());
-    let bytes = std::fs::read(&scene).with_context(|| format!("cannot read scene {}", scene.display()))?;
-    let scene_hash = hex(fnv1a64(&bytes));
-    if scene_hash != h.scene_fnv1a64 {
-        bail!(
-            "scene {} has hash {scene_hash}, the journal recorded {}: the scene changed since the session",
-            scene.display(),
-            h.scene_fnv1a64
-        );
+    let (sim, threads) = load_recorded(&journal.header, options)?;
+    let mut replay = Replay {
+        sim,
+        report: ReplayReport {
+            threads,
+            torn: journal.torn.clone(),
+            ..Default::default()
+        },
+        last_mark: None,
+    };
+    for r in replay.replayed_records(journal) {
+        replay.apply(r)?;
     }
+    Ok(replay.finish())
+}
+
+/// Loads the recorded scene (or [`ReplayOptions::scene`]) as the session did, checking
+/// the scene file's hash, `dt` and the initial state hash; returns it and its threads.
+fn load_recorded(h: &JournalHeader, options: &ReplayOptions) -> anyhow::Result<(Simulation, usize)> {
+    let scene = options.scene.clone().unwrap_or_else(|| h.scene.clone());
+    check_scene_hash(h, &scene)?;
     let mut loaded = load_scene(&scene)?;
     let threads = options.threads.unwrap_or(h.threads);
     if !(1..=256).contains(&threads) {
@@ -581,39 +602,66 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
             h.initial_hash
         );
     }
-    let mut report = ReplayReport {
-        threads,
-        torn: journal.torn.clone(),
-        ..Default::default()
-    };
-    let step_to = |sim: &mut Simulation, target: u64, report: &mut ReplayReport| -> anyhow::Result<()> {
-        while sim.totals().steps < target {
-            sim.step()
-                .with_context(|| format!("replayed step {} was rejected", sim.totals().steps))?;
-            report.steps += 1;
+    Ok((sim, threads))
+}
+
+/// Fails unless the bytes of `scene` hash as the journal recorded.
+fn check_scene_hash(h: &JournalHeader, scene: &Path) -> anyhow::Result<()> {
+    let bytes = std::fs::read(scene).with_context(|| format!("cannot read scene {}", scene.display()))?;
+    let scene_hash = hex(fnv1a64(&bytes));
+    if scene_hash != h.scene_fnv1a64 {
+        bail!(
+            "scene {} has hash {scene_hash}, the journal recorded {}: the scene changed since the session",
+            scene.display(),
+            h.scene_fnv1a64
+        );
+    }
+    Ok(())
+}
+
+/// A replay under way: the simulation, the report so far and the last hash recorded.
+struct Replay {
+    sim: Simulation,
+    report: ReplayReport,
+    /// The hash of the last `mark`, `failed` or `end` record applied.
+    last_mark: Option<String>,
+}
+
+impl Replay {
+    /// The records to replay: up to the `end` or `failed` record, or without one (a
+    /// crash) up to the last mark, whose hash is the last one known.
+    fn replayed_records<'j>(&mut self, journal: &'j Journal) -> &'j [Record] {
+        let terminal = journal
+            .records
+            .iter()
+            .position(|r| matches!(r, Record::End { .. } | Record::Failed { .. }));
+        match terminal {
+            Some(i) => &journal.records[..=i],
+            None => {
+                let n = journal
+                    .records
+                    .iter()
+                    .rposition(|r| matches!(r, Record::Mark { .. }))
+                    .map_or(0, |i| i + 1);
+                self.report.records_after_last_mark = (journal.records.len() - n) as u64;
+                &journal.records[..n]
+            }
+        }
+    }
+
+    /// Steps until `target` steps have been taken.
+    fn step_to(&mut self, target: u64) -> anyhow::Result<()> {
+        while self.sim.totals().steps < target {
+            self.sim
+                .step()
+                .with_context(|| format!("replayed step {} was rejected", self.sim.totals().steps))?;
+            self.report.steps += 1;
         }
         Ok(())
-    };
-    let mut last_mark: Option<String> = None;
-    // Without `end` or `failed` (a crash), replay up to the last mark: its hash is the last
-    // one known.
-    let terminal = journal
-        .records
-        .iter()
-        .position(|r| matches!(r, Record::End { .. } | Record::Failed { .. }));
-    let records = match terminal {
-        Some(i) => &journal.records[..=i],
-        None => {
-            let n = journal
-                .records
-                .iter()
-                .rposition(|r| matches!(r, Record::Mark { .. }))
-                .map_or(0, |i| i + 1);
-            report.records_after_last_mark = (journal.records.len() - n) as u64;
-            &journal.records[..n]
-        }
-    };
-    for r in records {
+    }
+
+    /// Applies one record at its step.
+    fn apply(&mut self, r: &Record) -> anyhow::Result<()> {
         match r {
             Record::Pose {
                 step,
@@ -624,70 +672,102 @@ pub fn replay(journal: &Journal, options: &ReplayOptions) -> anyhow::Result<(Sim
                 accepted,
                 ..
             } => {
-                step_to(&mut sim, *step, &mut report)?;
+                self.step_to(*step)?;
                 let pose = Pose {
                     position: Vec3::from_array(p.map(f32::from_bits)),
                     orientation: Quat::from_array(q.map(f32::from_bits)),
                 };
-                report.poses += 1;
-                let ok = sim
-                    .set_tool_pose(*tool, pose)
-                    .and_then(|()| jaw.map_or(Ok(()), |j| sim.set_tool_jaw(*tool, f32::from_bits(j))))
-                    .is_ok();
-                if !ok {
-                    report.poses_refused += 1;
-                }
-                if ok != *accepted {
-                    bail!(
-                        "pose of tool {tool} before step {step}: recorded {}, replay {}",
-                        if *accepted { "accepted" } else { "refused" },
-                        if ok { "accepted" } else { "refused" }
-                    );
-                }
+                self.pose(*step, *tool, pose, *jaw, *accepted)?;
             }
             Record::Reacquire { step, .. } => {
-                step_to(&mut sim, *step, &mut report)?;
-                sim.reacquire_tools();
+                self.step_to(*step)?;
+                self.sim.reacquire_tools();
             }
-            Record::Mark { step, hash, .. } => {
-                step_to(&mut sim, *step, &mut report)?;
-                report.marks_checked += 1;
-                if report.first_divergence.is_none() && hex(sim.state_hash()) != *hash {
-                    report.first_divergence = Some(*step);
-                }
-                last_mark = Some(hash.clone());
-            }
-            Record::Fallback { step, object, .. } => {
-                step_to(&mut sim, *step + 1, &mut report)?;
-                if !sim.pipeline().on_fallback(*object) {
-                    bail!(
-                        "object {object} went on its fallback at step {step} in the session but not in the replay"
-                    );
-                }
-                report.fallbacks_reproduced += 1;
-            }
-            Record::Failed { step, hash, .. } => {
-                step_to(&mut sim, *step, &mut report)?;
-                match sim.step() {
-                    Err(_) => report.failures_reproduced += 1,
-                    Ok(()) => bail!("step {step} was rejected in the session but not in the replay"),
-                }
-                report.complete = true;
-                last_mark = Some(hash.clone());
-            }
+            Record::Mark { step, hash, .. } => self.mark(*step, hash)?,
+            Record::Fallback { step, object, .. } => self.fallback(*step, *object)?,
+            Record::Failed { step, hash, .. } => self.failed(*step, hash)?,
             Record::End { steps, hash, .. } => {
-                step_to(&mut sim, *steps, &mut report)?;
-                sim.finish();
-                report.complete = true;
-                last_mark = Some(hash.clone());
+                self.step_to(*steps)?;
+                self.sim.finish();
+                self.report.complete = true;
+                self.last_mark = Some(hash.clone());
             }
         }
+        Ok(())
     }
-    let replayed = hex(sim.state_hash());
-    report.matches = report.first_divergence.is_none() && last_mark.as_deref() == Some(replayed.as_str());
-    report.recorded_hash = last_mark;
-    report.replayed_hash = replayed;
-    Ok((sim, report))
+
+    /// Applies a recorded pose (and jaw) of `tool` before step `step`; fails unless the
+    /// simulation accepts or refuses it as it did in the session.
+    fn pose(
+        &mut self,
+        step: u64,
+        tool: u32,
+        pose: Pose,
+        jaw: Option<u32>,
+        accepted: bool,
+    ) -> anyhow::Result<()> {
+        self.report.poses += 1;
+        let sim = &mut self.sim;
+        let ok = sim
+            .set_tool_pose(tool, pose)
+            .and_then(|()| jaw.map_or(Ok(()), |j| sim.set_tool_jaw(tool, f32::from_bits(j))))
+            .is_ok();
+        if !ok {
+            self.report.poses_refused += 1;
+        }
+        if ok != accepted {
+            bail!(
+                "pose of tool {tool} before step {step}: recorded {}, replay {}",
+                if accepted { "accepted" } else { "refused" },
+                if ok { "accepted" } else { "refused" }
+            );
+        }
+        Ok(())
+    }
+
+    /// Steps to a mark and compares its hash (the first divergence is kept).
+    fn mark(&mut self, step: u64, hash: &str) -> anyhow::Result<()> {
+        self.step_to(step)?;
+        self.report.marks_checked += 1;
+        if self.report.first_divergence.is_none() && hex(self.sim.state_hash()) != *hash {
+            self.report.first_divergence = Some(step);
+        }
+        self.last_mark = Some(hash.to_owned());
+        Ok(())
+    }
+
+    /// Re-runs the step that went on its fallback; fails unless `object` went on it again.
+    fn fallback(&mut self, step: u64, object: usize) -> anyhow::Result<()> {
+        self.step_to(step + 1)?;
+        if !self.sim.pipeline().on_fallback(object) {
+            bail!("object {object} went on its fallback at step {step} in the session but not in the replay");
+        }
+        self.report.fallbacks_reproduced += 1;
+        Ok(())
+    }
+
+    /// Re-runs the step that was rejected; fails unless it is rejected again.
+    fn failed(&mut self, step: u64, hash: &str) -> anyhow::Result<()> {
+        self.step_to(step)?;
+        match self.sim.step() {
+            Err(_) => self.report.failures_reproduced += 1,
+            Ok(()) => bail!("step {step} was rejected in the session but not in the replay"),
+        }
+        self.report.complete = true;
+        self.last_mark = Some(hash.to_owned());
+        Ok(())
+    }
+
+    /// Compares the replayed final hash with the last one recorded.
+    fn finish(self) -> (Simulation, ReplayReport) {
+        let mut report = self.report;
+        let replayed = hex(self.sim.state_hash());
+        report.matches =
+            report.first_divergence.is_none() && self.last_mark.as_deref() == Some(replayed.as_str());
+        report.recorded_hash = self.last_mark;
+        report.replayed_hash = replayed;
+        (self.sim, report)
+    }
 }
 
 /// Reads and replays `path` (what `incise replay` does).
