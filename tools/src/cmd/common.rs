@@ -2,6 +2,8 @@
 
 use std::path::Path;
 
+use incise_tools::journal::{JournalHeader, JournalWriter};
+
 use anyhow::{Context, anyhow};
 use incise_core::cut::CutParameters;
 use incise_core::io::write_object;
@@ -20,6 +22,23 @@ pub fn cut_parameters(epsilon: f32) -> Result<CutParameters, Failure> {
         snap_epsilon: epsilon,
         ..CutParameters::default()
     })
+}
+
+/// The journal of a session on `scene` as `sim` was built, if `path` asks for one
+/// (created, its header written).
+pub fn open_journal(
+    path: Option<&Path>,
+    scene: &Path,
+    sim: &Simulation,
+    cut: CutParameters,
+    threads: usize,
+    session: &str,
+) -> Result<Option<JournalWriter>, Failure> {
+    let Some(p) = path else { return Ok(None) };
+    JournalHeader::new(scene, sim, cut, threads, session)
+        .and_then(|h| JournalWriter::create(p, &h))
+        .map(Some)
+        .map_err(Failure::input)
 }
 
 /// Writes `value` as pretty JSON to `path`.

@@ -10,14 +10,14 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
 use anyhow::Context;
+use incise_core::cut::CutParameters;
 use incise_core::sim::Simulation;
 use incise_core::sim::scene_file::load_scene;
 use incise_ipc::CoreEndpoint;
-use incise_tools::journal::{JournalHeader, JournalWriter};
-use incise_tools::serve_loop::{ServeOptions, serve_journaled};
+use incise_tools::serve_loop::{ServeOptions, ServeReport, serve_journaled};
 
 use crate::Failure;
-use crate::cmd::common::{cut_parameters, write_json, write_outputs};
+use crate::cmd::common::{cut_parameters, open_journal, write_json, write_outputs};
 
 /// Arguments of `incise serve`.
 #[derive(Debug, clap::Args)]
@@ -59,42 +59,19 @@ pub struct Args {
 
 /// Runs `incise serve`.
 pub fn run(args: Args) -> Result<(), Failure> {
-    let mut loaded = load_scene(&args.scene).map_err(Failure::input)?;
-    if let Some(t) = args.threads {
-        if !(1..=256).contains(&t) {
-            return Err(Failure::input(anyhow::anyhow!(
-                "--threads {t} must be in 1..=256"
-            )));
-        }
-        loaded.threads = t;
-    }
-    if let Some(d) = args.duration
-        && !(d.is_finite() && d > 0.0)
-    {
-        return Err(Failure::input(anyhow::anyhow!(
-            "--duration {d} must be finite and > 0"
-        )));
-    }
-    let threads = loaded.threads;
-    let cut = cut_parameters(args.epsilon)?;
-    let mut sim = Simulation::new(loaded, cut).map_err(Failure::input)?;
-    let mut journal = match &args.journal {
-        Some(p) => Some(
-            JournalHeader::new(&args.scene, &sim, cut, threads, &args.session)
-                .and_then(|h| JournalWriter::create(p, &h))
-                .map_err(Failure::input)?,
-        ),
-        None => None,
-    };
+    let (mut sim, threads, cut) = load(&args)?;
+    let mut journal = open_journal(
+        args.journal.as_deref(),
+        &args.scene,
+        &sim,
+        cut,
+        threads,
+        &args.session,
+    )?;
     let mut endpoint = CoreEndpoint::open(&args.session)
         .with_context(|| format!("opening session {:?}", args.session))
         .map_err(Failure::input)?;
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
-            .context("installing the signal handler")?;
-    }
+    let stop = stop_on_signal()?;
     eprintln!(
         "incise serve: session {:?}, {} object(s), tools {:?}, waiting for incise-haptic-loop",
         args.session,
@@ -115,17 +92,65 @@ pub fn run(args: Args) -> Result<(), Failure> {
         &|| stop.load(Ordering::SeqCst),
         journal.as_mut(),
     )?;
+    write_report(&args, &sim, &report)?;
+    print_summary(&sim, &report);
+    Ok(())
+}
+
+/// Loads the scene (`--threads` overriding its threads) after checking the arguments;
+/// returns the simulation, its threads and its cut parameters.
+fn load(args: &Args) -> Result<(Simulation, usize, CutParameters), Failure> {
+    let mut loaded = load_scene(&args.scene).map_err(Failure::input)?;
+    if let Some(t) = args.threads {
+        if !(1..=256).contains(&t) {
+            return Err(Failure::input(anyhow::anyhow!(
+                "--threads {t} must be in 1..=256"
+            )));
+        }
+        loaded.threads = t;
+    }
+    if let Some(d) = args.duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(Failure::input(anyhow::anyhow!(
+            "--duration {d} must be finite and > 0"
+        )));
+    }
+    let threads = loaded.threads;
+    let cut = cut_parameters(args.epsilon)?;
+    let sim = Simulation::new(loaded, cut).map_err(Failure::input)?;
+    Ok((sim, threads, cut))
+}
+
+/// A flag that SIGINT or SIGTERM sets.
+fn stop_on_signal() -> Result<Arc<AtomicBool>, Failure> {
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst))
+            .context("installing the signal handler")?;
+    }
+    Ok(stop)
+}
+
+/// Writes the report (and with `--out` the meshes and a render).
+fn write_report(args: &Args, sim: &Simulation, report: &ServeReport) -> Result<(), Failure> {
     let json = serde_json::json!({
         "serve": report,
         "totals": sim.totals(),
         "state_hash": incise_tools::journal::hex(sim.state_hash()),
     });
     if let Some(dir) = &args.out {
-        write_outputs(dir, &sim, &json)?;
+        write_outputs(dir, sim, &json)?;
     }
     if let Some(p) = &args.json {
         write_json(p, &json)?;
     }
+    Ok(())
+}
+
+/// Prints the one-line summary of the session.
+fn print_summary(sim: &Simulation, report: &ServeReport) {
     eprintln!(
         "incise serve: {} ({:.1} s, {:.0} steps/s, {} tool states, {} rejected, {} cut, {} created)",
         report.stop_reason,
@@ -136,5 +161,4 @@ pub fn run(args: Args) -> Result<(), Failure> {
         sim.totals().primitives_cut,
         sim.totals().primitives_created
     );
-    Ok(())
 }
