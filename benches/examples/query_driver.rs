@@ -62,25 +62,23 @@ fn cut_sweep(p: &[Vec3], elements: usize, blade_scale: f32, step_scale: f32) -> 
     SweptEdge::new(a, a - blade, a + step, a + step - blade)
 }
 
-/// `n` queries of `sweep` (warm, or cold when `cold`).
+/// What every query reads: the hierarchy, the mesh, the excluded features and the sweep.
+struct Query<'a> {
+    bvh: &'a Bvh,
+    positions: &'a [Vec3],
+    tets: &'a TetSet,
+    ex: &'a ExcludedFeatures,
+    sweep: &'a SweptEdge,
+}
+
+/// `n` queries of `q` (warm, or cold when `cold`).
 #[inline(never)]
-#[allow(clippy::too_many_arguments)]
-fn query_loop(
-    n: usize,
-    cold: bool,
-    bvh: &Bvh,
-    p: &[Vec3],
-    tets: &TetSet,
-    ex: &ExcludedFeatures,
-    sweep: &SweptEdge,
-    ws: &mut SweptQueryWorkspace,
-    out: &mut Vec<SweptHit>,
-) {
+fn query_loop(n: usize, cold: bool, q: &Query<'_>, ws: &mut SweptQueryWorkspace, out: &mut Vec<SweptHit>) {
     for _ in 0..n {
         if cold {
             ws.clear();
         }
-        swept_hits(bvh, p, tets, ex, black_box(sweep), ws, out);
+        swept_hits(q.bvh, q.positions, q.tets, q.ex, black_box(q.sweep), ws, out);
     }
 }
 
@@ -117,9 +115,14 @@ fn main() {
     }
     let first = format!("{out:?}");
     let start = std::time::Instant::now();
-    query_loop(
-        queries, cold, &bvh, &positions, &tets, &ex, &sweep, &mut ws, &mut out,
-    );
+    let q = Query {
+        bvh: &bvh,
+        positions: &positions,
+        tets: &tets,
+        ex: &ex,
+        sweep: &sweep,
+    };
+    query_loop(queries, cold, &q, &mut ws, &mut out);
     let per = start.elapsed() / queries.max(1) as u32;
     let text = format!("{out:?}");
     assert_eq!(text, first, "the warm queries changed the hits");

@@ -46,7 +46,17 @@ pub fn draw_loops(path: &Path, r: &CutRunReport) -> anyhow::Result<()> {
         r.mesh, r.kind, r.integrator, r.threads, r.primitives_cut
     );
     let x1 = r.per_loop.len().max(2) as f64;
-    draw(path, &title, "interaction loop", "ms", (0.0, x1), false, &series)
+    draw(
+        path,
+        &Plot {
+            title: &title,
+            xdesc: "interaction loop",
+            ydesc: "ms",
+            xr: (0.0, x1),
+            logx: false,
+            series: &series,
+        },
+    )
 }
 
 /// Time per step of each stage against tets (log-log), one series per stage and thread count.
@@ -65,43 +75,50 @@ pub fn draw_scaling(path: &Path, r: &ScalingReport) -> anyhow::Result<()> {
     let x1 = r.rows.iter().map(|x| x.tets as f64).fold(1.0, f64::max);
     draw(
         path,
-        "incise stress --scaling: time per step against mesh size",
-        "tets",
-        "ms per step",
-        (x0.min(x1) / 1.3, x1 * 1.3),
-        true,
-        &series,
+        &Plot {
+            title: "incise stress --scaling: time per step against mesh size",
+            xdesc: "tets",
+            ydesc: "ms per step",
+            xr: (x0.min(x1) / 1.3, x1 * 1.3),
+            logx: true,
+            series: &series,
+        },
     )
 }
 
-fn draw(
-    path: &Path,
-    title: &str,
-    xdesc: &str,
-    ydesc: &str,
+/// What one plot shows: its title, axis labels, x range and scale (y is always log),
+/// and its series.
+struct Plot<'a> {
+    title: &'a str,
+    xdesc: &'a str,
+    ydesc: &'a str,
+    /// The x range.
     xr: (f64, f64),
+    /// Whether x is on a log scale.
     logx: bool,
-    series: &[Series],
-) -> anyhow::Result<()> {
+    series: &'a [Series],
+}
+
+/// Draws `plot` to the PNG `path` (without text when no font is found).
+fn draw(path: &Path, plot: &Plot<'_>) -> anyhow::Result<()> {
     let mut buffer = vec![255u8; (W * H * 3) as usize];
-    if draw_into(&mut buffer, title, xdesc, ydesc, xr, logx, series, true).is_err() {
+    if draw_into(&mut buffer, plot, true).is_err() {
         buffer.fill(255);
-        draw_into(&mut buffer, title, xdesc, ydesc, xr, logx, series, false)?;
+        draw_into(&mut buffer, plot, false)?;
     }
     write_rgb(path, &buffer)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn draw_into(
-    buffer: &mut [u8],
-    title: &str,
-    xdesc: &str,
-    ydesc: &str,
-    (x0, x1): (f64, f64),
-    logx: bool,
-    series: &[Series],
-    text: bool,
-) -> anyhow::Result<()> {
+/// Draws `plot` into the RGB `buffer`, with its text when `text`.
+fn draw_into(buffer: &mut [u8], plot: &Plot<'_>, text: bool) -> anyhow::Result<()> {
+    let Plot {
+        title,
+        xdesc,
+        ydesc,
+        xr: (x0, x1),
+        logx,
+        series,
+    } = *plot;
     let ys = series.iter().flat_map(|s| s.1.iter().map(|p| p.1));
     let (y0, y1) = ys.fold((f64::MAX, f64::MIN), |(a, b), y| (a.min(y), b.max(y)));
     let (y0, y1) = if y0 <= y1 {
