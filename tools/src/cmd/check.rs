@@ -33,8 +33,24 @@ pub fn check_file(file: &std::path::Path) -> Result<CheckReport, Failure> {
     Ok(r)
 }
 
+/// Prints the report as text, one aspect per section.
 fn print_report(r: &CheckReport) {
-    let s = &r.surface_topology;
+    print_counts(r);
+    print_topology(r);
+    println!("area        {:.6}", r.area);
+    println!("volume      {:.6}", r.volume);
+    print_quality(r);
+    for n in &r.notes {
+        println!("note        {n}");
+    }
+    for p in &r.problems {
+        println!("PROBLEM     {p}");
+    }
+    println!("well formed {}", r.well_formed);
+}
+
+/// The file, its kind and counts, its bounds and components.
+fn print_counts(r: &CheckReport) {
     println!(
         "file        {} ({})",
         r.file.as_deref().unwrap_or("-"),
@@ -53,6 +69,11 @@ fn print_report(r: &CheckReport) {
         r.bounds.min[0], r.bounds.min[1], r.bounds.min[2], r.bounds.max[0], r.bounds.max[1], r.bounds.max[2]
     );
     println!("components  {}", r.components);
+}
+
+/// The surface's topology and, for a volume, its conformity.
+fn print_topology(r: &CheckReport) {
+    let s = &r.surface_topology;
     println!(
         "surface     closed {}, manifold {}, consistently wound {}, boundary edges {}, non-manifold edges {}, Euler {}",
         s.closed,
@@ -73,8 +94,10 @@ fn print_report(r: &CheckReport) {
             v.unbalanced_boundary_edges
         );
     }
-    println!("area        {:.6}", r.area);
-    println!("volume      {:.6}", r.volume);
+}
+
+/// Element quality and the inverted, degenerate and repeated-node counts.
+fn print_quality(r: &CheckReport) {
     let q = &r.quality;
     if let (Some(d), Some(rr)) = (&q.dihedral_deg, &q.radius_ratio) {
         println!(
@@ -100,13 +123,6 @@ fn print_report(r: &CheckReport) {
         "inverted    {}   degenerate {}   repeated-node elements {}",
         r.inverted, r.degenerate, r.repeated_node_elements
     );
-    for n in &r.notes {
-        println!("note        {n}");
-    }
-    for p in &r.problems {
-        println!("PROBLEM     {p}");
-    }
-    println!("well formed {}", r.well_formed);
 }
 
 /// Writes `value` as pretty JSON to `path` (`-` for stdout).

@@ -28,6 +28,7 @@ fn basis(view: View) -> (Vec3, Vec3, Vec3) {
     (forward, right, up)
 }
 
+/// `color` scaled by `intensity` (clamped at 255).
 fn shade(color: [u8; 3], intensity: f32) -> [f32; 3] {
     color.map(|c| (c as f32 * intensity).min(255.0))
 }
@@ -36,34 +37,19 @@ fn shade(color: [u8; 3], intensity: f32) -> [f32; 3] {
 pub fn render_scene(scene: &Scene<'_>, opts: &RenderOptions) -> RgbImage {
     let ss = opts.supersample.clamp(1, 4);
     let (w, h) = (opts.width.max(1) * ss, opts.height.max(1) * ss);
-    let (fwd, right, up) = basis(opts.view);
-    let used: Vec<Vec3> = scene
-        .triangles
-        .iter()
-        .flat_map(|t| t.iter().map(|&i| scene.positions[i as usize]))
-        .collect();
     let mut out = RgbImage::new(opts.width.max(1), opts.height.max(1), opts.background);
-    if used.is_empty() {
+    let Some(camera) = Camera::fit(scene, opts.view, w, h) else {
         return out;
-    }
-    let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
-    for &p in &used {
-        let q = Vec3::new(p.dot(right), p.dot(up), p.dot(fwd));
-        lo = lo.min(q);
-        hi = hi.max(q);
-    }
-    let centre = (lo + hi) * 0.5;
-    let extent = (hi - lo).max(Vec3::splat(1e-12));
-    let scale = 0.92 * (w as f32 / extent.x).min(h as f32 / extent.y);
-    let project = |p: Vec3| -> Vec3 {
-        let q = Vec3::new(p.dot(right), p.dot(up), p.dot(fwd)) - centre;
-        Vec3::new(w as f32 * 0.5 + q.x * scale, h as f32 * 0.5 - q.y * scale, q.z)
     };
     // Light from the camera's upper left; ambient + Lambert, two-sided.
-    let light = (-fwd + 0.6 * up - 0.4 * right).normalize();
+    let light = (-camera.fwd + 0.6 * camera.up - 0.4 * camera.right).normalize();
     let (ambient, diffuse) = (0.28f32, 0.72f32);
-    let mut depth = vec![f32::INFINITY; (w * h) as usize];
-    let mut color = vec![opts.background.map(|c| c as f32); (w * h) as usize];
+    let mut frame = Frame {
+        w,
+        h,
+        depth: vec![f32::INFINITY; (w * h) as usize],
+        color: vec![opts.background.map(|c| c as f32); (w * h) as usize],
+    };
     for (k, t) in scene.triangles.iter().enumerate() {
         let [a, b, c] = t.map(|i| scene.positions[i as usize]);
         let n = (b - a).cross(c - a).normalize_or_zero();
@@ -74,10 +60,86 @@ pub fn render_scene(scene: &Scene<'_>, opts: &RenderOptions) -> RgbImage {
             opts.base_color
         };
         let rgb = shade(base, intensity);
-        let (pa, pb, pc) = (project(a), project(b), project(c));
+        frame.fill([camera.project(a), camera.project(b), camera.project(c)], rgb);
+    }
+    frame.downsample(ss, &mut out);
+    out
+}
+
+/// The orthographic camera fitted to the drawn nodes of a `w` × `h` frame.
+struct Camera {
+    fwd: Vec3,
+    right: Vec3,
+    up: Vec3,
+    /// Centre of the drawn nodes' box, in camera coordinates.
+    centre: Vec3,
+    /// Pixels per mesh unit.
+    scale: f32,
+    w: u32,
+    h: u32,
+}
+
+impl Camera {
+    /// The camera of `view` fitting the nodes the triangles use (92 % of the frame);
+    /// `None` when no triangle is drawn.
+    fn fit(scene: &Scene<'_>, view: View, w: u32, h: u32) -> Option<Self> {
+        let (fwd, right, up) = basis(view);
+        let used: Vec<Vec3> = scene
+            .triangles
+            .iter()
+            .flat_map(|t| t.iter().map(|&i| scene.positions[i as usize]))
+            .collect();
+        if used.is_empty() {
+            return None;
+        }
+        let (mut lo, mut hi) = (Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY));
+        for &p in &used {
+            let q = Vec3::new(p.dot(right), p.dot(up), p.dot(fwd));
+            lo = lo.min(q);
+            hi = hi.max(q);
+        }
+        let centre = (lo + hi) * 0.5;
+        let extent = (hi - lo).max(Vec3::splat(1e-12));
+        let scale = 0.92 * (w as f32 / extent.x).min(h as f32 / extent.y);
+        Some(Self {
+            fwd,
+            right,
+            up,
+            centre,
+            scale,
+            w,
+            h,
+        })
+    }
+
+    /// `p` in pixels (x right, y down) and depth.
+    #[inline]
+    fn project(&self, p: Vec3) -> Vec3 {
+        let q = Vec3::new(p.dot(self.right), p.dot(self.up), p.dot(self.fwd)) - self.centre;
+        Vec3::new(
+            self.w as f32 * 0.5 + q.x * self.scale,
+            self.h as f32 * 0.5 - q.y * self.scale,
+            q.z,
+        )
+    }
+}
+
+/// The supersampled frame: a z-buffer and the colour of each pixel.
+struct Frame {
+    w: u32,
+    h: u32,
+    depth: Vec<f32>,
+    color: Vec<[f32; 3]>,
+}
+
+impl Frame {
+    /// Fills the projected triangle `[pa, pb, pc]` with `rgb` where it is nearest (the
+    /// scan loop is kept whole: it is the rasteriser's inner loop).
+    fn fill(&mut self, [pa, pb, pc]: [Vec3; 3], rgb: [f32; 3]) {
+        let (w, h) = (self.w, self.h);
         let area = (pb.x - pa.x) * (pc.y - pa.y) - (pb.y - pa.y) * (pc.x - pa.x);
         if area.abs() < 1e-12 || !area.is_finite() {
-            continue;
+            return;
         }
         let x0 = pa.x.min(pb.x).min(pc.x).floor().max(0.0) as u32;
         let x1 = (pa.x.max(pb.x).max(pc.x).ceil().min(w as f32 - 1.0)).max(0.0) as u32;
@@ -95,29 +157,31 @@ pub fn render_scene(scene: &Scene<'_>, opts: &RenderOptions) -> RgbImage {
                 }
                 let z = w0 * pa.z + w1 * pb.z + w2 * pc.z;
                 let i = (y * w + x) as usize;
-                if z < depth[i] {
-                    depth[i] = z;
-                    color[i] = rgb;
+                if z < self.depth[i] {
+                    self.depth[i] = z;
+                    self.color[i] = rgb;
                 }
             }
         }
     }
-    // Box filter down to the output size.
-    let inv = 1.0 / (ss * ss) as f32;
-    for oy in 0..out.height {
-        for ox in 0..out.width {
-            let mut acc = [0f32; 3];
-            for sy in 0..ss {
-                for sx in 0..ss {
-                    let c = color[((oy * ss + sy) * w + ox * ss + sx) as usize];
-                    for k in 0..3 {
-                        acc[k] += c[k];
+
+    /// Box-filters the frame down by `ss` into `out`.
+    fn downsample(&self, ss: u32, out: &mut RgbImage) {
+        let inv = 1.0 / (ss * ss) as f32;
+        for oy in 0..out.height {
+            for ox in 0..out.width {
+                let mut acc = [0f32; 3];
+                for sy in 0..ss {
+                    for sx in 0..ss {
+                        let c = self.color[((oy * ss + sy) * self.w + ox * ss + sx) as usize];
+                        for k in 0..3 {
+                            acc[k] += c[k];
+                        }
                     }
                 }
+                out.pixels[(oy * out.width + ox) as usize] =
+                    acc.map(|v| (v * inv).round().clamp(0.0, 255.0) as u8);
             }
-            out.pixels[(oy * out.width + ox) as usize] =
-                acc.map(|v| (v * inv).round().clamp(0.0, 255.0) as u8);
         }
     }
-    out
 }

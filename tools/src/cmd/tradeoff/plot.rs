@@ -3,6 +3,7 @@
 use std::path::Path;
 
 use incise_measure::tradeoff::RunReport;
+use plotters::coord::combinators::LogCoord;
 use plotters::prelude::*;
 
 const COLORS: [RGBColor; 8] = [
@@ -52,8 +53,14 @@ pub fn draw(
 const W: u32 = 1100;
 const H: u32 = 750;
 
+/// A run's point: problem index, integrator index, cost, error.
 type Point = (usize, usize, f64, f64);
 
+/// The log-log chart the runs are drawn on.
+type Chart<'a> = ChartContext<'a, BitMapBackend<'a>, Cartesian2d<LogCoord<f64>, LogCoord<f64>>>;
+
+/// Draws the points into the RGB `buffer` over the box `(x0, x1, y0, y1)` (padded), with
+/// the text when `text`.
 fn draw_into(
     buffer: &mut [u8],
     pts: &[Point],
@@ -74,40 +81,10 @@ fn draw_into(
     }
     let mut chart =
         builder.build_cartesian_2d((x0 / 1.5..x1 * 1.5).log_scale(), (y0 / 3.0..y1 * 3.0).log_scale())?;
-    let mut mesh = chart.configure_mesh();
-    if text {
-        mesh.x_desc("cost (ns per node per step)")
-            .y_desc("max node position error")
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0e}"));
-    } else {
-        mesh.disable_x_mesh().disable_y_mesh().x_labels(0).y_labels(0);
-    }
-    mesh.draw()?;
+    draw_mesh(&mut chart, text)?;
     for (ii, name) in integrators.iter().enumerate() {
-        let color = COLORS[ii % COLORS.len()];
         for (pi, _) in problems.iter().enumerate() {
-            let mut line: Vec<(f64, f64)> = pts
-                .iter()
-                .filter(|p| p.0 == pi && p.1 == ii)
-                .map(|p| (p.2, p.3))
-                .collect();
-            line.sort_by(|a, b| a.0.total_cmp(&b.0));
-            chart.draw_series(LineSeries::new(line.clone(), color.stroke_width(1)))?;
-            let series = chart.draw_series(line.iter().map(
-                |&(x, y)| -> DynElement<'static, BitMapBackend<'_>, (f64, f64)> {
-                    match pi {
-                        0 => Circle::new((x, y), 5, color.filled()).into_dyn(),
-                        1 => TriangleMarker::new((x, y), 6, color.filled()).into_dyn(),
-                        _ => Cross::new((x, y), 5, color.stroke_width(2)).into_dyn(),
-                    }
-                },
-            ))?;
-            if text && pi == 0 {
-                series
-                    .label(*name)
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
-            }
+            draw_line(&mut chart, pts, (ii, name), pi, text)?;
         }
     }
     if text {
@@ -126,5 +103,54 @@ fn draw_into(
         root.draw(&Text::new(names, (100, 725), ("sans-serif", 16)))?;
     }
     root.present()?;
+    Ok(())
+}
+
+/// The grid and axis labels (neither without `text`).
+fn draw_mesh(chart: &mut Chart<'_>, text: bool) -> anyhow::Result<()> {
+    let mut mesh = chart.configure_mesh();
+    if text {
+        mesh.x_desc("cost (ns per node per step)")
+            .y_desc("max node position error")
+            .x_label_formatter(&|v| format!("{v:.0}"))
+            .y_label_formatter(&|v| format!("{v:.0e}"));
+    } else {
+        mesh.disable_x_mesh().disable_y_mesh().x_labels(0).y_labels(0);
+    }
+    mesh.draw()?;
+    Ok(())
+}
+
+/// The line and markers of integrator `ii` (named `name`) on problem `pi`, by cost; the
+/// first problem's markers label the integrator in the legend.
+fn draw_line(
+    chart: &mut Chart<'_>,
+    pts: &[Point],
+    (ii, name): (usize, &str),
+    pi: usize,
+    text: bool,
+) -> anyhow::Result<()> {
+    let color = COLORS[ii % COLORS.len()];
+    let mut line: Vec<(f64, f64)> = pts
+        .iter()
+        .filter(|p| p.0 == pi && p.1 == ii)
+        .map(|p| (p.2, p.3))
+        .collect();
+    line.sort_by(|a, b| a.0.total_cmp(&b.0));
+    chart.draw_series(LineSeries::new(line.clone(), color.stroke_width(1)))?;
+    let series = chart.draw_series(line.iter().map(
+        |&(x, y)| -> DynElement<'static, BitMapBackend<'_>, (f64, f64)> {
+            match pi {
+                0 => Circle::new((x, y), 5, color.filled()).into_dyn(),
+                1 => TriangleMarker::new((x, y), 6, color.filled()).into_dyn(),
+                _ => Cross::new((x, y), 5, color.stroke_width(2)).into_dyn(),
+            }
+        },
+    ))?;
+    if text && pi == 0 {
+        series
+            .label(name)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, color.filled()));
+    }
     Ok(())
 }
