@@ -59,20 +59,7 @@ pub fn write_outputs(
     std::fs::create_dir_all(dir)
         .with_context(|| format!("cannot create {}", dir.display()))
         .map_err(Failure::input)?;
-    let mut written = Vec::new();
-    for (obj, name) in sim.scene().objects().iter().zip(sim.names()) {
-        let mut exts = vec!["obj"];
-        if obj.kind() == ObjectKind::Volume {
-            exts.push("vtu");
-        }
-        for ext in exts {
-            let p = dir.join(format!("{name}.{ext}"));
-            write_object(&p, obj)
-                .with_context(|| format!("writing {}", p.display()))
-                .map_err(Failure::input)?;
-            written.push(p.display().to_string());
-        }
-    }
+    let mut written = write_objects(dir, sim)?;
     if let Some(obj) = sim.scene().objects().first() {
         let img = render_object(
             obj,
@@ -88,5 +75,25 @@ pub fn write_outputs(
     let p = dir.join("report.json");
     write_json(&p, report)?;
     written.push(p.display().to_string());
+    Ok(written)
+}
+
+/// Writes every object into `dir` as `NAME.obj` (and `NAME.vtu` for a volume); returns
+/// the paths written.
+fn write_objects(dir: &Path, sim: &Simulation) -> Result<Vec<String>, Failure> {
+    let mut written = Vec::new();
+    for (obj, name) in sim.scene().objects().iter().zip(sim.names()) {
+        let mut exts = vec!["obj"];
+        if obj.kind() == ObjectKind::Volume {
+            exts.push("vtu");
+        }
+        for ext in exts {
+            let p = dir.join(format!("{name}.{ext}"));
+            write_object(&p, obj)
+                .with_context(|| format!("writing {}", p.display()))
+                .map_err(Failure::input)?;
+            written.push(p.display().to_string());
+        }
+    }
     Ok(written)
 }

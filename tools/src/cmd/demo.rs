@@ -97,6 +97,18 @@ struct Before {
     components: usize,
 }
 
+/// How the demo serves: until the stroke ends (at most 120 s), giving up when the
+/// haptic loop has not connected within 20 s, with a progress line every 0.5 s.
+fn serve_options() -> ServeOptions {
+    ServeOptions {
+        exit_when_stroke_ends: true,
+        connect_timeout: Some(Duration::from_secs(20)),
+        duration: Some(Duration::from_secs(120)),
+        progress_every: Some(Duration::from_millis(500)),
+        ..Default::default()
+    }
+}
+
 /// Runs `incise demo`.
 pub fn run(args: Args) -> Result<(), Failure> {
     let inputs = resolve(&args)?;
@@ -105,14 +117,13 @@ pub fn run(args: Args) -> Result<(), Failure> {
     let mut endpoint = CoreEndpoint::open(&inputs.session).map_err(Failure::input)?;
     let haptic_stats = args.out.join("haptic.json");
     let mut child = spawn_haptic(&inputs, &haptic_stats)?;
-    let options = ServeOptions {
-        exit_when_stroke_ends: true,
-        connect_timeout: Some(Duration::from_secs(20)),
-        duration: Some(Duration::from_secs(120)),
-        progress_every: Some(Duration::from_millis(500)),
-        ..Default::default()
-    };
-    let report = serve_journaled(&mut sim, &mut endpoint, &options, &|| false, journal.as_mut())?;
+    let report = serve_journaled(
+        &mut sim,
+        &mut endpoint,
+        &serve_options(),
+        &|| false,
+        journal.as_mut(),
+    )?;
     let status = wait_haptic(&mut child)?;
     let session = DemoSession {
         inputs,

@@ -2,10 +2,11 @@
 //! [--highlight-cut]`: a shaded, depth-correct picture of a surface or of a volume's
 //! boundary, rendered headless on the CPU (deterministic).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::anyhow;
-use incise_core::io::{MeshFormat, read_mesh, vtk::read_vtk_with_extras};
+use incise_core::io::{MeshData, MeshFormat, read_mesh, vtk::read_vtk_with_extras};
+use incise_core::mesh::ElementFlags;
 
 use crate::Failure;
 use incise_tools::render::{RenderOptions, View, render_mesh, write_png};
@@ -46,30 +47,7 @@ pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
 
 /// Runs `incise render`.
 pub fn run(args: Args) -> Result<(), Failure> {
-    let is_vtk = matches!(
-        MeshFormat::from_path(&args.file),
-        Some(MeshFormat::Vtk | MeshFormat::Vtu)
-    );
-    let (mesh, flags, faces) = if is_vtk {
-        let (m, x) = read_vtk_with_extras(&args.file).map_err(Failure::input)?;
-        let faces = x
-            .side_triangles
-            .iter()
-            .filter(|(_, f)| !f.is_empty())
-            .map(|(t, _)| {
-                let mut s = *t;
-                s.sort_unstable();
-                s
-            })
-            .collect();
-        (m, x.element_flags, faces)
-    } else {
-        (
-            read_mesh(&args.file).map_err(Failure::input)?,
-            Vec::new(),
-            Vec::new(),
-        )
-    };
+    let (mesh, flags, faces) = read(&args.file)?;
     let opts = RenderOptions {
         view: args.view,
         width: args.size.0,
@@ -88,4 +66,31 @@ pub fn run(args: Args) -> Result<(), Failure> {
         args.view
     );
     Ok(())
+}
+
+/// A mesh as read, its element flags and its sorted cut-side triangles.
+type ReadMesh = (MeshData, Vec<ElementFlags>, Vec<[u32; 3]>);
+
+/// Reads the mesh; from VTK/VTU also its element flags and the (sorted) triangles
+/// flagged as sides of the cut (both empty for other formats).
+fn read(file: &Path) -> Result<ReadMesh, Failure> {
+    let is_vtk = matches!(
+        MeshFormat::from_path(file),
+        Some(MeshFormat::Vtk | MeshFormat::Vtu)
+    );
+    if !is_vtk {
+        return Ok((read_mesh(file).map_err(Failure::input)?, Vec::new(), Vec::new()));
+    }
+    let (m, x) = read_vtk_with_extras(file).map_err(Failure::input)?;
+    let faces = x
+        .side_triangles
+        .iter()
+        .filter(|(_, f)| !f.is_empty())
+        .map(|(t, _)| {
+            let mut s = *t;
+            s.sort_unstable();
+            s
+        })
+        .collect();
+    Ok((m, x.element_flags, faces))
 }

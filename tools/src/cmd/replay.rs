@@ -9,7 +9,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, anyhow};
 use incise_core::io::write_object;
-use incise_tools::journal::{Journal, ReplayOptions, replay};
+use incise_core::sim::Simulation;
+use incise_tools::journal::{Journal, ReplayOptions, ReplayReport, replay};
 
 use crate::Failure;
 use crate::cmd::common::write_json;
@@ -47,6 +48,19 @@ pub fn run(args: Args) -> Result<(), Failure> {
         scene: args.scene.clone(),
     };
     let (sim, report) = replay(&journal, &options).map_err(Failure::input)?;
+    write_outputs(&args, &sim, &report)?;
+    print_report(&report);
+    if report.matches {
+        Ok(())
+    } else {
+        Err(Failure::property(anyhow!(
+            "the replay does not reproduce the recorded session"
+        )))
+    }
+}
+
+/// Writes the first object's final mesh (`--out`) and the report (`--json`).
+fn write_outputs(args: &Args, sim: &Simulation, report: &ReplayReport) -> Result<(), Failure> {
     if let Some(p) = &args.out {
         let obj = sim
             .scene()
@@ -58,9 +72,14 @@ pub fn run(args: Args) -> Result<(), Failure> {
             .map_err(Failure::input)?;
     }
     if let Some(p) = &args.json {
-        let v = serde_json::to_value(&report).map_err(|e| Failure::input(anyhow!(e)))?;
+        let v = serde_json::to_value(report).map_err(|e| Failure::input(anyhow!(e)))?;
         write_json(p, &v)?;
     }
+    Ok(())
+}
+
+/// Prints what the replay found.
+fn print_report(report: &ReplayReport) {
     println!(
         "incise replay: {} steps, {} poses ({} refused), {} marks checked, {} threads{}",
         report.steps,
@@ -82,12 +101,5 @@ pub fn run(args: Args) -> Result<(), Failure> {
     );
     if let Some(s) = report.first_divergence {
         println!("  first divergence at the mark of step {s}");
-    }
-    if report.matches {
-        Ok(())
-    } else {
-        Err(Failure::property(anyhow!(
-            "the replay does not reproduce the recorded session"
-        )))
     }
 }

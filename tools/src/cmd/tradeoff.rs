@@ -54,6 +54,12 @@ fn print_table(r: &ProblemReport) {
             if run.diverged { "yes" } else { "no" }
         );
     }
+    print_limits(r);
+}
+
+/// The stability limits of the explicit integrators, and how the implicit ones fare
+/// beyond them.
+fn print_limits(r: &ProblemReport) {
     for l in &r.stability_limits {
         if l.unstable_at_smallest_dt {
             println!(

@@ -124,18 +124,16 @@ pub fn render_object(obj: &DeformableObject, opts: &RenderOptions) -> RgbImage {
     )
 }
 
-/// Renders a mesh as read from a file (a volume by its boundary). `element_flags` (one
-/// per triangle or tet, e.g. from a VTU's `created_by_cut`) and `flagged_faces` (sorted
-/// node triples flagged `cut_surface`) choose the highlighted faces.
-pub fn render_mesh(
-    mesh: &MeshData,
+/// The faces of `mesh` to draw (a volume's boundary) over its positions, and which are
+/// cut (by `element_flags` of their element, or listed in `flagged_faces`).
+fn drawn_faces<'m>(
+    mesh: &'m MeshData,
     element_flags: &[ElementFlags],
     flagged_faces: &[[u32; 3]],
-    opts: &RenderOptions,
-) -> RgbImage {
+) -> (&'m [glam::Vec3], Vec<[u32; 3]>, Vec<bool>) {
     let flagged: std::collections::HashSet<[u32; 3]> = flagged_faces.iter().copied().collect();
     let el = |i: usize| element_flags.get(i).copied().is_some_and(is_cut);
-    let (positions, triangles, cut): (&[glam::Vec3], Vec<[u32; 3]>, Vec<bool>) = match mesh {
+    match mesh {
         MeshData::Surface(s) => (
             &s.positions,
             s.triangles.clone(),
@@ -154,7 +152,19 @@ pub fn render_mesh(
                 .collect();
             (&v.positions, b.into_iter().map(|x| x.0).collect(), cut)
         }
-    };
+    }
+}
+
+/// Renders a mesh as read from a file (a volume by its boundary). `element_flags` (one
+/// per triangle or tet, e.g. from a VTU's `created_by_cut`) and `flagged_faces` (sorted
+/// node triples flagged `cut_surface`) choose the highlighted faces.
+pub fn render_mesh(
+    mesh: &MeshData,
+    element_flags: &[ElementFlags],
+    flagged_faces: &[[u32; 3]],
+    opts: &RenderOptions,
+) -> RgbImage {
+    let (positions, triangles, cut) = drawn_faces(mesh, element_flags, flagged_faces);
     let cut: Vec<bool> = cut.into_iter().map(|c| c && opts.highlight_cut).collect();
     render_scene(
         &Scene {
