@@ -154,13 +154,14 @@ struct CutSetup {
     blade_length: f32,
 }
 
-/// Builds the object (masses scaled, base held), the tool and the stroke, and the scene.
-fn build_scene(
+/// The object of `kind` with the default material, its masses scaled and its base held,
+/// and its rest bounding box.
+fn cut_object(
     o: &CutRunOptions,
     data: MeshData,
     kind: CutKind,
     mesh: &str,
-) -> Result<CutSetup, CutRunError> {
+) -> Result<(DeformableObject, (Vec3, Vec3)), CutRunError> {
     let material = SpringMaterial::default();
     let mut obj =
         build_object(data, kind.name(), 1.0, material, o.layer_thickness, false).map_err(|error| {
@@ -173,6 +174,17 @@ fn build_scene(
     scale_masses(&mut obj, material, o.dt);
     let bounds = bbox(obj.nodes().rest_positions());
     hold_base(&mut obj, bounds);
+    Ok((obj, bounds))
+}
+
+/// Builds the object (masses scaled, base held), the tool and the stroke, and the scene.
+fn build_scene(
+    o: &CutRunOptions,
+    data: MeshData,
+    kind: CutKind,
+    mesh: &str,
+) -> Result<CutSetup, CutRunError> {
+    let (obj, bounds) = cut_object(o, data, kind, mesh)?;
     let blade_length = o.blade_length.unwrap_or_else(|| default_blade_length(bounds));
     if !(blade_length.is_finite() && blade_length > 0.0) {
         return Err(CutRunError::BladeLength(blade_length));

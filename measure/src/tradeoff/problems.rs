@@ -67,7 +67,16 @@ fn hanging_sheet(cells: usize, stiffness: impl Fn(Vec3) -> f32) -> DeformableObj
 /// The three reference problems, in report order (smaller and shorter with `quick`).
 pub fn problems(quick: bool) -> Vec<Problem> {
     let cells = if quick { 4 } else { 8 };
-    let sheet = Problem {
+    vec![
+        hanging_sheet_problem(cells),
+        oscillating_block(quick),
+        stiff_sheet(cells, quick),
+    ]
+}
+
+/// `hanging_sheet`: a sheet of `cells`² cells with k = 1e3 settling under gravity.
+fn hanging_sheet_problem(cells: usize) -> Problem {
+    Problem {
         name: "hanging_sheet",
         description: "1x1 sheet fixed along its top edge, hanging under gravity (in its plane) to static equilibrium",
         object: hanging_sheet(cells, |_| 1e3),
@@ -76,7 +85,12 @@ pub fn problems(quick: bool) -> Vec<Problem> {
         duration: 1.0,
         stiffness_ratio: 1.0,
         equilibrium: true,
-    };
+    }
+}
+
+/// `oscillating_block`: a free tet block (2³ cells with `quick`, else 3³), stretched and
+/// sheared, released.
+fn oscillating_block(quick: bool) -> Problem {
     let n = if quick { 2 } else { 3 };
     let m = tet_block(n, 1.0);
     let mut block = VolumeBuilder::new(m.positions, m.tets)
@@ -92,7 +106,7 @@ pub fn problems(quick: bool) -> Vec<Problem> {
         p.z *= 1.1;
         p.x += 0.05 * p.z;
     }
-    let block = Problem {
+    Problem {
         name: "oscillating_block",
         description: "free tet block stretched 10 % and sheared, released with no gravity and no damping",
         object: block,
@@ -101,8 +115,12 @@ pub fn problems(quick: bool) -> Vec<Problem> {
         duration: if quick { 0.5 } else { 1.0 },
         stiffness_ratio: 1.0,
         equilibrium: false,
-    };
-    let stiff = Problem {
+    }
+}
+
+/// `stiff_sheet`: the hanging sheet with springs 1e4 times stiffer on its right half.
+fn stiff_sheet(cells: usize, quick: bool) -> Problem {
+    Problem {
         name: "stiff_sheet",
         description: "hanging sheet whose left half has springs of k = 1e2 and right half k = 1e6 (ratio 1e4)",
         object: hanging_sheet(cells, |c| if c.x < 0.5 { 1e2 } else { 1e6 }),
@@ -111,6 +129,5 @@ pub fn problems(quick: bool) -> Vec<Problem> {
         duration: if quick { 0.1 } else { 0.2 },
         stiffness_ratio: 1e4,
         equilibrium: false,
-    };
-    vec![sheet, block, stiff]
+    }
 }
