@@ -88,21 +88,31 @@ fn draw_into(
         }
     }
     if text {
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()?;
-        let names = problems
-            .iter()
-            .zip(["circle", "triangle", "cross"])
-            .map(|(p, m)| format!("{m}: {p}"))
-            .collect::<Vec<_>>()
-            .join("   ");
-        root.draw(&Text::new(names, (100, 725), ("sans-serif", 16)))?;
+        draw_legends(&mut chart, &root, problems)?;
     }
     root.present()?;
+    Ok(())
+}
+
+/// The integrators' legend (upper right) and the problems' markers (below the chart).
+fn draw_legends(
+    chart: &mut Chart<'_>,
+    root: &DrawingArea<BitMapBackend<'_>, plotters::coord::Shift>,
+    problems: &[&str],
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()?;
+    let names = problems
+        .iter()
+        .zip(["circle", "triangle", "cross"])
+        .map(|(p, m)| format!("{m}: {p}"))
+        .collect::<Vec<_>>()
+        .join("   ");
+    root.draw(&Text::new(names, (100, 725), ("sans-serif", 16)))?;
     Ok(())
 }
 
