@@ -30,8 +30,10 @@ use std::time::{Duration, Instant};
 use glam::Vec3;
 
 use crate::cut::crack_tip::{MappedHit, map_piece_hit};
+use crate::cut::plan_types::{CutError, CutState};
+use crate::cut::planner::{plan_remesh, snapped_vertex};
 use crate::cut::record::{CutHit, CutRecord, RecordKey};
-use crate::cut::transaction::{CutError, CutState, RemeshOutcome, apply, plan_remesh, snapped_vertex};
+use crate::cut::transaction::{RemeshOutcome, apply};
 use crate::cut::triangle_cases::{CaseParameters, SkipReason, TriangleCase, classify};
 use crate::mesh::object::DeformableObject;
 

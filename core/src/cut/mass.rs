@@ -11,9 +11,9 @@
 
 use glam::Vec3;
 
-use crate::cut::planner::Planner;
+use crate::cut::plan_types::CutError;
 use crate::cut::record::RecordKey;
-use crate::cut::transaction::CutError;
+use crate::cut::workspace::PlanWorkspace;
 
 use crate::mesh::geometry::mixed_voronoi_areas;
 
@@ -83,7 +83,7 @@ pub fn redistribute_with_floor(total: f64, areas: &[f64], floor: f64) -> Option<
 }
 
 /// Plans the new masses of every node a re-mesh touches.
-pub(crate) fn plan_masses(pl: &mut Planner<'_>, key: RecordKey) -> Result<(), CutError> {
+pub(crate) fn plan_masses(pl: &mut PlanWorkspace<'_>, key: RecordKey) -> Result<(), CutError> {
     let obj = pl.obj;
     let mut affected: Vec<u32> = Vec::new();
     let push = |n: u32, v: &mut Vec<u32>| {

@@ -10,6 +10,8 @@ pub mod check;
 pub mod crack_tip;
 pub mod cutter;
 pub mod mass;
+mod neighbours;
+mod plan_types;
 mod planner;
 pub mod record;
 pub mod scalpel;
@@ -18,6 +20,7 @@ pub mod transaction;
 pub mod triangle_cases;
 pub mod triangulate;
 pub mod volume;
+mod workspace;
 
 pub use check::{ConformityError, check_conforming, components};
 pub use crack_tip::{Piece, TempGroup, Tip};

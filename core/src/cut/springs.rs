@@ -11,8 +11,8 @@ use std::collections::{HashMap, HashSet};
 use glam::Vec3;
 
 use crate::collision::proximity::closest_point_on_triangle;
-use crate::cut::planner::{Planner, sorted2};
-use crate::cut::transaction::{NewSource, TriRef};
+use crate::cut::plan_types::{NewSource, TriRef};
+use crate::cut::workspace::{PlanWorkspace, sorted2};
 use crate::mesh::ObjectKind;
 use crate::mesh::nodes::NodeFlags;
 use crate::mesh::object::DeformableObject;
@@ -49,7 +49,7 @@ pub(crate) fn material_of(obj: &DeformableObject, s: usize) -> SpringMaterial {
     }
 }
 
-pub(crate) fn plan_springs(pl: &mut Planner<'_>, splits: &[Split]) {
+pub(crate) fn plan_springs(pl: &mut PlanWorkspace<'_>, splits: &[Split]) {
     let obj = pl.obj;
     let topo = obj.topology();
     let mut before: HashSet<[u32; 2]> = HashSet::new();
@@ -138,7 +138,7 @@ pub(crate) fn plan_springs(pl: &mut Planner<'_>, splits: &[Split]) {
 
 /// Per fan component of split node `p`: the direction from `p` to the mean centroid of
 /// the component's triangles (at rest), which [`side_of_partner`] compares a partner with.
-fn fan_offsets(pl: &Planner<'_>, p: u32, comps: &[Vec<TriRef>]) -> Vec<Vec3> {
+fn fan_offsets(pl: &PlanWorkspace<'_>, p: u32, comps: &[Vec<TriRef>]) -> Vec<Vec3> {
     let rp = pl.rest(p);
     comps
         .iter()
@@ -177,7 +177,7 @@ fn layer_partner(obj: &DeformableObject, a: u32) -> Option<(u32, usize)> {
 /// one's point when it is re-meshed. (Without this, points the cut made had springs in
 /// their own layer only, and the lips of a cut came apart from the other layer; a face
 /// point is the crack tip where a blade stopped inside a triangle.)
-fn plan_layer_links(pl: &mut Planner<'_>, splits: &[Split]) {
+fn plan_layer_links(pl: &mut PlanWorkspace<'_>, splits: &[Split]) {
     let obj = pl.obj;
     let mut links: Vec<([u32; 2], f32, SpringMaterial)> = Vec::new();
     for i in 0..pl.plan.new_nodes.len() {
@@ -204,7 +204,7 @@ fn plan_layer_links(pl: &mut Planner<'_>, splits: &[Split]) {
 /// layer found for it, those within reach (see [`plan_layer_links`]; `s` is the spring
 /// between the layers whose material the new springs take).
 fn link_across(
-    pl: &Planner<'_>,
+    pl: &PlanWorkspace<'_>,
     p: u32,
     s: usize,
     across_nodes: &[u32],
@@ -325,7 +325,7 @@ fn in_triangle(x: Vec3, t: [Vec3; 3]) -> bool {
 /// sides of that cut, so every copy of the node being split keeps a spring to it, and
 /// when the tip is split in turn each of those springs goes to the copy on its side.
 /// (Deciding a side by the tip's open fan left the other copies with none.)
-pub(crate) fn side_of_partner(pl: &Planner<'_>, x: u32, offsets: &[Vec3]) -> Option<usize> {
+pub(crate) fn side_of_partner(pl: &PlanWorkspace<'_>, x: u32, offsets: &[Vec3]) -> Option<usize> {
     let obj = pl.obj;
     if obj
         .nodes()
