@@ -162,3 +162,30 @@ pub(crate) struct Plan {
     /// The face node of a partial re-mesh.
     pub(crate) tip_node: Option<u32>,
 }
+
+impl Plan {
+    /// An empty plan for an object of `base` nodes that removes the original's slots
+    /// `removed` (and its group `main_group`, if it is one).
+    pub(crate) fn new(base: u32, removed: Vec<usize>, main_group: Option<u32>) -> Self {
+        Self {
+            base,
+            new_nodes: Vec::new(),
+            removed,
+            inserted: Vec::new(),
+            modified: BTreeMap::new(),
+            groups: Vec::new(),
+            main_group,
+            cut_add: Vec::new(),
+            cut_remove: Vec::new(),
+            springs_remove: Vec::new(),
+            springs_reattach: Vec::new(),
+            springs_add: Vec::new(),
+            masses: Vec::new(),
+            flags_on: Vec::new(),
+            flags_off: Vec::new(),
+            permanent_created: 0,
+            temporary_created: 0,
+            tip_node: None,
+        }
+    }
+}

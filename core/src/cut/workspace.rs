@@ -137,6 +137,16 @@ pub(crate) struct PlanWorkspace<'a> {
 }
 
 impl<'a> PlanWorkspace<'a> {
+    /// A workspace building `plan` against `obj` and `state` (cut edges as in `state`).
+    pub(crate) fn new(obj: &'a DeformableObject, state: &'a CutState, plan: Plan) -> Self {
+        Self {
+            obj,
+            state,
+            plan,
+            cut_edges: state.cut_edges.clone(),
+        }
+    }
+
     pub(crate) fn rest(&self, id: u32) -> Vec3 {
         let n = self.obj.nodes().len() as u32;
         if id < n {
