@@ -42,11 +42,7 @@ pub(crate) fn plan_remesh(
     case: TriangleCase,
 ) -> Result<Plan, CutError> {
     let orig = resolve(obj, state, key)?;
-    let main_group = match key {
-        RecordKey::Group(g) => Some(g),
-        RecordKey::Triangle(_) => None,
-    };
-    let plan = Plan::new(obj.nodes().len() as u32, orig.removed.clone(), main_group);
+    let plan = Plan::new(obj.nodes().len() as u32, orig.removed.clone(), key.group());
     let mut pl = PlanWorkspace::new(obj, state, plan);
     let rest = obj.nodes().rest_positions();
     let frame = TriangleFrame::new(orig.corners.map(|c| rest[c as usize])).ok_or(CutError::Topology {
@@ -72,7 +68,7 @@ pub(crate) fn plan_remesh(
     push_permanent(&mut pl, orig.flags, out_tris);
 
     // 3. Neighbours across new edge points: re-mesh them temporarily to contain them.
-    plan_neighbours(&mut pl, key, &orig.corners, &outline.lp, &points.new_edge_points)?;
+    plan_neighbours(&mut pl, key, &outline.lp, &points.new_edge_points)?;
 
     // 4. Duplicate the path's boundary nodes where the cut separates their fan.
     let splits = duplicate_path_nodes(&mut pl, &shape.path_nodes());

@@ -105,6 +105,24 @@ pub enum RecordKey {
     Group(u32),
 }
 
+impl RecordKey {
+    /// The group id, for a group.
+    pub(crate) fn group(self) -> Option<u32> {
+        match self {
+            RecordKey::Group(g) => Some(g),
+            RecordKey::Triangle(_) => None,
+        }
+    }
+
+    /// The triangle slot, for a plain triangle.
+    pub(crate) fn triangle(self) -> Option<usize> {
+        match self {
+            RecordKey::Triangle(s) => Some(s),
+            RecordKey::Group(_) => None,
+        }
+    }
+}
+
 /// A crossing of one local edge: parameter along the edge and global time
 /// (`step + s`, used to order entry and exit).
 #[derive(Clone, Copy, Debug, PartialEq)]

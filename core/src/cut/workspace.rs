@@ -243,10 +243,20 @@ impl<'a> PlanWorkspace<'a> {
         out
     }
 
+    /// Adds cut edge `a–b` to the plan.
     pub(crate) fn add_cut_edge(&mut self, a: u32, b: u32) {
         let e = sorted2(a, b);
         self.plan.cut_add.push(e);
         self.cut_edges.insert(e);
+    }
+
+    /// Where `a–b` is a cut edge, replaces it by `a–mid` and `mid–b` (a new point on it).
+    pub(crate) fn split_cut_edge(&mut self, a: u32, b: u32, mid: u32) {
+        if self.cut_edges.remove(&sorted2(a, b)) {
+            self.plan.cut_remove.push(sorted2(a, b));
+            self.add_cut_edge(a, mid);
+            self.add_cut_edge(mid, b);
+        }
     }
 
     pub(crate) fn triangulate(
