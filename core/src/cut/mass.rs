@@ -85,28 +85,7 @@ pub fn redistribute_with_floor(total: f64, areas: &[f64], floor: f64) -> Option<
 /// Plans the new masses of every node a re-mesh touches.
 pub(crate) fn plan_masses(pl: &mut PlanWorkspace<'_>, key: RecordKey) -> Result<(), CutError> {
     let obj = pl.obj;
-    let mut affected: Vec<u32> = Vec::new();
-    let push = |n: u32, v: &mut Vec<u32>| {
-        if !v.contains(&n) {
-            v.push(n);
-        }
-    };
-    for &s in &pl.plan.removed {
-        for n in obj.triangles().get(s) {
-            push(n, &mut affected);
-        }
-    }
-    for (&s, t) in &pl.plan.modified {
-        for n in obj.triangles().get(s).into_iter().chain(*t) {
-            push(n, &mut affected);
-        }
-    }
-    for (t, _) in &pl.plan.inserted {
-        for &n in t {
-            push(n, &mut affected);
-        }
-    }
-    affected.sort_unstable();
+    let affected = affected_nodes(pl);
     if affected.is_empty() {
         return Ok(());
     }
@@ -127,6 +106,35 @@ pub(crate) fn plan_masses(pl: &mut PlanWorkspace<'_>, key: RecordKey) -> Result<
     let m = redistribute_with_floor(total, &areas, floor).ok_or(CutError::Mass { key })?;
     pl.plan.masses = affected.into_iter().zip(m).collect();
     Ok(())
+}
+
+/// Every node of a triangle the plan removes, relabels (before and after) or inserts,
+/// ascending.
+fn affected_nodes(pl: &PlanWorkspace<'_>) -> Vec<u32> {
+    let tris = pl.obj.triangles();
+    let mut affected: Vec<u32> = Vec::new();
+    let push = |n: u32, v: &mut Vec<u32>| {
+        if !v.contains(&n) {
+            v.push(n);
+        }
+    };
+    for &s in &pl.plan.removed {
+        for n in tris.get(s) {
+            push(n, &mut affected);
+        }
+    }
+    for (&s, t) in &pl.plan.modified {
+        for n in tris.get(s).into_iter().chain(*t) {
+            push(n, &mut affected);
+        }
+    }
+    for (t, _) in &pl.plan.inserted {
+        for &n in t {
+            push(n, &mut affected);
+        }
+    }
+    affected.sort_unstable();
+    affected
 }
 
 #[cfg(test)]

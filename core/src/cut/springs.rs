@@ -49,39 +49,86 @@ pub(crate) fn material_of(obj: &DeformableObject, s: usize) -> SpringMaterial {
     }
 }
 
+/// Plans the springs of a re-mesh: those of the mesh edges it removes go, its new edges
+/// get springs, and the non-edge springs at its duplicated nodes `splits` follow their
+/// side (and, on a layered surface, new points are linked to the other layer).
 pub(crate) fn plan_springs(pl: &mut PlanWorkspace<'_>, splits: &[Split]) {
-    let obj = pl.obj;
-    let topo = obj.topology();
-    let mut before: HashSet<[u32; 2]> = HashSet::new();
-    let mut affected_slots: HashSet<usize> = pl.plan.removed.iter().copied().collect();
-    for &s in &pl.plan.removed {
-        before.extend(tri_edges(obj.triangles().get(s)));
+    let change = EdgeChange::of(pl);
+    let removed_springs = change.lost_springs(pl.obj);
+    plan_edge_springs(pl, &change.after);
+    // Non-edge springs (between layers) at duplicated nodes: each side keeps its own.
+    for split in splits {
+        plan_split_springs(pl, split, &removed_springs);
     }
-    for &s in pl.plan.modified.keys() {
-        before.extend(tri_edges(obj.triangles().get(s)));
-        affected_slots.insert(s);
+    pl.plan.springs_remove = removed_springs;
+    if pl.obj.kind() == ObjectKind::Layered {
+        plan_layer_links(pl, splits);
     }
-    let mut after: HashSet<[u32; 2]> = HashSet::new();
-    for (t, _) in &pl.plan.inserted {
-        after.extend(tri_edges(*t));
-    }
-    for t in pl.plan.modified.values() {
-        after.extend(tri_edges(*t));
-    }
-    let mut removed_springs: Vec<usize> = Vec::new();
-    let mut before_sorted: Vec<_> = before.difference(&after).copied().collect();
-    before_sorted.sort_unstable();
-    for e in before_sorted {
-        let still_used = topo.edge_id(e[0], e[1]).is_some_and(|id| {
-            topo.edge_elements()
-                .row(id)
-                .iter()
-                .any(|&s| !affected_slots.contains(&(s as usize)))
-        });
-        if !still_used && let Some(s) = spring_between(obj, e[0], e[1]) {
-            removed_springs.push(s);
+}
+
+/// The mesh edges a plan changes: those of the triangles it removes or relabels
+/// (`before`), those of the triangles it inserts or relabels (`after`), and the slots it
+/// removes or relabels.
+struct EdgeChange {
+    before: HashSet<[u32; 2]>,
+    after: HashSet<[u32; 2]>,
+    affected_slots: HashSet<usize>,
+}
+
+impl EdgeChange {
+    /// The edges and slots `pl`'s plan changes.
+    fn of(pl: &PlanWorkspace<'_>) -> Self {
+        let tris = pl.obj.triangles();
+        let mut before: HashSet<[u32; 2]> = HashSet::new();
+        let mut affected_slots: HashSet<usize> = pl.plan.removed.iter().copied().collect();
+        for &s in &pl.plan.removed {
+            before.extend(tri_edges(tris.get(s)));
+        }
+        for &s in pl.plan.modified.keys() {
+            before.extend(tri_edges(tris.get(s)));
+            affected_slots.insert(s);
+        }
+        let mut after: HashSet<[u32; 2]> = HashSet::new();
+        for (t, _) in &pl.plan.inserted {
+            after.extend(tri_edges(*t));
+        }
+        for t in pl.plan.modified.values() {
+            after.extend(tri_edges(*t));
+        }
+        Self {
+            before,
+            after,
+            affected_slots,
         }
     }
+
+    /// The springs of the edges that are gone: in `before`, not in `after`, and in no
+    /// triangle the plan leaves alone (ascending by edge).
+    fn lost_springs(&self, obj: &DeformableObject) -> Vec<usize> {
+        let topo = obj.topology();
+        let mut removed_springs: Vec<usize> = Vec::new();
+        let mut before_sorted: Vec<_> = self.before.difference(&self.after).copied().collect();
+        before_sorted.sort_unstable();
+        for e in before_sorted {
+            let still_used = topo.edge_id(e[0], e[1]).is_some_and(|id| {
+                topo.edge_elements()
+                    .row(id)
+                    .iter()
+                    .any(|&s| !self.affected_slots.contains(&(s as usize)))
+            });
+            if !still_used && let Some(s) = spring_between(obj, e[0], e[1]) {
+                removed_springs.push(s);
+            }
+        }
+        removed_springs
+    }
+}
+
+/// A spring for each edge of `after` the mesh does not have yet (ascending by edge):
+/// rest length its rest length, the material of the edge it descends from.
+fn plan_edge_springs(pl: &mut PlanWorkspace<'_>, after: &HashSet<[u32; 2]>) {
+    let obj = pl.obj;
+    let topo = obj.topology();
     let mut after_sorted: Vec<_> = after.iter().copied().collect();
     after_sorted.sort_unstable();
     for e in after_sorted {
@@ -96,43 +143,39 @@ pub(crate) fn plan_springs(pl: &mut PlanWorkspace<'_>, splits: &[Split]) {
         let l = (pl.rest(e[0]) - pl.rest(e[1])).length();
         pl.plan.springs_add.push((e, l, mat));
     }
-    // Non-edge springs (between layers) at duplicated nodes: each side keeps its own.
-    for (p, comps, copies) in splits {
-        if *p >= pl.plan.base {
+}
+
+/// The non-edge springs at an existing node the plan duplicates: each goes to the copy
+/// on its partner's side ([`side_of_partner`]), or is duplicated to every copy where that
+/// is undecided. Springs in `removed` are left alone.
+fn plan_split_springs(pl: &mut PlanWorkspace<'_>, (p, comps, copies): &Split, removed: &[usize]) {
+    let (p, obj) = (*p, pl.obj);
+    if p >= pl.plan.base {
+        return;
+    }
+    let topo = obj.topology();
+    let offsets = fan_offsets(pl, p, comps);
+    let ep = obj.springs().endpoints();
+    for &s in topo.node_springs().row(p as usize) {
+        let s = s as usize;
+        let e = ep[s];
+        let x = if e[0] == p { e[1] } else { e[0] };
+        if topo.edge_id(p, x).is_some() || removed.contains(&s) {
             continue;
         }
-        let offsets = fan_offsets(pl, *p, comps);
-        let ep = obj.springs().endpoints();
-        for &s in topo.node_springs().row(*p as usize) {
-            let s = s as usize;
-            let e = ep[s];
-            let x = if e[0] == *p { e[1] } else { e[0] };
-            if topo.edge_id(*p, x).is_some() || removed_springs.contains(&s) {
-                continue;
+        match side_of_partner(pl, x, &offsets) {
+            Some(0) => {}
+            Some(c) => {
+                let ne = if e[0] == p { [copies[c], x] } else { [x, copies[c]] };
+                pl.plan.springs_reattach.push((s, ne));
             }
-            let side = side_of_partner(pl, x, &offsets);
-            match side {
-                Some(0) => {}
-                Some(c) => {
-                    let ne = if e[0] == *p {
-                        [copies[c], x]
-                    } else {
-                        [x, copies[c]]
-                    };
-                    pl.plan.springs_reattach.push((s, ne));
-                }
-                None => {
-                    let l = obj.springs().rest_lengths()[s];
-                    for &c in &copies[1..] {
-                        pl.plan.springs_add.push(([c, x], l, material_of(obj, s)));
-                    }
+            None => {
+                let l = obj.springs().rest_lengths()[s];
+                for &c in &copies[1..] {
+                    pl.plan.springs_add.push(([c, x], l, material_of(obj, s)));
                 }
             }
         }
-    }
-    pl.plan.springs_remove = removed_springs;
-    if obj.kind() == ObjectKind::Layered {
-        plan_layer_links(pl, splits);
     }
 }
 
@@ -339,11 +382,18 @@ pub(crate) fn side_of_partner(pl: &PlanWorkspace<'_>, x: u32, offsets: &[Vec3]) 
     if fan.is_empty() {
         return None;
     }
-    // A closed fan (every edge at x shared by two triangles) is not split: duplicate.
+    let c = open_fan_centroid_sum(pl, x, &fan)?;
+    let dx = c / fan.len() as f32 - pl.rest(x);
+    clearest_side(offsets, dx)
+}
+
+/// The sum of the rest centroids of node `x`'s fan `fan`; `None` for a closed fan (every
+/// edge at `x` shared by two triangles), which is not split: duplicate.
+fn open_fan_centroid_sum(pl: &PlanWorkspace<'_>, x: u32, fan: &[usize]) -> Option<Vec3> {
     let mut count: HashMap<u32, usize> = HashMap::new();
     let mut c = Vec3::ZERO;
-    for &s in &fan {
-        let n = obj.triangles().get(s);
+    for &s in fan {
+        let n = pl.obj.triangles().get(s);
         for &y in &n {
             if y != x {
                 *count.entry(y).or_default() += 1;
@@ -354,7 +404,12 @@ pub(crate) fn side_of_partner(pl: &PlanWorkspace<'_>, x: u32, offsets: &[Vec3]) 
     if count.values().all(|&k| k == 2) {
         return None;
     }
-    let dx = c / fan.len() as f32 - pl.rest(x);
+    Some(c)
+}
+
+/// The side whose offset points most along `dx`, where it does so clearly (its cosine
+/// over 0.3 above the next side's).
+fn clearest_side(offsets: &[Vec3], dx: Vec3) -> Option<usize> {
     let mut dots: Vec<(f32, usize)> = offsets
         .iter()
         .enumerate()
