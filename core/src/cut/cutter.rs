@@ -233,45 +233,24 @@ impl SurfaceCutter {
         out
     }
 
+    /// Adds `hit` (step start `t0`, swept-surface `normal`) to the record of its
+    /// primitive, opening one if needed; hits on dead triangles and on a piece's internal
+    /// edges are dropped.
     fn record_hit(&mut self, obj: &DeformableObject, hit: &CutHit, t0: f64, normal: Vec3) {
         let slot = hit.triangle();
         if !obj.triangles().is_alive(slot) {
             return;
         }
         let key = self.state.key_of_slot(slot);
-        let mapped = match key {
-            RecordKey::Triangle(_) => match *hit {
-                CutHit::Edge { local_edge, t, s, .. } => MappedHit::Edge {
-                    edge: local_edge,
-                    t,
-                    s,
-                },
-                CutHit::Face { bary, .. } => MappedHit::Face(Vec3::from_array(bary)),
-                CutHit::FaceAt { bary, s, .. } => MappedHit::FaceAt {
-                    bary: Vec3::from_array(bary),
-                    s,
-                },
-            },
-            RecordKey::Group(g) => {
-                let Some(piece) = self.state.groups.get(&g).and_then(|grp| grp.piece(slot)) else {
-                    return;
-                };
-                let Some(m) = map_piece_hit(piece, hit) else {
-                    return;
-                };
-                m
-            }
+        let Some(mapped) = self.map_hit(key, slot, hit) else {
+            return;
         };
         let corners = match key {
             RecordKey::Triangle(s) => Some(obj.triangles().get(s)),
             RecordKey::Group(g) => self.state.groups[&g].corners(obj.triangles()),
         };
         let Some(corners) = corners else { return };
-        let opened = match mapped {
-            MappedHit::Edge { s, .. } => t0 + s as f64,
-            MappedHit::Face(_) => t0 + 1.0,
-            MappedHit::FaceAt { s, .. } => t0 + s as f64,
-        };
+        let opened = hit_time(mapped, t0);
         let pending = self.pending_tip;
         let rec = self.records.entry(key).or_insert_with(|| {
             let mut r = CutRecord::new(opened);
@@ -284,20 +263,35 @@ impl SurfaceCutter {
             MappedHit::Edge { edge, t, s } => rec.add_edge(edge as usize, t, t0 + s as f64),
             MappedHit::FaceAt { bary, s } => rec.add_face_at(bary, t0 + s as f64),
             MappedHit::Face(b) => {
-                rec.add_face(b, t0 + 1.0);
                 let x = obj.nodes().positions();
                 let p = x[corners[0] as usize] * b.x
                     + x[corners[1] as usize] * b.y
                     + x[corners[2] as usize] * b.z;
-                if rec.plane_point.is_none() {
-                    rec.plane_point = Some(p);
-                }
-                let n = if rec.normal_sum.dot(normal) < 0.0 {
-                    -normal
-                } else {
-                    normal
-                };
-                rec.normal_sum += n.normalize_or_zero();
+                rec.add_pierce(b, t0 + 1.0, p, normal);
+            }
+        }
+    }
+
+    /// `hit` on triangle `slot` in the local numbering of the primitive `key` it belongs
+    /// to: as it is for a plain triangle, mapped through the piece for a group (`None` on
+    /// an internal edge, or a slot not in the group).
+    fn map_hit(&self, key: RecordKey, slot: usize, hit: &CutHit) -> Option<MappedHit> {
+        match key {
+            RecordKey::Triangle(_) => Some(match *hit {
+                CutHit::Edge { local_edge, t, s, .. } => MappedHit::Edge {
+                    edge: local_edge,
+                    t,
+                    s,
+                },
+                CutHit::Face { bary, .. } => MappedHit::Face(Vec3::from_array(bary)),
+                CutHit::FaceAt { bary, s, .. } => MappedHit::FaceAt {
+                    bary: Vec3::from_array(bary),
+                    s,
+                },
+            }),
+            RecordKey::Group(g) => {
+                let piece = self.state.groups.get(&g).and_then(|grp| grp.piece(slot))?;
+                map_piece_hit(piece, hit)
             }
         }
     }
@@ -328,6 +322,9 @@ impl SurfaceCutter {
         (p - p0).dot(n).abs() > tol * mean
     }
 
+    /// Re-meshes the records of `keys` in order (`forced`: those re-meshed for a change
+    /// of direction); a record whose triangle becomes a group follows it, later in `keys`
+    /// too.
     fn remesh_keys(
         &mut self,
         obj: &mut DeformableObject,
@@ -342,42 +339,14 @@ impl SurfaceCutter {
             let Some(rec) = self.records.remove(&key) else {
                 continue;
             };
-            let mut case = classify(&rec, &self.case_parameters());
-            // A cut clipping a corner within the vertex snap passes through the vertex.
-            if let TriangleCase::Complete { entry, exit, .. } = case
-                && snapped_vertex(entry).is_some()
-                && snapped_vertex(entry) == snapped_vertex(exit)
-            {
-                case = TriangleCase::NoChange;
-            }
-            match case {
-                TriangleCase::NoChange => {
-                    self.counters.no_change += 1;
-                    continue;
-                }
-                TriangleCase::Skipped(r) => {
-                    *self.counters.skipped.entry(r).or_default() += 1;
-                    out.skipped.push((key, case));
-                    continue;
-                }
-                _ => {}
-            }
+            let Some(case) = self.remesh_case(key, &rec, &mut out) else {
+                continue;
+            };
             let start = Instant::now();
             match self.plan_and_apply(obj, key, case) {
                 Ok((o, transfers)) => {
                     self.counters.remesh_time += start.elapsed();
-                    self.counters.remeshes += 1;
-                    self.counters.primitives_cut += 1;
-                    self.counters.primitives_created += o.permanent_created;
-                    self.counters.temporary_created += o.temporary_created;
-                    self.counters.nodes_created += o.nodes_created;
-                    self.counters.nodes_duplicated += o.nodes_duplicated;
-                    out.primitives_cut += 1;
-                    out.primitives_created += o.permanent_created;
-                    out.nodes_created += o.nodes_created;
-                    out.removed_triangles.extend(&o.removed_triangles);
-                    out.inserted_triangles.extend(&o.inserted_triangles);
-                    out.modified_triangles.extend(&o.modified_triangles);
+                    self.count_remesh(&o, &mut out);
                     if rec.entry_vertex.is_some() {
                         self.pending_tip = None;
                     }
@@ -385,17 +354,7 @@ impl SurfaceCutter {
                         self.counters.direction_changes += 1;
                         self.pending_tip = o.tip_node;
                     }
-                    for (s, g) in transfers {
-                        let from = RecordKey::Triangle(s);
-                        if let Some(r) = self.records.remove(&from) {
-                            self.records.insert(RecordKey::Group(g), r);
-                        }
-                        for k in keys.iter_mut().skip(i) {
-                            if *k == from {
-                                *k = RecordKey::Group(g);
-                            }
-                        }
-                    }
+                    self.transfer_records(&transfers, &mut keys[i..]);
                 }
                 Err(e) => {
                     *self.counters.skipped.entry(SkipReason::Rejected).or_default() += 1;
@@ -406,6 +365,63 @@ impl SurfaceCutter {
             }
         }
         out
+    }
+
+    /// The case of record `rec` if it is a re-mesh; a case with no change or a skip is
+    /// counted (and a skip listed in `out`) instead.
+    fn remesh_case(&mut self, key: RecordKey, rec: &CutRecord, out: &mut CutOutcome) -> Option<TriangleCase> {
+        let mut case = classify(rec, &self.case_parameters());
+        // A cut clipping a corner within the vertex snap passes through the vertex.
+        if let TriangleCase::Complete { entry, exit, .. } = case
+            && snapped_vertex(entry).is_some()
+            && snapped_vertex(entry) == snapped_vertex(exit)
+        {
+            case = TriangleCase::NoChange;
+        }
+        match case {
+            TriangleCase::NoChange => {
+                self.counters.no_change += 1;
+                None
+            }
+            TriangleCase::Skipped(r) => {
+                *self.counters.skipped.entry(r).or_default() += 1;
+                out.skipped.push((key, case));
+                None
+            }
+            _ => Some(case),
+        }
+    }
+
+    /// Counts applied re-mesh `o` in the running totals and in `out`.
+    fn count_remesh(&mut self, o: &RemeshOutcome, out: &mut CutOutcome) {
+        self.counters.remeshes += 1;
+        self.counters.primitives_cut += 1;
+        self.counters.primitives_created += o.permanent_created;
+        self.counters.temporary_created += o.temporary_created;
+        self.counters.nodes_created += o.nodes_created;
+        self.counters.nodes_duplicated += o.nodes_duplicated;
+        out.primitives_cut += 1;
+        out.primitives_created += o.permanent_created;
+        out.nodes_created += o.nodes_created;
+        out.removed_triangles.extend(&o.removed_triangles);
+        out.inserted_triangles.extend(&o.inserted_triangles);
+        out.modified_triangles.extend(&o.modified_triangles);
+    }
+
+    /// Moves the record of each plain triangle `s` that became group `g` (`transfers`)
+    /// to the group, and renames it in the keys still to re-mesh (`later`).
+    fn transfer_records(&mut self, transfers: &[(usize, u32)], later: &mut [RecordKey]) {
+        for &(s, g) in transfers {
+            let from = RecordKey::Triangle(s);
+            if let Some(r) = self.records.remove(&from) {
+                self.records.insert(RecordKey::Group(g), r);
+            }
+            for k in later.iter_mut() {
+                if *k == from {
+                    *k = RecordKey::Group(g);
+                }
+            }
+        }
     }
 
     fn plan_and_apply(
@@ -438,11 +454,17 @@ impl SurfaceCutter {
         let case = classify(rec, &self.case_parameters());
         let (o, transfers) = self.plan_and_apply(obj, key, case)?;
         self.records.remove(&key);
-        for (s, g) in transfers {
-            if let Some(r) = self.records.remove(&RecordKey::Triangle(s)) {
-                self.records.insert(RecordKey::Group(g), r);
-            }
-        }
+        self.transfer_records(&transfers, &mut []);
         Ok(o)
+    }
+}
+
+/// The global time of mapped hit `m` in the step starting at `t0` (a face sample: the
+/// step's end).
+fn hit_time(m: MappedHit, t0: f64) -> f64 {
+    match m {
+        MappedHit::Edge { s, .. } => t0 + s as f64,
+        MappedHit::Face(_) => t0 + 1.0,
+        MappedHit::FaceAt { s, .. } => t0 + s as f64,
     }
 }

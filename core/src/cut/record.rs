@@ -201,6 +201,22 @@ impl CutRecord {
         self.pierced = true;
     }
 
+    /// Records a face point where the tool pierces the face ([`Self::add_face`]), and the
+    /// swept plane there: `point` (current configuration) if it has none yet, and the
+    /// swept-surface `normal` added to the sum, turned to agree with it.
+    pub(crate) fn add_pierce(&mut self, bary: Vec3, time: f64, point: Vec3, normal: Vec3) {
+        self.add_face(bary, time);
+        if self.plane_point.is_none() {
+            self.plane_point = Some(point);
+        }
+        let n = if self.normal_sum.dot(normal) < 0.0 {
+            -normal
+        } else {
+            normal
+        };
+        self.normal_sum += n.normalize_or_zero();
+    }
+
     /// Records a face point at global `time` where the swept surface began or ended
     /// ([`CutHit::FaceAt`]): first and latest by time, the record not held open.
     pub fn add_face_at(&mut self, bary: Vec3, time: f64) {
