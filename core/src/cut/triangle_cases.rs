@@ -17,7 +17,7 @@
 
 use glam::Vec3;
 
-use crate::cut::record::CutRecord;
+use crate::cut::record::{CutRecord, FacePoint};
 
 /// A point of the cut path inside one triangle, in local numbering.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -144,6 +144,33 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
     // Crossings numerically at a vertex are at the vertex, whatever ε.
     let eps = params.snap_epsilon.max(FACE_MARGIN);
     // Boundary points with their times, earliest first, vertices deduplicated.
+    let mut pts = edge_points(record, eps);
+    let (face_first, face_latest) = snap_face_points(record, eps, &mut pts);
+    pts.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let mut uniq: Vec<(PathPoint, f64)> = Vec::with_capacity(pts.len());
+    for p in pts {
+        if !uniq.iter().any(|q| q.0 == p.0) {
+            uniq.push(p);
+        }
+    }
+    match uniq.len() {
+        0 => TriangleCase::NoChange,
+        1 => one_point_case(uniq[0], interior(face_first), interior(face_latest)),
+        2 => {
+            let mid = if params.mid_node {
+                interior(face_latest).map(|f| f.bary)
+            } else {
+                None
+            };
+            two_point_case(uniq[0].0, uniq[1].0, mid)
+        }
+        _ => TriangleCase::Skipped(SkipReason::TooManyCrossings),
+    }
+}
+
+/// The record's boundary points from its entry vertex and edge crossings, with their
+/// times (crossings within `eps` of a vertex are the vertex).
+fn edge_points(record: &CutRecord, eps: f32) -> Vec<(PathPoint, f64)> {
     let mut pts: Vec<(PathPoint, f64)> = Vec::with_capacity(4);
     if let Some(v) = record.entry_vertex {
         pts.push((PathPoint::Vertex(v), record.opened - 1.0));
@@ -169,7 +196,16 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
         };
         pts.push((p, e.time));
     }
-    // Face points that snap to a vertex become vertex points.
+    pts
+}
+
+/// The record's first and latest face points, those that snap to a vertex (within
+/// `eps`) moved to `pts` as vertex points instead.
+fn snap_face_points(
+    record: &CutRecord,
+    eps: f32,
+    pts: &mut Vec<(PathPoint, f64)>,
+) -> (Option<FacePoint>, Option<FacePoint>) {
     let snap_face = |b: Vec3| -> Option<u8> {
         let a = b.to_array();
         (0..3).find(|&k| a[k] >= 1.0 - eps).map(|k| k as u8)
@@ -184,63 +220,57 @@ pub fn classify(record: &CutRecord, params: &CaseParameters) -> TriangleCase {
             *f = None;
         }
     }
-    pts.sort_by(|a, b| a.1.total_cmp(&b.1));
-    let mut uniq: Vec<(PathPoint, f64)> = Vec::with_capacity(pts.len());
-    for p in pts {
-        if !uniq.iter().any(|q| q.0 == p.0) {
-            uniq.push(p);
-        }
+    (face_first, face_latest)
+}
+
+/// A face point kept only if it is inside the triangle by [`FACE_MARGIN`].
+fn interior(f: Option<FacePoint>) -> Option<FacePoint> {
+    f.filter(|fp| fp.bary.min_element() > FACE_MARGIN)
+}
+
+/// The case of one boundary point `b` at time `tb`, with the interior face points `first`
+/// and `latest`: a partial cut if a face point came before (a stab) or after it.
+fn one_point_case(
+    (b, tb): (PathPoint, f64),
+    first: Option<FacePoint>,
+    latest: Option<FacePoint>,
+) -> TriangleCase {
+    match (first, latest) {
+        (Some(f), _) if f.time < tb => TriangleCase::Partial {
+            boundary: b,
+            face: f.bary,
+            stab: true,
+        },
+        (_, Some(l)) if l.time > tb => TriangleCase::Partial {
+            boundary: b,
+            face: l.bary,
+            stab: false,
+        },
+        _ => match b {
+            PathPoint::Vertex(_) => TriangleCase::NoChange,
+            PathPoint::Edge { .. } => TriangleCase::Skipped(SkipReason::LoneCrossing),
+        },
     }
-    let interior =
-        |f: Option<crate::cut::record::FacePoint>| f.filter(|fp| fp.bary.min_element() > FACE_MARGIN);
-    match uniq.len() {
-        0 => TriangleCase::NoChange,
-        1 => {
-            let (b, tb) = uniq[0];
-            let first = interior(face_first);
-            let latest = interior(face_latest);
-            match (first, latest) {
-                (Some(f), _) if f.time < tb => TriangleCase::Partial {
-                    boundary: b,
-                    face: f.bary,
-                    stab: true,
-                },
-                (_, Some(l)) if l.time > tb => TriangleCase::Partial {
-                    boundary: b,
-                    face: l.bary,
-                    stab: false,
-                },
-                _ => match b {
-                    PathPoint::Vertex(_) => TriangleCase::NoChange,
-                    PathPoint::Edge { .. } => TriangleCase::Skipped(SkipReason::LoneCrossing),
-                },
-            }
-        }
-        2 => {
-            let (a, b) = (uniq[0].0, uniq[1].0);
-            if let (PathPoint::Vertex(u), PathPoint::Vertex(v)) = (a, b) {
-                // Both ends snapped to the two vertices of one edge: cut along it.
-                let edge = if (u + 1) % 3 == v { u } else { v };
-                return TriangleCase::AlongEdge { edge };
-            }
-            // Two edge points on one edge: in and out through the same side. (A vertex and
-            // a point on an edge through it is a cut along part of that edge: the complete
-            // case handles it, one side being empty.)
-            let both_edge = matches!((a, b), (PathPoint::Edge { .. }, PathPoint::Edge { .. }));
-            if both_edge && (0..3).any(|k| a.on_edge(k) && b.on_edge(k)) {
-                return TriangleCase::Skipped(SkipReason::SameEdge);
-            }
-            let mid = if params.mid_node {
-                interior(face_latest).map(|f| f.bary)
-            } else {
-                None
-            };
-            TriangleCase::Complete {
-                entry: a,
-                exit: b,
-                mid,
-            }
-        }
-        _ => TriangleCase::Skipped(SkipReason::TooManyCrossings),
+}
+
+/// The case of two boundary points `a` then `b` (`mid`: the mid node's barycentrics, if
+/// one is asked for): along an edge, through one side, or complete.
+fn two_point_case(a: PathPoint, b: PathPoint, mid: Option<Vec3>) -> TriangleCase {
+    if let (PathPoint::Vertex(u), PathPoint::Vertex(v)) = (a, b) {
+        // Both ends snapped to the two vertices of one edge: cut along it.
+        let edge = if (u + 1) % 3 == v { u } else { v };
+        return TriangleCase::AlongEdge { edge };
+    }
+    // Two edge points on one edge: in and out through the same side. (A vertex and
+    // a point on an edge through it is a cut along part of that edge: the complete
+    // case handles it, one side being empty.)
+    let both_edge = matches!((a, b), (PathPoint::Edge { .. }, PathPoint::Edge { .. }));
+    if both_edge && (0..3).any(|k| a.on_edge(k) && b.on_edge(k)) {
+        return TriangleCase::Skipped(SkipReason::SameEdge);
+    }
+    TriangleCase::Complete {
+        entry: a,
+        exit: b,
+        mid,
     }
 }
