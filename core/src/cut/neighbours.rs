@@ -157,21 +157,38 @@ fn tip_in_neighbour(
                 node,
             })
         }
-        RecordKey::Group(g) => {
-            let piece = pl.state.groups[&g].piece(s).copied().ok_or(CutError::Topology {
-                key,
-                why: "a piece is not in its group",
-            })?;
-            let lu = nodes.iter().position(|&x| x == eu).unwrap();
-            let lv = nodes.iter().position(|&x| x == ev).unwrap();
-            let b = piece.bary[lu].lerp(piece.bary[lv], f);
-            let (edge, t) = edge_of_bary(b).ok_or(CutError::Topology {
-                key,
-                why: "a neighbour's edge is internal to its group",
-            })?;
-            Ok(Tip { edge, t, node })
-        }
+        RecordKey::Group(g) => tip_in_piece(pl, key, g, across, f),
     }
+}
+
+/// [`tip_in_neighbour`] for a piece of group `g`: the point mapped through the piece to
+/// the original's edge it lies on.
+fn tip_in_piece(
+    pl: &PlanWorkspace<'_>,
+    key: RecordKey,
+    g: u32,
+    across: &Across,
+    f: f32,
+) -> Result<Tip, CutError> {
+    let &Across {
+        slot: s,
+        eu,
+        ev,
+        node,
+    } = across;
+    let nodes = pl.obj.triangles().get(s);
+    let piece = pl.state.groups[&g].piece(s).copied().ok_or(CutError::Topology {
+        key,
+        why: "a piece is not in its group",
+    })?;
+    let lu = nodes.iter().position(|&x| x == eu).unwrap();
+    let lv = nodes.iter().position(|&x| x == ev).unwrap();
+    let b = piece.bary[lu].lerp(piece.bary[lv], f);
+    let (edge, t) = edge_of_bary(b).ok_or(CutError::Topology {
+        key,
+        why: "a neighbour's edge is internal to its group",
+    })?;
+    Ok(Tip { edge, t, node })
 }
 
 /// Plans neighbour `nk` re-meshed temporarily, as a crack-tip group, around its tips

@@ -110,28 +110,7 @@ fn apply_nodes(plan: &Plan, nodes: &mut NodeSet) {
 /// The fields of planned node `nn` (mass zero: the plan's masses set it).
 fn node_init(nodes: &NodeSet, nn: &NewNode) -> NodeInit {
     match nn.source {
-        NewSource::Interp { corners, bary } => {
-            let w = bary.to_array();
-            let mix = |col: &[Vec3]| -> Vec3 { (0..3).map(|k| col[corners[k] as usize] * w[k]).sum() };
-            // A point of a layered surface's second layer is in that layer (its
-            // triangle's corners all are).
-            let second = NodeFlags::SECOND_LAYER;
-            let layer = if nodes.flags()[corners[0] as usize].contains(second) {
-                second
-            } else {
-                NodeFlags::NONE
-            };
-            NodeInit {
-                position: mix(nodes.positions()),
-                velocity: mix(nodes.velocities()),
-                rest: mix(nodes.rest_positions()),
-                mass: 0.0,
-                uv: nodes
-                    .uvs()
-                    .map(|uv| (0..3).map(|k| uv[corners[k] as usize] * w[k]).sum::<Vec2>()),
-                flags: nn.flags | layer,
-            }
-        }
+        NewSource::Interp { corners, bary } => interp_init(nodes, corners, bary, nn.flags),
         NewSource::Copy(src) => {
             let i = src as usize;
             NodeInit {
@@ -143,6 +122,31 @@ fn node_init(nodes: &NodeSet, nn: &NewNode) -> NodeInit {
                 flags: nodes.flags()[i] | nn.flags,
             }
         }
+    }
+}
+
+/// The fields of a node interpolated at `bary` in the triangle `corners` (flags `flags`,
+/// and the corners' layer).
+fn interp_init(nodes: &NodeSet, corners: [u32; 3], bary: Vec3, flags: NodeFlags) -> NodeInit {
+    let w = bary.to_array();
+    let mix = |col: &[Vec3]| -> Vec3 { (0..3).map(|k| col[corners[k] as usize] * w[k]).sum() };
+    // A point of a layered surface's second layer is in that layer (its
+    // triangle's corners all are).
+    let second = NodeFlags::SECOND_LAYER;
+    let layer = if nodes.flags()[corners[0] as usize].contains(second) {
+        second
+    } else {
+        NodeFlags::NONE
+    };
+    NodeInit {
+        position: mix(nodes.positions()),
+        velocity: mix(nodes.velocities()),
+        rest: mix(nodes.rest_positions()),
+        mass: 0.0,
+        uv: nodes
+            .uvs()
+            .map(|uv| (0..3).map(|k| uv[corners[k] as usize] * w[k]).sum::<Vec2>()),
+        flags: flags | layer,
     }
 }
 
