@@ -1,7 +1,7 @@
 //! The object update of one re-mesh, as one transaction: the planner plans everything
 //! (new nodes, triangles to remove, insert and relabel, springs to add, remove and
 //! re-attach, the neighbours' temporary re-mesh, node duplications, masses) and validates
-//! the plan ([`crate::cut::planner`]), then [`apply`] applies it. A plan that fails
+//! the plan (`cut::planner`), then `apply` applies it. A plan that fails
 //! validation is dropped and the object is exactly as before; the error names the
 //! primitive and why.
 

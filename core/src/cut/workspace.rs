@@ -3,8 +3,6 @@
 //! record refers to, and its boundary loop. The planner and its helpers (crack-tip
 //! neighbours, springs, masses) all write their part of the plan through it.
 
-#![allow(clippy::type_complexity)]
-
 use std::collections::{BTreeMap, HashSet};
 
 use glam::{Vec2, Vec3};
