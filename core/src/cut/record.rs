@@ -105,6 +105,24 @@ pub enum RecordKey {
     Group(u32),
 }
 
+impl RecordKey {
+    /// The group id, for a group.
+    pub(crate) fn group(self) -> Option<u32> {
+        match self {
+            RecordKey::Group(g) => Some(g),
+            RecordKey::Triangle(_) => None,
+        }
+    }
+
+    /// The triangle slot, for a plain triangle.
+    pub(crate) fn triangle(self) -> Option<usize> {
+        match self {
+            RecordKey::Triangle(s) => Some(s),
+            RecordKey::Group(_) => None,
+        }
+    }
+}
+
 /// A crossing of one local edge: parameter along the edge and global time
 /// (`step + s`, used to order entry and exit).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -181,6 +199,22 @@ impl CutRecord {
         self.latest_face = Some(f);
         self.touched = true;
         self.pierced = true;
+    }
+
+    /// Records a face point where the tool pierces the face ([`Self::add_face`]), and the
+    /// swept plane there: `point` (current configuration) if it has none yet, and the
+    /// swept-surface `normal` added to the sum, turned to agree with it.
+    pub(crate) fn add_pierce(&mut self, bary: Vec3, time: f64, point: Vec3, normal: Vec3) {
+        self.add_face(bary, time);
+        if self.plane_point.is_none() {
+            self.plane_point = Some(point);
+        }
+        let n = if self.normal_sum.dot(normal) < 0.0 {
+            -normal
+        } else {
+            normal
+        };
+        self.normal_sum += n.normalize_or_zero();
     }
 
     /// Records a face point at global `time` where the swept surface began or ended
