@@ -22,17 +22,19 @@ pub mod node_path;
 pub mod primitives;
 pub mod proximity;
 pub mod query;
+mod sweep_test;
 
 pub use bounds::{Aabb, BoundingVolume, PreparedBox, PreparedTriangle, Sphere};
 pub use bvh::{Bvh, BvhParameters};
 pub use bvh_refit::BvhUpdate;
 pub use bvh_validation::BvhError;
 pub use excluded::ExcludedFeatures;
-pub use narrow::{EdgeCrossing, FacePierce, SweptEdge, edge_vs_swept, segment_vs_triangle};
+pub use narrow::{EdgeCrossing, FacePierce, SweptEdge, SweptHit, edge_vs_swept, segment_vs_triangle};
 pub use narrow_batch::NarrowScratch;
-pub use primitives::{Primitives, SweepTest};
+pub use primitives::Primitives;
 pub use proximity::{Capsule, Contact, ProximityWorkspace, closest_contacts};
-pub use query::{SweptHit, SweptQueryCounters, SweptQueryWorkspace, swept_hits, swept_hits_brute_force};
+pub use query::{SweptQueryCounters, SweptQueryWorkspace, swept_hits, swept_hits_brute_force};
+pub use sweep_test::SweepTest;
 
 #[cfg(test)]
 mod tests;

@@ -114,6 +114,38 @@ pub struct FacePierce {
     pub point: Vec3,
 }
 
+/// A hit of one active edge's sweep against a primitive.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SweptHit {
+    /// A primitive edge crossed the swept surface. `local_edge` uses TRI_EDGES / TET_EDGES numbering.
+    Edge {
+        /// Element slot.
+        primitive: u32,
+        /// Local edge id.
+        local_edge: u8,
+        /// Where it crossed.
+        crossing: EdgeCrossing,
+    },
+    /// The active edge at t pierced a primitive face (TET_FACES numbering; 0 for a triangle).
+    Face {
+        /// Element slot.
+        primitive: u32,
+        /// Local face id.
+        local_face: u8,
+        /// Where it pierced.
+        pierce: FacePierce,
+    },
+}
+
+impl SweptHit {
+    /// The element slot hit.
+    pub fn primitive(&self) -> u32 {
+        match self {
+            Self::Edge { primitive, .. } | Self::Face { primitive, .. } => *primitive,
+        }
+    }
+}
+
 #[inline]
 pub(crate) fn d(v: Vec3) -> DVec3 {
     v.as_dvec3()

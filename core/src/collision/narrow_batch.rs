@@ -19,11 +19,10 @@ use glam::{DVec3, Vec3};
 
 use super::excluded::ExcludedFeatures;
 use super::narrow::{
-    EdgeCrossing, FacePierce, SweepPairs, d, edge_vs_sweep_pairs, line_bary, order_sign, orient,
+    EdgeCrossing, FacePierce, SweepPairs, SweptHit, d, edge_vs_sweep_pairs, line_bary, order_sign, orient,
     segment_plane,
 };
-use super::primitives::{SweepTest, code};
-use super::query::SweptHit;
+use super::sweep_test::{SweepTest, code};
 use crate::mesh::geometry::{TET_EDGES, TET_FACES};
 
 /// Crossing state of an entry: not computed yet.

@@ -12,45 +12,15 @@ use glam::Vec3;
 use super::bounds::{BoundingVolume, PreparedBox, PreparedTriangle};
 use super::bvh::{Bvh, LEAF};
 use super::excluded::ExcludedFeatures;
-use super::narrow::{EdgeCrossing, FacePierce, SweptEdge};
+use super::narrow::SweptEdge;
+pub use super::narrow::SweptHit;
 use super::narrow_batch::NarrowScratch;
-use super::primitives::{Primitives, SweepTest};
+use super::primitives::Primitives;
+use super::sweep_test::SweepTest;
 use crate::ids::INVALID;
 
 /// Tree index of the top tree on a traversal stack.
 const TOP: u32 = u32::MAX;
-
-/// A hit of one active edge's sweep against a primitive.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum SweptHit {
-    /// A primitive edge crossed the swept surface. `local_edge` uses TRI_EDGES / TET_EDGES numbering.
-    Edge {
-        /// Element slot.
-        primitive: u32,
-        /// Local edge id.
-        local_edge: u8,
-        /// Where it crossed.
-        crossing: EdgeCrossing,
-    },
-    /// The active edge at t pierced a primitive face (TET_FACES numbering; 0 for a triangle).
-    Face {
-        /// Element slot.
-        primitive: u32,
-        /// Local face id.
-        local_face: u8,
-        /// Where it pierced.
-        pierce: FacePierce,
-    },
-}
-
-impl SweptHit {
-    /// The element slot hit.
-    pub fn primitive(&self) -> u32 {
-        match self {
-            Self::Edge { primitive, .. } | Self::Face { primitive, .. } => *primitive,
-        }
-    }
-}
 
 /// Counters of the last [`swept_hits`] call.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
