@@ -353,130 +353,232 @@ impl<const V: usize, const E: usize, const F: usize> Shape<V, E, F> {
     }
 }
 
-/// Appends the hits of `test` against the primitive `slot` with nodes `nodes` (as the
-/// per-primitive path would), skipping the features in `mask`. `scratch` must have begun
-/// this query with [`NarrowScratch::begin`] over `positions.len()` nodes.
+/// One candidate primitive of a query as the batched narrow phase tests it.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Candidate<const V: usize> {
+    /// Element slot.
+    pub slot: u32,
+    /// Its mesh nodes.
+    pub nodes: [u32; V],
+    /// Its excluded-feature mask (see [`ExcludedFeatures`]).
+    pub mask: u16,
+}
+
+/// Appends the hits of `test` against the primitive `prim` (as the per-primitive path
+/// would), skipping the features in its mask. `scratch` must have begun this query with
+/// [`NarrowScratch::begin`] over `positions.len()` nodes.
 ///
 /// The edges' values come from the table in the direction each local edge runs (forward
 /// when its first node id is the lower one, see [`EdgeEntry`]), so nothing is ordered or
 /// mirrored per primitive.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn primitive_hits<const V: usize, const E: usize, const F: usize>(
     shape: &Shape<V, E, F>,
-    slot: u32,
-    nodes: [u32; V],
+    prim: Candidate<V>,
     positions: &[Vec3],
-    mask: u16,
     test: &SweepTest,
     scratch: &mut NarrowScratch,
     out: &mut Vec<SweptHit>,
 ) {
-    // The corners and their filter codes (each node's computed once per query).
+    let Some((c, codes, all)) = corner_codes(prim.nodes, positions, test, scratch) else {
+        return;
+    };
+    // Early outs on the swept triangles' planes (conservative, with the prefilter's margin):
+    // an edge with both ends strictly on one side of T0's or of T1's plane cannot cross (bit
+    // `cross` clear); a primitive strictly on one side of T1's plane cannot meet the active
+    // edge a1→b1, which lies in it. The active edge's faces are tested only near it: a
+    // primitive apart from T1's plane, from a plane through the active line, or beyond an
+    // end of the active edge is skipped.
+    let cross = shape.cross_mask(&codes) & !(prim.mask as u32) & ((1 << E) - 1);
+    let faces_apart = SweepTest::codes_apart(all);
+    if faces_apart && cross == 0 {
+        return;
+    }
+    // Every edge's entry when faces are tested, else only those that may cross.
+    let need = if faces_apart { cross } else { (1 << E) - 1 };
+    let walk = PrimitiveWalk::new(shape, prim, c, need, scratch);
+    walk.push_edge_hits(cross, test, scratch, out);
+    if faces_apart {
+        return;
+    }
+    let orient_of = walk.orientations(test, scratch);
+    walk.push_face_hits(&orient_of, test, out);
+}
+
+/// The corners of a primitive with nodes `nodes` and their filter codes (each node's
+/// computed once per query), with the codes ANDed; `None` for a node out of range.
+#[inline(always)]
+fn corner_codes<const V: usize>(
+    nodes: [u32; V],
+    positions: &[Vec3],
+    test: &SweepTest,
+    scratch: &mut NarrowScratch,
+) -> Option<([Vec3; V], [u8; V], u8)> {
     let mut c = [Vec3::ZERO; V];
     let mut codes = [0u8; V];
     let mut all = u8::MAX;
     for k in 0..V {
         let n = nodes[k] as usize;
-        let Some(&p) = positions.get(n) else {
-            return;
-        };
+        let &p = positions.get(n)?;
         c[k] = p;
         codes[k] = scratch.node_code(n, p, test);
         all &= codes[k];
     }
-    // Early outs on the swept triangles' planes (conservative, with the prefilter's margin):
-    // an edge with both ends strictly on one side of both planes cannot cross (bit `k` of
-    // `cross` clear); a primitive strictly on one side of T1's plane cannot meet the active
-    // edge a1→b1, which lies in it. The active edge's faces are tested only near it: a
-    // primitive apart from T1's plane, from a plane through the active line, or beyond an
-    // end of the active edge is skipped.
-    let mut cross = 0u32;
-    for (k, &[i, j]) in shape.edges.iter().enumerate() {
-        cross |= (SweepTest::codes_may_cross(codes[i], codes[j]) as u32) << k;
+    Some((c, codes, all))
+}
+
+impl<const V: usize, const E: usize, const F: usize> Shape<V, E, F> {
+    /// Bit `k` set for each local edge `k` whose corners' codes `codes` may cross the
+    /// swept surface ([`SweepTest::codes_may_cross`]).
+    #[inline(always)]
+    fn cross_mask(&self, codes: &[u8; V]) -> u32 {
+        let mut cross = 0u32;
+        for (k, &[i, j]) in self.edges.iter().enumerate() {
+            cross |= (SweepTest::codes_may_cross(codes[i], codes[j]) as u32) << k;
+        }
+        cross
     }
-    cross &= !(mask as u32) & ((1 << E) - 1);
-    let faces_apart = SweepTest::codes_apart(all);
-    if faces_apart && cross == 0 {
-        return;
-    }
-    scratch.reserve(E);
-    // Per local edge: whether it runs forward (from its lower node id), and its entry
-    // (every edge's when faces are tested, else only those that may cross).
-    let need = if faces_apart { cross } else { (1 << E) - 1 };
-    let mut fwd = [false; E];
-    let mut entry = [0usize; E];
-    let mut table = scratch.table();
-    for (k, &[i, j]) in shape.edges.iter().enumerate() {
-        fwd[k] = nodes[i] <= nodes[j];
-        if need & (1 << k) != 0 {
-            entry[k] = table.entry(nodes[i], nodes[j], c[i], c[j]);
-        }
-    }
-    let new = table.new;
-    scratch.unique_edges += new;
-    // The canonically ordered endpoints of local edge `k` (its entry's order).
-    // (`i→j` runs against it when it runs forward and the canonical order backward, or
-    // the other way round: one choice.)
-    let canonical = |en: &EdgeEntry, k: usize| {
-        let [i, j] = shape.edges[k];
-        if fwd[k] == en.back_canonical {
-            (c[j], c[i])
-        } else {
-            (c[i], c[j])
-        }
-    };
-    for k in 0..E {
-        if cross & (1 << k) == 0 {
-            continue;
-        }
-        let en = &mut scratch.slots[entry[k]].entry;
-        if en.state == UNKNOWN {
-            let (cp, cq) = canonical(en, k);
-            scratch.edge_tests += 1;
-            en.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), &test.pairs), cp, cq);
-        }
-        if en.state == HIT {
-            let mut crossing = en.crossing;
-            if !fwd[k] {
-                crossing.t = en.t_back;
+}
+
+/// A primitive past the early outs of [`primitive_hits`]: its corners and, per local edge,
+/// whether it runs forward (from its lower node id) and its table entry.
+struct PrimitiveWalk<'a, const V: usize, const E: usize, const F: usize> {
+    shape: &'a Shape<V, E, F>,
+    prim: Candidate<V>,
+    c: [Vec3; V],
+    fwd: [bool; E],
+    /// Entry index in the table of each edge in `need` (0 for the others).
+    entry: [usize; E],
+}
+
+impl<'a, const V: usize, const E: usize, const F: usize> PrimitiveWalk<'a, V, E, F> {
+    /// Looks up (or creates) the entries of the local edges in `need` for the primitive
+    /// `prim` with corners `c`, and counts the edges it met first.
+    #[inline(always)]
+    fn new(
+        shape: &'a Shape<V, E, F>,
+        prim: Candidate<V>,
+        c: [Vec3; V],
+        need: u32,
+        scratch: &mut NarrowScratch,
+    ) -> Self {
+        scratch.reserve(E);
+        let nodes = prim.nodes;
+        let mut fwd = [false; E];
+        let mut entry = [0usize; E];
+        let mut table = scratch.table();
+        for (k, &[i, j]) in shape.edges.iter().enumerate() {
+            fwd[k] = nodes[i] <= nodes[j];
+            if need & (1 << k) != 0 {
+                entry[k] = table.entry(nodes[i], nodes[j], c[i], c[j]);
             }
-            out.push(SweptHit::Edge {
-                primitive: slot,
-                local_edge: k as u8,
-                crossing,
-            });
+        }
+        let new = table.new;
+        scratch.unique_edges += new;
+        Self {
+            shape,
+            prim,
+            c,
+            fwd,
+            entry,
         }
     }
-    if faces_apart {
-        return;
-    }
-    // The face orientation of each edge in both directions, computed once per query
-    // (every edge has an entry here).
-    let (a1, b1) = (test.a1, test.b1);
-    let mut orient_of = [[0.0f64; 2]; E];
-    for k in 0..E {
-        let en = &mut scratch.slots[entry[k]].entry;
-        if !en.oriented {
-            let (cp, cq) = canonical(en, k);
-            en.set_orient(orient(a1, b1, d(cp), d(cq)));
+
+    /// The canonically ordered endpoints of local edge `k` (its entry `en`'s order).
+    /// (`i→j` runs against it when it runs forward and the canonical order backward, or
+    /// the other way round: one choice.)
+    #[inline(always)]
+    fn canonical(&self, en: &EdgeEntry, k: usize) -> (Vec3, Vec3) {
+        let [i, j] = self.shape.edges[k];
+        if self.fwd[k] == en.back_canonical {
+            (self.c[j], self.c[i])
+        } else {
+            (self.c[i], self.c[j])
         }
-        orient_of[k] = en.orient;
     }
-    for (k, f) in shape.faces.iter().enumerate() {
-        if mask & ExcludedFeatures::face_bit(k) != 0 {
-            continue;
+
+    /// Appends the crossing of each local edge in `cross`, testing each unique edge once.
+    #[inline(always)]
+    fn push_edge_hits(
+        &self,
+        cross: u32,
+        test: &SweepTest,
+        scratch: &mut NarrowScratch,
+        out: &mut Vec<SweptHit>,
+    ) {
+        for k in 0..E {
+            if cross & (1 << k) == 0 {
+                continue;
+            }
+            let en = &mut scratch.slots[self.entry[k]].entry;
+            if en.state == UNKNOWN {
+                let (cp, cq) = self.canonical(en, k);
+                scratch.edge_tests += 1;
+                en.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), &test.pairs), cp, cq);
+            }
+            push_edge_hit(out, en, self.fwd[k], self.prim.slot, k);
         }
-        // Orientation of directed side (x, y) on edge j: the value of its direction.
-        let side = |s: usize, x: usize, y: usize| {
-            let (j, _) = shape.face_edges[k][s];
-            orient_of[j][(nodes[x] > nodes[y]) as usize]
-        };
-        let w = [side(0, f[1], f[2]), side(1, f[2], f[0]), side(2, f[0], f[1])];
-        let Some(w) = line_bary(w) else {
-            continue;
-        };
-        push_face_hit(out, slot, k, a1, b1, [c[f[0]], c[f[1]], c[f[2]]], w);
+    }
+
+    /// The face orientation of each edge in both directions, computed once per query
+    /// (every edge has an entry here).
+    #[inline(always)]
+    fn orientations(&self, test: &SweepTest, scratch: &mut NarrowScratch) -> [[f64; 2]; E] {
+        let mut orient_of = [[0.0f64; 2]; E];
+        for k in 0..E {
+            let en = &mut scratch.slots[self.entry[k]].entry;
+            if !en.oriented {
+                let (cp, cq) = self.canonical(en, k);
+                en.set_orient(orient(test.a1, test.b1, d(cp), d(cq)));
+            }
+            orient_of[k] = en.orient;
+        }
+        orient_of
+    }
+
+    /// Appends the pierce of each face not excluded, from its edges' orientations
+    /// `orient_of`.
+    #[inline(always)]
+    fn push_face_hits(&self, orient_of: &[[f64; 2]; E], test: &SweepTest, out: &mut Vec<SweptHit>) {
+        let (c, nodes) = (&self.c, &self.prim.nodes);
+        for (k, f) in self.shape.faces.iter().enumerate() {
+            if self.prim.mask & ExcludedFeatures::face_bit(k) != 0 {
+                continue;
+            }
+            // Orientation of directed side (x, y) on edge j: the value of its direction.
+            let side = |s: usize, x: usize, y: usize| {
+                let (j, _) = self.shape.face_edges[k][s];
+                orient_of[j][(nodes[x] > nodes[y]) as usize]
+            };
+            let w = [side(0, f[1], f[2]), side(1, f[2], f[0]), side(2, f[0], f[1])];
+            let Some(w) = line_bary(w) else {
+                continue;
+            };
+            let face = FaceHit {
+                slot: self.prim.slot,
+                k,
+                tri: [c[f[0]], c[f[1]], c[f[2]]],
+                w,
+            };
+            face.push(out, test.a1, test.b1);
+        }
+    }
+}
+
+/// Appends the crossing entry `en` holds for local edge `k` of primitive `slot`, if it
+/// is a hit (its `t` along the edge's direction: forward when `fwd`).
+#[inline(always)]
+fn push_edge_hit(out: &mut Vec<SweptHit>, en: &EdgeEntry, fwd: bool, slot: u32, k: usize) {
+    if en.state == HIT {
+        let mut crossing = en.crossing;
+        if !fwd {
+            crossing.t = en.t_back;
+        }
+        out.push(SweptHit::Edge {
+            primitive: slot,
+            local_edge: k as u8,
+            crossing,
+        });
     }
 }
 
@@ -532,33 +634,15 @@ pub(crate) fn tet_all_apart(all: u8) -> bool {
 /// orientation against the active line.
 #[inline(always)]
 pub(crate) fn tet_hits(
-    slot: u32,
-    nodes: [u32; 4],
+    prim: Candidate<4>,
     positions: &[Vec3],
-    mask: u16,
     test: &SweepTest,
     scratch: &mut NarrowScratch,
     out: &mut Vec<SweptHit>,
 ) {
-    // The node cache cut to the length of `positions` (`begin` made it at least that
-    // long): one range check of the four nodes serves both, and a corner's position is
-    // read only where its code is not cached yet or the tet gets past the early out.
-    let stamp = scratch.node_stamp;
-    // A shorter cache would drop the tet's hits silently: a caller's bug, caught in tests.
-    debug_assert!(
-        scratch.nodes.len() >= positions.len(),
-        "node cache of {} for {} positions: `NarrowScratch::begin` not called for this mesh",
-        scratch.nodes.len(),
-        positions.len()
-    );
-    let Some(cache) = scratch.nodes.get_mut(..positions.len()) else {
+    let Some(codes) = tet_codes(prim.nodes, positions, test, scratch) else {
         return;
     };
-    let n = nodes.map(|n| n as usize);
-    if n[0].max(n[1]).max(n[2].max(n[3])) >= cache.len() {
-        return;
-    }
-    let codes = n.map(|k| cached_code(cache, stamp, k, || positions[k], test));
     // The early outs of `primitive_hits`: bit `k` of `cross` for an edge that may cross
     // the swept surface (and is not excluded); `faces_apart` for a tet whose faces the
     // active edge surely misses.
@@ -569,102 +653,182 @@ pub(crate) fn tet_hits(
     if tet_all_apart(all) {
         return;
     }
-    let c = n.map(|k| positions[k]);
-    let cross = tet_cross_mask(codes) & !(mask as u32);
+    let c = prim.nodes.map(|k| positions[k as usize]);
+    let cross = tet_cross_mask(codes) & !(prim.mask as u32);
     let faces_apart = SweepTest::codes_apart(all);
     if faces_apart && cross == 0 {
         return;
     }
-    scratch.reserve(6);
-    let mut table = scratch.table();
-    let (a1, b1) = (test.a1, test.b1);
-    let mut tests = 0;
-    // Per local edge, the orientation of its local direction `i→j` and of `j→i`.
-    let mut orient_of = [[0.0f64; 2]; 6];
-    unrolled!(K in [0, 1, 2, 3, 4, 5] {
-        let [i, j] = TET_EDGES[K];
-        let may_cross = cross & (1 << K) != 0;
-        if may_cross || !faces_apart {
-            let (ni, nj) = (nodes[i], nodes[j]);
-            let fwd = ni <= nj;
-            let en = table.entry_mut(ni, nj, c[i], c[j]);
-            // The canonically ordered endpoints (only for the rare exact tests).
-            // (`i→j` runs against them when it runs forward and the canonical order
-            // backward, or the other way round: one choice.)
-            let canonical = |en: &EdgeEntry| {
-                if fwd == en.back_canonical { (c[j], c[i]) } else { (c[i], c[j]) }
-            };
-            if may_cross {
-                if en.state == UNKNOWN {
-                    tests += 1;
-                    let (cp, cq) = canonical(en);
-                    en.cross_exactly(cp, cq, &test.pairs);
-                }
-                if en.state == HIT {
-                    let mut crossing = en.crossing;
-                    if !fwd {
-                        crossing.t = en.t_back;
-                    }
-                    out.push(SweptHit::Edge {
-                        primitive: slot,
-                        local_edge: K as u8,
-                        crossing,
-                    });
-                }
-            }
-            if !faces_apart {
-                if !en.oriented {
-                    let (cp, cq) = canonical(en);
-                    en.set_orient(orient(a1, b1, d(cp), d(cq)));
-                }
-                orient_of[K] = if fwd { en.orient } else { [en.orient[1], en.orient[0]] };
-            }
-        }
-    });
-    let new = table.new;
-    scratch.unique_edges += new;
-    scratch.edge_tests += tests;
+    let walk = TetWalk {
+        prim,
+        c,
+        cross,
+        faces_apart,
+    };
+    let orient_of = walk.edges(test, scratch, out);
     if faces_apart {
         return;
     }
-    unrolled!(K in [0, 1, 2, 3] {
-        if mask & ExcludedFeatures::face_bit(K) == 0 {
-            let f = TET_FACES[K];
-            let side = |s: usize| {
-                let (j, rev) = TET_FACE_EDGES[K][s];
-                orient_of[j][rev as usize]
-            };
-            if let Some(w) = line_bary([side(0), side(1), side(2)]) {
-                push_face_hit(out, slot, K, a1, b1, [c[f[0]], c[f[1]], c[f[2]]], w);
-            }
-        }
-    });
+    walk.push_face_hits(&orient_of, test, out);
 }
 
-/// Appends the hit of the active edge `a1→b1` on face `k` of primitive `slot` (corners
-/// `tri`, the active line through it at barycentrics `w`) when the edge meets the face's
-/// plane: the face record both narrow paths push.
+/// The filter codes of the four corners of a tet with nodes `nodes`, from the node cache
+/// cut to the length of `positions` (`begin` made it at least that long): one range
+/// check of the four nodes serves both, and a corner's position is read only where its
+/// code is not cached yet. `None` for a node out of range.
 #[inline(always)]
-fn push_face_hit(
-    out: &mut Vec<SweptHit>,
+fn tet_codes(
+    nodes: [u32; 4],
+    positions: &[Vec3],
+    test: &SweepTest,
+    scratch: &mut NarrowScratch,
+) -> Option<[u8; 4]> {
+    let stamp = scratch.node_stamp;
+    // A shorter cache would drop the tet's hits silently: a caller's bug, caught in tests.
+    debug_assert!(
+        scratch.nodes.len() >= positions.len(),
+        "node cache of {} for {} positions: `NarrowScratch::begin` not called for this mesh",
+        scratch.nodes.len(),
+        positions.len()
+    );
+    let cache = scratch.nodes.get_mut(..positions.len())?;
+    let n = nodes.map(|n| n as usize);
+    if n[0].max(n[1]).max(n[2].max(n[3])) >= cache.len() {
+        return None;
+    }
+    Some(n.map(|k| cached_code(cache, stamp, k, || positions[k], test)))
+}
+
+/// A tet past the early outs of [`tet_hits`]: its corners, the local edges that may cross
+/// (`cross`) and whether its faces are surely missed (`faces_apart`).
+struct TetWalk {
+    prim: Candidate<4>,
+    c: [Vec3; 4],
+    cross: u32,
+    faces_apart: bool,
+}
+
+impl TetWalk {
+    /// Every local edge in order, straight-line code (see [`unrolled`]): its entry, its
+    /// crossing and its orientations; returns, per local edge, the orientation of its local
+    /// direction `i→j` and of `j→i` (zero when the faces are apart).
+    #[inline(always)]
+    fn edges(&self, test: &SweepTest, scratch: &mut NarrowScratch, out: &mut Vec<SweptHit>) -> [[f64; 2]; 6] {
+        scratch.reserve(6);
+        let mut table = scratch.table();
+        let mut tests = 0;
+        let mut orient_of = [[0.0f64; 2]; 6];
+        unrolled!(K in [0, 1, 2, 3, 4, 5] {
+            if let Some(o) = self.edge(K, &mut table, &mut tests, test, out) {
+                orient_of[K] = o;
+            }
+        });
+        let new = table.new;
+        scratch.unique_edges += new;
+        scratch.edge_tests += tests;
+        orient_of
+    }
+
+    /// Local edge `k` (a constant in each unrolled copy): pushes its crossing when it may
+    /// cross (counting an exact test in `tests`), and returns its orientations `[i→j, j→i]`
+    /// when the faces are tested.
+    #[inline(always)]
+    fn edge(
+        &self,
+        k: usize,
+        table: &mut Table<'_>,
+        tests: &mut u32,
+        test: &SweepTest,
+        out: &mut Vec<SweptHit>,
+    ) -> Option<[f64; 2]> {
+        let (c, nodes) = (&self.c, &self.prim.nodes);
+        let [i, j] = TET_EDGES[k];
+        let may_cross = self.cross & (1 << k) != 0;
+        if !may_cross && self.faces_apart {
+            return None;
+        }
+        let (ni, nj) = (nodes[i], nodes[j]);
+        let fwd = ni <= nj;
+        let en = table.entry_mut(ni, nj, c[i], c[j]);
+        // The canonically ordered endpoints (only for the rare exact tests).
+        // (`i→j` runs against them when it runs forward and the canonical order
+        // backward, or the other way round: one choice.)
+        let canonical = |en: &EdgeEntry| {
+            if fwd == en.back_canonical {
+                (c[j], c[i])
+            } else {
+                (c[i], c[j])
+            }
+        };
+        if may_cross {
+            if en.state == UNKNOWN {
+                *tests += 1;
+                let (cp, cq) = canonical(en);
+                en.cross_exactly(cp, cq, &test.pairs);
+            }
+            push_edge_hit(out, en, fwd, self.prim.slot, k);
+        }
+        if self.faces_apart {
+            return None;
+        }
+        if !en.oriented {
+            let (cp, cq) = canonical(en);
+            en.set_orient(orient(test.a1, test.b1, d(cp), d(cq)));
+        }
+        Some(if fwd {
+            en.orient
+        } else {
+            [en.orient[1], en.orient[0]]
+        })
+    }
+
+    /// Appends the pierce of each face not excluded, straight-line code (see
+    /// [`unrolled`]), from its edges' orientations `orient_of`.
+    #[inline(always)]
+    fn push_face_hits(&self, orient_of: &[[f64; 2]; 6], test: &SweepTest, out: &mut Vec<SweptHit>) {
+        let c = &self.c;
+        unrolled!(K in [0, 1, 2, 3] {
+            if self.prim.mask & ExcludedFeatures::face_bit(K) == 0 {
+                let f = TET_FACES[K];
+                let side = |s: usize| {
+                    let (j, rev) = TET_FACE_EDGES[K][s];
+                    orient_of[j][rev as usize]
+                };
+                if let Some(w) = line_bary([side(0), side(1), side(2)]) {
+                    let face = FaceHit { slot: self.prim.slot, k: K, tri: [c[f[0]], c[f[1]], c[f[2]]], w };
+                    face.push(out, test.a1, test.b1);
+                }
+            }
+        });
+    }
+}
+
+/// A face the active line passes through: face `k` of primitive `slot`, corners `tri`,
+/// the line through it at barycentrics `w`.
+struct FaceHit {
     slot: u32,
     k: usize,
-    a1: DVec3,
-    b1: DVec3,
     tri: [Vec3; 3],
     w: [f64; 3],
-) {
-    let dt = tri.map(d);
-    if let Some(u) = segment_plane(a1, b1, dt) {
-        out.push(SweptHit::Face {
-            primitive: slot,
-            local_face: k as u8,
-            pierce: FacePierce {
-                u: u as f32,
-                bary: [w[0] as f32, w[1] as f32, w[2] as f32],
-                point: (dt[0] * w[0] + dt[1] * w[1] + dt[2] * w[2]).as_vec3(),
-            },
-        });
+}
+
+impl FaceHit {
+    /// Appends the hit of the active edge `a1→b1` on the face when the edge meets its
+    /// plane: the face record both narrow paths push.
+    #[inline(always)]
+    fn push(&self, out: &mut Vec<SweptHit>, a1: DVec3, b1: DVec3) {
+        let (dt, w) = (self.tri.map(d), self.w);
+        if let Some(u) = segment_plane(a1, b1, dt) {
+            out.push(SweptHit::Face {
+                primitive: self.slot,
+                local_face: self.k as u8,
+                pierce: FacePierce {
+                    u: u as f32,
+                    bary: [w[0] as f32, w[1] as f32, w[2] as f32],
+                    point: (dt[0] * w[0] + dt[1] * w[1] + dt[2] * w[2]).as_vec3(),
+                },
+            });
+        }
     }
 }
 

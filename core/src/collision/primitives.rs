@@ -6,7 +6,7 @@ use glam::Vec3;
 use super::bounds::BoundingVolume;
 use super::excluded::{ExcludedFeatures, triangle_flag_mask};
 use super::narrow::{SweptHit, edge_vs_swept, segment_vs_triangle};
-use super::narrow_batch::{NarrowScratch, Shape, primitive_hits, tet_hits};
+use super::narrow_batch::{Candidate, NarrowScratch, Shape, primitive_hits, tet_hits};
 use super::sweep_test::MARGIN;
 pub use super::sweep_test::SweepTest;
 use crate::mesh::geometry::{TET_EDGES, TET_FACES, TRI_EDGES};
@@ -135,8 +135,12 @@ impl Primitives for TriangleSet {
         let nodes = self.raw_nodes();
         for &s in slots {
             let i = s as usize;
-            let mask = self.excluded_mask(i, excluded);
-            primitive_hits(&TRI_SHAPE, s, nodes[i], positions, mask, test, scratch, out);
+            let prim = Candidate {
+                slot: s,
+                nodes: nodes[i],
+                mask: self.excluded_mask(i, excluded),
+            };
+            primitive_hits(&TRI_SHAPE, prim, positions, test, scratch, out);
         }
     }
 }
@@ -204,8 +208,12 @@ impl Primitives for TetSet {
         let plain = excluded.is_empty();
         for &s in slots {
             let i = s as usize;
-            let mask = if plain { 0 } else { excluded.mask(s) };
-            tet_hits(s, nodes[i], positions, mask, test, scratch, out);
+            let prim = Candidate {
+                slot: s,
+                nodes: nodes[i],
+                mask: if plain { 0 } else { excluded.mask(s) },
+            };
+            tet_hits(prim, positions, test, scratch, out);
         }
     }
 }
