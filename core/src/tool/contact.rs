@@ -280,9 +280,11 @@ impl ToolContact {
                     bvh,
                     obj.nodes().positions(),
                     obj.triangles(),
-                    (e0.a, e0.b),
-                    (e1.a, e1.b),
-                    starts,
+                    crate::collision::node_path::SweepBoundary {
+                        e0: (e0.a, e0.b),
+                        e1: (e1.a, e1.b),
+                        start_edge: starts,
+                    },
                     &mut Vec::new(),
                     &mut ends,
                 );

@@ -466,7 +466,7 @@ pub struct VolumeReport {
 /// every re-mesh), checks every invariant and writes the object (VTU flags the created
 /// tets and the cut faces).
 pub fn run_volume(args: &Args) -> Result<(), Failure> {
-    use incise_core::collision::node_path::sweep_end_pierces_tets;
+    use incise_core::collision::node_path::{SweepBoundary, sweep_end_pierces_tets};
     use incise_core::collision::{Aabb, Bvh, SweptEdge, SweptQueryWorkspace, swept_hits};
     use incise_core::cut::volume::{
         VolumeCutter, check_conforming_volume, created_tet_quality, volume_components,
@@ -560,9 +560,11 @@ pub fn run_volume(args: &Args) -> Result<(), Failure> {
                 obj.nodes().positions(),
                 tets,
                 cutter.excluded(),
-                e0,
-                e1,
-                steps == 0,
+                SweepBoundary {
+                    e0,
+                    e1,
+                    start_edge: steps == 0,
+                },
                 &mut candidates,
                 &mut ends,
             );

@@ -1099,7 +1099,7 @@ fn a_face_point_near_an_inner_edge_snaps_onto_it_and_the_tet_opens() {
 /// point and time.
 #[test]
 fn end_pierces_from_the_bvh_match_brute_force_and_shared_faces_agree() {
-    use crate::collision::node_path::{TetEndPierce, sweep_end_pierces_tets};
+    use crate::collision::node_path::{SweepBoundary, TetEndPierce, sweep_end_pierces_tets};
     use crate::collision::{Aabb, Bvh};
     use crate::mesh::geometry::TET_FACES;
     let obj = block(3);
@@ -1113,7 +1113,12 @@ fn end_pierces_from_the_bvh_match_brute_force_and_shared_faces_agree() {
         let (e0, e1) = ((pt(), pt()), (pt(), pt()));
         let none = crate::collision::ExcludedFeatures::new();
         let mut fast = Vec::new();
-        sweep_end_pierces_tets(&bvh, pos, tets, &none, e0, e1, true, &mut Vec::new(), &mut fast);
+        let ends = SweepBoundary {
+            e0,
+            e1,
+            start_edge: true,
+        };
+        sweep_end_pierces_tets(&bvh, pos, tets, &none, ends, &mut Vec::new(), &mut fast);
         let mut slow = sweep_end_pierces_volume(&obj, &none, e0, e1, true);
         let key = |p: &TetEndPierce| (p.tet, p.local_face, p.s.to_bits(), p.bary.map(f32::to_bits));
         fast.sort_by_key(key);

@@ -31,7 +31,7 @@ use super::{
     ContactParameters, ContactStep, EdgeMode, EdgeState, ToolContact, distance_to_segment, push_edge,
     shadow_point, spring_reaction,
 };
-use crate::collision::node_path::{TetEndPierce, sweep_end_pierces_tets};
+use crate::collision::node_path::{SweepBoundary, TetEndPierce, sweep_end_pierces_tets};
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
 use crate::mesh::DeformableObject;
 use crate::mesh::geometry::TET_EDGES;
@@ -283,9 +283,11 @@ impl ToolContact {
                         obj.nodes().positions(),
                         tet_set,
                         tet_excluded,
-                        from,
-                        (e1.a, e1.b),
-                        starts,
+                        SweepBoundary {
+                            e0: from,
+                            e1: (e1.a, e1.b),
+                            start_edge: starts,
+                        },
                         &mut v.candidates,
                         &mut v.ends,
                     );
