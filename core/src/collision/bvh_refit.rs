@@ -56,17 +56,89 @@ fn gather_leaf<B: BoundingVolume, P: Primitives>(
     }
     if B::UNION_OF_POINTS {
         // Each node once: the box of the union is the merge of the primitives' boxes.
-        points[from..].sort_unstable();
-        let mut w = from;
-        for i in from..points.len() {
-            if w == from || points[i] != points[w - 1] {
-                points[w] = points[i];
-                w += 1;
-            }
-        }
-        points.truncate(w);
+        sort_dedup_from(points, from);
     }
     (complete, left_out)
+}
+
+/// Sorts `points[from..]` and drops its repeats (the part before `from` is kept as is).
+fn sort_dedup_from(points: &mut Vec<u32>, from: usize) {
+    points[from..].sort_unstable();
+    let mut w = from;
+    for i in from..points.len() {
+        if w == from || points[i] != points[w - 1] {
+            points[w] = points[i];
+            w += 1;
+        }
+    }
+    points.truncate(w);
+}
+
+/// Recomputes the bounds of node `n` and of each of its ancestors from their children
+/// (nothing for `INVALID`).
+#[inline]
+fn merge_up<B: BoundingVolume>(bounds: &mut [B], children: &[[u32; 2]], parents: &[u32], mut n: u32) {
+    while n != INVALID {
+        let [l, r] = children[n as usize];
+        bounds[n as usize] = bounds[l as usize].merge(&bounds[r as usize]);
+        n = parents[n as usize];
+    }
+}
+
+/// The checked form of [`wide_sweeps`], for the subtree holding the last position (its
+/// last leaf reads it with a checked load) or a column shorter than the plan needs.
+fn checked_sweeps<B: BoundingVolume>(plan: &RefitPlan, bounds: &mut [B], positions: &[Vec3]) {
+    for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
+        if n == INVALID {
+            continue;
+        }
+        bounds[n as usize] = B::from_leaf_points(&plan.points[s[0] as usize..s[1] as usize], positions);
+    }
+    for &[n, l, r] in &plan.inner {
+        if n == INVALID {
+            continue;
+        }
+        B::merge_children(bounds, n as usize, l as usize, r as usize);
+    }
+}
+
+/// Runs the leaf and inner sweeps of `plan` over `bounds`: unchecked where the plan allows
+/// it, and then streamed out when `stream` asks for it and every node is an entry of the
+/// plan. Returns whether they were streamed.
+fn run_sweeps<B: BoundingVolume>(
+    plan: &RefitPlan,
+    bounds: &mut [B],
+    positions: &[Vec3],
+    stream: bool,
+) -> bool {
+    // The unchecked sweeps' precondition (see `wide_sweeps`).
+    let wide = positions.len() >= plan.wide_len && plan.node_len <= bounds.len();
+    let streamed = stream
+        && B::STREAMS
+        && wide
+        && !plan.patched
+        && plan.leaf_node.len() + plan.inner.len() == bounds.len();
+    if streamed {
+        // Every node of the column is an entry of the plan, so the sweeps write all of
+        // a scratch column, which is streamed out whole (the column is not read first).
+        B::with_column_scratch(bounds.len(), &mut |scratch| {
+            // SAFETY: `wide` (`scratch.len() == bounds.len()`).
+            #[allow(unsafe_code)]
+            unsafe {
+                wide_sweeps_dispatch(plan, scratch, positions)
+            };
+            B::stream_copy(scratch, bounds);
+        });
+    } else if wide {
+        // SAFETY: `wide`.
+        #[allow(unsafe_code)]
+        unsafe {
+            wide_sweeps_dispatch(plan, bounds, positions)
+        };
+    } else {
+        checked_sweeps(plan, bounds, positions);
+    }
+    streamed
 }
 
 /// Column bytes past which [`Bvh::refit`] streams its subtrees' columns out (about the
@@ -137,6 +209,80 @@ pub(crate) unsafe fn wide_sweeps_avx<B: BoundingVolume>(
     unsafe { wide_sweeps(plan, bounds, positions) }
 }
 
+impl RefitPlan {
+    /// Empties the entries and points before a rebuild, for a tree of `node_count` nodes.
+    fn clear_entries(&mut self, node_count: usize) {
+        self.leaf_node.clear();
+        self.point_start.clear();
+        self.points.clear();
+        self.inner.clear();
+        self.entry_of.clear();
+        self.entry_of.resize(node_count, INVALID);
+        self.point_start.push(0);
+    }
+
+    /// Ends a rebuild for `np` positions: the unchecked sweeps' lengths, and a fresh,
+    /// untouched plan (`complete`: every slot was in the element set; `left_out`: a
+    /// primitive was left out for a node out of range).
+    fn finish(&mut self, np: usize, complete: bool, left_out: bool) {
+        self.wide_len = self.points.iter().max().map_or(0, |&m| m as usize + 2);
+        self.node_len = self
+            .inner
+            .iter()
+            .flatten()
+            .chain(&self.leaf_node)
+            .max()
+            .map_or(0, |&m| m as usize + 1);
+        self.positions_len = np;
+        self.left_out = left_out;
+        self.valid = complete;
+        self.by_node_valid = false;
+        self.patched = false;
+        self.quiet = 0;
+        self.touched.clear();
+    }
+
+    /// The points of leaf `k`.
+    #[inline]
+    fn leaf_points(&self, k: usize) -> &[u32] {
+        &self.points[self.point_start[k] as usize..self.point_start[k + 1] as usize]
+    }
+
+    /// Builds `by_node` when it is not valid.
+    fn ensure_by_node(&mut self) {
+        if self.by_node_valid {
+            return;
+        }
+        self.by_node.clear();
+        for k in 0..self.leaf_node.len() {
+            let pts = &self.points[self.point_start[k] as usize..self.point_start[k + 1] as usize];
+            self.by_node.extend(pts.iter().map(|&p| [p, k as u32]));
+        }
+        self.by_node.sort_unstable();
+        self.by_node.dedup();
+        self.by_node_valid = true;
+    }
+
+    /// Replaces `leaves` by the leaves holding any of `nodes`, sorted, each once (needs a
+    /// valid `by_node`).
+    fn leaves_holding(&self, nodes: &[u32], leaves: &mut Vec<u32>) {
+        leaves.clear();
+        let by_node = &self.by_node;
+        let (Some(first), Some(last)) = (by_node.first(), by_node.last()) else {
+            return;
+        };
+        for &n in nodes {
+            if n < first[0] || n > last[0] {
+                continue;
+            }
+            let from = by_node.partition_point(|e| e[0] < n);
+            leaves.extend(by_node[from..].iter().take_while(|e| e[0] == n).map(|e| e[1]));
+        }
+        leaves.sort_unstable();
+        leaves.dedup();
+    }
+}
+
 impl<B: BoundingVolume> Tree<B> {
     /// Rebuilds the flat refit sweep ([`super::bvh::RefitPlan`]) for `positions`' length,
     /// first copying the nodes of slots inserted since the last refit into their leaves.
@@ -150,13 +296,7 @@ impl<B: BoundingVolume> Tree<B> {
             plan,
             ..
         } = self;
-        plan.leaf_node.clear();
-        plan.point_start.clear();
-        plan.points.clear();
-        plan.inner.clear();
-        plan.entry_of.clear();
-        plan.entry_of.resize(bounds.len(), INVALID);
-        plan.point_start.push(0);
+        plan.clear_entries(bounds.len());
         let np = positions.len();
         let mut complete = true;
         let mut left_out = false;
@@ -174,21 +314,7 @@ impl<B: BoundingVolume> Tree<B> {
             plan.leaf_node.push(n);
             plan.point_start.push(plan.points.len() as u32);
         }
-        plan.wide_len = plan.points.iter().max().map_or(0, |&m| m as usize + 2);
-        plan.node_len = plan
-            .inner
-            .iter()
-            .flatten()
-            .chain(&plan.leaf_node)
-            .max()
-            .map_or(0, |&m| m as usize + 1);
-        plan.positions_len = np;
-        plan.left_out = left_out;
-        plan.valid = complete;
-        plan.by_node_valid = false;
-        plan.patched = false;
-        plan.quiet = 0;
-        plan.touched.clear();
+        plan.finish(np, complete, left_out);
     }
 
     /// Whether the plan matches the tree for `np` positions and no path awaits tightening:
@@ -228,49 +354,26 @@ impl<B: BoundingVolume> Tree<B> {
             plan,
             ..
         } = self;
-        if !plan.by_node_valid {
-            plan.by_node.clear();
-            for k in 0..plan.leaf_node.len() {
-                let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
-                plan.by_node.extend(pts.iter().map(|&p| [p, k as u32]));
-            }
-            plan.by_node.sort_unstable();
-            plan.by_node.dedup();
-            plan.by_node_valid = true;
-        }
-        let by_node = &plan.by_node;
-        let (Some(first), Some(last)) = (by_node.first(), by_node.last()) else {
-            return;
-        };
-        leaves.clear();
-        for &n in nodes {
-            if n < first[0] || n > last[0] {
-                continue;
-            }
-            let from = by_node.partition_point(|e| e[0] < n);
-            leaves.extend(by_node[from..].iter().take_while(|e| e[0] == n).map(|e| e[1]));
-        }
+        plan.ensure_by_node();
+        plan.leaves_holding(nodes, leaves);
         if leaves.is_empty() {
             return;
         }
-        leaves.sort_unstable();
-        leaves.dedup();
         // Every moved leaf first, from the same points as the full sweep (same bits) ...
         for &k in leaves.iter() {
-            let k = k as usize;
-            let pts = &plan.points[plan.point_start[k] as usize..plan.point_start[k + 1] as usize];
-            bounds[plan.leaf_node[k] as usize] = B::from_leaf_points(pts, positions);
+            bounds[plan.leaf_node[k as usize] as usize] =
+                B::from_leaf_points(plan.leaf_points(k as usize), positions);
         }
         // ... then each one's path to the root. A node is last recomputed by the last path
         // through it; a later change of either child would come from a path through it
         // too, so both children are final then: the merges are the full sweep's.
         for &k in leaves.iter() {
-            let mut n = parents[plan.leaf_node[k as usize] as usize];
-            while n != INVALID {
-                let [l, r] = children[n as usize];
-                bounds[n as usize] = bounds[l as usize].merge(&bounds[r as usize]);
-                n = parents[n as usize];
-            }
+            merge_up(
+                bounds,
+                children,
+                parents,
+                parents[plan.leaf_node[k as usize] as usize],
+            );
         }
     }
 
@@ -287,7 +390,19 @@ impl<B: BoundingVolume> Tree<B> {
     /// Returns whether the sweeps were streamed out (`stream` asked for it and the plan
     /// allowed it).
     fn refit_subtree<P: Primitives>(&mut self, positions: &[Vec3], prims: &P, stream: bool) -> bool {
-        let np = positions.len();
+        self.prepare_plan(positions, prims);
+        let streamed = run_sweeps(&self.plan, &mut self.bounds, positions, stream);
+        self.dirty.clear();
+        if self.plan.patched {
+            self.repair_touched(positions, prims);
+        }
+        streamed
+    }
+
+    /// Makes the plan fit for a refit at `positions`: sorts the touched nodes, and rebuilds
+    /// the plan when it is not valid, does not fit the positions' length, or was patched
+    /// and then left alone long enough or patched too much.
+    fn prepare_plan<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
         if self.plan.patched {
             let t = &mut self.plan.touched;
             t.sort_unstable();
@@ -298,65 +413,25 @@ impl<B: BoundingVolume> Tree<B> {
         // plan unless it left a primitive out for a node then out of range (every point
         // it holds is still in range, so a new plan would be the same).
         if !self.plan.valid
-            || self.plan_stale_len(np)
+            || self.plan_stale_len(positions.len())
             || (self.plan.patched && (self.plan.quiet >= QUIET_REFITS || self.plan.touched.len() > limit))
         {
             self.build_plan(positions, prims);
         }
+    }
+
+    /// After the sweeps of a patched plan: recomputes every touched leaf from its record,
+    /// then every touched node's path to the root (see [`Self::refit_subtree`]).
+    fn repair_touched<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
+        let np = positions.len();
         let Tree {
             bounds,
             children,
             parents,
             leaves,
             plan,
-            dirty,
             ..
         } = self;
-        // The unchecked sweeps' precondition (see `wide_sweeps`).
-        let wide = np >= plan.wide_len && plan.node_len <= bounds.len();
-        let streamed = stream
-            && B::STREAMS
-            && wide
-            && !plan.patched
-            && plan.leaf_node.len() + plan.inner.len() == bounds.len();
-        if streamed {
-            // Every node of the column is an entry of the plan, so the sweeps write all of
-            // a scratch column, which is streamed out whole (the column is not read first).
-            B::with_column_scratch(bounds.len(), &mut |scratch| {
-                // SAFETY: `wide` (`scratch.len() == bounds.len()`).
-                #[allow(unsafe_code)]
-                unsafe {
-                    wide_sweeps_dispatch(plan, scratch, positions)
-                };
-                B::stream_copy(scratch, bounds);
-            });
-        } else if wide {
-            // SAFETY: `wide`.
-            #[allow(unsafe_code)]
-            unsafe {
-                wide_sweeps_dispatch(plan, bounds, positions)
-            };
-        } else {
-            // The subtree holding the last position (its last leaf reads it with a
-            // checked load).
-            for (&n, s) in plan.leaf_node.iter().zip(plan.point_start.windows(2)) {
-                if n == INVALID {
-                    continue;
-                }
-                bounds[n as usize] =
-                    B::from_leaf_points(&plan.points[s[0] as usize..s[1] as usize], positions);
-            }
-            for &[n, l, r] in &plan.inner {
-                if n == INVALID {
-                    continue;
-                }
-                B::merge_children(bounds, n as usize, l as usize, r as usize);
-            }
-        }
-        dirty.clear();
-        if !plan.patched {
-            return streamed;
-        }
         plan.quiet += 1;
         // Freed since touched (the removal that freed it touched a live node above).
         plan.touched
@@ -372,22 +447,17 @@ impl<B: BoundingVolume> Tree<B> {
             }
         }
         for &n in &plan.touched {
-            let mut a = if children[n as usize][0] & LEAF != 0 {
+            let a = if children[n as usize][0] & LEAF != 0 {
                 parents[n as usize]
             } else {
                 n
             };
-            while a != INVALID {
-                let [l, r] = children[a as usize];
-                bounds[a as usize] = bounds[l as usize].merge(&bounds[r as usize]);
-                a = parents[a as usize];
-            }
+            merge_up(bounds, children, parents, a);
         }
         if !complete {
             // A slot not in the element set yet: look again next time with a fresh plan.
             plan.valid = false;
         }
-        streamed
     }
 
     /// Recomputes the bounds of the ancestors of every dirty node.
