@@ -15,6 +15,82 @@ fn enlargement<B: BoundingVolume>(t: &Tree<B>, node: u32, b: &B) -> f32 {
     nb.merge(b).surface_area() - nb.surface_area()
 }
 
+impl<B: BoundingVolume> Tree<B> {
+    /// Inserts a leaf for `slot` with `bounds`, starting from `hint` (a node, or
+    /// `INVALID` for the root): returns the node that holds it (a leaf that took it, or a
+    /// new one) and the next insertion's hint (`None` when the tree was empty).
+    fn insert_slot(&mut self, slot: u32, bounds: &B, hint: u32) -> (u32, Option<u32>) {
+        let mut one = Leaf::EMPTY;
+        one.slots[0] = slot;
+        if self.root == INVALID {
+            let leaf = self.alloc_leaf(*bounds, one, INVALID);
+            self.root = leaf;
+            self.order_stale = true;
+            return (leaf, None);
+        }
+        let n = self.leaf_for(bounds, hint);
+        let id = self.payload(n) as usize;
+        let len = self.leaves[id].len();
+        let (held_by, grow_from, hint) = if len < LEAF_SIZE {
+            // Room in the leaf: the slot joins it (its nodes are copied at the next refit).
+            self.leaves[id].slots[len] = slot;
+            self.leaves[id].nodes[len] = [INVALID; 4];
+            self.bounds[n as usize] = self.bounds[n as usize].merge(bounds);
+            (n, self.parents[n as usize], n)
+        } else {
+            let (leaf, inner) = self.add_sibling_leaf(n, one, bounds);
+            (leaf, self.parents[inner as usize], inner)
+        };
+        self.grow_path(grow_from, bounds);
+        (held_by, Some(hint))
+    }
+
+    /// The leaf a new primitive with `bounds` goes to: from `hint` (or the root when it is
+    /// not a live node) up until a node bounds it, then down by least enlargement.
+    fn leaf_for(&self, bounds: &B, hint: u32) -> u32 {
+        let live = |n: u32| (n as usize) < self.children.len() && self.children[n as usize][0] != INVALID;
+        let mut n = if hint != INVALID && live(hint) {
+            hint
+        } else {
+            self.root
+        };
+        while !self.bounds[n as usize].contains(bounds, 0.0) && self.parents[n as usize] != INVALID {
+            n = self.parents[n as usize];
+        }
+        while !self.is_leaf(n) {
+            let [l, r] = self.children[n as usize];
+            n = if enlargement(self, l, bounds) <= enlargement(self, r, bounds) {
+                l
+            } else {
+                r
+            };
+        }
+        n
+    }
+
+    /// Gives the full leaf `n` a new sibling leaf holding `one` (with `bounds`) under a new
+    /// inner node in its place: returns the new leaf and the new inner node.
+    fn add_sibling_leaf(&mut self, n: u32, one: Leaf, bounds: &B) -> (u32, u32) {
+        let p = self.parents[n as usize];
+        let leaf = self.alloc_leaf(*bounds, one, INVALID);
+        let inner = self.alloc(self.bounds[n as usize].merge(bounds), [n, leaf], p);
+        self.replace_child(p, n, inner);
+        self.parents[n as usize] = inner;
+        self.parents[leaf as usize] = inner;
+        self.order_stale = true;
+        (leaf, inner)
+    }
+
+    /// Grows the bounds of node `a` and of each of its ancestors to hold `bounds` (nothing
+    /// for `INVALID`).
+    fn grow_path(&mut self, mut a: u32, bounds: &B) {
+        while a != INVALID {
+            self.bounds[a as usize] = self.bounds[a as usize].merge(bounds);
+            a = self.parents[a as usize];
+        }
+    }
+}
+
 impl<B: BoundingVolume> Bvh<B> {
     /// Inserts a leaf for `slot` with `bounds` (replacing its leaf if it has one). Returns
     /// false, inserting nothing, when `slot` does not fit a leaf id (≥ 2³¹).
@@ -33,67 +109,15 @@ impl<B: BoundingVolume> Bvh<B> {
             INVALID
         };
         let t = &mut self.subtrees[s as usize];
-        let mut one = Leaf::EMPTY;
-        one.slots[0] = slot;
-        let held_by = if t.root == INVALID {
-            let leaf = t.alloc_leaf(bounds, one, INVALID);
-            t.root = leaf;
-            t.order_stale = true;
-            leaf
-        } else {
-            let live = |n: u32| (n as usize) < t.children.len() && t.children[n as usize][0] != INVALID;
-            let mut n = if hint != INVALID && live(hint) {
-                hint
-            } else {
-                t.root
-            };
-            while !t.bounds[n as usize].contains(&bounds, 0.0) && t.parents[n as usize] != INVALID {
-                n = t.parents[n as usize];
-            }
-            while !t.is_leaf(n) {
-                let [l, r] = t.children[n as usize];
-                n = if enlargement(t, l, &bounds) <= enlargement(t, r, &bounds) {
-                    l
-                } else {
-                    r
-                };
-            }
-            let id = t.payload(n) as usize;
-            let len = t.leaves[id].len();
-            let (held_by, grow_from) = if len < LEAF_SIZE {
-                // Room in the leaf: the slot joins it (its nodes are copied at the next refit).
-                t.leaves[id].slots[len] = slot;
-                t.leaves[id].nodes[len] = [INVALID; 4];
-                t.bounds[n as usize] = t.bounds[n as usize].merge(&bounds);
-                self.insert_hint = [s, n];
-                (n, t.parents[n as usize])
-            } else {
-                let p = t.parents[n as usize];
-                let leaf = t.alloc_leaf(bounds, one, INVALID);
-                let inner = t.alloc(t.bounds[n as usize].merge(&bounds), [n, leaf], p);
-                t.replace_child(p, n, inner);
-                t.parents[n as usize] = inner;
-                t.parents[leaf as usize] = inner;
-                t.order_stale = true;
-                self.insert_hint = [s, inner];
-                (leaf, p)
-            };
-            let mut a = grow_from;
-            while a != INVALID {
-                t.bounds[a as usize] = t.bounds[a as usize].merge(&bounds);
-                a = t.parents[a as usize];
-            }
-            held_by
-        };
+        let (held_by, next) = t.insert_slot(slot, &bounds, hint);
+        if let Some(n) = next {
+            self.insert_hint = [s, n];
+        }
         // The leaf that took the slot (new or grown): its path holds every node changed.
         t.plan.touch(held_by);
         self.leaf_of[slot as usize] = [s, held_by];
         // Grow the top tree's path to this subtree.
-        let mut a = self.top_leaf[s as usize];
-        while a != INVALID {
-            self.top.bounds[a as usize] = self.top.bounds[a as usize].merge(&bounds);
-            a = self.top.parents[a as usize];
-        }
+        self.top.grow_path(self.top_leaf[s as usize], &bounds);
         self.mutations += 1;
         true
     }
