@@ -35,23 +35,7 @@ impl<B: BoundingVolume> Bvh<B> {
 
     /// Builds over the live slots of `prims` (on the current rayon pool).
     pub fn build<P: Primitives>(positions: &[Vec3], prims: &P, params: BvhParameters) -> Self {
-        let mut refs: Vec<PrimRef> = (0..prims.slot_count())
-            .into_par_iter()
-            .filter(|&i| prims.is_alive(i))
-            .map(|i| {
-                let aabb: Aabb = prims.bounds(i, positions);
-                let centroid = if aabb.is_empty() {
-                    Vec3::ZERO
-                } else {
-                    aabb.center()
-                };
-                PrimRef {
-                    aabb,
-                    centroid,
-                    slot: i as u32,
-                }
-            })
-            .collect();
+        let mut refs = prim_refs(positions, prims);
         let mut top = Tree::empty();
         let mut sizes = Vec::new();
         if !refs.is_empty() {
@@ -64,15 +48,7 @@ impl<B: BoundingVolume> Bvh<B> {
                 0,
             );
         }
-        // Hand each subtree its own contiguous range of `refs`.
-        let mut chunks = Vec::with_capacity(sizes.len());
-        let mut rest: &mut [PrimRef] = &mut refs;
-        for &n in &sizes {
-            let (head, tail) = rest.split_at_mut(n);
-            chunks.push(head);
-            rest = tail;
-        }
-        let subtrees: Vec<Tree<B>> = chunks
+        let subtrees: Vec<Tree<B>> = split_ranges(&mut refs, &sizes)
             .into_par_iter()
             .map(|c| build_subtree(c, prims, positions))
             .collect();
@@ -116,6 +92,39 @@ impl<B: BoundingVolume> Bvh<B> {
             }
         }
     }
+}
+
+/// The builder's view of every live slot of `prims` at `positions`, in slot order.
+fn prim_refs<P: Primitives>(positions: &[Vec3], prims: &P) -> Vec<PrimRef> {
+    (0..prims.slot_count())
+        .into_par_iter()
+        .filter(|&i| prims.is_alive(i))
+        .map(|i| {
+            let aabb: Aabb = prims.bounds(i, positions);
+            let centroid = if aabb.is_empty() {
+                Vec3::ZERO
+            } else {
+                aabb.center()
+            };
+            PrimRef {
+                aabb,
+                centroid,
+                slot: i as u32,
+            }
+        })
+        .collect()
+}
+
+/// Hands each subtree its own contiguous range of `refs`, of the lengths `sizes`.
+fn split_ranges<'a>(refs: &'a mut [PrimRef], sizes: &[usize]) -> Vec<&'a mut [PrimRef]> {
+    let mut chunks = Vec::with_capacity(sizes.len());
+    let mut rest: &mut [PrimRef] = refs;
+    for &n in sizes {
+        let (head, tail) = rest.split_at_mut(n);
+        chunks.push(head);
+        rest = tail;
+    }
+    chunks
 }
 
 /// Splits `refs` into subtree-sized ranges, building the top tree; returns its node.
@@ -196,6 +205,38 @@ fn build_node<B: BoundingVolume, P: Primitives>(
 /// strictly inside `1..len`.
 fn split(refs: &mut [PrimRef], depth: usize) -> usize {
     let n = refs.len();
+    let (cb, axis) = centroid_bounds(refs);
+    let ext = cb.max - cb.min;
+    let (lo, width) = (cb.min[axis], ext[axis]);
+    if width <= 0.0 || !width.is_finite() || depth > MAX_SAH_DEPTH || n <= 2 {
+        return median_split(refs, axis);
+    }
+    let bins = Binning {
+        axis,
+        lo,
+        scale: BINS as f32 / width,
+    };
+    let (counts, boxes) = bins.fill(refs);
+    let Some(best) = best_plane(&counts, &boxes, n) else {
+        return median_split(refs, axis);
+    };
+    // In-place partition: bins 0..=best to the left.
+    let mut mid = 0;
+    for i in 0..n {
+        if bins.bin_of(refs[i].centroid) <= best {
+            refs.swap(i, mid);
+            mid += 1;
+        }
+    }
+    if mid == 0 || mid == n {
+        median_split(refs, axis)
+    } else {
+        mid
+    }
+}
+
+/// The bounds of the centroids of `refs` and their longest axis (x before y before z).
+fn centroid_bounds(refs: &[PrimRef]) -> (Aabb, usize) {
     let mut cb = Aabb::empty();
     for r in refs.iter() {
         cb.grow(r.centroid);
@@ -208,19 +249,40 @@ fn split(refs: &mut [PrimRef], depth: usize) -> usize {
     } else {
         2
     };
-    let (lo, width) = (cb.min[axis], ext[axis]);
-    if width <= 0.0 || !width.is_finite() || depth > MAX_SAH_DEPTH || n <= 2 {
-        return median_split(refs, axis);
+    (cb, axis)
+}
+
+/// The [`BINS`] bins along `axis`, from `lo`, `scale` bins a unit.
+struct Binning {
+    axis: usize,
+    lo: f32,
+    scale: f32,
+}
+
+impl Binning {
+    /// The bin of centroid `c`.
+    #[inline]
+    fn bin_of(&self, c: Vec3) -> usize {
+        (((c[self.axis] - self.lo) * self.scale) as usize).min(BINS - 1)
     }
-    let scale = BINS as f32 / width;
-    let bin_of = |c: Vec3| (((c[axis] - lo) * scale) as usize).min(BINS - 1);
-    let mut counts = [0usize; BINS];
-    let mut boxes = [Aabb::empty(); BINS];
-    for r in refs.iter() {
-        let b = bin_of(r.centroid);
-        counts[b] += 1;
-        boxes[b] = boxes[b].merge(&r.aabb);
+
+    /// Per bin: the number of `refs` whose centroid falls in it, and the merge of their boxes.
+    fn fill(&self, refs: &[PrimRef]) -> ([usize; BINS], [Aabb; BINS]) {
+        let mut counts = [0usize; BINS];
+        let mut boxes = [Aabb::empty(); BINS];
+        for r in refs.iter() {
+            let b = self.bin_of(r.centroid);
+            counts[b] += 1;
+            boxes[b] = boxes[b].merge(&r.aabb);
+        }
+        (counts, boxes)
     }
+}
+
+/// The last bin left of the cheapest SAH plane over `n` primitives binned as `counts` /
+/// `boxes` (the first of equal costs), or `None` when no plane has primitives on both
+/// sides.
+fn best_plane(counts: &[usize; BINS], boxes: &[Aabb; BINS], n: usize) -> Option<usize> {
     // Right-to-left sweep of areas, then the left-to-right sweep picks the best plane.
     let mut right_area = [0.0f32; BINS];
     let mut acc = Aabb::empty();
@@ -228,7 +290,7 @@ fn split(refs: &mut [PrimRef], depth: usize) -> usize {
         acc = acc.merge(&boxes[b]);
         right_area[b] = acc.surface_area();
     }
-    let (mut best, mut best_cost) = (usize::MAX, f32::INFINITY);
+    let (mut best, mut best_cost) = (None, f32::INFINITY);
     let (mut left, mut left_n) = (Aabb::empty(), 0usize);
     for b in 0..BINS - 1 {
         left = left.merge(&boxes[b]);
@@ -240,27 +302,13 @@ fn split(refs: &mut [PrimRef], depth: usize) -> usize {
         let cost = left.surface_area() * left_n as f32 + right_area[b + 1] * right_n as f32;
         if cost < best_cost {
             best_cost = cost;
-            best = b;
+            best = Some(b);
         }
     }
-    if best == usize::MAX {
-        return median_split(refs, axis);
-    }
-    // In-place partition: bins 0..=best to the left.
-    let mut mid = 0;
-    for i in 0..n {
-        if bin_of(refs[i].centroid) <= best {
-            refs.swap(i, mid);
-            mid += 1;
-        }
-    }
-    if mid == 0 || mid == n {
-        median_split(refs, axis)
-    } else {
-        mid
-    }
+    best
 }
 
+/// Partitions `refs` at its median centroid along `axis`; returns the split index.
 fn median_split(refs: &mut [PrimRef], axis: usize) -> usize {
     let mid = refs.len() / 2;
     refs.select_nth_unstable_by(mid, |a, b| a.centroid[axis].total_cmp(&b.centroid[axis]));

@@ -74,6 +74,56 @@ fn corners<const N: usize>(nodes: [u32; N], positions: &[Vec3]) -> Option<[Vec3;
     Some(out)
 }
 
+/// Appends the crossing of each local edge `edges` of primitive `primitive` (corners `c`)
+/// with the swept surface, skipping the edges in `mask` and those the prefilter rules out.
+#[inline]
+fn push_edge_crossings<const V: usize, const E: usize>(
+    primitive: u32,
+    c: &[Vec3; V],
+    edges: &[[usize; 2]; E],
+    mask: u16,
+    test: &SweepTest,
+    out: &mut Vec<SweptHit>,
+) {
+    let sides = c.map(|x| test.sides(x));
+    for (k, e) in edges.iter().enumerate() {
+        if mask & ExcludedFeatures::edge_bit(k) == 0
+            && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]])
+            && let Some(crossing) = edge_vs_swept(c[e[0]], c[e[1]], &test.sweep)
+        {
+            out.push(SweptHit::Edge {
+                primitive,
+                local_edge: k as u8,
+                crossing,
+            });
+        }
+    }
+}
+
+/// Appends the pierce of local face `k` (corners `tri`) of primitive `primitive` by the
+/// active edge at t, unless `mask` excludes it or the prefilter rules it out.
+#[inline]
+fn push_face_pierce(
+    primitive: u32,
+    k: usize,
+    tri: [Vec3; 3],
+    mask: u16,
+    test: &SweepTest,
+    out: &mut Vec<SweptHit>,
+) {
+    let sweep = &test.sweep;
+    if mask & ExcludedFeatures::face_bit(k) == 0
+        && face_may_pierce(sweep.a1, sweep.b1, tri)
+        && let Some(pierce) = segment_vs_triangle(sweep.a1, sweep.b1, tri)
+    {
+        out.push(SweptHit::Face {
+            primitive,
+            local_face: k as u8,
+            pierce,
+        });
+    }
+}
+
 impl Primitives for TriangleSet {
     fn slot_count(&self) -> usize {
         TriangleSet::slot_count(self)
@@ -97,30 +147,8 @@ impl Primitives for TriangleSet {
             return;
         };
         let primitive = i as u32;
-        let sweep = &test.sweep;
-        let sides = c.map(|x| test.sides(x));
-        for (k, e) in TRI_EDGES.iter().enumerate() {
-            if mask & ExcludedFeatures::edge_bit(k) == 0
-                && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]])
-                && let Some(crossing) = edge_vs_swept(c[e[0]], c[e[1]], sweep)
-            {
-                out.push(SweptHit::Edge {
-                    primitive,
-                    local_edge: k as u8,
-                    crossing,
-                });
-            }
-        }
-        if mask & ExcludedFeatures::face_bit(0) == 0
-            && face_may_pierce(sweep.a1, sweep.b1, c)
-            && let Some(pierce) = segment_vs_triangle(sweep.a1, sweep.b1, c)
-        {
-            out.push(SweptHit::Face {
-                primitive,
-                local_face: 0,
-                pierce,
-            });
-        }
+        push_edge_crossings(primitive, &c, &TRI_EDGES, mask, test, out);
+        push_face_pierce(primitive, 0, c, mask, test, out);
     }
     fn swept_hits_many(
         &self,
@@ -167,31 +195,9 @@ impl Primitives for TetSet {
             return;
         };
         let primitive = i as u32;
-        let sweep = &test.sweep;
-        let sides = c.map(|x| test.sides(x));
-        for (k, e) in TET_EDGES.iter().enumerate() {
-            if mask & ExcludedFeatures::edge_bit(k) == 0
-                && SweepTest::edge_may_cross(sides[e[0]], sides[e[1]])
-                && let Some(crossing) = edge_vs_swept(c[e[0]], c[e[1]], sweep)
-            {
-                out.push(SweptHit::Edge {
-                    primitive,
-                    local_edge: k as u8,
-                    crossing,
-                });
-            }
-        }
+        push_edge_crossings(primitive, &c, &TET_EDGES, mask, test, out);
         for (k, f) in TET_FACES.iter().enumerate() {
-            if mask & ExcludedFeatures::face_bit(k) == 0
-                && face_may_pierce(sweep.a1, sweep.b1, [c[f[0]], c[f[1]], c[f[2]]])
-                && let Some(pierce) = segment_vs_triangle(sweep.a1, sweep.b1, [c[f[0]], c[f[1]], c[f[2]]])
-            {
-                out.push(SweptHit::Face {
-                    primitive,
-                    local_face: k as u8,
-                    pierce,
-                });
-            }
+            push_face_pierce(primitive, k, [c[f[0]], c[f[1]], c[f[2]]], mask, test, out);
         }
     }
     fn swept_hits_many(

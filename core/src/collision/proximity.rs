@@ -111,12 +111,56 @@ pub fn segment_triangle_contact(
             tool_u: p.u,
         });
     }
-    // Closest pair: an endpoint against the face, or the segment against an edge.
-    let mut best: Option<(f32, Vec3, [f32; 3], f32, Vec3)> = None;
-    let mut consider = |tool: Vec3, u: f32, point: Vec3, bary: [f32; 3]| {
-        let d = tool.distance_squared(point);
-        if best.is_none_or(|b| d < b.0) {
-            best = Some((d, point, bary, u, tool));
+    let best = closest_pair(a, b, tri)?;
+    let d = best.dist2.sqrt();
+    if d > radius || d.is_nan() {
+        return None;
+    }
+    let depth = if normal.dot(best.tool - best.point) >= 0.0 {
+        radius - d
+    } else {
+        radius + d
+    };
+    Some(Contact {
+        triangle,
+        point: best.point,
+        normal,
+        depth,
+        bary: best.bary,
+        tool_u: best.tool_u,
+    })
+}
+
+/// The closest pair of a tool segment and a triangle it does not pierce.
+#[derive(Clone, Copy, Debug)]
+struct ClosestPair {
+    /// Squared distance between the two points.
+    dist2: f32,
+    /// The point on the triangle.
+    point: Vec3,
+    /// Its barycentric coordinates.
+    bary: [f32; 3],
+    /// The parameter of the tool point along the segment.
+    tool_u: f32,
+    /// The point on the segment.
+    tool: Vec3,
+}
+
+/// The closest pair of segment `a→b` and triangle `tri`: an endpoint against the face,
+/// or the segment against an edge (the first of equal distances; always found, the
+/// `Option` only starts empty).
+fn closest_pair(a: Vec3, b: Vec3, tri: &[Vec3; 3]) -> Option<ClosestPair> {
+    let mut best: Option<ClosestPair> = None;
+    let mut consider = |tool: Vec3, tool_u: f32, point: Vec3, bary: [f32; 3]| {
+        let dist2 = tool.distance_squared(point);
+        if best.is_none_or(|b| dist2 < b.dist2) {
+            best = Some(ClosestPair {
+                dist2,
+                point,
+                bary,
+                tool_u,
+                tool,
+            });
         }
     };
     for (tool, u) in [(a, 0.0), (b, 1.0)] {
@@ -131,24 +175,7 @@ pub fn segment_triangle_contact(
         bary[(k + 1) % 3] = t;
         consider(a.lerp(b, s), s, e0.lerp(e1, t), bary);
     }
-    let (d2, point, bary, tool_u, tool) = best?;
-    let d = d2.sqrt();
-    if d > radius || d.is_nan() {
-        return None;
-    }
-    let depth = if normal.dot(tool - point) >= 0.0 {
-        radius - d
-    } else {
-        radius + d
-    };
-    Some(Contact {
-        triangle,
-        point,
-        normal,
-        depth,
-        bary,
-        tool_u,
-    })
+    best
 }
 
 /// Replaces `out` by the contacts of `capsule` with the live surface triangles of `tris`

@@ -141,14 +141,7 @@ impl<B: BoundingVolume> Bvh<B> {
         while let Some([_, n]) = stack.pop() {
             let [l, r] = top.children[n as usize];
             if l & LEAF != 0 {
-                if let Some(st) = self.subtrees.get((l & !LEAF) as usize)
-                    && st.root != INVALID
-                {
-                    visited += 1;
-                    if overlaps(&st.bounds[st.root as usize]) {
-                        visited += Self::walk_subtree(st, stack, &overlaps, &mut visit);
-                    }
-                }
+                visited += self.enter_subtree(l & !LEAF, stack, &overlaps, &mut visit);
                 continue;
             }
             visited += 2;
@@ -164,6 +157,28 @@ impl<B: BoundingVolume> Bvh<B> {
             }
         }
         visited
+    }
+
+    /// The part of [`Self::traverse`] at top leaf of subtree `s`: its root tested, then
+    /// walked when it passes; returns the nodes tested.
+    #[inline]
+    fn enter_subtree(
+        &self,
+        s: u32,
+        stack: &mut Vec<[u32; 2]>,
+        overlaps: &impl Fn(&B) -> bool,
+        visit: &mut impl FnMut(u32),
+    ) -> u32 {
+        let Some(st) = self.subtrees.get(s as usize) else {
+            return 0;
+        };
+        if st.root == INVALID {
+            return 0;
+        }
+        if !overlaps(&st.bounds[st.root as usize]) {
+            return 1;
+        }
+        1 + Self::walk_subtree(st, stack, overlaps, visit)
     }
 
     /// The part of [`Self::traverse`] below a subtree's root (whose bounds passed): the
@@ -186,19 +201,8 @@ impl<B: BoundingVolume> Bvh<B> {
                 }
             } else {
                 visited += 2;
-                let (ol, or) = (
-                    overlaps(&tree.bounds[l as usize]),
-                    overlaps(&tree.bounds[r as usize]),
-                );
-                if ol {
-                    if or {
-                        stack.push([0, r]);
-                    }
-                    n = l;
-                    continue;
-                }
-                if or {
-                    n = r;
+                if let Some(next) = Self::descend(tree, [l, r], stack, overlaps) {
+                    n = next;
                     continue;
                 }
             }
@@ -210,6 +214,29 @@ impl<B: BoundingVolume> Bvh<B> {
                 None => return visited,
             }
         }
+    }
+
+    /// Tests both children `[l, r]` of an inner node of `tree`: returns the one to walk
+    /// next (the left one when both pass, the right one then pushed on `stack`), or `None`
+    /// when neither passes.
+    #[inline(always)]
+    fn descend(
+        tree: &super::bvh::Tree<B>,
+        [l, r]: [u32; 2],
+        stack: &mut Vec<[u32; 2]>,
+        overlaps: &impl Fn(&B) -> bool,
+    ) -> Option<u32> {
+        let (ol, or) = (
+            overlaps(&tree.bounds[l as usize]),
+            overlaps(&tree.bounds[r as usize]),
+        );
+        if ol {
+            if or {
+                stack.push([0, r]);
+            }
+            return Some(l);
+        }
+        or.then_some(r)
     }
 
     /// Replaces `out` by the primitives whose leaf bounds overlap the box `[min, max]`.
@@ -264,56 +291,106 @@ pub fn swept_hits<B: BoundingVolume, P: Primitives>(
         return;
     }
     // Warm start: the primitives hit last time come first.
-    ws.candidates.clear();
-    ws.warm_set.begin(ws.last_hit.len());
-    for &slot in &ws.last_hit {
-        if bvh.contains(slot) && prims.is_alive(slot as usize) {
-            ws.warm_set.insert(slot);
-            ws.candidates.push(slot);
+    ws.begin_warm(bvh, prims);
+    let cull = SweepCull::new(bvh, sweep);
+    ws.gather_candidates(bvh, prims, |b: &B| cull.overlaps(b));
+    // All candidates together: shared edges are tested once.
+    if !ws.candidates.is_empty() {
+        let prepared = SweepTest::new(sweep);
+        prims.swept_hits_many(
+            &ws.candidates,
+            positions,
+            excluded,
+            &prepared,
+            &mut ws.narrow,
+            out,
+        );
+        ws.counters.unique_edges = ws.narrow.unique_edges;
+        ws.counters.edge_tests = ws.narrow.edge_tests;
+    }
+    ws.remember_hits(out);
+}
+
+/// The culling of [`swept_hits`]: the sweep's box, and the separating-axis data of its
+/// two triangles, only for a sweep that reaches the hierarchy's bounds (a query far from
+/// the object stops at the root).
+struct SweepCull {
+    sweep_box: PreparedBox,
+    prepared: Option<[PreparedTriangle; 2]>,
+}
+
+impl SweepCull {
+    /// Prepares `sweep` against `bvh`.
+    fn new<B: BoundingVolume>(bvh: &Bvh<B>, sweep: &SweptEdge) -> Self {
+        let (min, max) = sweep.aabb();
+        let prepared = bvh
+            .root_bounds()
+            .intersects_aabb(min, max)
+            .then(|| sweep.triangles().map(PreparedTriangle::new));
+        Self {
+            sweep_box: PreparedBox::new(min, max),
+            prepared,
         }
     }
-    ws.counters.warm_tested = ws.candidates.len() as u32;
-    let (min, max) = sweep.aabb();
-    // The separating-axis data of the two swept triangles, only for a sweep that reaches
-    // the hierarchy's bounds (a query far from the object stops at the root).
-    let prepared = bvh
-        .root_bounds()
-        .intersects_aabb(min, max)
-        .then(|| sweep.triangles().map(PreparedTriangle::new));
-    let sweep_box = PreparedBox::new(min, max);
-    let overlaps = |b: &B| {
-        b.intersects_box(&sweep_box)
-            && prepared
+
+    /// Whether bounds `b` may hold part of the swept surface.
+    #[inline]
+    fn overlaps<B: BoundingVolume>(&self, b: &B) -> bool {
+        b.intersects_box(&self.sweep_box)
+            && self
+                .prepared
                 .as_ref()
                 .is_some_and(|[t0, t1]| b.intersects_prepared(t0) || b.intersects_prepared(t1))
-    };
-    let SweptQueryWorkspace {
-        warm_set,
-        stack,
-        candidates,
-        narrow,
-        counters,
-        ..
-    } = ws;
-    let visited = bvh.traverse(stack, overlaps, |slot| {
-        if !warm_set.contains(slot) && prims.is_alive(slot as usize) {
-            candidates.push(slot);
-        }
-    });
-    counters.candidates = candidates.len() as u32 - counters.warm_tested;
-    counters.nodes_visited = visited;
-    // All candidates together: shared edges are tested once.
-    if !candidates.is_empty() {
-        let prepared = SweepTest::new(sweep);
-        prims.swept_hits_many(candidates, positions, excluded, &prepared, narrow, out);
-        counters.unique_edges = narrow.unique_edges;
-        counters.edge_tests = narrow.edge_tests;
     }
-    ws.last_hit.clear();
-    for h in out.iter() {
-        let p = h.primitive();
-        if ws.last_hit.last() != Some(&p) {
-            ws.last_hit.push(p);
+}
+
+impl SweptQueryWorkspace {
+    /// Starts the candidates with the primitives hit last time that `bvh` holds and `prims`
+    /// keeps alive (the warm ones, also put in the warm set).
+    fn begin_warm<B: BoundingVolume, P: Primitives>(&mut self, bvh: &Bvh<B>, prims: &P) {
+        self.candidates.clear();
+        self.warm_set.begin(self.last_hit.len());
+        for &slot in &self.last_hit {
+            if bvh.contains(slot) && prims.is_alive(slot as usize) {
+                self.warm_set.insert(slot);
+                self.candidates.push(slot);
+            }
+        }
+        self.counters.warm_tested = self.candidates.len() as u32;
+    }
+
+    /// Appends the live primitives the traversal of `bvh` under `overlaps` reaches, the
+    /// warm ones left out, to the candidates, and counts them and the nodes visited.
+    fn gather_candidates<B: BoundingVolume, P: Primitives>(
+        &mut self,
+        bvh: &Bvh<B>,
+        prims: &P,
+        overlaps: impl Fn(&B) -> bool,
+    ) {
+        let Self {
+            warm_set,
+            stack,
+            candidates,
+            counters,
+            ..
+        } = self;
+        let visited = bvh.traverse(stack, overlaps, |slot| {
+            if !warm_set.contains(slot) && prims.is_alive(slot as usize) {
+                candidates.push(slot);
+            }
+        });
+        counters.candidates = candidates.len() as u32 - counters.warm_tested;
+        counters.nodes_visited = visited;
+    }
+
+    /// Remembers the primitives `out` hits, in the order found (each run once).
+    fn remember_hits(&mut self, out: &[SweptHit]) {
+        self.last_hit.clear();
+        for h in out.iter() {
+            let p = h.primitive();
+            if self.last_hit.last() != Some(&p) {
+                self.last_hit.push(p);
+            }
         }
     }
 }
