@@ -347,6 +347,16 @@ impl<B: BoundingVolume> Tree<B> {
             self.refit_subtree(positions, prims, false);
             return;
         }
+        self.plan.ensure_by_node();
+        self.plan.leaves_holding(nodes, leaves);
+        if !leaves.is_empty() {
+            self.refit_moved_leaves(leaves, positions);
+        }
+    }
+
+    /// Recomputes the plan's leaves `leaves` (sorted, each once) from their points, then
+    /// their paths to the root.
+    fn refit_moved_leaves(&mut self, leaves: &[u32], positions: &[Vec3]) {
         let Tree {
             bounds,
             children,
@@ -354,11 +364,6 @@ impl<B: BoundingVolume> Tree<B> {
             plan,
             ..
         } = self;
-        plan.ensure_by_node();
-        plan.leaves_holding(nodes, leaves);
-        if leaves.is_empty() {
-            return;
-        }
         // Every moved leaf first, from the same points as the full sweep (same bits) ...
         for &k in leaves.iter() {
             bounds[plan.leaf_node[k as usize] as usize] =
@@ -423,29 +428,20 @@ impl<B: BoundingVolume> Tree<B> {
     /// After the sweeps of a patched plan: recomputes every touched leaf from its record,
     /// then every touched node's path to the root (see [`Self::refit_subtree`]).
     fn repair_touched<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) {
-        let np = positions.len();
+        self.plan.quiet += 1;
+        // Freed since touched (the removal that freed it touched a live node above).
+        let children = &self.children;
+        self.plan
+            .touched
+            .retain(|&n| (n as usize) < children.len() && children[n as usize][0] != INVALID);
+        let complete = self.refit_touched_leaves(positions, prims);
         let Tree {
             bounds,
             children,
             parents,
-            leaves,
             plan,
             ..
         } = self;
-        plan.quiet += 1;
-        // Freed since touched (the removal that freed it touched a live node above).
-        plan.touched
-            .retain(|&n| (n as usize) < children.len() && children[n as usize][0] != INVALID);
-        let mut complete = true;
-        let scratch = &mut plan.points_scratch;
-        for &n in &plan.touched {
-            let [l, _] = children[n as usize];
-            if l & LEAF != 0 {
-                scratch.clear();
-                complete &= gather_leaf::<B, P>(&mut leaves[(l & !LEAF) as usize], prims, np, scratch).0;
-                bounds[n as usize] = B::from_leaf_points(scratch, positions);
-            }
-        }
         for &n in &plan.touched {
             let a = if children[n as usize][0] & LEAF != 0 {
                 parents[n as usize]
@@ -458,6 +454,30 @@ impl<B: BoundingVolume> Tree<B> {
             // A slot not in the element set yet: look again next time with a fresh plan.
             plan.valid = false;
         }
+    }
+
+    /// Recomputes every touched leaf from its record (copying the nodes of new slots);
+    /// returns whether every slot was in `prims`.
+    fn refit_touched_leaves<P: Primitives>(&mut self, positions: &[Vec3], prims: &P) -> bool {
+        let Tree {
+            bounds,
+            children,
+            leaves,
+            plan,
+            ..
+        } = self;
+        let mut complete = true;
+        let scratch = &mut plan.points_scratch;
+        for &n in &plan.touched {
+            let [l, _] = children[n as usize];
+            if l & LEAF != 0 {
+                scratch.clear();
+                let leaf = &mut leaves[(l & !LEAF) as usize];
+                complete &= gather_leaf::<B, P>(leaf, prims, positions.len(), scratch).0;
+                bounds[n as usize] = B::from_leaf_points(scratch, positions);
+            }
+        }
+        complete
     }
 
     /// Recomputes the bounds of the ancestors of every dirty node.

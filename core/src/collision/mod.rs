@@ -22,6 +22,7 @@ pub mod node_path;
 pub mod primitives;
 pub mod proximity;
 pub mod query;
+mod shape;
 mod sweep_test;
 
 pub use bounds::{Aabb, BoundingVolume, PreparedBox, PreparedTriangle, Sphere};

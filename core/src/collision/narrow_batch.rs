@@ -22,6 +22,7 @@ use super::narrow::{
     EdgeCrossing, FacePierce, SweepPairs, SweptHit, d, edge_vs_sweep_pairs, line_bary, order_sign, orient,
     segment_plane,
 };
+use super::shape::{Shape, TET_FACE_EDGES};
 use super::sweep_test::{SweepTest, code};
 use crate::mesh::geometry::{TET_EDGES, TET_FACES};
 
@@ -112,6 +113,17 @@ impl EdgeEntry {
     #[inline(never)]
     fn cross_exactly(&mut self, cp: Vec3, cq: Vec3, pairs: &SweepPairs) {
         self.set_crossing(edge_vs_sweep_pairs(d(cp), d(cq), pairs), cp, cq);
+    }
+
+    /// The face orientations as a local edge sees them, `[i→j, j→i]`: forward first when
+    /// the edge runs forward (`fwd`).
+    #[inline(always)]
+    fn orient_along(&self, fwd: bool) -> [f64; 2] {
+        if fwd {
+            self.orient
+        } else {
+            [self.orient[1], self.orient[0]]
+        }
     }
 
     /// Records the canonical face orientation `o` for both directions.
@@ -306,53 +318,6 @@ fn cached_code(cache: &mut [u32], stamp: u32, n: usize, p: impl FnOnce() -> Vec3
     code
 }
 
-/// For each face, the local edge of each of its directed sides `(f1,f2), (f2,f0), (f0,f1)`
-/// and whether the side runs against the edge's local direction.
-const fn face_edges<const E: usize, const F: usize>(
-    edges: [[usize; 2]; E],
-    faces: [[usize; 3]; F],
-) -> [[(usize, bool); 3]; F] {
-    let mut out = [[(0, false); 3]; F];
-    let mut f = 0;
-    while f < F {
-        let v = faces[f];
-        let sides = [[v[1], v[2]], [v[2], v[0]], [v[0], v[1]]];
-        let mut s = 0;
-        while s < 3 {
-            let mut k = 0;
-            while k < E {
-                let e = edges[k];
-                if e[0] == sides[s][0] && e[1] == sides[s][1] {
-                    out[f][s] = (k, false);
-                } else if e[0] == sides[s][1] && e[1] == sides[s][0] {
-                    out[f][s] = (k, true);
-                }
-                k += 1;
-            }
-            s += 1;
-        }
-        f += 1;
-    }
-    out
-}
-
-/// A primitive kind as the batched narrow phase sees it.
-pub(crate) struct Shape<const V: usize, const E: usize, const F: usize> {
-    pub edges: [[usize; 2]; E],
-    pub faces: [[usize; 3]; F],
-    face_edges: [[(usize, bool); 3]; F],
-}
-
-impl<const V: usize, const E: usize, const F: usize> Shape<V, E, F> {
-    pub(crate) const fn new(edges: [[usize; 2]; E], faces: [[usize; 3]; F]) -> Self {
-        Self {
-            edges,
-            faces,
-            face_edges: face_edges(edges, faces),
-        }
-    }
-}
-
 /// One candidate primitive of a query as the batched narrow phase tests it.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Candidate<const V: usize> {
@@ -427,19 +392,6 @@ fn corner_codes<const V: usize>(
     Some((c, codes, all))
 }
 
-impl<const V: usize, const E: usize, const F: usize> Shape<V, E, F> {
-    /// Bit `k` set for each local edge `k` whose corners' codes `codes` may cross the
-    /// swept surface ([`SweepTest::codes_may_cross`]).
-    #[inline(always)]
-    fn cross_mask(&self, codes: &[u8; V]) -> u32 {
-        let mut cross = 0u32;
-        for (k, &[i, j]) in self.edges.iter().enumerate() {
-            cross |= (SweepTest::codes_may_cross(codes[i], codes[j]) as u32) << k;
-        }
-        cross
-    }
-}
-
 /// A primitive past the early outs of [`primitive_hits`]: its corners and, per local edge,
 /// whether it runs forward (from its lower node id) and its table entry.
 struct PrimitiveWalk<'a, const V: usize, const E: usize, const F: usize> {
@@ -490,11 +442,7 @@ impl<'a, const V: usize, const E: usize, const F: usize> PrimitiveWalk<'a, V, E,
     #[inline(always)]
     fn canonical(&self, en: &EdgeEntry, k: usize) -> (Vec3, Vec3) {
         let [i, j] = self.shape.edges[k];
-        if self.fwd[k] == en.back_canonical {
-            (self.c[j], self.c[i])
-        } else {
-            (self.c[i], self.c[j])
-        }
+        canonical_ends(en, self.fwd[k], self.c[i], self.c[j])
     }
 
     /// Appends the crossing of each local edge in `cross`, testing each unique edge once.
@@ -565,6 +513,18 @@ impl<'a, const V: usize, const E: usize, const F: usize> PrimitiveWalk<'a, V, E,
     }
 }
 
+/// The canonically ordered endpoints of a local edge `i→j` with ends `ci, cj`, running
+/// forward when `fwd` (its entry `en`'s order). (`i→j` runs against them when it runs
+/// forward and the canonical order backward, or the other way round: one choice.)
+#[inline(always)]
+fn canonical_ends(en: &EdgeEntry, fwd: bool, ci: Vec3, cj: Vec3) -> (Vec3, Vec3) {
+    if fwd == en.back_canonical {
+        (cj, ci)
+    } else {
+        (ci, cj)
+    }
+}
+
 /// Appends the crossing entry `en` holds for local edge `k` of primitive `slot`, if it
 /// is a hit (its `t` along the edge's direction: forward when `fwd`).
 #[inline(always)]
@@ -593,10 +553,6 @@ macro_rules! unrolled {
         })*
     };
 }
-
-/// For each tet face, the local edge of each of its directed sides and whether the side
-/// runs against the edge's local direction (see [`face_edges`]).
-const TET_FACE_EDGES: [[(usize, bool); 3]; 4] = face_edges(TET_EDGES, TET_FACES);
 
 // The bits `tet_cross_mask` reads: T0's sides at bits 0 and 3, T1's at bits 1 and 4.
 const _: () = assert!(code::T0_POS == 1 && code::T0_NEG == 8 && code::T1_POS == 2 && code::T1_NEG == 16);
@@ -750,20 +706,11 @@ impl TetWalk {
         let (ni, nj) = (nodes[i], nodes[j]);
         let fwd = ni <= nj;
         let en = table.entry_mut(ni, nj, c[i], c[j]);
-        // The canonically ordered endpoints (only for the rare exact tests).
-        // (`i→j` runs against them when it runs forward and the canonical order
-        // backward, or the other way round: one choice.)
-        let canonical = |en: &EdgeEntry| {
-            if fwd == en.back_canonical {
-                (c[j], c[i])
-            } else {
-                (c[i], c[j])
-            }
-        };
         if may_cross {
             if en.state == UNKNOWN {
                 *tests += 1;
-                let (cp, cq) = canonical(en);
+                // The canonically ordered endpoints (only for the rare exact tests).
+                let (cp, cq) = canonical_ends(en, fwd, c[i], c[j]);
                 en.cross_exactly(cp, cq, &test.pairs);
             }
             push_edge_hit(out, en, fwd, self.prim.slot, k);
@@ -772,14 +719,10 @@ impl TetWalk {
             return None;
         }
         if !en.oriented {
-            let (cp, cq) = canonical(en);
+            let (cp, cq) = canonical_ends(en, fwd, c[i], c[j]);
             en.set_orient(orient(test.a1, test.b1, d(cp), d(cq)));
         }
-        Some(if fwd {
-            en.orient
-        } else {
-            [en.orient[1], en.orient[0]]
-        })
+        Some(en.orient_along(fwd))
     }
 
     /// Appends the pierce of each face not excluded, straight-line code (see

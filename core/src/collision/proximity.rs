@@ -111,24 +111,7 @@ pub fn segment_triangle_contact(
             tool_u: p.u,
         });
     }
-    let best = closest_pair(a, b, tri)?;
-    let d = best.dist2.sqrt();
-    if d > radius || d.is_nan() {
-        return None;
-    }
-    let depth = if normal.dot(best.tool - best.point) >= 0.0 {
-        radius - d
-    } else {
-        radius + d
-    };
-    Some(Contact {
-        triangle,
-        point: best.point,
-        normal,
-        depth,
-        bary: best.bary,
-        tool_u: best.tool_u,
-    })
+    closest_pair(a, b, tri)?.contact(radius, normal, triangle)
 }
 
 /// The closest pair of a tool segment and a triangle it does not pierce.
@@ -144,6 +127,30 @@ struct ClosestPair {
     tool_u: f32,
     /// The point on the segment.
     tool: Vec3,
+}
+
+impl ClosestPair {
+    /// The contact of a tool of radius `radius` at this pair with triangle `triangle`
+    /// (unit normal `normal`), if within reach: deeper when the tool point lies behind.
+    fn contact(&self, radius: f32, normal: Vec3, triangle: u32) -> Option<Contact> {
+        let d = self.dist2.sqrt();
+        if d > radius || d.is_nan() {
+            return None;
+        }
+        let depth = if normal.dot(self.tool - self.point) >= 0.0 {
+            radius - d
+        } else {
+            radius + d
+        };
+        Some(Contact {
+            triangle,
+            point: self.point,
+            normal,
+            depth,
+            bary: self.bary,
+            tool_u: self.tool_u,
+        })
+    }
 }
 
 /// The closest pair of segment `a→b` and triangle `tri`: an endpoint against the face,
