@@ -371,9 +371,11 @@ impl SurfaceContact<'_> {
             self.bvh,
             obj.nodes().positions(),
             obj.triangles(),
-            (m.e0.a, m.e0.b),
-            (m.e1.a, m.e1.b),
-            starts,
+            crate::collision::node_path::SweepBoundary {
+                e0: (m.e0.a, m.e0.b),
+                e1: (m.e1.a, m.e1.b),
+                start_edge: starts,
+            },
             &mut Vec::new(),
             &mut ends,
         );

@@ -31,7 +31,7 @@ use glam::Vec3;
 use super::machine::{ContactGeometry, ContactMachine};
 use super::push::{PushWorkspace, distance_to_segment, shadow_point};
 use super::{ContactParameters, ContactStep, EdgeMode, EdgeMotion, EdgeState, ToolContact};
-use crate::collision::node_path::{TetEndPierce, sweep_end_pierces_tets};
+use crate::collision::node_path::{SweepBoundary, TetEndPierce, sweep_end_pierces_tets};
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
 use crate::mesh::geometry::TET_EDGES;
 use crate::mesh::{DeformableObject, TetSet};
@@ -227,9 +227,11 @@ impl ContactGeometry for VolumeContact<'_> {
                 obj.nodes().positions(),
                 tet_set,
                 self.tet_excluded,
-                from,
-                (m.e1.a, m.e1.b),
-                starts,
+                SweepBoundary {
+                    e0: from,
+                    e1: (m.e1.a, m.e1.b),
+                    start_edge: starts,
+                },
                 &mut v.candidates,
                 &mut v.ends,
             );

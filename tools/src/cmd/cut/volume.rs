@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use anyhow::{Context, anyhow};
 use glam::{Quat, Vec3};
-use incise_core::collision::node_path::{TetEndPierce, sweep_end_pierces_tets};
+use incise_core::collision::node_path::{SweepBoundary, TetEndPierce, sweep_end_pierces_tets};
 use incise_core::collision::{Aabb, Bvh, SweptEdge, SweptHit, SweptQueryWorkspace, swept_hits};
 use incise_core::cut::volume::{
     VolumeCutter, check_conforming_volume, created_tet_quality, volume_components,
@@ -238,9 +238,11 @@ impl VolumeStroke {
             obj.nodes().positions(),
             tets,
             self.cutter.excluded(),
-            e0,
-            e1,
-            self.steps == 0,
+            SweepBoundary {
+                e0,
+                e1,
+                start_edge: self.steps == 0,
+            },
             &mut self.candidates,
             &mut self.ends,
         );

@@ -8,8 +8,8 @@ use std::process::{Child, Command, ExitStatus};
 use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
 use std::time::{Duration, Instant};
 
-pub use incise_ipc::testing::wait_until;
 use incise_ipc::testing::WaitBound;
+pub use incise_ipc::testing::wait_until;
 use incise_tools::journal::Record;
 
 /// How long any wait may take before the test fails as hung. Default 120 s: far beyond any
