@@ -25,12 +25,35 @@ pub(crate) fn semi_implicit_fused(
     scratch: &mut ForceScratch,
 ) -> Option<Result<(), usize>> {
     let (ForceRun { method, pool }, State { x, v, f, w }) = (run, s);
+    let signed = fused_incidence(model, method, [x.len(), v.len(), f.len(), w.len()])?;
+    Some(pool.install(|| {
+        let ForceScratch { springs, state } = scratch;
+        let state = pack_state(model, x, v, state);
+        let step = FusedStep {
+            model,
+            signed,
+            state,
+            w,
+            dt,
+        };
+        let bad = match model.window {
+            Some(window) => step.windowed(window, f, x, v, springs),
+            None => step.two_pass(f, x, v, springs),
+        };
+        step.finish(bad, x, v)
+    }))
+}
+
+/// The signed incidence the fused step gathers through, or `None` where the fused
+/// step does not apply (see [`semi_implicit_fused`]); `lens` are the lengths of the
+/// `x`, `v`, `f` and `w` columns.
+fn fused_incidence<'a>(
+    model: &ForceModel<'a>,
+    method: ForceAccumulation,
+    lens: [usize; 4],
+) -> Option<&'a SignedIncidence> {
     let n = model.node_count();
-    if method != ForceAccumulation::SpringScratch
-        || !model.linear
-        || n == 0
-        || [x.len(), v.len(), f.len(), w.len()] != [n; 4]
-    {
+    if method != ForceAccumulation::SpringScratch || !model.linear || n == 0 || lens != [n; 4] {
         return None;
     }
     let signed = model.signed?;
@@ -38,126 +61,170 @@ pub(crate) fn semi_implicit_fused(
         // Built for other springs: the gather below indexes the force column unchecked.
         return None;
     }
-    Some(pool.install(|| {
-        let ForceScratch { springs, state } = scratch;
-        let state = pack_state(model, x, v, state);
-        let bad = if let Some(window) = model.window {
-            // Tasks of whole tiles, two per thread, as in `windowed_pass`.
-            let threads = rayon::current_num_threads().max(1);
-            let task = n.div_ceil(TILE).div_ceil(2 * threads).max(1) * TILE;
-            let tasks = n.div_ceil(task);
-            let r = window.ring;
-            if springs.len() < tasks * r {
-                springs.resize(tasks * r, Vec3A::ZERO);
-            }
-            let (prefix, mask) = (&window.prefix, (r - 1) as u32);
-            f.par_chunks_mut(task)
-                .zip(x.par_chunks_mut(task).zip(v.par_chunks_mut(task)))
-                .zip(springs[..tasks * r].par_chunks_mut(r))
-                .enumerate()
-                .filter_map(|(c, ((fc, (xc, vc)), ring))| {
-                    let a = c * task;
-                    let b = a + fc.len();
-                    // Linear springs only (checked above): the kernel reads the packed state.
-                    let warm = prefix[a.saturating_sub(window.width)] as usize;
-                    ring_springs(model, &[], &[], state, ring, warm, prefix[a] as usize);
-                    let mut bad: Option<usize> = None;
-                    for t in (a..b).step_by(TILE) {
-                        let te = (t + TILE).min(b);
-                        ring_springs(
-                            model,
-                            &[],
-                            &[],
-                            state,
-                            ring,
-                            prefix[t] as usize,
-                            prefix[te] as usize,
-                        );
-                        let ring = &*ring;
-                        for i in t..te {
-                            let k = i - a;
-                            let ok = update_node(
-                                model,
-                                i,
-                                model.signed_row(signed, i),
-                                |s| ring[(s & mask) as usize],
-                                (&mut fc[k], &mut xc[k], &mut vc[k]),
-                                w[i],
-                                dt,
-                            );
-                            if !ok && bad.is_none() {
-                                bad = Some(i);
-                            }
-                        }
-                    }
-                    bad
-                })
-                .min()
-        } else {
-            let m = model.endpoints.len();
-            if springs.len() < m {
-                springs.resize(m, Vec3A::ZERO);
-            }
-            spring_pass(model, x, v, state, &mut springs[..m]);
-            let sf = &springs[..m];
-            f.par_chunks_mut(NODE_CHUNK)
-                .zip(x.par_chunks_mut(NODE_CHUNK).zip(v.par_chunks_mut(NODE_CHUNK)))
-                .enumerate()
-                .filter_map(|(c, (fc, (xc, vc)))| {
-                    let base = c * NODE_CHUNK;
-                    let len = fc.len();
-                    let wc = &w[base..base + len];
-                    let oc = &model.offsets[base..base + len + 1];
-                    let sc = &signed.split[base..base + len];
-                    let mc = &model.masses[base..base + len];
-                    let (g, drag) = (Vec3A::from(model.gravity), model.drag);
-                    // `x − x` is 0 for a finite `x` and NaN otherwise, so a non-finite
-                    // candidate anywhere in the chunk leaves a NaN in `probe`: one check
-                    // per chunk instead of a branch per node.
-                    let mut probe = Vec3A::ZERO;
-                    let nodes = fc.iter_mut().zip(xc.iter_mut()).zip(vc.iter_mut());
-                    let rows = oc.windows(2).zip(sc);
-                    for ((((fo, xo), vo), (&wi, &mi)), (o, &h)) in nodes.zip(wc.iter().zip(mc)).zip(rows) {
-                        let first = &signed.springs[o[0] as usize..h as usize];
-                        let second = &signed.springs[h as usize..o[1] as usize];
-                        // `update_node`, written out, with the candidate state written
-                        // unconditionally: a rejected step is undone from the packed copy
-                        // below. The operations (and bits) of `external` + `row_sum` +
-                        // the update, in 4-lane vectors.
-                        let (x0, v0) = (Vec3A::from(*xo), Vec3A::from(*vo));
-                        let ext = (g - v0 * drag) * mi;
-                        // SAFETY: every entry of `signed.springs` is below `signed.bound`
-                        // <= `m` = `sf.len()` (checked on entry), and `first` and `second`
-                        // are (checked) sub-slices of it.
-                        #[allow(unsafe_code)]
-                        let term = |s: u32| unsafe { *sf.get_unchecked(s as usize) };
-                        let fi = row_sum(ext, first, second, term);
-                        let vn = v0 + fi * (dt * wi);
-                        let xn = x0 + vn * (dt * mobile(wi));
-                        (*fo, *vo, *xo) = (fi.into(), vn.into(), xn.into());
-                        #[allow(clippy::eq_op)] // `x − x` on purpose: 0, or NaN where not finite.
-                        let nan_if_bad = (vn - vn) + (xn - xn);
-                        probe += nan_if_bad;
-                    }
-                    if probe.is_finite() {
-                        return None;
-                    }
-                    (0..len)
-                        .find(|&k| !(xc[k].is_finite() && vc[k].is_finite()))
-                        .map(|k| base + k)
-                })
-                .min()
+    Some(signed)
+}
+
+/// What the fused step reads besides the columns it updates: the model, its signed
+/// incidence, the packed state (which the spring kernel reads and a rejected step is
+/// undone from), the inverse masses and the time step.
+#[derive(Clone, Copy)]
+struct FusedStep<'a> {
+    model: &'a ForceModel<'a>,
+    signed: &'a SignedIncidence,
+    state: &'a [[Vec4; 2]],
+    w: &'a [f32],
+    dt: f32,
+}
+
+impl FusedStep<'_> {
+    /// With a spring window: per task, each tile's springs into the task's ring just
+    /// before its nodes are gathered and updated. Returns the first rejected node.
+    fn windowed(
+        &self,
+        window: &SpringWindow,
+        f: &mut [Vec3],
+        x: &mut [Vec3],
+        v: &mut [Vec3],
+        springs: &mut Vec<Vec3A>,
+    ) -> Option<usize> {
+        let (task, tasks) = window.tasks(f.len());
+        let rings = window.rings(springs, tasks);
+        f.par_chunks_mut(task)
+            .zip(x.par_chunks_mut(task).zip(v.par_chunks_mut(task)))
+            .zip(rings.par_chunks_mut(window.ring))
+            .enumerate()
+            .filter_map(|(c, ((fc, (xc, vc)), ring))| self.window_task(window, c * task, [fc, xc, vc], ring))
+            .min()
+    }
+
+    /// One task of [`Self::windowed`]: nodes `a..` with their `[f, x, v]` columns.
+    fn window_task(
+        &self,
+        window: &SpringWindow,
+        a: usize,
+        [fc, xc, vc]: [&mut [Vec3]; 3],
+        ring: &mut [Vec3A],
+    ) -> Option<usize> {
+        let Self {
+            model,
+            signed,
+            state,
+            w,
+            dt,
+        } = *self;
+        // Linear springs only (checked on entry): the kernel reads the packed state.
+        let input = SpringInput {
+            x: &[],
+            v: &[],
+            state,
         };
+        let mask = (window.ring - 1) as u32;
+        let mut bad: Option<usize> = None;
+        window.run_task(model, input, ring, a..a + fc.len(), |i, ring| {
+            let k = i - a;
+            let ok = update_node(
+                model,
+                i,
+                model.signed_row(signed, i),
+                |s| ring[(s & mask) as usize],
+                (&mut fc[k], &mut xc[k], &mut vc[k]),
+                w[i],
+                dt,
+            );
+            if !ok && bad.is_none() {
+                bad = Some(i);
+            }
+        });
+        bad
+    }
+
+    /// Without a window: every spring into the force column, then each chunk of nodes
+    /// gathered and updated by [`Self::update_chunk`]. Returns the first rejected node.
+    fn two_pass(
+        &self,
+        f: &mut [Vec3],
+        x: &mut [Vec3],
+        v: &mut [Vec3],
+        springs: &mut Vec<Vec3A>,
+    ) -> Option<usize> {
+        let m = self.model.endpoints.len();
+        let sf = grown(springs, m);
+        let input = SpringInput {
+            x,
+            v,
+            state: self.state,
+        };
+        spring_pass(self.model, input, sf);
+        let sf = &*sf;
+        f.par_chunks_mut(NODE_CHUNK)
+            .zip(x.par_chunks_mut(NODE_CHUNK).zip(v.par_chunks_mut(NODE_CHUNK)))
+            .enumerate()
+            .filter_map(|(c, (fc, (xc, vc)))| self.update_chunk(c * NODE_CHUNK, sf, [fc, xc, vc]))
+            .min()
+    }
+
+    /// Gathers and updates the chunk of nodes from `base` (its `[f, x, v]` columns)
+    /// from the force column `sf`; returns its first node whose candidate state is not
+    /// finite. The per-node loop stays whole on purpose: it is the hot loop of the
+    /// step, `update_node` written out in 4-lane vectors with one finiteness probe per
+    /// chunk, and splitting it would cost the inlining its speed depends on.
+    fn update_chunk(&self, base: usize, sf: &[Vec3A], [fc, xc, vc]: [&mut [Vec3]; 3]) -> Option<usize> {
+        let (model, signed, dt) = (self.model, self.signed, self.dt);
+        let len = fc.len();
+        let wc = &self.w[base..base + len];
+        let oc = &model.offsets[base..base + len + 1];
+        let sc = &signed.split[base..base + len];
+        let mc = &model.masses[base..base + len];
+        let (g, drag) = (Vec3A::from(model.gravity), model.drag);
+        // `x − x` is 0 for a finite `x` and NaN otherwise, so a non-finite
+        // candidate anywhere in the chunk leaves a NaN in `probe`: one check
+        // per chunk instead of a branch per node.
+        let mut probe = Vec3A::ZERO;
+        let nodes = fc.iter_mut().zip(xc.iter_mut()).zip(vc.iter_mut());
+        let rows = oc.windows(2).zip(sc);
+        for ((((fo, xo), vo), (&wi, &mi)), (o, &h)) in nodes.zip(wc.iter().zip(mc)).zip(rows) {
+            let first = &signed.springs[o[0] as usize..h as usize];
+            let second = &signed.springs[h as usize..o[1] as usize];
+            // `update_node`, written out, with the candidate state written
+            // unconditionally: a rejected step is undone from the packed copy
+            // below. The operations (and bits) of `external` + `row_sum` +
+            // the update, in 4-lane vectors.
+            let (x0, v0) = (Vec3A::from(*xo), Vec3A::from(*vo));
+            let ext = (g - v0 * drag) * mi;
+            // SAFETY: every entry of `signed.springs` is below `signed.bound`
+            // <= `m` = `sf.len()` (checked on entry), and `first` and `second`
+            // are (checked) sub-slices of it.
+            #[allow(unsafe_code)]
+            let term = |s: u32| unsafe { *sf.get_unchecked(s as usize) };
+            let fi = row_sum(ext, first, second, term);
+            let vn = v0 + fi * (dt * wi);
+            let xn = x0 + vn * (dt * mobile(wi));
+            (*fo, *vo, *xo) = (fi.into(), vn.into(), xn.into());
+            #[allow(clippy::eq_op)] // `x − x` on purpose: 0, or NaN where not finite.
+            let nan_if_bad = (vn - vn) + (xn - xn);
+            probe += nan_if_bad;
+        }
+        if probe.is_finite() {
+            return None;
+        }
+        (0..len)
+            .find(|&k| !(xc[k].is_finite() && vc[k].is_finite()))
+            .map(|k| base + k)
+    }
+
+    /// `Ok`, or, for a rejected step, the state restored from the packed copy and the
+    /// first rejected node.
+    fn finish(&self, bad: Option<usize>, x: &mut [Vec3], v: &mut [Vec3]) -> Result<(), usize> {
         match bad {
             None => Ok(()),
             Some(i) => {
-                for ((xo, vo), p) in x.iter_mut().zip(v.iter_mut()).zip(state) {
+                for ((xo, vo), p) in x.iter_mut().zip(v.iter_mut()).zip(self.state) {
                     (*xo, *vo) = (p[0].truncate(), p[1].truncate());
                 }
                 Err(i)
             }
         }
-    }))
+    }
 }
 
 /// Node `i` of the fused semi-implicit step: its force (external plus the terms of its

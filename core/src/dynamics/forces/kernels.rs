@@ -1,5 +1,7 @@
 //! The spring kernels and the fixed-order sums of the gather.
 
+use std::ops::Range;
+
 use super::*;
 
 /// A sum of terms in one fixed order that depends only on their sequence: even and odd
@@ -78,42 +80,72 @@ pub(super) fn pack_state<'s>(
     state
 }
 
+/// The state a spring pass reads: positions, velocities and their packed copy (from
+/// [`pack_state`]; the linear kernel reads only the packed copy, the law dispatch
+/// only `x` and `v`).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct SpringInput<'a> {
+    /// Positions.
+    pub(super) x: &'a [Vec3],
+    /// Velocities.
+    pub(super) v: &'a [Vec3],
+    /// The packed state.
+    pub(super) state: &'a [[Vec4; 2]],
+}
+
 /// Per-spring forces (on each spring's first endpoint) into `sf`, in parallel over
 /// spring chunks: a specialised loop for all-linear springs (runtime-dispatched to the
 /// widest SIMD level `pulp` detects, unless switched off), the law dispatch otherwise.
-pub(super) fn spring_pass(
-    model: &ForceModel<'_>,
-    x: &[Vec3],
-    v: &[Vec3],
-    state: &[[Vec4; 2]],
-    sf: &mut [Vec3A],
-) {
-    let arch = pulp::Arch::new();
-    let simd = model.simd;
+pub(super) fn spring_pass(model: &ForceModel<'_>, input: SpringInput<'_>, sf: &mut [Vec3A]) {
     sf.par_chunks_mut(SPRING_CHUNK)
         .enumerate()
         .for_each(|(c, chunk)| {
             let base = c * SPRING_CHUNK;
-            let r = base..base + chunk.len();
-            if model.linear {
-                let k = LinearSprings {
-                    ends: &model.endpoints[r.clone()],
-                    rest: &model.rest[r.clone()],
-                    stiffness: &model.stiffness[r.clone()],
-                    damping: &model.damping[r],
-                    state,
-                    out: chunk,
-                };
-                if simd { arch.dispatch(k) } else { k.run() }
-            } else {
-                for (k, o) in chunk.iter_mut().enumerate() {
-                    let s = base + k;
-                    let [a, b] = model.endpoints[s];
-                    let (a, b) = (a as usize, b as usize);
-                    *o = model.spring_on(s, x[a], v[a], x[b], v[b], false).into();
-                }
-            }
+            spring_range(model, input, base..base + chunk.len(), chunk);
         });
+}
+
+/// The first `m` entries of `springs`, grown to fit (never shrunk).
+#[inline]
+pub(super) fn grown(springs: &mut Vec<Vec3A>, m: usize) -> &mut [Vec3A] {
+    if springs.len() < m {
+        springs.resize(m, Vec3A::ZERO);
+    }
+    &mut springs[..m]
+}
+
+/// Springs `r` into `out` (of the same length): the linear kernel (wide SIMD unless
+/// switched off) or the law dispatch.
+#[inline(always)]
+pub(super) fn spring_range(
+    model: &ForceModel<'_>,
+    input: SpringInput<'_>,
+    r: Range<usize>,
+    out: &mut [Vec3A],
+) {
+    if model.linear {
+        let k = LinearSprings {
+            ends: &model.endpoints[r.clone()],
+            rest: &model.rest[r.clone()],
+            stiffness: &model.stiffness[r.clone()],
+            damping: &model.damping[r],
+            state: input.state,
+            out,
+        };
+        if model.simd {
+            pulp::Arch::new().dispatch(k)
+        } else {
+            k.run()
+        }
+    } else {
+        let SpringInput { x, v, .. } = input;
+        for (k, o) in out.iter_mut().enumerate() {
+            let sp = r.start + k;
+            let [a, b] = model.endpoints[sp];
+            let (a, b) = (a as usize, b as usize);
+            *o = model.spring_on(sp, x[a], v[a], x[b], v[b], false).into();
+        }
+    }
 }
 
 /// One chunk of linear springs: the columns of the chunk and the packed state.

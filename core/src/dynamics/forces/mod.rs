@@ -273,40 +273,65 @@ where
                 gather_pass(model, x, v, out, &accept, |i| model.node_gather(i, x, v, false))
             }
         }
-        ForceAccumulation::SpringScratch => {
-            let ForceScratch { springs, state } = scratch;
-            let state = pack_state(model, x, v, state);
-            if let (Some(signed), Some(window)) = (model.signed, model.window) {
-                return windowed_pass(model, window, signed, x, v, state, out, springs, &accept);
-            }
-            let m = model.endpoints.len();
-            if springs.len() < m {
-                springs.resize(m, Vec3A::ZERO);
-            }
-            let sf = &mut springs[..m];
-            spring_pass(model, x, v, state, sf);
-            let sf = &*sf;
-            match model.signed {
-                Some(signed) => gather_pass(model, x, v, out, &accept, |i| {
-                    let (first, second) = model.signed_row(signed, i);
-                    let ext = Vec3A::from(model.external(i, v[i]));
-                    Vec3::from(row_sum(ext, first, second, |s| sf[s as usize]))
-                }),
-                None => gather_pass(model, x, v, out, &accept, |i| {
-                    // The order of the signed incidence: first-end springs, then
-                    // second-end ones, each in CSR order.
-                    let ext = Vec3A::from(model.external(i, v[i]));
-                    let (iu, row, ends) = (i as u32, model.row(i), model.endpoints);
-                    let part = |first: bool| {
-                        row.iter()
-                            .filter(move |&&s| (ends[s as usize][0] == iu) == first)
-                            .map(|&s| sf[s as usize])
-                    };
-                    Vec3::from(ext + (pair_sum(part(true)) - pair_sum(part(false))))
-                }),
-            }
-        }
+        ForceAccumulation::SpringScratch => scratch_pass(model, x, v, out, scratch, &accept),
     })
+}
+
+/// The [`ForceAccumulation::SpringScratch`] pass of [`accumulate_forces`] (call inside
+/// the pool): the windowed pass where the model has a window and a signed incidence,
+/// else every spring into the scratch column, then the gather through the signed
+/// incidence or, without one, through the CSR.
+fn scratch_pass<C>(
+    model: &ForceModel<'_>,
+    x: &[Vec3],
+    v: &[Vec3],
+    out: &mut [Vec3],
+    scratch: &mut ForceScratch,
+    accept: &C,
+) -> Option<usize>
+where
+    C: Fn(usize, Vec3, Vec3, Vec3) -> bool + Sync,
+{
+    let ForceScratch { springs, state } = scratch;
+    let state = pack_state(model, x, v, state);
+    let input = SpringInput { x, v, state };
+    if let (Some(signed), Some(window)) = (model.signed, model.window) {
+        let pass = WindowedPass {
+            model,
+            window,
+            signed,
+            input,
+        };
+        return pass.run(out, springs, accept);
+    }
+    let sf = grown(springs, model.endpoints.len());
+    spring_pass(model, input, sf);
+    let sf = &*sf;
+    match model.signed {
+        Some(signed) => gather_pass(model, x, v, out, accept, |i| {
+            let (first, second) = model.signed_row(signed, i);
+            let ext = Vec3A::from(model.external(i, v[i]));
+            Vec3::from(row_sum(ext, first, second, |s| sf[s as usize]))
+        }),
+        None => gather_pass(model, x, v, out, accept, |i| model.csr_row_force(i, v[i], sf)),
+    }
+}
+
+impl ForceModel<'_> {
+    /// Node `i`'s force (velocity `vi`) gathered from the scratch column `sf` through
+    /// the CSR, in the order of the signed incidence: first-end springs, then
+    /// second-end ones, each in CSR order.
+    #[inline(always)]
+    fn csr_row_force(&self, i: usize, vi: Vec3, sf: &[Vec3A]) -> Vec3 {
+        let ext = Vec3A::from(self.external(i, vi));
+        let (iu, row, ends) = (i as u32, self.row(i), self.endpoints);
+        let part = |first: bool| {
+            row.iter()
+                .filter(move |&&s| (ends[s as usize][0] == iu) == first)
+                .map(|&s| sf[s as usize])
+        };
+        Vec3::from(ext + (pair_sum(part(true)) - pair_sum(part(false))))
+    }
 }
 
 /// 1 for a node that moves, 0 for a fixed or massless one.

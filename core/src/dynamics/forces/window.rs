@@ -1,5 +1,7 @@
 //! The windowed force pass: springs computed tile by tile into a ring kept in cache.
 
+use std::ops::Range;
+
 use super::*;
 
 /// Nodes per tile of the windowed force pass.
@@ -65,48 +67,64 @@ impl SpringWindow {
     pub fn ring_len(&self) -> usize {
         self.ring
     }
+
+    /// How a pass over `n` nodes is split: `(task, tasks)`, `task` nodes (whole tiles)
+    /// per task, two tasks per thread, so the warm-up stays a small share.
+    pub(super) fn tasks(&self, n: usize) -> (usize, usize) {
+        let threads = rayon::current_num_threads().max(1);
+        let tiles = n.div_ceil(TILE);
+        let task = tiles.div_ceil(2 * threads).max(1) * TILE;
+        (task, n.div_ceil(task))
+    }
+
+    /// The rings of `tasks` tasks, out of `scratch` (grown to fit, never shrunk).
+    pub(super) fn rings<'s>(&self, scratch: &'s mut Vec<Vec3A>, tasks: usize) -> &'s mut [Vec3A] {
+        let len = tasks * self.ring;
+        if scratch.len() < len {
+            scratch.resize(len, Vec3A::ZERO);
+        }
+        &mut scratch[..len]
+    }
+
+    /// One task of the windowed pass over nodes `nodes`: warms `ring` with the springs
+    /// of the `width` nodes before the task, then, tile by tile, computes the tile's
+    /// springs into `ring` and calls `node(i, ring)` for each of its nodes in order.
+    #[inline(always)]
+    pub(super) fn run_task(
+        &self,
+        model: &ForceModel<'_>,
+        input: SpringInput<'_>,
+        ring: &mut [Vec3A],
+        nodes: Range<usize>,
+        mut node: impl FnMut(usize, &[Vec3A]),
+    ) {
+        let (prefix, Range { start: a, end: b }) = (&self.prefix, nodes);
+        let warm = prefix[a.saturating_sub(self.width)] as usize;
+        ring_springs(model, input, ring, warm..prefix[a] as usize);
+        for t in (a..b).step_by(TILE) {
+            let te = (t + TILE).min(b);
+            ring_springs(model, input, ring, prefix[t] as usize..prefix[te] as usize);
+            for i in t..te {
+                node(i, ring);
+            }
+        }
+    }
 }
 
-/// Computes springs `s0..s1` (global ids) into `ring` at `s & (len − 1)`, as
+/// Computes springs `springs` (global ids) into `ring` at `s & (len − 1)`, as
 /// [`spring_pass`] would (same kernels, so the same bits).
 pub(super) fn ring_springs(
     model: &ForceModel<'_>,
-    x: &[Vec3],
-    v: &[Vec3],
-    state: &[[Vec4; 2]],
+    input: SpringInput<'_>,
     ring: &mut [Vec3A],
-    s0: usize,
-    s1: usize,
+    springs: Range<usize>,
 ) {
-    let mask = ring.len() - 1;
-    let mut s = s0;
+    let (mask, s1) = (ring.len() - 1, springs.end);
+    let mut s = springs.start;
     while s < s1 {
         let at = s & mask;
         let e = (s1 - s).min(ring.len() - at);
-        let out = &mut ring[at..at + e];
-        let r = s..s + e;
-        if model.linear {
-            let k = LinearSprings {
-                ends: &model.endpoints[r.clone()],
-                rest: &model.rest[r.clone()],
-                stiffness: &model.stiffness[r.clone()],
-                damping: &model.damping[r],
-                state,
-                out,
-            };
-            if model.simd {
-                pulp::Arch::new().dispatch(k)
-            } else {
-                k.run()
-            }
-        } else {
-            for (k, o) in out.iter_mut().enumerate() {
-                let sp = s + k;
-                let [a, b] = model.endpoints[sp];
-                let (a, b) = (a as usize, b as usize);
-                *o = model.spring_on(sp, x[a], v[a], x[b], v[b], false).into();
-            }
-        }
+        spring_range(model, input, s..s + e, &mut ring[at..at + e]);
         s += e;
     }
 }
@@ -116,59 +134,59 @@ pub(super) fn ring_springs(
 /// warm-up of the `width` nodes before the task). Every spring is computed by the same
 /// kernel and every node sums its row in the same order as the two-pass path, so the
 /// bits are those of [`spring_pass`] + gather, for any number of threads.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn windowed_pass<C>(
-    model: &ForceModel<'_>,
-    window: &SpringWindow,
-    signed: &SignedIncidence,
-    x: &[Vec3],
-    v: &[Vec3],
-    state: &[[Vec4; 2]],
-    out: &mut [Vec3],
-    scratch: &mut Vec<Vec3A>,
-    accept: &C,
-) -> Option<usize>
-where
-    C: Fn(usize, Vec3, Vec3, Vec3) -> bool + Sync,
-{
-    let n = out.len();
-    if n == 0 {
-        return None;
+#[derive(Clone, Copy, Debug)]
+pub(super) struct WindowedPass<'a> {
+    /// The force model.
+    pub(super) model: &'a ForceModel<'a>,
+    /// Its spring window.
+    pub(super) window: &'a SpringWindow,
+    /// Its signed incidence.
+    pub(super) signed: &'a SignedIncidence,
+    /// The state the springs read.
+    pub(super) input: SpringInput<'a>,
+}
+
+impl WindowedPass<'_> {
+    /// The forces into `out` (rings in `scratch`); returns the first node for which
+    /// `accept(node, force, x, v)` is false.
+    pub(super) fn run<C>(&self, out: &mut [Vec3], scratch: &mut Vec<Vec3A>, accept: &C) -> Option<usize>
+    where
+        C: Fn(usize, Vec3, Vec3, Vec3) -> bool + Sync,
+    {
+        let n = out.len();
+        if n == 0 {
+            return None;
+        }
+        let (task, tasks) = self.window.tasks(n);
+        let rings = self.window.rings(scratch, tasks);
+        out.par_chunks_mut(task)
+            .zip(rings.par_chunks_mut(self.window.ring))
+            .enumerate()
+            .filter_map(|(c, (chunk, ring))| self.task(c * task, chunk, ring, accept))
+            .min()
     }
-    let threads = rayon::current_num_threads().max(1);
-    // Tasks of whole tiles: two per thread, so the warm-up stays a small share.
-    let tiles = n.div_ceil(TILE);
-    let task = tiles.div_ceil(2 * threads).max(1) * TILE;
-    let tasks = n.div_ceil(task);
-    let r = window.ring;
-    if scratch.len() < tasks * r {
-        scratch.resize(tasks * r, Vec3A::ZERO);
-    }
-    let prefix = &window.prefix;
-    let mask = (r - 1) as u32;
-    out.par_chunks_mut(task)
-        .zip(scratch[..tasks * r].par_chunks_mut(r))
-        .enumerate()
-        .filter_map(|(c, (chunk, ring))| {
-            let a = c * task;
-            let b = a + chunk.len();
-            let warm = prefix[a.saturating_sub(window.width)] as usize;
-            ring_springs(model, x, v, state, ring, warm, prefix[a] as usize);
-            let mut bad: Option<usize> = None;
-            for t in (a..b).step_by(TILE) {
-                let te = (t + TILE).min(b);
-                ring_springs(model, x, v, state, ring, prefix[t] as usize, prefix[te] as usize);
-                for i in t..te {
-                    let (first, second) = model.signed_row(signed, i);
-                    let ext = Vec3A::from(model.external(i, v[i]));
-                    let f = Vec3::from(row_sum(ext, first, second, |s| ring[(s & mask) as usize]));
-                    chunk[i - a] = f;
-                    if bad.is_none() && !accept(i, f, x[i], v[i]) {
-                        bad = Some(i);
-                    }
+
+    /// One task of [`Self::run`]: the forces of nodes `a..a + chunk.len()` into `chunk`.
+    fn task<C>(&self, a: usize, chunk: &mut [Vec3], ring: &mut [Vec3A], accept: &C) -> Option<usize>
+    where
+        C: Fn(usize, Vec3, Vec3, Vec3) -> bool + Sync,
+    {
+        let Self {
+            model, signed, input, ..
+        } = *self;
+        let (x, v) = (input.x, input.v);
+        let mask = (self.window.ring - 1) as u32;
+        let mut bad: Option<usize> = None;
+        self.window
+            .run_task(model, input, ring, a..a + chunk.len(), |i, ring| {
+                let (first, second) = model.signed_row(signed, i);
+                let ext = Vec3A::from(model.external(i, v[i]));
+                let f = Vec3::from(row_sum(ext, first, second, |s| ring[(s & mask) as usize]));
+                chunk[i - a] = f;
+                if bad.is_none() && !accept(i, f, x[i], v[i]) {
+                    bad = Some(i);
                 }
-            }
-            bad
-        })
-        .min()
+            });
+        bad
+    }
 }
