@@ -40,7 +40,14 @@ pub fn explicit_euler(
     if let Some(i) = bad {
         return Err(Rejection::at(i, "velocity"));
     }
-    let f = &*s.f;
+    explicit_update(s, dt, pool);
+    Ok(())
+}
+
+/// The update pass of [`explicit_euler`]: `x += dt v; v += dt w f`, in parallel over
+/// node chunks.
+fn explicit_update(s: State<'_>, dt: f32, pool: &rayon::ThreadPool) {
+    let (f, w) = (&*s.f, s.w);
     pool.install(|| {
         s.x.par_chunks_mut(NODE_CHUNK)
             .zip(s.v.par_chunks_mut(NODE_CHUNK))
@@ -55,7 +62,6 @@ pub fn explicit_euler(
                 }
             })
     });
-    Ok(())
 }
 
 /// One semi-implicit (symplectic) Euler step: `v += dt w f(x, v); x += dt v`.
@@ -98,7 +104,14 @@ pub fn semi_implicit_euler(
     if let Some(i) = bad {
         return Err(Rejection::at(i, "velocity"));
     }
-    let f = &*s.f;
+    semi_implicit_update(s, dt, pool);
+    Ok(())
+}
+
+/// The streaming update pass of [`semi_implicit_euler`] where it is not fused:
+/// `v += dt w f; x += dt v`, in parallel over node chunks.
+fn semi_implicit_update(s: State<'_>, dt: f32, pool: &rayon::ThreadPool) {
+    let (f, w) = (&*s.f, s.w);
     pool.install(|| {
         s.x.par_chunks_mut(NODE_CHUNK)
             .zip(s.v.par_chunks_mut(NODE_CHUNK))
@@ -113,7 +126,6 @@ pub fn semi_implicit_euler(
                 }
             })
     });
-    Ok(())
 }
 
 /// Forces at `(x, v)` into `f`; rejects a non-finite force.
@@ -166,6 +178,24 @@ fn commit(s: State<'_>, xt: &[Vec3], vt: &[Vec3], pool: &rayon::ThreadPool) -> R
     Ok(())
 }
 
+/// Forces at the trial state `(ws.xt, ws.vt)` into `ws.f`; rejects a non-finite force.
+fn trial_stage(
+    model: &ForceModel<'_>,
+    method: ForceAccumulation,
+    ws: &mut DynamicsWorkspace,
+    pool: &rayon::ThreadPool,
+) -> Result<(), Rejection> {
+    stage(
+        model,
+        method,
+        &ws.xt,
+        &ws.vt,
+        &mut ws.f,
+        &mut ws.spring_forces,
+        pool,
+    )
+}
+
 /// One explicit midpoint (RK2) step.
 pub fn rk2(
     model: &ForceModel<'_>,
@@ -185,15 +215,7 @@ pub fn rk2(
         ws.xt[i] = s.x[i] + s.v[i] * (h * m);
         ws.vt[i] = s.v[i] + s.f[i] * (h * w[i]);
     }
-    stage(
-        model,
-        method,
-        &ws.xt,
-        &ws.vt,
-        &mut ws.f,
-        &mut ws.spring_forces,
-        pool,
-    )?;
+    trial_stage(model, method, ws, pool)?;
     for i in 0..n {
         let m = mobile(w[i]);
         ws.dx[i] = s.x[i] + ws.vt[i] * (dt * m);
@@ -202,7 +224,8 @@ pub fn rk2(
     commit(s, &ws.dx, &ws.dv, pool)
 }
 
-/// One classical fourth-order Runge–Kutta step.
+/// One classical fourth-order Runge–Kutta step: the first slope at the state, two
+/// midpoint slopes, the end slope, then the weighted sum committed.
 pub fn rk4(
     model: &ForceModel<'_>,
     method: ForceAccumulation,
@@ -211,57 +234,55 @@ pub fn rk4(
     ws: &mut DynamicsWorkspace,
     pool: &rayon::ThreadPool,
 ) -> Result<(), Rejection> {
-    let n = s.x.len();
-    ws.ensure_nodes(n);
-    let w = s.w;
+    ws.ensure_nodes(s.x.len());
     let h = 0.5 * dt;
     stage(model, method, s.x, s.v, s.f, &mut ws.spring_forces, pool)?;
-    for i in 0..n {
+    rk4_first(&s, ws, h);
+    for (weight, next) in [(2.0f32, h), (2.0, dt)] {
+        trial_stage(model, method, ws, pool)?;
+        rk4_middle(&s, ws, weight, next);
+    }
+    trial_stage(model, method, ws, pool)?;
+    rk4_last(&s, ws, dt / 6.0);
+    commit(s, &ws.xt, &ws.vt, pool)
+}
+
+/// RK4's first slope (forces in `s.f`): the sums `(dx, dv)` start at it and the trial
+/// state is the state `h` along it.
+fn rk4_first(s: &State<'_>, ws: &mut DynamicsWorkspace, h: f32) {
+    let w = s.w;
+    for i in 0..s.x.len() {
         let (m, a) = (mobile(w[i]), s.f[i] * w[i]);
         ws.dx[i] = s.v[i] * m;
         ws.dv[i] = a;
         ws.xt[i] = s.x[i] + s.v[i] * (h * m);
         ws.vt[i] = s.v[i] + a * h;
     }
-    for (weight, next) in [(2.0f32, h), (2.0, dt)] {
-        stage(
-            model,
-            method,
-            &ws.xt,
-            &ws.vt,
-            &mut ws.f,
-            &mut ws.spring_forces,
-            pool,
-        )?;
-        for i in 0..n {
-            let (m, a) = (mobile(w[i]), ws.f[i] * w[i]);
-            let vt = ws.vt[i] * m;
-            ws.dx[i] += vt * weight;
-            ws.dv[i] += a * weight;
-            ws.xt[i] = s.x[i] + vt * next;
-            ws.vt[i] = s.v[i] + a * next;
-        }
+}
+
+/// A midpoint slope of RK4 (forces in `ws.f`): added to the sums with `weight`, and
+/// the next trial state is the state `next` along it.
+fn rk4_middle(s: &State<'_>, ws: &mut DynamicsWorkspace, weight: f32, next: f32) {
+    let w = s.w;
+    for i in 0..s.x.len() {
+        let (m, a) = (mobile(w[i]), ws.f[i] * w[i]);
+        let vt = ws.vt[i] * m;
+        ws.dx[i] += vt * weight;
+        ws.dv[i] += a * weight;
+        ws.xt[i] = s.x[i] + vt * next;
+        ws.vt[i] = s.v[i] + a * next;
     }
-    stage(
-        model,
-        method,
-        &ws.xt,
-        &ws.vt,
-        &mut ws.f,
-        &mut ws.spring_forces,
-        pool,
-    )?;
-    let sixth = dt / 6.0;
-    for i in 0..n {
+}
+
+/// RK4's end slope (forces in `ws.f`) added to the sums, and the new state, `sixth`
+/// (`dt / 6`) along them, into `(ws.xt, ws.vt)`.
+fn rk4_last(s: &State<'_>, ws: &mut DynamicsWorkspace, sixth: f32) {
+    let w = s.w;
+    for i in 0..s.x.len() {
         let (m, a) = (mobile(w[i]), ws.f[i] * w[i]);
         let dx = ws.dx[i] + ws.vt[i] * m;
         let dv = ws.dv[i] + a;
         ws.xt[i] = s.x[i] + dx * sixth;
         ws.vt[i] = s.v[i] + dv * sixth;
     }
-    let (xt, vt) = (std::mem::take(&mut ws.xt), std::mem::take(&mut ws.vt));
-    let r = commit(s, &xt, &vt, pool);
-    ws.xt = xt;
-    ws.vt = vt;
-    r
 }

@@ -173,99 +173,161 @@ fn dot(a: &[Vec3], b: &[Vec3], partials: &mut Vec<f64>, pool: &rayon::ThreadPool
 pub fn solve_cg(
     model: &ForceModel<'_>,
     method: ForceAccumulation,
-    s: State<'_>,
+    mut s: State<'_>,
     p: &IntegratorParameters,
     iw: &mut ImplicitWorkspace,
     scratch: &mut crate::dynamics::forces::ForceScratch,
     pool: &rayon::ThreadPool,
 ) -> Result<SolveReport, Rejection> {
-    let dt = p.dt;
-    let n = s.x.len();
-    if let Some(i) = accumulate_forces(
+    linearise_at(model, ForceRun { method, pool }, &mut s, p.dt, iw, scratch)?;
+    let cg = CgContext {
         model,
-        ForceRun { method, pool },
-        s.x,
-        s.v,
-        s.f,
-        scratch,
-        |_, f, _, _| f.is_finite(),
-    ) {
+        w: s.w,
+        dt: p.dt,
+        pool,
+    };
+    cg.set_up(iw, s.x.len());
+    let report = cg.iterate(iw, p);
+    commit_velocity_change(s, &iw.dv, p.dt).map(|()| report)
+}
+
+/// The set-up both solvers share: forces at the state into `s.f` (rejected where not
+/// finite), the per-spring linearisation and the right-hand side.
+fn linearise_at(
+    model: &ForceModel<'_>,
+    run: ForceRun<'_>,
+    s: &mut State<'_>,
+    dt: f32,
+    iw: &mut ImplicitWorkspace,
+    scratch: &mut crate::dynamics::forces::ForceScratch,
+) -> Result<(), Rejection> {
+    if let Some(i) = accumulate_forces(model, run, s.x, s.v, s.f, scratch, |_, f, _, _| f.is_finite()) {
         return Err(Rejection::at(i, "force"));
     }
     linearise(model, s.x, dt, iw);
-    build_rhs(model, s.f, s.v, s.w, dt, iw, pool);
-    for b in [
-        &mut iw.dv,
-        &mut iw.r,
-        &mut iw.z,
-        &mut iw.p,
-        &mut iw.q,
-        &mut iw.precond,
-    ] {
-        b.resize(n, Vec3::ZERO);
-    }
-    let w = s.w;
-    // Jacobi preconditioner (inverse of the diagonal, 1 at pinned nodes).
-    for i in 0..n {
-        let mut d = Vec3::splat(mass_term(model, i, dt));
-        for &sp in model.row(i) {
-            let sp = sp as usize;
-            let nn = iw.n[sp];
-            d += nn * nn * iw.alpha[sp] + Vec3::splat(iw.beta[sp]);
+    build_rhs(model, s.f, s.v, s.w, dt, iw, run.pool);
+    Ok(())
+}
+
+/// What the CG iterations read besides the workspace: the model, the inverse masses,
+/// the time step and the pool.
+#[derive(Clone, Copy)]
+struct CgContext<'a> {
+    model: &'a ForceModel<'a>,
+    w: &'a [f32],
+    dt: f32,
+    pool: &'a rayon::ThreadPool,
+}
+
+impl CgContext<'_> {
+    /// Sizes the CG columns for `n` nodes, fills the Jacobi preconditioner and starts
+    /// from `Δv = 0`, `r = rhs`.
+    fn set_up(&self, iw: &mut ImplicitWorkspace, n: usize) {
+        for b in [
+            &mut iw.dv,
+            &mut iw.r,
+            &mut iw.z,
+            &mut iw.p,
+            &mut iw.q,
+            &mut iw.precond,
+        ] {
+            b.resize(n, Vec3::ZERO);
         }
-        iw.precond[i] = if w[i] > 0.0 && d.min_element() > 0.0 {
-            d.recip()
-        } else {
-            Vec3::ONE
-        };
+        self.precondition(iw, n);
+        iw.dv.iter_mut().for_each(|d| *d = Vec3::ZERO);
+        iw.r.copy_from_slice(&iw.rhs);
     }
-    iw.dv.iter_mut().for_each(|d| *d = Vec3::ZERO);
-    iw.r.copy_from_slice(&iw.rhs);
-    let b_norm = dot(&iw.rhs, &iw.rhs, &mut iw.partials, pool).sqrt();
-    let mut report = SolveReport {
-        converged: true,
-        ..Default::default()
-    };
-    if b_norm > 0.0 && b_norm.is_finite() {
+
+    /// Jacobi preconditioner (inverse of the diagonal, 1 at pinned nodes).
+    fn precondition(&self, iw: &mut ImplicitWorkspace, n: usize) {
+        let (model, w) = (self.model, self.w);
         for i in 0..n {
-            iw.z[i] = iw.r[i] * iw.precond[i];
+            let mut d = Vec3::splat(mass_term(model, i, self.dt));
+            for &sp in model.row(i) {
+                let sp = sp as usize;
+                let nn = iw.n[sp];
+                d += nn * nn * iw.alpha[sp] + Vec3::splat(iw.beta[sp]);
+            }
+            iw.precond[i] = if w[i] > 0.0 && d.min_element() > 0.0 {
+                d.recip()
+            } else {
+                Vec3::ONE
+            };
         }
-        iw.p.copy_from_slice(&iw.z);
-        let mut rz = dot(&iw.r, &iw.z, &mut iw.partials, pool);
+    }
+
+    /// The CG iterations, until the residual is below `p.cg_tolerance` of the
+    /// right-hand side's norm, `p.cg_max_iterations`, or a direction of no positive
+    /// curvature; a zero or non-finite right-hand side leaves `Δv = 0`.
+    fn iterate(&self, iw: &mut ImplicitWorkspace, p: &IntegratorParameters) -> SolveReport {
+        let pool = self.pool;
+        let b_norm = dot(&iw.rhs, &iw.rhs, &mut iw.partials, pool).sqrt();
+        let mut report = SolveReport {
+            converged: true,
+            ..Default::default()
+        };
+        if !(b_norm > 0.0 && b_norm.is_finite()) {
+            return report;
+        }
+        let mut rz = self.first_direction(iw);
         let tol = p.cg_tolerance as f64 * b_norm;
         let mut res = b_norm;
         report.converged = false;
         for it in 0..p.cg_max_iterations {
-            apply(model, iw, w, dt, pool);
-            let pq = dot(&iw.p, &iw.q, &mut iw.partials, pool);
-            if pq.is_nan() || pq <= 0.0 {
+            let Some(alpha) = self.step_length(iw, rz) else {
                 break;
-            }
-            let alpha = (rz / pq) as f32;
-            for i in 0..n {
-                iw.dv[i] += iw.p[i] * alpha;
-                iw.r[i] -= iw.q[i] * alpha;
-                iw.z[i] = iw.r[i] * iw.precond[i];
-            }
+            };
+            self.advance(iw, alpha);
             res = dot(&iw.r, &iw.r, &mut iw.partials, pool).sqrt();
             report.iterations = it + 1;
             if res <= tol {
                 report.converged = true;
                 break;
             }
-            let rz_new = dot(&iw.r, &iw.z, &mut iw.partials, pool);
-            let beta = (rz_new / rz) as f32;
-            rz = rz_new;
-            for i in 0..n {
-                iw.p[i] = iw.z[i] + iw.p[i] * beta;
-            }
+            rz = self.next_direction(iw, rz);
         }
         report.residual = (res / b_norm) as f32;
+        report
     }
-    let dv = std::mem::take(&mut iw.dv);
-    let r = commit_velocity_change(s, &dv, dt);
-    iw.dv = dv;
-    r.map(|()| report)
+
+    /// `z = M⁻¹ r`, `p = z`; returns `r·z`.
+    fn first_direction(&self, iw: &mut ImplicitWorkspace) -> f64 {
+        for i in 0..iw.r.len() {
+            iw.z[i] = iw.r[i] * iw.precond[i];
+        }
+        iw.p.copy_from_slice(&iw.z);
+        dot(&iw.r, &iw.z, &mut iw.partials, self.pool)
+    }
+
+    /// `q = A p` and the step length `r·z / p·q`, or `None` where `p·q` is not
+    /// positive.
+    fn step_length(&self, iw: &mut ImplicitWorkspace, rz: f64) -> Option<f32> {
+        apply(self.model, iw, self.w, self.dt, self.pool);
+        let pq = dot(&iw.p, &iw.q, &mut iw.partials, self.pool);
+        if pq.is_nan() || pq <= 0.0 {
+            return None;
+        }
+        Some((rz / pq) as f32)
+    }
+
+    /// `Δv += α p`, `r −= α q`, `z = M⁻¹ r`.
+    fn advance(&self, iw: &mut ImplicitWorkspace, alpha: f32) {
+        for i in 0..iw.dv.len() {
+            iw.dv[i] += iw.p[i] * alpha;
+            iw.r[i] -= iw.q[i] * alpha;
+            iw.z[i] = iw.r[i] * iw.precond[i];
+        }
+    }
+
+    /// `p = z + β p` with `β = r·z / rz` (the previous `r·z`); returns the new `r·z`.
+    fn next_direction(&self, iw: &mut ImplicitWorkspace, rz: f64) -> f64 {
+        let rz_new = dot(&iw.r, &iw.z, &mut iw.partials, self.pool);
+        let beta = (rz_new / rz) as f32;
+        for i in 0..iw.p.len() {
+            iw.p[i] = iw.z[i] + iw.p[i] * beta;
+        }
+        rz_new
+    }
 }
 
 /// `q = A p` (matrix-free, gathered per node on the pool).
@@ -324,57 +386,11 @@ fn build_cache(
     w: &[f32],
     key: (u64, usize, usize, u64),
 ) -> Result<CholeskyCache, String> {
-    let n = w.len();
-    let mut free_index = vec![u32::MAX; n];
-    let mut nf = 0u32;
-    for i in 0..n {
-        if w[i] > 0.0 {
-            free_index[i] = nf;
-            nf += 1;
-        }
-    }
-    // Upper neighbours (higher free index) of every free node, sorted, unique.
-    let mut upper: Vec<Vec<u32>> = vec![Vec::new(); nf as usize];
-    for &[a, b] in model.endpoints() {
-        let (fa, fb) = (free_index[a as usize], free_index[b as usize]);
-        if fa != u32::MAX && fb != u32::MAX {
-            let (lo, hi) = if fa < fb { (fa, fb) } else { (fb, fa) };
-            upper[lo as usize].push(hi);
-        }
-    }
-    for u in &mut upper {
-        u.sort_unstable();
-        u.dedup();
-    }
+    let (free_index, nf) = free_indices(w);
+    let upper = upper_neighbours(model, &free_index, nf);
     let dofs = 3 * nf as usize;
-    let mut col_ptr: Vec<u32> = Vec::with_capacity(dofs + 1);
-    let mut row_idx: Vec<u32> = Vec::new();
-    col_ptr.push(0);
-    for (fi, up) in upper.iter().enumerate() {
-        for a in 0..3u32 {
-            for b in a..3 {
-                row_idx.push(3 * fi as u32 + b);
-            }
-            for &j in up {
-                row_idx.extend([3 * j, 3 * j + 1, 3 * j + 2]);
-            }
-            col_ptr.push(row_idx.len() as u32);
-        }
-    }
-    let spring_block = model
-        .endpoints()
-        .iter()
-        .map(|&[a, b]| {
-            let (fa, fb) = (free_index[a as usize], free_index[b as usize]);
-            if fa == u32::MAX || fb == u32::MAX || fa == fb {
-                return u32::MAX;
-            }
-            let (lo, hi) = if fa < fb { (fa, fb) } else { (fb, fa) };
-            upper[lo as usize]
-                .binary_search(&hi)
-                .map_or(u32::MAX, |r| r as u32)
-        })
-        .collect();
+    let (col_ptr, row_idx) = lower_pattern(&upper, dofs);
+    let spring_block = spring_blocks(model, &free_index, &upper);
     let nnz = row_idx.len();
     let pattern = SymbolicSparseColMat::new_checked(dofs, dofs, col_ptr, None, row_idx);
     let symbolic = SymbolicLlt::try_new(pattern.as_ref(), Side::Lower).map_err(|e| format!("{e:?}"))?;
@@ -389,36 +405,134 @@ fn build_cache(
     })
 }
 
+/// Per node, its rank among the free (positive inverse mass) nodes, or `u32::MAX`
+/// when pinned; and the number of free nodes.
+fn free_indices(w: &[f32]) -> (Vec<u32>, u32) {
+    let n = w.len();
+    let mut free_index = vec![u32::MAX; n];
+    let mut nf = 0u32;
+    for i in 0..n {
+        if w[i] > 0.0 {
+            free_index[i] = nf;
+            nf += 1;
+        }
+    }
+    (free_index, nf)
+}
+
+/// Upper neighbours (higher free index) of every free node, sorted, unique.
+fn upper_neighbours(model: &ForceModel<'_>, free_index: &[u32], nf: u32) -> Vec<Vec<u32>> {
+    let mut upper: Vec<Vec<u32>> = vec![Vec::new(); nf as usize];
+    for &[a, b] in model.endpoints() {
+        let (fa, fb) = (free_index[a as usize], free_index[b as usize]);
+        if fa != u32::MAX && fb != u32::MAX {
+            let (lo, hi) = if fa < fb { (fa, fb) } else { (fb, fa) };
+            upper[lo as usize].push(hi);
+        }
+    }
+    for u in &mut upper {
+        u.sort_unstable();
+        u.dedup();
+    }
+    upper
+}
+
+/// The lower-triangular CSC pattern `(col_ptr, row_idx)` over `dofs` DOFs: per free
+/// node's three columns, its diagonal block's lower part, then its upper neighbours'
+/// blocks.
+fn lower_pattern(upper: &[Vec<u32>], dofs: usize) -> (Vec<u32>, Vec<u32>) {
+    let mut col_ptr: Vec<u32> = Vec::with_capacity(dofs + 1);
+    let mut row_idx: Vec<u32> = Vec::new();
+    col_ptr.push(0);
+    for (fi, up) in upper.iter().enumerate() {
+        for a in 0..3u32 {
+            for b in a..3 {
+                row_idx.push(3 * fi as u32 + b);
+            }
+            for &j in up {
+                row_idx.extend([3 * j, 3 * j + 1, 3 * j + 2]);
+            }
+            col_ptr.push(row_idx.len() as u32);
+        }
+    }
+    (col_ptr, row_idx)
+}
+
+/// Per spring, the rank of the higher free endpoint among the lower one's upper
+/// neighbours, or `u32::MAX` when an end is pinned.
+fn spring_blocks(model: &ForceModel<'_>, free_index: &[u32], upper: &[Vec<u32>]) -> Vec<u32> {
+    model
+        .endpoints()
+        .iter()
+        .map(|&[a, b]| {
+            let (fa, fb) = (free_index[a as usize], free_index[b as usize]);
+            if fa == u32::MAX || fb == u32::MAX || fa == fb {
+                return u32::MAX;
+            }
+            let (lo, hi) = if fa < fb { (fa, fb) } else { (fb, fa) };
+            upper[lo as usize]
+                .binary_search(&hi)
+                .map_or(u32::MAX, |r| r as u32)
+        })
+        .collect()
+}
+
 /// Computes forces at the state, assembles the free-DOF system, factors it with the
 /// cached symbolic Cholesky (rebuilt when `epoch` or the fixed set changes), solves
 /// and commits.
 pub fn solve_cholesky(
     model: &ForceModel<'_>,
     run: ForceRun<'_>,
-    s: State<'_>,
+    mut s: State<'_>,
     p: &IntegratorParameters,
     epoch: u64,
     iw: &mut ImplicitWorkspace,
     scratch: &mut crate::dynamics::forces::ForceScratch,
 ) -> Result<SolveReport, Rejection> {
-    let pool = run.pool;
-    let dt = p.dt;
-    let n = s.x.len();
-    if let Some(i) = accumulate_forces(model, run, s.x, s.v, s.f, scratch, |_, f, _, _| f.is_finite()) {
-        return Err(Rejection::at(i, "force"));
-    }
-    linearise(model, s.x, dt, iw);
-    build_rhs(model, s.f, s.v, s.w, dt, iw, pool);
+    let (pool, dt, n) = (run.pool, p.dt, s.x.len());
+    linearise_at(model, run, &mut s, dt, iw, scratch)?;
     let key = (epoch, n, model.endpoints().len(), mobility_hash(s.w));
+    let reused = ensure_cache(model, s.w, key, iw, pool)?;
+    cholesky_dv(model, s.w, dt, n, iw, pool)?;
+    commit_velocity_change(s, &iw.dv, dt).map(|()| SolveReport {
+        iterations: 0,
+        residual: 0.0,
+        converged: true,
+        symbolic_reused: reused,
+    })
+}
+
+/// Keeps the cached pattern and symbolic factorization when `key` matches, else
+/// rebuilds them (on the pool); returns whether it was reused.
+fn ensure_cache(
+    model: &ForceModel<'_>,
+    w: &[f32],
+    key: (u64, usize, usize, u64),
+    iw: &mut ImplicitWorkspace,
+    pool: &rayon::ThreadPool,
+) -> Result<bool, Rejection> {
     let reused = iw.cholesky.as_ref().is_some_and(|c| c.key == key);
     if !reused {
         iw.cholesky = None;
         let cache = pool
-            .install(|| build_cache(model, s.w, key))
+            .install(|| build_cache(model, w, key))
             .map_err(|e| Rejection::solver("symbolic", e))?;
         iw.cholesky = Some(cache);
         iw.symbolic_builds += 1;
     }
+    Ok(reused)
+}
+
+/// Assembles the free-DOF system into the cache, factors and solves it, and scatters
+/// the solution over the `n` nodes into `iw.dv` (0 at pinned nodes).
+fn cholesky_dv(
+    model: &ForceModel<'_>,
+    w: &[f32],
+    dt: f32,
+    n: usize,
+    iw: &mut ImplicitWorkspace,
+    pool: &rayon::ThreadPool,
+) -> Result<(), Rejection> {
     let ImplicitWorkspace {
         n: dirs,
         alpha,
@@ -429,46 +543,63 @@ pub fn solve_cholesky(
         ..
     } = iw;
     let cache = cholesky.as_mut().expect("cache was just built");
-    assemble(model, s.w, dt, dirs, alpha, beta, cache);
-    for i in 0..n {
-        let fi = cache.free_index[i];
-        if fi != u32::MAX {
-            let r = rhs[i].as_dvec3();
-            cache.rhs[3 * fi as usize..3 * fi as usize + 3].copy_from_slice(&r.to_array());
-        }
-    }
-    let mat = SparseColMatRef::new(cache.pattern.as_ref(), &cache.values);
-    let llt = pool
-        .install(|| Llt::try_new_with_symbolic(cache.symbolic.clone(), mat, Side::Lower))
-        .map_err(|e| Rejection::solver("numeric", format!("{e:?}")))?;
-    let len = cache.rhs.len();
-    {
-        use faer::linalg::solvers::Solve;
-        let rhs_mat = faer::MatMut::from_column_major_slice_mut(&mut cache.rhs, len, 1);
-        pool.install(|| llt.solve_in_place(rhs_mat));
-    }
-    dv.resize(n, Vec3::ZERO);
-    for i in 0..n {
-        let fi = cache.free_index[i];
-        dv[i] = if fi == u32::MAX {
-            Vec3::ZERO
-        } else {
-            let o = 3 * fi as usize;
-            DVec3::new(cache.rhs[o], cache.rhs[o + 1], cache.rhs[o + 2]).as_vec3()
-        };
-    }
-    let dvt = std::mem::take(dv);
-    let r = commit_velocity_change(s, &dvt, dt);
-    *dv = dvt;
-    r.map(|()| SolveReport {
-        iterations: 0,
-        residual: 0.0,
-        converged: true,
-        symbolic_reused: reused,
-    })
+    assemble(model, w, dt, dirs, alpha, beta, cache);
+    cache.gather_rhs(&rhs[..n]);
+    cache.factor_solve(pool)?;
+    cache.scatter(dv, n);
+    Ok(())
 }
 
-/// Fills the numeric values of the cached pattern.
+impl CholeskyCache {
+    /// The right-hand side of the free nodes, in f64, into `self.rhs`.
+    fn gather_rhs(&mut self, rhs: &[Vec3]) {
+        for (i, r) in rhs.iter().enumerate() {
+            let fi = self.free_index[i];
+            if fi != u32::MAX {
+                let r = r.as_dvec3();
+                self.rhs[3 * fi as usize..3 * fi as usize + 3].copy_from_slice(&r.to_array());
+            }
+        }
+    }
+
+    /// Factors the assembled values with the cached symbolic factorization and solves
+    /// in place of `self.rhs` (on the pool).
+    fn factor_solve(&mut self, pool: &rayon::ThreadPool) -> Result<(), Rejection> {
+        let mat = SparseColMatRef::new(self.pattern.as_ref(), &self.values);
+        let llt = pool
+            .install(|| Llt::try_new_with_symbolic(self.symbolic.clone(), mat, Side::Lower))
+            .map_err(|e| Rejection::solver("numeric", format!("{e:?}")))?;
+        let len = self.rhs.len();
+        use faer::linalg::solvers::Solve;
+        let rhs_mat = faer::MatMut::from_column_major_slice_mut(&mut self.rhs, len, 1);
+        pool.install(|| llt.solve_in_place(rhs_mat));
+        Ok(())
+    }
+
+    /// The solution over `n` nodes into `dv` (0 at pinned nodes).
+    fn scatter(&self, dv: &mut Vec<Vec3>, n: usize) {
+        dv.resize(n, Vec3::ZERO);
+        for i in 0..n {
+            let fi = self.free_index[i];
+            dv[i] = if fi == u32::MAX {
+                Vec3::ZERO
+            } else {
+                let o = 3 * fi as usize;
+                DVec3::new(self.rhs[o], self.rhs[o + 1], self.rhs[o + 2]).as_vec3()
+            };
+        }
+    }
+
+    /// Index in `values` of entry (row `3 fi + b`, column `3 fi + a`), `b >= a`, of
+    /// free node `fi`'s diagonal block.
+    #[inline]
+    fn diag_at(&self, fi: usize, a: usize, b: usize) -> usize {
+        self.pattern.col_ptr()[3 * fi + a] as usize + (b - a)
+    }
+}
+
+/// Fills the numeric values of the cached pattern: the mass diagonal, then each
+/// spring's blocks.
 fn assemble(
     model: &ForceModel<'_>,
     w: &[f32],
@@ -478,41 +609,47 @@ fn assemble(
     beta: &[f32],
     cache: &mut CholeskyCache,
 ) {
-    let col_ptr = cache.pattern.col_ptr();
-    let vals = &mut cache.values;
-    vals.iter_mut().for_each(|v| *v = 0.0);
-    // Diagonal block of free node fi: entry (row 3fi+b, col 3fi+a), b >= a.
-    let diag_at = |fi: usize, a: usize, b: usize| col_ptr[3 * fi + a] as usize + (b - a);
+    cache.values.iter_mut().for_each(|v| *v = 0.0);
     for i in 0..w.len() {
         let fi = cache.free_index[i];
         if fi != u32::MAX {
             let m = mass_term(model, i, dt) as f64;
             for a in 0..3 {
-                vals[diag_at(fi as usize, a, a)] += m;
+                let at = cache.diag_at(fi as usize, a, a);
+                cache.values[at] += m;
             }
         }
     }
-    for (s, &[a, b]) in model.endpoints().iter().enumerate() {
+    for (s, &ends) in model.endpoints().iter().enumerate() {
         let n = dirs[s].as_dvec3();
         let (al, be) = (alpha[s] as f64, beta[s] as f64);
         let h = |r: usize, c: usize| al * n[r] * n[c] + if r == c { be } else { 0.0 };
-        let (fa, fb) = (cache.free_index[a as usize], cache.free_index[b as usize]);
+        cache.add_spring(s, ends, h);
+    }
+}
+
+impl CholeskyCache {
+    /// Adds spring `s` (endpoints `[a, b]`, block entries `h(r, c)`) to the values: `H`
+    /// on the diagonal blocks of its free ends, `−H` on the off-diagonal block.
+    fn add_spring(&mut self, s: usize, [a, b]: [u32; 2], h: impl Fn(usize, usize) -> f64) {
+        let (fa, fb) = (self.free_index[a as usize], self.free_index[b as usize]);
         for f in [fa, fb] {
             if f != u32::MAX {
                 for c in 0..3 {
                     for r in c..3 {
-                        vals[diag_at(f as usize, c, r)] += h(r, c);
+                        let at = self.diag_at(f as usize, c, r);
+                        self.values[at] += h(r, c);
                     }
                 }
             }
         }
-        let rank = cache.spring_block[s];
+        let rank = self.spring_block[s];
         if rank != u32::MAX {
             let lo = fa.min(fb) as usize;
             for c in 0..3 {
-                let base = col_ptr[3 * lo + c] as usize + (3 - c) + 3 * rank as usize;
+                let base = self.pattern.col_ptr()[3 * lo + c] as usize + (3 - c) + 3 * rank as usize;
                 for r in 0..3 {
-                    vals[base + r] -= h(r, c);
+                    self.values[base + r] -= h(r, c);
                 }
             }
         }

@@ -63,21 +63,27 @@ pub fn quasi_static(
         if let Some(i) = bad {
             return Err(Rejection::at(i, "force"));
         }
-        let (f, diag) = (&ws.f, &ws.diag);
-        pool.install(|| {
-            ws.xt.par_chunks_mut(NODE_CHUNK).enumerate().for_each(|(c, xc)| {
-                for (k, x) in xc.iter_mut().enumerate() {
-                    let i = c * NODE_CHUNK + k;
-                    if diag[i] > 0.0 {
-                        *x += f[i] * (omega * mobile(w[i]) / diag[i]);
-                    }
-                }
-            })
-        });
+        jacobi_sweep(ws, w, omega, pool);
         updates += (0..n).filter(|&i| w[i] > 0.0 && ws.diag[i] > 0.0).count();
     }
     commit_static(s, &ws.xt)?;
     Ok(updates)
+}
+
+/// One Jacobi update of the trial positions `ws.xt` from the forces `ws.f`:
+/// `x_i += ω f_i / D_i` at mobile nodes with a positive stiffness sum.
+fn jacobi_sweep(ws: &mut DynamicsWorkspace, w: &[f32], omega: f32, pool: &rayon::ThreadPool) {
+    let (f, diag) = (&ws.f, &ws.diag);
+    pool.install(|| {
+        ws.xt.par_chunks_mut(NODE_CHUNK).enumerate().for_each(|(c, xc)| {
+            for (k, x) in xc.iter_mut().enumerate() {
+                let i = c * NODE_CHUNK + k;
+                if diag[i] > 0.0 {
+                    *x += f[i] * (omega * mobile(w[i]) / diag[i]);
+                }
+            }
+        })
+    });
 }
 
 /// Ordered quasi-static: Gauss–Seidel sweeps breadth first from `contacts` (every
@@ -101,10 +107,36 @@ pub fn ordered_quasi_static(
     }
     // `dv` doubles as the "updated this step" marker (x component 1.0).
     ws.dv.iter_mut().for_each(|v| *v = Vec3::ZERO);
-    let (omega, threshold) = (p.quasi_static_relaxation, p.quasi_static_threshold);
-    let w = s.w;
+    let sweep = OrderedSweep {
+        model,
+        w: s.w,
+        omega: p.quasi_static_relaxation,
+        threshold: p.quasi_static_threshold,
+    };
     let mut distinct = 0usize;
     for _ in 0..p.quasi_static_iterations {
+        let stamp = sweep.seed(ws, contacts);
+        distinct += sweep.run(ws, stamp)?;
+    }
+    commit_static(s, &ws.xt)?;
+    Ok(distinct)
+}
+
+/// What one breadth-first Gauss–Seidel sweep of [`ordered_quasi_static`] reads: the
+/// model, the inverse masses, the relaxation factor and the spreading threshold.
+struct OrderedSweep<'a> {
+    model: &'a ForceModel<'a>,
+    w: &'a [f32],
+    omega: f32,
+    threshold: f32,
+}
+
+impl OrderedSweep<'_> {
+    /// Starts a sweep: a fresh mark stamp (the marks cleared when it wraps) and the
+    /// queue seeded with the in-range `contacts` (every node when there is none),
+    /// marked. Returns the stamp.
+    fn seed(&self, ws: &mut DynamicsWorkspace, contacts: &[u32]) -> u32 {
+        let n = ws.mark.len();
         ws.mark_epoch = ws.mark_epoch.wrapping_add(1);
         if ws.mark_epoch == 0 {
             ws.mark.iter_mut().for_each(|m| *m = 0);
@@ -121,40 +153,62 @@ pub fn ordered_quasi_static(
         for &c in &ws.queue {
             ws.mark[c as usize] = stamp;
         }
+        stamp
+    }
+
+    /// Relaxes the queued nodes in order, queueing the unmarked neighbours of each node
+    /// that moved at least the threshold; returns how many nodes it updated for the
+    /// first time this step.
+    fn run(&self, ws: &mut DynamicsWorkspace, stamp: u32) -> Result<usize, Rejection> {
+        let mut distinct = 0usize;
         let mut head = 0;
         while head < ws.queue.len() {
             let i = ws.queue[head] as usize;
             head += 1;
-            if w[i] <= 0.0 {
+            let Some(step) = self.relax(ws, i)? else {
                 continue;
-            }
-            let (f, d) = node_static_force(model, &ws.xt, i);
-            if d <= 0.0 {
-                continue;
-            }
-            let step = f * (omega / d);
-            if !step.is_finite() {
-                return Err(Rejection::at(i, "position"));
-            }
-            ws.xt[i] += step;
+            };
             if ws.dv[i].x == 0.0 {
                 ws.dv[i].x = 1.0;
                 distinct += 1;
             }
-            if step.length() >= threshold {
-                for &sp in model.row(i) {
-                    let [a, b] = model.endpoints()[sp as usize];
-                    let j = (a ^ b ^ i as u32) as usize;
-                    if ws.mark[j] != stamp {
-                        ws.mark[j] = stamp;
-                        ws.queue.push(j as u32);
-                    }
-                }
+            if step.length() >= self.threshold {
+                self.spread(ws, i, stamp);
+            }
+        }
+        Ok(distinct)
+    }
+
+    /// Moves mobile node `i` of `ws.xt` by `ω f_i / D_i`; returns the step, or `None`
+    /// where the node is fixed or has no stiffness.
+    fn relax(&self, ws: &mut DynamicsWorkspace, i: usize) -> Result<Option<Vec3>, Rejection> {
+        if self.w[i] <= 0.0 {
+            return Ok(None);
+        }
+        let (f, d) = node_static_force(self.model, &ws.xt, i);
+        if d <= 0.0 {
+            return Ok(None);
+        }
+        let step = f * (self.omega / d);
+        if !step.is_finite() {
+            return Err(Rejection::at(i, "position"));
+        }
+        ws.xt[i] += step;
+        Ok(Some(step))
+    }
+
+    /// Queues (and marks) node `i`'s neighbours not yet marked with `stamp`.
+    fn spread(&self, ws: &mut DynamicsWorkspace, i: usize, stamp: u32) {
+        let model = self.model;
+        for &sp in model.row(i) {
+            let [a, b] = model.endpoints()[sp as usize];
+            let j = (a ^ b ^ i as u32) as usize;
+            if ws.mark[j] != stamp {
+                ws.mark[j] = stamp;
+                ws.queue.push(j as u32);
             }
         }
     }
-    commit_static(s, &ws.xt)?;
-    Ok(distinct)
 }
 
 /// Static force (springs and gravity, no damping) on node `i`, and its stiffness sum.
