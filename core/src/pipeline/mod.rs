@@ -198,13 +198,8 @@ impl Pipeline {
         // A scene of several objects needs saved states (one object's step is atomic by
         // itself), and so does the divergence check of a scene with a fallback.
         let several = objects.len() > 1;
-        let check = fallback != Fallback::None;
         let (mut nodes, mut iterations) = (0usize, 0u64);
         for (k, object) in objects.iter_mut().enumerate() {
-            let ws = &mut self.workspaces[k];
-            if several || check {
-                ws.save(object.nodes().positions(), object.nodes().velocities());
-            }
             let input = StepInput {
                 integrator,
                 parameters: &parameters,
@@ -213,56 +208,100 @@ impl Pipeline {
                 step,
                 object: k,
             };
-            let state = &mut self.fallback[k];
-            if check && state.divergence_length == 0.0 {
-                state.divergence_length = divergence_length(object);
-            }
-            let limit = state.divergence_length;
-            let mut result = if state.active {
-                step_on_fallback(object, &input, fallback, ws, &mut self.substep_saved, &self.pool)
-            } else {
-                step_object(object, &input, ws, &self.pool)
-            };
-            // The fallback itself is checked for non-finite state only: a fast but sound
-            // motion rejected there would end the session for nothing.
-            if check && !state.active && result.is_ok() {
-                result = reject_divergence(object, ws, &input, limit, result);
-            }
-            if let Err(reason) = &result
-                && !state.active
-                && check
-            {
-                // The object is as it was before the step: re-run it on the fallback.
-                state.active = true;
-                self.counters.fallbacks += 1;
-                self.events.push(FallbackEvent {
-                    object: k,
-                    step,
-                    reason: reason.clone(),
-                    fallback,
-                });
-                result = step_on_fallback(object, &input, fallback, ws, &mut self.substep_saved, &self.pool);
-            }
-            match result {
+            match self.step_one(object, &input, fallback, several) {
                 Ok(r) => {
-                    if state.active {
-                        state.steps_on += 1;
-                    }
                     nodes += r.nodes_updated;
                     iterations += r.solver_iterations as u64;
                 }
                 Err(e) => {
-                    for (j, done) in objects.iter_mut().enumerate().take(k) {
-                        let (x, v) = self.workspaces[j].saved();
-                        let nodes = done.nodes_mut();
-                        nodes.positions_mut().copy_from_slice(x);
-                        nodes.velocities_mut().copy_from_slice(v);
-                    }
+                    self.restore_saved(&mut objects[..k]);
                     return Err(e);
                 }
             }
         }
         Ok((nodes, iterations))
+    }
+
+    /// One object's step in the dynamics stage (object `input.object`): its state saved
+    /// where the stage may have to undo it (`several` objects, or a `fallback` to check
+    /// for), then [`Self::try_step`], re-run on the fallback when rejected there.
+    fn step_one(
+        &mut self,
+        object: &mut DeformableObject,
+        input: &StepInput<'_>,
+        fallback: Fallback,
+        several: bool,
+    ) -> Result<ObjectStepReport, DynamicsError> {
+        let (k, check) = (input.object, fallback != Fallback::None);
+        if several || check {
+            self.workspaces[k].save(object.nodes().positions(), object.nodes().velocities());
+        }
+        if check && self.fallback[k].divergence_length == 0.0 {
+            self.fallback[k].divergence_length = divergence_length(object);
+        }
+        let mut result = self.try_step(object, input, fallback);
+        if let Err(reason) = &result
+            && !self.fallback[k].active
+            && check
+        {
+            // The object is as it was before the step: re-run it on the fallback.
+            self.fallback[k].active = true;
+            self.counters.fallbacks += 1;
+            self.events.push(FallbackEvent {
+                object: k,
+                step: input.step,
+                reason: reason.clone(),
+                fallback,
+            });
+            result = self.fallback_step(object, input, fallback);
+        }
+        if result.is_ok() && self.fallback[k].active {
+            self.fallback[k].steps_on += 1;
+        }
+        result
+    }
+
+    /// The object's step as it stands: on its fallback where it is on one, else its
+    /// own integrator, checked for divergence where the scene has a fallback.
+    fn try_step(
+        &mut self,
+        object: &mut DeformableObject,
+        input: &StepInput<'_>,
+        fallback: Fallback,
+    ) -> Result<ObjectStepReport, DynamicsError> {
+        let state = self.fallback[input.object];
+        if state.active {
+            return self.fallback_step(object, input, fallback);
+        }
+        let ws = &mut self.workspaces[input.object];
+        let result = step_object(object, input, ws, &self.pool);
+        // The fallback itself is checked for non-finite state only: a fast but sound
+        // motion rejected there would end the session for nothing.
+        if fallback != Fallback::None && result.is_ok() {
+            return reject_divergence(object, ws, input, state.divergence_length, result);
+        }
+        result
+    }
+
+    /// The object's step on `fallback` (see [`step_on_fallback`]).
+    fn fallback_step(
+        &mut self,
+        object: &mut DeformableObject,
+        input: &StepInput<'_>,
+        fallback: Fallback,
+    ) -> Result<ObjectStepReport, DynamicsError> {
+        let ws = &mut self.workspaces[input.object];
+        step_on_fallback(object, input, fallback, ws, &mut self.substep_saved, &self.pool)
+    }
+
+    /// Puts `done`, the objects already stepped, back to their saved states.
+    fn restore_saved(&self, done: &mut [DeformableObject]) {
+        for (j, done) in done.iter_mut().enumerate() {
+            let (x, v) = self.workspaces[j].saved();
+            let nodes = done.nodes_mut();
+            nodes.positions_mut().copy_from_slice(x);
+            nodes.velocities_mut().copy_from_slice(v);
+        }
     }
 }
 
@@ -337,41 +376,52 @@ fn step_on_fallback(
         Fallback::Integrator(integrator) => {
             step_object(object, &StepInput { integrator, ..*input }, ws, pool)
         }
-        Fallback::Substeps(n) => {
-            let parameters = IntegratorParameters {
-                dt: input.parameters.dt / n as f32,
-                ..*input.parameters
-            };
-            let sub = StepInput {
-                parameters: &parameters,
-                ..*input
-            };
-            // The state before the step, kept apart from the scene's own saved states.
-            let (x0, v0) = saved;
-            x0.clear();
-            x0.extend_from_slice(object.nodes().positions());
-            v0.clear();
-            v0.extend_from_slice(object.nodes().velocities());
-            let mut total = ObjectStepReport::default();
-            for _ in 0..n {
-                match step_object(object, &sub, ws, pool) {
-                    Ok(r) => {
-                        total.nodes_updated = total.nodes_updated.max(r.nodes_updated);
-                        total.solver_iterations += r.solver_iterations;
-                        total.converged = r.converged;
-                        total.symbolic_reused = r.symbolic_reused;
-                    }
-                    Err(e) => {
-                        let nodes = object.nodes_mut();
-                        nodes.positions_mut().copy_from_slice(x0);
-                        nodes.velocities_mut().copy_from_slice(v0);
-                        return Err(e);
-                    }
-                }
+        Fallback::Substeps(n) => step_substeps(object, input, n, ws, saved, pool),
+    }
+}
+
+/// One step of `object` as `n` substeps of `dt / n`, atomic: `saved` keeps the state
+/// before the step, restored if a substep is rejected.
+fn step_substeps(
+    object: &mut DeformableObject,
+    input: &StepInput<'_>,
+    n: u32,
+    ws: &mut DynamicsWorkspace,
+    saved: &mut (Vec<Vec3>, Vec<Vec3>),
+    pool: &rayon::ThreadPool,
+) -> Result<ObjectStepReport, DynamicsError> {
+    let parameters = IntegratorParameters {
+        dt: input.parameters.dt / n as f32,
+        ..*input.parameters
+    };
+    let sub = StepInput {
+        parameters: &parameters,
+        ..*input
+    };
+    // The state before the step, kept apart from the scene's own saved states.
+    let (x0, v0) = saved;
+    x0.clear();
+    x0.extend_from_slice(object.nodes().positions());
+    v0.clear();
+    v0.extend_from_slice(object.nodes().velocities());
+    let mut total = ObjectStepReport::default();
+    for _ in 0..n {
+        match step_object(object, &sub, ws, pool) {
+            Ok(r) => {
+                total.nodes_updated = total.nodes_updated.max(r.nodes_updated);
+                total.solver_iterations += r.solver_iterations;
+                total.converged = r.converged;
+                total.symbolic_reused = r.symbolic_reused;
             }
-            Ok(total)
+            Err(e) => {
+                let nodes = object.nodes_mut();
+                nodes.positions_mut().copy_from_slice(x0);
+                nodes.velocities_mut().copy_from_slice(v0);
+                return Err(e);
+            }
         }
     }
+    Ok(total)
 }
 
 #[cfg(test)]

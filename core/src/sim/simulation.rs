@@ -9,7 +9,7 @@ use thiserror::Error;
 use crate::collision::node_path::TetEndPierce;
 use crate::collision::{Aabb, Bvh, ExcludedFeatures, SweptHit};
 use crate::cut::{CutHit, CutParameters, ObjectCutter};
-use crate::mesh::ObjectKind;
+use crate::mesh::{DeformableObject, ObjectKind};
 use crate::pipeline::{Pipeline, PipelineBuildError};
 use crate::scene::Scene;
 use crate::sim::scene_file::{LoadedScene, Needs, ToolSpec};
@@ -150,49 +150,63 @@ pub fn build_tool(spec: &ToolSpec) -> Result<Tool, SimulationBuildError> {
     })
 }
 
+impl ToolRuntime {
+    /// The runtime of the tool `spec` describes, with one contact state per object
+    /// (`objects` of them), at rest with its jaw open.
+    fn new(spec: ToolSpec, objects: usize) -> Result<Self, SimulationBuildError> {
+        Ok(Self {
+            tool: build_tool(&spec)?,
+            current: None,
+            jaw: spec.jaw_max,
+            contacts: (0..objects).map(|_| ToolContact::new()).collect(),
+            allowed_angle: spec.allowed_angle,
+            model: ToolForceModel::default(),
+            force: ToolForce::default(),
+            stats: ToolStats::default(),
+            spec,
+        })
+    }
+}
+
+/// One optional BVH per object.
+type ObjectBvhs = Vec<Option<Bvh<Aabb>>>;
+
+/// The query BVHs of `objects` when there is a tool (`any_tool`): per object, the cut
+/// query's (over a surface's triangles or a volume's tets) and, for a volume, the push
+/// query's over its boundary triangles.
+fn query_bvhs(objects: &[DeformableObject], any_tool: bool) -> (ObjectBvhs, ObjectBvhs) {
+    let bvhs = objects
+        .iter()
+        .map(|o| {
+            any_tool.then(|| match o.tets() {
+                Some(tets) => Bvh::build_tets(o.nodes().positions(), tets),
+                None => Bvh::build_triangles(o.nodes().positions(), o.triangles()),
+            })
+        })
+        .collect();
+    let boundary_bvhs = objects
+        .iter()
+        .map(|o| {
+            (any_tool && o.kind() == ObjectKind::Volume)
+                .then(|| Bvh::build_triangles(o.nodes().positions(), o.triangles()))
+        })
+        .collect();
+    (bvhs, boundary_bvhs)
+}
+
 impl Simulation {
     /// Builds the simulation of a loaded scene; `cut` parameterises every cutter.
     pub fn new(loaded: LoadedScene, cut: CutParameters) -> Result<Self, SimulationBuildError> {
         let pipeline = Pipeline::new(loaded.threads).map_err(SimulationBuildError::Pipeline)?;
-        let n = loaded.scene.objects().len();
-        let contact_params: Vec<ContactParameters> = loaded
-            .scene
-            .objects()
-            .iter()
-            .map(ContactParameters::for_object)
-            .collect();
+        let objects = loaded.scene.objects();
+        let contact_params: Vec<ContactParameters> =
+            objects.iter().map(ContactParameters::for_object).collect();
         let mut tools = Vec::new();
         for spec in loaded.tools {
-            tools.push(ToolRuntime {
-                tool: build_tool(&spec)?,
-                current: None,
-                jaw: spec.jaw_max,
-                contacts: (0..n).map(|_| ToolContact::new()).collect(),
-                allowed_angle: spec.allowed_angle,
-                model: ToolForceModel::default(),
-                force: ToolForce::default(),
-                stats: ToolStats::default(),
-                spec,
-            });
+            tools.push(ToolRuntime::new(spec, objects.len())?);
         }
         let any_tool = !tools.is_empty();
-        let objects = loaded.scene.objects();
-        let bvhs = objects
-            .iter()
-            .map(|o| {
-                any_tool.then(|| match o.tets() {
-                    Some(tets) => Bvh::build_tets(o.nodes().positions(), tets),
-                    None => Bvh::build_triangles(o.nodes().positions(), o.triangles()),
-                })
-            })
-            .collect();
-        let boundary_bvhs = objects
-            .iter()
-            .map(|o| {
-                (any_tool && o.kind() == ObjectKind::Volume)
-                    .then(|| Bvh::build_triangles(o.nodes().positions(), o.triangles()))
-            })
-            .collect();
+        let (bvhs, boundary_bvhs) = query_bvhs(objects, any_tool);
         let cutters = objects
             .iter()
             .map(|o| any_tool.then(|| ObjectCutter::for_object(o, cut)))

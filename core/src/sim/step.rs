@@ -11,6 +11,7 @@ use crate::dynamics::{DynamicsError, Integrator};
 use crate::mesh::DeformableObject;
 use crate::pipeline::{FallbackEvent, Stage, StageClock};
 use crate::sim::Simulation;
+use crate::sim::simulation::ToolRuntime;
 use crate::sim::types::ToolForce;
 use crate::tool::{ContactParameters, ToolForceModel, ToolPose};
 
@@ -31,6 +32,26 @@ impl Simulation {
     /// force models.
     pub fn step(&mut self) -> Result<(), SimulationStepError> {
         let mut clock = StageClock::start();
+        self.move_tools();
+        clock.lap(Stage::ToolMotion);
+        for oi in 0..self.scene.objects().len() {
+            self.step_object(oi, &mut clock);
+        }
+        let dynamics = self.step_dynamics();
+        clock.lap(Stage::Dynamics);
+        if dynamics.is_ok() {
+            self.update_forces();
+        }
+        clock.lap(Stage::ForceModel);
+        self.pipeline.record(&clock);
+        self.totals.stage_seconds.add(&clock);
+        dynamics?;
+        self.totals.steps += 1;
+        Ok(())
+    }
+
+    /// Moves every tool that has a pose to it (the tool motion stage).
+    fn move_tools(&mut self) {
         let dt = self.scene.parameters().dt;
         for t in &mut self.tools {
             if let Some(p) = t.current {
@@ -44,27 +65,16 @@ impl Simulation {
                 t.tool.set_pose(pose, dt);
             }
         }
-        clock.lap(Stage::ToolMotion);
-        for oi in 0..self.scene.objects().len() {
-            self.step_object(oi, &mut clock);
+    }
+
+    /// The dynamics stage, where dynamics is on.
+    fn step_dynamics(&mut self) -> Result<(), SimulationStepError> {
+        if !self.dynamics_enabled {
+            return Ok(());
         }
-        let dynamics = if self.dynamics_enabled {
-            let r = self.pipeline.step_dynamics(&mut self.scene);
-            self.totals.fallbacks = self.pipeline.counters().fallbacks;
-            r.map(|_| ()).map_err(SimulationStepError::Dynamics)
-        } else {
-            Ok(())
-        };
-        clock.lap(Stage::Dynamics);
-        if dynamics.is_ok() {
-            self.update_forces();
-        }
-        clock.lap(Stage::ForceModel);
-        self.pipeline.record(&clock);
-        self.totals.stage_seconds.add(&clock);
-        dynamics?;
-        self.totals.steps += 1;
-        Ok(())
+        let r = self.pipeline.step_dynamics(&mut self.scene);
+        self.totals.fallbacks = self.pipeline.counters().fallbacks;
+        r.map(|_| ()).map_err(SimulationStepError::Dynamics)
     }
 
     /// The objects put on their fallback since the last call (a rejected step re-run on
@@ -106,10 +116,7 @@ impl Simulation {
             if tool.tool.pose().is_none() {
                 continue;
             }
-            let params = ContactParameters {
-                allowed_angle: tool.allowed_angle,
-                ..self.contact_params[oi]
-            };
+            let params = tool.contact_parameters(&self.contact_params[oi]);
             let s = tool.contacts[oi].step(
                 &tool.tool,
                 obj,
@@ -119,36 +126,27 @@ impl Simulation {
                 &mut self.cut_hits,
                 &mut self.normals,
             );
-            tool.stats.cut_hits += s.cut_hits as u64;
-            tool.stats.displaced += s.displaced as u64;
+            tool.count_contact(s.cut_hits, s.displaced);
         }
-        // Where the tools touch this object: the nodes their edges hold and the nodes of
-        // the primitives they hit. Ordered quasi-static starts its sweeps there (an empty
-        // list means "no contact": it sweeps every node, as before).
-        let mut contact: Vec<u32> = Vec::new();
-        if ordered {
-            for tool in &self.tools {
-                for e in 0..tool.tool.current_edges().len() {
-                    contact.extend_from_slice(tool.contacts[oi].held(e));
+        // The nodes of the primitives the tools hit, beside those they hold.
+        let contact = ordered.then(|| {
+            contact_nodes(&self.tools, oi, |contact| {
+                let tris = obj.triangles();
+                for h in &self.cut_hits {
+                    let tri = h.triangle();
+                    if tris.is_alive(tri) {
+                        contact.extend_from_slice(&tris.get(tri));
+                    }
                 }
-            }
-            let tris = obj.triangles();
-            for h in &self.cut_hits {
-                let tri = h.triangle();
-                if tris.is_alive(tri) {
-                    contact.extend_from_slice(&tris.get(tri));
-                }
-            }
-            contact.sort_unstable();
-            contact.dedup();
-        }
+            })
+        });
         clock.lap(Stage::Collision);
         let before = cutter.counters().clone();
         let out = cutter.step_multi(obj, &self.cut_hits, &self.normals);
         patch_bvh(bvh, obj, &out);
         self.totals.add_cut(&before, cutter.counters(), &out);
         clock.lap(Stage::Cut);
-        if ordered {
+        if let Some(contact) = contact {
             self.scene.set_contact_nodes(oi, contact);
         }
     }
@@ -179,10 +177,7 @@ impl Simulation {
             if tool.tool.pose().is_none() {
                 continue;
             }
-            let params = ContactParameters {
-                allowed_angle: tool.allowed_angle,
-                ..self.contact_params[oi]
-            };
+            let params = tool.contact_parameters(&self.contact_params[oi]);
             let s = tool.contacts[oi].step_volume(
                 &tool.tool,
                 obj,
@@ -194,36 +189,28 @@ impl Simulation {
             );
             self.tet_ends
                 .extend_from_slice(tool.contacts[oi].volume_end_pierces());
-            tool.stats.cut_hits += s.cut_hits as u64;
-            tool.stats.displaced += s.displaced as u64;
+            tool.count_contact(s.cut_hits, s.displaced);
         }
-        // The nodes the tools hold and the nodes of the tets they cut: where ordered
-        // quasi-static starts its sweeps.
-        let mut contact: Vec<u32> = Vec::new();
-        if ordered {
-            for tool in &self.tools {
-                for e in 0..tool.tool.current_edges().len() {
-                    contact.extend_from_slice(tool.contacts[oi].held(e));
-                }
-            }
-            if let Some(tets) = obj.tets() {
-                for h in &self.tet_hits {
-                    let s = h.primitive() as usize;
-                    if tets.is_alive(s) {
-                        contact.extend_from_slice(&tets.get(s));
+        // The nodes of the tets the tools cut, beside those they hold.
+        let contact = ordered.then(|| {
+            contact_nodes(&self.tools, oi, |contact| {
+                if let Some(tets) = obj.tets() {
+                    for h in &self.tet_hits {
+                        let s = h.primitive() as usize;
+                        if tets.is_alive(s) {
+                            contact.extend_from_slice(&tets.get(s));
+                        }
                     }
                 }
-            }
-            contact.sort_unstable();
-            contact.dedup();
-        }
+            })
+        });
         clock.lap(Stage::Collision);
         let before = cutter.counters().clone();
         let out = cutter.step_with_ends(obj, &self.tet_hits, &self.tet_ends, Vec3::ZERO);
         patch_volume_bvhs(tet_bvh, boundary, obj, &out);
         self.totals.add_cut(&before, cutter.counters(), &out);
         clock.lap(Stage::Cut);
-        if ordered {
+        if let Some(contact) = contact {
             self.scene.set_contact_nodes(oi, contact);
         }
     }
@@ -239,34 +226,11 @@ impl Simulation {
         let dt = self.scene.parameters().dt;
         for tool in &mut self.tools {
             let Some(pose) = tool.tool.pose() else { continue };
-            let (mut f, mut k, mut n, mut cutting, mut unstable) = (Vec3::ZERO, Mat3::ZERO, 0, false, false);
-            for (oi, c) in tool.contacts.iter().enumerate() {
-                let (cf, ck, cn, cc) = c.contact_sum();
-                f += cf;
-                k += ck;
-                n += cn;
-                cutting |= cc;
-                unstable |= cn > 0 && self.pipeline.settling(oi, dt);
-            }
+            let (f, k, n, cutting, unstable) = tool.contact_sum(|oi| self.pipeline.settling(oi, dt));
             let target = (n > 0).then(|| (f / n as f32, k * (1.0 / n as f32), cutting));
             let old = tool.model.f0;
             tool.model.update(target, pose.position, &self.force_params);
-            let m = &tool.model;
-            tool.force = ToolForce {
-                f0: m.f0.to_array(),
-                k: m.k.transpose().to_cols_array(),
-                x0: m.x0.to_array(),
-                touching: m.touching,
-                cutting: m.cutting,
-                unstable,
-                max_force: breaking.max(m.f0.length()),
-            };
-            let s = &mut tool.stats;
-            s.contact_steps += m.touching as u64;
-            s.cut_steps += m.cutting as u64;
-            s.push_steps += (m.touching && !m.cutting) as u64;
-            s.max_force = s.max_force.max(m.f0.length());
-            s.max_force_jump = s.max_force_jump.max((m.f0 - old).length());
+            tool.publish_force(unstable, breaking, old);
         }
     }
 
@@ -291,6 +255,76 @@ impl Simulation {
             tool.model = ToolForceModel::default();
             tool.force = ToolForce::default();
         }
+    }
+}
+
+/// Where the tools touch object `oi`: the nodes their edges hold, then those `hits`
+/// adds (the nodes of the primitives they hit); sorted, unique. Ordered quasi-static
+/// starts its sweeps there (an empty list means "no contact": it sweeps every node).
+fn contact_nodes(tools: &[ToolRuntime], oi: usize, hits: impl FnOnce(&mut Vec<u32>)) -> Vec<u32> {
+    let mut contact: Vec<u32> = Vec::new();
+    for tool in tools {
+        for e in 0..tool.tool.current_edges().len() {
+            contact.extend_from_slice(tool.contacts[oi].held(e));
+        }
+    }
+    hits(&mut contact);
+    contact.sort_unstable();
+    contact.dedup();
+    contact
+}
+
+impl ToolRuntime {
+    /// The contact parameters of object `object` with this tool's allowed angle.
+    fn contact_parameters(&self, object: &ContactParameters) -> ContactParameters {
+        ContactParameters {
+            allowed_angle: self.allowed_angle,
+            ..*object
+        }
+    }
+
+    /// Counts one contact step's cut hits and displaced nodes in the tool's stats.
+    fn count_contact(&mut self, cut_hits: usize, displaced: usize) {
+        self.stats.cut_hits += cut_hits as u64;
+        self.stats.displaced += displaced as u64;
+    }
+
+    /// The tool's contact sums over every object in order: force, stiffness, contact
+    /// count, whether any edge cuts, and whether it touches an object still settling
+    /// on its fallback (`settling(object)`).
+    fn contact_sum(&self, settling: impl Fn(usize) -> bool) -> (Vec3, Mat3, usize, bool, bool) {
+        let (mut f, mut k, mut n, mut cutting, mut unstable) = (Vec3::ZERO, Mat3::ZERO, 0, false, false);
+        for (oi, c) in self.contacts.iter().enumerate() {
+            let (cf, ck, cn, cc) = c.contact_sum();
+            f += cf;
+            k += ck;
+            n += cn;
+            cutting |= cc;
+            unstable |= cn > 0 && settling(oi);
+        }
+        (f, k, n, cutting, unstable)
+    }
+
+    /// Publishes the updated force model as the tool's [`ToolForce`] (`breaking`: the
+    /// scene's largest breaking force; `old`: the model's force before the update) and
+    /// counts it in the stats.
+    fn publish_force(&mut self, unstable: bool, breaking: f32, old: Vec3) {
+        let m = &self.model;
+        self.force = ToolForce {
+            f0: m.f0.to_array(),
+            k: m.k.transpose().to_cols_array(),
+            x0: m.x0.to_array(),
+            touching: m.touching,
+            cutting: m.cutting,
+            unstable,
+            max_force: breaking.max(m.f0.length()),
+        };
+        let s = &mut self.stats;
+        s.contact_steps += m.touching as u64;
+        s.cut_steps += m.cutting as u64;
+        s.push_steps += (m.touching && !m.cutting) as u64;
+        s.max_force = s.max_force.max(m.f0.length());
+        s.max_force_jump = s.max_force_jump.max((m.f0 - old).length());
     }
 }
 
