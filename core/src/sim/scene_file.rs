@@ -38,7 +38,7 @@ use std::path::{Path, PathBuf};
 use crate::dynamics::{Fallback, Integrator, IntegratorParameters};
 use crate::io::{MeshData, read_mesh};
 use crate::mesh::{
-    DeformableObject, MeshBuildError, SpringMaterial, SurfaceBuilder, SurfaceMesh, VolumeBuilder, VolumeMesh,
+    DeformableObject, MeshBuildError, SpringMaterial, SurfaceBuilder, VolumeBuilder, VolumeMesh,
 };
 use crate::scene::{Scene, procedural};
 use glam::Vec3;
@@ -418,18 +418,11 @@ pub fn build_object(
                 .build()?)
         }
         (MeshData::Volume(_), k) => bail!("a tetrahedral mesh cannot be a {k} object"),
-        (
-            MeshData::Surface(SurfaceMesh {
-                positions,
-                triangles,
-                uv,
-            }),
-            k,
-        ) => {
-            let mut b = SurfaceBuilder::new(positions, triangles)
+        (MeshData::Surface(mesh), k) => {
+            let mut b = SurfaceBuilder::new(mesh.positions, mesh.triangles)
                 .density(density)
                 .material(material);
-            if let (true, Some(uv)) = (texture, uv) {
+            if let (true, Some(uv)) = (texture, mesh.uv) {
                 b = b.uv(uv);
             }
             match k {
@@ -444,7 +437,30 @@ pub fn build_object(
 }
 
 fn build_scene(file: &SceneFile, base: &Path) -> Result<LoadedScene, SceneBuildError> {
-    let sim = &file.simulation;
+    let mut scene = empty_scene(&file.simulation)?;
+    let mut names = Vec::new();
+    let mut first_diag = None;
+    for (i, sec) in file.objects.iter().enumerate() {
+        let obj = load_object(file, sec, base).map_err(|e| e.within(format!("[[objects]] #{i}")))?;
+        if first_diag.is_none() {
+            first_diag = Some(bbox_diagonal(obj.nodes().rest_positions()));
+        }
+        names.push(sec.name.clone().unwrap_or_else(|| format!("object{i}")));
+        scene.add_object(obj);
+    }
+    let tools = tool_specs(file, first_diag, base)?;
+    Ok(LoadedScene {
+        scene,
+        names,
+        tools,
+        threads: file.simulation.threads,
+        needs: file.needs,
+    })
+}
+
+/// The scene of the `[simulation]` section, without objects: integrator, parameters,
+/// gravity and fallback, checked (and the thread count checked).
+fn empty_scene(sim: &SimulationSection) -> Result<Scene, SceneBuildError> {
     let integrator: Integrator = sim
         .integrator
         .parse()
@@ -470,39 +486,39 @@ fn build_scene(file: &SceneFile, base: &Path) -> Result<LoadedScene, SceneBuildE
     let mut scene = Scene::new(integrator, params);
     scene.set_gravity(g);
     scene.set_fallback(fallback);
-    let mut names = Vec::new();
-    let mut first_diag = None;
-    for (i, sec) in file.objects.iter().enumerate() {
-        let ctx = || format!("[[objects]] #{i}");
-        let data = match (&sec.mesh, &sec.generator) {
-            (Some(m), None) => {
-                let p = base.join(m);
-                read_mesh(&p).map_err(|e| SceneBuildError::new(e.to_string()).within(ctx()))?
-            }
-            (None, Some(g)) => generate(g).map_err(|e| e.within(ctx()))?,
-            _ => return Err(SceneBuildError::new("give exactly one of `mesh` and `generator`").within(ctx())),
-        };
-        let kind = object_kind(sec, data.is_volume()).map_err(|e| e.within(ctx()))?;
-        let material = sec.material.unwrap_or_default();
-        let mut obj = build_object(
-            data,
-            kind,
-            sec.density,
-            material,
-            sec.layer_thickness,
-            sec.texture || file.needs.texture,
-        )
-        .map_err(|e| e.within(ctx()))?;
-        for r in &sec.fixed {
-            let (lo, hi) = (Vec3::from_array(r.min), Vec3::from_array(r.max));
-            obj.fix_nodes_where(|x| x.cmpge(lo).all() && x.cmple(hi).all());
-        }
-        if first_diag.is_none() {
-            first_diag = Some(bbox_diagonal(obj.nodes().rest_positions()));
-        }
-        names.push(sec.name.clone().unwrap_or_else(|| format!("object{i}")));
-        scene.add_object(obj);
+    Ok(scene)
+}
+
+/// The object of section `sec` (its mesh read relative to `base`, or generated), with
+/// its fixed boxes applied. Errors are not yet placed in the section.
+fn load_object(
+    file: &SceneFile,
+    sec: &ObjectSection,
+    base: &Path,
+) -> Result<DeformableObject, SceneBuildError> {
+    let data = match (&sec.mesh, &sec.generator) {
+        (Some(m), None) => read_mesh(&base.join(m)).map_err(|e| SceneBuildError::new(e.to_string()))?,
+        (None, Some(g)) => generate(g)?,
+        _ => bail!("give exactly one of `mesh` and `generator`"),
+    };
+    let kind = object_kind(sec, data.is_volume())?;
+    let material = sec.material.unwrap_or_default();
+    let texture = sec.texture || file.needs.texture;
+    let mut obj = build_object(data, kind, sec.density, material, sec.layer_thickness, texture)?;
+    for r in &sec.fixed {
+        let (lo, hi) = (Vec3::from_array(r.min), Vec3::from_array(r.max));
+        obj.fix_nodes_where(|x| x.cmpge(lo).all() && x.cmple(hi).all());
     }
+    Ok(obj)
+}
+
+/// The specs of the `[[tools]]` sections, checked: known kinds, positive blade lengths
+/// (default a quarter of the first object's diagonal, `first_diag`), unique ids and names.
+fn tool_specs(
+    file: &SceneFile,
+    first_diag: Option<f32>,
+    base: &Path,
+) -> Result<Vec<ToolSpec>, SceneBuildError> {
     let mut tools = Vec::new();
     for (i, t) in file.tools.iter().enumerate() {
         if !matches!(t.kind.as_str(), "scalpel" | "scissors" | "loop") {
@@ -526,53 +542,26 @@ fn build_scene(file: &SceneFile, base: &Path) -> Result<LoadedScene, SceneBuildE
             bail!("[[tools]] #{i}: tool name {:?} is used twice", t.name);
         }
     }
-    Ok(LoadedScene {
-        scene,
-        names,
-        tools,
-        threads: sim.threads,
-        needs: file.needs,
-    })
+    Ok(tools)
+}
+
+/// `v` where it is finite and positive, else an error naming `name`.
+fn positive(name: &str, v: f32) -> Result<f32, SceneBuildError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(v)
+    } else {
+        Err(SceneBuildError::new(format!(
+            "{name} = {v} must be finite and > 0"
+        )))
+    }
 }
 
 fn tool_spec(t: &ToolSection, id: u32, blade_length: f32, base: &Path) -> Result<ToolSpec, SceneBuildError> {
     let mut spec = ToolSpec::new(&t.kind, blade_length);
     spec.id = id;
     spec.name = t.name.clone().unwrap_or_else(|| id.to_string());
-    let positive = |name: &str, v: f32| {
-        if v.is_finite() && v > 0.0 {
-            Ok(v)
-        } else {
-            Err(SceneBuildError::new(format!(
-                "{name} = {v} must be finite and > 0"
-            )))
-        }
-    };
-    if let Some(v) = t.jaw_min {
-        spec.jaw_min = v;
-    }
-    if let Some(v) = t.jaw_max {
-        spec.jaw_max = positive("jaw_max", v)?;
-    }
-    if !(spec.jaw_min.is_finite() && spec.jaw_min < spec.jaw_max) {
-        bail!(
-            "jaw_min = {} must be finite and below jaw_max = {}",
-            spec.jaw_min,
-            spec.jaw_max
-        );
-    }
-    if let Some(n) = t.edges {
-        if !(3..=1000).contains(&n) {
-            bail!("edges = {n} must be in 3..=1000");
-        }
-        spec.edges = n;
-    }
-    if let Some(v) = t.loop_radius {
-        spec.loop_radius = positive("loop_radius", v)?;
-    }
-    if let Some(v) = t.wire_stiffness {
-        spec.wire_stiffness = positive("wire_stiffness", v)?;
-    }
+    set_jaw(t, &mut spec)?;
+    set_loop(t, &mut spec)?;
     if let Some(v) = t.allowed_angle_deg {
         if !(v.is_finite() && (0.0..=90.0).contains(&v)) {
             bail!("allowed_angle_deg = {v} must be in [0, 90]");
@@ -589,6 +578,41 @@ fn tool_spec(t: &ToolSection, id: u32, blade_length: f32, base: &Path) -> Result
         spec.mesh = Some(base.join(m));
     }
     Ok(spec)
+}
+
+/// The jaw range of section `t` into `spec`, checked (`jaw_min < jaw_max`).
+fn set_jaw(t: &ToolSection, spec: &mut ToolSpec) -> Result<(), SceneBuildError> {
+    if let Some(v) = t.jaw_min {
+        spec.jaw_min = v;
+    }
+    if let Some(v) = t.jaw_max {
+        spec.jaw_max = positive("jaw_max", v)?;
+    }
+    if !(spec.jaw_min.is_finite() && spec.jaw_min < spec.jaw_max) {
+        bail!(
+            "jaw_min = {} must be finite and below jaw_max = {}",
+            spec.jaw_min,
+            spec.jaw_max
+        );
+    }
+    Ok(())
+}
+
+/// The loop's edges, radius and wire stiffness of section `t` into `spec`, checked.
+fn set_loop(t: &ToolSection, spec: &mut ToolSpec) -> Result<(), SceneBuildError> {
+    if let Some(n) = t.edges {
+        if !(3..=1000).contains(&n) {
+            bail!("edges = {n} must be in 3..=1000");
+        }
+        spec.edges = n;
+    }
+    if let Some(v) = t.loop_radius {
+        spec.loop_radius = positive("loop_radius", v)?;
+    }
+    if let Some(v) = t.wire_stiffness {
+        spec.wire_stiffness = positive("wire_stiffness", v)?;
+    }
+    Ok(())
 }
 
 /// Length of the diagonal of the bounding box of `p` (0 for no point).
@@ -608,13 +632,6 @@ const MAX_BLOCK_N: usize = 100;
 const MAX_ELLIPSOID_SUBDIVISIONS: usize = 8;
 
 fn generate(g: &Generator) -> Result<MeshData, SceneBuildError> {
-    let positive = |name: &str, v: f32| -> Result<(), SceneBuildError> {
-        if v.is_finite() && v > 0.0 {
-            Ok(())
-        } else {
-            bail!("generator {name} = {v} must be finite and > 0")
-        }
-    };
     Ok(match *g {
         Generator::Sheet {
             nx,
@@ -625,15 +642,15 @@ fn generate(g: &Generator) -> Result<MeshData, SceneBuildError> {
             if nx == 0 || ny == 0 || nx.saturating_mul(ny) > MAX_SHEET_QUADS {
                 bail!("generator sheet nx = {nx}, ny = {ny}: need 1 ≤ nx·ny ≤ {MAX_SHEET_QUADS}");
             }
-            positive("width", width)?;
-            positive("height", height)?;
+            generator_positive("width", width)?;
+            generator_positive("height", height)?;
             MeshData::Surface(procedural::sheet(nx, ny, width, height))
         }
         Generator::Block { n, size } => {
             if !(1..=MAX_BLOCK_N).contains(&n) {
                 bail!("generator block n = {n} must be in 1..={MAX_BLOCK_N}");
             }
-            positive("size", size)?;
+            generator_positive("size", size)?;
             MeshData::Volume(procedural::tet_block(n, size))
         }
         Generator::Polyp {
@@ -641,25 +658,52 @@ fn generate(g: &Generator) -> Result<MeshData, SceneBuildError> {
             radius,
             height,
             segments,
-        } => {
-            positive("outer", outer)?;
-            positive("radius", radius)?;
-            positive("height", height)?;
-            if radius >= outer {
-                bail!("generator polyp radius = {radius} must be smaller than outer = {outer}");
-            }
-            MeshData::Surface(crate::tool::polyp(outer, radius, height, segments.clamp(3, 4096)))
-        }
-        Generator::Ellipsoid { radii, subdivisions } => {
-            if subdivisions > MAX_ELLIPSOID_SUBDIVISIONS {
-                bail!(
-                    "generator ellipsoid subdivisions = {subdivisions} must be ≤ {MAX_ELLIPSOID_SUBDIVISIONS}"
-                );
-            }
-            for r in radii {
-                positive("radius", r)?;
-            }
-            MeshData::Surface(procedural::ellipsoid(Vec3::from_array(radii), subdivisions))
-        }
+        } => generate_polyp(outer, radius, height, segments)?,
+        Generator::Ellipsoid { radii, subdivisions } => generate_ellipsoid(radii, subdivisions)?,
     })
+}
+
+/// A generator's parameter `name` checked finite and positive.
+fn generator_positive(name: &str, v: f32) -> Result<(), SceneBuildError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        bail!("generator {name} = {v} must be finite and > 0")
+    }
+}
+
+/// The polyp generator, checked (`radius < outer`, all positive).
+fn generate_polyp(
+    outer: f32,
+    radius: f32,
+    height: f32,
+    segments: usize,
+) -> Result<MeshData, SceneBuildError> {
+    generator_positive("outer", outer)?;
+    generator_positive("radius", radius)?;
+    generator_positive("height", height)?;
+    if radius >= outer {
+        bail!("generator polyp radius = {radius} must be smaller than outer = {outer}");
+    }
+    Ok(MeshData::Surface(crate::tool::polyp(
+        outer,
+        radius,
+        height,
+        segments.clamp(3, 4096),
+    )))
+}
+
+/// The ellipsoid generator, checked (positive radii, at most
+/// [`MAX_ELLIPSOID_SUBDIVISIONS`]).
+fn generate_ellipsoid(radii: [f32; 3], subdivisions: usize) -> Result<MeshData, SceneBuildError> {
+    if subdivisions > MAX_ELLIPSOID_SUBDIVISIONS {
+        bail!("generator ellipsoid subdivisions = {subdivisions} must be ≤ {MAX_ELLIPSOID_SUBDIVISIONS}");
+    }
+    for r in radii {
+        generator_positive("radius", r)?;
+    }
+    Ok(MeshData::Surface(procedural::ellipsoid(
+        Vec3::from_array(radii),
+        subdivisions,
+    )))
 }
