@@ -200,25 +200,57 @@ impl SurfaceBuilder {
         check_positions(&self.positions)?;
         check_indices(&self.triangles, self.positions.len())?;
         check_material(&self.material, self.density)?;
-        if let Some(uv) = &self.uv {
-            if uv.len() != self.positions.len() {
-                return Err(MeshBuildError::UvCountMismatch {
-                    expected: self.positions.len(),
-                    found: uv.len(),
-                });
-            }
-            for (i, t) in uv.iter().enumerate() {
-                for (axis, v) in ['u', 'v'].into_iter().zip(t.to_array()) {
-                    if !v.is_finite() {
-                        return Err(MeshBuildError::NonFiniteCoordinate {
-                            node: i,
-                            axis,
-                            value: v,
-                        });
-                    }
+        self.check_uv()?;
+        self.check_triangles()?;
+        let layout = match self.layer_thickness {
+            None => self.single_layer(),
+            Some(h) => self.two_layers(h)?,
+        };
+        let triangles = TriangleSet::from_elements(layout.triangles);
+        let springs = self.springs(&layout.nodes, &triangles, layout.layers.as_ref());
+        let topology = Topology::build(layout.nodes.len(), &triangles, None, &springs, 0);
+        let mut obj = DeformableObject {
+            kind: layout.kind,
+            nodes: layout.nodes,
+            springs,
+            triangles,
+            tets: None,
+            topology,
+            layers: layout.layers,
+            material: self.material,
+            density: self.density,
+            epoch: 0,
+        };
+        obj.recompute_masses();
+        Ok(obj)
+    }
+
+    /// The texture coordinates, when given: one per node, all finite.
+    fn check_uv(&self) -> Result<(), MeshBuildError> {
+        let Some(uv) = &self.uv else { return Ok(()) };
+        if uv.len() != self.positions.len() {
+            return Err(MeshBuildError::UvCountMismatch {
+                expected: self.positions.len(),
+                found: uv.len(),
+            });
+        }
+        for (i, t) in uv.iter().enumerate() {
+            for (axis, v) in ['u', 'v'].into_iter().zip(t.to_array()) {
+                if !v.is_finite() {
+                    return Err(MeshBuildError::NonFiniteCoordinate {
+                        node: i,
+                        axis,
+                        value: v,
+                    });
                 }
             }
         }
+        Ok(())
+    }
+
+    /// No triangle degenerate (area at most [`DEGENERATE_REL`] of its longest edge
+    /// squared).
+    fn check_triangles(&self) -> Result<(), MeshBuildError> {
         let p = &self.positions;
         for (e, t) in self.triangles.iter().enumerate() {
             let (a, b, c) = (p[t[0] as usize], p[t[1] as usize], p[t[2] as usize]);
@@ -234,88 +266,107 @@ impl SurfaceBuilder {
                 });
             }
         }
+        Ok(())
+    }
 
-        let n0 = self.positions.len();
+    /// The node of input node `i` at `pos`, with its texture coordinates.
+    fn node_init(&self, i: usize, pos: Vec3) -> NodeInit {
+        let mut init = NodeInit::at(pos);
+        init.uv = self.uv.as_ref().map(|u| u[i]);
+        init
+    }
+
+    /// A single-layer surface: the input nodes and triangles.
+    fn single_layer(&self) -> SurfaceLayout {
         let mut nodes = NodeSet::new(self.uv.is_some());
-        let mut tris = self.triangles.clone();
-        let mut layers = None;
-        let kind;
-        match self.layer_thickness {
-            None => {
-                kind = ObjectKind::Surface;
-                nodes.reserve(n0);
-                for (i, &x) in self.positions.iter().enumerate() {
-                    let mut init = NodeInit::at(x);
-                    init.uv = self.uv.as_ref().map(|u| u[i]);
-                    nodes.push(init);
+        nodes.reserve(self.positions.len());
+        for (i, &x) in self.positions.iter().enumerate() {
+            nodes.push(self.node_init(i, x));
+        }
+        SurfaceLayout {
+            kind: ObjectKind::Surface,
+            nodes,
+            triangles: self.triangles.clone(),
+            layers: None,
+        }
+    }
+
+    /// A layered surface of thickness `h`: the input nodes, then a second layer offset
+    /// by `h` against the vertex normals, whose triangles have reversed winding.
+    fn two_layers(&self, h: f32) -> Result<SurfaceLayout, MeshBuildError> {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(MeshBuildError::InvalidParameter {
+                name: "layer thickness",
+                value: h as f64,
+                why: "must be finite and > 0",
+            });
+        }
+        check_material(&self.interlayer, self.density)?;
+        let n0 = self.positions.len();
+        let normals = vertex_normals(&self.positions, &self.triangles);
+        let mut nodes = NodeSet::new(self.uv.is_some());
+        nodes.reserve(2 * n0);
+        for layer in 0..2 {
+            for (i, &x) in self.positions.iter().enumerate() {
+                let pos = if layer == 0 { x } else { x - h * normals[i] };
+                let mut init = self.node_init(i, pos);
+                if layer == 1 {
+                    init.flags = NodeFlags::SECOND_LAYER;
                 }
-            }
-            Some(h) => {
-                if !(h.is_finite() && h > 0.0) {
-                    return Err(MeshBuildError::InvalidParameter {
-                        name: "layer thickness",
-                        value: h as f64,
-                        why: "must be finite and > 0",
-                    });
-                }
-                check_material(&self.interlayer, self.density)?;
-                kind = ObjectKind::Layered;
-                let normals = vertex_normals(&self.positions, &self.triangles);
-                nodes.reserve(2 * n0);
-                for layer in 0..2 {
-                    for (i, &x) in self.positions.iter().enumerate() {
-                        let pos = if layer == 0 { x } else { x - h * normals[i] };
-                        let mut init = NodeInit::at(pos);
-                        init.uv = self.uv.as_ref().map(|u| u[i]);
-                        if layer == 1 {
-                            init.flags = NodeFlags::SECOND_LAYER;
-                        }
-                        nodes.push(init);
-                    }
-                }
-                let off = n0 as u32;
-                // Second layer with reversed winding, so the slab's faces point outward.
-                tris.extend(
-                    self.triangles
-                        .iter()
-                        .map(|t| [t[0] + off, t[2] + off, t[1] + off]),
-                );
-                layers = Some(LayerInfo {
-                    thickness: h,
-                    first_layer_nodes: off,
-                });
+                nodes.push(init);
             }
         }
-        let triangles = TriangleSet::from_elements(tris);
+        let off = n0 as u32;
+        let mut triangles = self.triangles.clone();
+        // Second layer with reversed winding, so the slab's faces point outward.
+        triangles.extend(
+            self.triangles
+                .iter()
+                .map(|t| [t[0] + off, t[2] + off, t[1] + off]),
+        );
+        let layers = Some(LayerInfo {
+            thickness: h,
+            first_layer_nodes: off,
+        });
+        Ok(SurfaceLayout {
+            kind: ObjectKind::Layered,
+            nodes,
+            triangles,
+            layers,
+        })
+    }
+
+    /// One spring per mesh edge at its rest length, then, for a layered surface, one
+    /// interlayer spring per input node.
+    fn springs(&self, nodes: &NodeSet, triangles: &TriangleSet, layers: Option<&LayerInfo>) -> SpringSet {
         let mut springs = SpringSet::new();
-        let topo0 = Topology::build(nodes.len(), &triangles, None, &springs, 0);
+        let topo0 = Topology::build(nodes.len(), triangles, None, &springs, 0);
         let rest = nodes.rest_positions().to_vec();
-        for e in topo0.edges() {
-            let l = (rest[e[0] as usize] - rest[e[1] as usize]).length();
-            springs.push(NodeId(e[0]), NodeId(e[1]), l, &self.material);
-        }
-        if let Some(info) = &layers {
-            for i in 0..n0 as u32 {
+        push_edge_springs(&mut springs, &topo0, &rest, &self.material);
+        if let Some(info) = layers {
+            for i in 0..self.positions.len() as u32 {
                 let j = i + info.first_layer_nodes;
                 let l = (rest[i as usize] - rest[j as usize]).length();
                 springs.push(NodeId(i), NodeId(j), l, &self.interlayer);
             }
         }
-        let topology = Topology::build(nodes.len(), &triangles, None, &springs, 0);
-        let mut obj = DeformableObject {
-            kind,
-            nodes,
-            springs,
-            triangles,
-            tets: None,
-            topology,
-            layers,
-            material: self.material,
-            density: self.density,
-            epoch: 0,
-        };
-        obj.recompute_masses();
-        Ok(obj)
+        springs
+    }
+}
+
+/// The nodes and triangles of a surface being built, one or two layers.
+struct SurfaceLayout {
+    kind: ObjectKind,
+    nodes: NodeSet,
+    triangles: Vec<[u32; 3]>,
+    layers: Option<LayerInfo>,
+}
+
+/// One spring of `material` per edge of `topo`, at its length in `rest`.
+fn push_edge_springs(springs: &mut SpringSet, topo: &Topology, rest: &[Vec3], material: &SpringMaterial) {
+    for e in topo.edges() {
+        let l = (rest[e[0] as usize] - rest[e[1] as usize]).length();
+        springs.push(NodeId(e[0]), NodeId(e[1]), l, material);
     }
 }
 
@@ -384,6 +435,38 @@ impl VolumeBuilder {
         check_positions(&self.positions)?;
         check_indices(&self.tets, self.positions.len())?;
         check_material(&self.material, self.density)?;
+        self.check_tets()?;
+        let p = &self.positions;
+        let mut nodes = NodeSet::new(false);
+        nodes.reserve(p.len());
+        for &x in p {
+            nodes.push(NodeInit::at(x));
+        }
+        let tets = TetSet::from_elements(self.tets);
+        let mut springs = SpringSet::new();
+        let topo0 = Topology::build(nodes.len(), &TriangleSet::new(), Some(&tets), &springs, 0);
+        push_edge_springs(&mut springs, &topo0, p, &self.material);
+        let topology = Topology::build(nodes.len(), &TriangleSet::new(), Some(&tets), &springs, 0);
+        let boundary = topology.boundary_faces(&tets);
+        let mut obj = DeformableObject {
+            kind: ObjectKind::Volume,
+            nodes,
+            springs,
+            triangles: TriangleSet::from_elements(boundary),
+            tets: Some(tets),
+            topology,
+            layers: None,
+            material: self.material,
+            density: self.density,
+            epoch: 0,
+        };
+        obj.recompute_masses();
+        Ok(obj)
+    }
+
+    /// No tet degenerate (volume at most [`DEGENERATE_REL`] of its longest edge cubed);
+    /// an inverted tet is reordered with `fix_orientation`, else rejected.
+    fn check_tets(&mut self) -> Result<(), MeshBuildError> {
         let p = &self.positions;
         for (e, t) in self.tets.iter_mut().enumerate() {
             let (a, b, c, d) = (
@@ -414,33 +497,6 @@ impl VolumeBuilder {
                 }
             }
         }
-        let mut nodes = NodeSet::new(false);
-        nodes.reserve(p.len());
-        for &x in p {
-            nodes.push(NodeInit::at(x));
-        }
-        let tets = TetSet::from_elements(self.tets);
-        let mut springs = SpringSet::new();
-        let topo0 = Topology::build(nodes.len(), &TriangleSet::new(), Some(&tets), &springs, 0);
-        for e in topo0.edges() {
-            let l = (p[e[0] as usize] - p[e[1] as usize]).length();
-            springs.push(NodeId(e[0]), NodeId(e[1]), l, &self.material);
-        }
-        let topology = Topology::build(nodes.len(), &TriangleSet::new(), Some(&tets), &springs, 0);
-        let boundary = topology.boundary_faces(&tets);
-        let mut obj = DeformableObject {
-            kind: ObjectKind::Volume,
-            nodes,
-            springs,
-            triangles: TriangleSet::from_elements(boundary),
-            tets: Some(tets),
-            topology,
-            layers: None,
-            material: self.material,
-            density: self.density,
-            epoch: 0,
-        };
-        obj.recompute_masses();
-        Ok(obj)
+        Ok(())
     }
 }

@@ -351,47 +351,54 @@ impl DeformableObject {
 
     /// Checks every invariant of the object; `Ok` when all hold.
     pub fn check_well_formed(&self) -> Result<(), WellFormedError> {
-        let n = &self.nodes;
-        for i in 0..n.len() {
-            let finite = |v: Vec3| v.is_finite();
-            if !finite(n.positions()[i]) {
-                return Err(WellFormedError::NonFinite {
-                    node: i as u32,
-                    field: "position",
-                });
-            }
-            if !finite(n.velocities()[i]) {
-                return Err(WellFormedError::NonFinite {
-                    node: i as u32,
-                    field: "velocity",
-                });
-            }
-            if !finite(n.rest_positions()[i]) {
-                return Err(WellFormedError::NonFinite {
-                    node: i as u32,
-                    field: "rest position",
-                });
-            }
-            if !n.masses()[i].is_finite() {
-                return Err(WellFormedError::NonFinite {
-                    node: i as u32,
-                    field: "mass",
-                });
-            }
-            if n.masses()[i] < 0.0 {
-                return Err(WellFormedError::NegativeMass {
-                    node: i as u32,
-                    mass: n.masses()[i],
-                });
-            }
+        for i in 0..self.nodes.len() {
+            self.check_node(i)?;
         }
         self.topology.check_well_formed(
-            n.len(),
+            self.nodes.len(),
             &self.triangles,
             self.tets.as_ref(),
             &self.springs,
             self.epoch,
         )?;
+        self.check_elements()?;
+        for (s, &l) in self.springs.rest_lengths().iter().enumerate() {
+            if !(l >= 0.0 && l.is_finite()) {
+                return Err(WellFormedError::BadRestLength { spring: s, rest: l });
+            }
+        }
+        Ok(())
+    }
+
+    /// Node `i`'s state finite and its mass finite and non-negative.
+    fn check_node(&self, i: usize) -> Result<(), WellFormedError> {
+        let n = &self.nodes;
+        let fields = [
+            (n.positions()[i], "position"),
+            (n.velocities()[i], "velocity"),
+            (n.rest_positions()[i], "rest position"),
+        ];
+        if let Some(&(_, field)) = fields.iter().find(|(v, _)| !v.is_finite()) {
+            return Err(WellFormedError::NonFinite {
+                node: i as u32,
+                field,
+            });
+        }
+        let mass = n.masses()[i];
+        if !mass.is_finite() {
+            return Err(WellFormedError::NonFinite {
+                node: i as u32,
+                field: "mass",
+            });
+        }
+        if mass < 0.0 {
+            return Err(WellFormedError::NegativeMass { node: i as u32, mass });
+        }
+        Ok(())
+    }
+
+    /// No triangle repeating a node, and no tet inverted or flat at rest.
+    fn check_elements(&self) -> Result<(), WellFormedError> {
         for (i, t) in self.triangles.iter() {
             if t[0] == t[1] || t[1] == t[2] || t[0] == t[2] {
                 return Err(WellFormedError::RepeatedNode {
@@ -400,23 +407,17 @@ impl DeformableObject {
                 });
             }
         }
-        if let Some(tets) = &self.tets {
-            let r = n.rest_positions();
-            for (i, t) in tets.iter() {
-                let v = tet_volume_f64(
-                    r[t[0] as usize],
-                    r[t[1] as usize],
-                    r[t[2] as usize],
-                    r[t[3] as usize],
-                );
-                if v <= 0.0 || !v.is_finite() {
-                    return Err(WellFormedError::InvertedTet { tet: i, volume: v });
-                }
-            }
-        }
-        for (s, &l) in self.springs.rest_lengths().iter().enumerate() {
-            if !(l >= 0.0 && l.is_finite()) {
-                return Err(WellFormedError::BadRestLength { spring: s, rest: l });
+        let Some(tets) = &self.tets else { return Ok(()) };
+        let r = self.nodes.rest_positions();
+        for (i, t) in tets.iter() {
+            let v = tet_volume_f64(
+                r[t[0] as usize],
+                r[t[1] as usize],
+                r[t[2] as usize],
+                r[t[3] as usize],
+            );
+            if v <= 0.0 || !v.is_finite() {
+                return Err(WellFormedError::InvertedTet { tet: i, volume: v });
             }
         }
         Ok(())
