@@ -197,55 +197,71 @@ impl Topology {
                 ix.push_row(&[]);
             }
         }
-        for &(slot, t) in patch.removed_tets {
-            for e in TET_EDGES {
-                let Some(id) = self.edge_id(t[e[0]], t[e[1]]) else {
-                    return false;
-                };
-                if self.edge_elements.remove(id, slot as u32) == 0 {
-                    self.remove_edge(id);
-                }
-            }
-            for f in TET_FACES {
-                let Some(id) = self.face_id([t[f[0]], t[f[1]], t[f[2]]]) else {
-                    return false;
-                };
-                let ft = &mut self.face_tets.as_mut().expect("a volume")[id];
-                if ft[0] == slot as u32 {
-                    *ft = [ft[1], INVALID];
-                } else if ft[1] == slot as u32 {
-                    ft[1] = INVALID;
-                } else {
-                    return false;
-                }
-                if ft[0] == INVALID {
-                    self.remove_face(id);
-                }
+        patch
+            .removed_tets
+            .iter()
+            .all(|&(slot, t)| self.unlink_tet(slot, t))
+            && patch
+                .inserted_tets
+                .iter()
+                .all(|&(slot, t)| self.link_tet(slot, t, node_count))
+    }
+
+    /// Takes removed tet `t` (slot `slot`) out of its edges' rows and faces' pairs,
+    /// dropping the edges and faces no tet uses any more; false where an edge or face
+    /// is missing or the face does not list the tet.
+    fn unlink_tet(&mut self, slot: usize, t: [u32; 4]) -> bool {
+        for e in TET_EDGES {
+            let Some(id) = self.edge_id(t[e[0]], t[e[1]]) else {
+                return false;
+            };
+            if self.edge_elements.remove(id, slot as u32) == 0 {
+                self.remove_edge(id);
             }
         }
-        for &(slot, t) in patch.inserted_tets {
-            for e in TET_EDGES {
-                let (a, b) = (t[e[0]], t[e[1]]);
-                if a as usize >= node_count || b as usize >= node_count {
-                    return false;
-                }
-                let id = match self.edge_id(a, b) {
-                    Some(id) => id,
-                    None => self.push_edge(sorted2(a, b)),
-                };
-                self.edge_elements.add(id, slot as u32);
+        for f in TET_FACES {
+            let Some(id) = self.face_id([t[f[0]], t[f[1]], t[f[2]]]) else {
+                return false;
+            };
+            let ft = &mut self.face_tets.as_mut().expect("a volume")[id];
+            if ft[0] == slot as u32 {
+                *ft = [ft[1], INVALID];
+            } else if ft[1] == slot as u32 {
+                ft[1] = INVALID;
+            } else {
+                return false;
             }
-            for f in TET_FACES {
-                let key = sorted3([t[f[0]], t[f[1]], t[f[2]]]);
-                match self.face_id(key) {
-                    Some(id) => {
-                        // A third tet overwrites the second, as a build does (the check
-                        // reports the non-manifold face).
-                        let ft = &mut self.face_tets.as_mut().expect("a volume")[id];
-                        ft[1] = slot as u32;
-                    }
-                    None => self.push_face(key, slot as u32),
+            if ft[0] == INVALID {
+                self.remove_face(id);
+            }
+        }
+        true
+    }
+
+    /// Adds inserted tet `t` (slot `slot`) to its edges' rows and faces' pairs, adding
+    /// the edges and faces that are new; false where a node is not below `node_count`.
+    fn link_tet(&mut self, slot: usize, t: [u32; 4], node_count: usize) -> bool {
+        for e in TET_EDGES {
+            let (a, b) = (t[e[0]], t[e[1]]);
+            if a as usize >= node_count || b as usize >= node_count {
+                return false;
+            }
+            let id = match self.edge_id(a, b) {
+                Some(id) => id,
+                None => self.push_edge(sorted2(a, b)),
+            };
+            self.edge_elements.add(id, slot as u32);
+        }
+        for f in TET_FACES {
+            let key = sorted3([t[f[0]], t[f[1]], t[f[2]]]);
+            match self.face_id(key) {
+                Some(id) => {
+                    // A third tet overwrites the second, as a build does (the check
+                    // reports the non-manifold face).
+                    let ft = &mut self.face_tets.as_mut().expect("a volume")[id];
+                    ft[1] = slot as u32;
                 }
+                None => self.push_face(key, slot as u32),
             }
         }
         true
@@ -305,7 +321,6 @@ impl Topology {
     fn patch_node_springs(&mut self, node_count: usize, springs: &SpringSet, patch: &VolumePatch<'_>) {
         let ep = springs.endpoints();
         let first_added = (patch.first_added_spring as usize).min(ep.len());
-        let map: IdMap<u32, u32> = patch.spring_edits.iter().map(|e| (e.old, e.new)).collect();
         // (row, spring) of the added springs, by row.
         let mut added: Vec<(u32, u32)> = (first_added..ep.len())
             .flat_map(|s| [(ep[s][0], s as u32), (ep[s][1], s as u32)])
@@ -319,31 +334,7 @@ impl Topology {
             .collect();
         dirty.sort_unstable();
         dirty.dedup();
-        let csr = &self.node_springs;
-        let mut lens = Vec::with_capacity(dirty.len());
-        let mut items = Vec::with_capacity(dirty.len() * 8);
-        let mut k = 0;
-        for &n in &dirty {
-            let at = items.len();
-            if (n as usize) < csr.rows() {
-                for &s in csr.row(n as usize) {
-                    match map.get(&s) {
-                        Some(&new) if new == INVALID => {}
-                        Some(&new) => items.push(new),
-                        None => items.push(s),
-                    }
-                }
-            }
-            while k < added.len() && added[k].0 < n {
-                k += 1;
-            }
-            while k < added.len() && added[k].0 == n {
-                items.push(added[k].1);
-                k += 1;
-            }
-            items[at..].sort_unstable();
-            lens.push((items.len() - at) as u32);
-        }
+        let (lens, items) = self.node_springs.rebuilt_rows(&dirty, &added, patch);
         let sc = &mut self.scratch;
         self.node_springs.patch_rows(
             node_count,
@@ -370,40 +361,7 @@ impl Topology {
         cut_flags: impl Fn([u32; 3]) -> Option<ElementFlags>,
     ) -> Option<BoundaryChange> {
         // Plan first, so a stale cache changes nothing.
-        let mut plan: Vec<FacePlan> = Vec::with_capacity(touched.len());
-        {
-            let (Some(ft), true) = (self.face_tets.as_ref(), self.faces.is_some()) else {
-                return None;
-            };
-            let ft: &[[u32; 2]] = ft;
-            let after: Vec<Option<[u32; 3]>> = touched
-                .iter()
-                .map(|&f| {
-                    let id = self.face_id(f)?;
-                    let p = ft[id];
-                    (p[1] == INVALID).then_some(p[0])
-                })
-                .map(|t| t.map(|t| tets.get(t as usize)))
-                .zip(touched)
-                .map(|(tet, &f)| tet.and_then(|tet| oriented_face(tet, f)))
-                .collect();
-            let index = self.boundary.get_or_build(triangles);
-            let mut stale = false;
-            for (&f, after) in touched.iter().zip(after) {
-                let before = index.get(&f).map(|&s| s as usize);
-                if let Some(s) = before
-                    && (!triangles.is_alive(s) || sorted3(triangles.get(s)) != f)
-                {
-                    stale = true;
-                    break;
-                }
-                plan.push((f, before, after));
-            }
-            if stale {
-                self.boundary.clear();
-                return None;
-            }
-        }
+        let plan = self.plan_boundary(tets, triangles, touched)?;
         let index = self.boundary.get_or_build(triangles);
         let mut change = BoundaryChange::default();
         for (f, before, after) in plan {
@@ -430,6 +388,52 @@ impl Topology {
             }
         }
         Some(change)
+    }
+
+    /// The plan of [`Self::patch_boundary`]: per touched face, its boundary triangle's
+    /// slot now and its outward triangle after. `None` (and the boundary index cleared
+    /// where it was stale) when this is not a volume or `triangles` is not its boundary.
+    fn plan_boundary(
+        &mut self,
+        tets: &TetSet,
+        triangles: &TriangleSet,
+        touched: &[[u32; 3]],
+    ) -> Option<Vec<FacePlan>> {
+        let mut plan: Vec<FacePlan> = Vec::with_capacity(touched.len());
+        let after = self.boundary_after(tets, touched)?;
+        let index = self.boundary.get_or_build(triangles);
+        for (&f, after) in touched.iter().zip(after) {
+            let before = index.get(&f).map(|&s| s as usize);
+            if let Some(s) = before
+                && (!triangles.is_alive(s) || sorted3(triangles.get(s)) != f)
+            {
+                self.boundary.clear();
+                return None;
+            }
+            plan.push((f, before, after));
+        }
+        Some(plan)
+    }
+
+    /// Per touched face, its outward triangle where it is a boundary face (one tet) of
+    /// the patched volume; `None` for a topology without faces.
+    fn boundary_after(&self, tets: &TetSet, touched: &[[u32; 3]]) -> Option<Vec<Option<[u32; 3]>>> {
+        let (Some(ft), true) = (self.face_tets.as_ref(), self.faces.is_some()) else {
+            return None;
+        };
+        let ft: &[[u32; 2]] = ft;
+        let after = touched
+            .iter()
+            .map(|&f| {
+                let id = self.face_id(f)?;
+                let p = ft[id];
+                (p[1] == INVALID).then_some(p[0])
+            })
+            .map(|t| t.map(|t| tets.get(t as usize)))
+            .zip(touched)
+            .map(|(tet, &f)| tet.and_then(|tet| oriented_face(tet, f)))
+            .collect();
+        Some(after)
     }
 
     /// Whether the per-node edge and face indices list every id exactly once, under
@@ -461,6 +465,43 @@ impl Topology {
 }
 
 impl super::Csr {
+    /// The new rows `dirty` (ascending) of a node → spring CSR: per row, its springs
+    /// renumbered by the patch's spring edits (dropped where removed), then its `added`
+    /// springs (`(row, spring)`, by row), sorted. Returns the row lengths and items.
+    fn rebuilt_rows(
+        &self,
+        dirty: &[u32],
+        added: &[(u32, u32)],
+        patch: &VolumePatch<'_>,
+    ) -> (Vec<u32>, Vec<u32>) {
+        let map: IdMap<u32, u32> = patch.spring_edits.iter().map(|e| (e.old, e.new)).collect();
+        let mut lens = Vec::with_capacity(dirty.len());
+        let mut items = Vec::with_capacity(dirty.len() * 8);
+        let mut k = 0;
+        for &n in dirty {
+            let at = items.len();
+            if (n as usize) < self.rows() {
+                for &s in self.row(n as usize) {
+                    match map.get(&s) {
+                        Some(&new) if new == INVALID => {}
+                        Some(&new) => items.push(new),
+                        None => items.push(s),
+                    }
+                }
+            }
+            while k < added.len() && added[k].0 < n {
+                k += 1;
+            }
+            while k < added.len() && added[k].0 == n {
+                items.push(added[k].1);
+                k += 1;
+            }
+            items[at..].sort_unstable();
+            lens.push((items.len() - at) as u32);
+        }
+        (lens, items)
+    }
+
     /// Replaces rows `dirty` (ascending) with `items` (`lens[i]` items for `dirty[i]`)
     /// and grows to `rows` rows (new rows empty unless dirty), copying the untouched
     /// runs of items once; `offsets`/`items` scratch buffers are swapped in.
