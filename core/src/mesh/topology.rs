@@ -251,6 +251,26 @@ fn sorted3(mut f: [u32; 3]) -> [u32; 3] {
     f
 }
 
+/// The counting sort's bucket starts: `start[a]` is the first entry of bucket `a` among
+/// the entries whose buckets `keys` lists (`node_count` buckets, `start[node_count]`
+/// the total), and `fill` a copy of it to place entries with. Returns the total.
+fn bucket_starts(node_count: usize, keys: impl Iterator<Item = u32>, sc: &mut Scratch) -> usize {
+    let start = &mut sc.start;
+    start.clear();
+    start.resize(node_count + 1, 0);
+    let mut total = 0usize;
+    for k in keys {
+        start[k as usize + 1] += 1;
+        total += 1;
+    }
+    for i in 0..node_count {
+        start[i + 1] += start[i];
+    }
+    sc.fill.clear();
+    sc.fill.extend_from_slice(start);
+    total
+}
+
 /// Unique edges and edge → element rows from `(sorted edge, slot)` pairs given in
 /// ascending slot order, written into `edges` and `csr`.
 fn bucket_edges(
@@ -260,19 +280,7 @@ fn bucket_edges(
     rows: &mut RowSet,
     sc: &mut Scratch,
 ) {
-    let start = &mut sc.start;
-    start.clear();
-    start.resize(node_count + 1, 0);
-    let mut total = 0usize;
-    for (e, _) in pairs.clone() {
-        start[e[0] as usize + 1] += 1;
-        total += 1;
-    }
-    for i in 0..node_count {
-        start[i + 1] += start[i];
-    }
-    sc.fill.clear();
-    sc.fill.extend_from_slice(start);
+    let total = bucket_starts(node_count, pairs.clone().map(|(e, _)| e[0]), sc);
     let entries = &mut sc.edge_entries;
     entries.clear();
     entries.resize(total, (0, 0));
@@ -283,6 +291,7 @@ fn bucket_edges(
     }
     edges.clear();
     rows.clear();
+    let start = &sc.start;
     let mut row: Vec<u32> = Vec::with_capacity(8);
     for a in 0..node_count {
         let bucket = &mut entries[start[a] as usize..start[a + 1] as usize];
@@ -302,6 +311,12 @@ fn bucket_edges(
     }
 }
 
+/// The faces of `tets` with their slots, each face's nodes sorted.
+fn tet_faces(tets: &TetSet) -> impl Iterator<Item = ([u32; 3], u32)> + '_ {
+    tets.iter()
+        .flat_map(|(slot, t)| TET_FACES.map(|f| (sorted3([t[f[0]], t[f[1]], t[f[2]]]), slot as u32)))
+}
+
 /// Unique faces (sorted nodes, lexicographic order) of the tets, with their one or two
 /// tets (`INVALID` second for a boundary face; a third tet overwrites the second, which
 /// the well-formedness check reports).
@@ -312,35 +327,18 @@ fn bucket_faces(
     ft: &mut Vec<[u32; 2]>,
     sc: &mut Scratch,
 ) {
-    let start = &mut sc.start;
-    start.clear();
-    start.resize(node_count + 1, 0);
-    let mut total = 0usize;
-    for (_, t) in tets.iter() {
-        for f in TET_FACES {
-            let s = sorted3([t[f[0]], t[f[1]], t[f[2]]]);
-            start[s[0] as usize + 1] += 1;
-            total += 1;
-        }
-    }
-    for i in 0..node_count {
-        start[i + 1] += start[i];
-    }
-    sc.fill.clear();
-    sc.fill.extend_from_slice(start);
+    let total = bucket_starts(node_count, tet_faces(tets).map(|(s, _)| s[0]), sc);
     let entries = &mut sc.face_entries;
     entries.clear();
     entries.resize(total, ([0; 2], 0));
-    for (slot, t) in tets.iter() {
-        for f in TET_FACES {
-            let s = sorted3([t[f[0]], t[f[1]], t[f[2]]]);
-            let k = &mut sc.fill[s[0] as usize];
-            entries[*k as usize] = ([s[1], s[2]], slot as u32);
-            *k += 1;
-        }
+    for (s, slot) in tet_faces(tets) {
+        let k = &mut sc.fill[s[0] as usize];
+        entries[*k as usize] = ([s[1], s[2]], slot);
+        *k += 1;
     }
     faces.clear();
     ft.clear();
+    let start = &sc.start;
     for a in 0..node_count {
         let bucket = &mut entries[start[a] as usize..start[a + 1] as usize];
         bucket.sort_by_key(|&(bc, _)| bc);
@@ -408,6 +406,25 @@ impl Topology {
         springs: &SpringSet,
         epoch: u64,
     ) {
+        self.rebuild_edges(node_count, triangles, tets);
+        self.rebuild_faces(node_count, tets);
+        self.sorted = true;
+        self.boundary.clear();
+        let ep = springs.endpoints();
+        self.node_springs.refill(
+            node_count,
+            ep.iter()
+                .enumerate()
+                .flat_map(|(s, e)| [(e[0], s as u32), (e[1], s as u32)]),
+            &mut self.scratch.fill,
+        );
+        self.epoch = epoch;
+        self.node_count = node_count;
+    }
+
+    /// The edges and edge → element rows, from the tets of a volume or the triangles
+    /// of a surface.
+    fn rebuild_edges(&mut self, node_count: usize, triangles: &TriangleSet, tets: Option<&TetSet>) {
         // Linear-time build (a cut re-derives this after every re-mesh): bucket each
         // element edge by its smaller node (counting sort), then sort each small bucket by
         // (other node, slot). Buckets in node order give the edges in lexicographic order
@@ -432,35 +449,25 @@ impl Topology {
                 sc,
             ),
         }
-        match tets {
-            Some(tets) => {
-                let faces = self.faces.get_or_insert_with(Vec::new);
-                let ft = self.face_tets.get_or_insert_with(Vec::new);
-                bucket_faces(node_count, tets, faces, ft, sc);
-                let ei = self.edge_index.get_or_insert_with(RowSet::default);
-                index_sorted(node_count, self.edges.iter().map(|e| e[0]), ei);
-                let fi = self.face_index.get_or_insert_with(RowSet::default);
-                index_sorted(node_count, faces.iter().map(|f| f[0]), fi);
-            }
-            None => {
-                self.faces = None;
-                self.face_tets = None;
-                self.edge_index = None;
-                self.face_index = None;
-            }
-        }
-        self.sorted = true;
-        self.boundary.clear();
-        let ep = springs.endpoints();
-        self.node_springs.refill(
-            node_count,
-            ep.iter()
-                .enumerate()
-                .flat_map(|(s, e)| [(e[0], s as u32), (e[1], s as u32)]),
-            &mut sc.fill,
-        );
-        self.epoch = epoch;
-        self.node_count = node_count;
+    }
+
+    /// A volume's faces with their tets and the per-node edge and face indices; none
+    /// for a surface.
+    fn rebuild_faces(&mut self, node_count: usize, tets: Option<&TetSet>) {
+        let Some(tets) = tets else {
+            self.faces = None;
+            self.face_tets = None;
+            self.edge_index = None;
+            self.face_index = None;
+            return;
+        };
+        let faces = self.faces.get_or_insert_with(Vec::new);
+        let ft = self.face_tets.get_or_insert_with(Vec::new);
+        bucket_faces(node_count, tets, faces, ft, &mut self.scratch);
+        let ei = self.edge_index.get_or_insert_with(RowSet::default);
+        index_sorted(node_count, self.edges.iter().map(|e| e[0]), ei);
+        let fi = self.face_index.get_or_insert_with(RowSet::default);
+        index_sorted(node_count, faces.iter().map(|f| f[0]), fi);
     }
 
     /// Patches a surface's topology after a re-mesh removed triangles `removed` (slot and
