@@ -10,7 +10,9 @@
 
 use glam::Vec3;
 
+use crate::mesh::DeformableObject;
 use crate::sim::Simulation;
+use crate::sim::simulation::ToolRuntime;
 
 /// FNV-1a, 64 bit.
 #[derive(Clone, Copy, Debug)]
@@ -76,48 +78,59 @@ impl Simulation {
         let mut h = Fnv1a::default();
         h.u64(self.scene.objects().len() as u64);
         for obj in self.scene.objects() {
-            let n = obj.nodes();
-            h.vec3s(n.positions());
-            h.vec3s(n.velocities());
-            h.vec3s(n.rest_positions());
-            for &m in n.masses() {
-                h.f32(m);
-            }
-            let tris = obj.triangles();
-            h.u64(tris.len() as u64);
-            for (slot, nodes) in tris.iter() {
-                h.u64(slot as u64);
-                nodes.iter().for_each(|&v| h.u32(v));
-            }
-            if let Some(tets) = obj.tets() {
-                h.u64(tets.len() as u64);
-                for (slot, nodes) in tets.iter() {
-                    h.u64(slot as u64);
-                    nodes.iter().for_each(|&v| h.u32(v));
-                }
-            }
-            let s = obj.springs();
-            h.u64(s.len() as u64);
-            for (e, &l) in s.endpoints().iter().zip(s.rest_lengths()) {
-                h.u32(e[0]);
-                h.u32(e[1]);
-                h.f32(l);
-            }
+            hash_object(&mut h, obj);
         }
         for t in &self.tools {
-            h.u32(t.spec.id);
-            match t.current {
-                Some(p) => {
-                    h.vec3s(&[p.position]);
-                    p.orientation.to_array().iter().for_each(|&c| h.f32(c));
-                }
-                None => h.u32(u32::MAX),
-            }
-            h.f32(t.jaw);
-            let f = &t.force;
-            f.f0.iter().chain(&f.k).chain(&f.x0).for_each(|&c| h.f32(c));
-            h.u32(u32::from(f.touching) | u32::from(f.cutting) << 1);
+            hash_tool(&mut h, t);
         }
         h.finish()
     }
+}
+
+/// One object's part of the state hash: nodes, masses, elements (slot and nodes) and
+/// springs.
+fn hash_object(h: &mut Fnv1a, obj: &DeformableObject) {
+    let n = obj.nodes();
+    h.vec3s(n.positions());
+    h.vec3s(n.velocities());
+    h.vec3s(n.rest_positions());
+    for &m in n.masses() {
+        h.f32(m);
+    }
+    let tris = obj.triangles();
+    h.u64(tris.len() as u64);
+    for (slot, nodes) in tris.iter() {
+        h.u64(slot as u64);
+        nodes.iter().for_each(|&v| h.u32(v));
+    }
+    if let Some(tets) = obj.tets() {
+        h.u64(tets.len() as u64);
+        for (slot, nodes) in tets.iter() {
+            h.u64(slot as u64);
+            nodes.iter().for_each(|&v| h.u32(v));
+        }
+    }
+    let s = obj.springs();
+    h.u64(s.len() as u64);
+    for (e, &l) in s.endpoints().iter().zip(s.rest_lengths()) {
+        h.u32(e[0]);
+        h.u32(e[1]);
+        h.f32(l);
+    }
+}
+
+/// One tool's part of the state hash: id, pose, jaw and force model.
+fn hash_tool(h: &mut Fnv1a, t: &ToolRuntime) {
+    h.u32(t.spec.id);
+    match t.current {
+        Some(p) => {
+            h.vec3s(&[p.position]);
+            p.orientation.to_array().iter().for_each(|&c| h.f32(c));
+        }
+        None => h.u32(u32::MAX),
+    }
+    h.f32(t.jaw);
+    let f = &t.force;
+    f.f0.iter().chain(&f.k).chain(&f.x0).for_each(|&c| h.f32(c));
+    h.u32(u32::from(f.touching) | u32::from(f.cutting) << 1);
 }
