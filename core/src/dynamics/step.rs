@@ -201,26 +201,11 @@ fn step_implicit(
 ) -> Result<ObjectStepReport, DynamicsError> {
     let (p, w) = (input.parameters, state.w);
     let method = p.force_accumulation;
+    let (iw, scratch) = (&mut ws.implicit, &mut ws.spring_forces);
     let solved = if input.integrator == Integrator::ImplicitEulerCg {
-        implicit::solve_cg(
-            model,
-            method,
-            state,
-            p,
-            &mut ws.implicit,
-            &mut ws.spring_forces,
-            pool,
-        )
+        implicit::solve_cg(model, method, state, p, iw, scratch, pool)
     } else {
-        implicit::solve_cholesky(
-            model,
-            ForceRun { method, pool },
-            state,
-            p,
-            epoch,
-            &mut ws.implicit,
-            &mut ws.spring_forces,
-        )
+        implicit::solve_cholesky(model, ForceRun { method, pool }, state, p, epoch, iw, scratch)
     };
     let r = solved.map_err(|r| solver_error(input, r))?;
     Ok(ObjectStepReport {

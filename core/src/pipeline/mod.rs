@@ -298,9 +298,7 @@ impl Pipeline {
     fn restore_saved(&self, done: &mut [DeformableObject]) {
         for (j, done) in done.iter_mut().enumerate() {
             let (x, v) = self.workspaces[j].saved();
-            let nodes = done.nodes_mut();
-            nodes.positions_mut().copy_from_slice(x);
-            nodes.velocities_mut().copy_from_slice(v);
+            restore_state(done, x, v);
         }
     }
 }
@@ -349,9 +347,7 @@ fn reject_divergence(
     });
     let Some(node) = far else { return result };
     let displacement = moved(node);
-    let nodes = object.nodes_mut();
-    nodes.positions_mut().copy_from_slice(x0);
-    nodes.velocities_mut().copy_from_slice(v0);
+    restore_state(object, x0, v0);
     Err(DynamicsError::Diverged {
         object: input.object,
         node: node as u32,
@@ -407,21 +403,30 @@ fn step_substeps(
     let mut total = ObjectStepReport::default();
     for _ in 0..n {
         match step_object(object, &sub, ws, pool) {
-            Ok(r) => {
-                total.nodes_updated = total.nodes_updated.max(r.nodes_updated);
-                total.solver_iterations += r.solver_iterations;
-                total.converged = r.converged;
-                total.symbolic_reused = r.symbolic_reused;
-            }
+            Ok(r) => add_substep(&mut total, &r),
             Err(e) => {
-                let nodes = object.nodes_mut();
-                nodes.positions_mut().copy_from_slice(x0);
-                nodes.velocities_mut().copy_from_slice(v0);
+                restore_state(object, x0, v0);
                 return Err(e);
             }
         }
     }
     Ok(total)
+}
+
+/// Adds a substep's report to the step's: the most nodes any substep updated, the
+/// iterations summed, the last substep's convergence and symbolic reuse.
+fn add_substep(total: &mut ObjectStepReport, r: &ObjectStepReport) {
+    total.nodes_updated = total.nodes_updated.max(r.nodes_updated);
+    total.solver_iterations += r.solver_iterations;
+    total.converged = r.converged;
+    total.symbolic_reused = r.symbolic_reused;
+}
+
+/// Puts `object`'s positions and velocities back to `(x, v)`.
+fn restore_state(object: &mut DeformableObject, x: &[Vec3], v: &[Vec3]) {
+    let nodes = object.nodes_mut();
+    nodes.positions_mut().copy_from_slice(x);
+    nodes.velocities_mut().copy_from_slice(v);
 }
 
 #[cfg(test)]

@@ -231,7 +231,8 @@ impl LinearSprings<'_, '_> {
     }
 
     /// The kernel over the first `m` springs, loading each endpoint's packed state
-    /// through `at`.
+    /// through `at`. Kept whole on purpose: the block loop is the innermost SIMD loop of
+    /// the spring pass, and the scalar tail beside it must do the same operations.
     #[inline(always)]
     pub(super) fn blocks<'s>(self, m: usize, at: impl Fn(u32) -> &'s [Vec4; 2]) {
         let full = m - m % LANES;
