@@ -27,6 +27,7 @@ use glam::Vec3;
 use crate::cut::volume::record::{VolumeCutState, VolumeKey};
 use crate::cut::volume::tet_cases::PartialKind;
 use crate::mesh::elements::ElementFlags;
+use crate::mesh::geometry::TET_EDGES;
 use crate::mesh::object::DeformableObject;
 use crate::mesh::topology::BoundaryChange;
 
@@ -250,4 +251,14 @@ pub(crate) fn sorted2(a: u32, b: u32) -> [u32; 2] {
 pub(crate) fn sorted3(mut t: [u32; 3]) -> [u32; 3] {
     t.sort_unstable();
     t
+}
+
+/// Whether a tet at rest positions `p` of rest `volume` is degenerate: a NaN volume, or
+/// at most `rel` times its longest edge cubed.
+pub(super) fn is_flat(volume: f64, p: &[Vec3; 4], rel: f64) -> bool {
+    let l = TET_EDGES
+        .iter()
+        .map(|e| (p[e[0]] - p[e[1]]).length() as f64)
+        .fold(0.0, f64::max);
+    volume.is_nan() || volume <= rel * l * l * l
 }
