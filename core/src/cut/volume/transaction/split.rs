@@ -25,17 +25,24 @@ impl VolumePlan<'_> {
         });
         self.state.splits.insert(e, EdgeSplit { node: m, t: te });
         self.state.split_of.insert(m, (e, te));
-        for r in self.tets_with_edge(a, b) {
+        let ring = self.tets_with_edge(a, b);
+        self.split_tets(ring, &e, m);
+        m
+    }
+
+    /// Replaces each tet of `tets` by one child per node of `ends`, that node replaced by
+    /// `m`: temporary pieces of the tet's group (a plain tet becomes one).
+    fn split_tets(&mut self, tets: Vec<TetRef>, ends: &[u32], m: u32) {
+        for r in tets {
             let n = self.nodes_of(r);
             let group = self.ensure_group(r);
             self.remove(r);
-            for x in [e[0], e[1]] {
+            for &x in ends {
                 let child = n.map(|v| if v == x { m } else { v });
                 self.insert(child, TEMP_FLAGS, Some(group));
                 self.temporary_created += 1;
             }
         }
-        m
     }
 
     /// The node where an active edge pierced local face `k` of group `g`'s original
@@ -44,55 +51,18 @@ impl VolumePlan<'_> {
     /// `None` when no boundary triangle of the group's pieces holds the point, or when it
     /// lies within [`FACE_NODE_MIN_BARY`] of that triangle's edges.
     pub(super) fn split_face(&mut self, g: u32, corners: [u32; 4], k: usize, bary: Vec3) -> Option<u32> {
-        const TOL: f32 = 1e-6;
         let fc = TET_FACES[k].map(|i| corners[i]);
         let key = sorted3(fc);
         if let Some(&n) = self.state.face_nodes.get(&key) {
             return Some(n);
         }
-        let mut sb = Vec3::ZERO;
-        for i in 0..3 {
-            let j = key.iter().position(|&v| v == fc[i])?;
-            sb[j] = bary[i].max(0.0);
-        }
-        let sum = sb.element_sum();
-        if sum.is_nan() || sum <= 0.0 {
-            return None;
-        }
-        sb /= sum;
-        let target: Vec3 = (0..3).map(|i| self.rest(key[i]) * sb[i]).sum();
+        let target = self.face_target(fc, key, bary)?;
         self.touch_group(g);
         let pieces = match self.groups.get(&g) {
             Some(Some((_, p))) => p.clone(),
             _ => return None,
         };
-        let mut found: Option<([u32; 3], Vec3)> = None;
-        'search: for &r in &pieces {
-            let n = self.nodes_of(r);
-            for f in TET_FACES {
-                let tri = f.map(|i| n[i]);
-                let on_face = tri
-                    .iter()
-                    .all(|&v| self.state.bary_in(&corners, v).is_some_and(|b| b[k] <= TOL));
-                if !on_face {
-                    continue;
-                }
-                let [a, b, c] = tri.map(|v| self.rest(v));
-                let nrm = (b - a).cross(c - a);
-                let nn = nrm.length_squared();
-                if nn.is_nan() || nn <= 0.0 {
-                    continue;
-                }
-                let wa = (b - target).cross(c - target).dot(nrm) / nn;
-                let wb = (c - target).cross(a - target).dot(nrm) / nn;
-                let w = Vec3::new(wa, wb, 1.0 - wa - wb);
-                if w.min_element() >= -1e-4 {
-                    found = Some((tri, w));
-                    break 'search;
-                }
-            }
-        }
-        let (tri, w) = found?;
+        let (tri, w) = self.sub_triangle_at(&corners, k, &pieces, target)?;
         // Too close to an edge of the sub-triangle: snapped onto that edge, or no face node
         // (see FACE_NODE_MIN_BARY).
         if w.min_element() < FACE_NODE_MIN_BARY {
@@ -104,18 +74,14 @@ impl VolumePlan<'_> {
         // Kept off the sub-triangle's edges, so no split tet is flat.
         let w = w.max(Vec3::splat(1e-4));
         let w = w / w.element_sum();
-        let mut fb = Vec3::ZERO;
-        for i in 0..3 {
-            let b = self.state.bary_in(&corners, tri[i])?;
-            let bf = Vec3::new(b[TET_FACES[k][0]], b[TET_FACES[k][1]], b[TET_FACES[k][2]]);
-            fb += bf * w[i];
-        }
-        // fb is in TET_FACES[k] order; store it in sorted order.
-        let mut fbs = Vec3::ZERO;
-        for i in 0..3 {
-            let j = key.iter().position(|&v| v == fc[i])?;
-            fbs[j] = fb[i];
-        }
+        let fbs = self.face_bary(&corners, k, key, tri, w)?;
+        Some(self.insert_face_node(key, tri, w, fbs))
+    }
+
+    /// A new node at `w` in sub-triangle `tri` of the face with sorted corners `key`
+    /// (`fbs`: its barycentric coordinates in that order), splitting the sub-triangle in
+    /// both tets sharing it.
+    fn insert_face_node(&mut self, key: [u32; 3], tri: [u32; 3], w: Vec3, fbs: Vec3) -> u32 {
         let p = self.new_node(Source::Combo {
             n: [tri[0], tri[1], tri[2], tri[0]],
             w: [w[0], w[1], w[2], 0.0],
@@ -127,16 +93,72 @@ impl VolumePlan<'_> {
             .into_iter()
             .filter(|&r| self.nodes_of(r).contains(&tri[2]))
             .collect();
-        for r in sharing {
+        self.split_tets(sharing, &tri, p);
+        p
+    }
+
+    /// The rest position of the point at `bary` (in `fc` order; clamped at 0 and
+    /// normalised) on the face with corners `fc`, sorted `key`; `None` when the weights
+    /// sum to nothing.
+    fn face_target(&self, fc: [u32; 3], key: [u32; 3], bary: Vec3) -> Option<Vec3> {
+        let mut sb = Vec3::ZERO;
+        for i in 0..3 {
+            let j = key.iter().position(|&v| v == fc[i])?;
+            sb[j] = bary[i].max(0.0);
+        }
+        let sum = sb.element_sum();
+        if sum.is_nan() || sum <= 0.0 {
+            return None;
+        }
+        sb /= sum;
+        Some((0..3).map(|i| self.rest(key[i]) * sb[i]).sum())
+    }
+
+    /// The boundary triangle of `pieces` on local face `k` of the original with
+    /// `corners` that holds `target`, with its barycentric coordinates (1e-4 of slack);
+    /// the first one in piece and face order.
+    fn sub_triangle_at(
+        &self,
+        corners: &[u32; 4],
+        k: usize,
+        pieces: &[TetRef],
+        target: Vec3,
+    ) -> Option<([u32; 3], Vec3)> {
+        for &r in pieces {
             let n = self.nodes_of(r);
-            let group = self.ensure_group(r);
-            self.remove(r);
-            for &x in &tri {
-                self.insert(n.map(|v| if v == x { p } else { v }), TEMP_FLAGS, Some(group));
-                self.temporary_created += 1;
+            for f in TET_FACES {
+                let tri = f.map(|i| n[i]);
+                if !self.tri_on_face(corners, &tri, k) {
+                    continue;
+                }
+                let [a, b, c] = tri.map(|v| self.rest(v));
+                if let Some(w) = triangle_bary(a, b, c, target)
+                    && w.min_element() >= -1e-4
+                {
+                    return Some((tri, w));
+                }
             }
         }
-        Some(p)
+        None
+    }
+
+    /// The barycentric coordinates, in the sorted face `key` of local face `k`, of the
+    /// point at `w` in its sub-triangle `tri`.
+    fn face_bary(&self, corners: &[u32; 4], k: usize, key: [u32; 3], tri: [u32; 3], w: Vec3) -> Option<Vec3> {
+        let fc = TET_FACES[k].map(|i| corners[i]);
+        let mut fb = Vec3::ZERO;
+        for i in 0..3 {
+            let b = self.state.bary_in(corners, tri[i])?;
+            let bf = Vec3::new(b[TET_FACES[k][0]], b[TET_FACES[k][1]], b[TET_FACES[k][2]]);
+            fb += bf * w[i];
+        }
+        // fb is in TET_FACES[k] order; store it in sorted order.
+        let mut fbs = Vec3::ZERO;
+        for i in 0..3 {
+            let j = key.iter().position(|&v| v == fc[i])?;
+            fbs[j] = fb[i];
+        }
+        Some(fbs)
     }
 
     /// A face point within [`FACE_NODE_MIN_BARY`] of an edge `(u, v)` of the sub-triangle
@@ -167,16 +189,23 @@ impl VolumePlan<'_> {
         let p = self.new_node(Source::Lerp { a: u, b: v, t });
         self.state.face_nodes.insert(key, p);
         self.state.face_of.insert(p, (key, fbs));
-        for r in self.tets_with_edge(u, v) {
-            let n = self.nodes_of(r);
-            let group = self.ensure_group(r);
-            self.remove(r);
-            for x in [u, v] {
-                self.insert(n.map(|q| if q == x { p } else { q }), TEMP_FLAGS, Some(group));
-                self.temporary_created += 1;
-            }
-        }
+        let ring = self.tets_with_edge(u, v);
+        self.split_tets(ring, &[u, v], p);
         self.snapped_face_points += 1;
         Some(p)
     }
+}
+
+/// The barycentric coordinates of `target` (projected) in triangle `(a, b, c)`; `None` for
+/// a degenerate triangle.
+#[inline]
+fn triangle_bary(a: Vec3, b: Vec3, c: Vec3, target: Vec3) -> Option<Vec3> {
+    let nrm = (b - a).cross(c - a);
+    let nn = nrm.length_squared();
+    if nn.is_nan() || nn <= 0.0 {
+        return None;
+    }
+    let wa = (b - target).cross(c - target).dot(nrm) / nn;
+    let wb = (c - target).cross(a - target).dot(nrm) / nn;
+    Some(Vec3::new(wa, wb, 1.0 - wa - wb))
 }
