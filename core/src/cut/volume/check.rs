@@ -7,10 +7,12 @@ use std::collections::HashMap;
 use glam::Vec3;
 use thiserror::Error;
 
+use crate::mesh::TetSet;
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::TET_FACES;
 use crate::mesh::object::DeformableObject;
 use crate::mesh::quality::tet_quality;
+use crate::mesh::topology::Topology;
 use crate::mesh::union_find::UnionFind;
 
 /// Why a volume is not conforming.
@@ -65,13 +67,34 @@ fn sorted3(mut t: [u32; 3]) -> [u32; 3] {
 /// rest). Needs the object's topology to be current.
 pub fn check_conforming_volume(obj: &DeformableObject) -> Result<(), VolumeConformityError> {
     let tets = obj.tets().ok_or(VolumeConformityError::NotAVolume)?;
-    let mut uses: HashMap<[u32; 3], Vec<[u32; 3]>> = HashMap::new();
+    let boundary = boundary_faces(&face_uses(tets))?;
+    if boundary.len() != obj.triangles().len() {
+        return Err(VolumeConformityError::BoundaryMismatch {
+            boundary: boundary.len(),
+            triangles: obj.triangles().len(),
+        });
+    }
+    hanging_nodes(obj, &boundary)
+}
+
+/// Each face of the tets (sorted nodes) → the orientations its tets give it.
+type FaceUses = HashMap<[u32; 3], Vec<[u32; 3]>>;
+
+/// The faces of every tet, by sorted nodes.
+fn face_uses(tets: &TetSet) -> FaceUses {
+    let mut uses: FaceUses = HashMap::new();
     for (_, t) in tets.iter() {
         for f in TET_FACES {
             let tri = [t[f[0]], t[f[1]], t[f[2]]];
             uses.entry(sorted3(tri)).or_default().push(tri);
         }
     }
+    uses
+}
+
+/// The faces used by one tet (as it orients them), in sorted face order; an error for a
+/// face used by more than two tets or by two on the same side of it.
+fn boundary_faces(uses: &FaceUses) -> Result<Vec<[u32; 3]>, VolumeConformityError> {
     let mut boundary: Vec<[u32; 3]> = Vec::new();
     let mut keys: Vec<&[u32; 3]> = uses.keys().collect();
     keys.sort_unstable();
@@ -93,82 +116,139 @@ pub fn check_conforming_volume(obj: &DeformableObject) -> Result<(), VolumeConfo
             }
         }
     }
-    if boundary.len() != obj.triangles().len() {
-        return Err(VolumeConformityError::BoundaryMismatch {
-            boundary: boundary.len(),
-            triangles: obj.triangles().len(),
-        });
-    }
-    hanging_nodes(obj, &boundary)
+    Ok(boundary)
 }
 
+/// The first node hanging on a `boundary` face, face by face.
 fn hanging_nodes(obj: &DeformableObject, boundary: &[[u32; 3]]) -> Result<(), VolumeConformityError> {
     let rest = obj.nodes().rest_positions();
     let topo = obj.topology();
     let tets = obj.tets().ok_or(VolumeConformityError::NotAVolume)?;
-    let mut used: Vec<u32> = tets.iter().flat_map(|(_, t)| t).collect();
-    used.sort_unstable();
-    used.dedup();
-    let mut mean = 0.0f32;
+    let grid = NodeGrid::new(rest, tets, boundary);
     for f in boundary {
-        mean += (rest[f[0] as usize] - rest[f[1] as usize]).length();
+        let Some(face) = FaceFrame::new(*f, rest) else {
+            continue;
+        };
+        let lo = grid.key(face.c[0].min(face.c[1]).min(face.c[2]));
+        let hi = grid.key(face.c[0].max(face.c[1]).max(face.c[2]));
+        if let Some(v) = grid
+            .near(lo, hi)
+            .find(|&v| !f.contains(&v) && face.hangs(v, rest[v as usize], topo))
+        {
+            return Err(VolumeConformityError::HangingNode { node: v, face: *f });
+        }
     }
-    let cell = (mean / boundary.len().max(1) as f32).max(1e-12);
-    let key_of = |p: Vec3| (p / cell).floor().as_ivec3().to_array();
-    let mut grid: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
-    for &n in &used {
-        grid.entry(key_of(rest[n as usize])).or_default().push(n);
+    Ok(())
+}
+
+/// The nodes the tets use, bucketed by rest position in cubes of the mean boundary edge
+/// length.
+struct NodeGrid {
+    cell: f32,
+    cells: HashMap<[i32; 3], Vec<u32>>,
+}
+
+impl NodeGrid {
+    /// The grid of the nodes of `tets` (rest positions `rest`), its cell the mean length
+    /// of the first edge of each `boundary` face.
+    fn new(rest: &[Vec3], tets: &TetSet, boundary: &[[u32; 3]]) -> Self {
+        let mut used: Vec<u32> = tets.iter().flat_map(|(_, t)| t).collect();
+        used.sort_unstable();
+        used.dedup();
+        let mut mean = 0.0f32;
+        for f in boundary {
+            mean += (rest[f[0] as usize] - rest[f[1] as usize]).length();
+        }
+        let cell = (mean / boundary.len().max(1) as f32).max(1e-12);
+        let mut grid = Self {
+            cell,
+            cells: HashMap::new(),
+        };
+        for &n in &used {
+            let k = grid.key(rest[n as usize]);
+            grid.cells.entry(k).or_default().push(n);
+        }
+        grid
     }
-    for f in boundary {
+
+    /// The cell holding `p`.
+    #[inline]
+    fn key(&self, p: Vec3) -> [i32; 3] {
+        (p / self.cell).floor().as_ivec3().to_array()
+    }
+
+    /// The nodes in the cells from `lo` to `hi`, cell by cell (x, then y, then z).
+    fn near(&self, lo: [i32; 3], hi: [i32; 3]) -> impl Iterator<Item = u32> + '_ {
+        (lo[0]..=hi[0]).flat_map(move |i| {
+            (lo[1]..=hi[1]).flat_map(move |j| {
+                (lo[2]..=hi[2])
+                    .flat_map(move |k| self.cells.get(&[i, j, k]).map_or(&[][..], |v| v).iter().copied())
+            })
+        })
+    }
+}
+
+/// A boundary face at rest: its nodes, corners, edges from the first corner, normal
+/// (twice the area), squared normal and longest edge.
+struct FaceFrame {
+    f: [u32; 3],
+    c: [Vec3; 3],
+    e1: Vec3,
+    e2: Vec3,
+    n: Vec3,
+    a2: f32,
+    scale: f32,
+}
+
+impl FaceFrame {
+    /// The frame of face `f` at rest positions `rest`; `None` for a degenerate face.
+    fn new(f: [u32; 3], rest: &[Vec3]) -> Option<Self> {
         let c = f.map(|i| rest[i as usize]);
         let (e1, e2) = (c[1] - c[0], c[2] - c[0]);
         let n = e1.cross(e2);
         let a2 = n.length_squared();
         if a2 <= 0.0 {
-            continue;
+            return None;
         }
         let scale = e1.length().max(e2.length()).max((c[2] - c[1]).length());
-        let lo = key_of(c[0].min(c[1]).min(c[2]));
-        let hi = key_of(c[0].max(c[1]).max(c[2]));
-        for i in lo[0]..=hi[0] {
-            for j in lo[1]..=hi[1] {
-                for k in lo[2]..=hi[2] {
-                    for &v in grid.get(&[i, j, k]).map_or(&[][..], |v| v) {
-                        if f.contains(&v) {
-                            continue;
-                        }
-                        let p = rest[v as usize];
-                        if c.iter().any(|&q| (q - p).length() <= 1e-5 * scale) {
-                            continue;
-                        }
-                        let d = (p - c[0]).dot(n) / a2.sqrt();
-                        if d.abs() > 1e-5 * scale {
-                            continue;
-                        }
-                        let r = p - c[0];
-                        let b1 = r.cross(e2).dot(n) / a2;
-                        let b2 = e1.cross(r).dot(n) / a2;
-                        let b0 = 1.0 - b1 - b2;
-                        let tol = -1e-5;
-                        // A T-junction's node is joined by edges to the corners of
-                        // the face part it splits (both ends of the edge it lies on,
-                        // or all three corners). A node on the other side of an
-                        // opened cut lies on this side's coincident faces without
-                        // being joined to them (the crack is closed at rest): it does
-                        // not hang.
-                        let joined = [(b0, f[0]), (b1, f[1]), (b2, f[2])]
-                            .iter()
-                            .filter(|(b, _)| *b > 1e-4)
-                            .all(|&(_, c)| topo.edge_id(v, c).is_some());
-                        if joined && b0 >= tol && b1 >= tol && b2 >= tol {
-                            return Err(VolumeConformityError::HangingNode { node: v, face: *f });
-                        }
-                    }
-                }
-            }
-        }
+        Some(Self {
+            f,
+            c,
+            e1,
+            e2,
+            n,
+            a2,
+            scale,
+        })
     }
-    Ok(())
+
+    /// Whether node `v` (not a corner; at rest `p`) hangs on the face: on it within
+    /// 1e-5 of its size, not at a corner, and joined by edges to the corners of the face
+    /// part it splits.
+    fn hangs(&self, v: u32, p: Vec3, topo: &Topology) -> bool {
+        let (c, f, n, a2) = (&self.c, &self.f, self.n, self.a2);
+        if c.iter().any(|&q| (q - p).length() <= 1e-5 * self.scale) {
+            return false;
+        }
+        let d = (p - c[0]).dot(n) / a2.sqrt();
+        if d.abs() > 1e-5 * self.scale {
+            return false;
+        }
+        let r = p - c[0];
+        let b1 = r.cross(self.e2).dot(n) / a2;
+        let b2 = self.e1.cross(r).dot(n) / a2;
+        let b0 = 1.0 - b1 - b2;
+        let tol = -1e-5;
+        // A T-junction's node is joined by edges to the corners of the face part it
+        // splits (both ends of the edge it lies on, or all three corners). A node on the
+        // other side of an opened cut lies on this side's coincident faces without being
+        // joined to them (the crack is closed at rest): it does not hang.
+        let joined = [(b0, f[0]), (b1, f[1]), (b2, f[2])]
+            .iter()
+            .filter(|(b, _)| *b > 1e-4)
+            .all(|&(_, c)| topo.edge_id(v, c).is_some());
+        joined && b0 >= tol && b1 >= tol && b2 >= tol
+    }
 }
 
 /// Number of connected components of the tets (joined through shared nodes).

@@ -37,7 +37,9 @@ use crate::cut::record::CutHit;
 use crate::cut::triangle_cases::SkipReason;
 use crate::cut::volume::record::{TetRecord, VolumeCutState, VolumeKey, add_end, add_hit};
 use crate::cut::volume::tet_cases::{PartialKind, TetCase, TetSkip, classify};
-use crate::cut::volume::transaction::{PartialOpening, VolumeCutError, VolumePlan, VolumeRemeshOutcome};
+use crate::cut::volume::transaction::{
+    PartialOpening, ReadyPlan, VolumeCutError, VolumePlan, VolumeRemeshOutcome,
+};
 use crate::mesh::object::{DeformableObject, ObjectKind};
 use crate::mesh::topology::BoundaryChange;
 
@@ -290,92 +292,111 @@ impl VolumeCutter {
         add_hit(rec, mapped, t0);
     }
 
+    /// Plans the re-mesh of every record of `keys` (in order) in one transaction and
+    /// applies it.
     fn remesh_keys(&mut self, obj: &mut DeformableObject, keys: Vec<VolumeKey>) -> CutOutcome {
-        let mut out = CutOutcome::default();
         if keys.is_empty() || obj.tets().is_none() {
-            return out;
+            return CutOutcome::default();
         }
         let start = Instant::now();
+        let mut plan = self.new_plan(obj);
+        let mut planned = 0;
+        for key in keys {
+            if self.plan_record(&mut plan, key) {
+                planned += 1;
+            }
+        }
+        self.add_plan_counters(&plan);
+        if planned == 0 {
+            return CutOutcome::default();
+        }
+        let ready = plan.finish();
+        self.apply_ready(obj, ready, planned, start)
+    }
+
+    /// An empty plan over `obj` with this cutter's state and settings.
+    fn new_plan<'a>(&self, obj: &'a DeformableObject) -> VolumePlan<'a> {
         let mut plan = VolumePlan::new(obj, &self.state, self.params.snap_epsilon, !self.clamp_only);
         plan.snap_face_points = self.snap_face_points;
         #[cfg(test)]
         {
             plan.two_face_points_only = self.two_face_points_only;
         }
-        let mut planned = 0;
-        for key in keys {
-            let Some(rec) = self.records.remove(&key) else {
-                continue;
-            };
-            let edges: Vec<(usize, f32)> = rec
-                .edges
-                .iter()
-                .enumerate()
-                .filter_map(|(k, e)| e.map(|e| (k, e.t)))
-                .collect();
-            let mut case = classify(rec.mask());
-            let mut edges = edges;
-            // A pattern the table skips may be a stroke through vertices, along edges or
-            // within faces: read with its snapped crossings as vertices on the cut.
-            if let TetCase::Skipped(_) = case
-                && let Some((c, e)) = plan.canonical(key, &edges)
-            {
-                case = c;
-                edges = e;
-            }
-            match case {
-                TetCase::NoChange => {
-                    self.counters.no_change += 1;
-                    continue;
-                }
-                TetCase::Skipped(r) => {
-                    *self.tet_skips.entry(r).or_default() += 1;
-                    *self.counters.skipped.entry(SkipReason::TetPattern).or_default() += 1;
-                    continue;
-                }
-                _ => {}
-            }
-            // The latest face points only (the blade's last position in the tet).
-            let latest = rec
-                .faces
-                .iter()
-                .flatten()
-                .map(|f| f.time)
-                .fold(f64::MIN, f64::max);
-            let faces: Vec<(usize, Vec3)> = rec
-                .faces
-                .iter()
-                .enumerate()
-                .filter_map(|(k, f)| f.filter(|f| f.time >= latest).map(|f| (k, f.bary)))
-                .collect();
-            // Where the blade's boundary crossed faces holding no such point.
-            let ends: Vec<(usize, Vec3)> = rec
-                .ends
-                .iter()
-                .enumerate()
-                .filter(|&(k, e)| e.is_some() && !faces.iter().any(|f| f.0 == k))
-                .filter_map(|(k, e)| e.map(|e| (k, e.bary)))
-                .collect();
-            if plan.remesh_with_ends(key, case, &edges, &faces, &ends) {
-                planned += 1;
-            }
+        plan
+    }
+
+    /// Takes the record of `key` and plans its re-mesh; `false` when there is none, its
+    /// case changes nothing or is skipped, or its original no longer exists.
+    fn plan_record(&mut self, plan: &mut VolumePlan<'_>, key: VolumeKey) -> bool {
+        let Some(rec) = self.records.remove(&key) else {
+            return false;
+        };
+        let Some((case, edges)) = self.effective_case(plan, key, &rec) else {
+            return false;
+        };
+        let faces = rec.latest_faces();
+        let ends = rec.free_ends(&faces);
+        plan.remesh_with_ends(key, case, &edges, &faces, &ends)
+    }
+
+    /// The case of record `rec` and its crossings, counting a case that changes nothing
+    /// or is skipped (then `None`).
+    fn effective_case(
+        &mut self,
+        plan: &VolumePlan<'_>,
+        key: VolumeKey,
+        rec: &TetRecord,
+    ) -> Option<(TetCase, Vec<(usize, f32)>)> {
+        let mut case = classify(rec.mask());
+        let mut edges = rec.crossings();
+        // A pattern the table skips may be a stroke through vertices, along edges or
+        // within faces: read with its snapped crossings as vertices on the cut.
+        if let TetCase::Skipped(_) = case
+            && let Some((c, e)) = plan.canonical(key, &edges)
+        {
+            case = c;
+            edges = e;
         }
+        match case {
+            TetCase::NoChange => {
+                self.counters.no_change += 1;
+                None
+            }
+            TetCase::Skipped(r) => {
+                *self.tet_skips.entry(r).or_default() += 1;
+                *self.counters.skipped.entry(SkipReason::TetPattern).or_default() += 1;
+                None
+            }
+            _ => Some((case, edges)),
+        }
+    }
+
+    /// Adds a plan's cone counters to the running totals.
+    fn add_plan_counters(&mut self, plan: &VolumePlan<'_>) {
         self.cone_fallbacks += plan.cone_fallbacks;
         self.end_openings += plan.end_openings;
         self.snapped_face_points += plan.snapped_face_points;
         for (&k, &n) in &plan.partial_outcomes {
             *self.partial_outcomes.entry(k).or_default() += n;
         }
-        if planned == 0 {
-            return out;
-        }
-        let ready = plan.finish();
+    }
+
+    /// Applies a finished plan of `planned` re-meshes started at `start`, or counts them
+    /// rejected and keeps the error.
+    fn apply_ready(
+        &mut self,
+        obj: &mut DeformableObject,
+        ready: Result<ReadyPlan, VolumeCutError>,
+        planned: usize,
+        start: Instant,
+    ) -> CutOutcome {
         #[cfg(test)]
         let ready = if self.inject_failure {
             ready.and(Err(VolumeCutError::Injected))
         } else {
             ready
         };
+        let mut out = CutOutcome::default();
         match ready {
             Ok(ready) => {
                 let (state, o) = ready.apply(obj, self.full_rebuild);

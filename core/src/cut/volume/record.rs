@@ -56,6 +56,42 @@ impl TetRecord {
             .filter(|(_, e)| e.is_some())
             .fold(0, |m, (k, _)| m | 1 << k)
     }
+
+    /// The crossed local edges with their crossing parameters, in edge order.
+    pub(crate) fn crossings(&self) -> Vec<(usize, f32)> {
+        self.edges
+            .iter()
+            .enumerate()
+            .filter_map(|(k, e)| e.map(|e| (k, e.t)))
+            .collect()
+    }
+
+    /// The latest face points only (the blade's last position in the tet), in face
+    /// order.
+    pub(crate) fn latest_faces(&self) -> Vec<(usize, Vec3)> {
+        let latest = self
+            .faces
+            .iter()
+            .flatten()
+            .map(|f| f.time)
+            .fold(f64::MIN, f64::max);
+        self.faces
+            .iter()
+            .enumerate()
+            .filter_map(|(k, f)| f.filter(|f| f.time >= latest).map(|f| (k, f.bary)))
+            .collect()
+    }
+
+    /// Where the blade's boundary crossed faces holding no point of `faces`, in face
+    /// order.
+    pub(crate) fn free_ends(&self, faces: &[(usize, Vec3)]) -> Vec<(usize, Vec3)> {
+        self.ends
+            .iter()
+            .enumerate()
+            .filter(|&(k, e)| e.is_some() && !faces.iter().any(|f| f.0 == k))
+            .filter_map(|(k, e)| e.map(|e| (k, e.bary)))
+            .collect()
+    }
 }
 
 /// An original tet re-meshed temporarily: its corners (positively oriented) and pieces.
@@ -157,44 +193,62 @@ impl VolumeCutState {
         nodes: &[u32; 4],
         hit: &SweptHit,
     ) -> Option<MappedTetHit> {
-        const TOL: f32 = 1e-6;
         match *hit {
             SweptHit::Edge {
                 local_edge, crossing, ..
-            } => {
-                let e = TET_EDGES[local_edge as usize];
-                let bu = self.bary_in(corners, nodes[e[0]])?;
-                let bw = self.bary_in(corners, nodes[e[1]])?;
-                let support: Vec<usize> = (0..4).filter(|&k| bu[k] > TOL || bw[k] > TOL).collect();
-                if support.len() != 2 {
-                    return None;
-                }
-                let b = bu * (1.0 - crossing.t) + bw * crossing.t;
-                let (i, j) = (support[0], support[1]);
-                let edge = super::tet_cases::edge_index(i, j) as u8;
-                Some(MappedTetHit::Edge {
-                    edge,
-                    t: b[j],
-                    s: crossing.s,
-                })
-            }
+            } => self.map_edge_hit(corners, nodes, local_edge, crossing.t, crossing.s),
             SweptHit::Face {
                 local_face, pierce, ..
-            } => {
-                let f = TET_FACES[local_face as usize];
-                let mut bs = [Vec4::ZERO; 3];
-                for k in 0..3 {
-                    bs[k] = self.bary_in(corners, nodes[f[k]])?;
-                }
-                let opp = (0..4).find(|&v| bs.iter().all(|b| b[v] <= TOL))?;
-                let b = bs[0] * pierce.bary[0] + bs[1] * pierce.bary[1] + bs[2] * pierce.bary[2];
-                let of = TET_FACES[opp];
-                Some(MappedTetHit::Face {
-                    face: opp as u8,
-                    bary: Vec3::new(b[of[0]], b[of[1]], b[of[2]]),
-                })
-            }
+            } => self.map_face_hit(corners, nodes, local_face, pierce.bary),
         }
+    }
+
+    /// An edge crossing at `t` along local edge `local_edge` of piece `nodes` (swept at
+    /// `s`) mapped to the original edge it lies on; `None` for an internal edge.
+    fn map_edge_hit(
+        &self,
+        corners: &[u32; 4],
+        nodes: &[u32; 4],
+        local_edge: u8,
+        t: f32,
+        s: f32,
+    ) -> Option<MappedTetHit> {
+        const TOL: f32 = 1e-6;
+        let e = TET_EDGES[local_edge as usize];
+        let bu = self.bary_in(corners, nodes[e[0]])?;
+        let bw = self.bary_in(corners, nodes[e[1]])?;
+        let support: Vec<usize> = (0..4).filter(|&k| bu[k] > TOL || bw[k] > TOL).collect();
+        if support.len() != 2 {
+            return None;
+        }
+        let b = bu * (1.0 - t) + bw * t;
+        let (i, j) = (support[0], support[1]);
+        let edge = super::tet_cases::edge_index(i, j) as u8;
+        Some(MappedTetHit::Edge { edge, t: b[j], s })
+    }
+
+    /// A pierce at `bary` of local face `local_face` of piece `nodes` mapped to the
+    /// original face it lies on; `None` for an internal face.
+    fn map_face_hit(
+        &self,
+        corners: &[u32; 4],
+        nodes: &[u32; 4],
+        local_face: u8,
+        bary: [f32; 3],
+    ) -> Option<MappedTetHit> {
+        const TOL: f32 = 1e-6;
+        let f = TET_FACES[local_face as usize];
+        let mut bs = [Vec4::ZERO; 3];
+        for k in 0..3 {
+            bs[k] = self.bary_in(corners, nodes[f[k]])?;
+        }
+        let opp = (0..4).find(|&v| bs.iter().all(|b| b[v] <= TOL))?;
+        let b = bs[0] * bary[0] + bs[1] * bary[1] + bs[2] * bary[2];
+        let of = TET_FACES[opp];
+        Some(MappedTetHit::Face {
+            face: opp as u8,
+            bary: Vec3::new(b[of[0]], b[of[1]], b[of[2]]),
+        })
     }
 
     /// Excluded-feature mask of a piece: its edges not on an original edge and faces
