@@ -47,7 +47,8 @@ impl VolumePlan<'_> {
     /// its face node if it has one), or its one cut edge node joined to the point
     /// `current` the blade pierced it at (a placeholder, `CONE_FP + face`). A face
     /// holding the segment between two cut edges drops its point from `current`.
-    /// `FellBack` for a face no loop crosses that way.
+    /// `FellBack` for a face no loop crosses that way. A case analysis per face, kept
+    /// whole so the cases read side by side.
     fn loop_segments(
         &self,
         corners: [u32; 4],
@@ -59,11 +60,7 @@ impl VolumePlan<'_> {
         for k in 0..4 {
             let f = TET_FACES[k];
             let items = face_edge_nodes(edge_nodes, f);
-            let old = self
-                .state
-                .face_nodes
-                .get(&sorted3(f.map(|i| corners[i])))
-                .copied();
+            let old = self.state.face_nodes.get(&sorted3(f.map(|i| corners[i])));
             // A face whose two edges are cut holds the segment between them; a point
             // the blade pierced it at (an earlier position) is not a front there.
             if items.len() == 2 {
@@ -75,7 +72,7 @@ impl VolumePlan<'_> {
                 // The cut leaves the tet through this face at a point not recorded.
                 (1, false) if !complete => {}
                 (1, true) => segs.push((items[0], CONE_FP + k as u32)),
-                (2, false) => match old {
+                (2, false) => match old.copied() {
                     Some(o) => {
                         segs.push((items[0], o));
                         segs.push((o, items[1]));
