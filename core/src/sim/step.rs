@@ -4,9 +4,9 @@
 use glam::{Mat3, Vec3};
 use thiserror::Error;
 
-use crate::collision::{Aabb, Bvh};
-use crate::cut::CutOutcome;
+use crate::collision::{Aabb, Bvh, SweptHit};
 use crate::cut::ObjectCutter;
+use crate::cut::{CutHit, CutOutcome};
 use crate::dynamics::{DynamicsError, Integrator};
 use crate::mesh::DeformableObject;
 use crate::pipeline::{FallbackEvent, Stage, StageClock};
@@ -131,17 +131,7 @@ impl Simulation {
             tool.count_contact(s.cut_hits, s.displaced);
         }
         // The nodes of the primitives the tools hit, beside those they hold.
-        let contact = ordered.then(|| {
-            contact_nodes(&self.tools, oi, |contact| {
-                let tris = obj.triangles();
-                for h in &self.cut_hits {
-                    let tri = h.triangle();
-                    if tris.is_alive(tri) {
-                        contact.extend_from_slice(&tris.get(tri));
-                    }
-                }
-            })
-        });
+        let contact = ordered.then(|| triangle_contact_nodes(&self.tools, oi, obj, &self.cut_hits));
         clock.lap(Stage::Collision);
         let before = cutter.counters().clone();
         let out = cutter.step_multi(obj, &self.cut_hits, &self.normals);
@@ -196,18 +186,7 @@ impl Simulation {
             tool.count_contact(s.cut_hits, s.displaced);
         }
         // The nodes of the tets the tools cut, beside those they hold.
-        let contact = ordered.then(|| {
-            contact_nodes(&self.tools, oi, |contact| {
-                if let Some(tets) = obj.tets() {
-                    for h in &self.tet_hits {
-                        let s = h.primitive() as usize;
-                        if tets.is_alive(s) {
-                            contact.extend_from_slice(&tets.get(s));
-                        }
-                    }
-                }
-            })
-        });
+        let contact = ordered.then(|| tet_contact_nodes(&self.tools, oi, obj, &self.tet_hits));
         clock.lap(Stage::Collision);
         let before = cutter.counters().clone();
         let out = cutter.step_with_ends(obj, &self.tet_hits, &self.tet_ends, Vec3::ZERO);
@@ -260,6 +239,45 @@ impl Simulation {
             tool.force = ToolForce::default();
         }
     }
+}
+
+/// The nodes of the triangles in `hits` (those still alive) on surface `oi`, beside those
+/// the tools hold on it.
+fn triangle_contact_nodes(
+    tools: &[ToolRuntime],
+    oi: usize,
+    obj: &DeformableObject,
+    hits: &[CutHit],
+) -> Vec<u32> {
+    contact_nodes(tools, oi, |contact| {
+        let tris = obj.triangles();
+        for h in hits {
+            let tri = h.triangle();
+            if tris.is_alive(tri) {
+                contact.extend_from_slice(&tris.get(tri));
+            }
+        }
+    })
+}
+
+/// The nodes of the tets in `hits` (those still alive) on volume `oi`, beside those the
+/// tools hold on it.
+fn tet_contact_nodes(
+    tools: &[ToolRuntime],
+    oi: usize,
+    obj: &DeformableObject,
+    hits: &[SweptHit],
+) -> Vec<u32> {
+    contact_nodes(tools, oi, |contact| {
+        if let Some(tets) = obj.tets() {
+            for h in hits {
+                let s = h.primitive() as usize;
+                if tets.is_alive(s) {
+                    contact.extend_from_slice(&tets.get(s));
+                }
+            }
+        }
+    })
 }
 
 /// Where the tools touch object `oi`: the nodes their edges hold, then those `hits`
