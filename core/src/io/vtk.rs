@@ -13,7 +13,7 @@ use std::path::Path;
 
 use glam::Vec3;
 use vtkio::model::{
-    Attribute, Attributes, ByteOrder, CellType, Cells as VtkCells, DataSet, IOBuffer, Piece,
+    Attribute, Attributes, ByteOrder, CellType, Cells as VtkCells, DataSet, IOBuffer, Piece, PolyDataPiece,
     UnstructuredGridPiece, Version, VertexNumbers, Vtk,
 };
 
@@ -21,7 +21,7 @@ use super::MeshData;
 use super::error::{MeshReadError, MeshReadErrorKind as K, MeshWriteError};
 use super::msh::Cells;
 use super::text::{check_finite, line_of, read_bytes};
-use crate::mesh::elements::ElementFlags;
+use crate::mesh::elements::{ElementFlags, TetSet, TriangleSet};
 use crate::mesh::object::DeformableObject;
 use crate::mesh::plain::{SurfaceMesh, VolumeMesh};
 use crate::mesh::quality::{tet_quality, triangle_quality};
@@ -71,70 +71,94 @@ fn cell_kind(t: CellType) -> (u8, &'static str) {
 
 /// Rejects declared counts larger than the file can hold (see the module doc).
 fn precheck(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
-    let len = bytes.len();
     let mut offset = 0usize;
     for raw in bytes.split(|&b| b == b'\n') {
-        let here = offset;
+        let start = offset;
         offset += raw.len() + 1;
-        let Ok(line) = std::str::from_utf8(raw) else {
+        let Ok(text) = std::str::from_utf8(raw) else {
             continue;
         };
-        let mut it = line.split_ascii_whitespace();
-        let key = it.next().unwrap_or("");
-        let min_bytes = match key {
+        let line = CountLine {
+            path,
+            bytes,
+            start,
+            text,
+        };
+        line.check_keyword_counts()?;
+        line.check_attribute_counts()?;
+    }
+    Ok(())
+}
+
+/// One line of a file under [`precheck`], with what its errors name.
+struct CountLine<'a> {
+    /// The file.
+    path: &'a Path,
+    /// The whole file.
+    bytes: &'a [u8],
+    /// Byte offset of the line's start.
+    start: usize,
+    /// The line.
+    text: &'a str,
+}
+
+impl CountLine<'_> {
+    /// An error at this line.
+    fn err(&self, kind: K) -> MeshReadError {
+        MeshReadError::new(self.path, Some(line_of(self.bytes, self.start)), kind)
+    }
+
+    /// A `CountTooLarge` error at this line.
+    fn too_large(&self, declared: u64, max: u64) -> MeshReadError {
+        self.err(K::CountTooLarge {
+            what: "VTK declared count",
+            declared,
+            max,
+            file_bytes: self.bytes.len() as u64,
+        })
+    }
+
+    /// The counts after a legacy keyword (`POINTS n`, `CELLS n size`, …).
+    fn check_keyword_counts(&self) -> Result<(), MeshReadError> {
+        let mut it = self.text.split_ascii_whitespace();
+        let min_bytes = match it.next().unwrap_or("") {
             "POINTS" => 3,
             "CELLS" | "CELL_TYPES" | "POINT_DATA" | "CELL_DATA" | "POLYGONS" => 1,
             _ => 0,
         };
-        if let Some(max) = len.checked_div(min_bytes) {
+        if let Some(max) = self.bytes.len().checked_div(min_bytes) {
             let max = max as u64;
             for tok in it.take(2) {
                 if let Ok(n) = tok.parse::<u64>()
                     && n > max.saturating_add(super::text::GIGANTIC_MARGIN)
                 {
-                    return Err(MeshReadError::new(
-                        path,
-                        Some(line_of(bytes, here)),
-                        K::CountTooLarge {
-                            what: "VTK declared count",
-                            declared: n,
-                            max,
-                            file_bytes: len as u64,
-                        },
-                    ));
+                    return Err(self.too_large(n, max));
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The counts of XML attributes (`NumberOfPoints="n"`, …).
+    fn check_attribute_counts(&self) -> Result<(), MeshReadError> {
+        let len = self.bytes.len() as u64;
         for attr in ["NumberOfPoints=\"", "NumberOfCells=\"", "NumberOfPolys=\""] {
-            let mut rest = line;
+            let mut rest = self.text;
             while let Some(i) = rest.find(attr) {
                 rest = &rest[i + attr.len()..];
                 let digits: String = rest.chars().take_while(|c| *c != '"').collect();
                 let n: u64 = digits.trim().parse().map_err(|_| {
-                    MeshReadError::new(
-                        path,
-                        Some(line_of(bytes, here)),
-                        K::Syntax {
-                            what: format!("{}{digits}\" is not a count", attr),
-                        },
-                    )
+                    self.err(K::Syntax {
+                        what: format!("{}{digits}\" is not a count", attr),
+                    })
                 })?;
-                if n > (len as u64).saturating_add(super::text::GIGANTIC_MARGIN) {
-                    return Err(MeshReadError::new(
-                        path,
-                        Some(line_of(bytes, here)),
-                        K::CountTooLarge {
-                            what: "VTK declared count",
-                            declared: n,
-                            max: len as u64,
-                            file_bytes: len as u64,
-                        },
-                    ));
+                if n > len.saturating_add(super::text::GIGANTIC_MARGIN) {
+                    return Err(self.too_large(n, len));
                 }
             }
         }
+        Ok(())
     }
-    Ok(())
 }
 
 /// Reads a `.vtk` or `.vtu` file.
@@ -157,10 +181,7 @@ fn crate_err(path: &Path, message: String) -> MeshReadError {
 pub fn read_vtk_with_extras(path: &Path) -> Result<(MeshData, VtkExtras), MeshReadError> {
     let bytes = read_bytes(path)?;
     precheck(path, &bytes)?;
-    let xml = path
-        .extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("vtu"));
+    let xml = is_xml(path);
     let parsed = std::panic::catch_unwind(|| {
         if xml {
             Vtk::parse_xml(std::io::BufReader::new(&bytes[..]))
@@ -176,6 +197,20 @@ pub fn read_vtk_with_extras(path: &Path) -> Result<(MeshData, VtkExtras), MeshRe
     convert(path, vtk)
 }
 
+/// A `CountMismatch` error (no line: vtkio reports none).
+fn mismatch(path: &Path, what: &'static str, declared: u64, found: u64) -> MeshReadError {
+    MeshReadError::new(
+        path,
+        None,
+        K::CountMismatch {
+            what,
+            declared,
+            found,
+        },
+    )
+}
+
+/// The values of the cell array `name`, when the file has one.
 fn flag_array(attrs: &[Attribute], name: &str) -> Option<Vec<f64>> {
     attrs.iter().find_map(|a| match a {
         Attribute::DataArray(d) if d.name == name => d.data.clone().cast_into::<f64>(),
@@ -183,155 +218,84 @@ fn flag_array(attrs: &[Attribute], name: &str) -> Option<Vec<f64>> {
     })
 }
 
+/// The cut flags of cell `c` from the `created_by_cut` and `cut_surface` arrays.
+fn cell_flags(created: Option<&[f64]>, cut: Option<&[f64]>, c: usize) -> ElementFlags {
+    let mut flags = ElementFlags::NONE;
+    if created.and_then(|v| v.get(c)).is_some_and(|&x| x != 0.0) {
+        flags.set(ElementFlags::CUT_CREATED, true);
+    }
+    if cut.and_then(|v| v.get(c)).is_some_and(|&x| x != 0.0) {
+        flags.set(ElementFlags::CUT_SURFACE, true);
+    }
+    flags
+}
+
+/// Dimension and name of cell `c` with `nodes` nodes: from its type, or (polydata
+/// polygons, which have none) a triangle when it has three nodes.
+fn piece_cell_kind(types: Option<&[CellType]>, c: usize, nodes: usize) -> (u8, &'static str) {
+    match types {
+        Some(t) => cell_kind(t[c]),
+        None if nodes == 3 => (2, "tri3"),
+        None => (2, "polygon"),
+    }
+}
+
+/// The data of an inline piece; pieces in other files are an error.
+fn inline_piece<P>(path: &Path, piece: Piece<P>) -> Result<P, MeshReadError> {
+    let Piece::Inline(p) = piece else {
+        return Err(MeshReadError::new(
+            path,
+            None,
+            K::Unsupported {
+                what: "pieces in other files (parallel VTK)".into(),
+            },
+        ));
+    };
+    Ok(*p)
+}
+
+/// One piece's points and cells as plain lists.
+struct PieceLists {
+    /// Point coordinates, three per point.
+    points: IOBuffer,
+    /// The node numbers of all cells, local to the piece.
+    conn: Vec<u64>,
+    /// The end offset of each cell in `conn`.
+    offsets: Vec<u64>,
+    /// Cell types (unstructured grids); `None` for polydata polygons.
+    types: Option<Vec<CellType>>,
+    /// The piece's attributes (the cut flags among them).
+    data: Attributes,
+}
+
+/// The mesh gathered from a file's pieces, in file order.
+struct VtkAssembly<'a> {
+    /// The file.
+    path: &'a Path,
+    /// Points of all pieces so far.
+    positions: Vec<Vec3>,
+    /// Cells under the element policy of [`super::msh`].
+    cells: Cells,
+    /// Flags of the tetrahedra.
+    kept_flags: Vec<ElementFlags>,
+    /// Triangles with their flags.
+    side: Vec<([u32; 3], ElementFlags)>,
+    /// Number of the next cell over all pieces.
+    element: usize,
+}
+
 fn convert(path: &Path, vtk: Vtk) -> Result<(MeshData, VtkExtras), MeshReadError> {
-    let mut positions: Vec<Vec3> = Vec::new();
-    let mut cells = Cells::default();
-    let mut extras = VtkExtras::default();
-    let mut kept_flags: Vec<ElementFlags> = Vec::new();
-    let mut side: Vec<([u32; 3], ElementFlags)> = Vec::new();
-    let mut element = 0usize;
-    let mut add_piece = |points: IOBuffer,
-                         conn: Vec<u64>,
-                         offsets: Vec<u64>,
-                         types: Option<Vec<CellType>>,
-                         data: Attributes|
-     -> Result<(), MeshReadError> {
-        let base = positions.len() as u64;
-        let pts = points
-            .cast_into::<f64>()
-            .ok_or_else(|| crate_err(path, "points are not numbers".into()))?;
-        if pts.len() % 3 != 0 {
-            return Err(MeshReadError::new(
-                path,
-                None,
-                K::CountMismatch {
-                    what: "point coordinates (3 per point)",
-                    declared: pts.len() as u64 / 3 * 3 + 3,
-                    found: pts.len() as u64,
-                },
-            ));
-        }
-        for (i, c) in pts.chunks_exact(3).enumerate() {
-            let node = base as usize + i;
-            check_finite(path, None, node, 'x', c[0])?;
-            check_finite(path, None, node, 'y', c[1])?;
-            check_finite(path, None, node, 'z', c[2])?;
-            positions.push(Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32));
-        }
-        let n_cells = offsets.len();
-        if let Some(t) = &types
-            && t.len() != n_cells
-        {
-            return Err(MeshReadError::new(
-                path,
-                None,
-                K::CountMismatch {
-                    what: "cell types",
-                    declared: n_cells as u64,
-                    found: t.len() as u64,
-                },
-            ));
-        }
-        let created = flag_array(&data.cell, "created_by_cut");
-        let cut = flag_array(&data.cell, "cut_surface");
-        let mut start = 0u64;
-        for c in 0..n_cells {
-            let end = offsets[c];
-            if end < start || end > conn.len() as u64 {
-                return Err(crate_err(path, format!("cell {element}: bad offset {end}")));
-            }
-            let mut ids = Vec::with_capacity((end - start) as usize);
-            for &v in &conn[start as usize..end as usize] {
-                let g = v.saturating_add(base);
-                if g >= u32::MAX as u64 {
-                    return Err(MeshReadError::new(
-                        path,
-                        None,
-                        K::IndexOutOfRange {
-                            element,
-                            index: v.min(i64::MAX as u64) as i64,
-                            node_count: positions.len(),
-                            base: 0,
-                        },
-                    ));
-                }
-                ids.push(g as u32);
-            }
-            start = end;
-            let (dim, kind) = match &types {
-                Some(t) => cell_kind(t[c]),
-                None if ids.len() == 3 => (2, "tri3"),
-                None => (2, "polygon"),
-            };
-            let need = match kind {
-                "tet4" => 4,
-                "tri3" => 3,
-                _ => 0,
-            };
-            if need > 0 && ids.len() != need {
-                return Err(MeshReadError::new(
-                    path,
-                    None,
-                    K::CountMismatch {
-                        what: "nodes of a cell",
-                        declared: need as u64,
-                        found: ids.len() as u64,
-                    },
-                ));
-            }
-            let mut flags = ElementFlags::NONE;
-            if created.as_ref().and_then(|v| v.get(c)).is_some_and(|&x| x != 0.0) {
-                flags.set(ElementFlags::CUT_CREATED, true);
-            }
-            if cut.as_ref().and_then(|v| v.get(c)).is_some_and(|&x| x != 0.0) {
-                flags.set(ElementFlags::CUT_SURFACE, true);
-            }
-            cells.push(path, None, element, dim, kind, &ids)?;
-            if kind == "tet4" {
-                kept_flags.push(flags);
-            } else if kind == "tri3" {
-                side.push(([ids[0], ids[1], ids[2]], flags));
-            }
-            element += 1;
-        }
-        Ok(())
+    let mut assembly = VtkAssembly {
+        path,
+        positions: Vec::new(),
+        cells: Cells::default(),
+        kept_flags: Vec::new(),
+        side: Vec::new(),
+        element: 0,
     };
     match vtk.data {
-        DataSet::UnstructuredGrid { pieces, .. } => {
-            for p in pieces {
-                let Piece::Inline(p) = p else {
-                    return Err(MeshReadError::new(
-                        path,
-                        None,
-                        K::Unsupported {
-                            what: "pieces in other files (parallel VTK)".into(),
-                        },
-                    ));
-                };
-                let p = *p;
-                let (conn, offsets) = cell_lists(path, p.cells.cell_verts)?;
-                add_piece(p.points, conn, offsets, Some(p.cells.types), p.data)?;
-            }
-        }
-        DataSet::PolyData { pieces, .. } => {
-            for p in pieces {
-                let Piece::Inline(p) = p else {
-                    return Err(MeshReadError::new(
-                        path,
-                        None,
-                        K::Unsupported {
-                            what: "pieces in other files (parallel VTK)".into(),
-                        },
-                    ));
-                };
-                let p = *p;
-                let (conn, offsets) = match p.polys {
-                    Some(v) => cell_lists(path, v)?,
-                    None => Default::default(),
-                };
-                add_piece(p.points, conn, offsets, None, p.data)?;
-            }
-        }
+        DataSet::UnstructuredGrid { pieces, .. } => assembly.add_grid_pieces(pieces)?,
+        DataSet::PolyData { pieces, .. } => assembly.add_polydata_pieces(pieces)?,
         _ => {
             return Err(MeshReadError::new(
                 path,
@@ -342,14 +306,168 @@ fn convert(path: &Path, vtk: Vtk) -> Result<(MeshData, VtkExtras), MeshReadError
             ));
         }
     }
-    let mesh = cells.finish(path, positions)?;
-    if mesh.is_volume() {
-        extras.element_flags = kept_flags;
-        extras.side_triangles = side;
-    } else {
-        extras.element_flags = side.into_iter().map(|s| s.1).collect();
+    assembly.finish()
+}
+
+impl VtkAssembly<'_> {
+    /// Adds the pieces of an unstructured grid.
+    fn add_grid_pieces(&mut self, pieces: Vec<Piece<UnstructuredGridPiece>>) -> Result<(), MeshReadError> {
+        for p in pieces {
+            let p = inline_piece(self.path, p)?;
+            let (conn, offsets) = cell_lists(self.path, p.cells.cell_verts)?;
+            self.add_piece(PieceLists {
+                points: p.points,
+                conn,
+                offsets,
+                types: Some(p.cells.types),
+                data: p.data,
+            })?;
+        }
+        Ok(())
     }
-    Ok((mesh, extras))
+
+    /// Adds the polygons of polydata pieces (their other cells are not read).
+    fn add_polydata_pieces(&mut self, pieces: Vec<Piece<PolyDataPiece>>) -> Result<(), MeshReadError> {
+        for p in pieces {
+            let p = inline_piece(self.path, p)?;
+            let (conn, offsets) = match p.polys {
+                Some(v) => cell_lists(self.path, v)?,
+                None => Default::default(),
+            };
+            self.add_piece(PieceLists {
+                points: p.points,
+                conn,
+                offsets,
+                types: None,
+                data: p.data,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Adds one piece: its points, then its cells with their flags.
+    fn add_piece(&mut self, piece: PieceLists) -> Result<(), MeshReadError> {
+        let base = self.push_points(piece.points)?;
+        let n_cells = piece.offsets.len();
+        if let Some(t) = &piece.types
+            && t.len() != n_cells
+        {
+            return Err(mismatch(self.path, "cell types", n_cells as u64, t.len() as u64));
+        }
+        let created = flag_array(&piece.data.cell, "created_by_cut");
+        let cut = flag_array(&piece.data.cell, "cut_surface");
+        let mut start = 0u64;
+        for c in 0..n_cells {
+            let end = piece.offsets[c];
+            if end < start || end > piece.conn.len() as u64 {
+                return Err(crate_err(
+                    self.path,
+                    format!("cell {}: bad offset {end}", self.element),
+                ));
+            }
+            let ids = self.cell_ids(&piece.conn[start as usize..end as usize], base)?;
+            start = end;
+            let (dim, kind) = piece_cell_kind(piece.types.as_deref(), c, ids.len());
+            let flags = cell_flags(created.as_deref(), cut.as_deref(), c);
+            self.push_cell(dim, kind, &ids, flags)?;
+        }
+        Ok(())
+    }
+
+    /// Appends a piece's points (checked finite); returns the number of its first node.
+    fn push_points(&mut self, points: IOBuffer) -> Result<u64, MeshReadError> {
+        let base = self.positions.len() as u64;
+        let pts = points
+            .cast_into::<f64>()
+            .ok_or_else(|| crate_err(self.path, "points are not numbers".into()))?;
+        if pts.len() % 3 != 0 {
+            return Err(mismatch(
+                self.path,
+                "point coordinates (3 per point)",
+                pts.len() as u64 / 3 * 3 + 3,
+                pts.len() as u64,
+            ));
+        }
+        for (i, c) in pts.chunks_exact(3).enumerate() {
+            let node = base as usize + i;
+            check_finite(self.path, None, node, 'x', c[0])?;
+            check_finite(self.path, None, node, 'y', c[1])?;
+            check_finite(self.path, None, node, 'z', c[2])?;
+            self.positions
+                .push(Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32));
+        }
+        Ok(base)
+    }
+
+    /// The global node numbers of the current cell's piece-local `conn`.
+    fn cell_ids(&self, conn: &[u64], base: u64) -> Result<Vec<u32>, MeshReadError> {
+        let mut ids = Vec::with_capacity(conn.len());
+        for &v in conn {
+            let g = v.saturating_add(base);
+            if g >= u32::MAX as u64 {
+                return Err(MeshReadError::new(
+                    self.path,
+                    None,
+                    K::IndexOutOfRange {
+                        element: self.element,
+                        index: v.min(i64::MAX as u64) as i64,
+                        node_count: self.positions.len(),
+                        base: 0,
+                    },
+                ));
+            }
+            ids.push(g as u32);
+        }
+        Ok(ids)
+    }
+
+    /// Checks the node count of a tet or triangle, then adds the cell and its flags.
+    fn push_cell(
+        &mut self,
+        dim: u8,
+        kind: &'static str,
+        ids: &[u32],
+        flags: ElementFlags,
+    ) -> Result<(), MeshReadError> {
+        let need = match kind {
+            "tet4" => 4,
+            "tri3" => 3,
+            _ => 0,
+        };
+        if need > 0 && ids.len() != need {
+            return Err(mismatch(
+                self.path,
+                "nodes of a cell",
+                need as u64,
+                ids.len() as u64,
+            ));
+        }
+        self.cells.push(self.path, None, self.element, dim, kind, ids)?;
+        if kind == "tet4" {
+            self.kept_flags.push(flags);
+        } else if kind == "tri3" {
+            self.side.push(([ids[0], ids[1], ids[2]], flags));
+        }
+        self.element += 1;
+        Ok(())
+    }
+
+    /// The mesh under the element policy, and the flags that go with it.
+    fn finish(self) -> Result<(MeshData, VtkExtras), MeshReadError> {
+        let mesh = self.cells.finish(self.path, self.positions)?;
+        let extras = if mesh.is_volume() {
+            VtkExtras {
+                element_flags: self.kept_flags,
+                side_triangles: self.side,
+            }
+        } else {
+            VtkExtras {
+                element_flags: self.side.into_iter().map(|s| s.1).collect(),
+                side_triangles: Vec::new(),
+            }
+        };
+        Ok((mesh, extras))
+    }
 }
 
 /// Connectivity and end offsets of cells (vtkio's own `into_xml` asserts on
@@ -360,41 +478,68 @@ fn cell_lists(path: &Path, v: VertexNumbers) -> Result<(Vec<u64>, Vec<u64>), Mes
             connectivity,
             offsets,
         } => Ok((connectivity, offsets)),
-        VertexNumbers::Legacy { num_cells, vertices } => {
-            let mut conn = Vec::with_capacity(vertices.len());
-            let mut offsets = Vec::new();
-            let mut i = 0usize;
-            while i < vertices.len() {
-                let n = vertices[i] as usize;
-                let cell = vertices.get(i + 1..i + 1 + n).ok_or_else(|| {
-                    MeshReadError::new(
-                        path,
-                        None,
-                        K::Truncated {
-                            expected: format!("{n} node numbers of cell {}", offsets.len()),
-                        },
-                    )
-                })?;
-                conn.extend(cell.iter().map(|&x| x as u64));
-                offsets.push(conn.len() as u64);
-                i += 1 + n;
-            }
-            if offsets.len() != num_cells as usize {
-                return Err(MeshReadError::new(
-                    path,
-                    None,
-                    K::CountMismatch {
-                        what: "cells",
-                        declared: num_cells as u64,
-                        found: offsets.len() as u64,
-                    },
-                ));
-            }
-            Ok((conn, offsets))
-        }
+        VertexNumbers::Legacy { num_cells, vertices } => legacy_cell_lists(path, num_cells, &vertices),
     }
 }
 
+/// [`cell_lists`] of a legacy list (each cell's node count, then its nodes).
+fn legacy_cell_lists(
+    path: &Path,
+    num_cells: u32,
+    vertices: &[u32],
+) -> Result<(Vec<u64>, Vec<u64>), MeshReadError> {
+    let mut conn = Vec::with_capacity(vertices.len());
+    let mut offsets = Vec::new();
+    let mut i = 0usize;
+    while i < vertices.len() {
+        let n = vertices[i] as usize;
+        let cell = vertices.get(i + 1..i + 1 + n).ok_or_else(|| {
+            MeshReadError::new(
+                path,
+                None,
+                K::Truncated {
+                    expected: format!("{n} node numbers of cell {}", offsets.len()),
+                },
+            )
+        })?;
+        conn.extend(cell.iter().map(|&x| x as u64));
+        offsets.push(conn.len() as u64);
+        i += 1 + n;
+    }
+    if offsets.len() != num_cells as usize {
+        return Err(mismatch(path, "cells", num_cells as u64, offsets.len() as u64));
+    }
+    Ok((conn, offsets))
+}
+
+/// XML cell lists: all connectivity, then each cell's end offset.
+fn xml_cell_verts(cells: &[(CellType, Vec<u32>)]) -> VertexNumbers {
+    let mut conn = Vec::new();
+    let mut offsets = Vec::with_capacity(cells.len());
+    for (_, v) in cells {
+        conn.extend(v.iter().map(|&i| i as u64));
+        offsets.push(conn.len() as u64);
+    }
+    VertexNumbers::XML {
+        connectivity: conn,
+        offsets,
+    }
+}
+
+/// Legacy cell lists: each cell's node count, then its nodes.
+fn legacy_cell_verts(cells: &[(CellType, Vec<u32>)]) -> VertexNumbers {
+    let mut vertices = Vec::new();
+    for (_, v) in cells {
+        vertices.push(v.len() as u32);
+        vertices.extend_from_slice(v);
+    }
+    VertexNumbers::Legacy {
+        num_cells: cells.len() as u32,
+        vertices,
+    }
+}
+
+/// An unstructured grid of one inline piece, ready to export.
 fn unstructured(
     points: Vec<f32>,
     cells: Vec<(CellType, Vec<u32>)>,
@@ -403,26 +548,9 @@ fn unstructured(
 ) -> Vtk {
     let types = cells.iter().map(|c| c.0).collect();
     let cell_verts = if xml {
-        let mut conn = Vec::new();
-        let mut offsets = Vec::with_capacity(cells.len());
-        for (_, v) in &cells {
-            conn.extend(v.iter().map(|&i| i as u64));
-            offsets.push(conn.len() as u64);
-        }
-        VertexNumbers::XML {
-            connectivity: conn,
-            offsets,
-        }
+        xml_cell_verts(&cells)
     } else {
-        let mut vertices = Vec::new();
-        for (_, v) in &cells {
-            vertices.push(v.len() as u32);
-            vertices.extend_from_slice(v);
-        }
-        VertexNumbers::Legacy {
-            num_cells: cells.len() as u32,
-            vertices,
-        }
+        legacy_cell_verts(&cells)
     };
     Vtk {
         version: Version { major: 4, minor: 2 },
@@ -519,36 +647,59 @@ fn flag(f: ElementFlags, bit: ElementFlags) -> u8 {
     u8::from(f.contains(bit))
 }
 
+/// The cells of an object being written, with their fields, in file order.
+#[derive(Default)]
+struct ObjectCells {
+    /// Cell types and nodes.
+    cells: Vec<(CellType, Vec<u32>)>,
+    /// `quality`, `created_by_cut` and `cut_surface` per cell.
+    fields: CellFields,
+    /// `boundary` per cell (1 for a volume's boundary triangles).
+    boundary: Vec<u8>,
+}
+
+impl ObjectCells {
+    /// Appends the tets (quality: radius ratio).
+    fn push_tets(&mut self, p: &[Vec3], tets: &TetSet) {
+        for (slot, t) in tets.iter() {
+            self.cells.push((CellType::Tetra, t.to_vec()));
+            self.fields
+                .quality
+                .push(tet_quality(t.map(|i| p[i as usize])).radius_ratio as f32);
+            self.fields
+                .created_by_cut
+                .push(flag(tets.flags(slot), ElementFlags::CUT_CREATED));
+            self.fields.cut_surface.push(0);
+            self.boundary.push(0);
+        }
+    }
+
+    /// Appends the triangles (quality: smallest angle / 60°), marked `boundary` 0 or 1.
+    fn push_triangles(&mut self, p: &[Vec3], tris: &TriangleSet, boundary: u8) {
+        for (slot, t) in tris.iter() {
+            self.cells.push((CellType::Triangle, t.to_vec()));
+            self.fields
+                .quality
+                .push((triangle_quality(t.map(|i| p[i as usize])).min_angle_deg / 60.0) as f32);
+            self.fields
+                .created_by_cut
+                .push(flag(tris.flags(slot), ElementFlags::CUT_CREATED));
+            self.fields
+                .cut_surface
+                .push(flag(tris.flags(slot), ElementFlags::CUT_SURFACE));
+            self.boundary.push(boundary);
+        }
+    }
+}
+
 /// Writes an object (see [`super::write_object`] for the layout and fields).
 pub fn write_vtk_object(path: &Path, obj: &DeformableObject) -> Result<(), MeshWriteError> {
     let p = obj.nodes().positions();
-    let tris = obj.triangles();
-    let mut cells: Vec<(CellType, Vec<u32>)> = Vec::new();
-    let mut f = CellFields::default();
-    let mut boundary = Vec::new();
+    let mut out = ObjectCells::default();
     if let Some(tets) = obj.tets() {
-        for (slot, t) in tets.iter() {
-            cells.push((CellType::Tetra, t.to_vec()));
-            f.quality
-                .push(tet_quality(t.map(|i| p[i as usize])).radius_ratio as f32);
-            f.created_by_cut
-                .push(flag(tets.flags(slot), ElementFlags::CUT_CREATED));
-            f.cut_surface.push(0);
-            boundary.push(0);
-        }
+        out.push_tets(p, tets);
     }
-    for (slot, t) in tris.iter() {
-        cells.push((CellType::Triangle, t.to_vec()));
-        f.quality
-            .push((triangle_quality(t.map(|i| p[i as usize])).min_angle_deg / 60.0) as f32);
-        f.created_by_cut
-            .push(flag(tris.flags(slot), ElementFlags::CUT_CREATED));
-        f.cut_surface
-            .push(flag(tris.flags(slot), ElementFlags::CUT_SURFACE));
-        boundary.push(u8::from(obj.tets().is_some()));
-    }
-    export(
-        path,
-        unstructured(flat(p), cells, fields_attrs(&f, Some(boundary)), is_xml(path)),
-    )
+    out.push_triangles(p, obj.triangles(), u8::from(obj.tets().is_some()));
+    let attrs = fields_attrs(&out.fields, Some(out.boundary));
+    export(path, unstructured(flat(p), out.cells, attrs, is_xml(path)))
 }
