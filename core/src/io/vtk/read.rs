@@ -1,52 +1,23 @@
-//! VTK legacy `.vtk` (ASCII or binary) and XML `.vtu` through `vtkio` 0.6 (which does
-//! both; 0.7's release candidate is not needed). Unstructured grids (and legacy
-//! polydata polygons) are read under the element policy of [`super::msh`]: 3-D cells
-//! must all be tetrahedra, lower-dimensional cells are then ignored (their `cut_surface`
-//! flags are kept in [`VtkExtras`]); otherwise triangles form a surface.
-//!
-//! Before vtkio sees a file, every count it declares (`POINTS`, `CELLS`, `CELL_TYPES`,
-//! `POINT_DATA`, `CELL_DATA`, `NumberOfPoints`, `NumberOfCells`) is checked against the
-//! file size, because vtkio's legacy parser reserves declared counts up front. vtkio
-//! panics on some malformed input; those panics are contained and reported as errors.
+//! Reading `.vtk` and `.vtu` files into meshes under the element policy of
+//! [`crate::io::msh`], with their cut flags.
 
 use std::path::Path;
 
 use glam::Vec3;
 use vtkio::model::{
-    Attribute, Attributes, ByteOrder, CellType, Cells as VtkCells, DataSet, IOBuffer, Piece, PolyDataPiece,
-    UnstructuredGridPiece, Version, VertexNumbers, Vtk,
+    Attribute, Attributes, CellType, DataSet, IOBuffer, Piece, PolyDataPiece, UnstructuredGridPiece,
+    VertexNumbers, Vtk,
 };
 
-use super::MeshData;
-use super::error::{MeshReadError, MeshReadErrorKind as K, MeshWriteError};
-use super::msh::Cells;
-use super::text::{check_finite, line_of, read_bytes};
-use crate::mesh::elements::{ElementFlags, TetSet, TriangleSet};
-use crate::mesh::object::DeformableObject;
-use crate::mesh::plain::{SurfaceMesh, VolumeMesh};
-use crate::mesh::quality::{tet_quality, triangle_quality};
+use super::precheck::precheck;
+use super::{VtkExtras, is_xml};
+use crate::io::MeshData;
+use crate::io::error::{MeshReadError, MeshReadErrorKind as K};
+use crate::io::msh::Cells;
+use crate::io::text::{check_finite, read_bytes};
+use crate::mesh::elements::ElementFlags;
 
-/// Optional per-cell fields written with a mesh (one entry per element, or empty).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct CellFields {
-    /// `quality` per element.
-    pub quality: Vec<f32>,
-    /// `created_by_cut` per element (0/1).
-    pub created_by_cut: Vec<u8>,
-    /// `cut_surface` per element (0/1).
-    pub cut_surface: Vec<u8>,
-}
-
-/// What a VTK file holds beyond the mesh: the cut flags of its elements and of the
-/// boundary triangles written beside a volume's tets.
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct VtkExtras {
-    /// Element flags of the mesh's elements (from `created_by_cut` / `cut_surface`).
-    pub element_flags: Vec<ElementFlags>,
-    /// Triangles that were ignored beside tetrahedra, with their flags.
-    pub side_triangles: Vec<([u32; 3], ElementFlags)>,
-}
-
+/// Dimension and name of a VTK cell type; "tet4"/"tri3" are the kept kinds.
 fn cell_kind(t: CellType) -> (u8, &'static str) {
     use CellType::*;
     match t {
@@ -69,103 +40,12 @@ fn cell_kind(t: CellType) -> (u8, &'static str) {
     }
 }
 
-/// Rejects declared counts larger than the file can hold (see the module doc).
-fn precheck(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
-    let mut offset = 0usize;
-    for raw in bytes.split(|&b| b == b'\n') {
-        let start = offset;
-        offset += raw.len() + 1;
-        let Ok(text) = std::str::from_utf8(raw) else {
-            continue;
-        };
-        let line = CountLine {
-            path,
-            bytes,
-            start,
-            text,
-        };
-        line.check_keyword_counts()?;
-        line.check_attribute_counts()?;
-    }
-    Ok(())
-}
-
-/// One line of a file under [`precheck`], with what its errors name.
-struct CountLine<'a> {
-    /// The file.
-    path: &'a Path,
-    /// The whole file.
-    bytes: &'a [u8],
-    /// Byte offset of the line's start.
-    start: usize,
-    /// The line.
-    text: &'a str,
-}
-
-impl CountLine<'_> {
-    /// An error at this line.
-    fn err(&self, kind: K) -> MeshReadError {
-        MeshReadError::new(self.path, Some(line_of(self.bytes, self.start)), kind)
-    }
-
-    /// A `CountTooLarge` error at this line.
-    fn too_large(&self, declared: u64, max: u64) -> MeshReadError {
-        self.err(K::CountTooLarge {
-            what: "VTK declared count",
-            declared,
-            max,
-            file_bytes: self.bytes.len() as u64,
-        })
-    }
-
-    /// The counts after a legacy keyword (`POINTS n`, `CELLS n size`, …).
-    fn check_keyword_counts(&self) -> Result<(), MeshReadError> {
-        let mut it = self.text.split_ascii_whitespace();
-        let min_bytes = match it.next().unwrap_or("") {
-            "POINTS" => 3,
-            "CELLS" | "CELL_TYPES" | "POINT_DATA" | "CELL_DATA" | "POLYGONS" => 1,
-            _ => 0,
-        };
-        if let Some(max) = self.bytes.len().checked_div(min_bytes) {
-            let max = max as u64;
-            for tok in it.take(2) {
-                if let Ok(n) = tok.parse::<u64>()
-                    && n > max.saturating_add(super::text::GIGANTIC_MARGIN)
-                {
-                    return Err(self.too_large(n, max));
-                }
-            }
-        }
-        Ok(())
-    }
-
-    /// The counts of XML attributes (`NumberOfPoints="n"`, …).
-    fn check_attribute_counts(&self) -> Result<(), MeshReadError> {
-        let len = self.bytes.len() as u64;
-        for attr in ["NumberOfPoints=\"", "NumberOfCells=\"", "NumberOfPolys=\""] {
-            let mut rest = self.text;
-            while let Some(i) = rest.find(attr) {
-                rest = &rest[i + attr.len()..];
-                let digits: String = rest.chars().take_while(|c| *c != '"').collect();
-                let n: u64 = digits.trim().parse().map_err(|_| {
-                    self.err(K::Syntax {
-                        what: format!("{}{digits}\" is not a count", attr),
-                    })
-                })?;
-                if n > len.saturating_add(super::text::GIGANTIC_MARGIN) {
-                    return Err(self.too_large(n, len));
-                }
-            }
-        }
-        Ok(())
-    }
-}
-
 /// Reads a `.vtk` or `.vtu` file.
 pub fn read_vtk(path: &Path) -> Result<MeshData, MeshReadError> {
     read_vtk_with_extras(path).map(|(m, _)| m)
 }
 
+/// An error of vtkio (or of what it returned), with no line.
 fn crate_err(path: &Path, message: String) -> MeshReadError {
     MeshReadError::new(
         path,
@@ -274,7 +154,7 @@ struct VtkAssembly<'a> {
     path: &'a Path,
     /// Points of all pieces so far.
     positions: Vec<Vec3>,
-    /// Cells under the element policy of [`super::msh`].
+    /// Cells under the element policy of [`crate::io::msh`].
     cells: Cells,
     /// Flags of the tetrahedra.
     kept_flags: Vec<ElementFlags>,
@@ -284,6 +164,7 @@ struct VtkAssembly<'a> {
     element: usize,
 }
 
+/// The mesh and cut flags of a parsed file.
 fn convert(path: &Path, vtk: Vtk) -> Result<(MeshData, VtkExtras), MeshReadError> {
     let mut assembly = VtkAssembly {
         path,
@@ -510,196 +391,4 @@ fn legacy_cell_lists(
         return Err(mismatch(path, "cells", num_cells as u64, offsets.len() as u64));
     }
     Ok((conn, offsets))
-}
-
-/// XML cell lists: all connectivity, then each cell's end offset.
-fn xml_cell_verts(cells: &[(CellType, Vec<u32>)]) -> VertexNumbers {
-    let mut conn = Vec::new();
-    let mut offsets = Vec::with_capacity(cells.len());
-    for (_, v) in cells {
-        conn.extend(v.iter().map(|&i| i as u64));
-        offsets.push(conn.len() as u64);
-    }
-    VertexNumbers::XML {
-        connectivity: conn,
-        offsets,
-    }
-}
-
-/// Legacy cell lists: each cell's node count, then its nodes.
-fn legacy_cell_verts(cells: &[(CellType, Vec<u32>)]) -> VertexNumbers {
-    let mut vertices = Vec::new();
-    for (_, v) in cells {
-        vertices.push(v.len() as u32);
-        vertices.extend_from_slice(v);
-    }
-    VertexNumbers::Legacy {
-        num_cells: cells.len() as u32,
-        vertices,
-    }
-}
-
-/// An unstructured grid of one inline piece, ready to export.
-fn unstructured(
-    points: Vec<f32>,
-    cells: Vec<(CellType, Vec<u32>)>,
-    cell_data: Vec<Attribute>,
-    xml: bool,
-) -> Vtk {
-    let types = cells.iter().map(|c| c.0).collect();
-    let cell_verts = if xml {
-        xml_cell_verts(&cells)
-    } else {
-        legacy_cell_verts(&cells)
-    };
-    Vtk {
-        version: Version { major: 4, minor: 2 },
-        title: "written by incise".into(),
-        byte_order: ByteOrder::BigEndian,
-        file_path: None,
-        data: DataSet::inline(UnstructuredGridPiece {
-            points: IOBuffer::F32(points),
-            cells: VtkCells { cell_verts, types },
-            data: Attributes {
-                point: Vec::new(),
-                cell: cell_data,
-            },
-        }),
-    }
-}
-
-fn is_xml(path: &Path) -> bool {
-    path.extension()
-        .and_then(|e| e.to_str())
-        .is_some_and(|e| e.eq_ignore_ascii_case("vtu"))
-}
-
-fn export(path: &Path, vtk: Vtk) -> Result<(), MeshWriteError> {
-    let r = if is_xml(path) {
-        vtk.export(path)
-    } else {
-        // vtkio's `export` for `.vtk` writes binary legacy; keep that (lossless, compact).
-        std::fs::File::create(path)
-            .map_err(vtkio::Error::from)
-            .and_then(|f| vtk.write_legacy(std::io::BufWriter::new(f)))
-    };
-    r.map_err(|e| MeshWriteError::Crate {
-        path: path.to_path_buf(),
-        crate_name: "vtkio",
-        message: e.to_string(),
-    })
-}
-
-fn fields_attrs(f: &CellFields, boundary: Option<Vec<u8>>) -> Vec<Attribute> {
-    let mut out = Vec::new();
-    if !f.quality.is_empty() {
-        out.push(Attribute::scalars("quality", 1).with_data(f.quality.clone()));
-    }
-    if !f.created_by_cut.is_empty() {
-        out.push(Attribute::scalars("created_by_cut", 1).with_data(f.created_by_cut.clone()));
-    }
-    if !f.cut_surface.is_empty() {
-        out.push(Attribute::scalars("cut_surface", 1).with_data(f.cut_surface.clone()));
-    }
-    if let Some(b) = boundary {
-        out.push(Attribute::scalars("boundary", 1).with_data(b));
-    }
-    out
-}
-
-fn flat(p: &[Vec3]) -> Vec<f32> {
-    p.iter().flat_map(|v| v.to_array()).collect()
-}
-
-/// Writes a surface as triangle cells, with optional cell fields.
-pub fn write_vtk_surface(path: &Path, mesh: &SurfaceMesh, fields: &CellFields) -> Result<(), MeshWriteError> {
-    let cells = mesh
-        .triangles
-        .iter()
-        .map(|t| (CellType::Triangle, t.to_vec()))
-        .collect();
-    export(
-        path,
-        unstructured(
-            flat(&mesh.positions),
-            cells,
-            fields_attrs(fields, None),
-            is_xml(path),
-        ),
-    )
-}
-
-/// Writes a volume as tetra cells, with optional cell fields.
-pub fn write_vtk_volume(path: &Path, mesh: &VolumeMesh, fields: &CellFields) -> Result<(), MeshWriteError> {
-    let cells = mesh.tets.iter().map(|t| (CellType::Tetra, t.to_vec())).collect();
-    export(
-        path,
-        unstructured(
-            flat(&mesh.positions),
-            cells,
-            fields_attrs(fields, None),
-            is_xml(path),
-        ),
-    )
-}
-
-fn flag(f: ElementFlags, bit: ElementFlags) -> u8 {
-    u8::from(f.contains(bit))
-}
-
-/// The cells of an object being written, with their fields, in file order.
-#[derive(Default)]
-struct ObjectCells {
-    /// Cell types and nodes.
-    cells: Vec<(CellType, Vec<u32>)>,
-    /// `quality`, `created_by_cut` and `cut_surface` per cell.
-    fields: CellFields,
-    /// `boundary` per cell (1 for a volume's boundary triangles).
-    boundary: Vec<u8>,
-}
-
-impl ObjectCells {
-    /// Appends the tets (quality: radius ratio).
-    fn push_tets(&mut self, p: &[Vec3], tets: &TetSet) {
-        for (slot, t) in tets.iter() {
-            self.cells.push((CellType::Tetra, t.to_vec()));
-            self.fields
-                .quality
-                .push(tet_quality(t.map(|i| p[i as usize])).radius_ratio as f32);
-            self.fields
-                .created_by_cut
-                .push(flag(tets.flags(slot), ElementFlags::CUT_CREATED));
-            self.fields.cut_surface.push(0);
-            self.boundary.push(0);
-        }
-    }
-
-    /// Appends the triangles (quality: smallest angle / 60°), marked `boundary` 0 or 1.
-    fn push_triangles(&mut self, p: &[Vec3], tris: &TriangleSet, boundary: u8) {
-        for (slot, t) in tris.iter() {
-            self.cells.push((CellType::Triangle, t.to_vec()));
-            self.fields
-                .quality
-                .push((triangle_quality(t.map(|i| p[i as usize])).min_angle_deg / 60.0) as f32);
-            self.fields
-                .created_by_cut
-                .push(flag(tris.flags(slot), ElementFlags::CUT_CREATED));
-            self.fields
-                .cut_surface
-                .push(flag(tris.flags(slot), ElementFlags::CUT_SURFACE));
-            self.boundary.push(boundary);
-        }
-    }
-}
-
-/// Writes an object (see [`super::write_object`] for the layout and fields).
-pub fn write_vtk_object(path: &Path, obj: &DeformableObject) -> Result<(), MeshWriteError> {
-    let p = obj.nodes().positions();
-    let mut out = ObjectCells::default();
-    if let Some(tets) = obj.tets() {
-        out.push_tets(p, tets);
-    }
-    out.push_triangles(p, obj.triangles(), u8::from(obj.tets().is_some()));
-    let attrs = fields_attrs(&out.fields, Some(out.boundary));
-    export(path, unstructured(flat(p), out.cells, attrs, is_xml(path)))
 }
