@@ -23,6 +23,8 @@
 //! assert_eq!(s.triangles.len(), 18);
 //! ```
 
+#[cfg(feature = "io")]
+mod cells;
 pub mod check;
 pub mod error;
 #[cfg(feature = "io")]

@@ -12,8 +12,8 @@ use vtkio::model::{
 use super::precheck::precheck;
 use super::{VtkExtras, is_xml};
 use crate::io::MeshData;
+use crate::io::cells::Cells;
 use crate::io::error::{MeshReadError, MeshReadErrorKind as K};
-use crate::io::msh::Cells;
 use crate::io::text::{check_finite, read_bytes};
 use crate::mesh::elements::ElementFlags;
 
