@@ -22,6 +22,7 @@ pub enum PlyEncoding {
     BinaryLittleEndian,
 }
 
+/// A scalar property as a number.
 fn scalar(p: Option<&Property>) -> Option<f64> {
     match p? {
         Property::Float(v) => Some(*v as f64),
@@ -36,6 +37,7 @@ fn scalar(p: Option<&Property>) -> Option<f64> {
     }
 }
 
+/// An integer list property as `i64`s.
 fn list_i64(p: &Property) -> Option<Vec<i64>> {
     Some(match p {
         Property::ListChar(v) => v.iter().map(|&x| x as i64).collect(),
@@ -66,16 +68,21 @@ fn precheck_header(path: &Path, bytes: &[u8]) -> Result<(), MeshReadError> {
     Ok(())
 }
 
+/// A PLY error with no line (the payload has none).
+fn syntax(path: &Path, what: String) -> MeshReadError {
+    MeshReadError::new(path, None, K::Syntax { what })
+}
+
 /// Reads a PLY file.
 pub fn read_ply(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
     let bytes = read_bytes(path)?;
     precheck_header(path, &bytes)?;
-    let err = |line, kind| MeshReadError::new(path, line, kind);
     let mut reader = std::io::BufReader::new(&bytes[..]);
     let ply = ply_rs_bw::parser::Parser::<DefaultElement>::new()
         .read_ply(&mut reader)
         .map_err(|e| {
-            err(
+            MeshReadError::new(
+                path,
                 e.line(),
                 K::Crate {
                     crate_name: "ply-rs-bw",
@@ -86,6 +93,23 @@ pub fn read_ply(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
     let empty = Vec::new();
     let verts = ply.payload.get("vertex").unwrap_or(&empty);
     let faces = ply.payload.get("face").unwrap_or(&empty);
+    let (positions, uv) = read_vertices(path, verts)?;
+    let triangles = read_faces(path, faces, positions.len())?;
+    if triangles.is_empty() {
+        return Err(MeshReadError::new(path, None, K::NoElements));
+    }
+    Ok(SurfaceMesh {
+        positions,
+        triangles,
+        uv,
+    })
+}
+
+/// The positions of the `vertex` elements, and their uv when the first has a known pair.
+fn read_vertices(
+    path: &Path,
+    verts: &[DefaultElement],
+) -> Result<(Vec<Vec3>, Option<Vec<Vec2>>), MeshReadError> {
     let mut positions = Vec::with_capacity(verts.len());
     let uv_keys = [("u", "v"), ("s", "t"), ("texture_u", "texture_v")];
     let uv_key = verts.first().and_then(|v| {
@@ -95,19 +119,7 @@ pub fn read_ply(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
     });
     let mut uv = uv_key.map(|_| Vec::with_capacity(verts.len()));
     for (i, v) in verts.iter().enumerate() {
-        let mut c = [0f64; 3];
-        for (k, axis) in ["x", "y", "z"].into_iter().enumerate() {
-            c[k] = scalar(v.get(axis)).ok_or_else(|| {
-                err(
-                    None,
-                    K::Syntax {
-                        what: format!("vertex {i}: no scalar property {axis}"),
-                    },
-                )
-            })?;
-            check_finite(path, None, i, axis.chars().next().unwrap_or('x'), c[k])?;
-        }
-        positions.push(Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32));
+        positions.push(vertex_position(path, i, v)?);
         if let (Some(uv), Some((a, b))) = (uv.as_mut(), uv_key) {
             let (u, w) = (scalar(v.get(a)).unwrap_or(0.0), scalar(v.get(b)).unwrap_or(0.0));
             check_finite(path, None, i, 'u', u)?;
@@ -115,56 +127,63 @@ pub fn read_ply(path: &Path) -> Result<SurfaceMesh, MeshReadError> {
             uv.push(Vec2::new(u as f32, w as f32));
         }
     }
-    let n = positions.len();
+    Ok((positions, uv))
+}
+
+/// The x, y, z of vertex `i`, checked finite.
+fn vertex_position(path: &Path, i: usize, v: &DefaultElement) -> Result<Vec3, MeshReadError> {
+    let mut c = [0f64; 3];
+    for (k, axis) in ["x", "y", "z"].into_iter().enumerate() {
+        c[k] = scalar(v.get(axis))
+            .ok_or_else(|| syntax(path, format!("vertex {i}: no scalar property {axis}")))?;
+        check_finite(path, None, i, axis.chars().next().unwrap_or('x'), c[k])?;
+    }
+    Ok(Vec3::new(c[0] as f32, c[1] as f32, c[2] as f32))
+}
+
+/// The `face` elements over `n` nodes, fan-triangulated.
+fn read_faces(path: &Path, faces: &[DefaultElement], n: usize) -> Result<Vec<[u32; 3]>, MeshReadError> {
     let mut triangles = Vec::with_capacity(faces.len());
     for (e, f) in faces.iter().enumerate() {
-        let list = f
-            .get("vertex_indices")
-            .or_else(|| f.get("vertex_index"))
-            .and_then(list_i64)
-            .ok_or_else(|| {
-                err(
-                    None,
-                    K::Syntax {
-                        what: format!("face {e}: no integer list property vertex_indices"),
-                    },
-                )
-            })?;
-        if list.len() < 3 {
-            return Err(err(
-                None,
-                K::Syntax {
-                    what: format!("face {e} has {} vertices (at least 3 needed)", list.len()),
-                },
-            ));
-        }
-        if let Some(&bad) = list.iter().find(|&&i| i < 0 || i as usize >= n) {
-            return Err(err(
-                None,
-                K::IndexOutOfRange {
-                    element: e,
-                    index: bad,
-                    node_count: n,
-                    base: 0,
-                },
-            ));
-        }
+        let list = face_list(path, e, f, n)?;
         for k in 1..list.len() - 1 {
             triangles.push([list[0] as u32, list[k] as u32, list[k + 1] as u32]);
         }
     }
-    if triangles.is_empty() {
-        return Err(err(None, K::NoElements));
-    }
-    Ok(SurfaceMesh {
-        positions,
-        triangles,
-        uv,
-    })
+    Ok(triangles)
 }
 
-/// Writes `mesh` as PLY (float x, y, z, and u, v when present; uchar/uint face lists).
-pub fn write_ply(path: &Path, mesh: &SurfaceMesh, encoding: PlyEncoding) -> Result<(), MeshWriteError> {
+/// The node list of face `e`: at least three nodes, each below `n`.
+fn face_list(path: &Path, e: usize, f: &DefaultElement, n: usize) -> Result<Vec<i64>, MeshReadError> {
+    let list = f
+        .get("vertex_indices")
+        .or_else(|| f.get("vertex_index"))
+        .and_then(list_i64)
+        .ok_or_else(|| syntax(path, format!("face {e}: no integer list property vertex_indices")))?;
+    if list.len() < 3 {
+        return Err(syntax(
+            path,
+            format!("face {e} has {} vertices (at least 3 needed)", list.len()),
+        ));
+    }
+    if let Some(&bad) = list.iter().find(|&&i| i < 0 || i as usize >= n) {
+        return Err(MeshReadError::new(
+            path,
+            None,
+            K::IndexOutOfRange {
+                element: e,
+                index: bad,
+                node_count: n,
+                base: 0,
+            },
+        ));
+    }
+    Ok(list)
+}
+
+/// The header of a written file: `vertex` (x, y, z and, with uv, u, v as floats) and
+/// `face` (a uchar/uint list).
+fn ply_header(encoding: PlyEncoding, with_uv: bool) -> Ply<DefaultElement> {
     let mut ply = Ply::<DefaultElement>::new();
     ply.header.encoding = match encoding {
         PlyEncoding::Ascii => Encoding::Ascii,
@@ -173,7 +192,7 @@ pub fn write_ply(path: &Path, mesh: &SurfaceMesh, encoding: PlyEncoding) -> Resu
     ply.header.comments.push("written by incise".to_string());
     let mut vertex = ElementDef::new("vertex".to_string());
     let mut names = vec!["x", "y", "z"];
-    if mesh.uv.is_some() {
+    if with_uv {
         names.extend(["u", "v"]);
     }
     for name in &names {
@@ -189,8 +208,12 @@ pub fn write_ply(path: &Path, mesh: &SurfaceMesh, encoding: PlyEncoding) -> Resu
         PropertyType::List(ScalarType::UChar, ScalarType::UInt),
     ));
     ply.header.elements.add(face);
-    let verts = mesh
-        .positions
+    ply
+}
+
+/// The `vertex` elements of `mesh`.
+fn vertex_elements(mesh: &SurfaceMesh) -> Vec<DefaultElement> {
+    mesh.positions
         .iter()
         .enumerate()
         .map(|(i, p)| {
@@ -204,18 +227,26 @@ pub fn write_ply(path: &Path, mesh: &SurfaceMesh, encoding: PlyEncoding) -> Resu
             }
             e
         })
-        .collect();
-    ply.payload.insert("vertex".into(), verts);
-    let faces = mesh
-        .triangles
+        .collect()
+}
+
+/// The `face` elements of `mesh`.
+fn face_elements(mesh: &SurfaceMesh) -> Vec<DefaultElement> {
+    mesh.triangles
         .iter()
         .map(|t| {
             let mut e = DefaultElement::new();
             e.insert("vertex_indices".into(), Property::ListUInt(t.to_vec()));
             e
         })
-        .collect();
-    ply.payload.insert("face".into(), faces);
+        .collect()
+}
+
+/// Writes `mesh` as PLY (float x, y, z, and u, v when present; uchar/uint face lists).
+pub fn write_ply(path: &Path, mesh: &SurfaceMesh, encoding: PlyEncoding) -> Result<(), MeshWriteError> {
+    let mut ply = ply_header(encoding, mesh.uv.is_some());
+    ply.payload.insert("vertex".into(), vertex_elements(mesh));
+    ply.payload.insert("face".into(), face_elements(mesh));
     let f = std::fs::File::create(path).map_err(|e| MeshWriteError::io(path, e))?;
     let mut w = std::io::BufWriter::new(f);
     ply_rs_bw::writer::Writer::new()
