@@ -313,8 +313,8 @@ fn finish(mut r: CheckReport) -> CheckReport {
     r
 }
 
-/// Checks a tetrahedral mesh given as positions and tets.
-pub fn check_volume_parts(positions: &[Vec3], tets: &[[u32; 4]]) -> CheckReport {
+/// The face conformity of `tets`, their boundary faces, and the topology of those.
+fn volume_topology(node_count: usize, tets: &[[u32; 4]]) -> (VolumeTopology, Vec<[u32; 3]>, SurfaceTopology) {
     let inc = face_incidence(tets);
     let boundary: Vec<[u32; 3]> = inc.iter().filter(|f| f.2 == 1).map(|f| f.1).collect();
     let vt = VolumeTopology {
@@ -326,37 +326,27 @@ pub fn check_volume_parts(positions: &[Vec3], tets: &[[u32; 4]]) -> CheckReport 
         boundary_manifold: false,
         conforming: false,
     };
-    let top = surface_topology(positions.len(), &boundary);
+    let top = surface_topology(node_count, &boundary);
     let vt = VolumeTopology {
         boundary_manifold: top.manifold,
         conforming: vt.overshared_faces == 0 && vt.unbalanced_boundary_edges == 0 && top.manifold,
         ..vt
     };
-    let quality = tet_mesh_quality(positions, tets);
-    let mut r = CheckReport {
-        kind: "volume",
-        nodes: positions.len(),
-        triangles: boundary.len(),
-        tets: tets.len(),
-        bounds: bounds(positions),
-        components: components(positions.len(), tets.iter().map(|t| t.to_vec())),
-        surface_topology: top,
-        volume_topology: Some(vt),
-        area: area_of(positions, &boundary),
-        volume: tets
-            .iter()
-            .map(|t| {
-                let q = t.map(|i| positions[i as usize]);
-                crate::mesh::geometry::tet_volume_f64(q[0], q[1], q[2], q[3])
-            })
-            .sum(),
-        inverted: quality.inverted,
-        degenerate: quality.degenerate,
-        repeated_node_elements: repeated(tets),
-        quality,
-        ..Default::default()
-    };
-    r.unreferenced_nodes = unreferenced(positions.len(), tets.iter().flat_map(|t| t.iter().copied()));
+    (vt, boundary, top)
+}
+
+/// The total signed volume of `tets`.
+fn signed_volume(positions: &[Vec3], tets: &[[u32; 4]]) -> f64 {
+    tets.iter()
+        .map(|t| {
+            let q = t.map(|i| positions[i as usize]);
+            crate::mesh::geometry::tet_volume_f64(q[0], q[1], q[2], q[3])
+        })
+        .sum()
+}
+
+/// The conformity problems of a volume.
+fn volume_problems(r: &mut CheckReport, vt: &VolumeTopology, top: &SurfaceTopology) {
     if vt.overshared_faces > 0 {
         r.problems.push(format!(
             "not conforming: {} faces shared by 3 or more tets",
@@ -375,6 +365,31 @@ pub fn check_volume_parts(positions: &[Vec3], tets: &[[u32; 4]]) -> CheckReport 
             top.non_manifold_edges
         ));
     }
+}
+
+/// Checks a tetrahedral mesh given as positions and tets.
+pub fn check_volume_parts(positions: &[Vec3], tets: &[[u32; 4]]) -> CheckReport {
+    let (vt, boundary, top) = volume_topology(positions.len(), tets);
+    let quality = tet_mesh_quality(positions, tets);
+    let mut r = CheckReport {
+        kind: "volume",
+        nodes: positions.len(),
+        triangles: boundary.len(),
+        tets: tets.len(),
+        bounds: bounds(positions),
+        components: components(positions.len(), tets.iter().map(|t| t.to_vec())),
+        surface_topology: top,
+        volume_topology: Some(vt),
+        area: area_of(positions, &boundary),
+        volume: signed_volume(positions, tets),
+        inverted: quality.inverted,
+        degenerate: quality.degenerate,
+        repeated_node_elements: repeated(tets),
+        quality,
+        ..Default::default()
+    };
+    r.unreferenced_nodes = unreferenced(positions.len(), tets.iter().flat_map(|t| t.iter().copied()));
+    volume_problems(&mut r, &vt, &top);
     finish(r)
 }
 

@@ -101,6 +101,7 @@ fn read_node(path: &Path) -> Result<(Vec<Vec3>, u8), MeshReadError> {
     Ok((positions, base))
 }
 
+/// Reads the tets of an `.ele` file over `node_count` nodes numbered from `base`.
 fn read_ele(path: &Path, node_count: usize, base: u8) -> Result<Vec<[u32; 4]>, MeshReadError> {
     let bytes = read_bytes(path)?;
     let text = as_text(path, &bytes)?;
@@ -126,42 +127,65 @@ fn read_ele(path: &Path, node_count: usize, base: u8) -> Result<Vec<[u32; 4]>, M
     )?;
     let m = m as usize;
     let mut tets = Vec::with_capacity(cap);
+    let layout = EleLayout {
+        npt,
+        nattr,
+        node_count,
+        base,
+    };
     for e in 0..m {
-        let what = format!("tetrahedron {e} of {m}");
-        let id = t.expect_i64(&what)?;
-        let first = if e == 0 { id } else { 0 };
-        if e == 0 && first != 0 && first != 1 {
-            return Err(t.err(K::Syntax {
-                what: format!("the first tetrahedron must be numbered 0 or 1, found {id}"),
-            }));
-        }
-        let mut tet = [0u32; 4];
-        for k in 0..npt as usize {
-            let raw = t.expect_i64(&what)?;
-            if k >= 4 {
-                continue;
-            }
-            let i = raw - base as i64;
-            if i < 0 || i as usize >= node_count {
-                return Err(t.err(K::IndexOutOfRange {
-                    element: e,
-                    index: raw,
-                    node_count,
-                    base,
-                }));
-            }
-            tet[k] = i as u32;
-        }
-        for _ in 0..nattr {
-            t.expect_f64(&what)?;
-        }
-        tets.push(tet);
+        tets.push(read_tet(&mut t, e, m, &layout)?);
     }
     check_trailing(&mut t, "tetrahedra", m as u64)?;
     if tets.is_empty() {
         return Err(MeshReadError::new(path, None, K::NoElements));
     }
     Ok(tets)
+}
+
+/// What each `.ele` record holds, and the nodes it may name.
+struct EleLayout {
+    /// Nodes per tetrahedron (4 or 10; the first four are kept).
+    npt: u64,
+    /// Attributes per tetrahedron (read and dropped).
+    nattr: u64,
+    /// Number of nodes.
+    node_count: usize,
+    /// The node numbering base (0 or 1).
+    base: u8,
+}
+
+/// Tetrahedron `e` of `m`: its number, its nodes, its attributes.
+fn read_tet(t: &mut Tokens<'_>, e: usize, m: usize, layout: &EleLayout) -> Result<[u32; 4], MeshReadError> {
+    let what = format!("tetrahedron {e} of {m}");
+    let id = t.expect_i64(&what)?;
+    let first = if e == 0 { id } else { 0 };
+    if e == 0 && first != 0 && first != 1 {
+        return Err(t.err(K::Syntax {
+            what: format!("the first tetrahedron must be numbered 0 or 1, found {id}"),
+        }));
+    }
+    let mut tet = [0u32; 4];
+    for k in 0..layout.npt as usize {
+        let raw = t.expect_i64(&what)?;
+        if k >= 4 {
+            continue;
+        }
+        let i = raw - layout.base as i64;
+        if i < 0 || i as usize >= layout.node_count {
+            return Err(t.err(K::IndexOutOfRange {
+                element: e,
+                index: raw,
+                node_count: layout.node_count,
+                base: layout.base,
+            }));
+        }
+        tet[k] = i as u32;
+    }
+    for _ in 0..layout.nattr {
+        t.expect_f64(&what)?;
+    }
+    Ok(tet)
 }
 
 /// Writes `mesh` as TetGen `.node` + `.ele` (0-based, no attributes or markers) beside

@@ -91,11 +91,34 @@ pub fn tet_box(nx: usize, ny: usize, nz: usize, extent: Vec3) -> VolumeMesh {
     VolumeMesh { positions, tets }
 }
 
-/// A closed ellipsoid surface with semi-axes `radii`, made by subdividing an
-/// icosahedron `subdivisions` times (20 · 4^s triangles), outward-oriented.
-pub fn ellipsoid(radii: Vec3, subdivisions: usize) -> SurfaceMesh {
+/// The faces of the icosahedron of [`icosahedron_vertices`], outward.
+const ICOSAHEDRON_FACES: [[u32; 3]; 20] = [
+    [0, 11, 5],
+    [0, 5, 1],
+    [0, 1, 7],
+    [0, 7, 10],
+    [0, 10, 11],
+    [1, 5, 9],
+    [5, 11, 4],
+    [11, 10, 2],
+    [10, 7, 6],
+    [7, 1, 8],
+    [3, 9, 4],
+    [3, 4, 2],
+    [3, 2, 6],
+    [3, 6, 8],
+    [3, 8, 9],
+    [4, 9, 5],
+    [2, 4, 11],
+    [6, 2, 10],
+    [8, 6, 7],
+    [9, 8, 1],
+];
+
+/// The 12 vertices of an icosahedron on the unit sphere.
+fn icosahedron_vertices() -> Vec<Vec3> {
     let t = (1.0 + 5f32.sqrt()) / 2.0;
-    let mut p: Vec<Vec3> = [
+    [
         [-1.0, t, 0.0],
         [1.0, t, 0.0],
         [-1.0, -t, 0.0],
@@ -111,46 +134,37 @@ pub fn ellipsoid(radii: Vec3, subdivisions: usize) -> SurfaceMesh {
     ]
     .iter()
     .map(|a| Vec3::from_array(*a).normalize())
-    .collect();
-    let mut f: Vec<[u32; 3]> = vec![
-        [0, 11, 5],
-        [0, 5, 1],
-        [0, 1, 7],
-        [0, 7, 10],
-        [0, 10, 11],
-        [1, 5, 9],
-        [5, 11, 4],
-        [11, 10, 2],
-        [10, 7, 6],
-        [7, 1, 8],
-        [3, 9, 4],
-        [3, 4, 2],
-        [3, 2, 6],
-        [3, 6, 8],
-        [3, 8, 9],
-        [4, 9, 5],
-        [2, 4, 11],
-        [6, 2, 10],
-        [8, 6, 7],
-        [9, 8, 1],
-    ];
+    .collect()
+}
+
+/// Splits each triangle into four at its edge midpoints (pushed onto `p`, projected to
+/// the unit sphere, one per edge).
+fn subdivide(p: &mut Vec<Vec3>, f: Vec<[u32; 3]>) -> Vec<[u32; 3]> {
+    let mut mid = std::collections::HashMap::new();
+    let mut midpoint = |a: u32, b: u32, p: &mut Vec<Vec3>| -> u32 {
+        let key = if a < b { (a, b) } else { (b, a) };
+        *mid.entry(key).or_insert_with(|| {
+            p.push(((p[a as usize] + p[b as usize]) * 0.5).normalize());
+            (p.len() - 1) as u32
+        })
+    };
+    let mut nf = Vec::with_capacity(f.len() * 4);
+    for [a, b, c] in f {
+        let ab = midpoint(a, b, p);
+        let bc = midpoint(b, c, p);
+        let ca = midpoint(c, a, p);
+        nf.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
+    }
+    nf
+}
+
+/// A closed ellipsoid surface with semi-axes `radii`, made by subdividing an
+/// icosahedron `subdivisions` times (20 · 4^s triangles), outward-oriented.
+pub fn ellipsoid(radii: Vec3, subdivisions: usize) -> SurfaceMesh {
+    let mut p = icosahedron_vertices();
+    let mut f: Vec<[u32; 3]> = ICOSAHEDRON_FACES.to_vec();
     for _ in 0..subdivisions {
-        let mut mid = std::collections::HashMap::new();
-        let mut midpoint = |a: u32, b: u32, p: &mut Vec<Vec3>| -> u32 {
-            let key = if a < b { (a, b) } else { (b, a) };
-            *mid.entry(key).or_insert_with(|| {
-                p.push(((p[a as usize] + p[b as usize]) * 0.5).normalize());
-                (p.len() - 1) as u32
-            })
-        };
-        let mut nf = Vec::with_capacity(f.len() * 4);
-        for [a, b, c] in f {
-            let ab = midpoint(a, b, &mut p);
-            let bc = midpoint(b, c, &mut p);
-            let ca = midpoint(c, a, &mut p);
-            nf.extend([[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]);
-        }
-        f = nf;
+        f = subdivide(&mut p, f);
     }
     for v in &mut p {
         *v *= radii;
