@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use glam::Vec3;
 use thiserror::Error;
 
+use super::node_grid::NodeGrid;
 use crate::mesh::object::DeformableObject;
 use crate::mesh::union_find::UnionFind;
 
@@ -42,7 +43,8 @@ pub enum ConformityError {
 pub fn check_conforming(obj: &DeformableObject) -> Result<(), ConformityError> {
     let uses = edge_uses(obj);
     let rest = obj.nodes().rest_positions();
-    let grid = NodeGrid::new(obj, &uses);
+    let used = obj.triangles().iter().flat_map(|(_, t)| t);
+    let grid = NodeGrid::new(rest, used, uses.keys().copied());
     let mut keys: Vec<_> = uses.keys().copied().collect();
     keys.sort_unstable();
     for e in keys {
@@ -57,7 +59,7 @@ pub fn check_conforming(obj: &DeformableObject) -> Result<(), ConformityError> {
             return Err(ConformityError::InconsistentOrientation { edge: u[0] });
         }
         if u.len() == 1
-            && let Some(n) = grid.hanging_node(rest, e)
+            && let Some(n) = hanging_node(&grid, rest, e)
         {
             return Err(ConformityError::TJunction { node: n, edge: e });
         }
@@ -78,69 +80,20 @@ fn edge_uses(obj: &DeformableObject) -> HashMap<[u32; 2], Vec<[u32; 2]>> {
     uses
 }
 
-/// Grid of the nodes triangles use (at rest), cells the mean edge length wide, for the
-/// T-junction search.
-struct NodeGrid {
-    cell: f32,
-    cells: HashMap<[i32; 3], Vec<u32>>,
-}
-
-impl NodeGrid {
-    /// The grid of `obj`'s used nodes, cells as wide as the mean length of the `uses` edges.
-    fn new(obj: &DeformableObject, uses: &HashMap<[u32; 2], Vec<[u32; 2]>>) -> Self {
-        let rest = obj.nodes().rest_positions();
-        let mut used: Vec<u32> = obj.triangles().iter().flat_map(|(_, t)| t).collect();
-        used.sort_unstable();
-        used.dedup();
-        let mut mean = 0.0f32;
-        for e in uses.keys() {
-            mean += (rest[e[0] as usize] - rest[e[1] as usize]).length();
+/// A node strictly inside boundary edge `e` at rest (a T-junction), if any.
+fn hanging_node(grid: &NodeGrid, rest: &[Vec3], e: [u32; 2]) -> Option<u32> {
+    let (a, b) = (rest[e[0] as usize], rest[e[1] as usize]);
+    let d = b - a;
+    let l2 = d.length_squared();
+    grid.near(grid.key(a.min(b)), grid.key(a.max(b))).find(|&n| {
+        let p = rest[n as usize];
+        let s = (p - a).dot(d) / l2;
+        if s <= 1e-3 || s >= 1.0 - 1e-3 {
+            return false;
         }
-        let cell = (mean / uses.len().max(1) as f32).max(1e-12);
-        let mut grid = Self {
-            cell,
-            cells: HashMap::new(),
-        };
-        for &n in &used {
-            grid.cells
-                .entry(grid.key_of(rest[n as usize]))
-                .or_default()
-                .push(n);
-        }
-        grid
-    }
-
-    /// The cell of rest point `p`.
-    fn key_of(&self, p: Vec3) -> [i32; 3] {
-        (p / self.cell).floor().as_ivec3().to_array()
-    }
-
-    /// A node strictly inside boundary edge `e` at rest (a T-junction), if any.
-    fn hanging_node(&self, rest: &[Vec3], e: [u32; 2]) -> Option<u32> {
-        let (a, b) = (rest[e[0] as usize], rest[e[1] as usize]);
-        let d = b - a;
-        let l2 = d.length_squared();
-        let lo = self.key_of(a.min(b));
-        let hi = self.key_of(a.max(b));
-        for i in lo[0]..=hi[0] {
-            for j in lo[1]..=hi[1] {
-                for k in lo[2]..=hi[2] {
-                    for &n in self.cells.get(&[i, j, k]).map_or(&[][..], |v| v) {
-                        let p = rest[n as usize];
-                        let s = (p - a).dot(d) / l2;
-                        if s <= 1e-3 || s >= 1.0 - 1e-3 {
-                            continue;
-                        }
-                        let off = (p - (a + d * s)).length_squared();
-                        if off < 1e-10 * l2 {
-                            return Some(n);
-                        }
-                    }
-                }
-            }
-        }
-        None
-    }
+        let off = (p - (a + d * s)).length_squared();
+        off < 1e-10 * l2
+    })
 }
 
 /// Number of connected components of the nodes used by triangles, joined by triangle

@@ -11,6 +11,7 @@ pub mod crack_tip;
 pub mod cutter;
 pub mod mass;
 mod neighbours;
+mod node_grid;
 mod plan_types;
 mod planner;
 pub mod record;

@@ -111,17 +111,7 @@ fn apply_nodes(plan: &Plan, nodes: &mut NodeSet) {
 fn node_init(nodes: &NodeSet, nn: &NewNode) -> NodeInit {
     match nn.source {
         NewSource::Interp { corners, bary } => interp_init(nodes, corners, bary, nn.flags),
-        NewSource::Copy(src) => {
-            let i = src as usize;
-            NodeInit {
-                position: nodes.positions()[i],
-                velocity: nodes.velocities()[i],
-                rest: nodes.rest_positions()[i],
-                mass: 0.0,
-                uv: nodes.uvs().map(|uv| uv[i]),
-                flags: nodes.flags()[i] | nn.flags,
-            }
-        }
+        NewSource::Copy(src) => NodeInit::copy_of(nodes, src as usize, nn.flags),
     }
 }
 

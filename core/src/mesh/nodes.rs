@@ -54,6 +54,20 @@ impl NodeInit {
             flags: NodeFlags::NONE,
         }
     }
+
+    /// A copy of node `i` of `nodes` (a duplicate across a cut): its position, velocity,
+    /// rest position and uv, its flags with `extra` added, mass 0 (the cut's mass
+    /// redistribution sets it).
+    pub fn copy_of(nodes: &NodeSet, i: usize, extra: NodeFlags) -> Self {
+        Self {
+            position: nodes.positions()[i],
+            velocity: nodes.velocities()[i],
+            rest: nodes.rest_positions()[i],
+            mass: 0.0,
+            uv: nodes.uvs().map(|uv| uv[i]),
+            flags: nodes.flags()[i] | extra,
+        }
+    }
 }
 
 /// The nodes of one deformable object, stored as parallel columns.

@@ -7,6 +7,7 @@ use std::collections::HashMap;
 use glam::Vec3;
 use thiserror::Error;
 
+use crate::cut::node_grid::NodeGrid;
 use crate::mesh::TetSet;
 use crate::mesh::elements::ElementFlags;
 use crate::mesh::geometry::TET_FACES;
@@ -124,7 +125,11 @@ fn hanging_nodes(obj: &DeformableObject, boundary: &[[u32; 3]]) -> Result<(), Vo
     let rest = obj.nodes().rest_positions();
     let topo = obj.topology();
     let tets = obj.tets().ok_or(VolumeConformityError::NotAVolume)?;
-    let grid = NodeGrid::new(rest, tets, boundary);
+    let grid = NodeGrid::new(
+        rest,
+        tets.iter().flat_map(|(_, t)| t),
+        boundary.iter().map(|f| [f[0], f[1]]),
+    );
     for f in boundary {
         let Some(face) = FaceFrame::new(*f, rest) else {
             continue;
@@ -139,53 +144,6 @@ fn hanging_nodes(obj: &DeformableObject, boundary: &[[u32; 3]]) -> Result<(), Vo
         }
     }
     Ok(())
-}
-
-/// The nodes the tets use, bucketed by rest position in cubes of the mean boundary edge
-/// length.
-struct NodeGrid {
-    cell: f32,
-    cells: HashMap<[i32; 3], Vec<u32>>,
-}
-
-impl NodeGrid {
-    /// The grid of the nodes of `tets` (rest positions `rest`), its cell the mean length
-    /// of the first edge of each `boundary` face.
-    fn new(rest: &[Vec3], tets: &TetSet, boundary: &[[u32; 3]]) -> Self {
-        let mut used: Vec<u32> = tets.iter().flat_map(|(_, t)| t).collect();
-        used.sort_unstable();
-        used.dedup();
-        let mut mean = 0.0f32;
-        for f in boundary {
-            mean += (rest[f[0] as usize] - rest[f[1] as usize]).length();
-        }
-        let cell = (mean / boundary.len().max(1) as f32).max(1e-12);
-        let mut grid = Self {
-            cell,
-            cells: HashMap::new(),
-        };
-        for &n in &used {
-            let k = grid.key(rest[n as usize]);
-            grid.cells.entry(k).or_default().push(n);
-        }
-        grid
-    }
-
-    /// The cell holding `p`.
-    #[inline]
-    fn key(&self, p: Vec3) -> [i32; 3] {
-        (p / self.cell).floor().as_ivec3().to_array()
-    }
-
-    /// The nodes in the cells from `lo` to `hi`, cell by cell (x, then y, then z).
-    fn near(&self, lo: [i32; 3], hi: [i32; 3]) -> impl Iterator<Item = u32> + '_ {
-        (lo[0]..=hi[0]).flat_map(move |i| {
-            (lo[1]..=hi[1]).flat_map(move |j| {
-                (lo[2]..=hi[2])
-                    .flat_map(move |k| self.cells.get(&[i, j, k]).map_or(&[][..], |v| v).iter().copied())
-            })
-        })
-    }
 }
 
 /// A boundary face at rest: its nodes, corners, edges from the first corner, normal

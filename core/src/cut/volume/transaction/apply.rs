@@ -187,7 +187,7 @@ fn node_init(nodes: &NodeSet, nn: &NewNode) -> NodeInit {
     match nn.source {
         Source::Lerp { a, b, t } => lerp_init(nodes, (a as usize, b as usize), t, nn.rest),
         Source::Combo { n, w } => combo_init(nodes, n, w, nn.rest),
-        Source::Copy(p) => copy_init(nodes, p as usize),
+        Source::Copy(p) => NodeInit::copy_of(nodes, p as usize, NodeFlags::CUT_CREATED),
     }
 }
 
@@ -215,18 +215,6 @@ fn combo_init(nodes: &NodeSet, n: [u32; 4], w: [f32; 4], rest: Vec3) -> NodeInit
             .uvs()
             .map(|uv| (0..4).map(|k| uv[n[k] as usize] * w[k]).sum()),
         flags: NodeFlags::CUT_CREATED,
-    }
-}
-
-/// A copy of node `i` (a duplicate across the cut).
-fn copy_init(nodes: &NodeSet, i: usize) -> NodeInit {
-    NodeInit {
-        position: nodes.positions()[i],
-        velocity: nodes.velocities()[i],
-        rest: nodes.rest_positions()[i],
-        mass: 0.0,
-        uv: nodes.uvs().map(|uv| uv[i]),
-        flags: nodes.flags()[i] | NodeFlags::CUT_CREATED,
     }
 }
 
