@@ -1,14 +1,17 @@
 #!/usr/bin/env python3
 """The layout numbers of STYLE rule 1, measured on the workspace's own Rust code.
 
-    python3 tools/scripts/house_metrics.py [ROOT] [--list]
+    python3 tools/scripts/house_metrics.py [ROOT] [--list] [--check]
 
 Counts, for every `.rs` file of the workspace crates (not `vendor/`, not `target/`):
 non-test code lines (non-blank, not a comment; test files, `tests/` folders, and everything
 from a top-level `#[cfg(test)]` block on are test code), and the length of every non-test
 function (its lines from `fn` to the closing brace, blank and comment lines excluded).
 Prints the files over 600 non-test lines, the function-length median and 90th percentile,
-and the functions over 60 and 100 lines; `--list` names those functions.
+and the functions over 60 and 100 lines; `--list` names those functions. `--check` (`.ci/run`'s
+`house` stage) exits 1 when a file is over 600 lines, the 90th percentile is over 30, or a
+function is over 60 lines without a comment on the line above its `fn` (or its attributes)
+saying why it reads better whole.
 """
 
 import os
@@ -71,9 +74,22 @@ def functions(lines, rel):
             while k < len(lines) and lines[k].rstrip() != closing:
                 k += 1
         n = sum(1 for x in lines[i : k + 1] if is_code(x))
-        out.append((n, f"{rel}:{i + 1} {m.group(7)}"))
+        out.append((n, f"{rel}:{i + 1} {m.group(7)}", justified(lines, i)))
         i += 1  # nested functions are counted too
     return out
+
+
+def justified(lines, i):
+    """Whether the comments right above line `i` (past its attributes) say the function
+    reads better whole."""
+    j = i - 1
+    while j >= 0 and lines[j].strip().startswith("#["):
+        j -= 1
+    text = []
+    while j >= 0 and lines[j].strip().startswith("//"):
+        text.append(lines[j])
+        j -= 1
+    return "whole" in " ".join(text)
 
 
 def main():
@@ -95,7 +111,7 @@ def main():
                 files.append((sum(1 for x in lines if is_code(x)), rel))
                 fns += functions(lines, rel)
     big = sorted([f for f in files if f[0] > 600], reverse=True)
-    lens = sorted(n for n, _ in fns)
+    lens = sorted(n for n, _, _ in fns)
     pct = lambda q: lens[min(len(lens) - 1, int(q * len(lens)))]
     print(f"files: {len(files)}; over 600 non-test lines: {len(big)}")
     for n, rel in big:
@@ -103,9 +119,18 @@ def main():
     print(f"functions: {len(lens)}; median {pct(0.5)}, p90 {pct(0.9)} lines")
     print(f"over 60 lines: {sum(n > 60 for n in lens)}; over 100: {sum(n > 100 for n in lens)}")
     if "--list" in sys.argv:
-        for n, name in sorted(fns, reverse=True):
+        for n, name, why in sorted(fns, reverse=True):
             if n > 60:
-                print(f"  {n:4} {name}")
+                print(f"  {n:4} {name}" + ("  (kept whole, with a comment)" if why else ""))
+    if "--check" in sys.argv:
+        bad = [f"{name} is {n} lines" for n, name, why in fns if n > 60 and not why]
+        bad += [f"{rel} has {n} non-test lines" for n, rel in big]
+        if pct(0.9) > 30:
+            bad.append(f"the function-length p90 is {pct(0.9)} lines")
+        for b in bad:
+            print(f"house: {b} (STYLE rule 1: files <= 600, p90 <= 30, > 60 only with a comment why)")
+        if bad:
+            sys.exit(1)
 
 
 if __name__ == "__main__":

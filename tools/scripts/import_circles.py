@@ -2,14 +2,14 @@
 """Circles of imports between the files of one module (STYLE rule 1: a module's files form
 a line, not a circle).
 
-    python3 tools/scripts/import_circles.py [ROOT]
+    python3 tools/scripts/import_circles.py [ROOT] [--check]
 
 For each crate's `src/`, every non-test file is a node named by its module path
 (`cut::planner`, `cut::volume::cutter`; a `mod.rs` is its folder). An arrow a → b is a path in
 a's non-test code that names b's module below a shared parent: `crate::cut::planner::…`,
 `super::planner::…`, `self::x::…`. Paths that stop at a parent (an item a `mod.rs` defines or
 re-exports) are not arrows. Prints each circle (a strongly connected set of two or more files)
-and their count.
+and their count; with `--check` (`.ci/run`'s `house` stage), exits 1 if there is any.
 """
 
 import os
@@ -117,7 +117,8 @@ def sccs(graph):
 
 
 def main():
-    root = sys.argv[1] if len(sys.argv) > 1 else "."
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    root = args[0] if args else "."
     total = 0
     for crate in CRATES:
         src = os.path.join(root, crate, "src")
@@ -133,6 +134,8 @@ def main():
             total += 1
             print(f"{crate}: " + " ↔ ".join("::".join(c) for c in comp))
     print(f"circles: {total}")
+    if "--check" in sys.argv and total:
+        sys.exit(1)
 
 
 if __name__ == "__main__":
