@@ -113,6 +113,12 @@ macro_rules! bail {
     };
 }
 
+// After `bail!`, which they use (a macro is in scope below its definition).
+mod generate;
+mod tools;
+use generate::generate;
+use tools::tool_specs;
+
 /// The whole file.
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -512,109 +518,6 @@ fn load_object(
     Ok(obj)
 }
 
-/// The specs of the `[[tools]]` sections, checked: known kinds, positive blade lengths
-/// (default a quarter of the first object's diagonal, `first_diag`), unique ids and names.
-fn tool_specs(
-    file: &SceneFile,
-    first_diag: Option<f32>,
-    base: &Path,
-) -> Result<Vec<ToolSpec>, SceneBuildError> {
-    let mut tools = Vec::new();
-    for (i, t) in file.tools.iter().enumerate() {
-        if !matches!(t.kind.as_str(), "scalpel" | "scissors" | "loop") {
-            bail!(
-                "[[tools]] #{i}: unknown kind {:?} (expected scalpel, scissors or loop)",
-                t.kind
-            );
-        }
-        let blade_length = t.blade_length.unwrap_or(0.25 * first_diag.unwrap_or(1.0));
-        if !(blade_length.is_finite() && blade_length > 0.0) {
-            bail!("[[tools]] #{i}: blade_length {blade_length} must be finite and > 0");
-        }
-        let id = t.id.unwrap_or(i as u32);
-        if tools.iter().any(|x: &ToolSpec| x.id == id) {
-            bail!("[[tools]] #{i}: tool id {id} is used twice");
-        }
-        tools.push(tool_spec(t, id, blade_length, base).map_err(|e| e.within(format!("[[tools]] #{i}")))?);
-    }
-    for (i, t) in tools.iter().enumerate() {
-        if tools[..i].iter().any(|x| x.name == t.name) {
-            bail!("[[tools]] #{i}: tool name {:?} is used twice", t.name);
-        }
-    }
-    Ok(tools)
-}
-
-/// `v` where it is finite and positive, else an error naming `name`.
-fn positive(name: &str, v: f32) -> Result<f32, SceneBuildError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(v)
-    } else {
-        Err(SceneBuildError::new(format!(
-            "{name} = {v} must be finite and > 0"
-        )))
-    }
-}
-
-fn tool_spec(t: &ToolSection, id: u32, blade_length: f32, base: &Path) -> Result<ToolSpec, SceneBuildError> {
-    let mut spec = ToolSpec::new(&t.kind, blade_length);
-    spec.id = id;
-    spec.name = t.name.clone().unwrap_or_else(|| id.to_string());
-    set_jaw(t, &mut spec)?;
-    set_loop(t, &mut spec)?;
-    if let Some(v) = t.allowed_angle_deg {
-        if !(v.is_finite() && (0.0..=90.0).contains(&v)) {
-            bail!("allowed_angle_deg = {v} must be in [0, 90]");
-        }
-        spec.allowed_angle = v.to_radians();
-    }
-    if let Some(m) = &t.mesh {
-        if t.kind != "scalpel" {
-            bail!(
-                "a tool mesh replaces a scalpel's edge; kind {:?} builds its own",
-                t.kind
-            );
-        }
-        spec.mesh = Some(base.join(m));
-    }
-    Ok(spec)
-}
-
-/// The jaw range of section `t` into `spec`, checked (`jaw_min < jaw_max`).
-fn set_jaw(t: &ToolSection, spec: &mut ToolSpec) -> Result<(), SceneBuildError> {
-    if let Some(v) = t.jaw_min {
-        spec.jaw_min = v;
-    }
-    if let Some(v) = t.jaw_max {
-        spec.jaw_max = positive("jaw_max", v)?;
-    }
-    if !(spec.jaw_min.is_finite() && spec.jaw_min < spec.jaw_max) {
-        bail!(
-            "jaw_min = {} must be finite and below jaw_max = {}",
-            spec.jaw_min,
-            spec.jaw_max
-        );
-    }
-    Ok(())
-}
-
-/// The loop's edges, radius and wire stiffness of section `t` into `spec`, checked.
-fn set_loop(t: &ToolSection, spec: &mut ToolSpec) -> Result<(), SceneBuildError> {
-    if let Some(n) = t.edges {
-        if !(3..=1000).contains(&n) {
-            bail!("edges = {n} must be in 3..=1000");
-        }
-        spec.edges = n;
-    }
-    if let Some(v) = t.loop_radius {
-        spec.loop_radius = positive("loop_radius", v)?;
-    }
-    if let Some(v) = t.wire_stiffness {
-        spec.wire_stiffness = positive("wire_stiffness", v)?;
-    }
-    Ok(())
-}
-
 /// Length of the diagonal of the bounding box of `p` (0 for no point).
 fn bbox_diagonal(p: &[Vec3]) -> f32 {
     if p.is_empty() {
@@ -623,87 +526,4 @@ fn bbox_diagonal(p: &[Vec3]) -> f32 {
     let lo = p.iter().fold(Vec3::splat(f32::MAX), |a, &b| a.min(b));
     let hi = p.iter().fold(Vec3::splat(f32::MIN), |a, &b| a.max(b));
     (hi - lo).length()
-}
-
-/// Largest generated meshes: 4 M sheet quads, 100 cubes per block side (6 M tets), 8
-/// ellipsoid subdivisions (1.3 M triangles). Larger values would overflow or exhaust memory.
-const MAX_SHEET_QUADS: usize = 4 << 20;
-const MAX_BLOCK_N: usize = 100;
-const MAX_ELLIPSOID_SUBDIVISIONS: usize = 8;
-
-fn generate(g: &Generator) -> Result<MeshData, SceneBuildError> {
-    Ok(match *g {
-        Generator::Sheet {
-            nx,
-            ny,
-            width,
-            height,
-        } => {
-            if nx == 0 || ny == 0 || nx.saturating_mul(ny) > MAX_SHEET_QUADS {
-                bail!("generator sheet nx = {nx}, ny = {ny}: need 1 ≤ nx·ny ≤ {MAX_SHEET_QUADS}");
-            }
-            generator_positive("width", width)?;
-            generator_positive("height", height)?;
-            MeshData::Surface(procedural::sheet(nx, ny, width, height))
-        }
-        Generator::Block { n, size } => {
-            if !(1..=MAX_BLOCK_N).contains(&n) {
-                bail!("generator block n = {n} must be in 1..={MAX_BLOCK_N}");
-            }
-            generator_positive("size", size)?;
-            MeshData::Volume(procedural::tet_block(n, size))
-        }
-        Generator::Polyp {
-            outer,
-            radius,
-            height,
-            segments,
-        } => generate_polyp(outer, radius, height, segments)?,
-        Generator::Ellipsoid { radii, subdivisions } => generate_ellipsoid(radii, subdivisions)?,
-    })
-}
-
-/// A generator's parameter `name` checked finite and positive.
-fn generator_positive(name: &str, v: f32) -> Result<(), SceneBuildError> {
-    if v.is_finite() && v > 0.0 {
-        Ok(())
-    } else {
-        bail!("generator {name} = {v} must be finite and > 0")
-    }
-}
-
-/// The polyp generator, checked (`radius < outer`, all positive).
-fn generate_polyp(
-    outer: f32,
-    radius: f32,
-    height: f32,
-    segments: usize,
-) -> Result<MeshData, SceneBuildError> {
-    generator_positive("outer", outer)?;
-    generator_positive("radius", radius)?;
-    generator_positive("height", height)?;
-    if radius >= outer {
-        bail!("generator polyp radius = {radius} must be smaller than outer = {outer}");
-    }
-    Ok(MeshData::Surface(crate::tool::polyp(
-        outer,
-        radius,
-        height,
-        segments.clamp(3, 4096),
-    )))
-}
-
-/// The ellipsoid generator, checked (positive radii, at most
-/// [`MAX_ELLIPSOID_SUBDIVISIONS`]).
-fn generate_ellipsoid(radii: [f32; 3], subdivisions: usize) -> Result<MeshData, SceneBuildError> {
-    if subdivisions > MAX_ELLIPSOID_SUBDIVISIONS {
-        bail!("generator ellipsoid subdivisions = {subdivisions} must be ≤ {MAX_ELLIPSOID_SUBDIVISIONS}");
-    }
-    for r in radii {
-        generator_positive("radius", r)?;
-    }
-    Ok(MeshData::Surface(procedural::ellipsoid(
-        Vec3::from_array(radii),
-        subdivisions,
-    )))
 }
